@@ -25,7 +25,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(1, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
+#: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
+#: keep their top-level imports light, so that ``trustloc --help`` stays instant)
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="same curves with fewer Monte-Carlo repetitions (seconds)")
     p.add_argument("--out", default="results", metavar="DIR",
@@ -55,12 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one experiment")
     p.add_argument("id", metavar="ID", help="experiment id (see 'trustloc list')")
-    _add_run_options(p)
+    add_run_options(p)
 
     p = sub.add_parser("reproduce", help="run every experiment of the paper")
     p.add_argument("--only", nargs="+", metavar="ID", default=None,
                    help="restrict to these experiment ids")
-    _add_run_options(p)
+    add_run_options(p)
 
     p = sub.add_parser("bench", help="speed benchmarks, each against a baseline in the same run")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -83,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
     ti.add_argument("--max-gap", type=float, default=None, metavar="S",
                     help="gaps longer than this (s) are reported (default: 5 sample periods)")
     ti.add_argument("--json", action="store_true", help="print JSON")
+
+    # further sub-commands live in their own modules (trustloc/commands/*.py); each module
+    # has ``register(sub)``, which adds its parsers with ``set_defaults(func=handler)``
+    import importlib
+
+    for mod in COMMAND_MODULES:
+        importlib.import_module(f"{__package__}.commands.{mod}").register(sub)
     return parser
 
 
@@ -183,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_bench(args)
         if args.command == "trajectory":
             return _cmd_trajectory(args)
+        if getattr(args, "func", None) is not None:
+            return int(args.func(args) or 0)
         parser.print_help()
         return 0
     except (TrustlocError, OSError) as exc:  # OSError: missing file, folder, permission, ...
