@@ -28,6 +28,10 @@ class TrajectoryFormatError(TrustlocError, ValueError):
     """A trajectory file cannot be parsed or violates the time-stamp rules."""
 
 
+class MeasurementFormatError(TrustlocError, ValueError):
+    """A measurement log or real-data file cannot be parsed (names file, line and problem)."""
+
+
 class StoreError(TrustlocError, RuntimeError):
     """The result store under an output directory is unreadable or inconsistent."""
 
