@@ -1,0 +1,328 @@
+"""Configuration trees: to and from plain data and TOML, overrides by key path, fingerprints.
+
+A configuration tree is a :class:`~trustloc.config.schema.Config` dataclass whose fields are
+scalars, tuples or nested ``Config`` dataclasses. Its keys are dotted paths
+(``scenario.tad.threshold``). Everything a user writes (a TOML file, ``--set key=VALUE``)
+goes through :func:`from_dict`, which rejects unknown keys with a "did you mean" hint and
+names the key path, the expected type or range and the value found.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import math
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from .schema import FieldSpec, _is_optional, check_value, field_spec
+
+__all__ = ["Leaf", "to_dict", "from_dict", "iter_leaves", "with_overrides", "parse_set",
+           "load_toml", "to_toml", "fingerprint", "get_path", "merge_dicts"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Leaf:
+    """One leaf key of a configuration tree (for docs, ``config show`` and tests)."""
+
+    path: str
+    type: Any
+    default: Any
+    value: Any
+    spec: FieldSpec
+
+    @property
+    def doc(self) -> str:
+        return self.spec.doc
+
+    @property
+    def reading(self) -> bool:
+        return self.spec.reading
+
+    @property
+    def constraints(self) -> dict:
+        return self.spec.constraints
+
+    @property
+    def inert(self) -> str | None:
+        return self.spec.inert
+
+
+def _is_config_type(tp) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _plain(v):
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return to_dict(v)
+    if isinstance(v, (tuple, list)):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):  # NumPy scalar
+        return v.item()
+    return v
+
+
+def to_dict(cfg) -> dict:
+    """The tree as nested plain dicts (tuples as lists), in field order."""
+    return {f.name: _plain(getattr(cfg, f.name)) for f in dataclasses.fields(cfg) if f.init}
+
+
+def _default_of(f: dataclasses.Field):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+        return f.default_factory()  # type: ignore[misc]
+    return dataclasses.MISSING
+
+
+def iter_leaves(cfg, prefix: str = ""):
+    """Yield a :class:`Leaf` for every leaf key of ``cfg`` (an instance or a class).
+
+    For a class, the values are the defaults.
+    """
+    cls = cfg if isinstance(cfg, type) else type(cfg)
+    inst = cfg if not isinstance(cfg, type) else None
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        spec = field_spec(cls, f)
+        path = f"{prefix}{f.name}"
+        default = _default_of(f)
+        value = getattr(inst, f.name) if inst is not None else default
+        _, tp = _is_optional(spec.type)
+        if _is_config_type(tp) and (value is not None and value is not dataclasses.MISSING):
+            yield from iter_leaves(value, prefix=f"{path}.")
+        else:
+            yield Leaf(path=path, type=spec.type, default=default, value=value, spec=spec)
+
+
+def _hint(name: str, options) -> str:
+    near = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {near[0]!r}?)" if near else ""
+
+
+def _coerce(value, spec: FieldSpec, path: str, owner: str, base):
+    """Turn plain data into the field's type (nested tables into their dataclass)."""
+    opt, tp = _is_optional(spec.type)
+    if value is None:
+        return None
+    if _is_config_type(tp):
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            return value
+        if not isinstance(value, dict):
+            raise ConfigError(f"config key {path!r} must be a table ({tp.__name__}). "
+                              f"Got {value!r} instead.")
+        start = base if isinstance(base, tp) else None
+        return _build(tp, value, f"{path}.", start)
+    if isinstance(value, list):
+        value = tuple(value)
+    if tp is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if (tp is tuple or typing.get_origin(tp) is tuple) and isinstance(value, tuple):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        if args and args[0] is float:
+            value = tuple(float(x) if isinstance(x, int) and not isinstance(x, bool) else x
+                          for x in value)
+    try:
+        check_value(value, spec, owner, spec.name)
+    except ConfigError:
+        raise ConfigError(f"config key {path!r} must be {spec.describe()}. "
+                          f"Got {value!r} instead.") from None
+    return value
+
+
+def _build(cls, data: dict, prefix: str, base=None):
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for k in data:
+        if k not in fields:
+            raise ConfigError(f"unknown config key {prefix + k!r}"
+                              f"{_hint(k, fields)}; the keys of {prefix.rstrip('.') or 'the root'}"
+                              f" are {sorted(fields)}")
+    kwargs = {}
+    for name, f in fields.items():
+        spec = field_spec(cls, f)
+        cur = getattr(base, name) if base is not None else _default_of(f)
+        if name in data:
+            kwargs[name] = _coerce(data[name], spec, prefix + name, cls.__name__, cur)
+        elif cur is not dataclasses.MISSING:
+            kwargs[name] = cur
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        msg = str(exc)
+        # "The 'x' parameter of Cls must ..." -> name the key path
+        if msg.startswith("The '"):
+            name = msg.split("'", 2)[1]
+            rest = msg.split(" must ", 1)[1] if " must " in msg else msg
+            raise ConfigError(f"config key {prefix + name.split('[')[0]!r} must {rest}") \
+                from None
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: {msg}") from None
+    except TypeError as exc:
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: {exc}") from None
+
+
+def from_dict(cls, data: dict, *, base=None):
+    """Build a ``cls`` tree from plain data, on top of ``base`` (default: the defaults).
+
+    Keys absent from ``data`` keep ``base``'s value. Unknown keys, wrong types and values out
+    of range raise :class:`ConfigError` naming the dotted key path.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"a configuration must be a table of keys. Got {data!r} instead.")
+    return _build(cls, data, "", base)
+
+
+def merge_dicts(a: dict, b: dict) -> dict:
+    """Deep merge: ``b``'s keys win; nested tables merge."""
+    out = dict(a)
+    for k, v in b.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge_dicts(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _nest(path: str, value) -> dict:
+    keys = path.split(".")
+    if not all(keys):
+        raise ConfigError(f"a config key path must be dotted names like 'a.b.c'. "
+                          f"Got {path!r} instead.")
+    d: Any = value
+    for k in reversed(keys):
+        d = {k: d}
+    return d
+
+
+def with_overrides(cfg, overrides: dict | None = None, sets: dict[str, Any] | None = None):
+    """A copy of ``cfg`` with a nested ``overrides`` table and dotted-path ``sets`` applied."""
+    data: dict = {}
+    if overrides:
+        data = merge_dicts(data, overrides)
+    for path, v in (sets or {}).items():
+        data = merge_dicts(data, _nest(path, v))
+    return from_dict(type(cfg), data, base=cfg) if data else cfg
+
+
+def get_path(cfg, path: str):
+    """The value at a dotted key path."""
+    v = cfg
+    for k in path.split("."):
+        if not dataclasses.is_dataclass(v) or k not in {f.name for f in dataclasses.fields(v)}:
+            raise ConfigError(f"unknown config key {path!r}")
+        v = getattr(v, k)
+    return v
+
+
+def parse_set(text: str) -> tuple[str, Any]:
+    """Parse ``path.to.key=VALUE`` with VALUE a TOML literal (a bare word is a string)."""
+    if "=" not in text:
+        raise ConfigError(f"'--set' takes KEY=VALUE (VALUE a TOML literal, e.g. "
+                          f"scenario.tad.threshold=0.9 or ranging.log_base=\"10\"). "
+                          f"Got {text!r} instead.")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if raw and all(c.isalnum() or c in "_-." for c in raw):
+            value = raw
+        else:
+            raise ConfigError(f"'--set {text}': {raw!r} is not a TOML literal (quote "
+                              f"strings, e.g. \"{raw}\")") from None
+    return key, value
+
+
+def load_toml(path) -> dict:
+    """Read a TOML file; a one-line :class:`ConfigError` naming the file and line on error."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {str(p)!r}: "
+                          f"{exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not a UTF-8 text file (byte {exc.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+
+
+def _toml_scalar(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_scalar(x)}" for k, x in v.items()) + " }"
+    raise ConfigError(f"cannot write {type(v).__name__} {v!r} as TOML")
+
+
+def to_toml(cfg, *, comments: bool = True) -> str:
+    """The tree as TOML text (``None`` values are written as comments: "not set")."""
+    if isinstance(cfg, dict):
+        return _dict_toml(cfg, "")
+    lines: list[str] = []
+    _emit(cfg, "", lines, comments)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _dict_toml(d: dict, prefix: str) -> str:
+    lines = [f"{k} = {_toml_scalar(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{prefix}{k}]")
+            lines.append(_dict_toml(v, f"{prefix}{k}.").rstrip())
+    return "\n".join(lines).strip() + "\n"
+
+
+def _emit(cfg, prefix: str, lines: list[str], comments: bool):
+    cls = type(cfg)
+    tables = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        v = getattr(cfg, f.name)
+        spec = field_spec(cls, f)
+        if dataclasses.is_dataclass(v):
+            tables.append((f.name, v, spec))
+            continue
+        if comments and spec.doc:
+            tag = " [reading]" if spec.reading else ""
+            unit = f" ({spec.unit})" if spec.unit else ""
+            lines.append(f"# {spec.doc}{unit}{tag}")
+        if v is None:
+            lines.append(f"# {f.name} = (not set)")
+        else:
+            lines.append(f"{f.name} = {_toml_scalar(_plain(v))}")
+    for name, v, spec in tables:
+        lines.append("")
+        if comments and spec.doc:
+            lines.append(f"# {spec.doc}")
+        lines.append(f"[{prefix}{name}]")
+        _emit(v, f"{prefix}{name}.", lines, comments)
+
+
+def fingerprint(cfg) -> str:
+    """SHA-256 (hex) of the tree's canonical JSON: equal trees, equal fingerprints."""
+    data = to_dict(cfg) if not isinstance(cfg, dict) else cfg
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
