@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from trustloc.errors import InputError
+from trustloc.errors import ConfigError, InputError
 from trustloc.models import combined as cm
 from trustloc.models import position as pm
 from trustloc.models import ranging as rm
@@ -100,7 +100,7 @@ def test_range_error_grows_linearly():
 @pytest.mark.parametrize("kw, name", [({"n_p": 0.0}, "n_p"), ({"d0_m": -1.0}, "d0_m"),
                                       ({"sigma_r_min_db": 3.0}, "sigma_r_max_db")])
 def test_ranging_model_bad_params(kw, name):
-    with pytest.raises(InputError, match=f"The '{name}' parameter of RangingModel must be"):
+    with pytest.raises(ConfigError, match=f"The '{name}' parameter of RangingModel must be"):
         rm.RangingModel(**kw)
 
 
@@ -154,9 +154,9 @@ def test_perturb_covariance(rng):
 
 
 def test_position_bad_input(rng):
-    with pytest.raises(InputError, match="'sigma_p_reading' parameter of PositionErrorModel"):
+    with pytest.raises(ConfigError, match="'sigma_p_reading' parameter of PositionErrorModel"):
         pm.PositionErrorModel(sigma_p_reading="power")
-    with pytest.raises(InputError, match="'high' parameter of PositionErrorModel"):
+    with pytest.raises(ConfigError, match="'high' parameter of PositionErrorModel"):
         pm.PositionErrorModel(low=2.0, high=1.0)
     with pytest.raises(InputError, match="'sigma_p_m' parameter of perturb_position must "
                                          "broadcast"):

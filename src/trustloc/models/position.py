@@ -16,8 +16,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._validate import as_float_array, check_choice, check_positive
-from ..errors import InputError, bad_param
+from .._validate import as_float_array, check_positive
+from ..config import Config, param
+from ..errors import InputError
 
 __all__ = ["DEFAULT_POSITION", "SIGMA_P_READINGS", "PositionErrorModel", "perturb_position"]
 
@@ -34,7 +35,7 @@ def _leggauss(n: int):
 
 
 @dataclass(frozen=True)
-class PositionErrorModel:
+class PositionErrorModel(Config):
     """Law of the per-anchor position-error level σ_p (``tab:setup1``, ``tab:setup2``).
 
     Attributes
@@ -46,17 +47,12 @@ class PositionErrorModel:
         Which quantity is uniform (see the module docstring).
     """
 
-    low: float = 0.1
-    high: float = 3.0
-    sigma_p_reading: str = "variance"
+    low: float = param(0.1, ge=0.0, doc="lower bound of the uniform law (σ_p² in m² or σ_p in m)")
+    high: float = param(3.0, ge=0.0, doc="upper bound of the uniform law (σ_p² in m² or σ_p in m)")
+    sigma_p_reading: str = param("variance", choices=SIGMA_P_READINGS, reading=True,
+                                 doc="which quantity is uniform: σ_p² (variance) or σ_p (std)")
 
-    def __post_init__(self):
-        f = "PositionErrorModel"
-        check_positive(self.low, f, "low", strict=False)
-        check_positive(self.high, f, "high", strict=False)
-        if self.high < self.low:
-            raise bad_param(f, "high", f">= low={self.low}", self.high)
-        check_choice(self.sigma_p_reading, SIGMA_P_READINGS, f, "sigma_p_reading")
+    __relations__ = (("high", ">=", "low"),)
 
     @property
     def sigma_p_min_m(self) -> float:

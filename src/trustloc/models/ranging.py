@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from .._validate import as_float_array, check_positive
+from .._validate import as_float_array
+from ..config import Config, param
 from ..errors import bad_param
 
 __all__ = [
@@ -46,8 +47,12 @@ __all__ = [
 ]
 
 
+#: the readings of eq:pathloss's logarithm
+LOG_BASES = ("e", "10")
+
+
 @dataclass(frozen=True)
-class RangingModel:
+class RangingModel(Config):
     """Parameters of the RSSI path-loss model (``tab:pathpara``).
 
     Attributes
@@ -66,26 +71,17 @@ class RangingModel:
         module docstring.
     """
 
-    n_p: float = 3.0
-    d0_m: float = 1.0
-    p0_dbm: float = -30.0
-    sigma_r_min_db: float = 0.5
-    sigma_r_max_db: float = 2.0
-    log_base: str = "e"
+    n_p: float = param(3.0, gt=0.0, doc="path-loss exponent n_p (tab:pathpara)")
+    d0_m: float = param(1.0, gt=0.0, unit="m", doc="reference distance d0")
+    p0_dbm: float = param(-30.0, unit="dBm", doc="mean RSSI at the reference distance, P_r(d0)")
+    sigma_r_min_db: float = param(0.5, ge=0.0, unit="dB",
+                                  doc="lower bound of the uniform law of σ_r")
+    sigma_r_max_db: float = param(2.0, ge=0.0, unit="dB",
+                                  doc="upper bound of the uniform law of σ_r")
+    log_base: str = param("e", choices=LOG_BASES, reading=True,
+                          doc="base of the logarithm in eq:pathloss (printed without a base)")
 
-    def __post_init__(self):
-        f = "RangingModel"
-        if self.log_base not in LOG_BASES:
-            raise bad_param(f, "log_base", f"one of {list(LOG_BASES)}", self.log_base)
-        check_positive(self.n_p, f, "n_p")
-        check_positive(self.d0_m, f, "d0_m")
-        if not np.isfinite(self.p0_dbm):
-            raise bad_param(f, "p0_dbm", "finite", self.p0_dbm)
-        check_positive(self.sigma_r_min_db, f, "sigma_r_min_db", strict=False)
-        check_positive(self.sigma_r_max_db, f, "sigma_r_max_db", strict=False)
-        if self.sigma_r_max_db < self.sigma_r_min_db:
-            raise bad_param(f, "sigma_r_max_db", f">= sigma_r_min_db={self.sigma_r_min_db}",
-                            self.sigma_r_max_db)
+    __relations__ = (("sigma_r_max_db", ">=", "sigma_r_min_db"),)
 
     @property
     def log_factor(self) -> float:
@@ -96,10 +92,6 @@ class RangingModel:
     def kappa(self) -> float:
         """``ln(b) / (10 n_p)``: 1 dB of RSSI error is a factor ``exp(κ)`` in range."""
         return float(self.log_factor / (10.0 * self.n_p))
-
-
-#: the readings of eq:pathloss's logarithm
-LOG_BASES = ("e", "10")
 
 
 DEFAULT_RANGING = RangingModel()

@@ -1,0 +1,87 @@
+"""Every parameter set of trustloc is a declared-constraint Config (issue 8, item 1).
+
+For each converted class: the defaults construct, survive the TOML round trip
+(``to_toml`` -> ``tomllib`` -> ``from_dict``) unchanged, every field carries a one-line doc,
+and a value outside a declared range raises ConfigError naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import tomllib
+
+import pytest
+
+from trustloc.config import Config, from_dict, iter_leaves, to_toml
+from trustloc.errors import ConfigError
+
+#: (module, class name) of every converted parameter set
+CLASSES = [
+    ("trustloc.models.ranging", "RangingModel"),
+    ("trustloc.models.position", "PositionErrorModel"),
+]
+
+
+def _cls(mod, name):
+    return getattr(importlib.import_module(mod), name)
+
+
+@pytest.fixture(params=CLASSES, ids=[n for _, n in CLASSES])
+def cls(request):
+    return _cls(*request.param)
+
+
+def test_is_config_with_docs(cls):
+    assert issubclass(cls, Config)
+    for leaf in iter_leaves(cls):
+        assert leaf.doc, f"{cls.__name__}.{leaf.path} has no doc"
+
+
+def test_toml_round_trip_defaults(cls):
+    obj = cls()
+    text = to_toml(obj)
+    back = from_dict(cls, tomllib.loads(text))
+    assert back == obj
+    assert type(back) is cls
+
+
+def _non_default(cls):
+    """An instance with every unconstrained-enough leaf changed (a stronger round trip)."""
+    obj = cls()
+    changes = {}
+    for f in dataclasses.fields(cls):
+        v = getattr(obj, f.name)
+        if isinstance(v, bool):
+            changes[f.name] = not v
+    return dataclasses.replace(obj, **changes) if changes else obj
+
+
+def test_toml_round_trip_changed_booleans(cls):
+    obj = _non_default(cls)
+    assert from_dict(cls, tomllib.loads(to_toml(obj))) == obj
+
+
+# (class, key, bad value) — a representative out-of-range value per class
+BAD = [
+    ("trustloc.models.ranging", "RangingModel", "n_p", 0.0),
+    ("trustloc.models.ranging", "RangingModel", "log_base", "2"),
+    ("trustloc.models.position", "PositionErrorModel", "low", -0.1),
+    ("trustloc.models.position", "PositionErrorModel", "sigma_p_reading", "power"),
+]
+
+
+@pytest.mark.parametrize("mod, name, key, value", BAD, ids=[f"{b[1]}.{b[2]}" for b in BAD])
+def test_out_of_range_names_key(mod, name, key, value):
+    cls = _cls(mod, name)
+    with pytest.raises(ConfigError, match=f"'{key}' parameter of {name}"):
+        cls(**{key: value})
+    with pytest.raises(ConfigError, match=f"config key '{key}'"):
+        from_dict(cls, {key: value})
+
+
+def test_relation_ranging_sigma_bounds():
+    rm = _cls("trustloc.models.ranging", "RangingModel")
+    with pytest.raises(ConfigError, match="'sigma_r_max_db' parameter of RangingModel must be "
+                                          ">= sigma_r_min_db"):
+        rm(sigma_r_min_db=3.0)
