@@ -6,7 +6,7 @@ Times, on the ``trustloc bench`` static problem (20,000 trials x 20 anchors, ``-
 
 * ``library``: ``estimate(method="gn", sigma_m=...)``; ``library kernel``: the part spent
   inside ``trustloc.estimators._kernels.gn_kernel`` (timer wrapped around it);
-* ``fused GN k``: :func:`trustloc._fused.gn_fused` with k fixed iterations;
+* ``fused GN k``: :func:`trustloc.bench._fused.gn_fused` with k fixed iterations;
 * ``fused Newton+mask k``: the same loop with the exact Hessian of the weighted range
   residuals (the library's ``second_order=True``) and the per-link mask test, i.e. the
   library's per-pass arithmetic without its extra passes and damping bookkeeping.
@@ -24,7 +24,7 @@ import statistics
 import numpy as np
 from numba import njit
 
-from trustloc import _fused
+from trustloc.bench import _fused
 from trustloc.bench import BenchConfig, _problems, _time_inside, _time_pair
 
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from trustloc import _fused as F
 from trustloc import bench
+from trustloc.bench import _fused as F
 from trustloc.cli import main as cli_main
 from trustloc.errors import ConfigError
 
@@ -120,7 +120,7 @@ def test_table_prints_a_line_per_benchmark(capsys):
 
 
 def test_missing_estimators_are_reported_not_available(monkeypatch, capsys):
-    monkeypatch.setattr(bench, "_estimate_api",
+    monkeypatch.setattr(bench.static, "_estimate_api",
                         lambda: (None, "trustloc.estimators.estimate not available (test)"))
     report = bench.run(quick=True, only=["gn", "estimators"])
     for name in ("gn", "estimators"):

@@ -1,0 +1,148 @@
+"""Shared parts of the benchmarks: sizes, timing, report rows, the static test problem."""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Sizes and repeat counts (the ``--quick`` variant is :meth:`quick`).
+
+    Attributes
+    ----------
+    n_trials, n_anchors : int
+        Static problems: 20,000 trials x 20 anchors (the issue's size).
+    n_scipy : int
+        Trials solved by the looped ``scipy.optimize.least_squares`` baseline.
+    repeats : int
+        Timings per figure; the median is reported.
+    anchor_radius_m : float
+        Anchors uniform in a ball of this radius around the target (d_max = 50 m, Sec. IV-C).
+    sigma_range_m : (float, float)
+        Per-link range-noise std σ_n ~ U(lo, hi) m (Gaussian noise, known to the solver).
+    gn_fused_iters : int
+        Fixed Gauss–Newton iterations of the fused yardstick, from the LS start. Five give
+        the converged ML accuracy here (the MSE changes by < 0.01 % from 3 iterations on;
+        the library's damped Newton stops on a step tolerance after about 4).
+    swarm_sizes : tuple of int
+        Swarm sizes (UAVs).
+    swarm_neighbors : float
+        Mean neighbours within 50 m that sets the swarm density. The paper states "about 15
+        anchor UAVs within 50 m" (Sec. VII); the ``tab:setup2`` map (100 UAVs in
+        300 x 300 x 10 m) gives only about 8.6, so the map is shrunk in x and y until the
+        uniform-placement mean is 15 (height 10 m kept). The measured mean is reported.
+    swarm_repeats : int
+        Timed steps per swarm size.
+    swarm_fresh_process : bool
+        One fresh interpreter per swarm size (True: its ru_maxrss is that size's peak) or
+        all sizes in this process, ascending (False, quicker: the high-water mark so far).
+    min_sample_s : float
+        Shortest duration of one timing sample: fast calls are repeated back to back until a
+        sample lasts this long (see :func:`_time_pair`).
+    seed : int
+        Seed of every random draw.
+    """
+
+    n_trials: int = 20_000
+    n_anchors: int = 20
+    n_scipy: int = 200
+    repeats: int = 7
+    anchor_radius_m: float = 50.0
+    sigma_range_m: tuple = (0.5, 2.0)
+    gn_fused_iters: int = 5
+    swarm_sizes: tuple = (1_000, 10_000, 100_000)
+    swarm_neighbors: float = 15.0
+    swarm_repeats: int = 5
+    swarm_fresh_process: bool = True
+    min_sample_s: float = 0.05
+    seed: int = 2026
+
+    @classmethod
+    def quick(cls) -> BenchConfig:
+        """Small sizes for a smoke test (seconds)."""
+        return cls(n_trials=2_000, n_scipy=10, repeats=3, swarm_sizes=(300, 1_000, 3_000),
+                   swarm_repeats=2, swarm_fresh_process=False, min_sample_s=0.01)
+
+
+# ------------------------------------------------------------------------------------------
+# timing helpers
+# ------------------------------------------------------------------------------------------
+def _time_pair(fns: dict, repeats: int, min_sample_s: float = 0.05) -> dict:
+    """Median time per call of each callable, measured alternately in the same loop.
+
+    One untimed warm-up call each (compilation, caches); then each sample times ``number``
+    back-to-back calls, ``number`` chosen so that a sample lasts at least ``min_sample_s``
+    (as ``timeit`` does: a 10 ms call is not at the mercy of one scheduler tick), and the
+    callables take turns sample by sample, so a burst of load from other processes hits all
+    of them alike. Returns per callable the median, min and max seconds per call.
+    """
+    number = {}
+    for k, fn in fns.items():
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        number[k] = max(1, math.ceil(min_sample_s / max(dt, 1e-9)))
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            n = number[k]
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            times[k].append((time.perf_counter() - t0) / n)
+    return {k: {"median_s": statistics.median(v), "min_s": min(v), "max_s": max(v),
+                "repeats": len(v), "calls_per_sample": number[k]} for k, v in times.items()}
+
+
+def _row(figure: str, value: float, unit: str, baseline: str | None = None,
+         baseline_value: float | None = None, ratio: float | None = None,
+         target: str | None = None, meets: bool | None = None, **extra) -> dict:
+    r = {"figure": figure, "value": value, "unit": unit, "baseline": baseline,
+         "baseline_value": baseline_value, "ratio": ratio, "target": target,
+         "meets_target": meets}
+    r.update(extra)
+    return r
+
+
+def _unavailable(name: str, title: str, why: str) -> dict:
+    return {"name": name, "title": title, "available": False, "reason": why, "rows": [],
+            "notes": []}
+
+
+def _problems(cfg: BenchConfig, n: int, rng: np.random.Generator):
+    """``n`` static problems: targets, anchors in a ball around them, noisy ranges.
+
+    Returns ``truth (n, 3)``, ``anchors (n, N, 3)``, ``ranges (n, N)``, ``sigma (n, N)``.
+    """
+    N = cfg.n_anchors
+    truth = rng.uniform(-100.0, 100.0, (n, 3))
+    u = rng.standard_normal((n, N, 3))
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    r = cfg.anchor_radius_m * rng.uniform(0.0, 1.0, (n, N, 1)) ** (1.0 / 3.0)
+    r = np.maximum(r, 1.0)                       # no anchor on top of the target
+    anchors = truth[:, None, :] + r * u
+    sigma = rng.uniform(*cfg.sigma_range_m, (n, N))
+    true_d = np.linalg.norm(anchors - truth[:, None, :], axis=-1)
+    ranges = np.abs(true_d + sigma * rng.standard_normal((n, N)))
+    return truth, np.ascontiguousarray(anchors), ranges, sigma
+
+
+def _mse(pos, truth) -> float:
+    return float(np.mean(np.sum((pos - truth) ** 2, axis=-1)))
+
+
+def _estimate_api():
+    """``trustloc.estimators.estimate`` or None (with the reason) while it does not exist."""
+    try:
+        from ..estimators import estimate
+    except Exception as exc:  # the estimators are written by another engineer
+        return None, f"trustloc.estimators.estimate not available ({type(exc).__name__}: {exc})"
+    return estimate, None
+
+
