@@ -276,13 +276,13 @@ def test_bounds_bad_input():
     assert b.fim_under_attack(seven, np.zeros(3), 1.0, np.full((3, 1), 0.2)).shape == (
         3, 7, 3, 3)
     with pytest.raises(InputError, match="'params' parameter of crlb_under_attack must be an "
-                                         "AttackParams"):
+                                         "AttackConfig"):
         b.crlb_under_attack("bias", 0.1, AXES, np.zeros(3), 1.0, params={"bias_m": 1})
     with pytest.raises(InputError, match="'params' parameter of fim_under_attack must be an "
-                                         "AttackParams"):
+                                         "AttackConfig"):
         b.fim_under_attack(AXES, np.zeros(3), 1.0, 0.3, params="strong")
     with pytest.raises(InputError, match="'params' parameter of falsified_sigma_m must be an "
-                                         "AttackParams"):
+                                         "AttackConfig"):
         b.falsified_sigma_m("jamming", 1.0, params=None)
 
 

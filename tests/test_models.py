@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
+from trustloc.attacks import SEC_VI_C
 from trustloc.errors import ConfigError, InputError
 from trustloc.models import combined as cm
 from trustloc.models import position as pm
@@ -336,8 +337,8 @@ def test_defaults_match_paper_golden_values():
     pe = gold["position_error"]
     assert (pm.PositionErrorModel().low, pm.PositionErrorModel().high) == (pe["low"], pe["high"])
     at = gold["attack"]
-    ap = bounds.AttackParams()
-    assert (ap.sigma_j2_m2, ap.sigma_m2_m2, list(ap.bias_m)) == (
+    ap = SEC_VI_C                  # the one attack type (trustloc.attacks), Sec. VI-C values
+    assert (ap.sigma_j2, ap.sigma_m2, list(ap.bias_vector_m)) == (
         at["sigma_j2_m2"], at["sigma_m2_m2"], at["bias_m"])
     assert bounds.crlb_paper_closed_form(1.0, 1) == gold["closed_form"]["factor"]
     alt = gold["altitude"]

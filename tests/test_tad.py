@@ -172,6 +172,32 @@ def test_order_before_weights_this_step_with_the_previous_estimate():
     np.testing.assert_array_equal(w0, 1.0)
 
 
+@pytest.mark.parametrize("order", ["before", "after"])
+def test_exclude_flagged_zeroes_the_flagged_link_and_readmits_it(order):
+    """exclude_flagged: a link flagged at its latest evaluation weighs 0 (not r = 0.2);
+    once it is judged normal again it returns with its reputation."""
+    pos = np.array([[[10.0, 0, 0], [0, 10.0, 0]]])
+    liar = Links.create(pos, np.array([[10.0, 30.0]]), None, None, np.array([[0, 1]]))
+    honest = Links.create(pos, np.array([[10.0, 10.0]]), None, None, np.array([[0, 1]]))
+    ctx = DetectionContext(np.zeros((1, 2)), np.ones((1, 2)), None, np.zeros((1, 3)))
+    w = {}
+    for excl in (False, True):
+        det = TADDetector(TADParams(order=order, exclude_flagged=excl))
+        st = det.init_state(1, 2)
+        out = []
+        for links in (liar, liar, honest, honest):
+            wt, st = det.weights(st, links, ctx)
+            out.append(wt[0, 1])
+            _, st = det.update(st, links, np.zeros((1, 3)), ctx)
+        w[excl] = out
+    if order == "before":    # this step's detection weights this step
+        np.testing.assert_allclose(w[False], [0.2, 0.0, 0.7, 1.0])
+        np.testing.assert_allclose(w[True], [0.0, 0.0, 0.7, 1.0])
+    else:                    # the previous step's detection weights this step
+        np.testing.assert_allclose(w[False], [1.0, 0.2, 0.0, 0.7])
+        np.testing.assert_allclose(w[True], [1.0, 0.0, 0.0, 0.7])
+
+
 def test_bad_input_and_registry():
     with pytest.raises(InputError, match="'threshold' parameter of TADParams"):
         TADParams(threshold=1.5)

@@ -48,6 +48,11 @@ REPUTATION_LIES = ("invert", "all_zero", "all_one")
 class AttackConfig:
     """Parameters of one attack (defaults: ``tab:setup2`` and Sec. VI-A).
 
+    The one attack-parameter type of the package: the simulations (:mod:`trustloc.sim`) and
+    the bounds under attack (:mod:`trustloc.bounds`) both take it. The paper uses two sets of
+    values, both named here so that no experiment relies on the defaults: :data:`TAB_SETUP2`
+    (σ̃_M² = 600, B̃ = 6) and :data:`SEC_VI_C` (σ̃_M² = 400, B̃ = [3, 3, 3]).
+
     Attributes
     ----------
     mode : {"none", "jamming", "bias", "manipulation"}
@@ -111,6 +116,18 @@ class AttackConfig:
     def claimed_sigma_m(self) -> float:
         """The position-error level a manipulating anchor claims, 1/σ̃_M (m)."""
         return 1.0 / math.sqrt(self.sigma_m2)
+
+
+#: The attack parameters of the security simulation (``tab:setup2``, Sec. VII): r_a = 0.7,
+#: σ̃_J² = 8, σ̃_M² = 600, B̃ = 6 per axis. Experiments on that scenario start from it.
+TAB_SETUP2 = AttackConfig(mode="bias", strategy="random", rate=0.7, sigma_j2=8.0,
+                          sigma_m2=600.0, bias_m=6.0, bias_reading="per_axis")
+
+#: The attack parameters of the bound analysis (Sec. VI-C, ``fig:crlb_eva``): σ̃_J² = 8,
+#: σ̃_M² = 400, B̃ = [3, 3, 3]. The bounds read only ``sigma_j2``, ``sigma_m2`` and
+#: :attr:`AttackConfig.bias_vector_m` (p_a, not the rate, sets how often a link lies).
+SEC_VI_C = AttackConfig(mode="bias", strategy="random", rate=0.7, sigma_j2=8.0,
+                        sigma_m2=400.0, bias_m=3.0, bias_reading="per_axis")
 
 
 def falsified_link_rate(malicious_share: float, rate: float) -> float:
@@ -202,19 +219,54 @@ def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
     rng_ = None if rng_ is None else rng_.copy()
     a3 = act[..., None]
     if config.mode == "jamming":
-        sj = math.sqrt(config.sigma_j2)
         p_t = rng.normal(0.0, math.sqrt(config.sigma_j2 / 3.0), size=pos.shape)
-        d_t = rng.uniform(0.0, config.sigma_j2, size=shape)
         pos = np.where(a3, pos + p_t, pos)
-        if rng_ is not None:
-            rng_ = np.where(act, np.maximum(rng_ + d_t, 0.0), rng_)
-        sig = np.where(act, sig + sj, sig)
+        if rng_ is None:
+            # the range offsets are drawn (and dropped) all the same: the random stream
+            # does not depend on whether the ranges are falsified here or per receiver
+            jamming_range_offsets(config, shape, rng)
+        else:
+            rng_ = jam_ranges(config, rng_, act, rng)
+        sig = np.where(act, sig + math.sqrt(config.sigma_j2), sig)
     elif config.mode == "bias":
         pos = np.where(a3, pos + config.bias_vector_m, pos)
     elif config.mode == "manipulation":
         pos = np.where(a3, pos + manipulation_offsets(config, pos.shape, rng), pos)
         sig = np.where(act, config.claimed_sigma_m, sig)
     return pos, rng_, sig
+
+
+def jamming_range_offsets(config: AttackConfig, shape, rng: np.random.Generator) -> np.ndarray:
+    """Draw the jamming range offsets d̃ ~ U(0, σ̃_J²) (m) of ``shape`` (Sec. VI-A)."""
+    return rng.uniform(0.0, config.sigma_j2, size=shape)
+
+
+def jam_ranges(config: AttackConfig, range_m, active, rng: np.random.Generator) -> np.ndarray:
+    """The range part of the jamming law, (d° + d̃)⁺ where ``active`` (Sec. VI-A).
+
+    The one implementation of jamming's effect on a range: :func:`falsify` uses it for
+    broadcast-level messages and the simulations for the ranges each receiver measures
+    (a jammer's range offset is drawn per link, after the broadcast is falsified).
+
+    Parameters
+    ----------
+    config : AttackConfig
+        Modes other than ``"jamming"`` return ``range_m`` unchanged and draw nothing.
+    range_m : (...) float
+        Measured ranges d° (m).
+    active : (...) bool
+        Links whose range is jammed.
+    rng : numpy.random.Generator
+        d̃ is drawn for every element (then selected with ``active``).
+
+    Returns
+    -------
+    (...) float, a new array (``range_m`` itself for the other modes).
+    """
+    if config.mode != "jamming":
+        return range_m
+    d_t = jamming_range_offsets(config, np.shape(range_m), rng)
+    return np.where(active, np.maximum(range_m + d_t, 0.0), range_m)
 
 
 def manipulation_offsets(config: AttackConfig, shape, rng: np.random.Generator) -> np.ndarray:

@@ -29,12 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_float_array, as_mask, check_choice, check_positive
+from .attacks import MODES, SEC_VI_C, AttackConfig
 from .errors import InputError, bad_param
 
 __all__ = [
     "ATTACK_MODES",
     "AttackBound",
-    "AttackParams",
     "crlb",
     "crlb_from_fim",
     "crlb_paper_closed_form",
@@ -49,7 +49,7 @@ __all__ = [
     "scale_matrix",
 ]
 
-ATTACK_MODES = ("jamming", "bias", "manipulation")
+ATTACK_MODES = MODES[1:]     # ("jamming", "bias", "manipulation")
 
 
 def _geometry(func, anchor_pos_m, target_m, mask):
@@ -261,33 +261,6 @@ def crlb_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m: float = 50.0, m
 # bounds under attack (Sec. VI-C) and with detection (Sec. VI-D)
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class AttackParams:
-    """Attack parameters of the bound analysis (Sec. VI-C).
-
-    Attributes
-    ----------
-    sigma_j2_m2 : float
-        Jamming power σ̃_J² (8).
-    sigma_m2_m2 : float
-        Manipulation index σ̃_M² (400).
-    bias_m : tuple of float
-        Position bias B̃ of the bias mode ([3, 3, 3] m).
-    """
-
-    sigma_j2_m2: float = 8.0
-    sigma_m2_m2: float = 400.0
-    bias_m: tuple = (3.0, 3.0, 3.0)
-
-    def __post_init__(self):
-        f = "AttackParams"
-        check_positive(self.sigma_j2_m2, f, "sigma_j2_m2", strict=False)
-        check_positive(self.sigma_m2_m2, f, "sigma_m2_m2", strict=False)
-        b = np.asarray(self.bias_m, dtype=float)
-        if b.shape != (3,) or not np.all(np.isfinite(b)):
-            raise bad_param(f, "bias_m", "3 finite numbers", self.bias_m)
-
-
-@dataclass(frozen=True)
 class AttackBound:
     """CRLB-1 and CRLB-2 of an attack mode (m², shape of the batch).
 
@@ -307,7 +280,7 @@ class AttackBound:
     bias2_m2: np.ndarray
 
 
-def falsified_sigma_m(mode: str, sigma_m, params: AttackParams = AttackParams(), *,
+def falsified_sigma_m(mode: str, sigma_m, params: AttackConfig = SEC_VI_C, *,
                       variance_reading: str = "power"):
     """σ'_M (m) of a falsified link (the second term of ``eq:fasifiedPDF``).
 
@@ -327,15 +300,16 @@ def falsified_sigma_m(mode: str, sigma_m, params: AttackParams = AttackParams(),
     s = as_float_array(sigma_m, func, "sigma_m", finite=False)
     if mode == "bias":
         return s
-    a = params.sigma_j2_m2 if mode == "jamming" else params.sigma_m2_m2
+    a = params.sigma_j2 if mode == "jamming" else params.sigma_m2
     if variance_reading == "los":
         a = a / 3.0
     return np.sqrt(s * s + a)
 
 
 def _check_attack_params(func, params):
-    if not isinstance(params, AttackParams):
-        raise bad_param(func, "params", "an AttackParams", type(params).__name__)
+    if not isinstance(params, AttackConfig):
+        raise bad_param(func, "params", "an AttackConfig (trustloc.attacks)",
+                        type(params).__name__)
 
 
 def _p_a(func, p_a, batch=None):
@@ -353,7 +327,7 @@ def _p_a(func, p_a, batch=None):
 
 
 def fim_under_attack(anchor_pos_m, target_m, sigma_m, p_a, *, mode: str = "manipulation",
-                     params: AttackParams = AttackParams(), sigma_falsified_m=None,
+                     params: AttackConfig = SEC_VI_C, sigma_falsified_m=None,
                      mask=None, variance_reading: str = "power"):
     """Mixture FIM ``Ĩ = (1 − p_a) I + p_a I′`` (``eq:fimofattk``), shape (..., 3, 3).
 
@@ -377,7 +351,7 @@ def fim_under_attack(anchor_pos_m, target_m, sigma_m, p_a, *, mode: str = "manip
 
 
 def crlb_under_attack(mode: str, p_a, anchor_pos_m, target_m, sigma_m, *,
-                      params: AttackParams = AttackParams(), mask=None,
+                      params: AttackConfig = SEC_VI_C, mask=None,
                       crlb1_reading: str = "attack_free", variance_reading: str = "power",
                       bias_reading: str = "linear") -> AttackBound:
     """CRLB-1 and CRLB-2 under an attack mode (Sec. VI-C, ``fig:crlb_eva``).
@@ -390,8 +364,9 @@ def crlb_under_attack(mode: str, p_a, anchor_pos_m, target_m, sigma_m, *,
         the batch axes (pass ``p_a[:, None]`` with a batch of B geometries for a sweep).
     anchor_pos_m, target_m, sigma_m, mask
         As in :func:`fim`; ``sigma_m`` is the honest σ_M.
-    params : AttackParams
-        σ̃_J² = 8, σ̃_M² = 400, B̃ = [3, 3, 3].
+    params : trustloc.attacks.AttackConfig
+        Read: ``sigma_j2``, ``sigma_m2`` and ``bias_vector_m``; default
+        :data:`trustloc.attacks.SEC_VI_C` (σ̃_J² = 8, σ̃_M² = 400, B̃ = [3, 3, 3]).
     crlb1_reading : {"attack_free", "honest_only"}
         CRLB-1, "no falsified information involved". ``"attack_free"`` (default): every link
         honest, ``tr(I⁻¹)``, which is then a lower bound of CRLB-2 as the paper's "lower /
@@ -438,7 +413,7 @@ def crlb_under_attack(mode: str, p_a, anchor_pos_m, target_m, sigma_m, *,
     c2 = crlb_from_fim(f_mix)
     bias2 = np.zeros(np.broadcast_shapes(p.shape, batch))
     if mode == "bias":
-        b = np.asarray(params.bias_m, dtype=float)
+        b = params.bias_vector_m
         if bias_reading == "linear":
             proj2 = np.einsum("...ni,i->...n", u, b) ** 2
             n_links = np.maximum(np.sum(m, axis=-1), 1)

@@ -232,7 +232,8 @@ class TadRpDetector(TADDetector):
 
     def weights(self, state: dict, links: Links, ctx: DetectionContext):
         _, state = super().weights(state, links, ctx)   # id checks
-        return gather(self.merged_reputation(state), links.anchor_id, links.mask), state
+        w = gather(self.merged_reputation(state), links.anchor_id, links.mask)
+        return self._exclude(state, links, w), state
 
 
 def uploads_from_states(reputation, seen, min_seen: int = 1):

@@ -80,6 +80,12 @@ class TADParams:
         See the module docstring.
     initial_reputation : float
         r at t = 1 (``alg:TDAD``: 1).
+    exclude_flagged : bool
+        False (default): ``alg:TDAD`` as printed — a flagged link only loses reputation
+        (a first penalty leaves it at r = 0.2, still used by MAGD). True: a link flagged at
+        its latest evaluation gets weight 0 at the step it weights (detection as
+        exclusion, the model of ``eq:atkeffectivesness2``, which counts
+        N(1 − p_a P_d − P_f) usable links); the reputation update is unchanged.
     order : {"before", "after"}
         Which estimate is "the current position estimate" of ``alg:TDAD``. ``"before"``
         (default): the estimate the target holds when the step's messages arrive, p̂_{t−1}
@@ -99,6 +105,7 @@ class TADParams:
     branch_reading: str = "penalise_large"
     initial_reputation: float = 1.0
     order: str = "before"
+    exclude_flagged: bool = False
 
     def __post_init__(self):
         f = "TADParams"
@@ -177,7 +184,8 @@ class TADDetector(Detector):
 
     def init_state(self, batch: int, n_ids: int) -> dict:
         return {"reputation": np.full((batch, n_ids), self.params.initial_reputation),
-                "seen": np.zeros((batch, n_ids), dtype=np.int64)}
+                "seen": np.zeros((batch, n_ids), dtype=np.int64),
+                "flagged": np.zeros((batch, n_ids), dtype=bool)}
 
     def weights(self, state: dict, links: Links, ctx: DetectionContext):
         _check_ids(links, state["reputation"].shape[1], f"{type(self).__name__}.weights")
@@ -187,7 +195,15 @@ class TADDetector(Detector):
                 prev = np.full((links.batch_size, 3), np.nan)
             flags, state = self._evaluate(state, links, prev, ctx)
             state["pending_flags"] = flags
-        return gather(state["reputation"], links.anchor_id, links.mask), state
+        return self._exclude(state, links,
+                             gather(state["reputation"], links.anchor_id, links.mask)), state
+
+    def _exclude(self, state: dict, links: Links, w: np.ndarray) -> np.ndarray:
+        """Weight 0 for links flagged at their latest evaluation (``exclude_flagged``)."""
+        if not self.params.exclude_flagged or "flagged" not in state:
+            return w
+        return np.where(gather(state["flagged"], links.anchor_id, links.mask, fill=0) > 0,
+                        0.0, w)
 
     def flags(self, links: Links, position_m, ctx: DetectionContext) -> np.ndarray:
         """Links judged anomalous at this step (ξ_n > ε^t under ``penalise_large``)."""
@@ -222,5 +238,9 @@ class TADDetector(Detector):
         new = dict(state)
         new["reputation"] = rep
         new["seen"] = seen
+        if "flagged" in state:
+            flagged = state["flagged"].copy()
+            flagged[b_idx, ids] = penalised[b_idx, n_idx]
+            new["flagged"] = flagged
         # the flags are the penalised links (under the printed branch, the "normal" ones)
         return penalised, new

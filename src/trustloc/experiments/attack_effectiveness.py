@@ -46,17 +46,22 @@ def malicious_count(p_a: float, rate: float, n_anchors: int) -> int:
     return n
 
 
-def attack_config(mode: str, a_t: float, *, strategy: str = "random", rate: float = 0.7):
+def attack_config(mode: str, a_t: float, *, strategy: str = "random", rate: float = 0.7,
+                  base=None):
     """AttackConfig of ``mode`` with attack parameter ``a_t`` (0 or mode "none": no attack).
 
-    ``a_t`` is σ̃²_J (jamming), B̃ per axis (bias) or σ̃²_M (manipulation).
+    ``a_t`` is σ̃²_J (jamming), B̃ per axis (bias) or σ̃²_M (manipulation); the other
+    parameters come from ``base`` (default :data:`trustloc.attacks.TAB_SETUP2`).
     """
-    from ..attacks import AttackConfig
+    from dataclasses import replace
 
+    from ..attacks import TAB_SETUP2
+
+    base = TAB_SETUP2 if base is None else base
     if mode == "none" or a_t == 0:
-        return AttackConfig(mode="none", strategy=strategy, rate=rate)
+        return replace(base, mode="none", strategy=strategy, rate=rate)
     key = {"jamming": "sigma_j2", "bias": "bias_m", "manipulation": "sigma_m2"}[mode]
-    return AttackConfig(mode=mode, strategy=strategy, rate=rate, **{key: float(a_t)})
+    return replace(base, mode=mode, strategy=strategy, rate=rate, **{key: float(a_t)})
 
 
 def detector_factory(name: str):

@@ -87,11 +87,11 @@ class CrlbAttackConfig:
 
 
 def _bound_params(cfg: CrlbAttackConfig):
-    from ..bounds import AttackParams
+    """The bounds' attack parameters: this experiment's Sec. VI-C values, set explicitly."""
+    from ..attacks import AttackConfig
 
-    b = cfg.bias_per_axis_m
-    return AttackParams(sigma_j2_m2=cfg.sigma_j2_m2, sigma_m2_m2=cfg.sigma_m2_m2,
-                        bias_m=(b, b, b))
+    return AttackConfig(sigma_j2=cfg.sigma_j2_m2, sigma_m2=cfg.sigma_m2_m2,
+                        bias_m=cfg.bias_per_axis_m, bias_reading="per_axis")
 
 
 def bound_curves(cfg: CrlbAttackConfig, anchors_m, target_m, sigma_m, mask, p_a):
@@ -208,11 +208,12 @@ class CrlbAttacks(Experiment):
         rank = np.argsort(perm_rng.random((n_runs, scn.n_anchors)), axis=1).argsort(axis=1)
         steps = range(0, scn.n_steps, c.bound_every)
         bounds, _ = _sim_geometry_bounds(c, world, scn, list(c.p_a_sim), steps)
-        attacks = {"no_attack": attack_config("none", 0.0, rate=c.rate)}
+        base = _bound_params(c)     # the simulated attacks use the bounds' Sec. VI-C values
+        attacks = {"no_attack": attack_config("none", 0.0, rate=c.rate, base=base)}
         for mode in MODES:
             for s in STRATEGIES:
                 attacks[f"{s}_{mode}"] = attack_config(mode, c.a_t(mode), strategy=s,
-                                                       rate=c.rate)
+                                                       rate=c.rate, base=base)
         rows = []
         for j, p_a in enumerate(c.p_a_sim):
             k = malicious_count(float(p_a), c.rate, scn.n_anchors)

@@ -76,6 +76,7 @@ class DetectorComparison(Experiment):
     def run_cell(self, cell: dict, rng) -> list[Row]:
         from dataclasses import replace
 
+        from ..attacks import TAB_SETUP2
         from ..sim.security import (
             SecurityScenario,
             paper_attacks,
@@ -87,8 +88,8 @@ class DetectorComparison(Experiment):
         noise = cell.get("noise", "paper")
         scn = SecurityScenario()
         scn = replace(scn, ranging=scenario_ranging(noise, scn.ranging))
-        res = simulate_security(scn, paper_attacks(), detector_factories(cell["detectors"]),
-                                int(cell["runs"]), rng)
+        res = simulate_security(scn, paper_attacks(TAB_SETUP2),
+                                detector_factories(cell["detectors"]), int(cell["runs"]), rng)
         return security_rows(res, scn.dt_s, curves=noise == "paper", block=int(cell["block"]),
                              motion=res.motion, noise=noise)
 

@@ -178,12 +178,15 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
 def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
                    n_steps: int | None = None):
     """Victim errors of the stalking scenario with ``n_lying`` falsifying uploaders."""
-    from ..attacks import AttackConfig
+    from dataclasses import replace
+
+    from ..attacks import TAB_SETUP2
     from ..sim.security import SecurityScenario, StalkingScenario, simulate_stalking
 
     st = StalkingScenario(base=SecurityScenario(), n_lying_uploaders=int(n_lying),
                           n_steps=int(n_steps or cfg.rp_steps))
-    res = simulate_stalking(st, AttackConfig(mode="bias", strategy="stalking"), n_runs, rng)
+    res = simulate_stalking(st, replace(TAB_SETUP2, mode="bias", strategy="stalking"), n_runs,
+                            rng)
     per = {k: np.nanmean(e, axis=-1) for k, e in res.error_m.items()}
     valid = np.all([np.isfinite(v) for v in per.values()], axis=0)
     n_ok = int(np.count_nonzero(valid))

@@ -59,14 +59,14 @@ class ReputationPropagation(Experiment):
     def run_cell(self, cell: dict, rng) -> list[Row]:
         from dataclasses import replace
 
-        from ..attacks import AttackConfig
+        from ..attacks import TAB_SETUP2
         from ..sim.security import StalkingScenario, scenario_ranging, simulate_stalking
 
         noise = cell.get("noise", "paper")
         st = StalkingScenario(malicious_share=float(cell["malicious_share"]))
         st = replace(st, base=replace(st.base, ranging=scenario_ranging(noise,
                                                                         st.base.ranging)))
-        res = simulate_stalking(st, AttackConfig(mode="bias", strategy="stalking"),
+        res = simulate_stalking(st, replace(TAB_SETUP2, mode="bias", strategy="stalking"),
                                 int(cell["runs"]), rng,
                                 extra_lies=EXTRA_LIES if noise == "paper" else ())
         rows: list[Row] = []

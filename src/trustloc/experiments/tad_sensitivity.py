@@ -34,14 +34,17 @@ BIAS_PER_AT = 0.01
 
 
 def sensitivity_attacks(rate: float = RATE) -> dict:
-    from ..attacks import AttackConfig
+    """The attack rows: ``tab:setup2``'s parameters with the swept A_t set per row."""
+    from dataclasses import replace
 
-    out = {"no_attack": AttackConfig(mode="none")}
+    from ..attacks import TAB_SETUP2
+
+    out = {"no_attack": replace(TAB_SETUP2, mode="none")}
     for a in ATTACK_PARAMS:
-        out[f"manipulation@{a:g}"] = AttackConfig(mode="manipulation", strategy="random",
-                                                  rate=rate, sigma_m2=a)
-        out[f"bias@{a:g}"] = AttackConfig(mode="bias", strategy="random", rate=rate,
-                                          bias_m=a * BIAS_PER_AT)
+        out[f"manipulation@{a:g}"] = replace(TAB_SETUP2, mode="manipulation",
+                                             strategy="random", rate=rate, sigma_m2=a)
+        out[f"bias@{a:g}"] = replace(TAB_SETUP2, mode="bias", strategy="random", rate=rate,
+                                     bias_m=a * BIAS_PER_AT)
     return out
 
 

@@ -31,12 +31,16 @@ BIAS_AT = 8.0
 
 def sweep_attacks(rate: float = RATE, sigma_m2: float = MANIPULATION_AT,
                   bias_m: float = BIAS_AT) -> dict:
-    from ..attacks import AttackConfig
+    """The attack rows: ``tab:setup2``'s parameters with this sweep's A_t."""
+    from dataclasses import replace
 
-    return {"no_attack": AttackConfig(mode="none"),
-            "manipulation": AttackConfig(mode="manipulation", strategy="random", rate=rate,
-                                         sigma_m2=sigma_m2),
-            "bias": AttackConfig(mode="bias", strategy="random", rate=rate, bias_m=bias_m)}
+    from ..attacks import TAB_SETUP2
+
+    return {"no_attack": replace(TAB_SETUP2, mode="none"),
+            "manipulation": replace(TAB_SETUP2, mode="manipulation", strategy="random",
+                                    rate=rate, sigma_m2=sigma_m2),
+            "bias": replace(TAB_SETUP2, mode="bias", strategy="random", rate=rate,
+                            bias_m=bias_m)}
 
 
 def tad_columns(thresholds=THRESHOLDS, **tad_kw) -> dict:

@@ -38,7 +38,15 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import check_choice, check_in_range, check_positive
-from ..attacks import AttackConfig, attack_schedule, falsify, falsify_reputations
+from ..attacks import (
+    TAB_SETUP2,
+    AttackConfig,
+    attack_schedule,
+    falsify,
+    falsify_reputations,
+    jam_ranges,
+    parse_mode_strategy,
+)
 from ..detectors.base import Detector
 from ..detectors.rp import ReputationCloud, TadRpDetector
 from ..detectors.tad import TADDetector, TADParams
@@ -449,14 +457,6 @@ def _broadcast(world: World, t: int, attack: AttackConfig, active_t, rng):
     return pos, sig
 
 
-def _jam_ranges(attack: AttackConfig, range_m, flags, rng):
-    """Jamming's range part (d° + d̃)⁺, d̃ ~ U(0, σ̃_J²), per link; other modes: unchanged."""
-    if attack.mode != "jamming":
-        return range_m
-    d_t = rng.uniform(0.0, attack.sigma_j2, size=range_m.shape)
-    return np.where(flags, np.maximum(range_m + d_t, 0.0), range_m)
-
-
 def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
                       detectors: dict[str, Callable[[], Detector]], n_runs: int,
                       rng: np.random.Generator, *, world: World | None = None
@@ -501,7 +501,7 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
             sig_rows.append(np.where(m, _gather(sig_b, idx), 0.0))
             fl = _gather(sched[i][t], idx) & m
             flag_rows.append(fl)
-            rng_rows.append(_jam_ranges(attacks[k], rng_l, fl, a_rngs[i]))
+            rng_rows.append(jam_ranges(attacks[k], rng_l, fl, a_rngs[i]))
             fshare[i] += fl.sum(), m.sum()
         ids = np.where(m, idx, -1)
         steps.append((np.concatenate(pos_rows), np.concatenate(rng_rows),
@@ -676,7 +676,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
             act_q = np.repeat(s, Q, axis=0)
             fl_q = _gather(act_q, idx) & m
             # jamming also lengthens the ranges (d° + d̃)⁺; other modes draw nothing here
-            rl_q = rl if atk == "clean" else _jam_ranges(attack, rl, fl_q, attack_rng)
+            rl_q = rl if atk == "clean" else jam_ranges(attack, rl, fl_q, attack_rng)
             built[atk] = (_gather(pos_q, idx), np.where(m, _gather(sig_q, idx), 0.0), fl_q,
                           rl_q)
         fl = built["attacked"][2].reshape(B, Q, -1)[:, 0]
@@ -709,10 +709,9 @@ PERFORM_AD_ROWS = ("no_attack", "coordinated_manipulation", "random_manipulation
 
 def paper_attacks(base: AttackConfig | None = None, names=PERFORM_AD_ROWS
                   ) -> dict[str, AttackConfig]:
-    """AttackConfig per row name ``"<strategy>_<mode>"`` (``"no_attack"``), from ``base``."""
-    from ..attacks import parse_mode_strategy
-
-    base = base if base is not None else AttackConfig()
+    """AttackConfig per row name ``"<strategy>_<mode>"`` (``"no_attack"``), from ``base``
+    (default :data:`trustloc.attacks.TAB_SETUP2`, the scenario's parameters)."""
+    base = base if base is not None else TAB_SETUP2
     out = {}
     for name in names:
         mode, strategy = parse_mode_strategy(name)
