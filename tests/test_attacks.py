@@ -5,13 +5,17 @@ import math
 import numpy as np
 import pytest
 
+from trustloc import bounds
 from trustloc.attacks import (
+    SEC_VI_C,
+    TAB_SETUP2,
     AttackConfig,
     attack_links,
     attack_schedule,
     falsified_link_rate,
     falsify,
     falsify_reputations,
+    jam_ranges,
     parse_mode_strategy,
 )
 from trustloc.errors import ConfigError, InputError
@@ -48,6 +52,36 @@ def test_jamming_range_clipped_nonnegative(rng):
     cfg = AttackConfig(mode="jamming", sigma_j2=8.0)
     _, r, _ = falsify(cfg, np.zeros((10, 3)), np.zeros(10), np.ones(10), np.ones(10, bool), rng)
     assert np.all(r >= 0)
+
+
+def test_one_jamming_law_for_broadcasts_and_links():
+    """falsify's range part is jam_ranges; falsify without ranges draws the same stream."""
+    cfg = AttackConfig(mode="jamming", sigma_j2=8.0)
+    pos, d = np.zeros((50, 3)), np.linspace(0.0, 30.0, 50)
+    act = np.arange(50) % 3 == 0
+    r1, r2, r3 = (np.random.default_rng(7) for _ in range(3))
+    _, r_f, _ = falsify(cfg, pos, d, np.ones(50), act, r1)
+    r2.normal(size=pos.shape)                       # falsify's position offsets come first
+    np.testing.assert_array_equal(r_f, jam_ranges(cfg, d, act, r2))
+    np.testing.assert_array_equal(r_f[~act], d[~act])
+    _, none, _ = falsify(cfg, pos, None, np.ones(50), act, r3)
+    assert none is None and r3.random() == r1.random() == r2.random()
+    r4 = np.random.default_rng(7)
+    assert jam_ranges(AttackConfig(mode="bias"), d, act, r4) is d   # other modes: no draw
+    assert r4.random() == np.random.default_rng(7).random()
+
+
+def test_paper_parameter_sets():
+    """One attack type carries both of the paper's parameter sets (Sec. VI-C, tab:setup2)."""
+    assert (SEC_VI_C.sigma_j2, SEC_VI_C.sigma_m2) == (8.0, 400.0)
+    np.testing.assert_array_equal(SEC_VI_C.bias_vector_m, [3.0, 3.0, 3.0])
+    assert (TAB_SETUP2.sigma_j2, TAB_SETUP2.sigma_m2, TAB_SETUP2.rate) == (8.0, 600.0, 0.7)
+    np.testing.assert_array_equal(TAB_SETUP2.bias_vector_m, [6.0, 6.0, 6.0])
+    # the bounds read the same type: σ'² = σ² + σ̃_M² (power reading)
+    np.testing.assert_allclose(bounds.falsified_sigma_m("manipulation", 1.0, TAB_SETUP2),
+                               math.sqrt(601.0), rtol=1e-12)
+    np.testing.assert_allclose(bounds.falsified_sigma_m("manipulation", 1.0),
+                               math.sqrt(401.0), rtol=1e-12)
 
 
 @pytest.mark.parametrize("reading,expected", [("per_axis", [6, 6, 6]),
