@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("config",)
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -44,6 +44,17 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    help="Dask scheduler address (default: start a local cluster)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
+    add_config_options(p)
+
+
+def add_config_options(p: argparse.ArgumentParser) -> None:
+    """``--config FILE.toml`` (repeatable, merged in order) and ``--set KEY=VALUE``."""
+    p.add_argument("--config", action="append", default=[], metavar="FILE.toml",
+                   dest="config_files",
+                   help="TOML configuration merged over the defaults (repeatable, in order)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
+                   help="override one configuration key, VALUE a TOML literal "
+                        "(e.g. --set scenario.ranging.log_base='\"10\"'); repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -122,13 +133,17 @@ def _cmd_run(args, ids) -> int:
     from .experiments import get
     from .runner import Executor, run_experiment
 
-    for eid in ids:
-        get(eid)  # validate every id before starting
+    from .commands.config import effective_configs
+
+    # every id and every override is checked before anything starts
+    configs = effective_configs(ids, quick=args.quick, files=args.config_files,
+                                sets=args.sets, strict=len(ids) == 1)
     t0 = time.perf_counter()
     with Executor(backend=args.backend, workers=args.workers, scheduler=args.scheduler) as ex:
         for eid in ids:
             res = run_experiment(eid, quick=args.quick, out=args.out, seed=args.seed,
-                                 quiet=args.quiet, plot=not args.no_plot, executor=ex)
+                                 quiet=args.quiet, plot=not args.no_plot, executor=ex,
+                                 config=configs[eid])
             _print_summary(res)
     if len(ids) > 1:
         from .report import write_index

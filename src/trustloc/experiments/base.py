@@ -1,24 +1,35 @@
-"""The experiment protocol: a grid of independent cells, each run with its own seed.
+"""The experiment protocol: defaults + a grid, each cell run with its own seed.
 
-An experiment is a class with a stable ``id``, the paper label it reproduces, and four
-methods. The runner (:mod:`trustloc.runner.sweep`) calls :meth:`Experiment.cells` once,
-then :meth:`Experiment.run_cell` for each cell, possibly in other processes or on a Dask
-cluster, then :meth:`Experiment.summarize` and :meth:`Experiment.plot` on all rows.
+An experiment is a class with a stable ``id``, the paper label it reproduces, a
+configuration class, ``config_class`` (a :class:`trustloc.config.Config` tree holding *every* setting the
+experiment depends on: scenario, models, estimator, detector, attack, Monte-Carlo counts and
+every reading of an ambiguous passage) and four methods. The runner
+(:mod:`trustloc.runner.sweep`) builds the effective configuration (defaults, then the
+experiment's ``quick`` overrides when ``--quick``, then ``--config`` files, then ``--set``
+overrides), calls :meth:`Experiment.cells` once, then :meth:`Experiment.run_cell` for each
+cell — possibly in other processes or on a Dask cluster — then
+:meth:`Experiment.summarize` and :meth:`Experiment.plot` on all rows.
 
 Rules for implementers
 ----------------------
-* ``cells`` returns JSON-serialisable dicts and uses no randomness.
-* ``run_cell`` uses only the ``rng`` it is given (never a global seed), returns a list of
-  flat rows (dicts of str/int/float/bool) and is a pure function of (cell, rng).
-* ``summarize`` returns the JSON-serialisable key numbers (``summary.json``).
-* ``plot`` writes PNG files into ``out_dir`` and returns their paths. Matplotlib is imported
-  inside ``plot`` only, with the Agg backend.
+* Every setting lives in the configuration tree (``config_class``); ``grid`` names the keys whose
+  values span the grid of cells. No module constant or class attribute is read by
+  ``run_cell`` instead of the configuration.
+* ``cells(config)`` returns JSON-serialisable dicts (the cell's coordinates in the grid and
+  its repetition block) and uses no randomness.
+* ``run_cell(cell, rng, config)`` uses only the ``rng`` it is given (never a global seed),
+  returns a list of flat rows (dicts of str/int/float/bool) and is a pure function of
+  (cell, rng, config).
+* ``summarize(rows, config)`` returns the JSON-serialisable key numbers (``summary.json``).
+* ``plot`` writes figures into ``out_dir`` and returns their paths (Agg backend).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
+
+from ..config import Config, load_toml, merge_dicts, parse_set, with_overrides
 
 Row = dict[str, Any]
 
@@ -32,16 +43,54 @@ class Experiment:
     paper_label: str = ""
     #: one-line title
     title: str = ""
+    #: the configuration class (a frozen ``Config`` dataclass tree); ``None``: a legacy
+    #: experiment with the old ``cells(quick=)``/``run_cell(cell, rng)`` protocol
+    config_class: ClassVar[type[Config] | None] = None
+    #: dotted keys of the configuration whose values span the grid of cells
+    grid: ClassVar[tuple[str, ...]] = ()
+    #: overrides (dotted key -> value) applied by ``--quick``: fewer repetitions
+    quick: ClassVar[dict[str, Any]] = {}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        """Return the grid of independent cells (configuration x repetition block)."""
+    def default_config(self) -> Config:
+        """The experiment's base configuration (the paper's settings)."""
+        return type(self).config_class()
+
+    def config(self, *, quick: bool = False, files=(), sets=None) -> Config:
+        """The effective configuration: defaults, ``quick``, TOML ``files``, then ``sets``.
+
+        Parameters
+        ----------
+        quick : bool
+            Apply :attr:`quick` (fewer repetitions).
+        files : sequence of path or dict
+            TOML files (or already parsed tables), merged in order.
+        sets : dict or sequence of str, optional
+            Dotted-path overrides, as ``{"a.b": value}`` or ``["a.b=VALUE", ...]`` (VALUE a
+            TOML literal).
+        """
+        cfg = self.default_config()
+        if quick and self.quick:
+            cfg = with_overrides(cfg, sets=dict(self.quick))
+        table: dict = {}
+        for f in files or ():
+            table = merge_dicts(table, f if isinstance(f, dict) else load_toml(f))
+        if table:
+            cfg = with_overrides(cfg, overrides=table)
+        if sets:
+            if not isinstance(sets, dict):
+                sets = dict(parse_set(s) for s in sets)
+            cfg = with_overrides(cfg, sets=sets)
+        return cfg
+
+    def cells(self, config) -> list[dict]:
+        """Return the grid of independent cells (grid point x repetition block)."""
         raise NotImplementedError
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
         """Run one cell with its own ``numpy.random.Generator`` and return its rows."""
         raise NotImplementedError
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         """Reduce all rows to the key numbers written to ``summary.json``."""
         raise NotImplementedError
 

@@ -9,12 +9,14 @@ overlaid.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param
 from ..models.ranging import (
-    DEFAULT_RANGING,
+    RangingModel,
     mean_rssi_dbm,
     range_error_moments,
     range_from_rssi,
@@ -23,7 +25,17 @@ from ..models.ranging import (
 from .base import Experiment, Row
 from .registry import register
 
-DISTANCES_M = np.arange(1.0, 101.0, 1.0)
+
+@dataclass(frozen=True)
+class RangingErrorConfig(Config):
+    """Settings of ``ranging-error``."""
+
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
+    distances_m: tuple[float, ...] = param(tuple(float(d) for d in range(1, 101)), gt=0.0,
+                                           unit="m", doc="distances of the grid")
+    n_rep: int = param(1000, ge=2, doc="draws per distance (the paper gives no count)")
+    n_blocks: int = param(4, ge=1, doc="cells: blocks of the distance grid")
 
 
 @register
@@ -33,21 +45,21 @@ class RangingError(Experiment):
     id = "ranging-error"
     paper_label = "fig:RSSImean2, fig:RSSI100"
     title = "Simulated RSSI and RSSI-range error over distance"
+    config_class = RangingErrorConfig
+    grid = ("distances_m",)
+    quick = {"n_rep": 200}
 
-    n_rep_full = 1000    #: draws per distance (the paper gives no count)
-    n_rep_quick = 200
-    n_blocks = 4
+    def cells(self, config) -> list[dict]:
+        idx = np.array_split(np.arange(len(config.distances_m)), config.n_blocks)
+        return [{"block": b, "first": int(i[0]), "stop": int(i[-1]) + 1}
+                for b, i in enumerate(idx) if len(i)]
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        n = self.n_rep_quick if quick else self.n_rep_full
-        blocks = np.array_split(DISTANCES_M, self.n_blocks)
-        return [{"distances_m": [float(d) for d in blk], "n_rep": n} for blk in blocks]
-
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        d = np.asarray(cell["distances_m"], dtype=float)
-        n = int(cell["n_rep"])
-        p = rssi_dbm(np.repeat(d[:, None], n, axis=1), rng, DEFAULT_RANGING)   # (nd, n)
-        err = range_from_rssi(p, DEFAULT_RANGING) - d[:, None]
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        d = np.asarray(config.distances_m[cell["first"]:cell["stop"]], dtype=float)
+        n = int(config.n_rep)
+        model = config.ranging
+        p = rssi_dbm(np.repeat(d[:, None], n, axis=1), rng, model)   # (nd, n)
+        err = range_from_rssi(p, model) - d[:, None]
         q = np.quantile(p, [0.05, 0.95], axis=1)
         qe = np.quantile(err, [0.05, 0.95], axis=1)
         rows = []
@@ -60,12 +72,12 @@ class RangingError(Experiment):
                          "error_p05_m": float(qe[0, i]), "error_p95_m": float(qe[1, i])})
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         rows = sorted(rows, key=lambda r: r["distance_m"])
         d = np.array([r["distance_m"] for r in rows])
         mean = np.array([r["error_mean_m"] for r in rows])
         std = np.array([r["error_std_m"] for r in rows])
-        cf_mean, cf_std = range_error_moments(d)
+        cf_mean, cf_std = range_error_moments(d, config.ranging)
         slope = float(np.sum(std * d) / np.sum(d * d))          # least squares through 0
         mean_slope = float(np.sum(mean * d) / np.sum(d * d))
         at = {int(x): int(np.argmin(np.abs(d - x))) for x in (10, 50, 100)}
@@ -84,49 +96,46 @@ class RangingError(Experiment):
             "error_std_at_100m": float(std[at[100]]),
             "max_rel_dev_std_vs_closed_form": float(np.max(np.abs(std / cf_std - 1))),
             "rssi_mean_at_50m_dbm": float(rows[at[50]]["rssi_mean_dbm"]),
+            "path_loss_mean_dbm": mean_rssi_dbm(d, config.ranging).tolist(),
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib.pyplot as plt
+        from ..report import style
 
         rows = sorted(rows, key=lambda r: r["distance_m"])
         d = np.array([r["distance_m"] for r in rows])
         out_dir = Path(out_dir)
         paths = []
-        with plt.rc_context({"figure.dpi": 110}):
-            fig, ax = plt.subplots(figsize=(6, 4))
-            ax.fill_between(d, [r["rssi_p05_dbm"] for r in rows],
-                            [r["rssi_p95_dbm"] for r in rows], alpha=0.3,
-                            label="5–95 % of simulated RSSI")
-            ax.plot(d, [r["rssi_mean_dbm"] for r in rows], "o", ms=2.5, label="mean simulated")
-            ax.plot(d, mean_rssi_dbm(d), "k-", lw=1, label="path loss (tab:pathpara)")
-            ax.set_xlabel("distance d (m)")
-            ax.set_ylabel("RSSI (dBm)")
-            ax.set_title("fig:RSSImean2 — simulated RSSI over distance")
-            ax.legend()
-            ax.grid(alpha=0.3)
-            fig.tight_layout()
-            p = out_dir / "ranging_rssi.png"
-            fig.savefig(p)
-            plt.close(fig)
-            paths.append(p)
+        fig, ax = style.subplots(figsize=(6, 4))
+        ax.fill_between(d, [r["rssi_p05_dbm"] for r in rows],
+                        [r["rssi_p95_dbm"] for r in rows], color="0.85",
+                        label="5–95 % of simulated RSSI")
+        ax.plot(d, [r["rssi_mean_dbm"] for r in rows], ls="none", ms=2.5,
+                marker=style.series(1)["marker"], color=style.series(1)["color"],
+                label="mean simulated")
+        ax.plot(d, mean_rssi_dbm(d), "k-", lw=1, label="path loss (tab:pathpara)")
+        ax.set_xlabel("distance d (m)")
+        ax.set_ylabel("RSSI (dBm)")
+        ax.set_title("fig:RSSImean2 — simulated RSSI over distance")
+        ax.legend()
+        fig.tight_layout()
+        paths.append(style.save(fig, out_dir, "ranging_rssi"))
 
-            fig, ax = plt.subplots(figsize=(6, 4))
-            ax.fill_between(d, [r["error_p05_m"] for r in rows],
-                            [r["error_p95_m"] for r in rows], alpha=0.25,
-                            label="5–95 % of d° − d")
-            ax.plot(d, summary["error_mean_m"], "o", ms=2.5, label="mean (simulated)")
-            ax.plot(d, summary["error_std_m"], "s", ms=2.5, label="std (simulated)")
-            ax.plot(d, summary["closed_form_mean_m"], "k--", lw=1, label="mean (log-normal)")
-            ax.plot(d, summary["closed_form_std_m"], "k-", lw=1, label="std (log-normal)")
-            ax.set_xlabel("distance d (m)")
-            ax.set_ylabel("range error (m)")
-            ax.set_title("fig:RSSI100 — RSSI range error over distance")
-            ax.legend(fontsize=8)
-            ax.grid(alpha=0.3)
-            fig.tight_layout()
-            p = out_dir / "ranging_error.png"
-            fig.savefig(p)
-            plt.close(fig)
-            paths.append(p)
+        fig, ax = style.subplots(figsize=(6, 4))
+        ax.fill_between(d, [r["error_p05_m"] for r in rows],
+                        [r["error_p95_m"] for r in rows], color="0.87",
+                        label="5–95 % of d° − d")
+        for i, (key, lab) in enumerate((("error_mean_m", "mean (simulated)"),
+                                        ("error_std_m", "std (simulated)"))):
+            st = style.series(i + 1)
+            ax.plot(d, summary[key], ls="none", ms=2.5, marker=st["marker"],
+                    color=st["color"], label=lab)
+        ax.plot(d, summary["closed_form_mean_m"], "k--", lw=1, label="mean (log-normal)")
+        ax.plot(d, summary["closed_form_std_m"], "k-", lw=1, label="std (log-normal)")
+        ax.set_xlabel("distance d (m)")
+        ax.set_ylabel("range error (m)")
+        ax.set_title("fig:RSSI100 — RSSI range error over distance")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(style.save(fig, out_dir, "ranging_error"))
         return paths

@@ -3,8 +3,10 @@
 Each finished cell is written to ``<out>/<id>/cells/<key>.json`` through a temporary file,
 ``fsync`` and ``os.replace`` (then an ``fsync`` of the folder, so the rename itself survives a
 power cut), so a file is either absent or complete, whatever kills the process. The key hashes
-the experiment id, cell index, cell configuration, root seed and the quick flag, so a rerun
-with other settings never reuses a stale cell.
+the experiment id, cell index, cell, root seed, quick flag, the fingerprint of the full
+effective configuration and the trustloc version, so a rerun with other settings never
+reuses a stale cell; cells of other settings found in the folder are moved aside (never
+deleted, never mixed in) by :meth:`CellStore.set_aside`.
 
 A run holds an advisory lock (``fcntl.flock`` on ``<out>/<id>/.lock``) while it writes; the
 kernel drops it when the process dies, even by SIGKILL, so a rerun after a crash starts at
@@ -78,9 +80,17 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool) -> str:
-    """File stem of one cell: ``<index:05d>-<16 hex digits of sha256(settings)>``."""
-    h = hashlib.sha256(dumps([exp_id, index, cell, int(seed), bool(quick)]).encode()).hexdigest()
+def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool, *,
+             config_fp: str | None = None, version: str | None = None) -> str:
+    """File stem of one cell: ``<index:05d>-<16 hex digits of sha256(settings)>``.
+
+    ``config_fp`` is the fingerprint of the effective configuration
+    (:func:`trustloc.config.fingerprint`), ``version`` the trustloc version.
+    """
+    parts = [exp_id, index, cell, int(seed), bool(quick)]
+    if config_fp is not None or version is not None:
+        parts += [config_fp, version]
+    h = hashlib.sha256(dumps(parts).encode()).hexdigest()
     return f"{index:05d}-{h[:16]}"
 
 
@@ -106,6 +116,31 @@ class CellStore:
         text = dumps(record, sort_keys=False)
         atomic_write_text(self.path(key), text)
         return json.loads(text)
+
+    def set_aside(self, keep: set[str]) -> tuple[int, Path] | None:
+        """Move stored cells whose key is not in ``keep`` to ``<root>/set-aside/<stamp>/``.
+
+        Returns ``(count, folder)`` or ``None`` when every stored cell is kept. Only call
+        this while holding :meth:`lock`.
+        """
+        if not self.cells_dir.is_dir():
+            return None
+        stale = sorted(p for p in self.cells_dir.glob("*.json") if p.stem not in keep)
+        if not stale:
+            return None
+        import time
+
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+        dest = self.root / "set-aside" / stamp
+        n = 1
+        while dest.exists():
+            n += 1
+            dest = self.root / "set-aside" / f"{stamp}-{n}"
+        dest.mkdir(parents=True)
+        for p in stale:
+            os.replace(p, dest / p.name)
+        _fsync_dir(self.cells_dir)
+        return len(stale), dest
 
     def temp_files(self) -> list[Path]:
         """Leftover temporary files of interrupted writes (cells folder and run folder)."""

@@ -28,14 +28,16 @@ BACKENDS = ("local", "dask")
 
 
 def _run_cell_task(exp_id: str, index: int, cell: dict, seed: int,
-                   module: str | None = None) -> tuple[int, list[dict]]:
+                   module: str | None = None, config=None) -> tuple[int, list[dict]]:
     """Executed in a worker: rebuild the experiment by id and run one cell.
 
     ``module`` is the module defining the experiment's class; importing it registers
     experiments the registry's discovery skips (private ``_`` modules, user plug-ins).
+    ``config`` is the effective configuration (``None`` for a legacy experiment).
     """
     exp = _worker_experiment(exp_id, module)
-    rows = exp.run_cell(cell, cell_rng(seed, exp_id, index))
+    rng = cell_rng(seed, exp_id, index)
+    rows = exp.run_cell(cell, rng) if config is None else exp.run_cell(cell, rng, config)
     return index, rows
 
 
@@ -248,10 +250,32 @@ def _rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+def plan_cells(exp, config, *, seed: int, quick: bool) -> tuple[list[dict], list[str]]:
+    """The cells of ``exp`` under ``config`` and their store keys.
+
+    The key of a cell fingerprints the experiment id, the cell, the root seed, the quick
+    flag, the full effective configuration and the trustloc version, so that a run with any
+    other setting never reuses a stored cell.
+    """
+    from .. import __version__
+    from ..config import fingerprint
+
+    if config is None:   # legacy protocol
+        cells = exp.cells(quick=quick)
+        fp = None
+    else:
+        cells = exp.cells(config)
+        fp = fingerprint(config)
+    keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp, version=__version__)
+            for i, c in enumerate(cells)]
+    return cells, keys
+
+
 def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike = "results",
                    seed: int = 0, workers: int | None = None, backend: str = "local",
                    scheduler: str | None = None, quiet: bool = False, plot: bool = True,
-                   executor: Executor | None = None) -> RunResult:
+                   executor: Executor | None = None, config_files=(), sets=None,
+                   config=None) -> RunResult:
     """Run (or resume) one registered experiment and write its outputs.
 
     Writes ``<out>/<id>/results.csv``, ``summary.json``, PNG figures and the per-cell store
@@ -273,6 +297,14 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
         Write the experiment's figures.
     executor : Executor, optional
         A pool shared between several runs.
+    config_files : sequence of path or dict
+        TOML configuration files (or parsed tables) merged over the experiment's defaults,
+        in order (``--config``).
+    sets : dict or sequence of str, optional
+        Dotted-key overrides applied last (``--set key=VALUE``).
+    config : Config, optional
+        A complete effective configuration (then ``quick``'s overrides, ``config_files`` and
+        ``sets`` are not applied).
 
     Returns
     -------
@@ -299,6 +331,11 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                           f"Got {seed!r} instead.")
     exp = get(exp_id)
     module = type(exp).__module__
+    if exp.config_class is not None and config is None:
+        config = exp.config(quick=quick, files=config_files, sets=sets)
+    elif exp.config_class is None and (config_files or sets):
+        raise ConfigError(f"experiment {exp_id!r} has no configuration tree; "
+                          f"--config/--set cannot apply")
     t0 = time.perf_counter()
     out_dir = Path(out) / exp_id
     try:
@@ -308,16 +345,22 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                           f"{str(out)!r} instead ({exc.strerror or exc}: "
                           f"{exc.filename or out_dir}).") from None
     store = CellStore(out_dir)
-    cells = exp.cells(quick=quick)
-    keys = [cell_key(exp_id, i, c, seed, quick) for i, c in enumerate(cells)]
+    cells, keys = plan_cells(exp, config, seed=int(seed), quick=quick)
     with store.lock():
         store.clean_temp()
+        aside = store.set_aside(set(keys))
+        if aside is not None:
+            import sys
+
+            print(f"trustloc: {aside[0]} stored cell(s) in {store.cells_dir} belong to other "
+                  f"settings; set aside in {aside[1]} and computing the new ones",
+                  file=sys.stderr)
         rows_by_cell: dict[int, list[dict]] = {}
         for i, k in enumerate(keys):
             if store.has(k):
                 rows_by_cell[i] = store.get(k)["rows"]
         n_resumed = len(rows_by_cell)
-        todo = [(exp_id, i, cells[i], int(seed), module) for i in range(len(cells))
+        todo = [(exp_id, i, cells[i], int(seed), module, config) for i in range(len(cells))
                 if i not in rows_by_cell]
 
         bar = None
@@ -345,13 +388,20 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                 ex.close()
 
         rows = [r for i in range(len(cells)) for r in rows_by_cell[i]]
-        summary = exp.summarize(rows, quick=quick)
+        summary = (exp.summarize(rows, quick=quick) if config is None
+                   else exp.summarize(rows, config))
         meta = {"experiment": exp_id, "paper_label": exp.paper_label, "title": exp.title,
                 "seed": int(seed), "quick": bool(quick), "n_cells": len(cells),
                 "trustloc_version": __version__, "numpy_version": np.__version__,
                 "python_version": platform.python_version()}
         full = dict(summary)
         full["_meta"] = meta
+        if config is not None:
+            from ..config import fingerprint, to_dict, to_toml
+
+            meta["config_fingerprint"] = fingerprint(config)
+            full["effective_config"] = to_dict(config)
+            atomic_write_text(out_dir / "config.toml", to_toml(config))
         atomic_write_text(out_dir / "results.csv", _rows_to_csv(rows))
         atomic_write_text(out_dir / "summary.json", json.dumps(json.loads(dumps(full)), indent=2))
         figures: list[Path] = []
