@@ -69,8 +69,9 @@ def test_links_create_shapes_and_errors():
     assert (L.anchor_id == np.arange(5)).all()
     with pytest.raises(errors.InputError, match="'range_m'"):
         Links.create(np.zeros((5, 3)), np.ones(4))
-    with pytest.raises(errors.InputError, match="'range_m'.*non-negative"):
-        Links.create(np.zeros((5, 3)), -np.ones(5))
+    # a measured range may be negative (additive noise near an anchor): kept as measured
+    np.testing.assert_array_equal(Links.create(np.zeros((5, 3)), -np.ones(5)).range_m,
+                                  -np.ones((1, 5)))
     with pytest.raises(errors.InputError, match="'anchor_pos_m'"):
         Links.create(np.zeros((5, 2)), np.ones(5))
     # ids are not truncated: 1.5 is not silently anchor 1

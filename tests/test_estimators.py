@@ -249,8 +249,8 @@ def test_bad_input_errors(method, rng):
     bad_d[0] = np.inf
     with pytest.raises(InputError, match="'range_m' parameter of .* must be finite"):
         estimate(a, bad_d, method=method, **kw)
-    with pytest.raises(InputError, match="'range_m' parameter of .* non-negative"):
-        estimate(a, d - 1e3, method=method, **kw)
+    # negative ranges are measurements, not errors (issue 14): a finite estimate comes back
+    assert np.all(np.isfinite(estimate(a, d - 1e3, method=method, **kw).position_m))
     with pytest.raises(InputError, match="'range_m' parameter"):
         estimate(a, d[:-1], method=method, **kw)
     with pytest.raises(InputError, match="'anchor_pos_m' parameter .* last axis has size 3"):

@@ -111,8 +111,9 @@ def test_invalid_values_in_batch_raise(batch, method, backend):
     r[99, 0] = -1.0
     m = mask.copy()
     m[99, 0] = True
-    with pytest.raises(InputError, match="'range_m' parameter of .* non-negative"):
-        estimate(anchors, r, method=method, mask=m, backend=backend, **kw)
+    # a negative range is accepted by the kernels as a measurement (issue 14)
+    est = estimate(anchors, r, method=method, mask=m, backend=backend, **kw)
+    assert np.isfinite(est.position_m[99]).all()
     if method in ("wls", "gn"):
         sg = sigma.copy()
         sg[12, 5] = np.nan

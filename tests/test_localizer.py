@@ -171,8 +171,8 @@ def test_bad_inputs_raise(rng):
         Localizer(n_ids=0)
     with pytest.raises(InputError, match="'range_m'"):
         loc.update(anchors, ranges[:, :5], sig)
-    with pytest.raises(InputError, match="'range_m'.*non-negative"):
-        loc.update(anchors, -ranges, sig)
+    with pytest.raises(InputError, match="'range_m'.*finite"):
+        loc.update(anchors, np.full_like(ranges, np.nan), sig)
     bad = anchors.copy()
     bad[0, 0, 0] = np.nan
     with pytest.raises(InputError, match="'anchor_pos_m'.*finite"):

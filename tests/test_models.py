@@ -237,9 +237,8 @@ def test_table_vs_monte_carlo():
 def test_table_lookup_shapes_and_errors():
     mu, sig = cm.link_stats(np.full((4, 6), 10.0), np.full(6, 1.0))
     assert mu.shape == sig.shape == (4, 6)
-    with pytest.raises(InputError, match="'range_m' parameter of ErrorTable.lookup must be "
-                                         "non-negative"):
-        cm.link_stats([-1.0], [1.0])
+    # a negative measured range is looked up at distance 0 (the true distance is >= 0)
+    np.testing.assert_array_equal(cm.link_stats([-1.0], [1.0]), cm.link_stats([0.0], [1.0]))
     with pytest.raises(InputError, match="'sigma_p_m' parameter of ErrorTable.lookup must "
                                          "broadcast"):
         cm.link_stats(np.ones(4), np.ones(3))

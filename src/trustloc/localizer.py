@@ -187,7 +187,7 @@ class Localizer:
                             f"an array of shape {a.shape}")
         single = a.ndim == 2
         shape = a.shape[:-1]
-        r = as_float_array(range_m, func, "range_m", nonneg=True)
+        r = as_float_array(range_m, func, "range_m")
         if r.shape != shape:
             raise bad_param(func, "range_m", f"an array of shape {shape} (matching "
                             "'anchor_pos_m')", f"an array of shape {r.shape}")
@@ -273,7 +273,8 @@ class Localizer:
             Broadcast anchor positions p°_n (m); must be finite (fill empty slots with any
             finite value and mask them).
         range_m : array_like, (N,) or (B, N)
-            Measured ranges d°_n (m), >= 0.
+            Measured ranges d°_n (m), any finite value: a negative range (additive noise near
+            an anchor) is used as measured (see :mod:`trustloc.estimators`).
         sigma_p_m : array_like, broadcastable to (N,) or (B, N)
             Broadcast position-error levels σ_p,n (m, standard deviation).
         mask : array_like of bool, same shape as ``range_m``, optional
@@ -290,7 +291,7 @@ class Localizer:
         Raises
         ------
         InputError
-            Wrong shapes, NaN/inf, negative ranges, a batch size other than the first
+            Wrong shapes, NaN/inf, a batch size other than the first
             update's, with a detector negative anchor ids on used links or ids outside
             ``range(n_ids)`` for an ``n_ids`` given at construction, detector weights not
             (B, N), non-finite or outside [0, 1] on the used links. The localizer is left

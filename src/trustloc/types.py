@@ -104,7 +104,7 @@ class Links:
                                  f"{shape} to match 'anchor_pos_m' {a.shape}. Got shape "
                                  f"{arr.shape} instead.") from None
 
-        r = _bcast(range_m, "range_m", nonneg=True)
+        r = _bcast(range_m, "range_m")
         s = np.zeros(shape) if sigma_p_m is None else _bcast(sigma_p_m, "sigma_p_m",
                                                                nonneg=True)
         m = np.array(as_mask(mask, shape, func))

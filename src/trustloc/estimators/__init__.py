@@ -5,6 +5,23 @@ in its module (:func:`ls`, :func:`wls`, :func:`l1`, :func:`gd`, :func:`gn`). All
 over any leading axes, accept a ``mask`` for a varying number of anchors and return a
 :class:`trustloc.types.Estimate`. The adaptive tracking estimator MAGD lives in
 :mod:`trustloc.estimators.magd` and is not imported here (import it explicitly).
+
+Measured ranges
+---------------
+Every finite range is accepted, negative ones too (a range measured under the paper's
+additive Gaussian error, Sec. IV-A, can be negative near an anchor; so can an
+offset-corrected UWB range). Clipping them (``np.abs``, ``max(d, 0)``) biases the estimate,
+so the methods use them as measured:
+
+* ``"ls"``, ``"wls"``, ``"l1"``: the linearised equations of Sec. V-A use d°_n² only, so a
+  range of −d acts exactly as +d (the sign is lost by the squaring, not by a clip).
+* ``"gd"``, ``"gn"``: the residual ‖p − p°_n‖ − d°_n is used as is; a negative range is a
+  large residual pulling the estimate towards anchor n, which is what the Gaussian
+  likelihood (``"gn"``) and the l1 objective eq:optimize (``"gd"``) say.
+* A range of exactly 0 is an ordinary measurement (the target is at the anchor); the
+  gradient of ‖p − p°_n‖ at the anchor itself is taken as 0.
+
+Only NaN/inf (where ``mask`` is True) and wrong shapes are rejected.
 """
 
 from __future__ import annotations
@@ -51,7 +68,8 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
     anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
         Broadcast anchor positions p°_n, metres.
     range_m : array_like, shape (N,) or (..., N)
-        Measured ranges d°_n, metres; leading axes broadcast with ``anchor_pos_m``.
+        Measured ranges d°_n, metres, any finite value (negative ones too); leading axes
+        broadcast with ``anchor_pos_m``.
     method : {"ls", "wls", "l1", "gd", "gn"}
         "ls"/"wls": (weighted) linear least squares of Sec. V-A; "l1": LN-1 by ADMM;
         "gd": the paper's normalised gradient descent; "gn": Levenberg–Marquardt maximum
@@ -80,7 +98,8 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
     Raises
     ------
     InputError
-        Wrong shapes or last axis, NaN/inf, negative ranges, non-positive sigmas.
+        Wrong shapes or last axis, NaN/inf, non-positive sigmas (negative ranges are
+        accepted: see "Measured ranges" above).
     GeometryError
         A single problem (``anchor_pos_m`` of shape (N, 3)) with fewer than 4 usable anchors or
         collinear/coplanar anchors. In a batch these trials get status TOO_FEW_ANCHORS /

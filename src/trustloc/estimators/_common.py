@@ -6,8 +6,11 @@ They are flattened to ``(B, N, 3)`` for the compiled kernels and reshaped back.
 
 Degenerate input
 ----------------
-* NaN/inf (where ``mask`` is True), negative ranges, wrong shapes: :class:`InputError`.
+* NaN/inf (where ``mask`` is True), wrong shapes: :class:`InputError`.
   Slots where ``mask`` is False are never read, so they may hold NaN padding.
+* Every finite range is accepted, negative ones too: a range measured under additive noise
+  (the paper's model, Sec. IV-A) or corrected for an offset can be below zero near an
+  anchor. What each method does with it is stated in :mod:`trustloc.estimators`.
 * For a single problem, fewer than 4 usable anchors or collinear/coplanar anchors raise
   :class:`GeometryError`. In a batch the trial gets ``Status.TOO_FEW_ANCHORS`` or
   ``Status.DEGENERATE_GEOMETRY`` and a NaN position; the other trials are unaffected.
@@ -73,9 +76,6 @@ def _finite_where(x: np.ndarray, m: np.ndarray, func: str, name: str, *, axis3: 
 def _check_values(func, ab, rb, m):
     _finite_where(ab, m, func, "anchor_pos_m", axis3=True)
     _finite_where(rb, m, func, "range_m", axis3=False)
-    if np.any((rb < 0) & m):
-        raise InputError(f"The 'range_m' parameter of {func} must be non-negative. "
-                         f"Got minimum {float(np.min(np.where(m, rb, np.inf)))!r} instead.")
 
 
 def _check_sigma(func, sb, m):

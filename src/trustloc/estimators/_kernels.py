@@ -35,7 +35,7 @@ MAX_ITER = 1
 TOO_FEW = 2
 DEGENERATE = 3
 NON_FINITE = 4
-# invalid input found by a kernel (NaN/inf, negative range, weight not finite and > 0, or
+# invalid input found by a kernel (NaN/inf, weight not finite and > 0, or
 # an overflowing sum); never returned to users: the wrapper raises InputError
 INVALID = -1
 INVALID_BASE = 100   # status = INVALID_BASE - code
@@ -49,10 +49,11 @@ def _centroid(a, d, m, w, has_w, i):
     """Count, weight sum and weighted centroid of trial ``i`` (one pass).
 
     The pass also validates the used links without branching: the sum of all values is
-    finite only if every value is (or it overflowed), and the minima of ranges and weights
-    must be >= 0 and > 0. On failure the count is INVALID and the Python wrapper reruns the
-    NumPy checks to raise the precise InputError (a call to a diagnosing helper from here,
-    even never taken, measured 3x slower: it blocks LLVM's optimisation of the loop).
+    finite only if every value is (or it overflowed), and the minimum weight must be > 0
+    (ranges may be negative: see :mod:`trustloc.estimators` on measured ranges). On failure
+    the count is INVALID and the Python wrapper reruns the NumPy checks to raise the precise
+    InputError (a call to a diagnosing helper from here, even never taken, measured 3x
+    slower: it blocks LLVM's optimisation of the loop).
     """
     N = a.shape[1]
     cnt = 0
@@ -61,7 +62,6 @@ def _centroid(a, d, m, w, has_w, i):
     cy = 0.0
     cz = 0.0
     chk = 0.0
-    dmin = 0.0
     wmin = 1.0
     for n in range(N):
         if m[i, n]:
@@ -71,14 +71,13 @@ def _centroid(a, d, m, w, has_w, i):
             a2 = a[i, n, 2]
             dn = d[i, n]
             chk += (a0 + a1) + (a2 + dn) + wn
-            dmin = dn if dn < dmin else dmin  # noqa: FURB136 (no NaN-aware min)
             wmin = wn if wn < wmin else wmin  # noqa: FURB136
             cnt += 1
             ws += wn
             cx += wn * a0
             cy += wn * a1
             cz += wn * a2
-    if not (math.isfinite(chk) and dmin >= 0.0 and wmin > 0.0):
+    if not (math.isfinite(chk) and wmin > 0.0):
         return INVALID, 0.0, 0.0, 0.0, 0.0
     if cnt == 0 or not (ws > 0.0):
         return cnt, ws, 0.0, 0.0, 0.0
@@ -724,7 +723,6 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
         cz = 0.0
         damp = 0.0
         chk = 0.0
-        dmin = 0.0
         wmin = 1.0
         for n in range(N):
             if m[i, n]:
@@ -734,14 +732,13 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
                 a2 = a[i, n, 2]
                 dn = d[i, n]
                 chk += (a0 + a1) + (a2 + dn) + wn
-                dmin = dn if dn < dmin else dmin  # noqa: FURB136 (no NaN-aware min)
                 wmin = wn if wn < wmin else wmin  # noqa: FURB136
                 damp += wn
                 cnt += 1
                 cx += a0
                 cy += a1
                 cz += a2
-        if not (math.isfinite(chk) and dmin >= 0.0 and wmin > 0.0):
+        if not (math.isfinite(chk) and wmin > 0.0):
             cnt = INVALID
         if cnt < 0:
             _fail(pos, status, iters, cost, i, INVALID_BASE - cnt)

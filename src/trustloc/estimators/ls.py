@@ -78,7 +78,7 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     Raises
     ------
     InputError
-        Bad shapes, NaN/inf or negative ranges.
+        Bad shapes or NaN/inf (negative ranges are accepted and act as their absolute value).
     GeometryError
         Single problem with fewer than 4 anchors or collinear/coplanar anchors (a batch
         reports ``Status.TOO_FEW_ANCHORS`` / ``DEGENERATE_GEOMETRY`` per trial instead).

@@ -273,21 +273,18 @@ class AttackEffectiveness(Experiment):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        fig, axes = style.subplots(1, 2, figsize=(10, 4))
         labels = {"bias": "bias B̃ per axis (m)", "manipulation": "manipulation index σ̃²_M (m²)"}
         for ax, mode in zip(axes, ("bias", "manipulation")):
             s = summary[mode]
             x = np.asarray(s["a_t"][1:])
-            for key, lab, col in (("e_no_detection", "no AD (E)", "C3"),
-                                  ("e_d_tad", "TAD (E_d)", "C0")):
+            for i, (key, lab) in enumerate((("e_no_detection", "no AD (E)"),
+                                            ("e_d_tad", "TAD (E_d)"))):
                 y = np.asarray(s[f"{key}_m"][1:])
                 se = np.asarray(s[f"{key}_se_m"][1:])
-                ax.errorbar(x, y, yerr=2 * se, marker="o", color=col, label=lab, capsize=3)
+                ax.errorbar(x, y, yerr=2 * se, label=f"{lab} ± 2 SE", **style.series(i + 1))
             ax.set_xscale("log")
             ax.set_xticks(x)
             ax.set_xticklabels([f"{v:g}" for v in x])
@@ -295,15 +292,13 @@ class AttackEffectiveness(Experiment):
             ax.set_xlabel(labels[mode])
             ax.set_ylabel("attack effectiveness (m)")
             ax2 = ax.twinx()
-            ax2.plot(x, s["p_d_tad"][1:], "k--", lw=1, label="TAD P_d")
+            ax2.plot(x, s["p_d_tad"][1:], label="TAD P_d (right axis)", lw=1, **style.series(3))
             ax2.set_ylim(0, 1)
-            ax2.set_ylabel("P_d")
+            ax2.set_ylabel("TAD detection rate P_d (share)")
+            ax2.grid(False)
             ax.set_title(f"{mode}, p_a = {summary['p_a']}, {summary['n_runs']} runs")
-            ax.legend(loc="upper left")
-            ax.grid(alpha=0.3)
+            h1, l1 = ax.get_legend_handles_labels()
+            h2, l2 = ax2.get_legend_handles_labels()
+            ax.legend(h1 + h2, l1 + l2, loc="upper left")
         fig.tight_layout()
-        out_dir.mkdir(parents=True, exist_ok=True)
-        p = out_dir / "attack_effectiveness.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "attack_effectiveness")]

@@ -100,31 +100,31 @@ class CrlbAltitude(Experiment):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib.pyplot as plt
+        from ..report import style
 
         rzs = summary["r_z_m"]
-        with plt.rc_context({"figure.dpi": 110}):
-            fig, axs = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
-            for ax, key, ttl in ((axs[0], "crlb_mean_m2", "fig:crlbnoscale — without scaling"),
-                                 (axs[1], "crlb_scaled_mean_m2", "fig:crlbscale — with scaling")):
-                for j, n in enumerate(summary["n_anchors"]):
-                    if n not in (5, 10, 20, 30, 40):
-                        continue
-                    sub = sorted((r for r in rows if r["kind"] == "cap" and r["n_anchors"] == n),
-                                 key=lambda r: r["r_z_m"])
-                    line, = ax.semilogy(rzs, [r[key] for r in sub], "o-", ms=3, lw=1,
-                                        label=f"N = {n}")
-                    ax.axhline(summary["benchmark_crlb_mean_m2"][j], color=line.get_color(),
-                               ls="--", lw=0.8)
-                ax.set_xlabel("altitude range R_z (m)")
-                ax.set_title(ttl)
-                ax.grid(alpha=0.3, which="both")
-            axs[0].set_ylabel("mean CRLB (m²); dashed: spherical benchmark")
-            axs[0].legend(fontsize=8)
-            fig.suptitle(f"d_max = 50 m, σ_M = {summary['sigma_m']:.2f} m, R_z reading "
-                         f"'{summary['r_z_reading']}'", fontsize=9)
-            fig.tight_layout()
-            p = Path(out_dir) / "crlb_altitude.png"
-            fig.savefig(p)
-            plt.close(fig)
-        return [p]
+        fig, axs = style.subplots(1, 2, figsize=(11, 4.3), sharey=True)
+        for ax, key, ttl in ((axs[0], "crlb_mean_m2", "fig:crlbnoscale — without scaling"),
+                             (axs[1], "crlb_scaled_mean_m2", "fig:crlbscale — with scaling")):
+            i = 0
+            for j, n in enumerate(summary["n_anchors"]):
+                if n not in (5, 10, 20, 30, 40):
+                    continue
+                sub = sorted((r for r in rows if r["kind"] == "cap" and r["n_anchors"] == n),
+                             key=lambda r: r["r_z_m"])
+                st = style.series(i + 1)
+                ax.semilogy(rzs, [r[key] for r in sub], ms=3, lw=1, label=f"N = {n}", **st)
+                style.draw_crlb(ax, [rzs[0], rzs[-1]], [summary["benchmark_crlb_mean_m2"][j]] * 2,
+                                label="spherical benchmark CRLB" if i == 0 else None,
+                                lw=0.9, color=st["color"])
+                i += 1
+            ax.set_xlabel("altitude range R_z (m)")
+            ax.set_title(ttl)
+            ax.grid(alpha=0.3, which="both")
+        axs[0].set_ylabel("mean CRLB tr(I⁻¹) (m²)")
+        axs[0].legend(fontsize=7)
+        fig.suptitle(f"d_max = 50 m, σ_M = {summary['sigma_m']:.2f} m, R_z reading "
+                     f"'{summary['r_z_reading']}'; dash-dot: spherical benchmark per N",
+                     fontsize=9)
+        fig.tight_layout()
+        return [style.save(fig, out_dir, "crlb_altitude")]

@@ -333,42 +333,37 @@ class CrlbAttacks(Experiment):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import paper, style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(2, 2, figsize=(10, 8))
+        fig, axes = style.subplots(2, 2, figsize=(10, 8))
         ax = axes[0, 0]
         p = summary["p_a_bound"]
-        for mode, col in zip(MODES, ("C2", "C1", "C0")):
+        for i, mode in enumerate(MODES):
             b = summary["bounds_rmse_m"][mode]
-            ax.plot(p, b["crlb2"], "-o", color=col, ms=3, label=f"CRLB-2 {mode}")
-        ax.plot(p, summary["bounds_rmse_m"]["bias"]["crlb1"], "k--", label="CRLB-1")
-        ax.set_xlabel("p_a")
+            style.draw_crlb(ax, p, b["crlb2"], label=f"√CRLB-2, {mode}",
+                            **style.series(i + 1), ms=3)
+        style.draw_crlb(ax, p, summary["bounds_rmse_m"]["bias"]["crlb1"], label="√CRLB-1")
+        knee = paper.value("fig:crlb_eva.manipulation_knee_p_a").value
+        style.mark_paper(ax, knee, axis="x", label=f"paper: steep rise beyond p_a = {knee:g}")
+        ax.set_xlabel("falsified-link rate p_a (share)")
         ax.set_ylabel("RMSE bound (m)")
         ax.set_title("fig:crlb_eva (ball, ~20 anchors)")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
         ps = summary["p_a_sim"]
         for ax, mode in zip((axes[0, 1], axes[1, 0], axes[1, 1]),
                             ("bias", "manipulation", "jamming")):
             sm = summary["simulated"][mode]
-            for s, mk in (("random", "o"), ("coordinated", "s")):
-                ax.plot(ps[:len(sm[s]["rmse_m"])], sm[s]["rmse_m"], marker=mk,
-                        label=f"simulated {s}")
-            ax.plot(ps[:len(sm["crlb2_sim_geometry_rmse_m"])], sm["crlb2_sim_geometry_rmse_m"],
-                    "k-", label="CRLB-2 (sim geometry)")
-            ax.plot(ps[:len(sm["crlb1_sim_geometry_rmse_m"])], sm["crlb1_sim_geometry_rmse_m"],
-                    "k--", label="CRLB-1 (sim geometry)")
-            ax.set_xlabel("p_a")
+            for i, s in enumerate(("random", "coordinated")):
+                ax.plot(ps[:len(sm[s]["rmse_m"])], sm[s]["rmse_m"], label=f"simulated {s}",
+                        **style.series(i + 1))
+            style.draw_crlb(ax, ps[:len(sm["crlb2_sim_geometry_rmse_m"])],
+                            sm["crlb2_sim_geometry_rmse_m"], label="√CRLB-2 (sim geometry)")
+            style.draw_crlb(ax, ps[:len(sm["crlb1_sim_geometry_rmse_m"])],
+                            sm["crlb1_sim_geometry_rmse_m"], label="√CRLB-1 (sim geometry)",
+                            ls="--", lw=1.2)
+            ax.set_xlabel("falsified-link rate p_a (share)")
             ax.set_ylabel("RMSE (m)")
             ax.set_title(f"{mode} (MAGD, no detection)")
-            ax.legend(fontsize=8)
-            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
         fig.tight_layout()
-        out_dir.mkdir(parents=True, exist_ok=True)
-        path = out_dir / "crlb_attacks.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        return [path]
+        return [style.save(fig, out_dir, "crlb_attacks")]

@@ -97,41 +97,37 @@ class CrlbCoverage(Experiment):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib.pyplot as plt
+        from ..report import style
 
         ns = summary["n_anchors"]
         covs = summary["coverage_m"]
         grid = np.full((len(covs), len(ns)), np.nan)
         for r in rows:
             grid[covs.index(r["coverage_m"]), ns.index(r["n_anchors"])] = r["crlb_mean_m2"]
-        with plt.rc_context({"figure.dpi": 110}):
-            fig, axs = plt.subplots(1, 2, figsize=(11, 4.3))
-            ax = axs[0]
-            im = ax.pcolormesh(ns, covs, np.log10(grid), shading="nearest", cmap="viridis")
-            fig.colorbar(im, ax=ax, label="log10 mean CRLB (m²)")
-            ax.set_xlabel("number of anchors N")
-            ax.set_ylabel("coverage (m)")
-            ax.set_title("fig:CRLB3d — mean CRLB tr(I⁻¹)")
-            ax = axs[1]
-            for c in (10.0, 50.0, 100.0):
-                if c not in covs:
-                    continue
-                sub = sorted((r for r in rows if r["coverage_m"] == c),
-                             key=lambda r: r["n_anchors"])
-                n = np.array([r["n_anchors"] for r in sub])
-                line, = ax.semilogy(n, [r["crlb_mean_m2"] for r in sub], "o", ms=3,
-                                    label=f"mean CRLB, R = {c:.0f} m")
-                ax.semilogy(n, [r["crlb_tight_m2"] for r in sub], "-", color=line.get_color(),
-                            lw=1, label="9σ²/N")
-                ax.semilogy(n, [r["crlb_paper_m2"] for r in sub], ":", color=line.get_color(),
-                            lw=1, label="6σ²/N (paper)")
-            ax.set_xlabel("number of anchors N")
-            ax.set_ylabel("CRLB (m²)")
-            ax.set_title("CRLB vs closed forms")
-            ax.grid(alpha=0.3, which="both")
-            ax.legend(fontsize=7, ncol=1)
-            fig.tight_layout()
-            p = Path(out_dir) / "crlb_coverage.png"
-            fig.savefig(p)
-            plt.close(fig)
-        return [p]
+        fig, axs = style.subplots(1, 2, figsize=(11, 4.3))
+        ax = axs[0]
+        im = ax.pcolormesh(ns, covs, np.log10(grid), shading="nearest", cmap="cividis")
+        fig.colorbar(im, ax=ax, label="log10 of mean CRLB (m²)")
+        ax.set_xlabel("number of anchors N")
+        ax.set_ylabel("coverage (m)")
+        ax.set_title("fig:CRLB3d — mean CRLB tr(I⁻¹)")
+        ax.grid(False)
+        ax = axs[1]
+        for i, c in enumerate(c for c in (10.0, 50.0, 100.0) if c in covs):
+            sub = sorted((r for r in rows if r["coverage_m"] == c),
+                         key=lambda r: r["n_anchors"])
+            n = np.array([r["n_anchors"] for r in sub])
+            st = style.series(i + 1)
+            ax.semilogy(n, [r["crlb_mean_m2"] for r in sub], ls="none", marker=st["marker"],
+                        color=st["color"], ms=3, label=f"mean CRLB, R = {c:.0f} m")
+            style.draw_crlb(ax, n, [r["crlb_tight_m2"] for r in sub], color=st["color"], lw=1,
+                            label="9σ²/N (tight)" if i == 0 else None)
+            style.draw_crlb(ax, n, [r["crlb_paper_m2"] for r in sub], color=st["color"], lw=1,
+                            ls=":", label="6σ²/N (paper, theorem:crlb)" if i == 0 else None)
+        ax.set_xlabel("number of anchors N")
+        ax.set_ylabel("CRLB (m²)")
+        ax.set_title("CRLB vs closed forms")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, ncol=1)
+        fig.tight_layout()
+        return [style.save(fig, out_dir, "crlb_coverage")]

@@ -157,47 +157,41 @@ class DetectorComparison(Experiment):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        from ..report import paper, style
         from ..sim.security import PERFORM_AD_ROWS, reduce_curves
 
         cur = reduce_curves(rows)
-        out_dir = Path(out_dir)
-        fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
-        styles = {"none": ("k", "-", 1.6), "tad": ("tab:red", "-", 2.0),
-                  "recursive": ("tab:blue", "-", 1.3), "wdoc": ("tab:green", "-", 1.3),
-                  "twdoc": ("tab:olive", "-", 1.3), "raim": ("tab:purple", ":", 1.1),
-                  "huber": ("tab:brown", ":", 1.1), "ransac": ("tab:pink", ":", 1.1)}
-        labels = {"none": "No AD", "tad": "TAD", "recursive": "Recursive", "wdoc": "WDOC",
-                  "twdoc": "TWDOC", "raim": "RAIM", "huber": "Huber", "ransac": "RANSAC"}
+        order = ("none", "tad", "recursive", "wdoc", "twdoc", "raim", "huber", "ransac")
+        labels = paper.DETECTOR_LABELS
         titles = {"coordinated_manipulation": "(a) coordinated manipulation",
                   "random_manipulation": "(b) random manipulation",
                   "coordinated_bias": "(c) coordinated bias", "random_bias": "(d) random bias"}
+        fig, axes = style.subplots(2, 2, figsize=(11, 7.5), sharex=True)
         base = cur.get(("no_attack", "none"))
         for ax, a in zip(axes.ravel(), PERFORM_AD_ROWS[1:]):
             if base is not None:
-                ax.plot(base[0], base[1], color="tab:cyan", lw=1.6, ls="--",
+                ax.plot(base[0], base[1], color="0.6", lw=1.2, ls="--", marker="none",
                         label=f"no attack ({summary['error_m']['no_attack']['none']:.2f} m)")
-            for d in styles:
+            for i, d in enumerate(order):
                 if (a, d) not in cur:
                     continue
-                c, ls, lw = styles[d]
                 t, e = cur[(a, d)]
                 m = summary["all_error_m"][a].get(d, np.nan)
-                ax.plot(t, e, color=c, ls=ls, lw=lw, label=f"{labels[d]} ({m:.2f} m)")
+                st = style.series(i)
+                ax.plot(t, e, color=st["color"], ls=st["ls"], marker=st["marker"],
+                        markevery=max(1, len(t) // 8), lw=2.0 if d == "tad" else 1.2,
+                        label=f"{labels[d]} ({m:.2f} m)")
+            printed = paper.PERFORMAD_ERROR_M.get(a, {})
+            if base is not None and "tad" in printed:
+                span = (base[0][len(base[0]) // 2], base[0][-1])
+                style.mark_paper(ax, printed["tad"], span=span,
+                                 label=f"paper TAD {printed['tad']:.2f} m (tab:performAD)")
             ax.set_title(titles[a])
             ax.set_ylabel("mean localization error (m)")
-            ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, ncol=2)
         for ax in axes[1]:
             ax.set_xlabel("time (s)")
         fig.suptitle(f"Error development under attack (tab:setup2, {summary['runs']} runs, "
                      f"{summary['mean_links']:.1f} anchors in range)")
         fig.tight_layout()
-        p = out_dir / "detector_comparison.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "detector_comparison")]

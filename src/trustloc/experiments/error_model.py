@@ -147,51 +147,47 @@ class ErrorModel(Experiment):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib.pyplot as plt
+        from ..report import style
 
+        EDGES_M = np.asarray(summary.get("hist_edges_m", EDGES_M))
         width = np.diff(EDGES_M)
         mid = 0.5 * (EDGES_M[:-1] + EDGES_M[1:])
         n = summary["n_samples_pdf"]
         x = np.linspace(EDGES_M[0], EDGES_M[-1], 801)
-        with plt.rc_context({"figure.dpi": 110}):
-            fig, axs = plt.subplots(3, 1, figsize=(6, 10))
-            ax = axs[0]
-            ax.bar(mid, self._hist(rows, "range") / (n * width), width=width, alpha=0.5,
-                   label="simulated ε^d (d ≤ 50 m)")
-            a, b = summary["uniform_sigma_fit_a_m"], summary["uniform_sigma_fit_b_m"]
-            mu = summary["range_error_mean_at_50m_mc"]
-            xs = x[np.abs(x - mu) > 1e-6]
-            ax.plot(xs, uniform_sigma_gaussian_pdf(xs, a, b, mu_m=mu, method="e1"), "k-",
-                    lw=1.2, label=f"N(μ, σ²), σ ~ U({a:.2f}, {b:.2f}) m")
-            ax.set_ylim(0, 1.3 * np.max(self._hist(rows, "range") / (n * width)))
-            ax.set_title("fig:FittedERRC — ranging error within d_max = 50 m")
-            ax.set_xlabel("ε^d (m)")
-            ax.set_ylabel("PDF")
-            ax.legend(fontsize=8)
-            ax = axs[1]
-            ax.bar(mid, self._hist(rows, "combined") / (n * width), width=width, alpha=0.5,
-                   color="C1", label="simulated ε^M (σ_p² ~ U(0.1, 3))")
-            s = summary["sigma_m_at_50m"]
-            gauss = np.exp(-0.5 * ((x - summary["mean_error_at_50m"]) / s) ** 2) / (
-                s * np.sqrt(2 * np.pi))
-            ax.plot(x, gauss, "k-", lw=1.2,
-                    label=f"Gaussian fit, σ_M = {s:.2f} m")
-            ax.set_title("fig:FittedG — modelled distance error ε^M")
-            ax.set_xlabel("ε^M (m)")
-            ax.set_ylabel("PDF")
-            ax.legend(fontsize=8)
-            ax = axs[2]
-            ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage"], "k-",
-                    label="quadrature")
-            ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage_mc"], "o", ms=4,
-                    label="Monte Carlo")
-            ax.set_title("fig:coverteddist — σ_M over coverage")
-            ax.set_xlabel("coverage (maximum anchor distance) (m)")
-            ax.set_ylabel("σ_M (m)")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-            fig.tight_layout()
-            p = Path(out_dir) / "error_model.png"
-            fig.savefig(p)
-            plt.close(fig)
-        return [p]
+        fig, axs = style.subplots(3, 1, figsize=(6, 10))
+        ax = axs[0]
+        ax.bar(mid, self._hist(rows, "range") / (n * width), width=width, color="0.75",
+               edgecolor="0.4", linewidth=0.3, label="simulated ε^d (d ≤ 50 m)")
+        a, b = summary["uniform_sigma_fit_a_m"], summary["uniform_sigma_fit_b_m"]
+        mu = summary["range_error_mean_at_50m_mc"]
+        xs = x[np.abs(x - mu) > 1e-6]
+        ax.plot(xs, uniform_sigma_gaussian_pdf(xs, a, b, mu_m=mu, method="e1"), "k-",
+                lw=1.2, label=f"N(μ, σ²), σ ~ U({a:.2f}, {b:.2f}) m")
+        ax.set_ylim(0, 1.3 * np.max(self._hist(rows, "range") / (n * width)))
+        ax.set_title("fig:FittedERRC — ranging error within d_max = 50 m")
+        ax.set_xlabel("range error ε^d (m)")
+        ax.set_ylabel("probability density (1/m)")
+        ax.legend(fontsize=8)
+        ax = axs[1]
+        ax.bar(mid, self._hist(rows, "combined") / (n * width), width=width, color="0.75",
+               edgecolor="0.4", linewidth=0.3, label="simulated ε^M (σ_p² ~ U(0.1, 3) m²)")
+        s = summary["sigma_m_at_50m"]
+        gauss = np.exp(-0.5 * ((x - summary["mean_error_at_50m"]) / s) ** 2) / (
+            s * np.sqrt(2 * np.pi))
+        ax.plot(x, gauss, "k-", lw=1.2, label=f"Gaussian fit, σ_M = {s:.2f} m")
+        ax.set_title("fig:FittedG — modelled distance error ε^M")
+        ax.set_xlabel("distance error ε^M (m)")
+        ax.set_ylabel("probability density (1/m)")
+        ax.legend(fontsize=8)
+        ax = axs[2]
+        ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage"], label="quadrature",
+                **{**style.series(0), "marker": "none"})
+        ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage_mc"], ls="none", ms=4,
+                marker=style.series(1)["marker"], color=style.series(1)["color"],
+                label="Monte Carlo")
+        ax.set_title("fig:coverteddist — σ_M over coverage")
+        ax.set_xlabel("coverage (maximum anchor distance) (m)")
+        ax.set_ylabel("σ_M (m)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        return [style.save(fig, out_dir, "error_model")]

@@ -199,38 +199,43 @@ class MAGDStepSize(Experiment):
 
     # ------------------------------------------------------------------ figures
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from ..report import paper, style
 
         out_dir = Path(out_dir)
         paths = []
         for driver, s, fname, label in (
-                ("synthetic", summary, "magd_step_size.png", "tab:setup1 target"),
-                ("real", summary.get("real_trajectory", {}), "magd_step_size_real.png",
+                ("synthetic", summary, "magd_step_size", "tab:setup1 target"),
+                ("real", summary.get("real_trajectory", {}), "magd_step_size_real",
                  "real flight (UZH-FPV indoor_forward_7)")):
             if not s or "fixed_step_error_m" not in s:
                 continue
-            fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2),
-                                          gridspec_kw={"width_ratios": [1.6, 1]})
+            fig, (ax, ax2) = style.subplots(1, 2, figsize=(11, 4.2),
+                                            gridspec_kw={"width_ratios": [1.6, 1]})
             alphas = np.array([float(k) for k in s["fixed_step_error_m"]])
             errs = np.array(list(s["fixed_step_error_m"].values()))
             best3 = {b["alpha"] for b in s["best3_fixed_steps"]}
-            colors = ["tab:blue" if a in best3 else "0.75" for a in alphas]
+            colors = [style.COLORS[2] if a in best3 else "0.8" for a in alphas]
             ax.bar(alphas, errs, width=0.08, color=colors, edgecolor="0.3", linewidth=0.5,
-                   label="fixed α0 (3 best in blue)")
-            ax.axhline(s["magd_error_m"], color="0.35", ls="--", lw=1.5,
-                       label=f"MAGD {s['magd_error_m']:.2f} m")
+                   label="fixed α0, ours (3 best darker)")
+            ax.axhline(s["magd_error_m"], color="black", ls="--", lw=1.5,
+                       label=f"MAGD, ours {s['magd_error_m']:.2f} m")
             sc = s.get("fixed_step_same_cost_error_m", {})
             if sc:
-                ax.plot([float(k) for k in sc], list(sc.values()), "D", color="tab:orange",
-                        ms=5, label="fixed α0, MAGD's weighted cost")
+                ax.plot([float(k) for k in sc], list(sc.values()), ls="none", marker="s",
+                        color=style.COLORS[1], ms=5, label="fixed α0, MAGD's weighted cost")
+            if driver == "synthetic":
+                pts = paper.SIMUMAGD_FIXED_STEP_ERROR_M
+                style.mark_paper_points(ax, [float(k) for k in pts], list(pts.values()),
+                                        label="paper, fixed α0 (tab:simuMAGD)")
+                pm = paper.value("tab:simuMAGD.magd_error_m").value
+                style.mark_paper(ax, pm, label=f"paper, MAGD {pm:.2f} m (tab:simuMAGD)")
+                ax.set_ylim(0, 1.15 * max(float(np.max(errs)), max(pts.values())))
             ax.set_xlabel("fixed initial step size α0 (m)")
             ax.set_ylabel("mean localization error (m)")
             ax.set_title(f"Fixed step sizes vs MAGD — {label}")
-            ax.legend(fontsize=8)
+            ax.legend(fontsize=7)
             ax.grid(True, axis="y", alpha=0.3)
+            ax.grid(False, axis="x")
             # error over time (transient of the cold start)
             curves = {}
             for r in rows:
@@ -240,21 +245,20 @@ class MAGDStepSize(Experiment):
                     acc = c.setdefault(float(r["t_s"]), [0.0, 0])
                     acc[0] += float(r["error_m"]) * int(r["runs"])
                     acc[1] += int(r["runs"])
-            for (m, a), c in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+            for i, ((m, a), c) in enumerate(sorted(curves.items(),
+                                                   key=lambda kv: (kv[0][0], kv[0][1]))):
                 t = np.array(sorted(c))
                 e = np.array([c[x][0] / c[x][1] for x in t])
                 lab = "MAGD" if m == "magd" else f"fixed α0 = {a:.1f}"
-                ax2.plot(t, e, "-" if m == "magd" else "--", lw=1.5 if m == "magd" else 1,
-                         color="0.2" if m == "magd" else None, label=lab)
+                st = style.series(0) if m == "magd" else style.series(i + 1)
+                ax2.plot(t, e, color=st["color"], ls=st["ls"], marker=st["marker"],
+                         markevery=max(1, len(t) // 8), lw=1.6 if m == "magd" else 1,
+                         label=lab)
             ax2.set_ylim(bottom=0)
             ax2.set_xlabel("time (s)")
             ax2.set_ylabel("mean error over runs and n_a (m)")
             ax2.set_title("Error over time")
-            ax2.legend(fontsize=8)
-            ax2.grid(True, alpha=0.3)
+            ax2.legend(fontsize=7)
             fig.subplots_adjust(left=0.07, right=0.98, bottom=0.12, top=0.92, wspace=0.22)
-            p = out_dir / fname
-            fig.savefig(p, dpi=120)
-            plt.close(fig)
-            paths.append(p)
+            paths.append(style.save(fig, out_dir, fname))
         return paths

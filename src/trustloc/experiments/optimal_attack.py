@@ -276,45 +276,43 @@ class OptimalAttack(Experiment):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+        fig, axes = style.subplots(1, 3, figsize=(15, 4.2))
         for ax, mode in zip(axes[:2], ("bias", "manipulation")):
-            for key, d in summary[mode].items():
+            ax2 = ax.twinx()
+            ax2.grid(False)
+            for i, (key, d) in enumerate(summary[mode].items()):
                 cv = d["curve"]
-                ln = ax.errorbar(cv["a_t"], cv["e_d_m"], yerr=2 * np.asarray(cv["e_d_se_m"]),
-                                 marker="o", ms=3, capsize=2, label=f"E_d, p_a = {key}")
-                col = ln[0].get_color()
-                ax.axvline(d["optimal_attack_parameter"], color=col, ls=":", lw=1)
-                ax2 = ax.twinx()
-                ax2.plot(cv["a_t"], cv["p_d"], "--", color=col, lw=1)
-                ax2.set_ylim(0, 1)
-                ax2.axhline(0.5, color="grey", lw=0.5)
-                ax2.set_yticks([0, 0.5, 1])
+                st = style.series(i + 1)
+                ax.errorbar(cv["a_t"], cv["e_d_m"], yerr=2 * np.asarray(cv["e_d_se_m"]), ms=3,
+                            label=f"E_d ± 2 SE, p_a = {key}", **st)
+                ax.axvline(d["optimal_attack_parameter"], color=st["color"], ls=":", lw=1)
+                ax2.plot(cv["a_t"], cv["p_d"], color=st["color"], ls="--", lw=1,
+                         marker="none", label=f"P_d, p_a = {key}")
+            ax2.set_ylim(0, 1)
+            ax2.axhline(0.5, color="0.45", ls=":", lw=1.2, label="paper's optimum P_d = 1/2")
+            ax2.set_yticks([0, 0.5, 1])
+            ax2.set_ylabel("TAD detection rate P_d (share)")
             ax.set_xscale("log")
             ax.set_xlabel("B̃ per axis (m)" if mode == "bias" else "σ̃²_M (m²)")
-            ax.set_ylabel("E_d under TAD (m); dashed: P_d (right)")
-            ax.set_title(f"{mode}: E_d(A_t) under TAD")
-            ax.legend(fontsize=8, loc="upper left")
-            ax.grid(alpha=0.3)
+            ax.set_ylabel("E_d under TAD (m)")
+            ax.set_title(f"{mode}: E_d(A_t) under TAD; dotted: our optimum")
+            h1, l1 = ax.get_legend_handles_labels()
+            h2, l2 = ax2.get_legend_handles_labels()
+            ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
         ax = axes[2]
         rp = summary["rp_attack"]
         k = rp["n_lying_uploaders"]
-        for key, lab in (("tad_m", "TAD"), ("tad_rp_m", "TAD + RP (honest uploads)"),
-                         ("tad_rp_falsified_reputation_m", "TAD + RP (k lying uploads)"),
-                         ("no_attack_m", "no attack")):
-            ax.plot(k, rp[key], marker="o", label=lab)
+        for i, (key, lab) in enumerate((("tad_m", "TAD"),
+                                        ("tad_rp_m", "TAD + RP (honest uploads)"),
+                                        ("tad_rp_falsified_reputation_m",
+                                         "TAD + RP (k lying uploads)"),
+                                        ("no_attack_m", "no attack"))):
+            ax.plot(k, rp[key], label=lab, **style.series(i + 1))
         ax.set_xlabel("malicious uploaders lying (of 10)")
         ax.set_ylabel("victim mean error (m)")
         ax.set_title("attack on RP (stalking, bias)")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
         fig.tight_layout()
-        out_dir.mkdir(parents=True, exist_ok=True)
-        p = out_dir / "optimal_attack.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "optimal_attack")]

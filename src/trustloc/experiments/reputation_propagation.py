@@ -133,10 +133,7 @@ class ReputationPropagation(Experiment):
                 "rp_gain_over_tad": 1.0 - main["tad_rp"] / main["tad"]}
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from ..report import paper, style
 
         curves: dict = {}
         for r in rows:
@@ -148,34 +145,34 @@ class ReputationPropagation(Experiment):
             v[0] += r["error_m"] * r["runs"]
             v[1] += r["runs"]
         shares = sorted({s for s, _ in curves}, reverse=True)
-        fig, axes = plt.subplots(1, len(shares), figsize=(6 * len(shares), 4.3), squeeze=False)
+        fig, axes = style.subplots(1, len(shares), figsize=(6 * len(shares), 4.3),
+                                   squeeze=False)
         labels = {"no_attack": "no attacks", "no_detection": "without TAD", "tad": "TAD",
                   "tad_rp": "TAD + RP", "tad_rp_falsified_reputation":
                   "TAD + RP, falsified reputations"}
-        colors = {"no_attack": "0.5", "no_detection": "k", "tad": "tab:red",
-                  "tad_rp": "tab:blue", "tad_rp_falsified_reputation": "tab:purple"}
         for ax, s in zip(axes[0], shares):
             means = summary["error_m_by_share"].get(f"{s:.1f}", {})
-            for k in CONFIGS:
+            for i, k in enumerate(CONFIGS):
                 if (s, k) not in curves:
                     continue
                 c = curves[(s, k)]
                 t = np.array(sorted(c))
-                ax.plot(t, [c[i][0] / c[i][1] for i in t], color=colors[k],
-                        ls="--" if k == "no_attack" else "-",
+                st = style.series(i)
+                ax.plot(t, [c[j][0] / c[j][1] for j in t], color=st["color"], ls=st["ls"],
+                        marker=st["marker"], markevery=max(1, len(t) // 8),
                         label=f"{labels[k]} ({means.get(k, np.nan):.2f} m)")
-            ax.set_xlabel("time step")
+            if s == PAPER_SHARE and shares:
+                t_all = sorted({j for (sh, _), c in curves.items() if sh == s for j in c})
+                if t_all:
+                    for k in ("no_detection", "tad", "tad_rp"):
+                        pv = paper.PERFORMTP_ERROR_M[k]
+                        style.mark_paper(ax, pv, span=(t_all[len(t_all) * 3 // 4], t_all[-1]),
+                                         label=f"paper {labels[k]} {pv:.2f} m"
+                                               + (" (tab:performTP)" if k == "tad" else ""))
+            ax.set_xlabel("time step index (steps of the scenario's Δt)")
             ax.set_ylabel("mean localization error (m)")
             ax.set_title(f"stalking bias attack, {int(round(100 * s))} % malicious"
                          + (" (paper's setting)" if s == PAPER_SHARE else ""))
-            ax.grid(True, alpha=0.3)
-            if s == PAPER_SHARE:
-                ax.legend(fontsize=8, loc="center right", bbox_to_anchor=(1.0, 0.36),
-                          framealpha=0.9)
-            else:
-                ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
+            ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
         fig.tight_layout()
-        p = Path(out_dir) / "reputation_propagation.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "reputation_propagation")]

@@ -186,31 +186,23 @@ class SpatialDistribution(Experiment):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        out_dir = Path(out_dir)
         r_z = summary["r_z_m"]
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-        markers = {"ls": "o", "wls": "s", "l1": "^", "gd": "D", "gn": "v"}
-        for m in METHODS:
-            axes[0].plot(r_z, summary["mean_error_m"][m], marker=markers[m], label=LABELS[m])
-            axes[1].plot(r_z, summary["rmse_m"][m], marker=markers[m], label=LABELS[m])
+        fig, axes = style.subplots(1, 2, figsize=(11, 4.2))
+        for i, m in enumerate(METHODS):
+            axes[0].plot(r_z, summary["mean_error_m"][m], label=LABELS[m], **style.series(i + 1))
+            axes[1].plot(r_z, summary["rmse_m"][m], label=LABELS[m], **style.series(i + 1))
         for ax in axes:
             ax.set_xlabel("altitude range $R_z$ (m)")
-            ax.grid(alpha=0.3)
-        axes[0].set_ylabel("mean error (m)")
+        axes[0].set_ylabel("mean Euclidean error (m)")
         axes[0].set_title("fig:errorsp — mean Euclidean error")
-        axes[1].plot(r_z, summary["crlb_scaled_rmse_m"], "k--", label="√CRLB scaled")
-        axes[1].plot(r_z, summary["crlb_rmse_m"], "k:", label="√CRLB (unscaled)")
+        style.draw_crlb(axes[1], r_z, summary["crlb_scaled_rmse_m"], label="√CRLB, scaled")
+        style.draw_crlb(axes[1], r_z, summary["crlb_rmse_m"], label="√CRLB, unscaled",
+                        ls=":", lw=1.6)
         axes[1].set_ylabel("RMSE (m)")
-        axes[1].set_title("RMSE against √CRLB")
-        axes[0].legend(fontsize=8)
-        axes[1].legend(fontsize=8)
+        axes[1].set_title("RMSE against √CRLB (as in fig:errorsp)")
+        axes[0].legend(fontsize=7)
+        axes[1].legend(fontsize=7)
         fig.tight_layout()
-        path = out_dir / "spatial_distribution.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        return [path]
+        return [style.save(fig, out_dir, "spatial_distribution")]

@@ -107,38 +107,32 @@ class TADSensitivity(Experiment):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
+        fig, axes = style.subplots(2, 2, figsize=(11, 7.5), sharex=True)
         panels = (("P_d", "bias", "(a) detection rate, bias"),
                   ("P_d", "manipulation", "(b) detection rate, manipulation"),
                   ("P_f", "bias", "(c) false-alarm rate, bias"),
                   ("P_f", "manipulation", "(d) false-alarm rate, manipulation"))
-        colors = {"0.14": "tab:blue", "0.28": "tab:red"}
-        styles = {"200": "--", "800": "-"}
         for ax, (q, mode, title) in zip(axes.ravel(), panels):
+            i = 0
             for pk, byat in summary[q][mode].items():
                 for ak, curve in byat.items():
                     th = [float(k) for k in curve]
                     lab = (f"p_a={pk}, A_t={ak}" + (f" (B̃={float(ak) * BIAS_PER_AT:g} m)"
                                                     if mode == "bias" else ""))
-                    ax.plot(th, list(curve.values()), marker="o", ms=3, color=colors[pk],
-                            ls=styles[ak], label=lab)
+                    ax.plot(th, list(curve.values()), ms=3, label=lab, **style.series(i + 1))
+                    i += 1
             if q == "P_f":
                 for pk, curve in summary["P_f_no_attack"].items():
                     ax.plot([float(k) for k in curve], list(curve.values()), color="0.5",
-                            lw=1, ls=":", label="no attack" if pk == "0.14" else None)
+                            lw=1, ls=":", marker="none",
+                            label="no attack" if pk == "0.14" else None)
             ax.set_title(title)
-            ax.set_ylabel(q.replace("_", ""))
-            ax.grid(True, alpha=0.3)
+            ax.set_ylabel(("detection rate P_d" if q == "P_d" else "false-alarm rate P_f")
+                          + " (share)")
             ax.legend(fontsize=7)
         for ax in axes[1]:
-            ax.set_xlabel("confidence threshold ε^t")
+            ax.set_xlabel("confidence threshold ε^t (probability)")
         fig.tight_layout()
-        p = Path(out_dir) / "tad_sensitivity.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "tad_sensitivity")]

@@ -226,8 +226,10 @@ class ErrorTable:
         Parameters
         ----------
         range_m : array_like, shape (...)
-            Range of each link in m, >= 0. The target passes its *measured* range d° (it
-            does not know the true distance); the table itself is indexed by true distance.
+            Range of each link in m, any finite value. The target passes its *measured*
+            range d° (it does not know the true distance); the table itself is indexed by
+            true distance, which is >= 0, so a negative measured range (possible under
+            additive noise near an anchor) is looked up at distance 0.
         sigma_p_m : array_like, broadcast to ``range_m``
             Broadcast position-error level σ_p (m), >= 0.
 
@@ -236,7 +238,7 @@ class ErrorTable:
         mu_f_m, sigma_f_m : ndarray, broadcast shape
         """
         func = "ErrorTable.lookup"
-        r = as_float_array(range_m, func, "range_m", nonneg=True)
+        r = np.maximum(as_float_array(range_m, func, "range_m"), 0.0)
         sp = as_float_array(sigma_p_m, func, "sigma_p_m", nonneg=True)
         try:
             r, sp = np.broadcast_arrays(r, sp)
