@@ -117,33 +117,28 @@ class ThresholdSweep(Experiment):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        import matplotlib
+        from ..report import paper, style
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+        lo, hi = paper.value("fig:ERRinopt_ep.optimal_threshold").value
+        fig, axes = style.subplots(1, 2, figsize=(11, 4.2))
         base = summary["baseline_error_m"]
         for ax, mode, at in ((axes[0], "manipulation", f"A_t = {MANIPULATION_AT:g}"),
                              (axes[1], "bias", f"A_t = {BIAS_AT:g}")):
             e = summary["error_m"][mode]
             th = [float(k) for k in e]
-            ax.plot(th, list(e.values()), "o-", color="tab:red", label="TAD")
+            ax.plot(th, list(e.values()), label="TAD", **style.series(1))
             ax.axhline(base["no_attack"], color="0.5", ls="--",
                        label=f"no attack ({base['no_attack']:.2f} m)")
             nt = base[f"no_tad_{mode}"]
-            ax.axhline(nt, color="k", ls=":", label=f"no TAD ({nt:.2f} m)")
+            ax.axhline(nt, color="k", ls="-.", label=f"no TAD ({nt:.2f} m)")
             opt = summary["optimal_threshold"][mode]
-            ax.axvline(opt, color="tab:red", alpha=0.4, label=f"optimum ε^t = {opt:.2f}")
-            ax.axvspan(0.89, 0.95, color="tab:orange", alpha=0.12,
-                       label="paper's optimum range")
-            ax.set_xlabel("confidence threshold ε^t")
+            ax.axvline(opt, color=style.COLORS[1], lw=2, alpha=0.6,
+                       label=f"our optimum ε^t = {opt:.2f}")
+            ax.axvspan(lo, hi, facecolor="none", edgecolor="0.45", hatch="///", lw=0.8,
+                       label=f"paper's optimum range [{lo:g}, {hi:g}] (fig:ERRinopt_ep)")
+            ax.set_xlabel("confidence threshold ε^t (probability)")
             ax.set_ylabel("mean localization error (m)")
             ax.set_title(f"{mode}, {at}, p_a = {P_A}")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
+            ax.legend(fontsize=7)
         fig.tight_layout()
-        p = Path(out_dir) / "threshold_sweep.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        return [p]
+        return [style.save(fig, out_dir, "threshold_sweep")]
