@@ -20,6 +20,13 @@ from trustloc.errors import ConfigError
 CLASSES = [
     ("trustloc.models.ranging", "RangingModel"),
     ("trustloc.models.position", "PositionErrorModel"),
+    ("trustloc.estimators.ls", "LSParams"),
+    ("trustloc.estimators.wls", "WLSParams"),
+    ("trustloc.estimators.l1", "ADMMParams"),
+    ("trustloc.estimators.gd", "GDParams"),
+    ("trustloc.estimators.gn", "GNParams"),
+    ("trustloc.estimators.magd", "MAGDParams"),
+    ("trustloc.estimators.magd", "GDTrackerParams"),
 ]
 
 
@@ -68,6 +75,12 @@ BAD = [
     ("trustloc.models.ranging", "RangingModel", "log_base", "2"),
     ("trustloc.models.position", "PositionErrorModel", "low", -0.1),
     ("trustloc.models.position", "PositionErrorModel", "sigma_p_reading", "power"),
+    ("trustloc.estimators.ls", "LSParams", "geometry_rtol", 1.0),
+    ("trustloc.estimators.l1", "ADMMParams", "max_iter", 0),
+    ("trustloc.estimators.gd", "GDParams", "beta", 1.0),
+    ("trustloc.estimators.gn", "GNParams", "lambda_up", 1.0),
+    ("trustloc.estimators.magd", "MAGDParams", "alpha_max", -1.0),
+    ("trustloc.estimators.magd", "MAGDParams", "loss", "median"),
 ]
 
 
@@ -85,3 +98,13 @@ def test_relation_ranging_sigma_bounds():
     with pytest.raises(ConfigError, match="'sigma_r_max_db' parameter of RangingModel must be "
                                           ">= sigma_r_min_db"):
         rm(sigma_r_min_db=3.0)
+
+
+def test_integer_fields_reject_floats_and_optional_accepts_none():
+    from trustloc.estimators.magd import MAGDParams
+
+    with pytest.raises(ConfigError, match="'window' parameter of MAGDParams must be an integer"):
+        MAGDParams(window=2.0)
+    assert MAGDParams(alpha_max=None).alpha_max is None
+    back = from_dict(MAGDParams, tomllib.loads(to_toml(MAGDParams(alpha_max=50.0))))
+    assert back.alpha_max == 50.0

@@ -18,7 +18,7 @@ import pytest
 from scipy.optimize import linprog
 
 from trustloc import Status
-from trustloc.errors import GeometryError, InputError
+from trustloc.errors import ConfigError, GeometryError, InputError
 from trustloc.estimators import (
     METHODS,
     ADMMParams,
@@ -277,9 +277,9 @@ def test_bad_parameter_errors(rng):
         estimate(a, d, method="gn", max_iter=0)
     with pytest.raises(InputError, match="'x0' parameter of gd"):
         estimate(a, d, method="gd", x0=[1.0, 2.0])
-    with pytest.raises(InputError, match="'beta' parameter of GDParams"):
+    with pytest.raises(ConfigError, match="'beta' parameter of GDParams"):
         GDParams(beta=1.5)
-    with pytest.raises(InputError, match="'geometry_rtol' parameter of LSParams"):
+    with pytest.raises(ConfigError, match="'geometry_rtol' parameter of LSParams"):
         LSParams(geometry_rtol=0.0)
 
 

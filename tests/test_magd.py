@@ -5,7 +5,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from trustloc.errors import InputError
+from trustloc.errors import ConfigError, InputError
 from trustloc.estimators.magd import (
     GDTrackerParams,
     MAGDParams,
@@ -62,6 +62,27 @@ def test_zero_noise_converges_from_every_start(rng, init):
     assert np.linalg.norm(est.position_m - truth, axis=1).max() < 1e-2
 
 
+def test_l1_gradient_exact_at_zero_noise_and_robust_to_one_outlier(rng):
+    # zero noise: both gradients find the truth; one range 80 m too long: the L1 direction
+    # (eq:optimize's loss) stays much closer to the truth than the residual-weighted L2 one
+    links, truth = _links(rng, B=6, N=12)
+    for grad in ("l1", "l2"):
+        state = magd_init(6)
+        for _ in range(15):
+            est, state = magd_step(state, links, MAGDParams(gradient=grad, max_iter=60))
+        assert np.linalg.norm(est.position_m - truth, axis=1).max() < 1e-2, grad
+    r = links.range_m.copy()
+    r[:, 0] += 80.0
+    bad = Links.create(links.anchor_pos_m, r, links.sigma_p_m, links.mask)
+    err = {}
+    for grad in ("l1", "l2"):
+        state = magd_init(6)
+        for _ in range(15):
+            est, state = magd_step(state, bad, MAGDParams(gradient=grad, max_iter=60))
+        err[grad] = np.linalg.norm(est.position_m - truth, axis=1)
+    assert np.median(err["l1"]) < 0.5 * np.median(err["l2"])
+
+
 def test_fixed_step_tracker_converges_and_keeps_alpha(rng):
     links, truth = _links(rng, B=5, N=10)
     p = GDTrackerParams(alpha0=1.5)
@@ -80,7 +101,8 @@ def test_fixed_step_tracker_converges_and_keeps_alpha(rng):
 @pytest.mark.parametrize("kw", [
     {}, {"loss": "signed"}, {"loss": "mean_sq"}, {"step_per_anchor": True},
     {"carry_inner_rate": True}, {"init": "ls"}, {"init": "centroid"}, {"window": 2},
-    {"alpha_max": 50.0, "momentum": 0.3}])
+    {"alpha_max": 50.0, "momentum": 0.3}, {"gradient": "l1"},
+    {"gradient": "l1", "loss": "signed"}])
 def test_kernel_equals_numpy_reference(rng, kw):
     p = MAGDParams(**kw)
     B, N = 12, 9
@@ -109,9 +131,9 @@ def test_kernel_equals_numpy_reference(rng, kw):
             assert e_k.status[0] == Status.TOO_FEW_ANCHORS
 
 
-@pytest.mark.parametrize("cost", ["l1", "magd"])
-def test_fixed_tracker_kernel_equals_reference(rng, cost):
-    p = GDTrackerParams(alpha0=0.7, cost=cost)
+@pytest.mark.parametrize("gradient", ["l1", "l2"])
+def test_fixed_tracker_kernel_equals_reference(rng, gradient):
+    p = GDTrackerParams(alpha0=0.7, gradient=gradient)
     B, N = 10, 8
     s_k, s_r = magd_init(B), magd_init(B)
     for _ in range(5):
@@ -239,7 +261,7 @@ def test_moving_target_is_tracked(rng):
     ({"window": 0}, "window"), ({"init": "origin"}, "init"), ({"alpha_max": -1.0}, "alpha_max"),
 ])
 def test_bad_params_raise(kw, match):
-    with pytest.raises(InputError, match=match):
+    with pytest.raises(ConfigError, match=match):
         MAGDParams(**kw)
 
 
@@ -265,7 +287,9 @@ def test_bad_inputs_raise(rng):
         magd_init(0)
     with pytest.raises(InputError, match="'x0_m'"):
         magd_init(3, np.zeros((2, 3)))
-    with pytest.raises(InputError, match="'alpha0'"):
+    with pytest.raises(ConfigError, match="'alpha0'"):
         GDTrackerParams(alpha0=0.0)
-    with pytest.raises(InputError, match="'cost'"):
-        GDTrackerParams(cost="l2")
+    with pytest.raises(ConfigError, match="'gradient'"):
+        GDTrackerParams(gradient="l3")
+    with pytest.raises(ConfigError, match="'gradient'"):
+        MAGDParams(gradient="huber")

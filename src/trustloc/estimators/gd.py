@@ -19,16 +19,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_choice, check_in_range, check_positive
+from .._validate import check_choice
+from ..config import Config, param
 from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, check_rtol, finish, outputs, prepare, resolve_params
+from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
 from .ls import BACKENDS
 
 INITS = ("centroid", "ls")
 
 
 @dataclass(frozen=True)
-class GDParams:
+class GDParams(Config):
     """Parameters of :func:`gd` (Sec. V-B: K_max = 50, [α₀, β] = [1.5, 0.8], θ_GD = 1e-5).
 
     Attributes
@@ -49,21 +50,15 @@ class GDParams:
         See :class:`~trustloc.estimators.ls.LSParams`.
     """
 
-    max_iter: int = 50
-    alpha0: float = 1.5
-    beta: float = 0.8
-    tol: float = 1e-5
-    init: str = "centroid"
-    reject_increase: bool = True
-    geometry_rtol: float = GEOMETRY_RTOL
-
-    def __post_init__(self):
-        check_positive(self.max_iter, "GDParams", "max_iter", integer=True)
-        check_positive(self.alpha0, "GDParams", "alpha0")
-        check_in_range(self.beta, 0.0, 1.0, "GDParams", "beta", lo_open=True, hi_open=True)
-        check_positive(self.tol, "GDParams", "tol")
-        check_choice(self.init, INITS, "GDParams", "init")
-        check_rtol(self.geometry_rtol, "GDParams")
+    max_iter: int = param(50, gt=0, doc="K_max, maximum iterations")
+    alpha0: float = param(1.5, gt=0.0, unit="m", doc="initial step length α₀")
+    beta: float = param(0.8, gt=0.0, lt=1.0, doc="discount β applied to α on a cost increase")
+    tol: float = param(1e-5, gt=0.0, unit="m", doc="θ_GD, threshold on the decrease of f and α")
+    init: str = param("centroid", choices=INITS, reading=True,
+                      doc="starting point when no x0 is given (not stated in the paper)")
+    reject_increase: bool = param(True, doc="undo a step that increased f (else only shrink α)")
+    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = None,

@@ -33,14 +33,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_choice, check_positive
+from .._validate import check_choice
+from ..config import Config, param
 from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, check_rtol, finish, outputs, prepare, resolve_params, weights
+from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params, weights
 from .ls import BACKENDS
 
 
 @dataclass(frozen=True)
-class GNParams:
+class GNParams(Config):
     """Parameters of :func:`gn` (not in the paper; chosen for full convergence).
 
     Attributes
@@ -58,26 +59,14 @@ class GNParams:
         See :class:`~trustloc.estimators.ls.LSParams`.
     """
 
-    max_iter: int = 50
-    tol: float = 1e-7
-    lambda0: float = 1e-3
-    lambda_up: float = 10.0
-    lambda_down: float = 10.0
-    second_order: bool = True
-    geometry_rtol: float = GEOMETRY_RTOL
-
-    def __post_init__(self):
-        check_positive(self.max_iter, "GNParams", "max_iter", integer=True)
-        check_positive(self.tol, "GNParams", "tol")
-        check_positive(self.lambda0, "GNParams", "lambda0", strict=False)
-        for name in ("lambda_up", "lambda_down"):
-            v = getattr(self, name)
-            check_positive(v, "GNParams", name)
-            if v <= 1.0:
-                from ..errors import bad_param
-
-                raise bad_param("GNParams", name, "> 1", v)
-        check_rtol(self.geometry_rtol, "GNParams")
+    max_iter: int = param(50, gt=0, doc="maximum Levenberg–Marquardt iterations")
+    tol: float = param(1e-7, gt=0.0, doc="relative step tolerance (‖δ‖ ≤ tol·L)")
+    lambda0: float = param(1e-3, ge=0.0, doc="initial LM damping relative to tr(H)/3")
+    lambda_up: float = param(10.0, gt=1.0, doc="factor increasing the LM damping")
+    lambda_down: float = param(10.0, gt=1.0, doc="factor decreasing the LM damping")
+    second_order: bool = param(True, doc="exact Hessian where positive definite (Newton–LM)")
+    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,

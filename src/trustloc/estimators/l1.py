@@ -25,14 +25,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._validate import check_choice, check_positive
+from .._validate import check_choice
+from ..config import Config, param
 from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, check_rtol, finish, outputs, prepare, resolve_params
+from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
 from .ls import BACKENDS
 
 
 @dataclass(frozen=True)
-class ADMMParams:
+class ADMMParams(Config):
     """Parameters of :func:`l1` (Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3).
 
     Attributes
@@ -47,16 +48,11 @@ class ADMMParams:
         See :class:`~trustloc.estimators.ls.LSParams`.
     """
 
-    max_iter: int = 300
-    rho: float = 0.3
-    tol: float = 1e-3
-    geometry_rtol: float = GEOMETRY_RTOL
-
-    def __post_init__(self):
-        check_positive(self.max_iter, "ADMMParams", "max_iter", integer=True)
-        check_positive(self.rho, "ADMMParams", "rho")
-        check_positive(self.tol, "ADMMParams", "tol")
-        check_rtol(self.geometry_rtol, "ADMMParams")
+    max_iter: int = param(300, gt=0, doc="K_max, maximum ADMM iterations")
+    rho: float = param(0.3, gt=0.0, unit="1/m²", doc="ADMM penalty ρ (soft threshold 1/ρ)")
+    tol: float = param(1e-3, gt=0.0, doc="θ_LN, relative primal/dual residual tolerance")
+    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,

@@ -21,14 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import check_choice
+from ..config import Config, param
 from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, check_rtol, finish, outputs, prepare, resolve_params
+from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
 
 BACKENDS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
-class LSParams:
+class LSParams(Config):
     """Parameters of :func:`ls` (Sec. V-A; no tunable constants in the paper).
 
     Attributes
@@ -38,10 +39,8 @@ class LSParams:
         anchors count as collinear/coplanar (see :mod:`trustloc.estimators._common`).
     """
 
-    geometry_rtol: float = GEOMETRY_RTOL
-
-    def __post_init__(self):
-        check_rtol(self.geometry_rtol, "LSParams")
+    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 def _run_linear(func, prob, weights, rtol, method, backend):

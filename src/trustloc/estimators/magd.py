@@ -52,36 +52,29 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from .._validate import as_float_array, check_choice, check_in_range, check_positive
+from .._validate import as_float_array, check_positive
+from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..types import Estimate, Links
 
 __all__ = ["MAGDParams", "GDTrackerParams", "MAGDState", "magd_init", "magd_step",
-           "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GD_COSTS"]
+           "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GRADIENT_READINGS"]
 
 #: readings of the loss D̄ of Step 2 (PAPER-NOTES §9)
 LOSS_READINGS = ("mean_abs", "signed", "mean_sq")
 #: where p̂ starts at t = 0 when no x0 is given
 INIT_READINGS = ("centroid", "first_anchor", "nearest_anchor", "ls")
 _INIT_CODE = {"centroid": 0, "first_anchor": 1, "nearest_anchor": 2, "ls": 0}
-#: costs of the fixed-step GD tracker
-GD_COSTS = ("l1", "magd")
+#: readings of the descent direction, shared by MAGD and the fixed-step GD tracker
+GRADIENT_READINGS = ("l1", "l2")
 
 _LOSS_CODE = {"mean_abs": 0, "signed": 1, "mean_sq": 2}
 _MODE_MAGD, _MODE_FIXED = 0, 1
 _GRAD_L2, _GRAD_L1 = 0, 1
 
 
-def _check_common(p, func: str) -> None:
-    check_positive(p.max_iter, func, "max_iter", integer=True)
-    check_positive(p.tol, func, "tol", strict=False)
-    check_positive(p.momentum, func, "momentum", strict=False)
-    check_positive(p.min_anchors, func, "min_anchors", integer=True)
-    check_choice(p.init, INIT_READINGS, func, "init")
-
-
 @dataclass(frozen=True)
-class MAGDParams:
+class MAGDParams(Config):
     """Parameters of MAGD (``tab:setup1``, "MGAD" block, and Steps 1–4 of Sec. V-C).
 
     Attributes
@@ -145,44 +138,46 @@ class MAGDParams:
         anchors' positions; ``"ls"``: the linear LS solution of Sec. V-A (centroid where
         it is rank-deficient). MAGD's Step 1 rate makes it much less sensitive to this
         than the fixed-step trackers with small α0 (docs/repro/magd.md).
+    gradient : {"l2", "l1"}
+        The descent direction of Step 2 (one key shared with :class:`GDTrackerParams`).
+        ``"l2"`` (default): ``alg:MAGD`` line 4 / ``eq:MAGDref`` as printed,
+        G = Σ c_n (p̂ − p°_n)/d̂_n · e_n — the gradient of ½ Σ c_n e_n², an L2 loss, whose
+        links pull in proportion to their residual. ``"l1"``: the (sub-)gradient of the
+        loss the text states, f = Σ |‖p°_n − p̂‖ − d°_n| (Sec. V-C and ``eq:optimize``),
+        with the same weights c_n = w^f_n r_n as D̄: G = Σ c_n (p̂ − p°_n)/d̂_n · sign(e_n),
+        every link pulls with its weight only (a falsified link with a 60–110 m residual
+        no longer dominates). Evidence for the default: docs/reproduction.md.
     """
 
-    eps_max: float = 50.0
-    eps_min: float = 5.0
-    beta1: float = 0.5
-    beta2: float = 0.05
-    momentum: float = 1e-5
-    tol: float = 1e-8
-    max_iter: int = 30
-    stable_ratio: float = 0.3
-    rho_threshold: float = 1.3
-    window: int = 5
-    loss: str = "mean_abs"
-    step_per_anchor: bool = False
-    carry_inner_rate: bool = False
-    alpha_max: float | None = None
-    v_floor_m: float = 1e-6
-    min_anchors: int = 4
-    init: str = "first_anchor"
-
-    def __post_init__(self):
-        f = "MAGDParams"
-        check_positive(self.eps_max, f, "eps_max")
-        check_positive(self.eps_min, f, "eps_min")
-        check_in_range(self.beta1, 0.0, 1.0, f, "beta1", lo_open=True, hi_open=True)
-        check_positive(self.beta2, f, "beta2", strict=False)
-        check_positive(self.stable_ratio, f, "stable_ratio", strict=False)
-        check_positive(self.rho_threshold, f, "rho_threshold")
-        check_positive(self.window, f, "window", integer=True)
-        check_choice(self.loss, LOSS_READINGS, f, "loss")
-        if self.alpha_max is not None:
-            check_positive(self.alpha_max, f, "alpha_max")
-        check_positive(self.v_floor_m, f, "v_floor_m")
-        _check_common(self, f)
+    eps_max: float = param(50.0, gt=0.0, doc="step-size threshold ε_max (Step 1)")
+    eps_min: float = param(5.0, gt=0.0, doc="step-size threshold ε_min (Steps 1 and 3)")
+    beta1: float = param(0.5, gt=0.0, lt=1.0, doc="discount of α̂ when the loss rises (Step 2)")
+    beta2: float = param(0.05, ge=0.0, doc="decrement of α after a stable time step (Step 3)")
+    momentum: float = param(1e-5, ge=0.0, doc="heavy-ball momentum m (alg:MAGD m*p̂)")
+    tol: float = param(1e-8, ge=0.0, doc="convergence threshold θ on the change of D̄")
+    max_iter: int = param(30, gt=0, doc="K, iterations per time step")
+    stable_ratio: float = param(0.3, ge=0.0, doc="Step 3 threshold on |D̄_t − D̿|/D̿")
+    rho_threshold: float = param(1.3, gt=0.0, doc="Step 4 threshold on ρ")
+    window: int = param(5, gt=0, reading=True,
+                        doc="smoothing window φ of Step 4 in time steps (not given)")
+    loss: str = param("mean_abs", choices=LOSS_READINGS, reading=True,
+                      doc="reading of the loss D̄ of Step 2")
+    step_per_anchor: bool = param(False, reading=True,
+                                  doc="move by α̂/n per iteration as printed (else by α̂)")
+    carry_inner_rate: bool = param(False, reading=True,
+                                   doc="α_{t+1} starts from the Step-2-reduced α̂_{t,K}")
+    alpha_max: float | None = param(None, gt=0.0, reading=True, unit="m",
+                                    doc="cap on α after Step 4 (none: the Step-1 rate)")
+    v_floor_m: float = param(1e-6, gt=0.0, unit="m", doc="floor on V_t in Step 4")
+    min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged")
+    init: str = param("first_anchor", choices=INIT_READINGS, reading=True,
+                      doc="start point at t = 0 when no x0 is given")
+    gradient: str = param("l2", choices=GRADIENT_READINGS, reading=True,
+                          doc="descent direction of Step 2: printed L2 gradient or L1 sub-gradient")
 
 
 @dataclass(frozen=True)
-class GDTrackerParams:
+class GDTrackerParams(Config):
     """Fixed-step GD tracker, the baseline of ``tab:simuMAGD`` (Subsec. V-B and V-D).
 
     At every time step the iteration starts from the previous estimate with step α0 and
@@ -200,32 +195,28 @@ class GDTrackerParams:
         static GD uses 50).
     tol : float
         Convergence threshold θ_GD = 1e-5 (Sec. V-B) on the change of the loss.
-    cost : {"l1", "magd"}
-        ``"l1"`` (default): the GD of Sec. V-B on f = Σ_n |‖p°_n − p‖ − d°_n| (sub-gradient
-        Σ sign(e_n) u_n, no σ^f weights, no μ^f, loss (1/n) f); ``"magd"``: exactly MAGD's
-        weighted gradient and loss, only the step-size rule differs. Reputation weights
-        multiply the links in both.
+    gradient : {"l1", "l2"}
+        The same key as :attr:`MAGDParams.gradient`. ``"l1"`` (default): the GD of Sec. V-B
+        on f = Σ_n |‖p°_n − p‖ − d°_n| (``eq:optimize``; sub-gradient Σ sign(e_n) u_n, no
+        σ^f weights, no μ^f, loss (1/n) f); ``"l2"``: exactly MAGD's residual-weighted
+        gradient of ``alg:MAGD`` with w^f and μ^f (formerly ``cost="magd"``), only the
+        step-size rule differs. Reputation weights multiply the links in both.
     momentum : float
         Heavy-ball momentum (0: Sec. V-B has none).
     min_anchors, init
         As in :class:`MAGDParams`.
     """
 
-    alpha0: float = 1.5
-    beta: float = 0.8
-    max_iter: int = 30
-    tol: float = 1e-5
-    cost: str = "l1"
-    momentum: float = 0.0
-    min_anchors: int = 4
-    init: str = "first_anchor"
-
-    def __post_init__(self):
-        f = "GDTrackerParams"
-        check_positive(self.alpha0, f, "alpha0")
-        check_in_range(self.beta, 0.0, 1.0, f, "beta", lo_open=True, hi_open=True)
-        check_choice(self.cost, GD_COSTS, f, "cost")
-        _check_common(self, f)
+    alpha0: float = param(1.5, gt=0.0, unit="m", doc="initial step α0")
+    beta: float = param(0.8, gt=0.0, lt=1.0, doc="discount factor β on a loss increase")
+    max_iter: int = param(30, gt=0, doc="iterations per time step")
+    tol: float = param(1e-5, ge=0.0, doc="convergence threshold θ_GD on the change of the loss")
+    gradient: str = param("l1", choices=GRADIENT_READINGS, reading=True,
+                          doc="descent direction: Sec. V-B's L1 sub-gradient or MAGD's L2 gradient")
+    momentum: float = param(0.0, ge=0.0, doc="heavy-ball momentum (0: Sec. V-B has none)")
+    min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged")
+    init: str = param("first_anchor", choices=INIT_READINGS, reading=True,
+                      doc="start point at t = 0 when no x0 is given")
 
 
 @dataclass(frozen=True)
@@ -346,7 +337,7 @@ def magd_init(batch: int, x0_m=None, *, params: MAGDParams | None = None) -> MAG
 # --------------------------------------------------------------------------------------
 # the fused kernel
 # --------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _step_kernel(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init,
                  anchors, ranges, valid, rep, mu, sig,
                  mode, loss_code, grad_code, step_per_anchor, carry,
@@ -395,10 +386,7 @@ def _step_kernel(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt,
             continue
         for j in range(N):
             if valid[b, j]:
-                if grad_code == 0:
-                    c[j] = smax / sig[b, j] * rep[b, j]
-                else:
-                    c[j] = rep[b, j]
+                c[j] = smax / sig[b, j] * rep[b, j]
             else:
                 c[j] = 0.0
         nf = float(n)
@@ -599,10 +587,7 @@ def _step_reference(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, 
     sig_v = np.where(valid, sig, 0.0)
     smax = sig_v.max(axis=1) if N else np.zeros(B)
     with np.errstate(divide="ignore", invalid="ignore"):
-        if grad_code == 0:
-            c = np.where(valid, smax[:, None] / np.where(valid, sig, 1.0) * rep, 0.0)
-        else:
-            c = np.where(valid, rep, 0.0)
+        c = np.where(valid, smax[:, None] / np.where(valid, sig, 1.0) * rep, 0.0)
     nsafe = np.where(ok, nf, 1.0)
     # start point
     finite0 = np.all(np.isfinite(pos), axis=1)
@@ -814,14 +799,15 @@ def _prepare(state: MAGDState, links: Links, params, reputation, mu_f_m, sigma_f
 def _scalars(params, mode: int) -> tuple:
     if mode == _MODE_MAGD:
         p: MAGDParams = params
-        return (_MODE_MAGD, _LOSS_CODE[p.loss], _GRAD_L2, bool(p.step_per_anchor),
+        grad = _GRAD_L1 if p.gradient == "l1" else _GRAD_L2
+        return (_MODE_MAGD, _LOSS_CODE[p.loss], grad, bool(p.step_per_anchor),
                 bool(p.carry_inner_rate), float(p.eps_max), float(p.eps_min),
                 float(p.beta1), float(p.beta2), float(p.momentum), float(p.tol),
                 int(p.max_iter), float(p.stable_ratio), float(p.rho_threshold),
                 -1.0 if p.alpha_max is None else float(p.alpha_max), float(p.v_floor_m),
                 int(p.min_anchors), 0.0, _INIT_CODE[p.init])
     g: GDTrackerParams = params
-    grad = _GRAD_L1 if g.cost == "l1" else _GRAD_L2
+    grad = _GRAD_L1 if g.gradient == "l1" else _GRAD_L2
     return (_MODE_FIXED, 0, grad, False, False, 1.0, 1.0, float(g.beta), 0.0,
             float(g.momentum), float(g.tol), int(g.max_iter), 0.0, 1.0, 1.0, 1.0,
             int(g.min_anchors), float(g.alpha0), _INIT_CODE[g.init])
@@ -917,13 +903,13 @@ def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | No
     the loss rises; ``p ← p − α g/‖g‖`` (Subsec. V-B). Same inputs and outputs as
     :func:`magd_step`; the state's ``alpha`` stays at α0 and Steps 3/4 bookkeeping (running
     means, window) is not used. ``mu_f_m``/``sigma_f_m`` are used only with
-    ``cost="magd"``.
+    ``gradient="l2"``.
     """
     params = GDTrackerParams() if params is None else params
     if not isinstance(params, GDTrackerParams):
         raise bad_param("gd_tracker_step", "params", "a GDTrackerParams",
                         type(params).__name__)
-    if params.cost == "l1":
+    if params.gradient == "l1":
         mu_f_m = None
         sigma_f_m = None
     arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "gd_tracker_step",

@@ -14,14 +14,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._validate import check_choice, check_positive
+from .._validate import check_choice
+from ..config import Config, param
 from ..errors import bad_param
-from ._common import GEOMETRY_RTOL, check_rtol, prepare, resolve_params, weights
+from ._common import GEOMETRY_RTOL, prepare, resolve_params, weights
 from .ls import BACKENDS, _run_linear
 
 
 @dataclass(frozen=True)
-class WLSParams:
+class WLSParams(Config):
     """Parameters of :func:`wls` (Sec. V-A).
 
     Attributes
@@ -33,12 +34,10 @@ class WLSParams:
         See :class:`~trustloc.estimators.ls.LSParams`.
     """
 
-    weight_power: float = 1.0
-    geometry_rtol: float = GEOMETRY_RTOL
-
-    def __post_init__(self):
-        check_positive(self.weight_power, "WLSParams", "weight_power", strict=False)
-        check_rtol(self.geometry_rtol, "WLSParams")
+    weight_power: float = param(1.0, ge=0.0, reading=True,
+                                doc="W = diag(σ_M^-weight_power): 1 as printed, 2 inverse variance")
+    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
