@@ -47,6 +47,7 @@ __all__ = [
     "fim_scaled",
     "fim_under_attack",
     "scale_matrix",
+    "SCALED_READINGS",
 ]
 
 ATTACK_MODES = MODES[1:]     # ("jamming", "bias", "manipulation")
@@ -235,26 +236,64 @@ def scale_matrix(r_z_m, d_max_m: float = 50.0) -> np.ndarray:
     return v[..., :, None] * v[..., None, :]
 
 
-def fim_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m: float = 50.0, mask=None):
-    """Scaled FIM ``I_s = I ∘ S`` (Sec. IV-C, ``eq:scalemat``), shape (..., 3, 3).
+#: readings of the scaled FIM of Sec. IV-C
+SCALED_READINGS = ("printed", "stretched")
 
-    ``r_z_m`` may be an array broadcast against the batch axes.
+
+def fim_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m: float = 50.0, mask=None, *,
+               reading: str = "printed"):
+    """Scaled FIM of Sec. IV-C, shape (..., 3, 3).
+
+    Parameters
+    ----------
+    anchor_pos_m, target_m, sigma_m, mask
+        As for :func:`fim`.
+    r_z_m : float or array_like
+        Altitude range R_z (m), broadcast against the batch axes.
+    d_max_m : float
+        Maximum anchor distance (m).
+    reading : {"printed", "stretched"}
+        ``"printed"`` (default): ``I_s = I ∘ S`` with S of ``eq:scalemat`` as printed —
+        only the numerators of ``eq:fim3D`` that contain z-differences are scaled (by s
+        and s²). This bound can fall below 9σ²/N, the floor every geometry of N links obeys
+        (tr(I⁻¹) >= 9/tr(I)), so it cannot equal the spherical benchmark it is meant to
+        match: a paper inconsistency. ``"stretched"``: s is applied to the altitude
+        differences *everywhere* they enter ``eq:fim3D`` ("where this feature is
+        involved", Sec. IV-C), including inside d²_kn — the FIM of the geometry stretched
+        to (x, y, s z).
     """
-    f = _fim_checked("fim_scaled", anchor_pos_m, target_m, sigma_m, mask)
+    func = "fim_scaled"
+    if reading not in SCALED_READINGS:
+        raise bad_param(func, "reading", f"one of {SCALED_READINGS}", repr(reading))
     S = scale_matrix(r_z_m, d_max_m)
+    if reading == "printed":
+        f = _fim_checked(func, anchor_pos_m, target_m, sigma_m, mask)
+        try:
+            np.broadcast_shapes(S.shape[:-2], f.shape[:-2])
+        except ValueError:
+            raise bad_param(func, "r_z_m", f"a scalar or an array broadcastable against "
+                            f"the batch shape {f.shape[:-2]}",
+                            f"shape {S.shape[:-2]}") from None
+        return f * S
+    a = as_float_array(anchor_pos_m, func, "anchor_pos_m", ndim_min=2, last=3)
+    t = as_float_array(target_m, func, "target_m", ndim_min=1, last=3)
+    s = np.sqrt(S[..., 2, 2])
+    diff = a - t[..., None, :]
     try:
-        np.broadcast_shapes(S.shape[:-2], f.shape[:-2])
+        sz = np.broadcast_to(s[..., None], diff.shape[:-1])
     except ValueError:
-        raise bad_param("fim_scaled", "r_z_m", f"a scalar or an array broadcastable against "
-                        f"the batch shape {f.shape[:-2]}", f"shape {S.shape[:-2]}") from None
-    return f * S
+        raise bad_param(func, "r_z_m", f"a scalar or an array broadcastable against the "
+                        f"batch shape {diff.shape[:-2]}", f"shape {s.shape}") from None
+    diff = np.concatenate([diff[..., :2], (diff[..., 2] * sz)[..., None]], axis=-1)
+    return _fim_checked(func, diff, np.zeros(3), sigma_m, mask)
 
 
 def crlb_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m: float = 50.0, mask=None, *,
-                singular_rtol: float = 1e-10):
-    """``tr(I_s⁻¹)`` (m²) of the scaled FIM; ``inf`` where singular."""
-    return crlb_from_fim(fim_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m, mask),
-                         singular_rtol=singular_rtol)
+                singular_rtol: float = 1e-10, reading: str = "printed"):
+    """``tr(I_s⁻¹)`` (m²) of the scaled FIM (:func:`fim_scaled`, ``reading``); ``inf``
+    where singular."""
+    return crlb_from_fim(fim_scaled(anchor_pos_m, target_m, sigma_m, r_z_m, d_max_m, mask,
+                                    reading=reading), singular_rtol=singular_rtol)
 
 
 # ------------------------------------------------------------------------------------------
