@@ -1,0 +1,484 @@
+"""Localise a target from a real measurement log: association, solvers, detectors.
+
+Real radios deliver one range at a time, a few per second per anchor, while the target
+moves. Two ways to use them (``LocalizeConfig``):
+
+* **epochs** (static solvers and MAGD): the ranges are associated into epochs, then each
+  epoch is solved. ``association="latest"`` (default): an epoch every ``epoch_s`` seconds of
+  the log's clock (from its first message), holding each anchor's latest range if it is at
+  most ``max_age_s`` old — a real-time receiver's policy (the dataset authors' LS node does
+  the same at 10 Hz with 0.3 s). ``association="sweep"``: an epoch closes just before an
+  anchor already in it reports again (each anchor at most once per epoch), at the time of
+  its last message.
+* **per range** (``method="ekf"``/``"ekf-h"``): every range updates a constant-velocity EKF
+  at its own time stamp; the track is reported on the same ``epoch_s`` grid.
+
+A range that jumps by more than ``jump_gate_m`` from its anchor's previous accepted range
+is dropped, unless ``jump_gate_max`` of them came in a row (then accepted): the authors'
+outlier rule; every drop is counted. Methods with the suffix ``-h`` use the known height
+``height_m`` as a prior (:mod:`trustloc.real.solvers`); the others are the package's 3-D
+estimators run through :class:`trustloc.Localizer` (four anchors needed per epoch).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import check_choice
+from ..errors import ConfigError, InputError, bad_param
+from ..types import Status
+from .solvers import ConstantErrorTable, RangeEKF, gn_height, ls_height
+
+__all__ = ["LocalizeConfig", "LocalizeResult", "METHODS", "HEIGHT_METHODS", "localize_log",
+           "ranges_of"]
+
+LOCALIZER_METHODS = ("ls", "wls", "gn", "gd", "l1", "magd", "gd_fixed")
+HEIGHT_METHODS = ("ls-h", "gn-h", "ekf-h")
+METHODS = LOCALIZER_METHODS + HEIGHT_METHODS + ("ekf",)
+ASSOCIATIONS = ("latest", "sweep")
+RANGE_SOURCES = ("range", "rssi")
+
+
+@dataclass(frozen=True)
+class LocalizeConfig:
+    """How :func:`localize_log` turns a log into a track (all times on the log's clock).
+
+    Attributes
+    ----------
+    method : str
+        One of :data:`METHODS`. ``"ekf-h"`` (default): per-range EKF with the height prior
+        — the best measured on the Hanyang cases (docs/real-data.md).
+    association : {"latest", "sweep"}
+        Epoch policy of the epoch methods (module docstring).
+    epoch_s : float
+        Epoch / output period (s).
+    max_age_s : float
+        Oldest range an epoch may hold (s, ``"latest"``).
+    jump_gate_m : float or None
+        Range-jump outlier gate (m); None disables it.
+    jump_gate_max : int
+        Consecutive jumps after which a range is accepted anyway.
+    height_m : float or None
+        Known target height in the anchors' frame (m); required by the ``-h`` methods.
+    height_sigma_m : float
+        Standard deviation of the height prior (m).
+    range_sigma_m : float
+        Range-error std σ of the radio (m): WLS/GN weights, EKF noise, TAD's σ^f.
+    range_bias_m : float
+        Mean range error μ of the radio (m; removed by the ``-h``/EKF solvers and TAD).
+    accel_sigma : float
+        EKF white-noise acceleration std (m/s²).
+    gate_chi2 : float
+        EKF innovation gate (normalised innovation squared).
+    gate_max_reject : int
+        EKF: consecutive gated ranges of one anchor after which one is taken.
+    anchor_sigma_m : float
+        σ_p of anchors when the log has no ``anchor_sigma_m`` (m).
+    ranges : {"range", "rssi"}
+        Use the log's ``range_m`` or ranges inverted from ``rssi_dbm`` with a RangingModel.
+    """
+
+    method: str = "ekf-h"
+    association: str = "latest"
+    epoch_s: float = 0.1
+    max_age_s: float = 0.3
+    jump_gate_m: float | None = 0.5
+    jump_gate_max: int = 5
+    height_m: float | None = None
+    height_sigma_m: float = 0.05
+    range_sigma_m: float = 0.1
+    range_bias_m: float = 0.0
+    accel_sigma: float = 1.0
+    gate_chi2: float = 16.0
+    gate_max_reject: int = 5
+    anchor_sigma_m: float = 0.0
+    ranges: str = "range"
+
+    def __post_init__(self):
+        f = "LocalizeConfig"
+        check_choice(self.method, METHODS, f, "method")
+        check_choice(self.association, ASSOCIATIONS, f, "association")
+        check_choice(self.ranges, RANGE_SOURCES, f, "ranges")
+        for name in ("epoch_s", "max_age_s", "height_sigma_m", "range_sigma_m",
+                     "accel_sigma", "gate_chi2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise bad_param(f, name, "a positive number", v, ConfigError)
+        for name in ("range_bias_m",):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise bad_param(f, name, "a finite number", v, ConfigError)
+        if not (math.isfinite(self.anchor_sigma_m) and self.anchor_sigma_m >= 0):
+            raise bad_param(f, "anchor_sigma_m", "a number >= 0", self.anchor_sigma_m,
+                            ConfigError)
+        if self.jump_gate_m is not None and not (math.isfinite(self.jump_gate_m)
+                                                 and self.jump_gate_m > 0):
+            raise bad_param(f, "jump_gate_m", "a positive number or None", self.jump_gate_m,
+                            ConfigError)
+        for name in ("jump_gate_max", "gate_max_reject"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise bad_param(f, name, "an integer >= 0", v, ConfigError)
+        if self.height_m is not None and not math.isfinite(self.height_m):
+            raise bad_param(f, "height_m", "a finite number or None", self.height_m,
+                            ConfigError)
+        if self.method in HEIGHT_METHODS and self.height_m is None:
+            raise bad_param(f, "height_m", f"a known height (m) for method {self.method!r}",
+                            None, ConfigError)
+
+    def replace(self, **kw) -> LocalizeConfig:
+        """A copy with some fields changed."""
+        return LocalizeConfig(**{**self.__dict__, **kw})
+
+
+@dataclass
+class LocalizeResult:
+    """A track and what produced it.
+
+    Attributes
+    ----------
+    t_s : (E,) epoch times on the log's clock
+    position_m : (E, 3) estimates (NaN where ``status`` is not OK/MAX_ITER)
+    status : (E,) int8 :class:`~trustloc.types.Status` codes
+    anchor_ids : list of str, the anchors (index of the id columns below)
+    rep_rows : dict of arrays ``t_s, anchor, reputation, flagged, message`` — one row per
+        link a detector evaluated (``message`` the log row the link came from); empty
+        without a detector
+    report : dict  counts (messages, used, jump-gated, epochs, no-fix epochs, ...) and the
+        solve time ``solve_s``
+    """
+
+    t_s: np.ndarray
+    position_m: np.ndarray
+    status: np.ndarray
+    anchor_ids: list
+    rep_rows: dict = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+
+    @property
+    def usable(self) -> np.ndarray:
+        return (self.status == Status.OK) | (self.status == Status.MAX_ITER)
+
+
+def ranges_of(log, config: LocalizeConfig, ranging=None) -> np.ndarray:
+    """The ranges the pipeline uses: ``range_m``, or ``rssi_dbm`` inverted with ``ranging``.
+
+    Rows without that quantity are NaN (and are not used)."""
+    if config.ranges == "range":
+        if not log.has_range:
+            raise InputError("The log has no range_m values; use ranges='rssi' (CLI: "
+                             "--ranges rssi) with a RangingModel (--ranging FILE)")
+        return np.asarray(log.range_m, dtype=float)
+    if ranging is None:
+        raise bad_param("localize_log", "ranging", "a RangingModel for ranges='rssi'", None)
+    if not log.has_rssi:
+        raise InputError("The log has no rssi_dbm values for ranges='rssi'")
+    from ..models.ranging import range_from_rssi
+
+    r = np.full(len(log), np.nan)
+    ok = np.isfinite(log.rssi_dbm)
+    r[ok] = range_from_rssi(log.rssi_dbm[ok], ranging)
+    return r
+
+
+def _jump_gate(anchor_idx, r, cfg: LocalizeConfig):
+    """Boolean keep-mask of the range-jump gate (per anchor, in time order)."""
+    keep = np.isfinite(r)
+    if cfg.jump_gate_m is None:
+        return keep
+    prev: dict = {}
+    run: dict = {}
+    for i in np.flatnonzero(keep):
+        a = anchor_idx[i]
+        if a in prev and abs(r[i] - prev[a]) > cfg.jump_gate_m:
+            run[a] = run.get(a, 0) + 1
+            if run[a] < cfg.jump_gate_max:
+                keep[i] = False
+                continue
+        run[a] = 0
+        prev[a] = r[i]
+    return keep
+
+
+def _epochs_latest(t, aidx, n_anchors, cfg, t0, t1):
+    """Epoch times and, per epoch and anchor, the index of the message held (-1 none)."""
+    grid = t0 + cfg.epoch_s * np.arange(int(math.floor((t1 - t0) / cfg.epoch_s + 1e-9)) + 1)
+    held = np.full((grid.size, n_anchors), -1, dtype=np.int64)
+    for a in range(n_anchors):
+        rows = np.flatnonzero(aidx == a)
+        if rows.size == 0:
+            continue
+        j = np.searchsorted(t[rows], grid, side="right") - 1
+        ok = j >= 0
+        msg = np.where(ok, rows[np.maximum(j, 0)], -1)
+        fresh = ok & (grid - t[np.maximum(msg, 0)] <= cfg.max_age_s + 1e-12)
+        held[:, a] = np.where(fresh, msg, -1)
+    return grid, held
+
+
+def _epochs_sweep(t, aidx, n_anchors):
+    times, rows = [], []
+    cur = np.full(n_anchors, -1, dtype=np.int64)
+    last_t = None
+    for i in range(t.size):
+        a = aidx[i]
+        if cur[a] >= 0:
+            times.append(last_t)
+            rows.append(cur.copy())
+            cur[:] = -1
+        cur[a] = i
+        last_t = t[i]
+    if (cur >= 0).any():
+        times.append(last_t)
+        rows.append(cur.copy())
+    return np.asarray(times, float), np.asarray(rows, dtype=np.int64).reshape(-1, n_anchors)
+
+
+def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ranging=None,
+                 target_id: str | None = None) -> LocalizeResult:
+    """Localise one target of a :class:`~trustloc.io.log.MeasurementLog`.
+
+    Parameters
+    ----------
+    log : MeasurementLog
+    config : LocalizeConfig, optional
+    detector : trustloc.detectors.base.Detector, optional
+        E.g. ``make_detector("tad")``; its range-error table is a
+        :class:`~trustloc.real.solvers.ConstantErrorTable` (``range_bias_m``,
+        ``range_sigma_m``).
+    ranging : RangingModel, optional
+        Path-loss model for ``config.ranges == "rssi"``.
+    target_id : str, optional
+        Required when the log has several targets.
+
+    Returns
+    -------
+    LocalizeResult
+    """
+    cfg = config or LocalizeConfig()
+    targets = log.targets()
+    if target_id is None:
+        if len(targets) > 1:
+            raise bad_param("localize_log", "target_id", f"one of {targets} (the log has "
+                            "several targets)", None)
+        target_id = targets[0]
+    lg = log.for_target(target_id)
+    r_all = ranges_of(lg, cfg, ranging)
+    anchor_ids = lg.anchors()
+    amap = {a: k for k, a in enumerate(anchor_ids)}
+    aidx = np.array([amap[a] for a in lg.anchor_id.tolist()], dtype=np.int64)
+    sig_p = np.where(np.isfinite(lg.anchor_sigma_m), lg.anchor_sigma_m, cfg.anchor_sigma_m)
+    t_start = time.perf_counter()
+    keep = _jump_gate(aidx, r_all, cfg)
+    report = {"target_id": target_id, "messages": len(lg),
+              "with_range": int(np.isfinite(r_all).sum()),
+              "jump_gated": int(np.isfinite(r_all).sum() - keep.sum()),
+              "method": cfg.method}
+    rows = np.flatnonzero(keep)
+    t = lg.t_s
+    if rows.size == 0:
+        raise InputError(f"The log has no usable ranges for target {target_id!r}")
+    t0, t1 = float(t[rows[0]]), float(t[rows[-1]])
+    table = ConstantErrorTable(cfg.range_bias_m, cfg.range_sigma_m)
+    if cfg.method in ("ekf", "ekf-h"):
+        res = _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1,
+                       anchor_ids)
+    else:
+        tk, aidx_k = t[rows], aidx[rows]
+        if cfg.association == "latest":
+            grid, held = _epochs_latest(tk, aidx_k, len(anchor_ids), cfg, t0, t1)
+        else:
+            grid, held = _epochs_sweep(tk, aidx_k, len(anchor_ids))
+        held = np.where(held >= 0, rows[np.maximum(held, 0)], -1)   # back to log rows
+        res = _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids)
+    res.report = {**report, **res.report}
+    res.report["epochs"] = int(res.t_s.size)
+    res.report["epochs_no_fix"] = int((~res.usable).sum())
+    res.report["solve_s"] = time.perf_counter() - t_start
+    return res
+
+
+def _rep_rows():
+    return {"t_s": [], "anchor": [], "reputation": [], "flagged": [], "message": []}
+
+
+def _finish_rows(rr):
+    return {"t_s": np.asarray(rr["t_s"], float), "anchor": np.asarray(rr["anchor"], np.int64),
+            "reputation": np.asarray(rr["reputation"], float),
+            "flagged": np.asarray(rr["flagged"], bool),
+            "message": np.asarray(rr["message"], np.int64)}
+
+
+def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
+    from ..detectors.base import DetectionContext
+    from ..localizer import Localizer
+    from ..types import Links
+
+    E, N = held.shape
+    pos = np.full((E, 3), np.nan)
+    status = np.full(E, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
+    rr = _rep_rows()
+    has = held >= 0
+    safe = np.maximum(held, 0)
+    A = lg.anchor_pos_m[safe]                # (E, N, 3)
+    R = np.where(has, r_all[safe], 0.0)
+    S = np.where(has, sig_p[safe], 0.0)
+    ids = np.broadcast_to(np.arange(N), (E, N))
+    if cfg.method in LOCALIZER_METHODS:
+        loc = Localizer(cfg.method, detector=detector, error_table=table, n_ids=N)
+        for k in range(E):
+            m = has[k]
+            if m.sum() == 0:
+                continue
+            a = np.where(m[:, None], A[k], 0.0)
+            est = loc.update(a, R[k], S[k], mask=m, anchor_id=ids[k])
+            status[k] = int(est.status)
+            if est.usable:
+                pos[k] = est.position_m
+            if detector is not None:
+                _log_reps(rr, grid[k], np.flatnonzero(m), loc.reputation, loc.flags, held[k])
+        return LocalizeResult(grid, pos, status, anchor_ids, _finish_rows(rr) if detector
+                              is not None else {}, {})
+    # height-prior epoch solvers with the detector protocol of trustloc.detectors.base
+    dstate = detector.init_state(1, N) if detector is not None else None
+    prev = np.full(3, np.nan)
+    for k in range(E):
+        m = has[k]
+        if m.sum() == 0:
+            continue
+        links = Links(A[k][None], R[k][None], S[k][None].astype(float), m[None],
+                      np.where(m, ids[k], -1)[None])
+        mu, sf = table.lookup(R[k], S[k])
+        w = m.astype(float)
+        ctx = None
+        if detector is not None:
+            ctx = DetectionContext(mu_f_m=mu[None], sigma_f_m=sf[None], estimate_with=None,
+                                   prev_position_m=prev[None].copy())
+            wv, dstate = detector.weights(dstate, links, ctx)
+            w = np.where(m, np.asarray(wv, float)[0], 0.0)
+        p = _solve_height(A[k], R[k], w, sf, prev, cfg)
+        if p is not None:
+            pos[k], status[k] = p, int(Status.OK)
+            prev = p
+        if detector is not None:
+            est_p = (p if p is not None else prev)[None]
+            flags, dstate = detector.update(dstate, links, est_p, ctx)
+            rep = np.zeros((1, N))
+            rep[0, m] = w[m]
+            _log_reps(rr, grid[k], np.flatnonzero(m), rep[0], np.asarray(flags)[0], held[k])
+    return LocalizeResult(grid, pos, status, anchor_ids,
+                          _finish_rows(rr) if detector is not None else {}, {})
+
+
+def _solve_height(A, R, w, sf, prev, cfg):
+    if cfg.method == "ls-h":
+        return ls_height(A, R - cfg.range_bias_m, cfg.height_m, weights=w)
+    x0 = prev
+    if not np.all(np.isfinite(x0)):
+        x0 = ls_height(A, R - cfg.range_bias_m, cfg.height_m, weights=w)
+        if x0 is None:
+            return None
+    p, _, _ = gn_height(A, R, x0, sigma_m=sf, height_m=cfg.height_m,
+                        height_sigma_m=cfg.height_sigma_m, weights=w,
+                        bias_m=cfg.range_bias_m)
+    return p
+
+
+def _log_reps(rr, t, slots, reputation, flags, held_row):
+    rep = np.asarray(reputation).reshape(-1)
+    fl = np.asarray(flags).reshape(-1)
+    for n in slots:
+        rr["t_s"].append(t)
+        rr["anchor"].append(int(n))
+        rr["reputation"].append(float(rep[n]))
+        rr["flagged"].append(bool(fl[n]))
+        rr["message"].append(int(held_row[n]))
+
+
+def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_ids):
+    """Per-range EKF; the track is the filter's state on the epoch grid."""
+    from ..detectors.base import DetectionContext
+    from ..types import Links
+
+    N = len(anchor_ids)
+    t = lg.t_s
+    grid = t0 + cfg.epoch_s * np.arange(int(math.floor((t1 - t0) / cfg.epoch_s + 1e-9)) + 1)
+    pos = np.full((grid.size, 3), np.nan)
+    status = np.full(grid.size, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
+    h = cfg.height_m if cfg.method == "ekf-h" else None
+    need = 3 if h is not None else 4
+    ekf = None
+    latest: dict = {}       # anchor -> log row, for the initial fix
+    dstate = detector.init_state(1, N) if detector is not None else None
+    rr = _rep_rows()
+    g = 0
+    n_init_wait = 0
+    for i in rows:
+        ti = t[i]
+        while g < grid.size and grid[g] < ti:
+            if ekf is not None:
+                ekf.predict(grid[g])
+                pos[g], status[g] = ekf.position_m, int(Status.OK)
+            g += 1
+        a = aidx[i]
+        if ekf is None:
+            latest[a] = i
+            fresh = [j for j in latest.values() if ti - t[j] <= cfg.max_age_s]
+            if len(fresh) < need:
+                n_init_wait += 1
+                continue
+            A, R = lg.anchor_pos_m[fresh], r_all[fresh]
+            if h is not None:
+                x0 = ls_height(A, R - cfg.range_bias_m, h)
+                p = None if x0 is None else gn_height(
+                    A, R, x0, sigma_m=cfg.range_sigma_m, height_m=h,
+                    height_sigma_m=cfg.height_sigma_m, bias_m=cfg.range_bias_m)[0]
+            else:
+                from ..estimators import estimate
+
+                e = estimate(A[None], (R - cfg.range_bias_m)[None], method="ls")
+                p = e.position_m[0] if e.usable[0] else None
+                if p is not None:
+                    p = gn_height(A, R, p, sigma_m=cfg.range_sigma_m, height_m=None,
+                                  bias_m=cfg.range_bias_m)[0]
+            if p is None:
+                n_init_wait += 1
+                continue
+            ekf = RangeEKF(p, ti, accel_sigma=cfg.accel_sigma, sigma_m=cfg.range_sigma_m,
+                           gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject,
+                           height_m=h, height_sigma_m=cfg.height_sigma_m,
+                           bias_m=cfg.range_bias_m)
+            continue
+        w = 1.0
+        if detector is not None:
+            ekf.predict(ti)
+            links = Links(lg.anchor_pos_m[i][None, None], np.array([[r_all[i]]]),
+                          np.array([[sig_p[i]]]), np.ones((1, 1), bool),
+                          np.array([[a]], dtype=np.int64))
+            mu, sf = table.lookup(np.array([[r_all[i]]]), np.array([[sig_p[i]]]))
+            ctx = DetectionContext(mu_f_m=mu, sigma_f_m=sf, estimate_with=None,
+                                   prev_position_m=ekf.position_m[None])
+            wv, dstate = detector.weights(dstate, links, ctx)
+            w = float(np.asarray(wv)[0, 0])
+        ekf.update_range(ti, lg.anchor_pos_m[i], r_all[i], key=a, sigma_p_m=sig_p[i],
+                         weight=w)
+        if detector is not None:
+            flags, dstate = detector.update(dstate, links, ekf.position_m[None], ctx)
+            rr["t_s"].append(ti)
+            rr["anchor"].append(int(a))
+            rr["reputation"].append(w)
+            rr["flagged"].append(bool(np.asarray(flags)[0, 0]))
+            rr["message"].append(int(i))
+    while g < grid.size and ekf is not None:
+        ekf.predict(grid[g])
+        pos[g], status[g] = ekf.position_m, int(Status.OK)
+        g += 1
+    rep = {"init_wait_ranges": n_init_wait,
+           "ekf_gated": 0 if ekf is None else ekf.n_gated,
+           "ekf_forced": 0 if ekf is None else ekf.n_forced}
+    return LocalizeResult(grid, pos, status, anchor_ids,
+                          _finish_rows(rr) if detector is not None else {}, rep)

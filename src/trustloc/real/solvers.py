@@ -1,0 +1,256 @@
+"""Solvers for real logs: the known-height prior and a per-range tracking filter.
+
+Real deployments often have few anchors in a small cluster (the Hanyang dataset: four
+anchors within about 2 x 1.7 x 1.5 m, the tag up to 50 m away). Vertical position is then
+barely observable from ranges, and excluding one anchor of four (what a detector does)
+leaves three, too few for a 3-D fix. A target whose height is known (a tag carried at a
+fixed height, a ground robot) can use it as a prior:
+
+* :func:`ls_height` — closed-form linear least squares in (x, y) with z fixed at the known
+  height (the "2-D mode"; needs three anchors whose horizontal positions are not collinear);
+* :func:`gn_height` — Gauss-Newton / Levenberg-Marquardt on the ranges plus a soft height
+  prior ``(z - h)² / σ_h²``, warm-started; three anchors suffice, and a warm start picks
+  the right side when the horizontal anchor positions are collinear (mirror ambiguity);
+* :class:`RangeEKF` — an extended Kalman filter with a constant-velocity model that takes
+  ranges one at a time as they arrive (no epoch association), with an innovation gate and
+  an optional height pseudo-measurement.
+
+:class:`ConstantErrorTable` is a range-error table ``lookup(range, sigma_p) -> (μ, σ)`` for
+time-of-flight ranging, whose error does not grow with distance as RSSI's does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import bad_param
+
+__all__ = ["ConstantErrorTable", "ls_height", "gn_height", "RangeEKF"]
+
+
+class ConstantErrorTable:
+    """Range-error table with the same mean and spread at every distance (UWB ToF).
+
+    Parameters
+    ----------
+    mu_m : float
+        Mean range error μ^f (m; measured minus true).
+    sigma_m : float
+        Spread σ^f (m).
+    """
+
+    def __init__(self, mu_m: float = 0.0, sigma_m: float = 0.1):
+        if not (math.isfinite(sigma_m) and sigma_m > 0):
+            raise bad_param("ConstantErrorTable", "sigma_m", "a positive number", sigma_m)
+        if not math.isfinite(mu_m):
+            raise bad_param("ConstantErrorTable", "mu_m", "a finite number", mu_m)
+        self.mu_m = float(mu_m)
+        self.sigma_m = float(sigma_m)
+
+    def lookup(self, range_m, sigma_p_m):
+        """(μ^f, σ^f) of the shape of ``range_m``; σ^f combines σ and the claimed σ_p."""
+        r = np.asarray(range_m, dtype=float)
+        s = np.broadcast_to(np.asarray(sigma_p_m, dtype=float), r.shape)
+        return np.full(r.shape, self.mu_m), np.sqrt(self.sigma_m ** 2 + s ** 2)
+
+    def __repr__(self) -> str:
+        return f"ConstantErrorTable(mu_m={self.mu_m}, sigma_m={self.sigma_m})"
+
+
+def ls_height(anchors, ranges, height_m: float, weights=None):
+    """Linear least squares for (x, y) with z fixed at ``height_m``.
+
+    Unknowns (x, y, x² + y²) are linear in ``-2 a_x x - 2 a_y y + (x² + y²) = r² - |a|² +
+    2 a_z h - h²``; the third is dropped after the solve.
+
+    Parameters
+    ----------
+    anchors : (N, 3) ; ranges : (N,) ; height_m : float ; weights : (N,) >= 0, optional
+
+    Returns
+    -------
+    ndarray (3,) or None
+        None when fewer than 3 weighted anchors or their horizontal positions are collinear.
+    """
+    a = np.asarray(anchors, dtype=float)
+    r = np.asarray(ranges, dtype=float)
+    w = np.ones(r.shape) if weights is None else np.asarray(weights, dtype=float)
+    use = w > 0
+    if use.sum() < 3:
+        return None
+    a, r, w = a[use], r[use], w[use]
+    A = np.column_stack([-2 * a[:, 0], -2 * a[:, 1], np.ones(a.shape[0])])
+    b = r ** 2 - (a ** 2).sum(axis=1) + 2 * a[:, 2] * height_m - height_m ** 2
+    sw = np.sqrt(w)[:, None]
+    Aw = A * sw
+    s = np.linalg.svd(Aw, compute_uv=False)
+    if s[-1] <= 1e-9 * s[0]:
+        return None
+    sol = np.linalg.lstsq(Aw, b * sw[:, 0], rcond=None)[0]
+    return np.array([sol[0], sol[1], height_m])
+
+
+def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
+              height_sigma_m: float = 0.05, weights=None, bias_m: float = 0.0,
+              max_iter: int = 20, tol_m: float = 1e-6):
+    """Levenberg–Marquardt on ranges with an optional soft height prior.
+
+    Minimises ``Σ w_n (‖p − a_n‖ − (r_n − μ))² / σ_n² + (z − h)² / σ_h²`` from ``x0``.
+
+    Parameters
+    ----------
+    anchors : (N, 3) ; ranges : (N,)
+    x0 : (3,) starting point (finite)
+    sigma_m : float or (N,)  range-error std per link (m)
+    height_m : float or None  known height h (None: no prior; needs 4 anchors)
+    height_sigma_m : float  prior std σ_h (m)
+    weights : (N,) in [0, 1], optional  reputations (0 drops a link)
+    bias_m : float  mean range error μ removed from the ranges
+
+    Returns
+    -------
+    position : ndarray (3,) or None (too few links for the unknowns)
+    iterations : int
+    cost : float
+    """
+    a = np.asarray(anchors, dtype=float)
+    r = np.asarray(ranges, dtype=float) - bias_m
+    w = np.ones(r.shape) if weights is None else np.asarray(weights, dtype=float)
+    sig = np.broadcast_to(np.asarray(sigma_m, dtype=float), r.shape)
+    use = w > 0
+    need = 3 if height_m is not None else 4
+    if use.sum() < need:
+        return None, 0, math.nan
+    a, r, sw = a[use], r[use], np.sqrt(w[use]) / sig[use]
+    p = np.asarray(x0, dtype=float).copy()
+    lam = 1e-3
+
+    def resid(q):
+        d = np.linalg.norm(q - a, axis=1)
+        res = (d - r) * sw
+        if height_m is not None:
+            res = np.append(res, (q[2] - height_m) / height_sigma_m)
+        return res, d
+
+    res, d = resid(p)
+    cost = float(res @ res)
+    it = 0
+    while it < max_iter:
+        it += 1
+        J = (p - a) / np.maximum(d, 1e-12)[:, None] * sw[:, None]
+        if height_m is not None:
+            J = np.vstack([J, [0.0, 0.0, 1.0 / height_sigma_m]])
+        g = J.T @ res
+        H = J.T @ J
+        improved = False
+        for _ in range(10):
+            step = np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), -g)
+            q = p + step
+            res_q, d_q = resid(q)
+            c_q = float(res_q @ res_q)
+            if c_q <= cost:
+                p, res, d, cost = q, res_q, d_q, c_q
+                lam = max(lam / 3, 1e-9)
+                improved = True
+                break
+            lam *= 4
+        if not improved or np.linalg.norm(step) < tol_m:
+            break
+    return p, it, cost
+
+
+class RangeEKF:
+    """Constant-velocity extended Kalman filter updated by one range at a time.
+
+    State ``[x, y, z, vx, vy, vz]``; white-noise acceleration of std ``accel_sigma``
+    (m/s², per axis); range noise ``sigma_m`` (plus the anchor's claimed σ_p); an
+    innovation gate: a range whose normalised innovation squared exceeds ``gate_chi2`` is
+    rejected, unless its anchor has been rejected ``gate_max_reject`` times in a row (then
+    it is taken, so the filter cannot lock itself out). With ``height_m`` a pseudo-
+    measurement z = h (std ``height_sigma_m``) follows every range update.
+
+    Parameters
+    ----------
+    x0 : (3,) initial position ; t0 : float initial time (s)
+    accel_sigma, sigma_m, gate_chi2 : float ; gate_max_reject : int
+    height_m : float or None ; height_sigma_m : float
+    init_pos_sigma_m, init_vel_sigma : float  initial standard deviations
+    """
+
+    def __init__(self, x0, t0: float, *, accel_sigma: float = 1.0, sigma_m: float = 0.1,
+                 gate_chi2: float = 16.0, gate_max_reject: int = 5,
+                 height_m: float | None = None, height_sigma_m: float = 0.05,
+                 init_pos_sigma_m: float = 1.0, init_vel_sigma: float = 1.0,
+                 bias_m: float = 0.0):
+        self.x = np.zeros(6)
+        self.x[:3] = np.asarray(x0, dtype=float)
+        self.P = np.diag([init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3)
+        self.t = float(t0)
+        self.q = float(accel_sigma) ** 2
+        self.sigma_m = float(sigma_m)
+        self.gate = float(gate_chi2)
+        self.gate_max = int(gate_max_reject)
+        self.h = height_m
+        self.hs2 = float(height_sigma_m) ** 2
+        self.bias = float(bias_m)
+        self.rejects: dict = {}
+        self.n_gated = 0
+        self.n_forced = 0
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.x[:3].copy()
+
+    def predict(self, t: float) -> None:
+        """Propagate the state to time ``t`` (no-op for t <= current time)."""
+        dt = float(t) - self.t
+        if dt <= 0:
+            return
+        F = np.eye(6)
+        F[:3, 3:] = dt * np.eye(3)
+        q = self.q
+        Q = np.zeros((6, 6))
+        Q[:3, :3] = q * dt ** 3 / 3 * np.eye(3)
+        Q[:3, 3:] = Q[3:, :3] = q * dt ** 2 / 2 * np.eye(3)
+        Q[3:, 3:] = q * dt * np.eye(3)
+        self.x = F @ self.x
+        self.P = F @ self.P @ F.T + Q
+        self.t = float(t)
+
+    def _update(self, H, nu, R) -> None:
+        S = float(H @ self.P @ H + R)
+        K = self.P @ H / S
+        self.x = self.x + K * nu
+        IKH = np.eye(6) - np.outer(K, H)
+        self.P = IKH @ self.P @ IKH.T + R * np.outer(K, K)   # Joseph form
+
+    def update_range(self, t: float, anchor_m, range_m: float, *, key=None,
+                     sigma_p_m: float = 0.0, weight: float = 1.0) -> bool:
+        """Predict to ``t`` and fuse one range; False when gated out or weight 0."""
+        self.predict(t)
+        if weight <= 0:
+            return False
+        a = np.asarray(anchor_m, dtype=float)
+        diff = self.x[:3] - a
+        d = float(np.linalg.norm(diff))
+        H = np.zeros(6)
+        H[:3] = diff / max(d, 1e-9)
+        R = (self.sigma_m ** 2 + float(sigma_p_m) ** 2) / weight
+        nu = float(range_m) - self.bias - d
+        S = float(H @ self.P @ H + R)
+        if nu * nu / S > self.gate:
+            n = self.rejects.get(key, 0) + 1
+            if n <= self.gate_max:
+                self.rejects[key] = n
+                self.n_gated += 1
+                return False
+            self.n_forced += 1
+        self.rejects[key] = 0
+        self._update(H, nu, R)
+        if self.h is not None:
+            Hz = np.zeros(6)
+            Hz[2] = 1.0
+            self._update(Hz, self.h - self.x[2], self.hs2)
+        return True
