@@ -21,7 +21,6 @@ from trustloc.experiments.attack_effectiveness import (
     effectiveness_rows,
     malicious_count,
     pooled_mean_se,
-    rates,
 )
 from trustloc.experiments.crlb_attacks import (
     CrlbAttackConfig,
@@ -61,9 +60,7 @@ def test_malicious_count_and_attack_config():
     assert attack_config("jamming", 8.0).sigma_j2 == 8.0
 
 
-def test_rates_and_pooled_se():
-    assert rates([3, 1, 2, 8]) == (0.75, 0.2)
-    assert np.isnan(rates([0, 0, 1, 1])[0])
+def test_pooled_se():
     x = np.random.default_rng(0).normal(size=400)
     rows = [{"n_runs": 200, "s": x[:200].sum(), "q": (x[:200] ** 2).sum()},
             {"n_runs": 200, "s": x[200:].sum(), "q": (x[200:] ** 2).sum()}]

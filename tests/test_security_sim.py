@@ -38,7 +38,7 @@ def test_common_random_numbers_across_rows_and_columns():
     np.testing.assert_array_equal(r2.error_m["none"], r2.error_m["none2"])
     np.testing.assert_array_equal(r2.error_m["none"][0], r1.error_m["none"][0])
     # every column sees the same falsified links
-    c = {d: r2.counts[d][1, :, :2].sum(axis=1) for d in dets}
+    c = {d: r2.counts[d].tp[1] + r2.counts[d].fn[1] for d in dets}
     np.testing.assert_array_equal(c["none"], c["tad"])
     assert c["none"].sum() > 0
     # a 17 m bias hurts and TAD takes part of it back
@@ -63,9 +63,9 @@ def test_rows_and_reduction_agree():
                             {"tad": TADDetector}, 2, np.random.default_rng(1))
     rows = security_rows(res, SMALL.dt_s)
     red = reduce_means(rows)
-    cnt = res.counts["tad"][1].sum(axis=0)
-    assert red[("coordinated_bias", "tad")]["P_d"] == pytest.approx(cnt[0] / (cnt[0] + cnt[1]))
-    assert red[("coordinated_bias", "tad")]["P_f"] == pytest.approx(cnt[2] / (cnt[2] + cnt[3]))
+    cnt = res.counts["tad"][1].total()
+    assert red[("coordinated_bias", "tad")]["P_d"] == pytest.approx(cnt.tp / (cnt.tp + cnt.fn))
+    assert red[("coordinated_bias", "tad")]["P_f"] == pytest.approx(cnt.fp / (cnt.fp + cnt.tn))
     assert red[("no_attack", "tad")]["error_m"] == pytest.approx(
         np.nanmean(np.nanmean(res.error_m["tad"][0], axis=1)), rel=1e-12)
     n_curve = sum(r["kind"] == "curve" for r in rows)

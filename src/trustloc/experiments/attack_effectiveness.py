@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
 from .base import Experiment, Row
 from .registry import register
@@ -79,7 +80,8 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
     -------
     err : dict detector -> (R, B) mean error over the steps of each run (m)
     rmse : dict detector -> (R, B) root-mean-square error over the steps of each run (m)
-    counts : dict detector -> (R, 4) [tp, fn, fp, tn] summed over runs, steps and links
+    counts : dict detector -> ConfusionCounts of (R,) arrays, summed over runs, steps and
+        links
     share : (R,) realised falsified-link share
     """
     from ..sim.security import simulate_security
@@ -88,16 +90,8 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
                             n_runs, rng, world=world)
     err = {d: np.nanmean(res.error_m[d], axis=-1) for d in detectors}
     rmse = {d: np.sqrt(np.nanmean(res.error_m[d] ** 2, axis=-1)) for d in detectors}
-    counts = {d: res.counts[d].sum(axis=1) for d in detectors}
+    counts = {d: res.counts[d].total(axis=1) for d in detectors}
     return err, rmse, counts, res.falsified_share
-
-
-def rates(counts):
-    """(P_d, P_f) from [tp, fn, fp, tn] (NaN where undefined)."""
-    tp, fn, fp, tn = (float(c) for c in counts)
-    p_d = tp / (tp + fn) if tp + fn > 0 else float("nan")
-    p_f = fp / (fp + tn) if fp + tn > 0 else float("nan")
-    return p_d, p_f
 
 
 def pooled_mean_se(rows, key_sum, key_sq, key_n="n_runs"):
@@ -167,15 +161,14 @@ def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, 
     out = []
     for d in detectors:
         e = err[d][:, valid]
-        diff = e - e[0]
+        diff = effectiveness_per_run(e, e[0])
         for i, v in enumerate(values):
-            tp, fn, fp, tn = (int(c) for c in counts[d][i])
             row = {"mode": mode, "a_t": v, "detector": d, "n_runs": int(e.shape[1]),
                    "n_dropped_runs": int(np.count_nonzero(~valid)),
                    "err_sum": float(np.sum(e[i])), "err_sq_sum": float(np.sum(e[i] ** 2)),
                    "diff_sum": float(np.sum(diff[i])),
                    "diff_sq_sum": float(np.sum(diff[i] ** 2)),
-                   "tp": tp, "fn": fn, "fp": fp, "tn": tn, "share": float(share[i])}
+                   **counts[d][i].as_row(), "share": float(share[i])}
             if extra:
                 row.update(extra)
             out.append(row)
@@ -192,7 +185,7 @@ def curve_summary(rows, mode, detector):
         rr = [r for r in sel if r["a_t"] == v]
         m, _ = pooled_mean_se(rr, "err_sum", "err_sq_sum")
         e, se = pooled_mean_se(rr, "diff_sum", "diff_sq_sum")
-        p_d, p_f = rates([sum(r[k] for r in rr) for k in ("tp", "fn", "fp", "tn")])
+        p_d, p_f = ConfusionCounts.sum_rows(rr).rates()
         out["error_m"].append(m)
         out["effectiveness_m"].append(e)
         out["effectiveness_se_m"].append(se)

@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
     attack_config,
     detector_factory,
-    rates,
     scenario_for,
 )
 from .base import Experiment, Row
@@ -125,27 +125,27 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
         res = simulate_security(scn, attacks, {"tad": detector_factory("tad")}, n_runs, r,
                                 world=world)
         e = np.nanmean(res.error_m["tad"], axis=-1)                  # (R, B)
-        return e[1:] - e[0], res.counts["tad"].sum(axis=1)[1:], e[0]
+        return effectiveness_per_run(e[1:], e[0]), res.counts["tad"].total(axis=1)[1:], e[0]
 
     d_c, c_c, base = evaluate(coarse, rng_coarse)
     # runs without any finite estimate are dropped (from the coarse and the fine grid)
     valid = np.all(np.isfinite(d_c), axis=0) & np.isfinite(base)
     best = int(np.argmax(d_c[:, valid].mean(-1)))
     fine = refine_grid(coarse, best, cfg.n_fine)
-    d_f, c_f, _ = evaluate(fine, rng_fine) if fine else (np.zeros((0, n_runs)),
-                                                       np.zeros((0, 4)), None)
+    d_f, c_f, _ = evaluate(fine, rng_fine) if fine else (
+        np.zeros((0, n_runs)), ConfusionCounts.zeros((0,)), None)
     values = np.array(coarse + fine)
     valid &= np.all(np.isfinite(d_f), axis=0)
     diff = np.concatenate([d_c, d_f])[:, valid]
     base = base[valid]
     n_runs = int(np.count_nonzero(valid))
-    counts = np.concatenate([c_c, c_f])
+    counts = ConfusionCounts.concat([c_c, c_f])
     order = np.argsort(values)
     values, diff, counts = values[order], diff[order], counts[order]
     mean = diff.mean(-1)
     se = diff.std(-1, ddof=1) / np.sqrt(n_runs) if n_runs > 1 else np.full(len(values), np.nan)
     rows = []
-    pd_pf = [rates(c) for c in counts]
+    pd_pf = list(zip(*counts.rates()))
     for v, m, s, (pd, pf) in zip(values, mean, se, pd_pf):
         rows.append({"kind": "curve", "mode": mode, "p_a": p_a, "a_t": float(v),
                      "e_d_m": float(m), "e_d_se_m": float(s), "p_d": float(pd),

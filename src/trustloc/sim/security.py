@@ -48,6 +48,7 @@ from ..attacks import (
     parse_mode_strategy,
 )
 from ..detectors.base import Detector
+from ..detectors.metrics import ConfusionCounts, detection_counts
 from ..detectors.rp import ReputationCloud, TadRpDetector
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
@@ -89,6 +90,12 @@ class SecurityScenario:
     stationary_start : bool
         Start anchors from the random-waypoint stationary distribution (default True).
     magd : MAGDParams, ``tab:setup1``
+    attack_start_step : int
+        First time step at which the malicious anchors may falsify (not given by the
+        paper). 0 (default): from the first step, before the target holds any estimate —
+        a detector that needs the previous estimate (TAD, ``order="before"``) is blind at
+        that step and the first fix can lock in to a falsified one. 1: the target's first
+        estimate is made on clean data, so detection is live from the first attacked step.
     """
 
     map_m: tuple = (300.0, 300.0, 10.0)
@@ -105,9 +112,12 @@ class SecurityScenario:
     target_spread_m: float = 80.0
     stationary_start: bool = True
     magd: MAGDParams = field(default_factory=MAGDParams)
+    attack_start_step: int = 0
 
     def __post_init__(self):
         f = "SecurityScenario"
+        check_positive(self.attack_start_step, f, "attack_start_step", integer=True,
+                       strict=False)
         check_positive(self.n_anchors, f, "n_anchors", integer=True)
         check_positive(self.n_malicious, f, "n_malicious", integer=True, strict=False)
         if self.n_malicious > self.n_anchors:
@@ -433,8 +443,8 @@ class SecurityResult:
     ----------
     attacks : list of attack names (rows), detectors : list of detector names (columns)
     error_m : dict detector -> (n_attacks, B, T) localisation errors (m)
-    counts : dict detector -> (n_attacks, T, 4) int, summed over runs and links:
-        [tp, fn, fp, tn] of the detector's flags against the falsification ground truth
+    counts : dict detector -> ConfusionCounts of (n_attacks, T) int arrays, summed over runs
+        and links: the detector's flags against the falsification ground truth
     n_links : (B, T) anchors in range of the target
     falsified_share : (n_attacks,) share of falsified links (the realised p_a)
     motion : str, the target motion used
@@ -455,6 +465,15 @@ def _broadcast(world: World, t: int, attack: AttackConfig, active_t, rng):
                           None, np.broadcast_to(world.sigma_p_m, active_t.shape),
                           active_t, rng)
     return pos, sig
+
+
+def _delay(schedule: np.ndarray, start: int) -> np.ndarray:
+    """The attack schedule (T, B, n) with no falsification before step ``start``."""
+    if start <= 0:
+        return schedule
+    out = np.array(schedule, copy=True)
+    out[:start] = False
+    return out
 
 
 def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
@@ -483,8 +502,8 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
     names = list(attacks)
     R = len(names)
     a_rngs = attack_rng.spawn(R)
-    sched = [attack_schedule(attacks[k], w.malicious, T, a_rngs[i]) for i, k in
-             enumerate(names)]
+    sched = [_delay(attack_schedule(attacks[k], w.malicious, T, a_rngs[i]),
+                    scn.attack_start_step) for i, k in enumerate(names)]
     # pre-build the links of every step (identical for every detector column)
     steps = []
     n_links = np.zeros((B, T), int)
@@ -512,17 +531,14 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
     for dname, factory in detectors.items():
         loop = _localizer(factory(), n, scn.magd, scn.ranging)
         err = np.full((R * B, T), np.nan)
-        cnt = np.zeros((R, T, 4), np.int64)
+        cnt = ConfusionCounts.zeros((R, T))
         for t, (pos, rl, sg, m, ids, fl) in enumerate(steps):
             est = loop.update(pos, rl, sg, m, ids)
             err[:, t] = np.linalg.norm(est.position_m - np.tile(truth[t], (R, 1)), axis=-1)
             f = (np.asarray(loop.flags, bool) & m).reshape(R, B, -1)
-            g = fl.reshape(R, B, -1)
-            mm = m.reshape(R, B, -1)
-            cnt[:, t, 0] = (f & g).sum(axis=(1, 2))
-            cnt[:, t, 1] = (~f & g).sum(axis=(1, 2))
-            cnt[:, t, 2] = (f & ~g & mm).sum(axis=(1, 2))
-            cnt[:, t, 3] = (~f & ~g & mm).sum(axis=(1, 2))
+            c = detection_counts(f, fl.reshape(R, B, -1), m.reshape(R, B, -1), axis=(1, 2))
+            for k, v in zip(("tp", "fn", "fp", "tn"), (c.tp, c.fn, c.fp, c.tn)):
+                getattr(cnt, k)[:, t] = v
         error[dname] = err.reshape(R, B, T)
         counts[dname] = cnt
     share = fshare[:, 0] / np.maximum(fshare[:, 1], 1)
@@ -634,7 +650,8 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     w, up_id, lies, scn = make_stalking_world(st, n_runs, world_rng)
     T, B, n = w.anchor_true_m.shape[:3]
     M = st.n_uploaders
-    sched = attack_schedule(attack, w.malicious, T, attack_rng)
+    sched = _delay(attack_schedule(attack, w.malicious, T, attack_rng),
+                   st.base.attack_start_step)
     none_sched = np.zeros_like(sched)
     cloud_h, cloud_f = ReputationCloud(), ReputationCloud()
     rp = RPParams(tad=tad, **(rp_kw or {}))
@@ -729,10 +746,12 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True, **ta
     rows = []
     for d in res.detectors:
         err = res.error_m[d]                                  # (R, B, T)
-        cnt = res.counts[d]                                   # (R, T, 4)
+        cnt = res.counts[d]                                   # ConfusionCounts (R, T)
         for i, a in enumerate(res.attacks):
             e = err[i]
-            tp, fn, fp, tn = (int(x) for x in cnt[i].sum(axis=0))
+            c_all = cnt[i].total()
+            # the steps a detector can evaluate (t >= 1: a previous estimate exists)
+            c_eval = cnt[i, 1:].total()
             with np.errstate(invalid="ignore"):
                 run_mean = np.nanmean(e, axis=1)
             rows.append(dict(tags, kind="mean", attack=a, detector=d,
@@ -740,7 +759,7 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True, **ta
                              error_m=float(np.nanmean(run_mean)),
                              error_sq_m2=float(np.nanmean(run_mean ** 2)),
                              failed_steps=int((~np.isfinite(e)).sum()),
-                             tp=tp, fn=fn, fp=fp, tn=tn,
+                             **c_all.as_row(), tp_eval=c_eval.tp, fn_eval=c_eval.fn,
                              falsified_share=float(res.falsified_share[i]),
                              mean_links=float(res.n_links.mean())))
             if curves:
@@ -753,32 +772,57 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True, **ta
     return rows
 
 
+@dataclass
+class _MeanAccumulator:
+    """Run-weighted sums of ``kind="mean"`` rows (one key of :func:`reduce_means`)."""
+
+    runs: int = 0
+    error_sum: float = 0.0           # Σ runs · error_m
+    error_sq_sum: float = 0.0        # Σ runs · error_sq_m2
+    share_sum: float = 0.0           # Σ runs · falsified_share
+    links_sum: float = 0.0           # Σ runs · mean_links
+    counts: ConfusionCounts = field(default_factory=ConfusionCounts)
+    evaluated: ConfusionCounts = field(default_factory=ConfusionCounts)   # steps t >= 1
+
+    def add(self, r: dict) -> None:
+        n = r["runs"]
+        self.runs += n
+        self.error_sum += n * r["error_m"]
+        self.error_sq_sum += n * r["error_sq_m2"]
+        self.share_sum += n * r["falsified_share"]
+        self.links_sum += n * r["mean_links"]
+        c = ConfusionCounts.from_row(r)
+        self.counts = self.counts + c
+        self.evaluated = self.evaluated + ConfusionCounts(r.get("tp_eval", c.tp),
+                                                          r.get("fn_eval", c.fn))
+
+    def result(self) -> dict:
+        n = max(self.runs, 1)
+        mean = self.error_sum / n
+        var = max(self.error_sq_sum / n - mean ** 2, 0.0)
+        return {"error_m": float(mean), "error_se_m": float(math.sqrt(var / n)),
+                "P_d": self.counts.detection_rate,
+                "P_d_evaluated": self.evaluated.detection_rate,
+                "P_f": self.counts.false_alarm_rate,
+                "runs": int(self.runs), "p_a": float(self.share_sum / n),
+                "mean_links": float(self.links_sum / n)}
+
+
 def reduce_means(rows, keys=("attack", "detector")) -> dict:
     """Run-weighted reduction of ``kind="mean"`` rows by ``keys``.
 
-    Returns ``{key tuple: {"error_m", "error_se_m", "P_d", "P_f", "runs", "p_a",
-    "mean_links"}}``; ``P_d``/``P_f`` pool the confusion counts over links and steps
-    (NaN where undefined), ``error_se_m`` is the standard error over runs.
+    Returns ``{key tuple: {"error_m", "error_se_m", "P_d", "P_d_evaluated", "P_f", "runs",
+    "p_a", "mean_links"}}``; ``P_d``/``P_f`` pool the confusion counts over links and steps
+    (NaN where undefined), ``P_d_evaluated`` over the steps t >= 1 only (at t = 0 no
+    detector that needs a previous estimate can flag), ``error_se_m`` is the standard error
+    over runs.
     """
     acc: dict = {}
     for r in rows:
         if r.get("kind") != "mean":
             continue
-        k = tuple(r[x] for x in keys)
-        a = acc.setdefault(k, np.zeros(9))
-        n = r["runs"]
-        a += [n * r["error_m"], n * r["error_sq_m2"], n, r["tp"], r["fn"], r["fp"], r["tn"],
-              n * r["falsified_share"], n * r["mean_links"]]
-    out = {}
-    for k, a in acc.items():
-        n = max(a[2], 1)
-        mean = a[0] / n
-        var = max(a[1] / n - mean ** 2, 0.0)
-        out[k] = {"error_m": float(mean), "error_se_m": float(math.sqrt(var / n)),
-                  "P_d": float(a[3] / (a[3] + a[4])) if a[3] + a[4] > 0 else float("nan"),
-                  "P_f": float(a[5] / (a[5] + a[6])) if a[5] + a[6] > 0 else float("nan"),
-                  "runs": int(a[2]), "p_a": float(a[7] / n), "mean_links": float(a[8] / n)}
-    return out
+        acc.setdefault(tuple(r[x] for x in keys), _MeanAccumulator()).add(r)
+    return {k: a.result() for k, a in acc.items()}
 
 
 def reduce_curves(rows, keys=("attack", "detector")) -> dict:
