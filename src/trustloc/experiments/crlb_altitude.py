@@ -11,19 +11,42 @@ the geometry changes. 100 repetitions per (R_z, N).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..bounds import crlb_from_fim, fim, scale_matrix
 from ..geometry import sample_sphere, sample_spherical_cap
+from ..config import Config, param
+from ..geometry import R_Z_READINGS
 from ..models.combined import sigma_m_vs_coverage
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel
 from .base import Experiment, Row
 from .registry import register
 
 D_MAX_M = 50.0
 R_Z_M = np.arange(3.0, 30.0, 2.0)
 N_ANCHORS = np.arange(5, 41, 5)
+
+
+@dataclass(frozen=True)
+class CrlbAltitudeConfig(Config):
+    """Settings of ``crlb-altitude``."""
+
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss), for σ_M(d_max)")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="broadcast position error, for σ_M(d_max)")
+    d_max_m: float = param(D_MAX_M, gt=0.0, unit="m", doc="d_max of fig:altitudedemo")
+    r_z_m: tuple[float, ...] = param(tuple(float(r) for r in R_Z_M), gt=0.0, unit="m",
+                                     doc="altitude ranges R_z")
+    n_anchors: tuple[int, ...] = param(tuple(int(n) for n in N_ANCHORS), ge=4,
+                                       doc="anchor numbers N")
+    n_rep: int = param(100, ge=1, doc="geometries per (R_z, N)")
+    r_z_reading: str = param("box", choices=R_Z_READINGS, reading=True,
+                             doc="meaning of R_z in the spherical cap (trustloc.geometry)")
 
 
 @register
@@ -34,29 +57,29 @@ class CrlbAltitude(Experiment):
     paper_label = "fig:CRLB2subfigures (fig:crlbnoscale, fig:crlbscale)"
     title = "CRLB in non-uniform altitude spread: unscaled and scaled vs spherical benchmark"
 
-    n_rep_full = 100
-    n_rep_quick = 20
-    #: meaning of R_z, see :mod:`trustloc.geometry`
-    r_z_reading = "box"
+    config_class = CrlbAltitudeConfig
+    grid = ("r_z_m", "n_anchors")
+    quick = {"n_rep": 20}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        n = self.n_rep_quick if quick else self.n_rep_full
-        cells = [{"kind": "cap", "r_z_m": float(rz), "n_rep": n} for rz in R_Z_M]
-        cells.append({"kind": "benchmark", "r_z_m": float(D_MAX_M / np.sqrt(3.0)), "n_rep": n})
+    def cells(self, config) -> list[dict]:
+        cells = [{"kind": "cap", "r_z_m": float(rz)} for rz in config.r_z_m]
+        cells.append({"kind": "benchmark", "r_z_m": float(config.d_max_m / np.sqrt(3.0))})
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        n_rep = int(cell["n_rep"])
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        n_rep = int(config.n_rep)
         rz = float(cell["r_z_m"])
-        sigma_m = float(sigma_m_vs_coverage(D_MAX_M))
-        S = scale_matrix(rz, D_MAX_M)
+        d_max = float(config.d_max_m)
+        sigma_m = float(sigma_m_vs_coverage(d_max, ranging=config.ranging,
+                                            position=config.position))
+        S = scale_matrix(rz, d_max)
         rows = []
-        for n in N_ANCHORS:
+        for n in config.n_anchors:
             if cell["kind"] == "cap":
-                a = sample_spherical_cap(rz, int(n), rng, d_max_m=D_MAX_M,
-                                         r_z_reading=self.r_z_reading, batch=n_rep)
+                a = sample_spherical_cap(rz, int(n), rng, d_max_m=d_max,
+                                         r_z_reading=config.r_z_reading, batch=n_rep)
             else:
-                a = sample_sphere(D_MAX_M, int(n), rng, batch=n_rep)
+                a = sample_sphere(d_max, int(n), rng, batch=n_rep)
             f = fim(a, np.zeros(3), sigma_m)
             c = crlb_from_fim(f)
             cs = crlb_from_fim(f * S)
@@ -71,7 +94,7 @@ class CrlbAltitude(Experiment):
                          "n_singular": int(np.sum(~ok))})
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         ns = sorted({r["n_anchors"] for r in rows})
         rzs = sorted({r["r_z_m"] for r in rows if r["kind"] == "cap"})
         bench = {r["n_anchors"]: r for r in rows if r["kind"] == "benchmark"}
@@ -86,7 +109,7 @@ class CrlbAltitude(Experiment):
         return {
             "r_z_m": rzs,
             "n_anchors": ns,
-            "r_z_reading": self.r_z_reading,
+            "r_z_reading": config.r_z_reading,
             "sigma_m": float(rows[0]["sigma_m"]),
             "benchmark_crlb_mean_m2": [float(bench[n]["crlb_mean_m2"]) for n in ns],
             "crlb_unscaled_over_benchmark": un,

@@ -10,6 +10,7 @@ column uses per-link σ^f(d_n, σ_p,n) from the reference table instead of the p
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +18,29 @@ import numpy as np
 from ..bounds import crlb, crlb_paper_closed_form, crlb_tight
 from ..geometry import sample_sphere
 from ..models.combined import link_stats, sigma_m_vs_coverage
-from ..models.position import DEFAULT_POSITION
+from ..config import Config, param
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel
 from .base import Experiment, Row
 from .registry import register
 
 COVERAGES_M = np.arange(5.0, 101.0, 5.0)
 N_ANCHORS = np.arange(5, 41)
+
+
+@dataclass(frozen=True)
+class CrlbCoverageConfig(Config):
+    """Settings of ``crlb-coverage``."""
+
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="broadcast position error (tab:setup1)")
+    coverages_m: tuple[float, ...] = param(tuple(float(c) for c in COVERAGES_M), gt=0.0,
+                                           unit="m", doc="coverages R of fig:CRLB3d")
+    n_anchors: tuple[int, ...] = param(tuple(int(n) for n in N_ANCHORS), ge=4,
+                                       doc="anchor numbers N of fig:CRLB3d")
+    n_rep: int = param(100, ge=1, doc="geometries per (R, N): 'simulated 100 times'")
 
 
 @register
@@ -33,24 +51,26 @@ class CrlbCoverage(Experiment):
     paper_label = "fig:CRLB3d"
     title = "CRLB against coverage and number of anchor UAVs, with 6σ²/N and 9σ²/N"
 
-    n_rep_full = 100     #: "each combination was simulated 100 times"
-    n_rep_quick = 20
+    config_class = CrlbCoverageConfig
+    grid = ("coverages_m", "n_anchors")
+    quick = {"n_rep": 20}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        n = self.n_rep_quick if quick else self.n_rep_full
-        return [{"coverage_m": float(c), "n_rep": n} for c in COVERAGES_M]
+    def cells(self, config) -> list[dict]:
+        return [{"coverage_m": float(c)} for c in config.coverages_m]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
         R = float(cell["coverage_m"])
-        n_rep = int(cell["n_rep"])
-        sigma_m = float(sigma_m_vs_coverage(R))
+        n_rep = int(config.n_rep)
+        N_ANCHORS = np.asarray(config.n_anchors, dtype=int)
+        sigma_m = float(sigma_m_vs_coverage(R, ranging=config.ranging,
+                                            position=config.position))
         # all N at once: N_max anchor slots per geometry, the first N of them used (mask)
         n_max = int(N_ANCHORS.max())
         a = sample_sphere(R, n_max, rng, batch=(N_ANCHORS.size, n_rep))     # (nN, rep, Nmax, 3)
         mask = np.arange(n_max) < N_ANCHORS[:, None, None]                  # (nN, 1, Nmax)
         mask = np.broadcast_to(mask, a.shape[:-1])
-        sp = DEFAULT_POSITION.sample_sigma(a.shape[:-1], rng)
-        _, sig_f = link_stats(np.linalg.norm(a, axis=-1), sp)
+        sp = config.position.sample_sigma(a.shape[:-1], rng)
+        _, sig_f = link_stats(np.linalg.norm(a, axis=-1), sp, config.ranging)
         c_pool = crlb(a, np.zeros(3), sigma_m, mask=mask)                   # (nN, rep)
         c_link = crlb(a, np.zeros(3), sig_f, mask=mask)
         rows = []
@@ -65,7 +85,7 @@ class CrlbCoverage(Experiment):
                          "crlb_paper_m2": float(crlb_paper_closed_form(sigma_m, n))})
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         ns = sorted({r["n_anchors"] for r in rows})
         covs = sorted({r["coverage_m"] for r in rows})
 

@@ -16,10 +16,12 @@ Three panels, as in the paper:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param
 from ..models.combined import (
     fit_uniform_sigma_binned,
     fit_uniform_sigma_moments,
@@ -30,12 +32,39 @@ from ..models.combined import (
     uniform_sigma_bin_probabilities,
     uniform_sigma_gaussian_pdf,
 )
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel
 from .base import Experiment, Row
 from .registry import register
 
 D_MAX_M = 50.0
 COVERAGES_M = np.arange(5.0, 101.0, 5.0)
 EDGES_M = np.linspace(-25.0, 25.0, 101)
+
+
+@dataclass(frozen=True)
+class ErrorModelConfig(Config):
+    """Settings of ``error-model``."""
+
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="broadcast position error (tab:setup1)")
+    distance_law: str = param("ball", choices=("ball", "uniform"),
+                              doc="law of link distances within the coverage")
+    d_max_m: float = param(D_MAX_M, gt=0.0, unit="m",
+                           doc="coverage of the pooled PDFs (fig:FittedERRC, fig:FittedG)")
+    coverages_m: tuple[float, ...] = param(tuple(float(c) for c in COVERAGES_M), gt=0.0,
+                                           unit="m", doc="coverages of fig:coverteddist")
+    hist_range_m: float = param(25.0, gt=0.0, unit="m", doc="histograms span ± this")
+    hist_bins: int = param(100, ge=2, doc="histogram bins")
+    pdf_blocks: int = param(8, ge=1, doc="cells of the pooled PDFs")
+    pdf_samples: int = param(50_000, ge=100, doc="links per PDF cell (no count in the paper)")
+    coverage_samples: int = param(40_000, ge=100, doc="Monte-Carlo links per coverage value")
+
+    @property
+    def edges_m(self) -> np.ndarray:
+        return np.linspace(-self.hist_range_m, self.hist_range_m, self.hist_bins + 1)
 
 
 def _central_moments(s1, s2, s3, s4, n):
@@ -54,22 +83,24 @@ class ErrorModel(Experiment):
     paper_label = "fig:errconvert (fig:FittedERRC, fig:FittedG, fig:coverteddist)"
     title = "Error modelling: ranging-error PDF, ε^M PDF and σ_M over coverage"
 
-    #: (blocks, samples per block) of the pooled PDFs; the paper gives no count
-    pdf_full = (8, 50_000)
-    pdf_quick = (2, 20_000)
-    #: Monte-Carlo samples per coverage value
-    cov_full = 40_000
-    cov_quick = 8_000
+    config_class = ErrorModelConfig
+    grid = ("coverages_m",)
+    quick = {"pdf_blocks": 2, "pdf_samples": 20_000, "coverage_samples": 8_000}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        nb, n = self.pdf_quick if quick else self.pdf_full
-        cells = [{"kind": "pdf", "block": b, "n": n, "coverage_m": D_MAX_M} for b in range(nb)]
-        nc = self.cov_quick if quick else self.cov_full
-        cells += [{"kind": "coverage", "coverage_m": float(c), "n": nc} for c in COVERAGES_M]
+    def cells(self, config) -> list[dict]:
+        n = config.pdf_samples
+        cells = [{"kind": "pdf", "block": b, "n": n, "coverage_m": config.d_max_m}
+                 for b in range(config.pdf_blocks)]
+        nc = config.coverage_samples
+        cells += [{"kind": "coverage", "coverage_m": float(c), "n": nc}
+                  for c in config.coverages_m]
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        ed, em = sample_pooled_errors(float(cell["coverage_m"]), int(cell["n"]), rng)
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        EDGES_M = config.edges_m
+        ed, em = sample_pooled_errors(float(cell["coverage_m"]), int(cell["n"]), rng,
+                                      ranging=config.ranging, position=config.position,
+                                      distance_law=config.distance_law)
         if cell["kind"] == "coverage":
             return [{"kind": "coverage", "coverage_m": float(cell["coverage_m"]),
                      "n": int(cell["n"]), "mc_mean_m": float(em.mean()),
@@ -96,13 +127,16 @@ class ErrorModel(Experiment):
 
     @staticmethod
     def _hist(rows, name):
-        counts = np.zeros(EDGES_M.size - 1)
+        counts = np.zeros(1 + max((r["bin"] for r in rows if r["kind"] == f"hist_{name}"),
+                                  default=EDGES_M.size - 2))
         for r in rows:
             if r["kind"] == f"hist_{name}":
                 counts[r["bin"]] += r["count"]
         return counts
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
+        EDGES_M = config.edges_m
+        models = {"ranging": config.ranging, "distance_law": config.distance_law}
         n, (mean_d, var_d, c4_d) = self._pooled(rows, "range")
         _, (mean_m, var_m, c4_m) = self._pooled(rows, "combined")
         a_mom, b_mom = fit_uniform_sigma_moments(var_d, c4_d)
@@ -114,8 +148,9 @@ class ErrorModel(Experiment):
         cov_rows = sorted((r for r in rows if r["kind"] == "coverage"),
                           key=lambda r: r["coverage_m"])
         cov = np.array([r["coverage_m"] for r in cov_rows])
-        q_mean, q_std = pooled_error_moments(D_MAX_M)
-        r_mean, r_std = pooled_range_error_moments(D_MAX_M)
+        q_mean, q_std = pooled_error_moments(config.d_max_m, position=config.position,
+                                             **models)
+        r_mean, r_std = pooled_range_error_moments(config.d_max_m, **models)
         # goodness of the two fits: largest gap between histogram and model bin probability
         from scipy import special
 
@@ -142,8 +177,10 @@ class ErrorModel(Experiment):
             "max_bin_prob_gap_combined_vs_gaussian": float(np.max(np.abs(counts_m / n - prob_m))),
             "n_samples_pdf": int(n),
             "coverage_m": cov.tolist(),
-            "sigma_m_vs_coverage": sigma_m_vs_coverage(cov).tolist(),
+            "sigma_m_vs_coverage": sigma_m_vs_coverage(cov, position=config.position,
+                                                       **models).tolist(),
             "sigma_m_vs_coverage_mc": [float(r["mc_std_m"]) for r in cov_rows],
+            "hist_edges_m": EDGES_M.tolist(),
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
