@@ -116,10 +116,10 @@ class DetectorComparison(Experiment):
         # attack effectiveness E (no detection) and E_d (with detection): error increase
         # over the no-attack, no-detection run of the same seeds; and the paper's model
         # E_d = E (1 − P_d) (eq:atkeffectivesness1) with each detector's P_d
-        from ..detectors.metrics import effectiveness_under_detection
+        from ..detectors.metrics import attack_effectiveness, effectiveness_under_detection
 
         e0 = error["no_attack"]["none"]
-        eff = {a: {d: all_error[a][d] - e0 for d in all_error[a]}
+        eff = {a: {d: attack_effectiveness(all_error[a][d], e0) for d in all_error[a]}
                for a in PERFORM_AD_ROWS[1:]}
         eff_model = {a: {d: effectiveness_under_detection(eff[a]["none"], det[a][d]["P_d"])
                          for d in all_error[a] if d != "none"} for a in PERFORM_AD_ROWS[1:]}
