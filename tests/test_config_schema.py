@@ -27,6 +27,14 @@ CLASSES = [
     ("trustloc.estimators.gn", "GNParams"),
     ("trustloc.estimators.magd", "MAGDParams"),
     ("trustloc.estimators.magd", "GDTrackerParams"),
+    ("trustloc.detectors.tad", "TADParams"),
+    ("trustloc.detectors.rp", "RPParams"),
+    ("trustloc.detectors.doc", "WDOCDetector"),
+    ("trustloc.detectors.doc", "TWDOCDetector"),
+    ("trustloc.detectors.recursive", "RecursiveDetector"),
+    ("trustloc.detectors.robust", "RAIMDetector"),
+    ("trustloc.detectors.robust", "HuberDetector"),
+    ("trustloc.detectors.robust", "RANSACDetector"),
 ]
 
 
@@ -81,6 +89,12 @@ BAD = [
     ("trustloc.estimators.gn", "GNParams", "lambda_up", 1.0),
     ("trustloc.estimators.magd", "MAGDParams", "alpha_max", -1.0),
     ("trustloc.estimators.magd", "MAGDParams", "loss", "median"),
+    ("trustloc.detectors.tad", "TADParams", "threshold", 1.5),
+    ("trustloc.detectors.tad", "TADParams", "cdf_reading", "both"),
+    ("trustloc.detectors.rp", "RPParams", "min_seen", 0),
+    ("trustloc.detectors.doc", "TWDOCDetector", "max_rounds", 0),
+    ("trustloc.detectors.recursive", "RecursiveDetector", "flagged_weight", 1.0),
+    ("trustloc.detectors.robust", "RAIMDetector", "min_links", 4),
 ]
 
 
@@ -108,3 +122,15 @@ def test_integer_fields_reject_floats_and_optional_accepts_none():
     assert MAGDParams(alpha_max=None).alpha_max is None
     back = from_dict(MAGDParams, tomllib.loads(to_toml(MAGDParams(alpha_max=50.0))))
     assert back.alpha_max == 50.0
+
+
+def test_nested_table_round_trip_and_key_path():
+    from trustloc.detectors.rp import RPParams
+    from trustloc.detectors.tad import TADParams
+
+    obj = RPParams(exponent=3.0, tad=TADParams(threshold=0.9, order="after"))
+    text = to_toml(obj)
+    assert "[tad]" in text
+    assert from_dict(RPParams, tomllib.loads(text)) == obj
+    with pytest.raises(ConfigError, match="config key 'tad.forget'"):
+        from_dict(RPParams, {"tad": {"forget": 2.0}})

@@ -13,7 +13,7 @@ from trustloc.detectors.rp import (
     propagate,
     propagation_function,
 )
-from trustloc.errors import InputError
+from trustloc.errors import ConfigError, InputError
 from trustloc.types import Links
 
 
@@ -183,5 +183,5 @@ def test_combine_rules_by_hand_and_mean_is_default():
     np.testing.assert_allclose(out["product"], fp * r, rtol=1e-12)
     # the paper's mean re-admits a link TAD zeroed (r = 0); the ablations do not
     assert out["mean"][0] > 0 and out["min"][0] == 0 and out["product"][0] == 0
-    with pytest.raises(InputError, match="combine"):
+    with pytest.raises(ConfigError, match="combine"):
         RPParams(combine="max")

@@ -199,9 +199,9 @@ def test_exclude_flagged_zeroes_the_flagged_link_and_readmits_it(order):
 
 
 def test_bad_input_and_registry():
-    with pytest.raises(InputError, match="'threshold' parameter of TADParams"):
+    with pytest.raises(ConfigError, match="'threshold' parameter of TADParams"):
         TADParams(threshold=1.5)
-    with pytest.raises(InputError, match="'cdf_reading'"):
+    with pytest.raises(ConfigError, match="'cdf_reading'"):
         TADParams(cdf_reading="both")
     det = TADDetector()
     st = det.init_state(1, 2)

@@ -43,13 +43,10 @@ from typing import ClassVar
 import numpy as np
 from scipy import special
 
+from ..config import Config, param
 from ..types import Links
 from .base import DetectionContext
 from .robust import (
-    _check_choice,
-    _check_int,
-    _check_pos,
-    _check_range,
     _initial_position,
     _MemorylessDetector,
     gauss_newton_fit,
@@ -125,7 +122,7 @@ def degree_of_consistency(anchor_pos_m, rho_m, sigma_m, active, x0_m, *,
 
 
 @dataclass(frozen=True)
-class WDOCDetector(_MemorylessDetector):
+class WDOCDetector(_MemorylessDetector, Config):
     """Weighting by degree of consistency (WDOC; Sec. VII, after Won & Bertino 2019).
 
     Parameters
@@ -143,22 +140,15 @@ class WDOCDetector(_MemorylessDetector):
         Floor on σ^f (m).
     """
 
-    kernel: str = "gaussian"
-    doc_threshold: float = 0.05
-    n_passes: int = 3
-    n_iter: int = 4
-    sigma_floor_m: float = 0.0
+    kernel: str = param("gaussian", choices=("gaussian", "pvalue"),
+                        doc="map from the standardised leave-one-out residual to DOC")
+    doc_threshold: float = param(0.05, ge=0.0, lt=1.0, doc="links with DOC below it are flagged")
+    n_passes: int = param(3, ge=1, doc="DOC passes (more: DOC-weighted re-passes)")
+    n_iter: int = param(4, ge=1, doc="Gauss-Newton iterations of each fit")
+    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
 
     name: ClassVar[str] = "wdoc"
     flag_z: ClassVar[float] = 3.0
-
-    def __post_init__(self):
-        f = type(self).__name__
-        _check_choice(self.kernel, ("gaussian", "pvalue"), f, "kernel")
-        _check_range(self.doc_threshold, 0.0, 1.0, f, "doc_threshold", hi_open=True)
-        _check_int(self.n_passes, 1, f, "n_passes")
-        _check_int(self.n_iter, 1, f, "n_iter")
-        _check_pos(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
 
     def doc(self, links: Links, ctx: DetectionContext, active=None):
         """DOC of every link, shape (B, N) (1 in empty slots)."""
@@ -199,16 +189,11 @@ class TWDOCDetector(WDOCDetector):
         As :class:`WDOCDetector`.
     """
 
-    exclusion: str = "worst"
-    max_rounds: int | None = None
+    exclusion: str = param("worst", choices=("worst", "all"),
+                           doc="per round exclude the least consistent link, or all below")
+    max_rounds: int | None = param(None, ge=1, doc="exclusion rounds (none: until all pass)")
 
     name: ClassVar[str] = "twdoc"
-
-    def __post_init__(self):
-        super().__post_init__()
-        _check_choice(self.exclusion, ("worst", "all"), type(self).__name__, "exclusion")
-        if self.max_rounds is not None:
-            _check_int(self.max_rounds, 1, type(self).__name__, "max_rounds")
 
     def weights(self, state: dict, links: Links, ctx: DetectionContext):
         a, rho, sig, mask = prepare_links(links, ctx, "TWDOCDetector.weights",

@@ -28,12 +28,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..config import Config, param
 from ..types import Links
 from .base import DetectionContext
 from .robust import (
-    _check_int,
-    _check_pos,
-    _check_range,
     _initial_position,
     _MemorylessDetector,
     _two_sided_z,
@@ -46,7 +44,7 @@ __all__ = ["RecursiveDetector"]
 
 
 @dataclass(frozen=True)
-class RecursiveDetector(_MemorylessDetector):
+class RecursiveDetector(_MemorylessDetector, Config):
     """Localise, detect anomalies with the first estimate, localise again (Han & Schotten).
 
     Parameters
@@ -64,21 +62,15 @@ class RecursiveDetector(_MemorylessDetector):
         Floor on σ^f (m) in the test.
     """
 
-    confidence: float = 0.95
-    flagged_weight: float = 0.0
-    n_rounds: int = 1
-    n_iter: int = 10
-    sigma_floor_m: float = 0.0
+    confidence: float = param(0.95, gt=0.0, lt=1.0,
+                              doc="two-sided confidence of the residual test")
+    flagged_weight: float = param(0.0, ge=0.0, lt=1.0,
+                                  doc="weight of flagged links in the second localisation")
+    n_rounds: int = param(1, ge=1, doc="detection rounds before the final localisation")
+    n_iter: int = param(10, ge=1, doc="Gauss-Newton iterations of the internal fit")
+    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
 
     name: ClassVar[str] = "recursive"
-
-    def __post_init__(self):
-        f = "RecursiveDetector"
-        _check_range(self.confidence, 0.0, 1.0, f, "confidence", lo_open=True, hi_open=True)
-        _check_range(self.flagged_weight, 0.0, 1.0, f, "flagged_weight", hi_open=True)
-        _check_int(self.n_rounds, 1, f, "n_rounds")
-        _check_int(self.n_iter, 1, f, "n_iter")
-        _check_pos(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
 
     @property
     def flag_z(self) -> float:  # type: ignore[override]

@@ -46,14 +46,13 @@ the same shape it falls back to a residual test at the given position (``|z| > f
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
 from typing import ClassVar
 
 import numpy as np
 from scipy import special, stats
 
-from .._validate import check_choice, check_in_range, check_positive
-from ..errors import ConfigError, InputError, bad_param
+from ..config import Config, param
+from ..errors import InputError, bad_param
 from ..types import Links
 from .base import DetectionContext, Detector
 
@@ -434,18 +433,6 @@ def studentised_residuals(position_m, anchor_pos_m, rho_m, sigma_m, active):
     return np.where(active, t, 0.0)
 
 
-def _check_int(value, lo, func, name):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise bad_param(func, name, f"an integer >= {lo}", value, ConfigError)
-    return int(value)
-
-
-# configuration checks of the detectors raise ConfigError
-_check_pos = partial(check_positive, cls=ConfigError)
-_check_range = partial(check_in_range, cls=ConfigError)
-_check_choice = partial(check_choice, cls=ConfigError)
-
-
 class _MemorylessDetector(Detector):
     """Shared protocol glue: weights() decides and stores flags, update() returns them."""
 
@@ -473,7 +460,7 @@ class _MemorylessDetector(Detector):
 # RAIM fault detection and exclusion
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class RAIMDetector(_MemorylessDetector):
+class RAIMDetector(_MemorylessDetector, Config):
     """RAIM-style fault detection and exclusion (FDE) of lying anchors, as in GNSS receivers.
 
     Per target and step: fit ``p̂`` by weighted Gauss-Newton (weights ``1/σ^f²``); the test
@@ -505,23 +492,15 @@ class RAIMDetector(_MemorylessDetector):
     without successful exclusion), the GNSS "RAIM alarm".
     """
 
-    p_fa: float = 0.01
-    min_links: int = 5
-    max_exclusions: int | None = None
-    n_iter: int = 10
-    sigma_floor_m: float = 0.0
+    p_fa: float = param(0.01, gt=0.0, lt=1.0,
+                        doc="false-alarm probability of one chi-square test")
+    min_links: int = param(5, ge=5, doc="exclusion needs at least this many links in use")
+    max_exclusions: int | None = param(None, ge=0, doc="cap on exclusions per step")
+    n_iter: int = param(10, ge=1, doc="Gauss-Newton iterations per fit")
+    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
 
     name: ClassVar[str] = "raim"
     flag_z: ClassVar[float] = 3.0
-
-    def __post_init__(self):
-        f = "RAIMDetector"
-        _check_range(self.p_fa, 0.0, 1.0, f, "p_fa", lo_open=True, hi_open=True)
-        _check_int(self.min_links, 5, f, "min_links")
-        if self.max_exclusions is not None:
-            _check_int(self.max_exclusions, 0, f, "max_exclusions")
-        _check_int(self.n_iter, 1, f, "n_iter")
-        _check_pos(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
 
     def threshold(self, dof):
         """Chi-square threshold ``χ²_{1−p_fa}(dof)``; +inf where ``dof < 1``."""
@@ -583,7 +562,7 @@ def m_weights(z, loss: str, c: float):
 
 
 @dataclass(frozen=True)
-class HuberDetector(_MemorylessDetector):
+class HuberDetector(_MemorylessDetector, Config):
     """M-estimator (Huber or Cauchy loss) by iteratively re-weighted least squares.
 
     Minimises ``Σ_n ρ(z_n)`` with ``z_n = r_n/σ^f_n`` by IRLS: start from the previous estimate
@@ -608,24 +587,15 @@ class HuberDetector(_MemorylessDetector):
         Floor on σ^f (m).
     """
 
-    loss: str = "huber"
-    c: float | None = None
-    n_irls: int = 8
-    n_gn: int = 3
-    flag_z: float = 3.0
-    sigma_floor_m: float = 0.0
+    loss: str = param("huber", choices=("huber", "cauchy"), doc="M-estimator loss")
+    c: float | None = param(None, gt=0.0, doc="tuning constant in σ units (none: 95 % "
+                            "efficiency)")
+    n_irls: int = param(8, ge=1, doc="re-weighting rounds")
+    n_gn: int = param(3, ge=1, doc="Gauss-Newton iterations per round")
+    flag_z: float = param(3.0, gt=0.0, doc="flag threshold on |z|")
+    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
 
     name: ClassVar[str] = "huber"
-
-    def __post_init__(self):
-        f = "HuberDetector"
-        _check_choice(self.loss, ("huber", "cauchy"), f, "loss")
-        if self.c is not None:
-            _check_pos(self.c, f, "c")
-        _check_int(self.n_irls, 1, f, "n_irls")
-        _check_int(self.n_gn, 1, f, "n_gn")
-        _check_pos(self.flag_z, f, "flag_z")
-        _check_pos(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
 
     @property
     def tuning(self) -> float:
@@ -963,7 +933,7 @@ def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragm
 _hypotheses_nb = njit(cache=True)(_hypotheses_py) if njit is not None else _hypotheses_py
 
 @dataclass(frozen=True)
-class RANSACDetector(_MemorylessDetector):
+class RANSACDetector(_MemorylessDetector, Config):
     """RANSAC (MSAC) or least-trimmed-squares consensus over minimal 4-anchor subsets.
 
     Per target and step: ``n_subsets`` random 4-subsets of the used links each give a
@@ -994,25 +964,15 @@ class RANSACDetector(_MemorylessDetector):
         Floor on σ^f (m).
     """
 
-    n_subsets: int = 128
-    inlier_z: float = 3.0
-    score: str = "msac"
-    n_hyp_iter: int = 2
-    n_refit: int = 2
-    seed: int = 0
-    sigma_floor_m: float = 0.0
+    n_subsets: int = param(128, ge=1, doc="hypotheses per target and step")
+    inlier_z: float = param(3.0, gt=0.0, doc="inlier threshold in units of σ^f")
+    score: str = param("msac", choices=("msac", "lts"), doc="consensus score")
+    n_hyp_iter: int = param(2, ge=0, doc="Gauss-Newton steps on each minimal subset")
+    n_refit: int = param(2, ge=1, doc="refit-and-reclassify rounds on the consensus set")
+    seed: int = param(0, ge=0, doc="seed of the subset draws")
+    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
 
     name: ClassVar[str] = "ransac"
-
-    def __post_init__(self):
-        f = "RANSACDetector"
-        _check_int(self.n_subsets, 1, f, "n_subsets")
-        _check_pos(self.inlier_z, f, "inlier_z")
-        _check_choice(self.score, ("msac", "lts"), f, "score")
-        _check_int(self.n_hyp_iter, 0, f, "n_hyp_iter")
-        _check_int(self.n_refit, 1, f, "n_refit")
-        _check_int(self.seed, 0, f, "seed")
-        _check_pos(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
 
     @property
     def flag_z(self) -> float:  # type: ignore[override]

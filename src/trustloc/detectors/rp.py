@@ -24,11 +24,12 @@ reputations into it. The detector's own state stays a plain dict.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array, check_choice, check_positive
+from .._validate import as_float_array
+from ..config import Config, param
 from ..errors import InputError
 from ..types import Links
 from .base import DetectionContext
@@ -42,7 +43,7 @@ COMBINE_RULES = ("mean", "min", "product")
 
 
 @dataclass(frozen=True)
-class RPParams:
+class RPParams(Config):
     """Reputation-propagation parameters (Sec. VI-B; F_p is our choice, see module doc).
 
     Attributes
@@ -72,20 +73,16 @@ class RPParams:
         Parameters of the local TAD.
     """
 
-    propagation: str = "power"
-    exponent: float = 2.0
-    min_seen: int = 1
-    unmet_uploader: str = "initial"
-    combine: str = "mean"
-    tad: TADParams = field(default_factory=TADParams)
-
-    def __post_init__(self):
-        check_choice(self.unmet_uploader, UNMET_UPLOADER_READINGS, "RPParams",
-                     "unmet_uploader")
-        check_choice(self.propagation, PROPAGATIONS, "RPParams", "propagation")
-        check_choice(self.combine, COMBINE_RULES, "RPParams", "combine")
-        check_positive(self.exponent, "RPParams", "exponent")
-        check_positive(self.min_seen, "RPParams", "min_seen", integer=True)
+    propagation: str = param("power", choices=PROPAGATIONS, reading=True,
+                             doc="family of the convex propagation function F_p (not given)")
+    exponent: float = param(2.0, gt=0.0, doc="κ of the F_p family (power: r^κ)")
+    min_seen: int = param(1, gt=0, doc="evaluations of an anchor before an uploader's rating "
+                          "of it counts")
+    unmet_uploader: str = param("initial", choices=UNMET_UPLOADER_READINGS, reading=True,
+                                doc="r_km of an uploader the target never evaluated")
+    combine: str = param("mean", choices=COMBINE_RULES,
+                         doc="merge of propagated and local reputation (mean: the paper's)")
+    tad: TADParams = param(default_factory=TADParams, doc="parameters of the local TAD")
 
 
 def propagation_function(r, params: RPParams) -> np.ndarray:

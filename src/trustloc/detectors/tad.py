@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
-from .._validate import check_choice, check_in_range, check_positive
+from ..config import Config, param
 from ..errors import InputError
 from ..types import Links
 from .base import DetectionContext, Detector
@@ -63,7 +63,7 @@ SIGMA_P_MIN_M = math.sqrt(0.1)
 
 
 @dataclass(frozen=True)
-class TADParams:
+class TADParams(Config):
     """TAD parameters (``tab:setup2``).
 
     Attributes
@@ -95,30 +95,23 @@ class TADParams:
         reputation weights the next step). See docs/repro/security.md for the evidence.
     """
 
-    reward: float = 0.2
-    penalty: float = -0.8
-    forget: float = 0.5
-    threshold: float = 0.95
-    sigma_floor_m: float = SIGMA_P_MIN_M
-    cdf_reading: str = "one_sided"
-    update_reading: str = "forget_to_trust"
-    branch_reading: str = "penalise_large"
-    initial_reputation: float = 1.0
-    order: str = "before"
-    exclude_flagged: bool = False
-
-    def __post_init__(self):
-        f = "TADParams"
-        check_in_range(self.reward, -1.0, 1.0, f, "reward")
-        check_in_range(self.penalty, -1.0, 1.0, f, "penalty")
-        check_in_range(self.forget, 0.0, 1.0, f, "forget")
-        check_in_range(self.threshold, 0.0, 1.0, f, "threshold")
-        check_positive(self.sigma_floor_m, f, "sigma_floor_m", strict=False)
-        check_choice(self.cdf_reading, CDF_READINGS, f, "cdf_reading")
-        check_choice(self.update_reading, UPDATE_READINGS, f, "update_reading")
-        check_choice(self.branch_reading, BRANCH_READINGS, f, "branch_reading")
-        check_in_range(self.initial_reputation, 0.0, 1.0, f, "initial_reputation")
-        check_choice(self.order, ORDERS, f, "order")
+    reward: float = param(0.2, ge=-1.0, le=1.0, doc="reward λ_r (tab:setup2)")
+    penalty: float = param(-0.8, ge=-1.0, le=1.0, doc="penalty λ_p (tab:setup2)")
+    forget: float = param(0.5, ge=0.0, le=1.0, doc="forget factor γ")
+    threshold: float = param(0.95, ge=0.0, le=1.0, doc="confidence threshold ε^t")
+    sigma_floor_m: float = param(SIGMA_P_MIN_M, ge=0.0, unit="m",
+                                 doc="floor σ_p,min on σ^f (variance reading: √0.1)")
+    cdf_reading: str = param("one_sided", choices=CDF_READINGS, reading=True,
+                             doc="ξ from the one- or two-sided CDF of Ê/σ^f (alg:TDAD)")
+    update_reading: str = param("forget_to_trust", choices=UPDATE_READINGS, reading=True,
+                                doc="reputation update: forget towards trust, or as printed")
+    branch_reading: str = param("penalise_large", choices=BRANCH_READINGS, reading=True,
+                                doc="penalise ξ > ε^t, or the printed branch (reward)")
+    initial_reputation: float = param(1.0, ge=0.0, le=1.0, doc="reputation r at t = 1")
+    order: str = param("before", choices=ORDERS, reading=True,
+                       doc="detect with the estimate before or after this step's messages")
+    exclude_flagged: bool = param(False, doc="a link flagged at its latest evaluation gets "
+                                  "weight 0 (detection as exclusion)")
 
 
 def residual_cdf(position_m, links: Links, mu_f_m, sigma_f_m, params: TADParams) -> np.ndarray:
