@@ -186,9 +186,9 @@ def test_bad_inputs():
     with pytest.raises(ConfigError):
         parse_mode_strategy("sneaky_bias")
     assert parse_mode_strategy("coordinated_manipulation") == ("manipulation", "coordinated")
-    with pytest.raises(InputError, match="'mode' parameter of AttackConfig"):
+    with pytest.raises(ConfigError, match="'mode' parameter of AttackConfig"):
         AttackConfig(mode="spoof")
-    with pytest.raises(InputError, match="'rate'"):
+    with pytest.raises(ConfigError, match="'rate'"):
         AttackConfig(rate=1.5)
     with pytest.raises(InputError, match="'malicious'"):
         attack_schedule(AttackConfig(), np.ones(3), 4, np.random.default_rng(0))

@@ -35,6 +35,7 @@ CLASSES = [
     ("trustloc.detectors.robust", "RAIMDetector"),
     ("trustloc.detectors.robust", "HuberDetector"),
     ("trustloc.detectors.robust", "RANSACDetector"),
+    ("trustloc.attacks", "AttackConfig"),
 ]
 
 
@@ -95,6 +96,8 @@ BAD = [
     ("trustloc.detectors.doc", "TWDOCDetector", "max_rounds", 0),
     ("trustloc.detectors.recursive", "RecursiveDetector", "flagged_weight", 1.0),
     ("trustloc.detectors.robust", "RAIMDetector", "min_links", 4),
+    ("trustloc.attacks", "AttackConfig", "rate", 1.5),
+    ("trustloc.attacks", "AttackConfig", "frame_steps", 0),
 ]
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_float_array, check_choice, check_in_range, check_positive
+from .config import Config, param
 from .errors import ConfigError, InputError, bad_param
 from .types import Links
 
@@ -45,7 +46,7 @@ REPUTATION_LIES = ("invert", "all_zero", "all_one")
 
 
 @dataclass(frozen=True)
-class AttackConfig:
+class AttackConfig(Config):
     """Parameters of one attack (defaults: ``tab:setup2`` and Sec. VI-A).
 
     The one attack-parameter type of the package: the simulations (:mod:`trustloc.sim`) and
@@ -82,28 +83,19 @@ class AttackConfig:
         gives no value; default 10 (1 s at the security simulation's Δt = 0.1 s).
     """
 
-    mode: str = "bias"
-    strategy: str = "random"
-    rate: float = 0.7
-    bias_m: float = 6.0
-    bias_reading: str = "per_axis"
-    sigma_j2: float = 8.0
-    sigma_m2: float = 600.0
-    manipulation_reading: str = "zero_mean"
-    frame_steps: int = 10
-
-    def __post_init__(self):
-        f = "AttackConfig"
-        check_choice(self.mode, MODES, f, "mode")
-        check_choice(self.strategy, STRATEGIES, f, "strategy")
-        check_in_range(self.rate, 0.0, 1.0, f, "rate")
-        check_positive(self.bias_m, f, "bias_m", strict=False)
-        check_choice(self.bias_reading, BIAS_READINGS, f, "bias_reading")
-        check_positive(self.sigma_j2, f, "sigma_j2", strict=False)
-        check_positive(self.sigma_m2, f, "sigma_m2")
-        check_choice(self.manipulation_reading, MANIPULATION_READINGS, f,
-                     "manipulation_reading")
-        check_positive(self.frame_steps, f, "frame_steps", integer=True)
+    mode: str = param("bias", choices=MODES, doc="attack mode")
+    strategy: str = param("random", choices=STRATEGIES, doc="attack strategy")
+    rate: float = param(0.7, ge=0.0, le=1.0,
+                        doc="attack rate r_a: probability a malicious anchor falsifies a step")
+    bias_m: float = param(6.0, ge=0.0, unit="m", doc="position bias B̃")
+    bias_reading: str = param("per_axis", choices=BIAS_READINGS, reading=True,
+                              doc="scalar B̃ as [b, b, b] (per_axis) or with norm b")
+    sigma_j2: float = param(8.0, ge=0.0, unit="m²", doc="jamming power σ̃_J²")
+    sigma_m2: float = param(600.0, gt=0.0, unit="m²", doc="manipulation index σ̃_M²")
+    manipulation_reading: str = param("zero_mean", choices=MANIPULATION_READINGS, reading=True,
+                                      doc="draw of the manipulation offset p̃ per axis")
+    frame_steps: int = param(10, gt=0, reading=True,
+                             doc="length of a coordinated attack frame in time steps")
 
     @property
     def bias_vector_m(self) -> np.ndarray:
