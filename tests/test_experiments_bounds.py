@@ -15,10 +15,10 @@ from trustloc.runner.sweep import run_experiment
 IDS = {"ranging-error": "fig:RSSI100", "error-model": "fig:errconvert",
        "crlb-coverage": "fig:CRLB3d", "crlb-altitude": "fig:CRLB2subfigures"}
 
-SMALL = {"ranging-error": {"n_rep_quick": 60},
-         "error-model": {"pdf_quick": (1, 8000), "cov_quick": 2000},
-         "crlb-coverage": {"n_rep_quick": 6},
-         "crlb-altitude": {"n_rep_quick": 6}}
+SMALL = {"ranging-error": {"n_rep": 60},
+         "error-model": {"pdf_blocks": 1, "pdf_samples": 8000, "coverage_samples": 2000},
+         "crlb-coverage": {"n_rep": 6},
+         "crlb-altitude": {"n_rep": 6}}
 
 
 @pytest.mark.parametrize("exp_id", sorted(IDS))
@@ -26,7 +26,7 @@ def test_registered_with_label_and_grid(exp_id):
     assert exp_id in all_experiments()
     exp = get(exp_id)
     assert IDS[exp_id] in exp.paper_label
-    quick, full = exp.cells(quick=True), exp.cells(quick=False)
+    quick, full = exp.cells(exp.config(quick=True)), exp.cells(exp.config())
     json.dumps(quick)
     json.dumps(full)
     assert len(quick) >= 1 and len(full) >= len(quick)
@@ -38,24 +38,21 @@ def test_registered_with_label_and_grid(exp_id):
 
 
 @pytest.mark.parametrize("exp_id", sorted(IDS))
-def test_run_cell_pure_function_of_cell_and_rng(exp_id, monkeypatch):
+def test_run_cell_pure_function_of_cell_and_rng(exp_id):
     exp = get(exp_id)
-    for k, v in SMALL[exp_id].items():
-        monkeypatch.setattr(type(exp), k, v)
-    cell = exp.cells(quick=True)[-1]
-    r1 = exp.run_cell(cell, np.random.default_rng(4))
-    r2 = exp.run_cell(cell, np.random.default_rng(4))
-    r3 = exp.run_cell(cell, np.random.default_rng(5))
+    cfg = exp.config(quick=True, sets=SMALL[exp_id])
+    cell = exp.cells(cfg)[-1]
+    r1 = exp.run_cell(cell, np.random.default_rng(4), cfg)
+    r2 = exp.run_cell(cell, np.random.default_rng(4), cfg)
+    r3 = exp.run_cell(cell, np.random.default_rng(5), cfg)
     assert r1 == r2 and r1 != r3
     for row in r1:
         assert all(isinstance(v, (str, int, float, bool)) for v in row.values())
 
 
 def _run(exp_id, tmp_path, monkeypatch):
-    exp = get(exp_id)
-    for k, v in SMALL[exp_id].items():
-        monkeypatch.setattr(type(exp), k, v)
-    res = run_experiment(exp_id, quick=True, out=tmp_path, workers=1, quiet=True)
+    res = run_experiment(exp_id, quick=True, out=tmp_path, workers=1, quiet=True,
+                         sets=SMALL[exp_id])
     assert res.figures and all(p.exists() and p.suffix == ".png" for p in res.figures)
     return res.summary
 

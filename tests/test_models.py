@@ -341,14 +341,14 @@ def test_defaults_match_paper_golden_values():
         at["sigma_j2_m2"], at["sigma_m2_m2"], at["bias_m"])
     assert bounds.crlb_paper_closed_form(1.0, 1) == gold["closed_form"]["factor"]
     alt = gold["altitude"]
-    cells = get("crlb-altitude").cells(quick=False)
+    exp = get("crlb-altitude")
+    cells = exp.cells(exp.config())
     rz = sorted(c["r_z_m"] for c in cells if c["kind"] == "cap")
     assert (rz[0], rz[-1]) == (alt["r_z_min_m"], alt["r_z_max_m"])
-    assert {c["n_rep"] for c in cells} == {alt["repetitions"]}
-    assert {c["n_rep"] for c in get("crlb-coverage").cells(quick=False)} == {
-        gold["crlb_coverage"]["repetitions"]}
-    cov = [c["coverage_m"] for c in get("error-model").cells(quick=False)
-           if c["kind"] == "coverage"]
+    assert exp.config().n_rep == alt["repetitions"]
+    assert get("crlb-coverage").config().n_rep == gold["crlb_coverage"]["repetitions"]
+    exp = get("error-model")
+    cov = [c["coverage_m"] for c in exp.cells(exp.config()) if c["kind"] == "coverage"]
     em = gold["error_model"]
     assert (min(cov), max(cov)) == (em["coverage_min_m"], em["coverage_max_m"])
 

@@ -9,10 +9,10 @@ from trustloc.attacks import AttackConfig
 from trustloc.detectors.base import NoDetector
 from trustloc.detectors.tad import TADDetector
 from trustloc.errors import ConfigError, InputError
+from trustloc.mobility.swarm import stationary_waypoints
 from trustloc.sim.security import (
     SecurityScenario,
     StalkingScenario,
-    _stationary_rwp,
     make_stalking_world,
     make_world,
     paper_attacks,
@@ -89,7 +89,7 @@ def test_random_waypoint_speed_and_box(rng):
 
 
 def test_stationary_start_is_denser_in_the_middle(rng):
-    p, d = _stationary_rwp((20000,), np.array([300.0, 300.0, 10.0]), rng)
+    p, d = stationary_waypoints((20000,), np.array([300.0, 300.0, 10.0]), rng)
     mid = np.all(np.abs(p[:, :2] - 150) < 50, axis=1).mean()
     edge = np.all(np.abs(p[:, :2] - 150) > 100, axis=1).mean()
     # uniform would give 1/9 for both the central square and the four corners

@@ -19,21 +19,22 @@ from trustloc.experiments.spatial_distribution import (
 def test_registered_and_grid():
     exp = get("spatial-distribution")
     assert exp.paper_label == "fig:errorsp"
-    full = exp.cells(quick=False)
-    quick = exp.cells(quick=True)
+    full = exp.cells(exp.config())
+    quick = exp.cells(exp.config(quick=True))
     assert [c["r_z_m"] for c in full] == [float(v) for v in range(3, 30, 2)]
     assert [c["r_z_m"] for c in quick] == [c["r_z_m"] for c in full]   # same curves
-    assert {c["repetitions"] for c in full} == {100}
-    assert {c["repetitions"] for c in quick} == {SpatialDistributionConfig().quick_repetitions}
+    assert exp.config().repetitions == 100
+    assert exp.config(quick=True).repetitions == 25
     json.dumps(full)
 
 
 def test_run_cell_is_pure_function_of_rng():
     exp = SpatialDistribution()
-    cell = {"r_z_m": 7.0, "repetitions": 8}
-    r1 = exp.run_cell(cell, np.random.default_rng(3))
-    r2 = exp.run_cell(cell, np.random.default_rng(3))
-    r3 = exp.run_cell(cell, np.random.default_rng(4))
+    cell = {"r_z_m": 7.0}
+    cfg = SpatialDistributionConfig(repetitions=8)
+    r1 = exp.run_cell(cell, np.random.default_rng(3), cfg)
+    r2 = exp.run_cell(cell, np.random.default_rng(3), cfg)
+    r3 = exp.run_cell(cell, np.random.default_rng(4), cfg)
     assert r1 == r2 and r1 != r3
     assert [r["method"] for r in r1] == list(METHODS)
     for r in r1:
@@ -44,13 +45,13 @@ def test_run_cell_is_pure_function_of_rng():
 @pytest.fixture(scope="module")
 def claim_runs():
     """Small-R_z and large-R_z runs (200 trials each) for the paper's qualitative claims."""
-    cfg = SpatialDistributionConfig(r_z_min_m=3.0, r_z_max_m=29.0, r_z_step_m=26.0)
-    exp = SpatialDistribution(cfg)
+    cfg = SpatialDistributionConfig(r_z_min_m=3.0, r_z_max_m=29.0, r_z_step_m=26.0,
+                                    repetitions=200)
+    exp = SpatialDistribution()
     rows = []
-    for k, cell in enumerate(exp.cells(quick=False)):
-        cell = dict(cell, repetitions=200)
-        rows += exp.run_cell(cell, np.random.default_rng(100 + k))
-    return exp, rows, exp.summarize(rows, quick=False)
+    for k, cell in enumerate(exp.cells(cfg)):
+        rows += exp.run_cell(cell, np.random.default_rng(100 + k), cfg)
+    return exp, rows, exp.summarize(rows, cfg)
 
 
 def test_summary_keys_and_consistency(claim_runs):

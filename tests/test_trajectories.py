@@ -397,7 +397,8 @@ def test_find_shared_trajectory(monkeypatch, tmp_path):
     f = tmp_path / "x.csv"
     f.write_text("timestamp,tx,ty,tz\n0,0,0,0\n1,1,0,0\n")
     monkeypatch.setenv("TRUSTLOC_TEST_FLIGHT", str(f))
-    assert find_shared_trajectory("no-such-flight-file.csv", "TRUSTLOC_TEST_FLIGHT") == f
+    with pytest.warns(DeprecationWarning, match="TRUSTLOC_TEST_FLIGHT"):   # an alias now
+        assert find_shared_trajectory("no-such-flight-file.csv", "TRUSTLOC_TEST_FLIGHT") == f
 
 
 # ---------------------------------------------------------------- odd but valid files

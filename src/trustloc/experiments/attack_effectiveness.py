@@ -200,6 +200,8 @@ class AttackEffectiveness(Experiment):
 
     id = "attack-effectiveness"
     paper_label = "fig:attkeffi (fig:biaspara, fig:mani_para)"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "Attack effectiveness E and E_d against the attack parameter, with/without TAD"
 
     config = EffectivenessConfig()

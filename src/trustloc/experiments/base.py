@@ -50,6 +50,10 @@ class Experiment:
     grid: ClassVar[tuple[str, ...]] = ()
     #: overrides (dotted key -> value) applied by ``--quick``: fewer repetitions
     quick: ClassVar[dict[str, Any]] = {}
+    #: recorded data sets (names of :data:`trustloc.data.DATASETS`) the experiment uses when
+    #: they are found; the runner reports a fall back (stderr, ``summary.json`` ``data``)
+    #: and ``--require-data`` makes it an error
+    data_needs: ClassVar[tuple[str, ...]] = ()
 
     def default_config(self) -> Config:
         """The experiment's base configuration (the paper's settings)."""

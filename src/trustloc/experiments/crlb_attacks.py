@@ -167,6 +167,8 @@ class CrlbAttacks(Experiment):
 
     id = "crlb-attacks"
     paper_label = "fig:CRLB4mode (fig:crlb_eva, fig:bias_eva, fig:mani_eva, fig:jam_eva)"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "CRLB under attack (CRLB-1, CRLB-2) and simulated attack effectiveness"
 
     config = CrlbAttackConfig()

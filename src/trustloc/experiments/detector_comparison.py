@@ -53,6 +53,8 @@ class DetectorComparison(Experiment):
 
     id = "detector-comparison"
     paper_label = "tab:performAD, fig:taddemo"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "Anomaly detectors against coordinated/random manipulation and bias attacks"
 
     #: runs per block and blocks (full: 4 x 16 = 64 runs; the paper gives no count; the

@@ -186,11 +186,11 @@ class ErrorModel(Experiment):
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
         from ..report import style
 
-        EDGES_M = np.asarray(summary.get("hist_edges_m", EDGES_M))
-        width = np.diff(EDGES_M)
-        mid = 0.5 * (EDGES_M[:-1] + EDGES_M[1:])
+        edges = np.asarray(summary.get("hist_edges_m", EDGES_M))
+        width = np.diff(edges)
+        mid = 0.5 * (edges[:-1] + edges[1:])
         n = summary["n_samples_pdf"]
-        x = np.linspace(EDGES_M[0], EDGES_M[-1], 801)
+        x = np.linspace(edges[0], edges[-1], 801)
         fig, axs = style.subplots(3, 1, figsize=(6, 10))
         ax = axs[0]
         ax.bar(mid, self._hist(rows, "range") / (n * width), width=width, color="0.75",

@@ -85,6 +85,8 @@ class MAGDStepSize(Experiment):
 
     id = "magd-step-size"
     paper_label = "tab:simuMAGD, fig:MAGDaccuracy"
+    #: recorded data it uses when found (trustloc.data), else the synthetic driver only
+    data_needs = ("uzhfpv_flight",)
     title = "MAGD against fixed step sizes (tab:setup1 tracking scenario)"
 
     #: runs per n_a and block, blocks per driver (full: 4 x 25 = 100 runs per n_a)
@@ -194,7 +196,8 @@ class MAGDStepSize(Experiment):
         out.update({k: v for k, v in syn.items() if k not in out})
         out["n_anchors"] = list(N_ANCHORS)
         out["real_trajectory"] = real or {
-            "skipped": "flight file not found: set TRUSTLOC_FLIGHT (trustloc.sim.tracking)"}
+            "skipped": "flight file not found: pass --data DIR or set TRUSTLOC_DATA "
+                       "(trustloc.data)"}
         return out
 
     # ------------------------------------------------------------------ figures

@@ -214,6 +214,8 @@ class OptimalAttack(Experiment):
 
     id = "optimal-attack"
     paper_label = "Sec. VI-D / VII (beyond the paper: optimal A_t under TAD; attack on RP)"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "Optimal attack parameter under TAD, and colluders lying to reputation propagation"
 
     config = OptimalAttackConfig()

@@ -22,11 +22,16 @@ sqrt(mean CRLB), since the CRLB bounds the mean *squared* error.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param, to_dict
+from ..geometry import R_Z_READINGS
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel
+from ._configs import EstimatorsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -35,7 +40,7 @@ LABELS = {"ls": "LS", "wls": "WLS", "l1": "LN-1 (ADMM)", "gd": "GD", "gn": "GN (
 
 
 @dataclass(frozen=True)
-class SpatialDistributionConfig:
+class SpatialDistributionConfig(Config):
     """Setting of Sec. V-B (fig:errorsp).
 
     Attributes
@@ -46,20 +51,29 @@ class SpatialDistributionConfig:
         N = 30.
     d_max_m : float
         Maximum target–anchor distance d_R = 50 m.
-    repetitions, quick_repetitions : int
-        Monte-Carlo repetitions per R_z (paper: 100).
+    repetitions : int
+        Monte-Carlo repetitions per R_z (paper: 100; ``--quick``: 25).
     r_z_reading : {"box", "slab"}
         Reading of the cap geometry, see :func:`trustloc.geometry.sample_spherical_cap`.
     """
 
-    r_z_min_m: float = 3.0
-    r_z_max_m: float = 29.0
-    r_z_step_m: float = 2.0
-    n_anchors: int = 30
-    d_max_m: float = 50.0
-    repetitions: int = 100
-    quick_repetitions: int = 25
-    r_z_reading: str = "box"
+    r_z_min_m: float = param(3.0, gt=0.0, unit="m", doc="smallest R_z")
+    r_z_max_m: float = param(29.0, gt=0.0, unit="m", doc="largest R_z")
+    r_z_step_m: float = param(2.0, gt=0.0, unit="m", doc="R_z step (not given in the paper)")
+    n_anchors: int = param(30, ge=4, doc="anchors N")
+    d_max_m: float = param(50.0, gt=0.0, unit="m", doc="maximum target–anchor distance d_R")
+    repetitions: int = param(100, ge=1, doc="Monte-Carlo repetitions per R_z")
+    r_z_reading: str = param("box", choices=R_Z_READINGS, reading=True,
+                             doc="meaning of R_z in the spherical cap (trustloc.geometry)")
+    methods: tuple[str, ...] = param(METHODS, item_choices=METHODS,
+                                     doc="estimators compared")
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="broadcast position error")
+    estimators: EstimatorsConfig = param(default_factory=EstimatorsConfig,
+                                         doc="parameters of each estimator")
+    __relations__ = (("r_z_max_m", ">=", "r_z_min_m"),)
 
     def r_z_values(self) -> list[float]:
         n = round((self.r_z_max_m - self.r_z_min_m) / self.r_z_step_m) + 1
@@ -79,7 +93,7 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
     from .. import bounds, geometry
     from ..estimators import estimate
     from ..models.combined import default_table
-    from ..models.position import DEFAULT_POSITION, perturb_position
+    from ..models.position import perturb_position
     from ..models.ranging import measure_range
 
     n = config.n_anchors
@@ -87,17 +101,18 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
     true_pos = geometry.sample_spherical_cap(r_z_m, n, rng, d_max_m=config.d_max_m,
                                              r_z_reading=config.r_z_reading,
                                              batch=repetitions)
-    sigma_p = DEFAULT_POSITION.sample_sigma((repetitions, n), rng)
+    sigma_p = config.position.sample_sigma((repetitions, n), rng)
     broadcast = perturb_position(true_pos, sigma_p, rng)
     true_d = np.linalg.norm(true_pos - target, axis=-1)
-    range_m = measure_range(true_d, rng)
-    table = default_table()
+    range_m = measure_range(true_d, rng, config.ranging)
+    table = default_table(config.ranging)
     _, sigma_m = table.lookup(range_m, sigma_p)          # what the target knows
     _, sigma_true = table.lookup(true_d, sigma_p)        # the model's σ_M for the bound
     out = {"errors_m": {}, "status": {}}
-    for method in METHODS:
+    for method in config.methods:
         kw = {"sigma_m": sigma_m} if method in ("wls", "gn") else {}
-        est = estimate(broadcast, range_m, method=method, **kw)
+        est = estimate(broadcast, range_m, method=method,
+                       params=getattr(config.estimators, method), **kw)
         err = np.linalg.norm(est.position_m - target, axis=-1)
         out["errors_m"][method] = np.where(est.usable, err, np.nan)
         out["status"][method] = est.status
@@ -115,15 +130,16 @@ class SpatialDistribution(Experiment):
     paper_label = "fig:errorsp"
     title = "Localization error over spatial distribution (altitude range R_z)"
 
-    def __init__(self, config: SpatialDistributionConfig | None = None):
-        self.config = config or SpatialDistributionConfig()
+    config_class = SpatialDistributionConfig
+    grid = ("r_z_min_m", "r_z_max_m", "r_z_step_m")
+    quick = {"repetitions": 25}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        reps = self.config.quick_repetitions if quick else self.config.repetitions
-        return [{"r_z_m": rz, "repetitions": reps} for rz in self.config.r_z_values()]
+    def cells(self, config) -> list[dict]:
+        return [{"r_z_m": rz} for rz in config.r_z_values()]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        res = simulate(float(cell["r_z_m"]), int(cell["repetitions"]), rng, self.config)
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        res = simulate(float(cell["r_z_m"]), int(config.repetitions), rng, config)
+        METHODS = config.methods
         crlb = res["crlb_m2"]
         crlb_s = res["crlb_scaled_m2"]
         rows = []
@@ -145,7 +161,8 @@ class SpatialDistribution(Experiment):
             })
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
+        METHODS = config.methods
         r_z = sorted({float(r["r_z_m"]) for r in rows})
         mean_err = {m: [] for m in METHODS}
         rmse = {m: [] for m in METHODS}
@@ -182,7 +199,7 @@ class SpatialDistribution(Experiment):
             "degradation_ratio_rmse": ratio_rmse,
             "usable_fraction": {m: n_usable[m] / max(n_trials, 1) for m in METHODS},
             "repetitions_per_r_z": n_trials // max(len(r_z), 1),
-            "config": asdict(self.config),
+            "config": to_dict(config),
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
@@ -190,7 +207,7 @@ class SpatialDistribution(Experiment):
 
         r_z = summary["r_z_m"]
         fig, axes = style.subplots(1, 2, figsize=(11, 4.2))
-        for i, m in enumerate(METHODS):
+        for i, m in enumerate(summary["mean_error_m"]):
             axes[0].plot(r_z, summary["mean_error_m"][m], label=LABELS[m], **style.series(i + 1))
             axes[1].plot(r_z, summary["rmse_m"][m], label=LABELS[m], **style.series(i + 1))
         for ax in axes:

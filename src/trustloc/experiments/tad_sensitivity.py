@@ -54,6 +54,8 @@ class TADSensitivity(Experiment):
 
     id = "tad-sensitivity"
     paper_label = "fig:sensi_test"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "TAD detection and false-alarm rates against the confidence threshold"
 
     full_runs, full_blocks = 20, 2

@@ -61,6 +61,8 @@ class ThresholdSweep(Experiment):
 
     id = "threshold-sweep"
     paper_label = "fig:ERRinopt_ep"
+    #: recorded data it uses when found (trustloc.data), else synthetic target motion
+    data_needs = ("euroc_flight",)
     title = "Localization error against TAD's confidence threshold"
 
     full_runs, full_blocks = 20, 4

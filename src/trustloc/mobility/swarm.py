@@ -36,9 +36,10 @@ from .trajectories import Trajectory
 __all__ = [
     "TargetMotionParams", "TargetState", "init_target", "step_target", "simulate_target",
     "RandomWaypointParams", "SwarmState", "init_swarm", "step_swarm",
+    "stationary_waypoints", "init_swarm_stationary", "simulate_swarm",
     "EscortParams", "EscortState", "init_escort", "step_escort",
-    "StalkingParams", "StalkerState", "init_stalkers", "step_stalkers",
-    "TrajectoryTarget", "place_trajectory", "uniform_ball",
+    "StalkingParams", "StalkerState", "init_stalkers", "step_stalkers", "simulate_stalkers",
+    "TrajectoryTarget", "place_trajectory", "flight_windows", "heading_legs", "uniform_ball",
 ]
 
 
@@ -277,7 +278,8 @@ def step_target(state: TargetState, dt_s: float, rng: np.random.Generator,
 
 def simulate_target(n_steps: int, dt_s: float, batch: int, rng: np.random.Generator,
                     params: TargetMotionParams = TargetMotionParams(), start_m=None):
-    """Positions of ``batch`` targets over ``n_steps`` steps (convenience loop over time).
+    """Positions of ``batch`` targets over ``n_steps`` steps (loop over time; 0 steps: the
+    start only).
 
     Returns
     -------
@@ -286,7 +288,7 @@ def simulate_target(n_steps: int, dt_s: float, batch: int, rng: np.random.Genera
     speed_mps : ndarray, shape (n_steps, B)
         Speed used in each step.
     """
-    check_positive(n_steps, "simulate_target", "n_steps", integer=True)
+    check_positive(n_steps, "simulate_target", "n_steps", integer=True, strict=False)
     st = init_target(batch, rng, params, start_m)
     pos = [st.pos_m]
     spd = []
@@ -294,7 +296,8 @@ def simulate_target(n_steps: int, dt_s: float, batch: int, rng: np.random.Genera
         st = step_target(st, dt_s, rng, params)
         pos.append(st.pos_m)
         spd.append(st.speed_mps)
-    return np.arange(n_steps + 1) * float(dt_s), np.stack(pos), np.stack(spd)
+    speed = np.stack(spd) if spd else np.empty((0, st.pos_m.shape[0]))
+    return np.arange(n_steps + 1) * float(dt_s), np.stack(pos), speed
 
 
 # ====================================================================== swarm (tab:setup2)
@@ -478,6 +481,93 @@ def step_swarm(state: SwarmState, dt_s: float, rng: np.random.Generator,
             break
     np.clip(pos, 0.0, box, out=pos)   # rounding only
     return SwarmState(state.t_s + dt, pos, dest, speed, pause, legs)
+
+
+def stationary_waypoints(shape, box_m, rng: np.random.Generator):
+    """Positions and current destinations drawn from the random-waypoint stationary law.
+
+    With zero pause, a leg (A, B) between uniform points of the box is observed with
+    probability proportional to its length, and the position is uniform along it (rejection
+    sampling on the leg length, vectorised). Uniform starts reach this law only after many
+    legs (~1000 s on the ``tab:setup2`` map); it concentrates UAVs in the middle of the map.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        Leading shape, e.g. ``(B, n_uav)``.
+    box_m : array_like, shape (3,)
+        Map size (m).
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    pos_m, dest_m : ndarray, shape ``shape + (3,)``
+    """
+    n = int(np.prod(shape))
+    box = np.asarray(box_m, float)
+    lmax = float(np.linalg.norm(box))
+    pos = np.empty((n, 3))
+    dest = np.empty((n, 3))
+    todo = np.arange(n)
+    while todo.size:
+        m = todo.size * 3
+        a = rng.uniform(0, 1, (m, 3)) * box
+        b = rng.uniform(0, 1, (m, 3)) * box
+        acc = rng.uniform(0, lmax, m) < np.linalg.norm(b - a, axis=1)
+        a, b = a[acc][:todo.size], b[acc][:todo.size]
+        u = rng.uniform(0, 1, (a.shape[0], 1))
+        k = a.shape[0]
+        pos[todo[:k]] = a + u * (b - a)
+        dest[todo[:k]] = b
+        todo = todo[k:]
+    return pos.reshape(*shape, 3), dest.reshape(*shape, 3)
+
+
+def init_swarm_stationary(batch: int, rng: np.random.Generator,
+                          params: RandomWaypointParams = RandomWaypointParams()) -> SwarmState:
+    """A swarm started from the random-waypoint stationary law (:func:`stationary_waypoints`),
+    speeds ``U(speed_min, speed_max)``; the alternative to :func:`init_swarm`'s uniform start
+    (zero pause assumed by the law)."""
+    B = _check_batch(batch, "init_swarm_stationary")
+    _check_rng(rng, "init_swarm_stationary")
+    n = params.n_uav
+    pos, dest = stationary_waypoints((B, n), params.box_m, rng)
+    speed = rng.uniform(params.speed_min_mps, params.speed_max_mps, (B, n))
+    return SwarmState(0.0, pos, dest, speed, np.zeros((B, n)), np.zeros((B, n), np.int64))
+
+
+def simulate_swarm(n_steps: int, dt_s: float, batch: int, rng: np.random.Generator,
+                   params: RandomWaypointParams = RandomWaypointParams(), *,
+                   stationary: bool = True) -> np.ndarray:
+    """Positions of a random-waypoint swarm over ``n_steps`` steps (loop over time).
+
+    Parameters
+    ----------
+    n_steps : int
+        Number of recorded positions T.
+    dt_s : float
+    batch : int
+    rng : numpy.random.Generator
+    params : RandomWaypointParams
+    stationary : bool
+        Start from the stationary law (:func:`init_swarm_stationary`, default) or uniformly
+        (:func:`init_swarm`).
+
+    Returns
+    -------
+    pos_m : ndarray, shape (T, B, n_uav, 3)
+        Positions at t = 0, Δt, …, (T−1)Δt. The state is advanced once more after the last
+        record (T steps in all), so the draws consumed do not depend on how the positions
+        are used.
+    """
+    check_positive(n_steps, "simulate_swarm", "n_steps", integer=True)
+    st = (init_swarm_stationary(batch, rng, params) if stationary
+          else init_swarm(batch, rng, params))
+    out = np.empty((n_steps, st.pos_m.shape[0], params.n_uav, 3))
+    for t in range(n_steps):
+        out[t] = st.pos_m
+        st = step_swarm(st, dt_s, rng, params)
+    return out
 
 
 # ====================================================================== escorts (tab:setup1)
@@ -711,7 +801,120 @@ def step_stalkers(state: StalkerState, victim_pos_m, dt_s: float, rng: np.random
     return StalkerState(state.pos_m + move, state.direction)
 
 
+def simulate_stalkers(victim_pos_m, n_stalkers: int, dt_s: float, rng: np.random.Generator,
+                      params: StalkingParams = StalkingParams(), *, box_m=None) -> np.ndarray:
+    """Positions of stalkers following a victim's recorded path (loop over time).
+
+    Parameters
+    ----------
+    victim_pos_m : array_like, shape (T, B, 3)
+        The victim's true positions at every step.
+    n_stalkers : int
+    dt_s : float
+    rng : numpy.random.Generator
+    params : StalkingParams
+    box_m : array_like, shape (3,), optional
+        Clip the positions to the map ``[0, box]``.
+
+    Returns
+    -------
+    ndarray, shape (T, B, n_stalkers, 3)
+        :func:`init_stalkers` at step 0, :func:`step_stalkers` after.
+    """
+    v = as_float_array(victim_pos_m, "simulate_stalkers", "victim_pos_m", ndim_min=3, last=3)
+    T = v.shape[0]
+    out = np.empty((T, v.shape[1], int(n_stalkers), 3))
+    st = init_stalkers(v[0], n_stalkers, rng, params)
+    for t in range(T):
+        if t:
+            st = step_stalkers(st, v[t], dt_s, rng, params)
+        out[t] = st.pos_m if box_m is None else np.clip(st.pos_m, 0.0, np.asarray(box_m))
+    return out
+
+
 # ====================================================================== real flights
+def flight_windows(pos_m, n_steps: int, start_m, rng: np.random.Generator, *,
+                   z_range_m=None) -> np.ndarray | None:
+    """Random windows of a recorded flight placed in the map, one per run.
+
+    Each run takes ``n_steps`` consecutive samples starting at a uniform index, moves the
+    window's first sample to the origin, rotates it by a uniform yaw about that point and
+    places it at the run's start point.
+
+    Parameters
+    ----------
+    pos_m : array_like, shape (L, 3)
+        Flight positions sampled at the simulation's time step.
+    n_steps : int
+    start_m : array_like, shape (B, 3)
+        Where each run's window starts (m).
+    rng : numpy.random.Generator
+    z_range_m : (float, float), optional
+        Clip the heights to this range (e.g. the map's ``(0, box_z)``).
+
+    Returns
+    -------
+    ndarray, shape (T, B, 3), or None when the flight has fewer than ``n_steps`` samples
+    (no draw is made then).
+    """
+    pos = np.asarray(pos_m, float)
+    start = np.asarray(start_m, float)
+    n_runs, L = start.shape[0], pos.shape[0]
+    if L < n_steps:
+        return None
+    i0 = rng.integers(0, L - n_steps + 1, n_runs)
+    seg = pos[i0[:, None] + np.arange(n_steps)[None, :]]          # (B, T, 3)
+    seg = seg - seg[:, :1]
+    yaw = rng.uniform(0, 2 * np.pi, n_runs)
+    c, s = np.cos(yaw), np.sin(yaw)
+    x = c[:, None] * seg[..., 0] - s[:, None] * seg[..., 1]
+    y = s[:, None] * seg[..., 0] + c[:, None] * seg[..., 1]
+    seg = np.stack([x, y, seg[..., 2]], axis=-1) + start[:, None, :]
+    if z_range_m is not None:
+        seg[..., 2] = np.clip(seg[..., 2], z_range_m[0], z_range_m[1])
+    return np.swapaxes(seg, 0, 1)
+
+
+def heading_legs(n_steps: int, dt_s: float, start_m, speed_range_mps,
+                 rng: np.random.Generator, *, leg_s: float = 5.0, vz_max_mps: float = 0.1,
+                 box_m=None) -> np.ndarray:
+    """Synthetic flights: constant-velocity legs with a new heading every ``leg_s``.
+
+    Per leg and run: heading ``U(0, 2π)``, horizontal speed ``U(speed_range)``, vertical
+    speed ``U(−vz_max, vz_max)``.
+
+    Parameters
+    ----------
+    n_steps : int
+    dt_s : float
+    start_m : array_like, shape (B, 3)
+    speed_range_mps : (float, float)
+    rng : numpy.random.Generator
+    leg_s : float
+        Leg duration (s), rounded to whole steps.
+    vz_max_mps : float
+    box_m : array_like, shape (3,), optional
+        Clip the positions to ``[0, box]``.
+
+    Returns
+    -------
+    ndarray, shape (T, B, 3)
+    """
+    start = np.asarray(start_m, float)
+    n_runs = start.shape[0]
+    lo, hi = speed_range_mps
+    leg = max(1, int(round(leg_s / dt_s)))
+    n_leg = -(-n_steps // leg)
+    head = rng.uniform(0, 2 * np.pi, (n_leg, n_runs))
+    v = rng.uniform(lo, hi, (n_leg, n_runs))
+    vz = rng.uniform(-vz_max_mps, vz_max_mps, (n_leg, n_runs))
+    vel = np.stack([v * np.cos(head), v * np.sin(head), vz], axis=-1)
+    vel = np.repeat(vel, leg, axis=0)[:n_steps]
+    pos = start[None] + np.concatenate([np.zeros((1, n_runs, 3)),
+                                        np.cumsum(vel[:-1] * dt_s, axis=0)], axis=0)
+    return pos if box_m is None else np.clip(pos, 0.0, np.asarray(box_m, float))
+
+
 def place_trajectory(traj: Trajectory, box_m=(300.0, 300.0, 10.0), *,
                      duration_s: float | None = None, loop: str = "pingpong",
                      yaw_rad: float = 0.0, at_m=None, check_fit: bool = True) -> Trajectory:

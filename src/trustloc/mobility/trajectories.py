@@ -908,21 +908,22 @@ def load_trajectory(path, format: str = "auto", time_col=None, pos_cols=None,
 
 
 def find_shared_trajectory(name: str, env_var: str | None = None) -> Path | None:
-    """Locate a recorded flight shipped with the project's data, or None.
+    """Locate ``trajectories/<name>`` through the data search of :mod:`trustloc.data`, or None.
 
-    Looks at ``$env_var`` (if given and set), then for ``shared/data/trajectories/<name>``
-    in the folders above this package and beside them (the layout of a checkout next to the
-    project's ``shared/`` folder). The experiments that use real flights fall back to
+    Kept for compatibility; new code calls :func:`trustloc.data.find`. ``env_var`` (a
+    variable naming the file directly) is a deprecated alias: honoured, with a
+    :class:`DeprecationWarning`. The experiments that use real flights fall back to
     synthetic motion, and say so, when this returns None.
     """
     import os
+    import warnings
+
+    from ..data import find
 
     if env_var and os.environ.get(env_var):
-        return Path(os.environ[env_var])
-    here = Path(__file__).resolve()
-    for root in list(here.parents)[:6]:
-        for cand in (root / "shared" / "data" / "trajectories" / name,
-                     root.parent / "shared" / "data" / "trajectories" / name):
-            if cand.is_file():
-                return cand
-    return None
+        warnings.warn(f"{env_var} is deprecated; use --data DIR or TRUSTLOC_DATA=DIR with the "
+                      f"file at DIR/trajectories/{name}", DeprecationWarning, stacklevel=2)
+        p = Path(os.environ[env_var]).expanduser()
+        return p if p.is_file() else None
+    p = find(f"trajectories/{name}")
+    return p if p is not None and p.is_file() else None

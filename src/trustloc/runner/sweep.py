@@ -250,12 +250,15 @@ def _rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def plan_cells(exp, config, *, seed: int, quick: bool) -> tuple[list[dict], list[str]]:
+def plan_cells(exp, config, *, seed: int, quick: bool,
+               data_fp: str | None = None) -> tuple[list[dict], list[str]]:
     """The cells of ``exp`` under ``config`` and their store keys.
 
     The key of a cell fingerprints the experiment id, the cell, the root seed, the quick
     flag, the full effective configuration and the trustloc version, so that a run with any
-    other setting never reuses a stored cell.
+    other setting never reuses a stored cell. ``data_fp`` (:func:`trustloc.data.fingerprint`
+    of the recorded data the experiment found) joins the fingerprint, so that cells computed
+    on the synthetic fall back are not reused once the data are there, and vice versa.
     """
     from .. import __version__
     from ..config import fingerprint
@@ -266,6 +269,8 @@ def plan_cells(exp, config, *, seed: int, quick: bool) -> tuple[list[dict], list
     else:
         cells = exp.cells(config)
         fp = fingerprint(config)
+    if data_fp is not None:
+        fp = data_fp if fp is None else f"{fp}+data:{data_fp}"
     keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp, version=__version__)
             for i, c in enumerate(cells)]
     return cells, keys
@@ -336,6 +341,19 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     elif exp.config_class is None and (config_files or sets):
         raise ConfigError(f"experiment {exp_id!r} has no configuration tree; "
                           f"--config/--set cannot apply")
+    # recorded data: found, or the fall back reported (and refused by --require-data) before
+    # anything is written
+    from ..data import check_needs
+    from ..data import fingerprint as data_fingerprint
+
+    data_report = check_needs(getattr(exp, "data_needs", ()), exp_id)
+    for name, d in data_report.items():
+        if d["fallback"]:
+            import sys
+
+            print(f"trustloc: {exp_id}: {name} not found ({d['searched']}); using "
+                  f"{d['fallback']} (pass --data DIR, or --require-data to refuse)",
+                  file=sys.stderr)
     t0 = time.perf_counter()
     out_dir = Path(out) / exp_id
     try:
@@ -345,7 +363,8 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                           f"{str(out)!r} instead ({exc.strerror or exc}: "
                           f"{exc.filename or out_dir}).") from None
     store = CellStore(out_dir)
-    cells, keys = plan_cells(exp, config, seed=int(seed), quick=quick)
+    cells, keys = plan_cells(exp, config, seed=int(seed), quick=quick,
+                             data_fp=data_fingerprint(data_report) if data_report else None)
     with store.lock():
         store.clean_temp()
         aside = store.set_aside(set(keys))
@@ -395,6 +414,9 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                 "trustloc_version": __version__, "numpy_version": np.__version__,
                 "python_version": platform.python_version()}
         full = dict(summary)
+        if data_report:
+            # which recorded data were used, and where a study fell back to synthetic motion
+            full["data"] = data_report
         full["_meta"] = meta
         if config is not None:
             from ..config import fingerprint, to_dict, to_toml

@@ -53,7 +53,14 @@ from ..detectors.rp import ReputationCloud, TadRpDetector
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..estimators.magd import MAGDParams
-from ..mobility.swarm import StalkingParams
+from ..mobility.swarm import (
+    RandomWaypointParams,
+    StalkingParams,
+    flight_windows,
+    heading_legs,
+    simulate_stalkers,
+    simulate_swarm,
+)
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
 
@@ -79,7 +86,7 @@ class SecurityScenario:
     ranging : RangingModel, ``tab:pathpara``
     target_motion : {"trajectory", "synthetic"}
         ``"trajectory"``: a real flight (``trajectory_path``, else the EuRoC V1_02 file found
-        via ``$TRUSTLOC_TRAJECTORY`` or ``shared/data/trajectories``), a random window of
+        by the data search of :mod:`trustloc.data`), a random window of
         ``duration_s`` resampled to ``dt_s``, rotated by a random yaw and placed around the
         map centre; ``"synthetic"``: constant-speed legs, V ~ U(0.3, 1.7) m/s, heading redrawn
         every 5 s. Falls back to synthetic (recorded in the result) when no file is found.
@@ -252,70 +259,31 @@ def _localizer(detector: Detector | None, n_ids: int, magd: MAGDParams,
 # ------------------------------------------------------------------------------------------
 # world generation
 # ------------------------------------------------------------------------------------------
-def _stationary_rwp(shape, box, rng):
-    """Start points and first destinations from the random-waypoint stationary law.
-
-    A leg (A, B) is observed with probability proportional to its length (zero pause); the
-    position is uniform along it. Rejection sampling, vectorised.
-    """
-    n = int(np.prod(shape))
-    box = np.asarray(box, float)
-    lmax = float(np.linalg.norm(box))
-    pos = np.empty((n, 3))
-    dest = np.empty((n, 3))
-    todo = np.arange(n)
-    while todo.size:
-        m = todo.size * 3
-        a = rng.uniform(0, 1, (m, 3)) * box
-        b = rng.uniform(0, 1, (m, 3)) * box
-        acc = rng.uniform(0, lmax, m) < np.linalg.norm(b - a, axis=1)
-        a, b = a[acc][:todo.size], b[acc][:todo.size]
-        u = rng.uniform(0, 1, (a.shape[0], 1))
-        k = a.shape[0]
-        pos[todo[:k]] = a + u * (b - a)
-        dest[todo[:k]] = b
-        todo = todo[k:]
-    return pos.reshape(*shape, 3), dest.reshape(*shape, 3)
-
-
 def random_waypoint(n_runs: int, n_uav: int, n_steps: int, dt_s: float, box_m,
                     speed_range_mps, rng: np.random.Generator, *, stationary: bool = True
                     ) -> np.ndarray:
-    """Random-waypoint motion (:func:`trustloc.mobility.swarm.step_swarm`): each UAV flies
-    straight to a random destination in the box at V ~ U(speed_range) drawn per leg.
-
-    ``stationary=True`` starts from the model's stationary distribution
-    (:func:`_stationary_rwp`) instead of :func:`~trustloc.mobility.swarm.init_swarm`'s
-    uniform start.
+    """The scenario's anchor motion: :func:`trustloc.mobility.swarm.simulate_swarm` with the
+    random-waypoint parameters of ``tab:setup2`` (stationary start by default).
 
     Returns
     -------
     pos_m : (T, B, n, 3) true positions at t = 0, Δt, …, (T−1)Δt.
     """
-    from ..mobility.swarm import RandomWaypointParams, SwarmState, init_swarm, step_swarm
-
     lo, hi = speed_range_mps
     prm = RandomWaypointParams(box_m=tuple(float(b) for b in box_m), n_uav=int(n_uav),
                                speed_min_mps=float(lo), speed_max_mps=float(hi))
-    if stationary:
-        p, dest = _stationary_rwp((n_runs, n_uav), np.asarray(box_m, float), rng)
-        v = rng.uniform(lo, hi, (n_runs, n_uav))
-        st = SwarmState(0.0, p, dest, v, np.zeros((n_runs, n_uav)),
-                        np.zeros((n_runs, n_uav), np.int64))
-    else:
-        st = init_swarm(n_runs, rng, prm)
-    out = np.empty((n_steps, n_runs, n_uav, 3))
-    for t in range(n_steps):
-        out[t] = st.pos_m
-        st = step_swarm(st, dt_s, rng, prm)
-    return out
+    return simulate_swarm(n_steps, dt_s, n_runs, rng, prm, stationary=stationary)
 
 
 def default_trajectory_path() -> Path | None:
-    """The EuRoC flight of the project's data (``$TRUSTLOC_TRAJECTORY`` first), or None."""
-    from ..mobility.trajectories import find_shared_trajectory
+    """The EuRoC flight found by the data search (:mod:`trustloc.data`), or None.
 
-    return find_shared_trajectory(_TRAJ_NAME, TRAJECTORY_ENV)
+    ``$TRUSTLOC_TRAJECTORY`` (a file) is a deprecated alias, honoured with a warning.
+    """
+    from ..data import find
+
+    p = find("euroc_flight")
+    return p if p is not None and p.is_file() else None
 
 
 @lru_cache(maxsize=4)
@@ -339,31 +307,13 @@ def target_motion(scn: SecurityScenario, n_runs: int, n_steps: int,
          np.zeros((n_runs, 1))], axis=1)
     path = scn.trajectory_path or default_trajectory_path()
     if scn.target_motion == "trajectory" and path is not None and Path(path).is_file():
-        pos = _load_resampled(str(path), float(scn.dt_s))
-        L = pos.shape[0]
-        if L >= n_steps:
-            i0 = rng.integers(0, L - n_steps + 1, n_runs)
-            seg = pos[i0[:, None] + np.arange(n_steps)[None, :]]          # (B, T, 3)
-            seg = seg - seg[:, :1]
-            yaw = rng.uniform(0, 2 * np.pi, n_runs)
-            c, s = np.cos(yaw), np.sin(yaw)
-            x = c[:, None] * seg[..., 0] - s[:, None] * seg[..., 1]
-            y = s[:, None] * seg[..., 0] + c[:, None] * seg[..., 1]
-            seg = np.stack([x, y, seg[..., 2]], axis=-1) + start[:, None, :]
-            seg[..., 2] = np.clip(seg[..., 2], 0.0, box[2])
-            return np.swapaxes(seg, 0, 1), f"trajectory:{Path(path).name}"
+        seg = flight_windows(_load_resampled(str(path), float(scn.dt_s)), n_steps, start, rng,
+                             z_range_m=(0.0, box[2]))
+        if seg is not None:
+            return seg, f"trajectory:{Path(path).name}"
     # synthetic: constant-speed legs with a new heading every 5 s
-    lo, hi = scn.speed_range_mps
-    leg = max(1, int(round(5.0 / scn.dt_s)))
-    n_leg = -(-n_steps // leg)
-    head = rng.uniform(0, 2 * np.pi, (n_leg, n_runs))
-    v = rng.uniform(lo, hi, (n_leg, n_runs))
-    vz = rng.uniform(-0.1, 0.1, (n_leg, n_runs))
-    vel = np.stack([v * np.cos(head), v * np.sin(head), vz], axis=-1)
-    vel = np.repeat(vel, leg, axis=0)[:n_steps]
-    pos = start[None] + np.concatenate([np.zeros((1, n_runs, 3)),
-                                        np.cumsum(vel[:-1] * scn.dt_s, axis=0)], axis=0)
-    pos = np.clip(pos, 0.0, box)
+    pos = heading_legs(n_steps, scn.dt_s, start, scn.speed_range_mps, rng, leg_s=5.0,
+                       vz_max_mps=0.1, box_m=box)
     return pos, "synthetic" if scn.target_motion == "synthetic" else "synthetic (no file)"
 
 
@@ -577,23 +527,14 @@ def make_stalking_world(st: StalkingScenario, n_runs: int, rng: np.random.Genera
     tgt, motion = target_motion(scn, n_runs, T, rng)                # (T, B, 3)
     # followers: the stalker model of trustloc.mobility (stand-off points around the
     # attacker's noisy knowledge of the victim's true position)
-    from ..mobility.swarm import init_stalkers, step_stalkers
-
     if n_follow:
-        fs = init_stalkers(tgt[0], n_follow, rng, st.follow)
-        for t in range(T):
-            if t:
-                fs = step_stalkers(fs, tgt[t], scn.dt_s, rng, st.follow)
-            anchors[t, :, :n_follow] = np.clip(fs.pos_m, 0.0, np.asarray(scn.map_m))
+        anchors[:, :, :n_follow] = simulate_stalkers(tgt, n_follow, scn.dt_s, rng, st.follow,
+                                                     box_m=scn.map_m)
     if st.uploader_placement == "ring" and n_hon_up:
         # the honest uploaders: a formation of their own at the larger stand-off distance
         ring = replace(st.follow, standoff_m=float(st.uploader_ring_m))
-        sl = slice(n_mal, n_mal + n_hon_up)
-        fr = init_stalkers(tgt[0], n_hon_up, rng, ring)
-        for t in range(T):
-            if t:
-                fr = step_stalkers(fr, tgt[t], scn.dt_s, rng, ring)
-            anchors[t, :, sl] = np.clip(fr.pos_m, 0.0, np.asarray(scn.map_m))
+        anchors[:, :, n_mal:n_mal + n_hon_up] = simulate_stalkers(tgt, n_hon_up, scn.dt_s,
+                                                                  rng, ring, box_m=scn.map_m)
     sig = scn.position.sample_sigma((n_runs, n), rng)
     e = rng.standard_normal((T, n_runs, n, 3)) * (sig / math.sqrt(3.0))[None, :, :, None]
     mal = np.zeros((n_runs, n), bool)

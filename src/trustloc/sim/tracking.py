@@ -35,9 +35,8 @@ from ..mobility.swarm import (
     TargetMotionParams,
     TrajectoryTarget,
     init_escort,
-    init_target,
+    simulate_target,
     step_escort,
-    step_target,
 )
 from ..models.position import DEFAULT_POSITION, PositionErrorModel
 from ..models.ranging import DEFAULT_RANGING, RangingModel, measure_range
@@ -47,8 +46,8 @@ __all__ = ["TrackingScenario", "TrackingFrames", "TrackingResult", "make_frames"
            "FLIGHT_ENV"]
 
 #: file name of the recorded flight of the real-trajectory driver (UZH-FPV
-#: indoor_forward_7, 10 Hz), looked for in ``$TRUSTLOC_FLIGHT`` (a path), then in
-#: ``shared/data/trajectories/`` next to or above the package
+#: indoor_forward_7, 10 Hz), found as ``trajectories/<name>`` by the data search of
+#: :mod:`trustloc.data` (``$TRUSTLOC_FLIGHT``, a path, is a deprecated alias)
 DEFAULT_FLIGHT = "uzhfpv_indoor_forward_7_snapdragon_gt_10hz.csv"
 FLIGHT_ENV = "TRUSTLOC_FLIGHT"
 
@@ -175,10 +174,14 @@ def _n_anchor_array(n_anchors, func: str) -> np.ndarray:
 
 
 def find_flight() -> Path | None:
-    """Where the default flight file is: ``$TRUSTLOC_FLIGHT`` or a ``shared/data`` folder."""
-    from ..mobility.trajectories import find_shared_trajectory
+    """The UZH-FPV flight found by the data search (:mod:`trustloc.data`), or None.
 
-    return find_shared_trajectory(DEFAULT_FLIGHT, FLIGHT_ENV)
+    ``$TRUSTLOC_FLIGHT`` (a file) is a deprecated alias, honoured with a warning.
+    """
+    from ..data import find
+
+    p = find("uzhfpv_flight")
+    return p if p is not None and p.is_file() else None
 
 
 @lru_cache(maxsize=4)
@@ -189,8 +192,8 @@ def load_flight(path: str | None = None):
     ----------
     path : str, optional
         Any trajectory file :func:`trustloc.mobility.trajectories.load_trajectory` reads;
-        default :func:`find_flight` (``$TRUSTLOC_FLIGHT`` or the UZH-FPV file in
-        ``shared/data/trajectories``).
+        default :func:`find_flight` (the UZH-FPV file found by the data search of
+        :mod:`trustloc.data`).
 
     Returns
     -------
@@ -201,8 +204,8 @@ def load_flight(path: str | None = None):
     p = Path(path) if path else find_flight()
     if p is None or not p.is_file():
         raise ConfigError(f"The flight file of the real-trajectory driver was not found "
-                          f"({str(p) if p else DEFAULT_FLIGHT!r}); set {FLIGHT_ENV} to a "
-                          "trajectory file.")
+                          f"({str(p) if p else DEFAULT_FLIGHT!r}); put it in DIR/trajectories/ "
+                          "and pass --data DIR (or set TRUSTLOC_DATA=DIR).")
     return load_trajectory(p)
 
 
@@ -235,12 +238,7 @@ def make_frames(scenario: TrackingScenario, n_anchors, rng: np.random.Generator,
     t_s = dt * np.arange(T)
     mask = np.arange(N)[None, :] < n_a[:, None]
     if flight is None:
-        tstate = init_target(B, rng, scenario.target)
-        target = [tstate.pos_m]
-        for _ in range(T - 1):
-            tstate = step_target(tstate, dt, rng, scenario.target)
-            target.append(tstate.pos_m)
-        target_pos = np.stack(target)
+        target_pos = simulate_target(T - 1, dt, B, rng, scenario.target)[1]
     else:
         drv = TrajectoryTarget.create(flight, B, rng, box_m=(1e4, 1e4, 1e4),
                                       duration_s=float(t_s[-1]) if T > 1 else dt,

@@ -1,0 +1,77 @@
+"""Tiny experiments for the data-search and fault tests (tests/test_data_search.py,
+tests/test_faults.py). Importing this module registers them; the runner passes the module
+name to its workers, which find it because spawned processes inherit ``sys.path``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from trustloc.experiments.base import Experiment
+from trustloc.experiments.registry import register
+
+#: environment variables steering the fault experiment (read in run_cell only, so they never
+#: change results or cell keys)
+FAULT_ENV = "TRUSTLOC_TEST_FAULT"          # "exit:<index>", "kill:<index>", "raise:<index>"
+FAULT_ONCE_ENV = "TRUSTLOC_TEST_FAULT_ONCE"  # a file: the fault fires only if it is absent
+SLEEP_ENV = "TRUSTLOC_TEST_SLEEP_S"
+
+
+@register
+class DataProbe(Experiment):
+    """``robust-data-probe``: records which target motion the security scenario would use."""
+
+    id = "robust-data-probe"
+    paper_label = "(test)"
+    title = "data search probe"
+    data_needs = ("euroc_flight",)
+
+    def cells(self, *, quick: bool) -> list[dict]:
+        return [{"i": i} for i in range(2)]
+
+    def run_cell(self, cell, rng) -> list[dict]:
+        from trustloc.sim.security import default_trajectory_path
+
+        p = default_trajectory_path()
+        return [{"i": cell["i"], "found": p is not None, "x": float(rng.normal())}]
+
+    def summarize(self, rows, *, quick: bool) -> dict:
+        return {"found": [r["found"] for r in rows]}
+
+
+@register
+class FaultSweep(Experiment):
+    """``robust-fault-sweep``: 8 cells of random draws; one can be told to die."""
+
+    id = "robust-fault-sweep"
+    paper_label = "(test)"
+    title = "fault-injection sweep"
+
+    def cells(self, *, quick: bool) -> list[dict]:
+        return [{"i": i} for i in range(8)]
+
+    def run_cell(self, cell, rng) -> list[dict]:
+        fault = os.environ.get(FAULT_ENV, "")
+        once = os.environ.get(FAULT_ONCE_ENV)
+        if fault and (once is None or not os.path.exists(once)):
+            kind, _, idx = fault.partition(":")
+            if int(idx) == cell["i"]:
+                if once is not None:
+                    open(once, "w").close()
+                if kind == "exit":
+                    os._exit(3)
+                if kind == "kill":
+                    import signal
+
+                    os.kill(os.getpid(), signal.SIGKILL)
+                if kind == "raise":
+                    raise RuntimeError(f"injected failure in cell {cell['i']}")
+        time.sleep(float(os.environ.get(SLEEP_ENV, "0")))
+        v = rng.normal(size=3)
+        return [{"i": cell["i"], "k": k, "v": float(v[k])} for k in range(3)]
+
+    def summarize(self, rows, *, quick: bool) -> dict:
+        return {"n": len(rows), "sum": float(np.sum([r["v"] for r in rows]))}
