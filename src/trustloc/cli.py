@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
-COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid")
+COMMAND_MODULES: tuple[str, ...] = ("config", "report")
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -45,9 +45,6 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     add_config_options(p)
-    from .data import add_data_options
-
-    add_data_options(p)
 
 
 def add_config_options(p: argparse.ArgumentParser) -> None:
@@ -102,9 +99,6 @@ def build_parser() -> argparse.ArgumentParser:
     ti.add_argument("--max-gap", type=float, default=None, metavar="S",
                     help="gaps longer than this (s) are reported (default: 5 sample periods)")
     ti.add_argument("--json", action="store_true", help="print JSON")
-    ti.add_argument("--data", default=None, metavar="DIR",
-                    help="data folder in which a relative FILE that is not found is looked "
-                         "for (default: $TRUSTLOC_DATA, else the checkout's ../shared/data)")
 
     # further sub-commands live in their own modules (trustloc/commands/*.py); each module
     # has ``register(sub)``, which adds its parsers with ``set_defaults(func=handler)``
@@ -126,13 +120,13 @@ def _cmd_list(args) -> int:
 
 
 def _print_summary(res) -> None:
-    s = {k: v for k, v in res.summary.items() if k != "_meta"}
-    text = json.dumps(s)
-    if len(text) > 300:
-        text = text[:297] + "..."
+    """A few key numbers beside the paper's and the verdict (trustloc.report.claims)."""
+    from .report.claims import summary_lines
+
     print(f"[{res.exp_id}] {res.n_cells} cells ({res.n_resumed} resumed) in {res.wall_s:.1f} s "
           f"-> {res.out_dir}")
-    print(f"  {text}")
+    for line in summary_lines(res.exp_id, res.summary):
+        print(f"  {line}")
 
 
 def _cmd_run(args, ids) -> int:
@@ -141,25 +135,29 @@ def _cmd_run(args, ids) -> int:
 
     from .commands.config import effective_configs
 
-    from .data import apply_data_options
-
-    apply_data_options(args)   # --data / --require-data, inherited by the workers
     # every id and every override is checked before anything starts
     configs = effective_configs(ids, quick=args.quick, files=args.config_files,
                                 sets=args.sets, strict=len(ids) == 1)
     t0 = time.perf_counter()
+    timings: dict = {}
     with Executor(backend=args.backend, workers=args.workers, scheduler=args.scheduler) as ex:
         for eid in ids:
             res = run_experiment(eid, quick=args.quick, out=args.out, seed=args.seed,
                                  quiet=args.quiet, plot=not args.no_plot, executor=ex,
                                  config=configs[eid])
             _print_summary(res)
-    if len(ids) > 1:
-        from .report import write_index
+            timings[eid] = {"wall_s": round(res.wall_s, 3), "n_cells": res.n_cells,
+                            "n_resumed": res.n_resumed}
+    if len(ids) > 1 or args.command == "reproduce":
+        from .report import write_index, write_report
 
         index = write_index(Path(args.out), ids)
-        print(f"all {len(ids)} experiments done in {time.perf_counter() - t0:.1f} s; "
-              f"index: {index}")
+        total = time.perf_counter() - t0
+        report = write_report(Path(args.out), timings=timings, run_info={
+            "command": " ".join(["trustloc", *sys.argv[1:]]), "backend": args.backend,
+            "workers": args.workers, "total_wall_s": round(total, 3)})
+        print(f"all {len(ids)} experiments done in {total:.1f} s; index: {index}; "
+              f"report: {report}")
     return 0
 
 
@@ -184,13 +182,7 @@ def _cmd_trajectory(args) -> int:
     from .mobility.trajectories import load_trajectory
 
     pos_cols = args.pos_cols.split(",") if args.pos_cols else None
-    file = Path(args.file)
-    if not file.exists() and not file.is_absolute():
-        from .data import find
-
-        found = find(str(file), data_dir=args.data)   # e.g. trajectories/<name>.csv
-        file = found if found is not None else file
-    traj = load_trajectory(file, format=args.format, time_col=args.time_col,
+    traj = load_trajectory(args.file, format=args.format, time_col=args.time_col,
                            pos_cols=pos_cols, time_unit=args.time_unit,
                            delimiter=args.delimiter)
     info = traj.describe(max_gap_s=args.max_gap)

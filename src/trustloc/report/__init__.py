@@ -1,9 +1,23 @@
-"""Reporting helpers: an index of a reproduction run."""
+"""Reporting: the reproduction report, output pages, the paper's values and claims, figures.
+
+* :func:`write_report` — ``DIR/report.html`` and the aggregate ``DIR/summary.json`` of a
+  reproduction (:mod:`trustloc.report.html`).
+* :func:`write_output_page` — the same kind of page for any output folder with a
+  ``summary.json`` and figures (``trustloc simulate``, ``trustloc localize``).
+* :mod:`trustloc.report.paper` — the values the paper prints, with their LaTeX labels.
+* :mod:`trustloc.report.claims` — the paper's claims, each checked on the numbers.
+* :mod:`trustloc.report.style` — the one figure style every experiment's ``plot`` uses.
+* :func:`write_index` — the older Markdown index (``DIR/index.md``).
+"""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+from .html import write_output_page, write_report
+
+__all__ = ["write_report", "write_output_page", "write_index"]
 
 
 def write_index(out_dir: Path, ids: list[str]) -> Path:
