@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
-COMMAND_MODULES: tuple[str, ...] = ("config", "report")
+COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid")
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
@@ -45,6 +45,9 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     add_config_options(p)
+    from .data import add_data_options
+
+    add_data_options(p)
 
 
 def add_config_options(p: argparse.ArgumentParser) -> None:
@@ -99,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     ti.add_argument("--max-gap", type=float, default=None, metavar="S",
                     help="gaps longer than this (s) are reported (default: 5 sample periods)")
     ti.add_argument("--json", action="store_true", help="print JSON")
+    ti.add_argument("--data", default=None, metavar="DIR",
+                    help="data folder in which a relative FILE that is not found is looked "
+                         "for (default: $TRUSTLOC_DATA, else the checkout's ../shared/data)")
 
     # further sub-commands live in their own modules (trustloc/commands/*.py); each module
     # has ``register(sub)``, which adds its parsers with ``set_defaults(func=handler)``
@@ -135,6 +141,9 @@ def _cmd_run(args, ids) -> int:
 
     from .commands.config import effective_configs
 
+    from .data import apply_data_options
+
+    apply_data_options(args)   # --data / --require-data, inherited by the workers
     # every id and every override is checked before anything starts
     configs = effective_configs(ids, quick=args.quick, files=args.config_files,
                                 sets=args.sets, strict=len(ids) == 1)
@@ -182,7 +191,13 @@ def _cmd_trajectory(args) -> int:
     from .mobility.trajectories import load_trajectory
 
     pos_cols = args.pos_cols.split(",") if args.pos_cols else None
-    traj = load_trajectory(args.file, format=args.format, time_col=args.time_col,
+    file = Path(args.file)
+    if not file.exists() and not file.is_absolute():
+        from .data import find
+
+        found = find(str(file), data_dir=args.data)   # e.g. trajectories/<name>.csv
+        file = found if found is not None else file
+    traj = load_trajectory(file, format=args.format, time_col=args.time_col,
                            pos_cols=pos_cols, time_unit=args.time_unit,
                            delimiter=args.delimiter)
     info = traj.describe(max_gap_s=args.max_gap)
