@@ -42,6 +42,8 @@ MODES = ("none", "jamming", "bias", "manipulation")
 STRATEGIES = ("random", "coordinated", "stalking")
 BIAS_READINGS = ("per_axis", "norm")
 MANIPULATION_READINGS = ("zero_mean", "zero_mean_printed_width", "printed")
+MANIPULATION_HOLDS = ("per_step", "per_frame")
+JAMMING_READINGS = ("printed", "zero_mean")
 REPUTATION_LIES = ("invert", "all_zero", "all_one")
 
 
@@ -79,8 +81,19 @@ class AttackConfig(Config):
         power σ̃_M²); ``"zero_mean_printed_width"``: U(−σ̃_M²/6, σ̃_M²/6), the printed interval
         centred; ``"printed"``: U(0, σ̃_M²/3) literally.
     frame_steps : int
-        Length of a coordinated attack frame in time steps (``coordinated`` only). The paper
-        gives no value; default 10 (1 s at the security simulation's Δt = 0.1 s).
+        Length of a coordinated attack frame in time steps (``coordinated`` only; also the
+        hold length of ``manipulation_hold="per_frame"``). The paper gives no value;
+        default 10 (1 s at the security simulation's Δt = 0.1 s).
+    manipulation_hold : {"per_step", "per_frame"}
+        Whether each attacker's manipulation offset p̃ is redrawn every time step
+        (``"per_step"``, default) or drawn once per frame of ``frame_steps`` steps and held
+        (``"per_frame"``: a manipulated position that stays put for a frame, as a hijacked
+        UAV reporting a consistent fake position would). Sec. VI-A does not say.
+    jamming_reading : {"printed", "zero_mean"}
+        Law of the jamming range offset d̃. ``"printed"`` (default): d̃ ~ U(0, σ̃_J²) as
+        printed in Sec. VI-A, mean σ̃_J²/2 (4 m at σ̃_J² = 8) — it lengthens every jammed
+        range, acting as a bias, while the bound of Sec. VI-C treats jamming as unbiased.
+        ``"zero_mean"``: U(−σ̃_J²/2, σ̃_J²/2), the same variance σ̃_J⁴/12 with zero mean.
     """
 
     mode: str = param("bias", choices=MODES, doc="attack mode")
@@ -96,6 +109,12 @@ class AttackConfig(Config):
                                       doc="draw of the manipulation offset p̃ per axis")
     frame_steps: int = param(10, gt=0, reading=True,
                              doc="length of a coordinated attack frame in time steps")
+    manipulation_hold: str = param("per_step", choices=MANIPULATION_HOLDS, reading=True,
+                                   doc="manipulation offset p̃ redrawn per step or held "
+                                       "for a frame of frame_steps steps")
+    jamming_reading: str = param("printed", choices=JAMMING_READINGS, reading=True,
+                                 doc="jamming range offset d̃: U(0, σ̃_J²) as printed, or "
+                                     "zero-mean with the same variance")
 
     @property
     def bias_vector_m(self) -> np.ndarray:
@@ -174,7 +193,7 @@ def attack_schedule(config: AttackConfig, malicious, n_steps: int,
 
 
 def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
-            rng: np.random.Generator):
+            rng: np.random.Generator, *, offsets_m=None):
     """Falsify messages where ``active`` (broadcast-level, any leading shape).
 
     Parameters
@@ -187,6 +206,10 @@ def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
     rng : numpy.random.Generator
         Draws are made for every element (then selected with ``active``) so that the random
         stream does not depend on which messages are attacked.
+    offsets_m : (..., 3), optional
+        Manipulation offsets p̃ to use instead of drawing them (a caller holding offsets
+        over a frame, ``manipulation_hold="per_frame"``; see
+        :class:`ManipulationOffsets`). Manipulation mode only.
 
     Returns
     -------
@@ -223,13 +246,19 @@ def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
     elif config.mode == "bias":
         pos = np.where(a3, pos + config.bias_vector_m, pos)
     elif config.mode == "manipulation":
-        pos = np.where(a3, pos + manipulation_offsets(config, pos.shape, rng), pos)
+        off = (manipulation_offsets(config, pos.shape, rng) if offsets_m is None
+               else np.broadcast_to(np.asarray(offsets_m, dtype=float), pos.shape))
+        pos = np.where(a3, pos + off, pos)
         sig = np.where(act, config.claimed_sigma_m, sig)
     return pos, rng_, sig
 
 
 def jamming_range_offsets(config: AttackConfig, shape, rng: np.random.Generator) -> np.ndarray:
-    """Draw the jamming range offsets d̃ ~ U(0, σ̃_J²) (m) of ``shape`` (Sec. VI-A)."""
+    """Draw the jamming range offsets d̃ (m) of ``shape`` (Sec. VI-A): U(0, σ̃_J²) as
+    printed, or U(−σ̃_J²/2, σ̃_J²/2) under ``jamming_reading="zero_mean"``."""
+    if config.jamming_reading == "zero_mean":
+        h = 0.5 * config.sigma_j2
+        return rng.uniform(-h, h, size=shape)
     return rng.uniform(0.0, config.sigma_j2, size=shape)
 
 
@@ -271,6 +300,31 @@ def manipulation_offsets(config: AttackConfig, shape, rng: np.random.Generator) 
         h = s2 / 6.0
         return rng.uniform(-h, h, size=shape)
     return rng.uniform(0.0, s2 / 3.0, size=shape)
+
+
+class ManipulationOffsets:
+    """Manipulation offsets p̃ over time, per ``config.manipulation_hold``.
+
+    ``offsets(t, shape, rng)`` returns None under ``"per_step"`` (let :func:`falsify` draw
+    fresh ones, the default random stream) and, under ``"per_frame"``, the offsets drawn at
+    the first step of the current frame of ``frame_steps`` steps, held until the next one.
+    Call it once per step, in order.
+    """
+
+    def __init__(self, config: AttackConfig):
+        self.config = config
+        self._held = None
+        self._frame = -1
+
+    def offsets(self, t: int, shape, rng: np.random.Generator):
+        c = self.config
+        if c.mode != "manipulation" or c.manipulation_hold == "per_step":
+            return None
+        frame = int(t) // int(c.frame_steps)
+        if self._held is None or frame != self._frame or self._held.shape != tuple(shape):
+            self._held = manipulation_offsets(c, shape, rng)
+            self._frame = frame
+        return self._held
 
 
 def attack_links(links: Links, active, config: AttackConfig,

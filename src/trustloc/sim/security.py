@@ -41,6 +41,7 @@ from .._validate import check_choice, check_in_range, check_positive
 from ..attacks import (
     TAB_SETUP2,
     AttackConfig,
+    ManipulationOffsets,
     attack_schedule,
     falsify,
     falsify_reputations,
@@ -409,11 +410,13 @@ class SecurityResult:
     motion: str = ""
 
 
-def _broadcast(world: World, t: int, attack: AttackConfig, active_t, rng):
-    """Falsified broadcast positions and σ_p (B, n, ...) of one attack row at step t."""
+def _broadcast(world: World, t: int, attack: AttackConfig, active_t, rng, held=None):
+    """Falsified broadcast positions and σ_p (B, n, ...) of one attack row at step t
+    (``held``: a :class:`~trustloc.attacks.ManipulationOffsets` of the row)."""
+    off = None if held is None else held.offsets(t, world.anchor_bcast_m[t].shape, rng)
     pos, _, sig = falsify(attack, world.anchor_bcast_m[t],
                           None, np.broadcast_to(world.sigma_p_m, active_t.shape),
-                          active_t, rng)
+                          active_t, rng, offsets_m=off)
     return pos, sig
 
 
@@ -454,6 +457,7 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
     a_rngs = attack_rng.spawn(R)
     sched = [_delay(attack_schedule(attacks[k], w.malicious, T, a_rngs[i]),
                     scn.attack_start_step) for i, k in enumerate(names)]
+    held = [ManipulationOffsets(attacks[k]) for k in names]
     # pre-build the links of every step (identical for every detector column)
     steps = []
     n_links = np.zeros((B, T), int)
@@ -465,7 +469,7 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
         rng_l = np.where(m, _gather(meas[:, 0], idx), 0.0)
         pos_rows, sig_rows, flag_rows, rng_rows = [], [], [], []
         for i, k in enumerate(names):
-            pos_b, sig_b = _broadcast(w, t, attacks[k], sched[i][t], a_rngs[i])
+            pos_b, sig_b = _broadcast(w, t, attacks[k], sched[i][t], a_rngs[i], held[i])
             pos_rows.append(_gather(pos_b, idx))
             sig_rows.append(np.where(m, _gather(sig_b, idx), 0.0))
             fl = _gather(sched[i][t], idx) & m
@@ -594,6 +598,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     sched = _delay(attack_schedule(attack, w.malicious, T, attack_rng),
                    st.base.attack_start_step)
     none_sched = np.zeros_like(sched)
+    held = ManipulationOffsets(attack)
     cloud_h, cloud_f = ReputationCloud(), ReputationCloud()
     rp = RPParams(tad=tad, **(rp_kw or {}))
     victims = {
@@ -628,7 +633,8 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
         built = {}
         for atk, s in (("clean", none_sched[t]), ("attacked", sched[t])):
             pos_b, sig_b = _broadcast(w, t, attack if atk == "attacked" else
-                                      AttackConfig(mode="none"), s, attack_rng)
+                                      AttackConfig(mode="none"), s, attack_rng,
+                                      held if atk == "attacked" else None)
             pos_q = np.repeat(pos_b, Q, axis=0)
             sig_q = np.repeat(sig_b, Q, axis=0)
             act_q = np.repeat(s, Q, axis=0)
