@@ -36,6 +36,10 @@ CLASSES = [
     ("trustloc.detectors.robust", "HuberDetector"),
     ("trustloc.detectors.robust", "RANSACDetector"),
     ("trustloc.attacks", "AttackConfig"),
+    ("trustloc.mobility.swarm", "TargetMotionParams"),
+    ("trustloc.mobility.swarm", "RandomWaypointParams"),
+    ("trustloc.mobility.swarm", "EscortParams"),
+    ("trustloc.mobility.swarm", "StalkingParams"),
 ]
 
 
@@ -98,13 +102,19 @@ BAD = [
     ("trustloc.detectors.robust", "RAIMDetector", "min_links", 4),
     ("trustloc.attacks", "AttackConfig", "rate", 1.5),
     ("trustloc.attacks", "AttackConfig", "frame_steps", 0),
+    ("trustloc.mobility.swarm", "TargetMotionParams", "pitch_max_rad", 1.6),
+    ("trustloc.mobility.swarm", "TargetMotionParams", "box_m", (1.0, 2.0)),
+    ("trustloc.mobility.swarm", "RandomWaypointParams", "speed_min_mps", 0.0),
+    ("trustloc.mobility.swarm", "RandomWaypointParams", "box_m", (300.0, -1.0, 10.0)),
+    ("trustloc.mobility.swarm", "StalkingParams", "speed_max_mps", 0.0),
 ]
 
 
 @pytest.mark.parametrize("mod, name, key, value", BAD, ids=[f"{b[1]}.{b[2]}" for b in BAD])
 def test_out_of_range_names_key(mod, name, key, value):
     cls = _cls(mod, name)
-    with pytest.raises(ConfigError, match=f"'{key}' parameter of {name}"):
+    # a tuple item is named with its index: 'box_m[1]'
+    with pytest.raises(ConfigError, match=rf"'{key}(\[\d+\])?' parameter of {name}"):
         cls(**{key: value})
     with pytest.raises(ConfigError, match=f"config key '{key}'"):
         from_dict(cls, {key: value})
@@ -137,3 +147,16 @@ def test_nested_table_round_trip_and_key_path():
     assert from_dict(RPParams, tomllib.loads(text)) == obj
     with pytest.raises(ConfigError, match="config key 'tad.forget'"):
         from_dict(RPParams, {"tad": {"forget": 2.0}})
+
+
+def test_tuple_fields_round_trip_and_lists_become_tuples():
+    from trustloc.mobility.swarm import EscortParams, RandomWaypointParams, TargetMotionParams
+
+    p = RandomWaypointParams(box_m=[100, 50, 10])
+    assert p.box_m == (100.0, 50.0, 10.0) and isinstance(p.box_m, tuple)
+    assert from_dict(RandomWaypointParams, tomllib.loads(to_toml(p))) == p
+    t = TargetMotionParams(box_m=(20.0, 20.0, 10.0))
+    assert from_dict(TargetMotionParams, tomllib.loads(to_toml(t))) == t
+    with pytest.raises(ConfigError, match="'inner_radius_m' parameter of EscortParams must be "
+                                          "< radius_m"):
+        EscortParams(radius_m=5.0, inner_radius_m=5.0)

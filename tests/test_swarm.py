@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from trustloc.errors import InputError
+from trustloc.errors import ConfigError, InputError
 from trustloc.mobility import (
     EscortParams,
     RandomWaypointParams,
@@ -91,7 +91,7 @@ def test_swarm_warmup_and_pause():
     st2 = step_swarm(st, 0.5, rng, p)
     hovering = st.pause_left_s >= 0.5
     np.testing.assert_array_equal(st2.pos_m[hovering], st.pos_m[hovering])
-    with pytest.raises(InputError, match="speed_max_mps"):
+    with pytest.raises(ConfigError, match="speed_max_mps"):
         RandomWaypointParams(speed_min_mps=2.0, speed_max_mps=1.0)
     with pytest.raises(InputError, match="dt_s"):
         step_swarm(st, 0.0, rng, p)
@@ -177,7 +177,7 @@ def test_escort_follows_target_within_shell():
         assert r.min() >= 2.0 - 1e-9 and r.max() <= 30.0 + 1e-9
     jit = np.linalg.norm(step_escort(e, 0.01, rng, p).offset_m - e.offset_m, axis=-1)
     assert jit.mean() < 1.0
-    with pytest.raises(InputError, match="inner_radius_m"):
+    with pytest.raises(ConfigError, match="inner_radius_m"):
         EscortParams(radius_m=5.0, inner_radius_m=6.0)
 
 

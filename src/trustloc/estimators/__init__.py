@@ -60,7 +60,7 @@ __all__ = [
 
 def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=None,
              max_iter: int | None = None, tol: float | None = None, params=None,
-             backend: str = "numba") -> Estimate:
+             backend: str = "numba", threads: int | None = None) -> Estimate:
     """Estimate target positions from anchor positions and ranges.
 
     Parameters
@@ -88,6 +88,11 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
         The method's parameters (paper defaults).
     backend : {"numba", "numpy"}
         Compiled kernels (default) or the plain-NumPy references.
+    threads : int, optional
+        Threads for one large batch: it is cut into contiguous slices solved at once, one
+        per thread (default ``TRUSTLOC_THREADS``, else every core; a batch too small to gain
+        stays on one thread). The results are bit-identical whatever the number
+        (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -121,14 +126,16 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
         raise bad_param(func, name, f"None for the closed-form method {method!r}",
                         max_iter if max_iter is not None else tol)
     if method == "ls":
-        return ls(anchor_pos_m, range_m, mask=mask, params=params, backend=backend)
+        return ls(anchor_pos_m, range_m, mask=mask, params=params, backend=backend,
+                  threads=threads)
     if method == "wls":
-        return wls(anchor_pos_m, range_m, sigma_m, mask=mask, params=params, backend=backend)
+        return wls(anchor_pos_m, range_m, sigma_m, mask=mask, params=params, backend=backend,
+                   threads=threads)
     if method == "l1":
         return l1(anchor_pos_m, range_m, mask=mask, params=params, max_iter=max_iter, tol=tol,
-                  backend=backend)
+                  backend=backend, threads=threads)
     if method == "gd":
         return gd(anchor_pos_m, range_m, mask=mask, x0=x0, params=params, max_iter=max_iter,
-                  tol=tol, backend=backend)
+                  tol=tol, backend=backend, threads=threads)
     return gn(anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask, x0=x0, params=params,
-              max_iter=max_iter, tol=tol, backend=backend)
+              max_iter=max_iter, tol=tol, backend=backend, threads=threads)

@@ -10,6 +10,10 @@ hand-written Cholesky factorisation. Plain-NumPy references of each kernel live 
 :mod:`trustloc.estimators._reference` and are checked against these in
 ``tests/test_estimators_kernels.py``.
 
+All cores: the kernels are compiled with ``nogil=True`` and treat trials independently, so
+:func:`trustloc._threads.run_sliced` runs one kernel per thread on contiguous slices of a
+large batch, with results bit-identical to one call (``threads=`` of every estimator).
+
 Conventions shared by all kernels
 ---------------------------------
 ``a`` (B, N, 3) anchor positions, ``d`` (B, N) ranges, ``m`` (B, N) bool mask, ``w`` (B, N)
@@ -238,7 +242,7 @@ def _ls_centred(a, d, m, w, has_w, i, cx, cy, cz, ws, l00, l10, l11, l20, l21, l
 LS_BLOCK = 32
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ls_kernel(a, d, m, w, has_w, rtol, pos, status, iters, cost):
     """Closed-form (weighted) LS of Sec. V-A for every trial; cost = Σ w (A u − b)².
 
@@ -376,7 +380,7 @@ def _ls_loop(a, d, m, w, has_w, rtol, pos, status, iters, cost):
 # ------------------------------------------------------------------------------------------
 # LN-1 by ADMM
 # ------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def admm_kernel(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
     """LN-1 (min ‖A u − b‖₁) by scaled ADMM on the splitting A u − w = b.
 
@@ -519,7 +523,7 @@ def _l1_cost_grad(a, d, m, i, px, py, pz):
     return f, gx, gy, gz
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_increase,
               pos, status, iters, cost):
     """Normalised gradient descent of Sec. V-A on eq:optimize.
@@ -699,7 +703,7 @@ def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, la
     return px, py, pz, f, st, k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambda_up,
               lambda_down, second_order, pos, status, iters, cost):
     """Damped Gauss–Newton / Newton on F(p) = Σ w_n (‖p − p°_n‖ − d°_n)², w_n = 1/σ_n².

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import run_sliced
 from .._validate import check_choice
 from ..config import Config, param
 from . import _kernels, _reference
@@ -62,7 +63,8 @@ class GDParams(Config):
 
 
 def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = None,
-       max_iter: int | None = None, tol: float | None = None, backend: str = "numba"):
+       max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
+       threads: int | None = None):
     """Normalised gradient descent on Σ |‖p°_n − p‖ − d°_n| (Sec. V-A).
 
     Parameters
@@ -78,6 +80,9 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
     max_iter, tol : optional
         Override ``params.max_iter`` / ``params.tol``.
     backend : {"numba", "numpy"}
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -94,14 +99,16 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
     if x is None and p.init == "ls":
         from .ls import _run_linear
 
-        start = _run_linear(func, prob, None, p.geometry_rtol, "ls", backend)
+        start = _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)
         x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
                                           0.0).reshape(B, 3))
     has_x0 = x is not None
     xa = x if has_x0 else np.empty((1, 3))
     pos, st, it, cost = outputs(B)
     impl = _kernels.gd_kernel if backend == "numba" else _reference.gd_reference
-    impl(prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0, p.geometry_rtol,
-         float(p.alpha0), float(p.beta), int(p.max_iter), float(p.tol),
-         bool(p.reject_increase), pos, st, it, cost)
+    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0, p.geometry_rtol,
+                      float(p.alpha0), float(p.beta), int(p.max_iter), float(p.tol),
+                      bool(p.reject_increase), pos, st, it, cost),
+               B, threads, func, work_per_row=prob.range_m.shape[1],
+               parallel=backend == "numba")
     return finish(func, prob, pos, st, it, cost, "gd", p.geometry_rtol)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import run_sliced
 from .._validate import check_choice
 from ..config import Config, param
 from . import _kernels, _reference
@@ -71,7 +72,7 @@ class GNParams(Config):
 
 def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
        params: GNParams | None = None, max_iter: int | None = None, tol: float | None = None,
-       backend: str = "numba"):
+       backend: str = "numba", threads: int | None = None):
     """Maximum-likelihood position by Levenberg–Marquardt.
 
     Parameters
@@ -89,6 +90,9 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
     max_iter, tol : optional
         Override ``params.max_iter`` / ``params.tol``.
     backend : {"numba", "numpy"}
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -107,7 +111,10 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
     xa = prob.x0_m if has_x0 else np.empty((1, 3))
     pos, st, it, cost = outputs(B)
     impl = _kernels.gn_kernel if backend == "numba" else _reference.gn_reference
-    impl(prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, xa, has_x0, p.geometry_rtol,
-         int(p.max_iter), float(p.tol), float(p.lambda0), float(p.lambda_up),
-         float(p.lambda_down), bool(p.second_order), pos, st, it, cost)
+    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, xa, has_x0,
+                      p.geometry_rtol, int(p.max_iter), float(p.tol), float(p.lambda0),
+                      float(p.lambda_up), float(p.lambda_down), bool(p.second_order), pos,
+                      st, it, cost),
+               B, threads, func, work_per_row=prob.range_m.shape[1],
+               parallel=backend == "numba")
     return finish(func, prob, pos, st, it, cost, "gn", p.geometry_rtol)

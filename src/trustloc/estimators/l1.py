@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .._threads import run_sliced
 from .._validate import check_choice
 from ..config import Config, param
 from . import _kernels, _reference
@@ -56,7 +57,8 @@ class ADMMParams(Config):
 
 
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
-       max_iter: int | None = None, tol: float | None = None, backend: str = "numba"):
+       max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
+       threads: int | None = None):
     """LN-1 position by ADMM (Sec. V-A).
 
     Parameters
@@ -70,6 +72,9 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
     max_iter, tol : optional
         Override ``params.max_iter`` / ``params.tol``.
     backend : {"numba", "numpy"}
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -85,6 +90,8 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
     B = prob.range_m.shape[0]
     pos, st, it, cost = outputs(B)
     impl = _kernels.admm_kernel if backend == "numba" else _reference.admm_reference
-    impl(prob.anchor_pos_m, prob.range_m, prob.mask, p.geometry_rtol, float(p.rho),
-         int(p.max_iter), float(p.tol), pos, st, it, cost)
+    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, p.geometry_rtol,
+                      float(p.rho), int(p.max_iter), float(p.tol), pos, st, it, cost),
+               B, threads, func, work_per_row=prob.range_m.shape[1],
+               parallel=backend == "numba")
     return finish(func, prob, pos, st, it, cost, "l1", p.geometry_rtol)

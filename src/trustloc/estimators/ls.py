@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import run_sliced
 from .._validate import check_choice
 from ..config import Config, param
 from . import _kernels, _reference
@@ -43,18 +44,20 @@ class LSParams(Config):
                                  doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
-def _run_linear(func, prob, weights, rtol, method, backend):
+def _run_linear(func, prob, weights, rtol, method, backend, threads=None):
     B = prob.range_m.shape[0]
     pos, st, it, cost = outputs(B)
     has_w = weights is not None
     w = weights if has_w else np.empty((1, 1))
     impl = _kernels.ls_kernel if backend == "numba" else _reference.ls_reference
-    impl(prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, rtol, pos, st, it, cost)
+    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, rtol, pos, st, it,
+                      cost), B, threads, func, work_per_row=prob.range_m.shape[1],
+               parallel=backend == "numba")
     return finish(func, prob, pos, st, it, cost, method, rtol)
 
 
 def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
-       backend: str = "numba"):
+       backend: str = "numba", threads: int | None = None):
     """Least-squares position from anchor positions and ranges (Sec. V-A).
 
     Parameters
@@ -68,6 +71,9 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     params : LSParams, optional
     backend : {"numba", "numpy"}
         Compiled kernel (default) or the plain-NumPy reference.
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -96,4 +102,4 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     params = resolve_params(func, params, LSParams)
     prob = prepare(func, anchor_pos_m, range_m, None, mask, None,
                    check_values=backend == "numpy")
-    return _run_linear(func, prob, None, params.geometry_rtol, "ls", backend)
+    return _run_linear(func, prob, None, params.geometry_rtol, "ls", backend, threads)

@@ -52,6 +52,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
+from .._threads import run_sliced
 from .._validate import as_float_array, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
@@ -813,7 +814,7 @@ def _scalars(params, mode: int) -> tuple:
             int(g.min_anchors), float(g.alpha0), _INIT_CODE[g.init])
 
 
-def _run(arrays, scalars, *, reference: bool):
+def _run(arrays, scalars, *, reference: bool, threads=None, func: str = "magd_step"):
     B = arrays[0].shape[0]
     phi = arrays[8].shape[1]
     if reference:
@@ -825,7 +826,9 @@ def _run(arrays, scalars, *, reference: bool):
            np.empty(B, dtype=np.bool_)]
     e_pos, e_status = np.empty((B, 3)), np.empty(B, np.int8)
     e_iter, e_cost = np.empty(B, np.int64), np.empty(B)
-    _step_kernel(*arrays, *scalars, *out, e_pos, e_status, e_iter, e_cost)
+    # rows are independent: a large batch runs on slices, one thread each (bit-identical)
+    run_sliced(_step_kernel, (*arrays, *scalars, *out, e_pos, e_status, e_iter, e_cost), B,
+               threads, func, work_per_row=arrays[13].shape[1])
     return tuple(out), e_pos, e_status, e_iter, e_cost
 
 
@@ -837,8 +840,8 @@ def _finish(st, e_pos, e_status, e_iter, e_cost, method) -> tuple[Estimate, MAGD
 
 
 def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, *,
-              reputation=None, mu_f_m=None, sigma_f_m=None, reference: bool = False
-              ) -> tuple[Estimate, MAGDState]:
+              reputation=None, mu_f_m=None, sigma_f_m=None, reference: bool = False,
+              threads: int | None = None) -> tuple[Estimate, MAGDState]:
     """One MAGD time step (``alg:MAGD``, Steps 1–4) for a batch of targets.
 
     Parameters
@@ -858,6 +861,9 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         correction, equal weights).
     reference : bool
         Run the plain-NumPy reference instead of the numba kernel (tests).
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core); the
+        results are bit-identical whatever the number (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -889,8 +895,8 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         raise bad_param("magd_step", "params", "a MAGDParams", type(params).__name__)
     arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "magd_step",
                       params.window)
-    return _finish(*_run(arrays, _scalars(params, _MODE_MAGD), reference=reference),
-                   method="magd")
+    return _finish(*_run(arrays, _scalars(params, _MODE_MAGD), reference=reference,
+                         threads=threads), method="magd")
 
 
 def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | None = None,

@@ -41,7 +41,7 @@ class WLSParams(Config):
 
 
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
-        backend: str = "numba"):
+        backend: str = "numba", threads: int | None = None):
     """Weighted least-squares position (Sec. V-A).
 
     Parameters
@@ -56,6 +56,9 @@ def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None =
     mask : array_like of bool, shape (..., N), optional
     params : WLSParams, optional
     backend : {"numba", "numpy"}
+    threads : int, optional
+        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
 
     Returns
     -------
@@ -78,4 +81,4 @@ def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None =
     prob = prepare(func, anchor_pos_m, range_m, sigma_m, mask, None,
                    check_values=backend == "numpy" or power == 0.0)
     w = weights(prob.sigma_m, power)
-    return _run_linear(func, prob, w, params.geometry_rtol, "wls", backend)
+    return _run_linear(func, prob, w, params.geometry_rtol, "wls", backend, threads)

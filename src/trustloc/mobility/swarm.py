@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import as_float_array, check_choice, check_positive
+from ..config import Config, param
 from ..errors import InputError, bad_param
 from .trajectories import Trajectory
 
@@ -55,13 +56,6 @@ def _check_dt(dt_s, func: str) -> float:
 
 def _check_batch(batch, func: str) -> int:
     return int(check_positive(batch, func, "batch", integer=True))
-
-
-def _check_speed_range(lo: float, hi: float, cls: str) -> None:
-    check_positive(lo, cls, "speed_min_mps", strict=False)
-    check_positive(hi, cls, "speed_max_mps")
-    if hi < lo:
-        raise bad_param(cls, "speed_max_mps", f">= speed_min_mps ({lo})", hi)
 
 
 def uniform_ball(shape, rng: np.random.Generator, radius_m: float = 50.0,
@@ -107,7 +101,7 @@ def _reflect_box(pos: np.ndarray, vel_sign: np.ndarray, box: np.ndarray):
 
 # ====================================================================== target (tab:setup1)
 @dataclass(frozen=True)
-class TargetMotionParams:
+class TargetMotionParams(Config):
     """Motion of the target UAV u_k (``tab:setup1``, Sec. V-D).
 
     Attributes
@@ -134,28 +128,21 @@ class TargetMotionParams:
         run redraw at the same instants.
     """
 
-    speed_min_mps: float = 0.6
-    speed_max_mps: float = 3.4
-    speed_period_s: float = 10.0
-    heading_mode: str = "smooth"
-    turn_std_rad_per_sqrt_s: float = 0.3
-    pitch_max_rad: float = 0.0
-    box_m: tuple | None = None
-    random_phase: bool = False
+    speed_min_mps: float = param(0.6, ge=0.0, unit="m/s", doc="lower bound of V ~ U (tab:setup1)")
+    speed_max_mps: float = param(3.4, gt=0.0, unit="m/s", doc="upper bound of V ~ U (tab:setup1)")
+    speed_period_s: float = param(10.0, gt=0.0, unit="s", reading=True,
+                                  doc="the speed is redrawn every this many seconds (not given)")
+    heading_mode: str = param("smooth", choices=("smooth", "per_period"), reading=True,
+                              doc="heading: smooth random walk, or redrawn with the speed")
+    turn_std_rad_per_sqrt_s: float = param(0.3, ge=0.0, unit="rad/√s",
+                                           doc="σ_ψ of the smooth heading walk")
+    pitch_max_rad: float = param(0.0, ge=0.0, lt=math.pi / 2, unit="rad",
+                                 doc="climb angle drawn U(-pitch_max, pitch_max) per redraw")
+    box_m: tuple[float, ...] | None = param(None, gt=0.0, length=3, unit="m",
+                                            doc="keep the target in [0, box_m] (none: no walls)")
+    random_phase: bool = param(False, doc="draw each run's first redraw time U(0, period)")
 
-    def __post_init__(self):
-        cls = "TargetMotionParams"
-        _check_speed_range(self.speed_min_mps, self.speed_max_mps, cls)
-        check_positive(self.speed_period_s, cls, "speed_period_s")
-        check_choice(self.heading_mode, ("smooth", "per_period"), cls, "heading_mode")
-        check_positive(self.turn_std_rad_per_sqrt_s, cls, "turn_std_rad_per_sqrt_s",
-                       strict=False)
-        if not 0.0 <= self.pitch_max_rad < math.pi / 2:
-            raise bad_param(cls, "pitch_max_rad", "in [0, pi/2)", self.pitch_max_rad)
-        if self.box_m is not None:
-            b = as_float_array(self.box_m, cls, "box_m", last=3)
-            if b.shape != (3,) or np.any(b <= 0):
-                raise bad_param(cls, "box_m", "3 positive sizes (m)", self.box_m)
+    __relations__ = (("speed_max_mps", ">=", "speed_min_mps"),)
 
 
 @dataclass(frozen=True)
@@ -302,7 +289,7 @@ def simulate_target(n_steps: int, dt_s: float, batch: int, rng: np.random.Genera
 
 # ====================================================================== swarm (tab:setup2)
 @dataclass(frozen=True)
-class RandomWaypointParams:
+class RandomWaypointParams(Config):
     """Anchor swarm of ``tab:setup2`` (Sec. VII): random waypoint in a box.
 
     Attributes
@@ -325,23 +312,15 @@ class RandomWaypointParams:
     measured neighbour counts are in ``docs/repro/mobility.md``.
     """
 
-    box_m: tuple = (300.0, 300.0, 10.0)
-    n_uav: int = 100
-    speed_min_mps: float = 0.3
-    speed_max_mps: float = 1.7
-    pause_s: float = 0.0
+    box_m: tuple[float, ...] = param((300.0, 300.0, 10.0), gt=0.0, length=3, unit="m",
+                                     doc="map size (tab:setup2)")
+    n_uav: int = param(100, gt=0, doc="number of UAVs (tab:setup2)")
+    speed_min_mps: float = param(0.3, gt=0.0, unit="m/s",
+                                 doc="lower bound of V ~ U per leg (> 0: a UAV must arrive)")
+    speed_max_mps: float = param(1.7, gt=0.0, unit="m/s", doc="upper bound of V ~ U per leg")
+    pause_s: float = param(0.0, ge=0.0, unit="s", doc="hover time at each destination")
 
-    def __post_init__(self):
-        cls = "RandomWaypointParams"
-        b = as_float_array(self.box_m, cls, "box_m", last=3)
-        if b.shape != (3,) or np.any(b <= 0):
-            raise bad_param(cls, "box_m", "3 positive sizes (m)", self.box_m)
-        check_positive(self.n_uav, cls, "n_uav", integer=True)
-        _check_speed_range(self.speed_min_mps, self.speed_max_mps, cls)
-        if self.speed_min_mps <= 0:
-            raise bad_param(cls, "speed_min_mps", "> 0 (a UAV must reach its destination)",
-                            self.speed_min_mps)
-        check_positive(self.pause_s, cls, "pause_s", strict=False)
+    __relations__ = (("speed_max_mps", ">=", "speed_min_mps"),)
 
 
 @dataclass(frozen=True)
@@ -572,7 +551,7 @@ def simulate_swarm(n_steps: int, dt_s: float, batch: int, rng: np.random.Generat
 
 # ====================================================================== escorts (tab:setup1)
 @dataclass(frozen=True)
-class EscortParams:
+class EscortParams(Config):
     """Anchors around a moving target (``tab:setup1`` scenario of the MAGD experiment).
 
     Attributes
@@ -591,18 +570,13 @@ class EscortParams:
         radially back into it.
     """
 
-    radius_m: float = 50.0
-    inner_radius_m: float = 1.0
-    jitter_std_mps: float = 0.5
+    radius_m: float = param(50.0, gt=0.0, unit="m", reading=True,
+                            doc="radius of the sphere the anchors are drawn in (not given)")
+    inner_radius_m: float = param(1.0, ge=0.0, unit="m", doc="no anchor closer than this")
+    jitter_std_mps: float = param(0.5, ge=0.0, unit="m/√s",
+                                  doc="σ of the random walk of each anchor's offset")
 
-    def __post_init__(self):
-        cls = "EscortParams"
-        check_positive(self.radius_m, cls, "radius_m")
-        check_positive(self.inner_radius_m, cls, "inner_radius_m", strict=False)
-        if self.inner_radius_m >= self.radius_m:
-            raise bad_param(cls, "inner_radius_m", f"< radius_m ({self.radius_m})",
-                            self.inner_radius_m)
-        check_positive(self.jitter_std_mps, cls, "jitter_std_mps", strict=False)
+    __relations__ = (("inner_radius_m", "<", "radius_m"),)
 
 
 @dataclass(frozen=True)
@@ -675,7 +649,7 @@ def step_escort(state: EscortState, dt_s: float, rng: np.random.Generator,
 
 # ====================================================================== stalkers (Sec. VI-A)
 @dataclass(frozen=True)
-class StalkingParams:
+class StalkingParams(Config):
     """Malicious UAVs following one victim (stalking strategy, Sec. VI-A).
 
     Attributes
@@ -694,17 +668,13 @@ class StalkingParams:
         isotropic in 3-D.
     """
 
-    standoff_m: float = 20.0
-    speed_max_mps: float | None = 5.0
-    aim_noise_std_m: float = 1.0
-    horizontal: bool = True
-
-    def __post_init__(self):
-        cls = "StalkingParams"
-        check_positive(self.standoff_m, cls, "standoff_m", strict=False)
-        if self.speed_max_mps is not None:
-            check_positive(self.speed_max_mps, cls, "speed_max_mps")
-        check_positive(self.aim_noise_std_m, cls, "aim_noise_std_m", strict=False)
+    standoff_m: float = param(20.0, ge=0.0, unit="m",
+                              doc="distance a stalker keeps from the victim")
+    speed_max_mps: float | None = param(5.0, gt=0.0, unit="m/s",
+                                        doc="top speed of a stalker (none: on its point each step)")
+    aim_noise_std_m: float = param(1.0, ge=0.0, unit="m",
+                                   doc="σ of the attacker's ambiguity about the victim's position")
+    horizontal: bool = param(True, doc="stand-off directions horizontal (else isotropic 3-D)")
 
 
 @dataclass(frozen=True)
