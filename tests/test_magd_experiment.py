@@ -103,17 +103,17 @@ def test_bad_simulation_inputs(rng):
 @needs_flight
 def test_experiment_cell_and_summary(tmp_path):
     exp = get("magd-step-size")
-    cells = exp.cells(quick=True)
+    cfg = exp.config(quick=True, sets={"runs": 1})
+    cells = exp.cells(cfg)
     assert {c["driver"] for c in cells} == {"synthetic", "real"}
-    assert len(exp.cells(quick=False)) > len(cells)
+    assert len(exp.cells(exp.config())) > len(cells)
     rows = []
     for i, c in enumerate(cells):
-        rows += [dict(r, cell=i) for r in exp.run_cell(dict(c, runs=1),
-                                                        np.random.default_rng(i))]
+        rows += [dict(r, cell=i) for r in exp.run_cell(c, np.random.default_rng(i), cfg)]
     means = [r for r in rows if r["kind"] == "mean"]
     assert {r["n_anchors"] for r in means} == set(N_ANCHORS)
     assert all(r["failed_steps"] == 0 for r in means)
-    s = exp.summarize(rows, quick=True)
+    s = exp.summarize(rows, cfg)
     json.dumps(s)
     assert list(s["fixed_step_error_m"]) == [f"{a:.1f}" for a in ALPHAS]
     assert np.isfinite(s["magd_error_m"])

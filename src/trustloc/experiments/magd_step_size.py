@@ -13,17 +13,20 @@ target; random yaw and start per run). A block holds ``runs`` runs for every n_a
 through :class:`trustloc.localizer.Localizer`, step by step.
 
 Besides the paper's baseline (the GD of Sec. V-B: unweighted l1 cost), the cell also runs
-the fixed-step tracker on MAGD's own weighted cost at a few α0 (``cost="magd"``), which
+the fixed-step tracker on MAGD's own weighted cost at a few α0 (``gradient="l2"``), which
 separates what MAGD gains from its step-size rule and from its weighting.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param
 from ..estimators.magd import GDTrackerParams, MAGDParams
+from ..sim.tracking import TrackingScenario
 from .base import Experiment, Row
 from .registry import register
 
@@ -42,6 +45,30 @@ def _key(a: float) -> str:
     return f"{a:.1f}"
 
 
+@dataclass(frozen=True)
+class MAGDStepSizeConfig(Config):
+    """Settings of ``magd-step-size`` (Sec. V-D, tab:setup1)."""
+
+    scenario: TrackingScenario = param(default_factory=TrackingScenario,
+                                       doc="the tracking scenario of tab:setup1")
+    magd: MAGDParams = param(default_factory=MAGDParams, doc="MAGD (alg:MAGD, tab:setup1)")
+    tracker: GDTrackerParams = param(
+        default_factory=lambda: GDTrackerParams(gradient="l1"),
+        doc="the fixed-step GD tracker of Sec. V-B (alpha0 is swept by 'alphas')")
+    alphas: tuple[float, ...] = param(ALPHAS, gt=0.0, unit="m",
+                                      doc="fixed initial step sizes α0 of tab:simuMAGD")
+    n_anchors: tuple[int, ...] = param(N_ANCHORS, ge=3, doc="anchors per run, n_a")
+    same_cost_alphas: tuple[float, ...] = param(
+        SAME_COST_ALPHAS, gt=0.0, unit="m",
+        doc="α0 of the ablation: fixed step on MAGD's own gradient reading ('l2')")
+    curve_alphas: tuple[float, ...] = param(CURVE_ALPHAS, gt=0.0, unit="m",
+                                            doc="α0 whose error over time is recorded")
+    drivers: tuple[str, ...] = param(DRIVERS, item_choices=DRIVERS,
+                                     doc="target motion: tab:setup1 synthetic, real flight")
+    runs: int = param(25, ge=1, doc="runs per n_a and block")
+    blocks: int = param(4, ge=1, doc="blocks (cells) per driver")
+
+
 class _MemoTable:
     """The default error table with its look-ups memoised per (ranges, σ_p) content.
 
@@ -50,10 +77,10 @@ class _MemoTable:
     the values are those of :func:`trustloc.models.combined.default_table`.
     """
 
-    def __init__(self):
+    def __init__(self, ranging=None):
         from ..models.combined import default_table
 
-        self._table = default_table()
+        self._table = default_table(ranging) if ranging is not None else default_table()
         self._memo: dict = {}
 
     def lookup(self, range_m, sigma_p_m):
@@ -67,15 +94,15 @@ class _MemoTable:
         return hit[0].copy(), hit[1].copy()
 
 
-def _methods():
+def _methods(config: MAGDStepSizeConfig):
     """(method label, alpha or None, Localizer kwargs) for every tracker of a cell."""
-    out = [("magd", None, dict(method="magd", params=MAGDParams()))]
-    for a in ALPHAS:
+    out = [("magd", None, dict(method="magd", params=config.magd))]
+    for a in config.alphas:
         out.append(("gd_fixed", a, dict(method="gd_fixed",
-                                         params=GDTrackerParams(alpha0=a, cost="l1"))))
-    for a in SAME_COST_ALPHAS:
+                                         params=replace(config.tracker, alpha0=a))))
+    for a in config.same_cost_alphas:
         out.append(("gd_fixed_magd_cost", a, dict(
-            method="gd_fixed", params=GDTrackerParams(alpha0=a, cost="magd"))))
+            method="gd_fixed", params=replace(config.tracker, alpha0=a, gradient="l2"))))
     return out
 
 
@@ -89,31 +116,33 @@ class MAGDStepSize(Experiment):
     data_needs = ("uzhfpv_flight",)
     title = "MAGD against fixed step sizes (tab:setup1 tracking scenario)"
 
-    #: runs per n_a and block, blocks per driver (full: 4 x 25 = 100 runs per n_a)
-    full_runs, full_blocks = 25, 4
-    quick_runs, quick_blocks = 2, 1
+    #: full: 4 blocks x 25 runs = 100 runs per n_a
+    config_class = MAGDStepSizeConfig
+    grid = ("drivers", "n_anchors", "alphas")
+    quick = {"runs": 2, "blocks": 1}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        runs, blocks = ((self.quick_runs, self.quick_blocks) if quick
-                        else (self.full_runs, self.full_blocks))
+    def cells(self, config) -> list[dict]:
         from ..sim.tracking import find_flight
 
         # the real-flight study needs the UZH-FPV file (see trustloc.sim.tracking.find_flight)
         flight = find_flight()
-        drivers = DRIVERS if flight is not None and flight.is_file() else ("synthetic",)
-        return [{"driver": d, "block": b, "runs": runs} for d in drivers for b in range(blocks)]
+        drivers = [d for d in config.drivers
+                   if d != "real" or (flight is not None and flight.is_file())]
+        return [{"driver": d, "block": b} for d in drivers for b in range(config.blocks)]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
         from ..localizer import Localizer
-        from ..sim.tracking import TrackingScenario, load_flight, make_frames, run_tracking
+        from ..sim.tracking import load_flight, make_frames, run_tracking
 
-        runs = int(cell["runs"])
+        runs = int(config.runs)
+        N_ANCHORS = tuple(config.n_anchors)
+        CURVE_ALPHAS = tuple(config.curve_alphas)
         n_a = np.repeat(np.asarray(N_ANCHORS, dtype=np.int64), runs)
         flight = load_flight() if cell["driver"] == "real" else None
-        frames = make_frames(TrackingScenario(), n_a, rng, flight=flight)
-        table = _MemoTable()
+        frames = make_frames(config.scenario, n_a, rng, flight=flight)
+        table = _MemoTable(config.scenario.ranging)
         rows: list[Row] = []
-        for label, alpha, kw in _methods():
+        for label, alpha, kw in _methods(config):
             res = run_tracking(frames, Localizer(**kw, error_table=table))
             err = res.error_m                                 # (T, B)
             failed = ~np.isfinite(err)
@@ -154,7 +183,9 @@ class MAGDStepSize(Experiment):
             s[1] += int(r["runs"])
         return {k: {n: v[0] / v[1] for n, v in sorted(d.items())} for k, d in acc.items()}
 
-    def _driver_summary(self, rows, driver) -> dict:
+    def _driver_summary(self, rows, driver, config) -> dict:
+        ALPHAS, SAME_COST_ALPHAS = config.alphas, config.same_cost_alphas
+        N_ANCHORS = config.n_anchors
         tab = self._table(rows, driver)
         if not tab:
             return {}
@@ -172,7 +203,7 @@ class MAGDStepSize(Experiment):
             "best_fixed_step": {"alpha": float(best[0][0]), "error_m": best[0][1]},
             "best3_fixed_steps": [{"alpha": float(k), "error_m": v} for k, v in best[:3]],
             "magd_gain_over_best_fixed": 1.0 - magd / best[0][1],
-            "alpha_0.1_over_best": fixed["0.1"] / best[0][1],
+            "alpha_0.1_over_best": fixed.get("0.1", float("nan")) / best[0][1],
             "flat_region_1.4_2.9_m": {"min": float(min(flat)), "max": float(max(flat)),
                                       "spread_over_best": float((max(flat) - min(flat))
                                                                 / best[0][1])},
@@ -188,13 +219,13 @@ class MAGDStepSize(Experiment):
         }
         return out
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
-        syn = self._driver_summary(rows, "synthetic")
-        real = self._driver_summary(rows, "real")
+    def summarize(self, rows: list[Row], config) -> dict:
+        syn = self._driver_summary(rows, "synthetic", config)
+        real = self._driver_summary(rows, "real", config)
         out = {"fixed_step_error_m": syn["fixed_step_error_m"],
                "magd_error_m": syn["magd_error_m"]}
         out.update({k: v for k, v in syn.items() if k not in out})
-        out["n_anchors"] = list(N_ANCHORS)
+        out["n_anchors"] = list(config.n_anchors)
         out["real_trajectory"] = real or {
             "skipped": "flight file not found: pass --data DIR or set TRUSTLOC_DATA "
                        "(trustloc.data)"}
