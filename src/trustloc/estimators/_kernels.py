@@ -381,14 +381,17 @@ def _ls_loop(a, d, m, w, has_w, rtol, pos, status, iters, cost):
 # LN-1 by ADMM
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def admm_kernel(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
+def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, status, iters,
+                cost):
     """LN-1 (min ‖A u − b‖₁) by scaled ADMM on the splitting A u − w = b.
 
     u ← argmin_u ‖A u − w − b + y‖²           (the LS solve of Sec. V-A)
     w ← S_{1/ρ}(A u − b + y)                   (soft threshold)
     y ← y + A u − w − b
-    Stops when ‖A u − w − b‖ ≤ tol·s and ‖w − w_prev‖ ≤ tol·s with
-    s = max(‖A u‖, ‖w‖, ‖b‖), all in the anchor-centred frame. Cost = ‖A u − b‖₁.
+    stop_code 0 (Boyd et al. 2011, Sec. 3.3.1): ‖r‖ ≤ √n·tol_abs + tol·max(‖A u‖, ‖w‖, ‖b‖)
+    and ‖s‖ ≤ √4·tol_abs + tol·‖ρ Aᵀ y‖ with r = A u − w − b, s = ρ Aᵀ(w − w_prev);
+    stop_code 1 (the former rule): ‖r‖ ≤ tol·s0 and ‖w − w_prev‖ ≤ tol·s0,
+    s0 = max(‖A u‖, ‖w‖, ‖b‖). All in the anchor-centred frame. Cost = ‖A u − b‖₁.
     """
     B, N = d.shape
     wv = np.zeros(N)
@@ -449,6 +452,15 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
             w2 = 0.0
             pr2 = 0.0
             dw2 = 0.0
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            ss = 0.0
+            yx = 0.0
+            yy = 0.0
+            yz = 0.0
+            ys = 0.0
+            nu = 0
             for n in range(N):
                 if m[i, n]:
                     qx = a[i, n, 0] - cx
@@ -466,15 +478,33 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
                     w2 += wn * wn
                     pr2 += pres * pres
                     dw2 += dw * dw
+                    sx += qx * dw
+                    sy += qy * dw
+                    sz += qz * dw
+                    ss += dw
+                    yx += qx * yn
+                    yy += qy * yn
+                    yz += qz * yn
+                    ys += yn
+                    nu += 1
                     vn = bv[n] + wn - yn
                     g0 += qx * vn
                     g1 += qy * vn
                     g2 += qz * vn
                     sv += vn
             eps = tol * math.sqrt(max(au2, w2, bnorm2))
-            if math.sqrt(pr2) <= eps and math.sqrt(dw2) <= eps:
-                st = OK
-                break
+            if stop_code == 1:
+                if math.sqrt(pr2) <= eps and math.sqrt(dw2) <= eps:
+                    st = OK
+                    break
+            else:
+                # A row in the centred frame: [−2q, 1]; s = ρ Aᵀ Δw, dual scale ρ Aᵀ y
+                s_n = rho * math.sqrt(4.0 * (sx * sx + sy * sy + sz * sz) + ss * ss)
+                y_n = rho * math.sqrt(4.0 * (yx * yx + yy * yy + yz * yz) + ys * ys)
+                if (math.sqrt(pr2) <= math.sqrt(nu) * tol_abs + eps
+                        and s_n <= 2.0 * tol_abs + tol * y_n):
+                    st = OK
+                    break
         c = 0.0
         for n in range(N):
             if m[i, n]:

@@ -32,6 +32,9 @@ from . import _kernels, _reference
 from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
 from .ls import BACKENDS
 
+#: stopping rules of the ADMM iteration (index = the kernels' stop_code)
+STOPPING_RULES = ("residuals", "slack_change")
+
 
 @dataclass(frozen=True)
 class ADMMParams(Config):
@@ -45,6 +48,15 @@ class ADMMParams(Config):
         ADMM penalty ρ (in 1/m² since b is in m²); the soft threshold is 1/ρ.
     tol : float
         θ_LN, relative primal/dual residual tolerance.
+    tol_abs : float
+        Absolute tolerance of the residual rule (m²-scale, 1e-4; not given by the paper).
+    stopping : {"residuals", "slack_change"}
+        ``"residuals"`` (default): the standard criterion of Boyd et al. (2011, Sec. 3.3.1),
+        ‖r‖ ≤ √n ε_abs + θ_LN max(‖Au‖, ‖w‖, ‖b‖) and ‖s‖ ≤ √4 ε_abs + θ_LN ‖ρ Aᵀ y‖ with
+        the primal residual r = Au − w − b and the dual residual s = ρ Aᵀ(w^{k+1} − w^k).
+        ``"slack_change"``: the former rule ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…), which at
+        the paper's K_max = 300, ρ = 0.3, θ_LN = 1e-3 stops after about 50 iterations with
+        an ℓ1 cost 0.3–1.3 % above the optimum.
     geometry_rtol : float
         See :class:`~trustloc.estimators.ls.LSParams`.
     """
@@ -52,6 +64,11 @@ class ADMMParams(Config):
     max_iter: int = param(300, gt=0, doc="K_max, maximum ADMM iterations")
     rho: float = param(0.3, gt=0.0, unit="1/m²", doc="ADMM penalty ρ (soft threshold 1/ρ)")
     tol: float = param(1e-3, gt=0.0, doc="θ_LN, relative primal/dual residual tolerance")
+    tol_abs: float = param(1e-4, gt=0.0,
+                           doc="absolute residual tolerance (stopping='residuals')")
+    stopping: str = param("residuals", choices=STOPPING_RULES,
+                          doc="Boyd et al.'s primal/dual residuals with absolute and relative "
+                              "tolerances, or the former slack-change rule")
     geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
                                  doc="relative σ_min/σ_max below which anchors are degenerate")
 
@@ -91,7 +108,8 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
     pos, st, it, cost = outputs(B)
     impl = _kernels.admm_kernel if backend == "numba" else _reference.admm_reference
     run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, p.geometry_rtol,
-                      float(p.rho), int(p.max_iter), float(p.tol), pos, st, it, cost),
+                      float(p.rho), int(p.max_iter), float(p.tol), float(p.tol_abs),
+                      STOPPING_RULES.index(p.stopping), pos, st, it, cost),
                B, threads, func, work_per_row=prob.range_m.shape[1],
                parallel=backend == "numba")
     return finish(func, prob, pos, st, it, cost, "l1", p.geometry_rtol)
