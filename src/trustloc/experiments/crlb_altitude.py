@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bounds import crlb_from_fim, fim, scale_matrix
-from ..geometry import sample_sphere, sample_spherical_cap
+from ..bounds import SCALED_READINGS, crlb_from_fim, fim, fim_scaled, scale_matrix
 from ..config import Config, param
-from ..geometry import R_Z_READINGS
+from ..geometry import R_Z_READINGS, sample_sphere, sample_spherical_cap
 from ..models.combined import sigma_m_vs_coverage
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
@@ -47,6 +46,10 @@ class CrlbAltitudeConfig(Config):
     n_rep: int = param(100, ge=1, doc="geometries per (R_z, N)")
     r_z_reading: str = param("box", choices=R_Z_READINGS, reading=True,
                              doc="meaning of R_z in the spherical cap (trustloc.geometry)")
+    scaled_reading: str = param("printed", choices=SCALED_READINGS, reading=True,
+                                doc="scaled FIM of Sec. IV-C: eq:scalemat as printed, or s "
+                                    "applied to every altitude difference (stretched); "
+                                    "both are reported, this one is the headline")
 
 
 @register
@@ -83,6 +86,8 @@ class CrlbAltitude(Experiment):
             f = fim(a, np.zeros(3), sigma_m)
             c = crlb_from_fim(f)
             cs = crlb_from_fim(f * S)
+            ct = crlb_from_fim(fim_scaled(a, np.zeros(3), sigma_m, rz, d_max,
+                                          reading="stretched"))
             ok = np.isfinite(c)
             rows.append({"kind": cell["kind"], "r_z_m": rz, "n_anchors": int(n),
                          "n_rep": n_rep, "sigma_m": sigma_m,
@@ -91,6 +96,7 @@ class CrlbAltitude(Experiment):
                          "crlb_median_m2": float(np.median(c[ok])),
                          "crlb_scaled_mean_m2": float(np.mean(cs[ok])),
                          "crlb_scaled_median_m2": float(np.median(cs[ok])),
+                         "crlb_stretched_mean_m2": float(np.mean(ct[ok])),
                          "n_singular": int(np.sum(~ok))})
         return rows
 
@@ -104,8 +110,13 @@ class CrlbAltitude(Experiment):
             return [[float(cap[(rz, n)][key] / bench[n]["crlb_mean_m2"]) for n in ns]
                     for rz in rzs]
 
-        un, sc = grid("crlb_mean_m2"), grid("crlb_scaled_mean_m2")
+        un, pr = grid("crlb_mean_m2"), grid("crlb_scaled_mean_m2")
+        stt = grid("crlb_stretched_mean_m2")
+        sc = pr if config.scaled_reading == "printed" else stt
         j30 = ns.index(30) if 30 in ns else len(ns) - 1
+        # the floor 9σ²/N that every geometry of N links obeys, over the benchmark
+        floor = [[9.0 * float(rows[0]["sigma_m"]) ** 2 / n / bench[n]["crlb_mean_m2"]
+                  for n in ns] for _ in rzs]
         return {
             "r_z_m": rzs,
             "n_anchors": ns,
@@ -120,6 +131,14 @@ class CrlbAltitude(Experiment):
             "scaled_over_benchmark_rz29_n30": sc[-1][j30],
             "max_abs_log_ratio_scaled": float(np.max(np.abs(np.log(sc)))),
             "max_abs_log_ratio_unscaled": float(np.max(np.abs(np.log(un)))),
+            "scaled_reading": config.scaled_reading,
+            "scaled_by_reading": {
+                name: {"crlb_scaled_over_benchmark": g,
+                       "range_over_benchmark": [float(np.min(g)), float(np.max(g))],
+                       "range_over_benchmark_n30": [float(min(r[j30] for r in g)),
+                                                    float(max(r[j30] for r in g))],
+                       "below_9sigma2_over_n": int(np.sum(np.array(g) < np.array(floor)))}
+                for name, g in (("printed", pr), ("stretched", stt))},
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
