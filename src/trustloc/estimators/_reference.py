@@ -74,8 +74,9 @@ def ls_reference(a, d, m, w, has_w, rtol, pos, status, iters, cost):
     _write(pos, status, iters, cost, c + r, st, np.zeros(len(st), np.int64), cst)
 
 
-def admm_reference(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
-    """LN-1 by scaled ADMM (same splitting and stopping rule as the kernel)."""
+def admm_reference(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, status, iters,
+                   cost):
+    """LN-1 by scaled ADMM (same splitting and stopping rules as the kernel)."""
     _, ws, c, q, S = _frame(a, m, d, False)
     st = _geometry(m, S, rtol)
     good = st == OK
@@ -105,7 +106,16 @@ def admm_reference(a, d, m, rtol, rho, max_iter, tol, pos, status, iters, cost):
         yn = yv + pres
         eps = tol * np.maximum(np.maximum(np.sqrt((au ** 2).sum(-1)),
                                           np.sqrt((wn ** 2).sum(-1))), bnorm)
-        conv = (np.sqrt((pres ** 2).sum(-1)) <= eps) & (np.sqrt((dw ** 2).sum(-1)) <= eps)
+        pr = np.sqrt((pres ** 2).sum(-1))
+        if stop_code == 1:
+            conv = (pr <= eps) & (np.sqrt((dw ** 2).sum(-1)) <= eps)
+        else:
+            def at(v):   # ρ Aᵀ v with the centred rows [−2q, 1]
+                g = np.einsum("bnk,bn->bk", q, np.where(m, v, 0.0))
+                return rho * np.sqrt(4.0 * (g ** 2).sum(-1) + np.where(m, v, 0.0).sum(-1) ** 2)
+            nu = m.sum(-1)
+            conv = (pr <= np.sqrt(nu) * tol_abs + eps) & \
+                (at(dw) <= 2.0 * tol_abs + tol * at(yn))
         A1 = active[:, None]
         r = np.where(A1, rn, r)
         t = np.where(active, tn, t)
