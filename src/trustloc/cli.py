@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
-COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid")
+COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate", "calibrate")
 
 
 def add_run_options(p: argparse.ArgumentParser) -> None:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_choice
+from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..types import Status
 from .solvers import ConstantErrorTable, RangeEKF, gn_height, ls_height
@@ -41,94 +41,53 @@ HEIGHT_METHODS = ("ls-h", "gn-h", "ekf-h")
 METHODS = LOCALIZER_METHODS + HEIGHT_METHODS + ("ekf",)
 ASSOCIATIONS = ("latest", "sweep")
 RANGE_SOURCES = ("range", "rssi")
+#: what ``localize --format hanyang-uwb`` runs without options: the tag rides 1 m above the
+#: truth frame's ground (dataset README), so its height is a known prior
+HANYANG_DEFAULTS = {"method": "ekf-h", "height_m": 1.0}
 
 
 @dataclass(frozen=True)
-class LocalizeConfig:
+class LocalizeConfig(Config):
     """How :func:`localize_log` turns a log into a track (all times on the log's clock).
 
-    Attributes
-    ----------
-    method : str
-        One of :data:`METHODS`. ``"ekf-h"`` (default): per-range EKF with the height prior
-        — the best measured on the Hanyang cases (docs/real-data.md).
-    association : {"latest", "sweep"}
-        Epoch policy of the epoch methods (module docstring).
-    epoch_s : float
-        Epoch / output period (s).
-    max_age_s : float
-        Oldest range an epoch may hold (s, ``"latest"``).
-    jump_gate_m : float or None
-        Range-jump outlier gate (m); None disables it.
-    jump_gate_max : int
-        Consecutive jumps after which a range is accepted anyway.
-    height_m : float or None
-        Known target height in the anchors' frame (m); required by the ``-h`` methods.
-    height_sigma_m : float
-        Standard deviation of the height prior (m).
-    range_sigma_m : float
-        Range-error std σ of the radio (m): WLS/GN weights, EKF noise, TAD's σ^f.
-    range_bias_m : float
-        Mean range error μ of the radio (m; removed by the ``-h``/EKF solvers and TAD).
-    accel_sigma : float
-        EKF white-noise acceleration std (m/s²).
-    gate_chi2 : float
-        EKF innovation gate (normalised innovation squared).
-    gate_max_reject : int
-        EKF: consecutive gated ranges of one anchor after which one is taken.
-    anchor_sigma_m : float
-        σ_p of anchors when the log has no ``anchor_sigma_m`` (m).
-    ranges : {"range", "rssi"}
-        Use the log's ``range_m`` or ranges inverted from ``rssi_dbm`` with a RangingModel.
+    ``method="ekf"`` (default): the per-range EKF, the best 3-D method measured on the
+    Hanyang cases; with a known height, ``"ekf-h"`` is better still and is what
+    ``localize --format hanyang-uwb`` runs (:data:`HANYANG_DEFAULTS`, docs/real-data.md).
+    The ``-h`` methods need ``height_m``. Every field is documented by its ``param`` declaration
+    (``trustloc.config``).
     """
 
-    method: str = "ekf-h"
-    association: str = "latest"
-    epoch_s: float = 0.1
-    max_age_s: float = 0.3
-    jump_gate_m: float | None = 0.5
-    jump_gate_max: int = 5
-    height_m: float | None = None
-    height_sigma_m: float = 0.05
-    range_sigma_m: float = 0.1
-    range_bias_m: float = 0.0
-    accel_sigma: float = 1.0
-    gate_chi2: float = 16.0
-    gate_max_reject: int = 5
-    anchor_sigma_m: float = 0.0
-    ranges: str = "range"
+    method: str = param("ekf", choices=METHODS, doc="solver (see trustloc.real.pipeline)")
+    association: str = param("latest", choices=ASSOCIATIONS,
+                             doc="epoch policy of the epoch methods")
+    epoch_s: float = param(0.1, gt=0.0, unit="s", doc="epoch / output period")
+    max_age_s: float = param(0.3, gt=0.0, unit="s",
+                             doc="oldest range an epoch may hold (association 'latest')")
+    jump_gate_m: float | None = param(0.5, gt=0.0, unit="m",
+                                      doc="range-jump outlier gate (None: off)")
+    jump_gate_max: int = param(5, ge=0, integer=True,
+                               doc="consecutive jumps after which a range is accepted")
+    height_m: float | None = param(None, unit="m",
+                                   doc="known target height in the anchors' frame (prior)")
+    height_sigma_m: float = param(0.05, gt=0.0, unit="m", doc="std of the height prior")
+    range_sigma_m: float = param(0.1, gt=0.0, unit="m",
+                                 doc="range-error std σ (WLS/GN weights, EKF noise, TAD σ^f)")
+    range_bias_m: float = param(0.0, unit="m", doc="mean range error μ removed by the solvers")
+    accel_sigma: float = param(1.0, gt=0.0, unit="m/s^2",
+                               doc="EKF white-noise acceleration std")
+    gate_chi2: float = param(16.0, gt=0.0, doc="EKF innovation gate (NIS)")
+    gate_max_reject: int = param(5, ge=0, integer=True,
+                                 doc="EKF: consecutive gated ranges of an anchor, then taken")
+    anchor_sigma_m: float = param(0.0, ge=0.0, unit="m",
+                                  doc="σ_p of anchors when the log has no anchor_sigma_m")
+    ranges: str = param("range", choices=RANGE_SOURCES,
+                        doc="range_m, or ranges inverted from rssi_dbm with a RangingModel")
 
     def __post_init__(self):
-        f = "LocalizeConfig"
-        check_choice(self.method, METHODS, f, "method")
-        check_choice(self.association, ASSOCIATIONS, f, "association")
-        check_choice(self.ranges, RANGE_SOURCES, f, "ranges")
-        for name in ("epoch_s", "max_age_s", "height_sigma_m", "range_sigma_m",
-                     "accel_sigma", "gate_chi2"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise bad_param(f, name, "a positive number", v, ConfigError)
-        for name in ("range_bias_m",):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise bad_param(f, name, "a finite number", v, ConfigError)
-        if not (math.isfinite(self.anchor_sigma_m) and self.anchor_sigma_m >= 0):
-            raise bad_param(f, "anchor_sigma_m", "a number >= 0", self.anchor_sigma_m,
-                            ConfigError)
-        if self.jump_gate_m is not None and not (math.isfinite(self.jump_gate_m)
-                                                 and self.jump_gate_m > 0):
-            raise bad_param(f, "jump_gate_m", "a positive number or None", self.jump_gate_m,
-                            ConfigError)
-        for name in ("jump_gate_max", "gate_max_reject"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise bad_param(f, name, "an integer >= 0", v, ConfigError)
-        if self.height_m is not None and not math.isfinite(self.height_m):
-            raise bad_param(f, "height_m", "a finite number or None", self.height_m,
-                            ConfigError)
+        super().__post_init__()
         if self.method in HEIGHT_METHODS and self.height_m is None:
-            raise bad_param(f, "height_m", f"a known height (m) for method {self.method!r}",
-                            None, ConfigError)
+            raise bad_param("LocalizeConfig", "height_m",
+                            f"a known height (m) for method {self.method!r}", None, ConfigError)
 
     def replace(self, **kw) -> LocalizeConfig:
         """A copy with some fields changed."""

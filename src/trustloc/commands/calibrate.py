@@ -1,0 +1,94 @@
+"""``trustloc calibrate INPUT --format hanyang-static [--log-base 10|e] --out DIR``.
+
+Fits the path-loss model of ``eq:pathloss`` to every RSSI sample of a folder of
+``<d>m.csv`` files (true distance from each name) by ordinary least squares
+(:mod:`trustloc.real.calibrate`) and writes ``DIR/fit.json``, ``DIR/ranging.toml`` (a
+``RangingModel`` that ``localize --ranging`` accepts) and ``DIR/residuals.png``.
+"""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("calibrate", help="fit the path-loss model to RSSI at known distances",
+                       description="OLS fit of P_r(d) = P_r(d0) - 10 n_p log(d/d0) + "
+                                   "N(0, σ_r²) with confidence intervals.")
+    p.add_argument("input", metavar="INPUT", help="folder of <d>m.csv files")
+    p.add_argument("--format", default="hanyang-static", choices=["hanyang-static"],
+                   help="input layout (default hanyang-static)")
+    p.add_argument("--log-base", default="10", choices=["10", "e"],
+                   help="base of the logarithm (default 10, the dB model)")
+    p.add_argument("--rssi-column", default="RSSI(dBm)", help="RSSI column name")
+    p.add_argument("--range-column", default="Distance",
+                   help="measured-range column, summarised beside the fit ('' none)")
+    p.add_argument("--confidence", type=float, default=0.95, help="interval level (0.95)")
+    p.add_argument("--out", default="calibrate", metavar="DIR", help="output folder")
+    p.add_argument("--no-plot", action="store_true", help="skip the residual figure")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=_handler)
+
+
+def _handler(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..config import to_toml
+    from ..io.readers import read_hanyang_static
+    from ..real.calibrate import fit_path_loss
+    from ..real.outputs import write_json
+
+    cols = [args.rssi_column] + ([args.range_column] if args.range_column else [])
+    s = read_hanyang_static(args.input, columns=tuple(cols))
+    fit = fit_path_loss(s.distance_m, s.values[args.rssi_column], log_base=args.log_base,
+                        confidence=args.confidence)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = fit.to_dict()
+    data["input"] = str(args.input)
+    data["reader"] = {k: v for k, v in s.report.items() if k != "files"}
+    if args.range_column:
+        rng = s.values[args.range_column]
+        ok = np.isfinite(rng)
+        err = rng[ok] - s.distance_m[ok]
+        data["range_error_m"] = {"mean": float(err.mean()), "std": float(err.std(ddof=1)),
+                                 "n": int(ok.sum())}
+    write_json(out / "fit.json", data)
+    model = fit.ranging_model()
+    head = (f"# RangingModel fitted by 'trustloc calibrate' to {fit.n_samples} RSSI samples of "
+            f"{args.input}\n# (OLS, log base {fit.log_base}; sigma_r fixed at the residual "
+            f"std: min = max)\n")
+    (out / "ranging.toml").write_text(head + to_toml(model))
+    if not args.no_plot:
+        from ..report import style
+
+        lf = np.log(10.0) if fit.log_base == "10" else 1.0
+        ok = np.isfinite(s.values[args.rssi_column])
+        d = s.distance_m[ok]
+        y = s.values[args.rssi_column][ok]
+        pred = fit.p0_dbm - 10 * fit.n_p * np.log(d / fit.d0_m) / lf
+        fig, ax = style.subplots(1, 2, figsize=(10, 3.8))
+        ax[0].scatter(d, y, s=4, color=style.COLORS[6], label="samples")
+        pd_ = np.array([r["distance_m"] for r in fit.per_distance])
+        ax[0].plot(pd_, [r["mean_rssi_dbm"] for r in fit.per_distance], label="mean per "
+                   "distance", **style.series(0))
+        ax[0].plot(pd_, [r["model_rssi_dbm"] for r in fit.per_distance],
+                   label=f"fit n_p={fit.n_p:.2f}", **style.series(1))
+        ax[0].set_xscale("log")
+        ax[0].set_xlabel("true distance (m)")
+        ax[0].set_ylabel("RSSI (dBm)")
+        ax[0].legend()
+        ax[1].scatter(d, y - pred, s=4, color=style.COLORS[2])
+        ax[1].axhline(0, color="k", lw=0.8)
+        ax[1].set_xscale("log")
+        ax[1].set_xlabel("true distance (m)")
+        ax[1].set_ylabel("residual (dB)")
+        style.save(fig, out, "residuals")
+    if not args.quiet:
+        c = int(round(100 * fit.confidence))
+        print(f"P_r(d0) = {fit.p0_dbm:.2f} dBm [{fit.p0_ci[0]:.2f}, {fit.p0_ci[1]:.2f}], "
+              f"n_p = {fit.n_p:.3f} [{fit.n_p_ci[0]:.3f}, {fit.n_p_ci[1]:.3f}], "
+              f"σ_r = {fit.sigma_db:.2f} dB [{fit.sigma_ci[0]:.2f}, {fit.sigma_ci[1]:.2f}] "
+              f"({c} % intervals, log{fit.log_base}, {fit.n_samples} samples, "
+              f"{fit.n_skipped} skipped) -> {out}")
+    return 0
