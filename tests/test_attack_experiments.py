@@ -40,7 +40,8 @@ IDS = ("crlb-attacks", "attack-effectiveness", "optimal-attack")
 @pytest.mark.parametrize("exp_id", IDS)
 def test_registered_cells_deterministic_and_json(exp_id):
     exp = get(exp_id)
-    q1, q2, full = exp.cells(quick=True), exp.cells(quick=True), exp.cells(quick=False)
+    cfg = exp.config(quick=True)
+    q1, q2, full = exp.cells(cfg), exp.cells(cfg), exp.cells(exp.config())
     assert q1 == q2 and len(q1) >= 1
     json.dumps(q1)
     json.dumps(full)
@@ -91,11 +92,12 @@ def test_bounds_claims_hold_analytically():
 
 def test_crlb_attacks_sim_cell_and_summary():
     exp = get("crlb-attacks")
-    exp.config = replace(exp.config, duration_s=1.0, p_a_sim=(0.15, 0.35), n_runs_quick=2,
-                         n_geometries_quick=50, p_a_bound=(0.15, 0.45, 0.75), bound_every=5)
+    cfg = exp.config(quick=True, sets={"scenario.duration_s": 1.0, "p_a_sim": (0.15, 0.35),
+                                       "n_runs": 2, "n_geometries": 50,
+                                       "p_a_bound": (0.15, 0.45, 0.75), "bound_every": 5})
     rows = []
-    for i, cell in enumerate(exp.cells(quick=True)):
-        rows += exp.run_cell(cell, np.random.default_rng(i))
+    for i, cell in enumerate(exp.cells(cfg)):
+        rows += exp.run_cell(cell, np.random.default_rng(i), cfg)
     sim = [r for r in rows if r["kind"] == "sim"]
     assert {(r["mode"], r["strategy"]) for r in sim} == {
         ("none", "none")} | {(m, s) for m in ("jamming", "bias", "manipulation")
@@ -105,7 +107,7 @@ def test_crlb_attacks_sim_cell_and_summary():
         if r["mode"] != "none":
             assert r["crlb2_sim_geometry_m2"] >= r["crlb1_sim_geometry_m2"]
             assert 0.0 <= r["share"] <= 1.0
-    s = exp.summarize(rows, quick=True)
+    s = exp.summarize(rows, cfg)
     json.dumps(s)
     assert s["claims"]["bias_crlb2_linear"] is True
     assert set(s["simulated"]) >= {"jamming", "bias", "manipulation", "no_attack_rmse_m"}

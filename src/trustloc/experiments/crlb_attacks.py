@@ -36,6 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..attacks import SEC_VI_C, AttackConfig
+from ..config import Config, param
+from ..sim.security import SecurityScenario
 from .attack_effectiveness import DEFAULT_DURATION_S, attack_config, malicious_count
 from .base import Experiment, Row
 from .registry import register
@@ -45,53 +48,54 @@ STRATEGIES = ("random", "coordinated")
 
 
 @dataclass(frozen=True)
-class CrlbAttackConfig:
+class CrlbAttackConfig(Config):
     """Parameters of ``crlb-attacks`` (Sec. VI-C; values not in the paper are marked).
 
     Attributes
     ----------
-    sigma_j2_m2, sigma_m2_m2, bias_per_axis_m : attack parameters (8, 400, 3)
+    attack : the attack parameters of the bounds and of the simulated attacks (Sec. VI-C:
+        σ̃²_J = 8, σ̃²_M = 400, B̃ = 3 per axis, r_a = 0.7; mode and strategy are swept)
     p_a_bound : p_a grid of the bounds (0.15 … 0.75 step 0.05)
     p_a_sim : p_a grid of the simulation (0.15 … 0.65; p_a ≤ r_a)
     mean_anchors : mean anchor count of the bound geometries (20)
     radius_m : anchor ball radius of the bound geometries (50 m)
-    n_geometries, n_geometries_quick : geometries averaged for the bounds (not given)
-    n_anchors_sim : anchors on the map (133: ~20 in range, not given)
-    rate : attack rate r_a (0.7)
-    n_runs, n_runs_quick : simulated runs per p_a (not given)
+    n_geometries : geometries averaged for the bounds (not given; ``--quick``: 400)
+    scenario : the security scenario of the simulation (tab:setup2's map with 133 anchors,
+        ~20 in range, not given; 5 s runs)
+    n_runs : simulated runs per p_a (not given; ``--quick``: 3)
     block_runs : runs per cell (each cell simulates every p_a on one world)
-    duration_s : run length (5 s)
     bound_every : steps between bound evaluations on the simulated geometry
     """
 
-    sigma_j2_m2: float = 8.0
-    sigma_m2_m2: float = 400.0
-    bias_per_axis_m: float = 3.0
-    p_a_bound: tuple = tuple(np.round(np.arange(0.15, 0.751, 0.05), 2).tolist())
-    p_a_sim: tuple = (0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
-    mean_anchors: float = 20.0
-    radius_m: float = 50.0
-    n_geometries: int = 4000
-    n_geometries_quick: int = 400
-    n_anchors_sim: int = 133
-    rate: float = 0.7
-    n_runs: int = 120
-    n_runs_quick: int = 3
-    block_runs: int = 40
-    duration_s: float = DEFAULT_DURATION_S
-    bound_every: int = 10
+    attack: AttackConfig = param(SEC_VI_C, doc="attack parameters (Sec. VI-C)")
+    p_a_bound: tuple[float, ...] = param(
+        tuple(np.round(np.arange(0.15, 0.751, 0.05), 2).tolist()), ge=0.0, le=1.0,
+        doc="p_a grid of the bounds")
+    p_a_sim: tuple[float, ...] = param((0.15, 0.25, 0.35, 0.45, 0.55, 0.65), ge=0.0, le=1.0,
+                                       doc="p_a grid of the simulation (p_a <= r_a)")
+    mean_anchors: float = param(20.0, gt=0.0, doc="mean anchor count of the bound geometries")
+    radius_m: float = param(50.0, gt=0.0, unit="m", doc="radius of the bound geometries")
+    n_geometries: int = param(4000, ge=1, doc="geometries averaged for the bounds")
+    scenario: SecurityScenario = param(
+        default_factory=lambda: SecurityScenario(n_anchors=133, duration_s=DEFAULT_DURATION_S,
+                                                 n_malicious=0),
+        doc="security scenario of the simulation (n_malicious is set from p_a)")
+    n_runs: int = param(120, ge=1, doc="simulated runs per p_a")
+    block_runs: int = param(40, ge=1, doc="runs per cell")
+    bound_every: int = param(10, ge=1, doc="steps between bound evaluations")
+
+    @property
+    def rate(self) -> float:
+        return self.attack.rate
 
     def a_t(self, mode: str) -> float:
-        return {"jamming": self.sigma_j2_m2, "bias": self.bias_per_axis_m,
-                "manipulation": self.sigma_m2_m2}[mode]
+        return {"jamming": self.attack.sigma_j2, "bias": self.attack.bias_m,
+                "manipulation": self.attack.sigma_m2}[mode]
 
 
 def _bound_params(cfg: CrlbAttackConfig):
-    """The bounds' attack parameters: this experiment's Sec. VI-C values, set explicitly."""
-    from ..attacks import AttackConfig
-
-    return AttackConfig(sigma_j2=cfg.sigma_j2_m2, sigma_m2=cfg.sigma_m2_m2,
-                        bias_m=cfg.bias_per_axis_m, bias_reading="per_axis")
+    """The bounds' attack parameters: this experiment's Sec. VI-C values."""
+    return cfg.attack
 
 
 def bound_curves(cfg: CrlbAttackConfig, anchors_m, target_m, sigma_m, mask, p_a):
@@ -171,19 +175,20 @@ class CrlbAttacks(Experiment):
     data_needs = ("euroc_flight",)
     title = "CRLB under attack (CRLB-1, CRLB-2) and simulated attack effectiveness"
 
-    config = CrlbAttackConfig()
+    config_class = CrlbAttackConfig
+    grid = ("p_a_bound", "p_a_sim")
+    quick = {"n_geometries": 400, "n_runs": 3}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        c = self.config
-        cells = [{"kind": "bound",
-                  "n_geometries": c.n_geometries_quick if quick else c.n_geometries}]
-        n = c.n_runs_quick if quick else c.n_runs
+    def cells(self, config) -> list[dict]:
+        c = config
+        cells = [{"kind": "bound", "n_geometries": c.n_geometries}]
+        n = c.n_runs
         blocks = [min(c.block_runs, n - s) for s in range(0, n, c.block_runs)]
         cells += [{"kind": "sim", "block": b, "n_runs": nb} for b, nb in enumerate(blocks)]
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        c = self.config
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        c = config
         if cell["kind"] == "bound":
             geo = sample_bound_geometries(c, int(cell["n_geometries"]), rng)
             curves = bound_curves(c, *geo, c.p_a_bound)
@@ -194,16 +199,14 @@ class CrlbAttacks(Experiment):
                                  "crlb1_m2": float(v1), "crlb2_m2": float(v2),
                                  "mean_anchors": float(geo[3].sum(-1).mean())})
             return rows
-        return self._sim_block(int(cell["n_runs"]), int(cell.get("block", 0)), rng)
+        return self._sim_block(int(cell["n_runs"]), int(cell.get("block", 0)), rng, c)
 
-    def _sim_block(self, n_runs: int, block: int, rng) -> list[Row]:
+    def _sim_block(self, n_runs: int, block: int, rng, c) -> list[Row]:
         """All p_a of the simulated grid on one world (nested malicious sets)."""
-        from ..sim.security import SecurityScenario, make_world, simulate_security
+        from ..sim.security import make_world, simulate_security
         from .attack_effectiveness import detector_factory
 
-        c = self.config
-        scn = SecurityScenario(n_anchors=c.n_anchors_sim, duration_s=c.duration_s,
-                               n_malicious=0)
+        scn = replace(c.scenario, n_malicious=0)
         world_rng, perm_rng, sim_rng = rng.spawn(3)
         world = make_world(scn, n_runs, world_rng)
         # malicious sets nested across p_a: the first k anchors of one random order per run
@@ -240,8 +243,8 @@ class CrlbAttacks(Experiment):
                 rows.append(row)
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
-        c = self.config
+    def summarize(self, rows: list[Row], config) -> dict:
+        c = config
         out: dict = {"p_a_bound": list(c.p_a_bound), "p_a_sim": list(c.p_a_sim),
                      "bounds_rmse_m": {}, "simulated": {}, "claims": {}}
         b_rows = [r for r in rows if r["kind"] == "bound"]
