@@ -9,15 +9,19 @@ i.e. least absolute deviations on the linearised squared-range equations. Splitt
     w^{k+1} = S_{1/ρ}(A u^{k+1} − b + y^k)      (soft threshold at 1/ρ)
     y^{k+1} = y^k + A u^{k+1} − w^{k+1} − b
 
-started at w = y = 0 (so u¹ is the LS solution). Stop when the primal residual and the
-change of the slack are both small relative to the problem's scale,
+started at w = y = 0 (so u¹ is the LS solution). Stopping (``ADMMParams.stopping``): by
+default the standard criterion of Boyd et al. (2011, Sec. 3.3.1) with absolute and relative
+tolerances on the primal residual r = A u − w − b and the dual residual
+s = ρ Aᵀ(w^{k+1} − w^k),
 
-    ‖A u − w − b‖₂ ≤ θ_LN s  and  ‖w^{k+1} − w^k‖₂ ≤ θ_LN s,   s = max(‖A u‖₂, ‖w‖₂, ‖b‖₂),
+    ‖r‖₂ ≤ √n ε_abs + θ_LN max(‖A u‖₂, ‖w‖₂, ‖b‖₂),   ‖s‖₂ ≤ √4 ε_abs + θ_LN ‖ρ Aᵀ y‖₂.
 
-a relative form of Boyd et al.'s criteria (Sec. 3.3.1; ‖Aᵀ(w^{k+1} − w^k)‖ ≤ ‖A‖‖Δw‖ bounds
-their dual residual, whose usual scale ‖Aᵀ y‖ vanishes at the LN-1 optimum and cannot be
-used), evaluated in the anchor-centred frame so that the iteration is exactly translation
-invariant. Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3. The u-update reuses one Cholesky
+‖Aᵀ y‖ vanishes at the LN-1 optimum (u is unconstrained), so the dual test is effectively
+absolute and at the paper's K_max = 300 most trials use every iteration, ending within
+~0.01 % of the exact ℓ1 optimum (tested against an LP solve). The former rule
+(``"slack_change"``: ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…)) stopped after about 50 iterations,
+0.2–1.8 % above it. Both are evaluated in the anchor-centred frame so that the iteration is
+exactly translation invariant. Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3. The u-update reuses one Cholesky
 factor of the 3x3 centred scatter matrix per trial.
 """
 
