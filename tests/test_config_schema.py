@@ -40,6 +40,9 @@ CLASSES = [
     ("trustloc.mobility.swarm", "RandomWaypointParams"),
     ("trustloc.mobility.swarm", "EscortParams"),
     ("trustloc.mobility.swarm", "StalkingParams"),
+    ("trustloc.sim.security", "SecurityScenario"),
+    ("trustloc.sim.security", "StalkingScenario"),
+    ("trustloc.sim.tracking", "TrackingScenario"),
 ]
 
 
@@ -107,6 +110,11 @@ BAD = [
     ("trustloc.mobility.swarm", "RandomWaypointParams", "speed_min_mps", 0.0),
     ("trustloc.mobility.swarm", "RandomWaypointParams", "box_m", (300.0, -1.0, 10.0)),
     ("trustloc.mobility.swarm", "StalkingParams", "speed_max_mps", 0.0),
+    ("trustloc.sim.security", "SecurityScenario", "n_anchors", 0),
+    ("trustloc.sim.security", "SecurityScenario", "map_m", (300.0, 300.0)),
+    ("trustloc.sim.security", "StalkingScenario", "cloud_delay_steps", 2),
+    ("trustloc.sim.security", "StalkingScenario", "reputation_lie", "truth"),
+    ("trustloc.sim.tracking", "TrackingScenario", "sigma_p_per", "never"),
 ]
 
 
@@ -160,3 +168,22 @@ def test_tuple_fields_round_trip_and_lists_become_tuples():
     with pytest.raises(ConfigError, match="'inner_radius_m' parameter of EscortParams must be "
                                           "< radius_m"):
         EscortParams(radius_m=5.0, inner_radius_m=5.0)
+
+
+def test_scenario_trees_nest_and_keep_the_hand_written_checks():
+    from trustloc.sim.security import SecurityScenario, StalkingScenario
+
+    st = StalkingScenario()
+    paths = {leaf.path for leaf in iter_leaves(st)}
+    assert {"base.ranging.log_base", "base.magd.gradient", "follow.standoff_m",
+            "base.position.sigma_p_reading"} <= paths
+    changed = from_dict(StalkingScenario, {"base": {"ranging": {"log_base": "10"}}})
+    assert changed.base.ranging.log_base == "10" and changed.base.n_anchors == 100
+    assert from_dict(StalkingScenario, tomllib.loads(to_toml(changed))) == changed
+    with pytest.raises(ConfigError, match="'n_malicious' parameter of SecurityScenario must "
+                                          "be <= n_anchors"):
+        SecurityScenario(n_anchors=10, n_malicious=20)
+    with pytest.raises(ConfigError, match="config key 'base.n_malicious'"):
+        from_dict(StalkingScenario, {"base": {"n_anchors": 10, "n_malicious": 20}})
+    with pytest.raises(ConfigError, match="uploaders"):
+        StalkingScenario(n_uploaders=10, n_lying_uploaders=11)

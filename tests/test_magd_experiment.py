@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trustloc.errors import InputError
+from trustloc.errors import ConfigError, InputError
 from trustloc.experiments import get
 from trustloc.experiments.magd_step_size import ALPHAS, N_ANCHORS
 from trustloc.localizer import Localizer
@@ -94,8 +94,11 @@ def test_bad_simulation_inputs(rng):
         make_frames(TrackingScenario(), [0, 5], rng)
     with pytest.raises(InputError, match="'rng'"):
         make_frames(TrackingScenario(), [5], 1)
-    with pytest.raises(InputError, match="'dt_s'"):
+    with pytest.raises(ConfigError, match="'dt_s'"):
         TrackingScenario(dt_s=0.0)
+    with pytest.raises(ConfigError, match="'dt_s' parameter of TrackingScenario must be <= "
+                                          "duration_s"):
+        TrackingScenario(duration_s=1.0, dt_s=3.0)
     with pytest.raises(InputError, match="'method'"):
         simulate_tracking(TrackingScenario(duration_s=2.0), [5], rng, method="nope")
 

@@ -8,7 +8,7 @@ import pytest
 from trustloc.attacks import AttackConfig
 from trustloc.detectors.base import NoDetector
 from trustloc.detectors.tad import TADDetector
-from trustloc.errors import ConfigError, InputError
+from trustloc.errors import ConfigError
 from trustloc.mobility.swarm import stationary_waypoints
 from trustloc.sim.security import (
     SecurityScenario,
@@ -265,7 +265,7 @@ def test_stalking_ring_placement_and_bad_latency():
                                              uploader_ring_m=25.0, cloud_delay_steps=0),
                             2, np.random.default_rng(3))[0]
     np.testing.assert_array_equal(a.anchor_true_m, b.anchor_true_m)
-    with pytest.raises(InputError, match="cloud_delay_steps"):
+    with pytest.raises(ConfigError, match="cloud_delay_steps"):
         StalkingScenario(cloud_delay_steps=2)
-    with pytest.raises(InputError, match="uploader_placement"):
+    with pytest.raises(ConfigError, match="uploader_placement"):
         StalkingScenario(uploader_placement="far")

@@ -37,8 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_choice, check_in_range, check_positive
+from .._validate import check_choice, check_positive
 from ..attacks import (
+    REPUTATION_LIES,
     TAB_SETUP2,
     AttackConfig,
     ManipulationOffsets,
@@ -48,6 +49,7 @@ from ..attacks import (
     jam_ranges,
     parse_mode_strategy,
 )
+from ..config import Config, param
 from ..detectors.base import Detector
 from ..detectors.metrics import ConfusionCounts, detection_counts
 from ..detectors.rp import ReputationCloud, TadRpDetector
@@ -71,7 +73,7 @@ _TRAJ_NAME = "euroc_V1_02_medium_gt_200hz.csv"
 
 
 @dataclass(frozen=True)
-class SecurityScenario:
+class SecurityScenario(Config):
     """The scenario of ``tab:setup2`` (and the stalking variant of ``tab:performTP``).
 
     Attributes
@@ -106,36 +108,32 @@ class SecurityScenario:
         estimate is made on clean data, so detection is live from the first attacked step.
     """
 
-    map_m: tuple = (300.0, 300.0, 10.0)
-    n_anchors: int = 100
-    n_malicious: int = 33
-    speed_range_mps: tuple = (0.3, 1.7)
-    duration_s: float = 15.0
-    dt_s: float = 0.1
-    radius_m: float = 50.0
-    position: PositionErrorModel = field(default_factory=PositionErrorModel)
-    ranging: RangingModel = field(default_factory=RangingModel)
-    target_motion: str = "trajectory"
-    trajectory_path: str | None = None
-    target_spread_m: float = 80.0
-    stationary_start: bool = True
-    magd: MAGDParams = field(default_factory=MAGDParams)
-    attack_start_step: int = 0
+    map_m: tuple[float, ...] = param((300.0, 300.0, 10.0), gt=0.0, length=3, unit="m",
+                                     doc="map size (tab:setup2)")
+    n_anchors: int = param(100, gt=0, doc="number of anchor UAVs")
+    n_malicious: int = param(33, ge=0, doc="number of malicious anchors")
+    speed_range_mps: tuple[float, ...] = param((0.3, 1.7), ge=0.0, length=2, unit="m/s",
+                                               doc="anchor speed V ~ U(lo, hi), drawn per leg")
+    duration_s: float = param(15.0, gt=0.0, unit="s", doc="simulated time T")
+    dt_s: float = param(0.1, gt=0.0, unit="s", reading=True, doc="time step Δt (not given)")
+    radius_m: float = param(50.0, gt=0.0, unit="m", doc="cooperative localisation range")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="law of the anchors' position-error level σ_p")
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (tab:pathpara)")
+    target_motion: str = param("trajectory", choices=TARGET_MOTIONS,
+                               doc="target flight: a recorded trajectory or synthetic legs")
+    trajectory_path: str | None = param(None, doc="flight file (none: the EuRoC V1_02 file "
+                                        "found by the data search)")
+    target_spread_m: float = param(80.0, ge=0.0, unit="m",
+                                   doc="flight start uniform within ± this of the map centre")
+    stationary_start: bool = param(True, reading=True, doc="anchors start from the "
+                                   "random-waypoint stationary distribution (else uniform)")
+    magd: MAGDParams = param(default_factory=MAGDParams, doc="the target's MAGD tracker")
+    attack_start_step: int = param(0, ge=0, reading=True,
+                                   doc="first step at which malicious anchors may falsify")
 
-    def __post_init__(self):
-        f = "SecurityScenario"
-        check_positive(self.attack_start_step, f, "attack_start_step", integer=True,
-                       strict=False)
-        check_positive(self.n_anchors, f, "n_anchors", integer=True)
-        check_positive(self.n_malicious, f, "n_malicious", integer=True, strict=False)
-        if self.n_malicious > self.n_anchors:
-            raise ConfigError(f"The 'n_malicious' parameter of {f} must be <= n_anchors="
-                              f"{self.n_anchors}. Got {self.n_malicious} instead.")
-        check_positive(self.duration_s, f, "duration_s")
-        check_positive(self.dt_s, f, "dt_s")
-        check_positive(self.radius_m, f, "radius_m")
-        check_choice(self.target_motion, TARGET_MOTIONS, f, "target_motion")
-        check_positive(self.target_spread_m, f, "target_spread_m", strict=False)
+    __relations__ = (("n_malicious", "<=", "n_anchors"),)
 
     @property
     def n_steps(self) -> int:
@@ -143,7 +141,7 @@ class SecurityScenario:
 
 
 @dataclass(frozen=True)
-class StalkingScenario:
+class StalkingScenario(Config):
     """The stalking scenario of ``tab:performTP`` (Sec. VII).
 
     Attributes
@@ -177,31 +175,29 @@ class StalkingScenario:
         uploaders evaluate the same step's broadcasts first). Not given in the paper.
     """
 
-    base: SecurityScenario = field(default_factory=SecurityScenario)
-    malicious_share: float = 0.3
-    n_uploaders: int = 10
-    n_lying_uploaders: int = 3
-    n_steps: int = 100
-    follow: StalkingParams = field(default_factory=StalkingParams)
-    reputation_lie: str = "invert"
-    uploader_placement: str = "followers"
-    uploader_ring_m: float = 40.0
-    cloud_delay_steps: int = 1
+    base: SecurityScenario = param(default_factory=SecurityScenario,
+                                   doc="map, swarm and models (n_malicious from the share)")
+    malicious_share: float = param(0.3, ge=0.0, le=1.0,
+                                   doc="share of the anchors that are malicious and stalk")
+    n_uploaders: int = param(10, gt=0, doc="UAVs that upload their local reputations")
+    n_lying_uploaders: int = param(3, ge=0, doc="malicious uploaders (falsified reputations)")
+    n_steps: int = param(100, gt=0, doc="time steps")
+    follow: StalkingParams = param(default_factory=StalkingParams,
+                                   doc="how the followers fly (stand-off, speed, aim noise)")
+    reputation_lie: str = param("invert", choices=REPUTATION_LIES, reading=True,
+                                doc="what falsified uploaded reputations say")
+    uploader_placement: str = param("followers", choices=("followers", "swarm", "ring"),
+                                    reading=True, doc="where the honest uploaders fly")
+    uploader_ring_m: float = param(40.0, gt=0.0, unit="m",
+                                   doc="stand-off of the honest uploaders when placed in a ring")
+    cloud_delay_steps: int = param(1, choices=(0, 1), reading=True,
+                                   doc="cloud latency in steps (not given)")
 
     def __post_init__(self):
+        super().__post_init__()
+        # not declarable: the fit depends on n_malicious, derived from the share and
+        # base.n_anchors (a nested table)
         f = "StalkingScenario"
-        check_choice(self.uploader_placement, ("followers", "swarm", "ring"), f,
-                     "uploader_placement")
-        check_positive(self.uploader_ring_m, f, "uploader_ring_m")
-        check_choice(self.cloud_delay_steps, (0, 1), f, "cloud_delay_steps")
-        check_in_range(self.malicious_share, 0.0, 1.0, f, "malicious_share")
-        check_positive(self.n_uploaders, f, "n_uploaders", integer=True)
-        check_positive(self.n_lying_uploaders, f, "n_lying_uploaders", integer=True,
-                       strict=False)
-        check_positive(self.n_steps, f, "n_steps", integer=True)
-        if not isinstance(self.follow, StalkingParams):
-            raise ConfigError(f"The 'follow' parameter of {f} must be a StalkingParams. "
-                              f"Got {type(self.follow).__name__} instead.")
         n_mal = self.n_malicious
         if self.n_lying_uploaders > min(self.n_uploaders, n_mal) or \
                 self.n_uploaders - self.n_lying_uploaders > self.base.n_anchors - n_mal:

@@ -22,13 +22,13 @@ exact code path of a live localizer — through :func:`run_tracking`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_positive
+from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..mobility.swarm import (
     EscortParams,
@@ -38,8 +38,8 @@ from ..mobility.swarm import (
     simulate_target,
     step_escort,
 )
-from ..models.position import DEFAULT_POSITION, PositionErrorModel
-from ..models.ranging import DEFAULT_RANGING, RangingModel, measure_range
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel, measure_range
 
 __all__ = ["TrackingScenario", "TrackingFrames", "TrackingResult", "make_frames",
            "run_tracking", "simulate_tracking", "load_flight", "find_flight", "DEFAULT_FLIGHT",
@@ -53,7 +53,7 @@ FLIGHT_ENV = "TRUSTLOC_FLIGHT"
 
 
 @dataclass(frozen=True)
-class TrackingScenario:
+class TrackingScenario(Config):
     """The ``tab:setup1`` tracking scenario.
 
     Attributes
@@ -76,22 +76,26 @@ class TrackingScenario:
         redrawn every step.
     """
 
-    duration_s: float = 50.0
-    dt_s: float = 1.0
-    target: TargetMotionParams = field(default_factory=TargetMotionParams)
-    escort: EscortParams = field(default_factory=EscortParams)
-    ranging: RangingModel = DEFAULT_RANGING
-    position: PositionErrorModel = DEFAULT_POSITION
-    sigma_p_per: str = "run"
+    duration_s: float = param(50.0, gt=0.0, unit="s", doc="simulation time T (tab:setup1)")
+    dt_s: float = param(1.0, gt=0.0, unit="s", reading=True,
+                        doc="interval ΔT between two estimates (not given)")
+    target: TargetMotionParams = param(default_factory=TargetMotionParams,
+                                       doc="motion of the synthetic target")
+    escort: EscortParams = param(default_factory=EscortParams,
+                                 doc="anchors in the sphere around the target")
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (tab:pathpara)")
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="law of the anchors' position-error level σ_p")
+    sigma_p_per: str = param("run", choices=("run", "step"),
+                             doc="σ_p,n drawn once per anchor and run, or every step")
 
     def __post_init__(self):
-        f = "TrackingScenario"
-        check_positive(self.duration_s, f, "duration_s")
-        check_positive(self.dt_s, f, "dt_s")
+        super().__post_init__()
+        # not declarable: round(T / Δt) >= 1 is a condition on a derived quantity
         if self.n_steps < 1:
-            raise bad_param(f, "dt_s", f"<= duration_s ({self.duration_s})", self.dt_s)
-        if self.sigma_p_per not in ("run", "step"):
-            raise bad_param(f, "sigma_p_per", "one of ['run', 'step']", self.sigma_p_per)
+            raise bad_param("TrackingScenario", "dt_s", f"<= duration_s ({self.duration_s})",
+                            self.dt_s, ConfigError)
 
     @property
     def n_steps(self) -> int:
