@@ -166,7 +166,7 @@ def jsonable(x):
     return x
 
 
-def plot_demo(demo: dict, path) -> Path:
+def plot_demo(demo: dict, path, *, dpi: int = 110) -> Path:
     """The SYNTHETIC demo figure: geometry, and reputation over time per receiver for the
     honest and the spoofed sender in the ghost and circle scenarios (run 0)."""
     import matplotlib
@@ -229,7 +229,7 @@ def plot_demo(demo: dict, path) -> Path:
         ax.legend(fontsize=7, ncol=2, loc="center right")
     fig.tight_layout()
     p = Path(path)
-    fig.savefig(p, dpi=110)
+    fig.savefig(p, dpi=dpi)
     plt.close(fig)
     return p
 
