@@ -119,6 +119,8 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
     out["crlb_m2"] = bounds.crlb(true_pos, target, sigma_true)
     out["crlb_scaled_m2"] = bounds.crlb_scaled(true_pos, target, sigma_true, r_z_m,
                                                config.d_max_m)
+    out["crlb_stretched_m2"] = bounds.crlb_scaled(true_pos, target, sigma_true, r_z_m,
+                                                  config.d_max_m, reading="stretched")
     return out
 
 
@@ -142,6 +144,7 @@ class SpatialDistribution(Experiment):
         METHODS = config.methods
         crlb = res["crlb_m2"]
         crlb_s = res["crlb_scaled_m2"]
+        crlb_t = res["crlb_stretched_m2"]
         rows = []
         for method in METHODS:
             e = res["errors_m"][method]
@@ -157,6 +160,7 @@ class SpatialDistribution(Experiment):
                 "median_error_m": float(np.median(e[ok])) if ok.any() else float("nan"),
                 "sum_crlb_m2": float(np.sum(crlb[np.isfinite(crlb)])),
                 "sum_crlb_scaled_m2": float(np.sum(crlb_s[np.isfinite(crlb_s)])),
+                "sum_crlb_stretched_m2": float(np.sum(crlb_t[np.isfinite(crlb_t)])),
                 "n_crlb": int(np.isfinite(crlb).sum()),
             })
         return rows
@@ -168,6 +172,7 @@ class SpatialDistribution(Experiment):
         rmse = {m: [] for m in METHODS}
         crlb_rmse = []
         crlb_s_rmse = []
+        crlb_t_rmse = []
         n_usable = {m: 0 for m in METHODS}
         for rz in r_z:
             sub = [r for r in rows if float(r["r_z_m"]) == rz]
@@ -182,6 +187,8 @@ class SpatialDistribution(Experiment):
             nc = max(sum(r["n_crlb"] for r in rs), 1)
             crlb_rmse.append(float(np.sqrt(sum(r["sum_crlb_m2"] for r in rs) / nc)))
             crlb_s_rmse.append(float(np.sqrt(sum(r["sum_crlb_scaled_m2"] for r in rs) / nc)))
+            crlb_t_rmse.append(float(np.sqrt(sum(r.get("sum_crlb_stretched_m2", np.nan)
+                                                 for r in rs) / nc)))
         # degradation ratio: value at the smallest R_z over the value at the largest R_z
         ratio = {m: mean_err[m][0] / mean_err[m][-1] for m in METHODS}
         ratio_rmse = {m: rmse[m][0] / rmse[m][-1] for m in METHODS}
@@ -193,9 +200,17 @@ class SpatialDistribution(Experiment):
             "rmse_m": rmse,
             "crlb_rmse_m": crlb_rmse,
             "crlb_scaled_rmse_m": crlb_s_rmse,
+            # the stretched reading of the scaled FIM (s on every altitude difference)
+            "crlb_stretched_rmse_m": crlb_t_rmse,
             "degradation_ratio": {**ratio,
                                   "crlb": crlb_rmse[0] / crlb_rmse[-1],
-                                  "crlb_scaled": crlb_s_rmse[0] / crlb_s_rmse[-1]},
+                                  "crlb_scaled": crlb_s_rmse[0] / crlb_s_rmse[-1],
+                                  "crlb_stretched": crlb_t_rmse[0] / crlb_t_rmse[-1]},
+            # R_z values at which each scaled bound lies below every method's RMSE
+            "scaled_below_every_method": {
+                name: [rz for k, rz in enumerate(r_z)
+                       if all(c[k] < rmse[m][k] for m in METHODS)]
+                for name, c in (("printed", crlb_s_rmse), ("stretched", crlb_t_rmse))},
             "degradation_ratio_rmse": ratio_rmse,
             "usable_fraction": {m: n_usable[m] / max(n_trials, 1) for m in METHODS},
             "repetitions_per_r_z": n_trials // max(len(r_z), 1),
@@ -214,7 +229,11 @@ class SpatialDistribution(Experiment):
             ax.set_xlabel("altitude range $R_z$ (m)")
         axes[0].set_ylabel("mean Euclidean error (m)")
         axes[0].set_title("fig:errorsp — mean Euclidean error")
-        style.draw_crlb(axes[1], r_z, summary["crlb_scaled_rmse_m"], label="√CRLB, scaled")
+        style.draw_crlb(axes[1], r_z, summary["crlb_scaled_rmse_m"],
+                        label="√CRLB, scaled (eq:scalemat as printed)")
+        if "crlb_stretched_rmse_m" in summary:
+            style.draw_crlb(axes[1], r_z, summary["crlb_stretched_rmse_m"],
+                            label="√CRLB, scaled (stretched reading)", ls="-.", lw=1.2)
         style.draw_crlb(axes[1], r_z, summary["crlb_rmse_m"], label="√CRLB, unscaled",
                         ls=":", lw=1.6)
         axes[1].set_ylabel("RMSE (m)")
