@@ -5,6 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..config import Config, param
+from ..detectors.doc import TWDOCDetector, WDOCDetector
+from ..detectors.recursive import RecursiveDetector
+from ..detectors.robust import HuberDetector, RAIMDetector, RANSACDetector
+from ..detectors.rp import RPParams
+from ..detectors.tad import TADParams
 from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
 
 
@@ -17,3 +22,51 @@ class EstimatorsConfig(Config):
     l1: ADMMParams = param(default_factory=ADMMParams, doc="LN-1 by ADMM (Sec. V-A)")
     gd: GDParams = param(default_factory=GDParams, doc="gradient descent (Sec. V-B)")
     gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton / LM maximum likelihood")
+
+
+@dataclass(frozen=True)
+class DetectorsConfig(Config):
+    """The parameters of every detector an experiment can run, one table per detector.
+
+    The baselines are themselves parameter dataclasses (their fields are their
+    parameters); TAD and TAD + RP take :class:`~trustloc.detectors.tad.TADParams` and
+    :class:`~trustloc.detectors.rp.RPParams`. A detector registered by a plug-in runs with
+    its own defaults.
+    """
+
+    tad: TADParams = param(default_factory=TADParams, doc="TAD (alg:TDAD, tab:setup2)")
+    tad_rp: RPParams = param(default_factory=RPParams, doc="TAD + reputation propagation")
+    recursive: RecursiveDetector = param(default_factory=RecursiveDetector,
+                                         doc="the recursive approach (Han & Schotten)")
+    wdoc: WDOCDetector = param(default_factory=WDOCDetector,
+                               doc="WDOC (degree of consistency weighting)")
+    twdoc: TWDOCDetector = param(default_factory=TWDOCDetector,
+                                 doc="TWDOC (thresholded WDOC)")
+    raim: RAIMDetector = param(default_factory=RAIMDetector,
+                               doc="RAIM fault detection and exclusion (beyond the paper)")
+    huber: HuberDetector = param(default_factory=HuberDetector,
+                                 doc="Huber IRLS (beyond the paper)")
+    ransac: RANSACDetector = param(default_factory=RANSACDetector,
+                                   doc="RANSAC (beyond the paper)")
+
+    def make(self, name: str):
+        """A fresh detector ``name`` with this configuration's parameters."""
+        from dataclasses import fields, replace
+
+        from ..detectors.registry import make_detector
+
+        if name == "tad":
+            from ..detectors.tad import TADDetector
+
+            return TADDetector(self.tad)
+        if name == "tad_rp":
+            from ..detectors.rp import TadRpDetector
+
+            return TadRpDetector(self.tad_rp)
+        if name in {f.name for f in fields(self)}:
+            return replace(getattr(self, name))      # a fresh copy: detectors hold no state
+        return make_detector(name)
+
+    def factory(self, name: str):
+        """A zero-argument factory of :meth:`make` (what the simulations take)."""
+        return lambda: self.make(name)

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..bounds import crlb, crlb_paper_closed_form, crlb_tight
+from ..config import Config, param
 from ..geometry import sample_sphere
 from ..models.combined import link_stats, sigma_m_vs_coverage
-from ..config import Config, param
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
 from .base import Experiment, Row

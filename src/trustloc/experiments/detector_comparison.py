@@ -19,10 +19,15 @@ table depends on the noise level (docs/repro/security.md).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..attacks import TAB_SETUP2, AttackConfig
+from ..config import Config, param
+from ..sim.security import NOISE_SCENARIOS, PERFORM_AD_ROWS, SecurityScenario
+from ._configs import DetectorsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -41,10 +46,33 @@ def detector_columns() -> list[str]:
     return [d for d in PAPER_DETECTORS + EXTRA_DETECTORS if d in avail]
 
 
-def detector_factories(names) -> dict:
-    from ..detectors.registry import make_detector
+def detector_factories(names, params: DetectorsConfig | None = None) -> dict:
+    """Zero-argument factories of the detectors ``names`` with ``params``' parameters."""
+    params = params if params is not None else DetectorsConfig()
+    return {n: params.factory(n) for n in names}
 
-    return {n: (lambda n=n: make_detector(n)) for n in names}
+
+@dataclass(frozen=True)
+class DetectorComparisonConfig(Config):
+    """Settings of ``detector-comparison`` (``tab:setup2``, ``tab:performAD``)."""
+
+    scenario: SecurityScenario = param(default_factory=SecurityScenario,
+                                       doc="the security scenario of tab:setup2")
+    attack: AttackConfig = param(TAB_SETUP2, doc="attack parameters (tab:setup2); the "
+                                                 "rows set mode and strategy")
+    attack_rows: tuple[str, ...] = param(PERFORM_AD_ROWS, item_choices=PERFORM_AD_ROWS,
+                                         doc="rows of tab:performAD")
+    detectors: tuple[str, ...] = param(PAPER_DETECTORS + EXTRA_DETECTORS,
+                                       doc="columns: detector names (plug-ins included)")
+    detector_params: DetectorsConfig = param(default_factory=DetectorsConfig,
+                                             doc="parameters of each detector")
+    noise_scenarios: tuple[str, ...] = param(NOISE_SCENARIOS, item_choices=NOISE_SCENARIOS,
+                                             doc="'paper' and the log10 noise-sensitivity "
+                                                 "scenario")
+    low_noise_detectors: tuple[str, ...] = param(
+        LOW_NOISE_DETECTORS, doc="columns run in the noise-sensitivity scenario")
+    runs: int = param(16, ge=1, doc="runs per block (the paper gives no count)")
+    blocks: int = param(4, ge=1, doc="blocks (cells) per noise scenario")
 
 
 @register
@@ -57,30 +85,31 @@ class DetectorComparison(Experiment):
     data_needs = ("euroc_flight",)
     title = "Anomaly detectors against coordinated/random manipulation and bias attacks"
 
-    #: runs per block and blocks (full: 4 x 16 = 64 runs; the paper gives no count; the
-    #: DOC baselines dominate the cost)
-    full_runs, full_blocks = 16, 4
-    quick_runs, quick_blocks = 2, 1
+    #: full: 4 blocks x 16 runs = 64 runs (the DOC baselines dominate the cost); the
+    #: quick run keeps the paper's columns (the robust ones are slower)
+    config_class = DetectorComparisonConfig
+    grid = ("attack_rows", "detectors", "noise_scenarios")
+    quick = {"runs": 2, "blocks": 1, "detectors": PAPER_DETECTORS,
+             "noise_scenarios": ("paper",)}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        runs, blocks = ((self.quick_runs, self.quick_blocks) if quick
-                        else (self.full_runs, self.full_blocks))
-        dets = detector_columns()
-        if quick:   # the quick run keeps the paper's columns (the robust ones are slower)
-            dets = [d for d in dets if d in PAPER_DETECTORS]
-        cells = [{"block": b, "runs": runs, "detectors": dets, "noise": "paper"}
-                 for b in range(blocks)]
-        if not quick:
-            cells += [{"block": b, "runs": runs, "detectors": list(LOW_NOISE_DETECTORS),
-                       "noise": "log10_pathloss"} for b in range(blocks)]
+    def cells(self, config) -> list[dict]:
+        from ..detectors.registry import available_detectors
+
+        avail = set(available_detectors())
+        # a built-in whose module does not import is left out (and named in the summary)
+        dets = [d for d in config.detectors
+                if d in avail or d not in PAPER_DETECTORS + EXTRA_DETECTORS]
+        cells = []
+        for noise in config.noise_scenarios:
+            cols = dets if noise == "paper" else list(config.low_noise_detectors)
+            cells += [{"block": b, "detectors": cols, "noise": noise}
+                      for b in range(config.blocks)]
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
         from dataclasses import replace
 
-        from ..attacks import TAB_SETUP2
         from ..sim.security import (
-            SecurityScenario,
             paper_attacks,
             scenario_ranging,
             security_rows,
@@ -88,21 +117,26 @@ class DetectorComparison(Experiment):
         )
 
         noise = cell.get("noise", "paper")
-        scn = SecurityScenario()
+        scn = config.scenario
         scn = replace(scn, ranging=scenario_ranging(noise, scn.ranging))
-        res = simulate_security(scn, paper_attacks(TAB_SETUP2),
-                                detector_factories(cell["detectors"]), int(cell["runs"]), rng)
+        res = simulate_security(scn, paper_attacks(config.attack, config.attack_rows),
+                                detector_factories(cell["detectors"], config.detector_params),
+                                int(config.runs), rng)
         return security_rows(res, scn.dt_s, curves=noise == "paper", block=int(cell["block"]),
                              motion=res.motion, noise=noise)
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
-        from ..sim.security import PERFORM_AD_ROWS, log10_pathloss_ranging, reduce_means
+    def summarize(self, rows: list[Row], config) -> dict:
+        from ..sim.security import log10_pathloss_ranging, reduce_means
+
+        PERFORM_AD_ROWS = config.attack_rows
+        LOW_NOISE_DETECTORS = config.low_noise_detectors
 
         low = [r for r in rows if r.get("noise") == "log10_pathloss"]
         rows = [r for r in rows if r.get("noise", "paper") == "paper"]
         red = reduce_means(rows)
-        dets = [d for d in PAPER_DETECTORS + EXTRA_DETECTORS
-                if any(k[1] == d for k in red)]
+        # the paper's columns, the robust baselines, then any other (plug-in) detector
+        order = list(dict.fromkeys(PAPER_DETECTORS + EXTRA_DETECTORS + config.detectors))
+        dets = [d for d in order if any(k[1] == d for k in red)]
         # error_m holds exactly the paper's table; every column is in all_error_m
         all_error = {a: {d: red[(a, d)]["error_m"] for d in dets if (a, d) in red}
                      for a in PERFORM_AD_ROWS}
@@ -138,7 +172,7 @@ class DetectorComparison(Experiment):
                                                    "P_f": rl[(a, d)]["P_f"]}
                                                for d in LOW_NOISE_DETECTORS if (a, d) in rl}
                                            for a in PERFORM_AD_ROWS},
-                "log10_pathloss_kappa": log10_pathloss_ranging().kappa,
+                "log10_pathloss_kappa": log10_pathloss_ranging(config.scenario.ranging).kappa,
             }
         return {
             "error_m": error,
