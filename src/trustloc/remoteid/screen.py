@@ -630,6 +630,10 @@ def _run_statistics(res: Screening, R: int, B: int) -> dict:
             "sender_reputation_final": round(float(s_final.mean()), 4),
             "fraction_final_below_0.5": round(float(np.mean(s_final < 0.5)), 4),
             "min_over_receivers_final": round(float(s_min_final.mean()), 4),
+            # the receiver-mean reputation after each epoch, averaged over the runs
+            "sender_reputation_by_epoch": [
+                round(float(srep[k][any_heard[k]].mean()), 4) if any_heard[k].any()
+                else None for k in range(K)],
             "fraction_min_final_below_0.5": round(float(np.mean(s_min_final < 0.5)), 4),
             "runs": R}
     return out
