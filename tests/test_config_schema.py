@@ -43,6 +43,8 @@ CLASSES = [
     ("trustloc.sim.security", "SecurityScenario"),
     ("trustloc.sim.security", "StalkingScenario"),
     ("trustloc.sim.tracking", "TrackingScenario"),
+    ("trustloc.experiments.attack_effectiveness", "EffectivenessConfig"),
+    ("trustloc.experiments.optimal_attack", "OptimalAttackConfig"),
 ]
 
 
@@ -115,6 +117,10 @@ BAD = [
     ("trustloc.sim.security", "StalkingScenario", "cloud_delay_steps", 2),
     ("trustloc.sim.security", "StalkingScenario", "reputation_lie", "truth"),
     ("trustloc.sim.tracking", "TrackingScenario", "sigma_p_per", "never"),
+    ("trustloc.experiments.attack_effectiveness", "EffectivenessConfig", "p_a", 1.2),
+    ("trustloc.experiments.optimal_attack", "OptimalAttackConfig", "bias_domain_m", (1.0,)),
+    ("trustloc.experiments.optimal_attack", "OptimalAttackConfig", "rp_lying_uploaders",
+     (0, -3)),
 ]
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
 from .base import Experiment, Row
@@ -107,7 +108,7 @@ def pooled_mean_se(rows, key_sum, key_sq, key_n="n_runs"):
 
 
 @dataclass(frozen=True)
-class EffectivenessConfig:
+class EffectivenessConfig(Config):
     """Parameters of ``attack-effectiveness`` (``fig:attkeffi``; values not in the paper
     are marked).
 
@@ -124,15 +125,20 @@ class EffectivenessConfig:
     duration_s : float, run length (5 s; the paper's T = 15 s is ``tab:setup2``)
     """
 
-    p_a: float = 0.14
-    rate: float = 0.7
-    strategy: str = "random"
-    bias_grid_m: tuple = (2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
-    manipulation_grid_m2: tuple = (25.0, 100.0, 400.0, 1600.0, 6400.0, 25600.0)
-    n_runs: int = 2000
-    n_runs_quick: int = 16
-    block_runs: int = 250
-    duration_s: float = DEFAULT_DURATION_S
+    p_a: float = param(0.14, ge=0.0, le=1.0, doc="falsified-link rate p_a")
+    rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a (tab:setup2)")
+    strategy: str = param("random", choices=("random", "coordinated", "stalking"),
+                          doc="attack strategy")
+    bias_grid_m: tuple[float, ...] = param((2.0, 4.0, 8.0, 16.0, 32.0, 64.0), gt=0.0,
+                                           unit="m", doc="B̃ per axis, doubling grid (not given)")
+    manipulation_grid_m2: tuple[float, ...] = param(
+        (25.0, 100.0, 400.0, 1600.0, 6400.0, 25600.0), gt=0.0, unit="m²",
+        doc="σ̃²_M, quadrupling grid (not given)")
+    n_runs: int = param(2000, ge=1, doc="Monte-Carlo runs (Sec. VII)")
+    n_runs_quick: int = param(16, ge=1, doc="Monte-Carlo runs of --quick")
+    block_runs: int = param(250, ge=1, doc="runs per cell")
+    duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s",
+                              doc="run length (tab:setup2's T is 15 s)")
 
 
 def scenario_for(p_a: float, rate: float, duration_s: float, **kw):

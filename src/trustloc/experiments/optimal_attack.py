@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import Config, param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
@@ -46,7 +47,7 @@ from .registry import register
 
 
 @dataclass(frozen=True)
-class OptimalAttackConfig:
+class OptimalAttackConfig(Config):
     """Parameters of ``optimal-attack`` (none are given by the paper).
 
     Attributes
@@ -65,22 +66,27 @@ class OptimalAttackConfig:
     rp_steps_quick : stalking time steps of ``--quick`` (25: the run-time budget)
     """
 
-    p_a_values: tuple = (0.14, 0.28)
-    rate: float = 0.7
-    strategy: str = "random"
-    bias_domain_m: tuple = (0.5, 64.0)
-    manipulation_domain_m2: tuple = (10.0, 25600.0)
-    n_coarse: int = 10
-    n_fine: int = 6
-    n_runs: int = 300
-    n_runs_quick: int = 4
-    duration_s: float = DEFAULT_DURATION_S
-    n_bootstrap: int = 400
-    rp_lying_uploaders: tuple = (0, 3, 6, 9)
-    rp_runs: int = 50
-    rp_runs_quick: int = 1
-    rp_steps: int = 100
-    rp_steps_quick: int = 25
+    p_a_values: tuple[float, ...] = param((0.14, 0.28), ge=0.0, le=1.0,
+                                          doc="falsified-link rates p_a")
+    rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a")
+    strategy: str = param("random", choices=("random", "coordinated", "stalking"),
+                          doc="attack strategy")
+    bias_domain_m: tuple[float, ...] = param((0.5, 64.0), gt=0.0, length=2, unit="m",
+                                             doc="(low, high) of the searched bias B̃")
+    manipulation_domain_m2: tuple[float, ...] = param(
+        (10.0, 25600.0), gt=0.0, length=2, unit="m²", doc="(low, high) of the searched σ̃²_M")
+    n_coarse: int = param(10, ge=2, doc="coarse geometric grid points")
+    n_fine: int = param(6, ge=0, doc="refinement points between the best coarse neighbours")
+    n_runs: int = param(300, ge=1, doc="runs per (mode, p_a)")
+    n_runs_quick: int = param(4, ge=1, doc="runs per (mode, p_a) of --quick")
+    duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s", doc="run length")
+    n_bootstrap: int = param(400, ge=1, doc="bootstrap resamples for the optimum's SE")
+    rp_lying_uploaders: tuple[int, ...] = param((0, 3, 6, 9), ge=0,
+                                                doc="numbers of falsifying uploaders (of 10)")
+    rp_runs: int = param(50, ge=1, doc="stalking runs per number of liars")
+    rp_runs_quick: int = param(1, ge=1, doc="stalking runs per number of liars of --quick")
+    rp_steps: int = param(100, ge=1, doc="stalking time steps (tab:performTP)")
+    rp_steps_quick: int = param(25, ge=1, doc="stalking time steps of --quick")
 
 
 def refine_grid(coarse, best: int, n_fine: int):
