@@ -18,13 +18,13 @@ from trustloc.detectors.robust import (
     RAIMDetector,
     RANSACDetector,
     _hypotheses_nb,
-    gauss_newton_fit,
     hypotheses_numpy,
-    lifted_ls_init,
     minimal_subsets,
     prepare_links,
 )
 from trustloc.errors import ConfigError, InputError
+from trustloc.estimators import GEOMETRY_RTOL, ls
+from trustloc.estimators.fit import gauss_newton_fit, gauss_newton_fit_numpy, ls_start
 from trustloc.types import Links
 
 OUTLIER_SLOT = 5
@@ -229,21 +229,59 @@ def test_minimal_subsets_use_only_valid_distinct_slots():
     assert np.all(np.diff(idx, axis=-1) > 0)
 
 
-def test_lifted_ls_exact_at_zero_noise_and_degenerate_flag(rng):
+def test_ls_start_exact_at_zero_noise_and_degenerate_flag(rng):
     a = rng.uniform(-20, 20, (5, 8, 3))
     p = rng.uniform(-3, 3, (5, 3))
     d = np.linalg.norm(a - p[:, None], axis=-1)
-    x, ok = lifted_ls_init(a, d, np.ones((5, 8)))
+    x, ok = ls_start(a, d, np.ones((5, 8)))
     assert ok.all()
     np.testing.assert_allclose(x, p, rtol=0, atol=1e-8)
     a_flat = a.copy()
     a_flat[..., 2] = 0.0
     a_line = a_flat.copy()
     a_line[..., 1] = 0.0
-    _, ok2 = lifted_ls_init(a_line, d, np.ones((5, 8)))
-    assert not ok2.any()
-    _, ok3 = lifted_ls_init(a, d, np.r_[1, 1, 1, 0, 0, 0, 0, 0][None].repeat(5, 0))
+    for bad in (a_flat, a_line):
+        x2, ok2 = ls_start(bad, d, np.ones((5, 8)))
+        assert not ok2.any() and np.all(np.isnan(x2))
+    _, ok3 = ls_start(a, d, np.r_[1, 1, 1, 0, 0, 0, 0, 0][None].repeat(5, 0))
     assert not ok3.any()
+
+
+def test_ls_start_is_the_estimators_ls_with_one_degeneracy_test(rng):
+    """The detectors' and MAGD's start is estimators.wls's solution and status, and weight
+    0 is the same as a masked link."""
+    a = rng.uniform(-20, 20, (50, 7, 3))
+    a[:10, :, 2] = 1e-9 * rng.standard_normal((10, 7))     # nearly coplanar: degenerate
+    p = rng.uniform(-3, 3, (50, 3))
+    d = np.linalg.norm(a - p[:, None], axis=-1) + 0.1 * rng.standard_normal((50, 7))
+    w = rng.uniform(0.5, 2.0, (50, 7)) * (rng.random((50, 7)) < 0.8)
+    x, ok = ls_start(a, d, w)
+    ref = ls(a, d, mask=w > 0)
+    np.testing.assert_array_equal(ok, ref.status == 0)
+    assert not ok[:10].any() and ok[10:].sum() > 20
+    x_m, _ = ls_start(a, d, (w > 0).astype(float))
+    np.testing.assert_allclose(x_m[ok], ref.position_m[ok], rtol=0, atol=1e-9)
+    x_np, ok_np = ls_start(a, d, w, backend="numpy")
+    np.testing.assert_allclose(x_np[ok & ok_np], x[ok & ok_np], rtol=0, atol=1e-7)
+    assert GEOMETRY_RTOL == 1e-6
+
+
+def test_gauss_newton_fit_backends_agree(rng):
+    a = rng.uniform(-20, 20, (30, 9, 3))
+    p = rng.uniform(-3, 3, (30, 3))
+    rho = np.linalg.norm(a - p[:, None], axis=-1) + 0.3 * rng.standard_normal((30, 9))
+    w = rng.uniform(0.5, 2.0, (30, 9))
+    x0 = p + rng.normal(0, 2.0, (30, 3))
+    x1, c1 = gauss_newton_fit(a, rho, w, x0, n_iter=15)
+    x2, c2 = gauss_newton_fit_numpy(a, rho, w, x0, n_iter=15)
+    # both stop once a step is below tol_m = 1e-7 m: they agree to that scale
+    np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(c1, c2, rtol=1e-9)
+    # the fit is a local minimum of the weighted cost: the gradient vanishes
+    diff = x1[:, None] - a
+    dist = np.linalg.norm(diff, axis=-1)
+    g = np.einsum("bn,bni->bi", w * (dist - rho) / dist, diff)
+    assert np.max(np.abs(g)) < 1e-5
 
 
 @pytest.mark.parametrize("make", [

@@ -44,12 +44,12 @@ import numpy as np
 from scipy import special
 
 from ..config import Config, param
+from ..estimators.fit import gauss_newton_fit
 from ..types import Links
 from .base import DetectionContext
 from .robust import (
     _initial_position,
     _MemorylessDetector,
-    gauss_newton_fit,
     prepare_links,
 )
 

@@ -29,13 +29,13 @@ from typing import ClassVar
 import numpy as np
 
 from ..config import Config, param
+from ..estimators.fit import gauss_newton_fit
 from ..types import Links
 from .base import DetectionContext
 from .robust import (
     _initial_position,
     _MemorylessDetector,
     _two_sided_z,
-    gauss_newton_fit,
     normalised_residuals,
     prepare_links,
 )

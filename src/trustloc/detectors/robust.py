@@ -53,6 +53,10 @@ from scipy import special, stats
 
 from ..config import Config, param
 from ..errors import InputError, bad_param
+from ..estimators.fit import BACKTRACK as _BACKTRACK
+from ..estimators.fit import DIST_EPS_M as _DIST_EPS_M
+from ..estimators.fit import damped_step as _damped_step
+from ..estimators.fit import gauss_newton_fit, ls_start
 from ..types import Links
 from .base import DetectionContext, Detector
 
@@ -65,17 +69,11 @@ __all__ = [
     "HuberDetector",
     "RAIMDetector",
     "RANSACDetector",
-    "gauss_newton_fit",
-    "lifted_ls_init",
     "link_residuals",
 ]
 
 #: smallest spread used in a normalised residual (m); keeps 1/σ finite
 _SIGMA_EPS_M = 1e-6
-#: numerical floor for distances in Jacobians (m)
-_DIST_EPS_M = 1e-9
-#: step fractions tried by the Gauss-Newton backtracking
-_BACKTRACK = (1.0, 0.5, 0.25, 0.125, 0.0625)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,268 +132,10 @@ def link_residuals(position_m, anchor_pos_m, rho_m):
     return np.sqrt(np.einsum("...i,...i->...", diff, diff)) - rho_m
 
 
-def lifted_ls_init(anchor_pos_m, rho_m, weight):
-    """Weighted linear least squares on the lifted unknowns ``[p, ‖p‖²]`` (closed form).
-
-    The range equations ``‖p − a_n‖² = ρ_n²`` are linear in ``[p', ‖p'‖²]`` after centring the
-    anchors on their weighted mean (which conditions the 4x4 normal matrix). Links with weight
-    0 are ignored.
-
-    Parameters
-    ----------
-    anchor_pos_m : (..., N, 3)
-    rho_m : (..., N)
-    weight : (..., N) non-negative weights (0 excludes a link)
-
-    Returns
-    -------
-    position_m : (..., 3), NaN where ``ok`` is False
-    ok : (...) bool, False with fewer than 4 weighted links or a (near-)singular system
-    """
-    w = np.asarray(weight, dtype=np.float64)
-    sw = w.sum(-1)
-    n_used = np.count_nonzero(w > 0, axis=-1)
-    centre = np.einsum("...n,...ni->...i", w, anchor_pos_m) / np.where(sw > 0, sw, 1.0)[..., None]
-    a = anchor_pos_m - centre[..., None, :]
-    # eq:optimize (linearised): [-2 a_n, 1] . [p', |p'|^2] = rho_n^2 - |a_n|^2
-    h = np.concatenate([-2.0 * a, np.ones(a.shape[:-1] + (1,))], axis=-1)
-    y = rho_m ** 2 - np.einsum("...i,...i->...", a, a)
-    m = np.einsum("...n,...ni,...nj->...ij", w, h, h)
-    v = np.einsum("...n,...ni,...n->...i", w, h, y)
-    scale = np.trace(m, axis1=-2, axis2=-1)
-    eig = np.linalg.eigvalsh(m)
-    ok = (n_used >= 4) & (eig[..., 0] > 1e-12 * np.maximum(eig[..., -1], 1e-300))
-    reg = np.where(ok, 0.0, 1.0)[..., None, None] * np.eye(4) \
-        + 1e-14 * scale[..., None, None] * np.eye(4)
-    sol = np.linalg.solve(m + reg, v[..., None])[..., 0]
-    pos = sol[..., :3] + centre
-    pos = np.where(ok[..., None] & np.all(np.isfinite(pos), -1, keepdims=True), pos, np.nan)
-    return pos, ok & np.all(np.isfinite(pos), -1)
-
-
-def _normal_equations(w, jac, r):
-    """``(JᵀWJ, JᵀWr)`` for batched ``w (..., N)``, ``jac (..., N, 3)``, ``r (..., N)``."""
-    wj = jac * w[..., None]
-    hess = np.matmul(np.swapaxes(wj, -1, -2), jac)
-    grad = np.matmul(np.swapaxes(wj, -1, -2), r[..., None])[..., 0]
-    return hess, grad
-
-
-def _cost(p, anchor_pos_m, rho_m, w):
-    diff = p[..., None, :] - anchor_pos_m
-    r = np.sqrt(np.sum(diff * diff, -1)) - rho_m
-    return np.sum(w * r * r, -1)
-
-
-def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
-                     tol_m: float = 1e-7, backend: str = "numba"):
-    """Batched weighted range-only Gauss-Newton with backtracking.
-
-    Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)²`` independently for every leading index. Each row
-    stops once its step is below ``tol_m`` (so batched and per-row calls agree). A step that
-    increases the cost is halved up to 4 times, otherwise the row keeps its iterate and stops.
-    Damping ``1e-9 tr(H) + 1e-12`` keeps the normal equations solvable.
-
-    Parameters
-    ----------
-    anchor_pos_m : (..., N, 3)
-    rho_m : (..., N)
-    weight : (..., N) non-negative weights
-    x0_m : (..., 3) starting points (rows with NaN stay NaN)
-    n_iter : int
-    tol_m : float
-    backend : {"numba", "numpy"}
-        Compiled loop kernel or the plain-NumPy reference
-        (:func:`gauss_newton_fit_numpy`); both give the same result to rounding.
-
-    Returns
-    -------
-    position_m : (..., 3)
-    cost : (...) weighted residual sum of squares at ``position_m`` (m² x weight)
-    """
-    if backend == "numpy" or _gn_nb is None:
-        return gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, n_iter=n_iter,
-                                      tol_m=tol_m)
-    x0 = np.asarray(x0_m, dtype=np.float64)
-    shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
-    N = np.shape(rho_m)[-1]
-    a = np.ascontiguousarray(np.broadcast_to(anchor_pos_m, shape + (N, 3)).reshape(-1, N, 3),
-                             dtype=np.float64)
-    rho = np.ascontiguousarray(np.broadcast_to(rho_m, shape + (N,)).reshape(-1, N),
-                               dtype=np.float64)
-    w = np.ascontiguousarray(np.broadcast_to(np.asarray(weight, dtype=np.float64),
-                                             shape + (N,)).reshape(-1, N))
-    x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
-    cost = _gn_nb(a, rho, w, x, int(n_iter), float(tol_m))
-    return x.reshape(shape + (3,)), cost.reshape(shape)
-
-
-def _damped_step_py(m00, m01, m02, m11, m12, m22, g0, g1, g2):
-    """Gauss-Newton step s = -(M + δI)⁻¹ g of the symmetric 3x3 normal matrix M (upper
-    triangle given), δ = 1e-9 tr M + 1e-12, solved by the adjugate."""
-    damp = 1e-9 * (m00 + m11 + m22) + 1e-12
-    m00 += damp
-    m11 += damp
-    m22 += damp
-    A = m11 * m22 - m12 * m12
-    Bc = -(m01 * m22 - m12 * m02)
-    C = m01 * m12 - m11 * m02
-    E = m00 * m22 - m02 * m02
-    F = -(m00 * m12 - m01 * m02)
-    I_ = m00 * m11 - m01 * m01
-    det = m00 * A + m01 * Bc + m02 * C
-    return (-(A * g0 + Bc * g1 + C * g2) / det, -(Bc * g0 + E * g1 + F * g2) / det,
-            -(C * g0 + F * g1 + I_ * g2) / det)
-
-
-_damped_step = (njit(cache=True, inline="always")(_damped_step_py) if njit is not None
-                else _damped_step_py)
-
-
-def _gn_py(a, rho, w, x, n_iter, tol_m):  # pragma: no cover - compiled by numba
-    """Loop kernel of :func:`gauss_newton_fit`; updates ``x (P, 3)`` in place, returns cost."""
-    P, N = rho.shape
-    cost = np.full(P, np.nan)
-    for p in range(P):
-        if not (np.isfinite(x[p, 0]) and np.isfinite(x[p, 1]) and np.isfinite(x[p, 2])):
-            continue
-        c_old = 0.0
-        for n in range(N):
-            d0 = x[p, 0] - a[p, n, 0]
-            d1 = x[p, 1] - a[p, n, 1]
-            d2 = x[p, 2] - a[p, n, 2]
-            r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - rho[p, n]
-            c_old += w[p, n] * r * r
-        for _ in range(n_iter):
-            m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-            g0 = g1 = g2 = 0.0
-            for n in range(N):
-                wn = w[p, n]
-                if wn == 0.0:
-                    continue
-                d0 = x[p, 0] - a[p, n, 0]
-                d1 = x[p, 1] - a[p, n, 1]
-                d2 = x[p, 2] - a[p, n, 2]
-                dist = max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), _DIST_EPS_M)
-                r = dist - rho[p, n]
-                j0 = d0 / dist
-                j1 = d1 / dist
-                j2 = d2 / dist
-                m00 += wn * j0 * j0
-                m01 += wn * j0 * j1
-                m02 += wn * j0 * j2
-                m11 += wn * j1 * j1
-                m12 += wn * j1 * j2
-                m22 += wn * j2 * j2
-                g0 += wn * j0 * r
-                g1 += wn * j1 * r
-                g2 += wn * j2 * r
-            s0, s1, s2 = _damped_step(m00, m01, m02, m11, m12, m22, g0, g1, g2)
-            accepted = False
-            c0 = x[p, 0]
-            c1 = x[p, 1]
-            c2 = x[p, 2]
-            for t in _BACKTRACK:
-                c0 = x[p, 0] + t * s0
-                c1 = x[p, 1] + t * s1
-                c2 = x[p, 2] + t * s2
-                cc = 0.0
-                for n in range(N):
-                    e0 = c0 - a[p, n, 0]
-                    e1 = c1 - a[p, n, 1]
-                    e2 = c2 - a[p, n, 2]
-                    r = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - rho[p, n]
-                    cc += w[p, n] * r * r
-                if cc <= c_old:
-                    accepted = True
-                    c_old = cc
-                    break
-            if not accepted:
-                break
-            step = np.sqrt((c0 - x[p, 0]) ** 2 + (c1 - x[p, 1]) ** 2 + (c2 - x[p, 2]) ** 2)
-            x[p, 0] = c0
-            x[p, 1] = c1
-            x[p, 2] = c2
-            if not step > tol_m:
-                break
-        cost[p] = c_old
-    return cost
-
-
-def gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
-                           tol_m: float = 1e-7):
-    """Plain-NumPy reference of :func:`gauss_newton_fit` (same arguments and results).
-
-    Batched weighted range-only Gauss-Newton with backtracking.
-
-    Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)²`` independently for every leading index. Each row
-    stops once its step is below ``tol_m`` (so batched and per-row calls agree). A step that
-    increases the cost is halved up to 4 times, otherwise the row keeps its iterate and stops.
-
-    Parameters
-    ----------
-    anchor_pos_m : (..., N, 3)
-    rho_m : (..., N)
-    weight : (..., N) non-negative weights
-    x0_m : (..., 3) starting points (rows with NaN stay NaN)
-    n_iter : int
-    tol_m : float
-
-    Returns
-    -------
-    position_m : (..., 3)
-    cost : (...) weighted residual sum of squares at ``position_m`` (m² x weight)
-    """
-    x0 = np.asarray(x0_m, dtype=np.float64)
-    shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
-    N = np.shape(rho_m)[-1]
-    a = np.broadcast_to(anchor_pos_m, shape + (N, 3)).reshape(-1, N, 3)
-    rho = np.broadcast_to(rho_m, shape + (N,)).reshape(-1, N)
-    w = np.broadcast_to(np.asarray(weight, dtype=np.float64), shape + (N,)).reshape(-1, N)
-    x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
-    cost = np.full(x.shape[0], np.nan)
-    act = np.flatnonzero(np.all(np.isfinite(x), -1))
-    if act.size:
-        cost[act] = _cost(x[act], a[act], rho[act], w[act])
-    eye = np.eye(3)
-    for _ in range(n_iter):
-        if act.size == 0:
-            break
-        xa, aa, ra, wa = x[act], a[act], rho[act], w[act]
-        diff = xa[:, None, :] - aa
-        dist = np.maximum(np.sqrt(np.sum(diff * diff, -1)), _DIST_EPS_M)
-        jac = diff / dist[..., None]
-        hess, grad = _normal_equations(wa, jac, dist - ra)
-        damp = 1e-9 * np.trace(hess, axis1=-2, axis2=-1) + 1e-12
-        step = -np.linalg.solve(hess + damp[:, None, None] * eye, grad[..., None])[..., 0]
-        c_old = cost[act]
-        new_x = xa.copy()
-        new_c = c_old.copy()
-        pending = np.ones(act.size, dtype=bool)
-        for t in _BACKTRACK:
-            rows = np.flatnonzero(pending)
-            if rows.size == 0:
-                break
-            cand = xa[rows] + t * step[rows]
-            cc = _cost(cand, aa[rows], ra[rows], wa[rows])
-            take = cc <= c_old[rows]
-            new_x[rows[take]] = cand[take]
-            new_c[rows[take]] = cc[take]
-            pending[rows[take]] = False
-        moved = ~pending
-        step_len = np.where(moved, np.linalg.norm(new_x - xa, axis=-1), 0.0)
-        x[act] = new_x
-        cost[act] = new_c
-        act = act[moved & (step_len > tol_m)]
-    return x.reshape(shape + (3,)), cost.reshape(shape)
-
-
-_gn_nb = njit(cache=True)(_gn_py) if njit is not None else None
-
-
 def _initial_position(anchor_pos_m, rho_m, weight, ctx: DetectionContext | None):
-    """Warm start: the previous estimate where finite, else the lifted LS solution."""
-    x_ls, _ = lifted_ls_init(anchor_pos_m, rho_m, weight)
+    """Warm start: the previous estimate where finite, else the weighted LS solution
+    (:func:`trustloc.estimators.fit.ls_start`)."""
+    x_ls, _ = ls_start(anchor_pos_m, rho_m, weight)
     prev = None if ctx is None else getattr(ctx, "prev_position_m", None)
     if prev is not None:
         prev = np.asarray(prev, dtype=np.float64)

@@ -57,6 +57,7 @@ from .._validate import as_float_array, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..types import Estimate, Links
+from .fit import ls_start
 
 __all__ = ["MAGDParams", "GDTrackerParams", "MAGDState", "magd_init", "magd_step",
            "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GRADIENT_READINGS"]
@@ -760,18 +761,10 @@ def _link_array(x, links: Links, func: str, name: str, default: float, *, positi
 
 
 def _ls_start(links: Links, valid: np.ndarray) -> np.ndarray:
-    """Linear LS start point (Sec. V-A) per target; NaN where it is rank-deficient."""
-    a = links.anchor_pos_m
-    A = np.concatenate([-2.0 * a, np.ones(a.shape[:2] + (1,))], axis=2)
-    b = links.range_m ** 2 - np.sum(a * a, axis=2)
-    w = valid.astype(float)
-    AtA = np.einsum("bni,bn,bnj->bij", A, w, A)
-    Atb = np.einsum("bni,bn,bn->bi", A, w, b)
-    out = np.full((a.shape[0], 3), np.nan)
-    good = np.linalg.matrix_rank(AtA) == 4
-    if good.any():
-        out[good] = np.linalg.solve(AtA[good], Atb[good][..., None])[..., 0][:, :3]
-    return out
+    """Linear LS start point (Sec. V-A) per target: :func:`trustloc.estimators.fit.ls_start`
+    on the valid links (the package's well-conditioned LS and its one degeneracy test); NaN
+    where fewer than 4 links or degenerate geometry."""
+    return ls_start(links.anchor_pos_m, links.range_m, valid.astype(np.float64))[0]
 
 
 def _prepare(state: MAGDState, links: Links, params, reputation, mu_f_m, sigma_f_m,
