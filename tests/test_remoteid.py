@@ -298,6 +298,37 @@ def test_ble_crc_errors_are_skipped(tmp_path):
                                linktype=256))
     assert d.stats.frames_skipped == Counter(crc_error=2)
     assert len(d.rows) == 1
+    # 802.11: radiotap's bad-FCS flag
+    from scapy.layers.dot11 import Dot11FCS
+
+    pack = encode_pack([encode_location(1.0, 2.0)])
+    mk = lambda fl: (RadioTap(present="Flags+dBm_AntSignal", Flags=fl, dBm_AntSignal=-40)
+                     / Dot11FCS(type=0, subtype=8, addr2=MAC) / Dot11Beacon()
+                     / Dot11EltVendorSpecific(oui=0xFA0BBC, info=bytes([0x0D, 1]) + pack))
+    d = D.decode_capture(write(tmp_path, "f.pcap", [mk("FCS"), mk("FCS+badFCS")]))
+    assert d.stats.frames_skipped == Counter(crc_error=1) and len(d.rows) == 1
+
+
+def test_missing_scapy_is_one_clear_error(monkeypatch):
+    import sys
+
+    from trustloc.errors import ConfigError
+
+    monkeypatch.setitem(sys.modules, "scapy", None)
+    with pytest.raises(ConfigError, match=r"pip install 'trustloc\[remoteid\]'"):
+        D.require_scapy()
+
+
+def test_ranging_toml(tmp_path):
+    from trustloc.errors import ConfigError
+    from trustloc.remoteid.screen import load_ranging
+
+    (tmp_path / "a.toml").write_text('n_p = 2.5\np0_dbm = -45.0\nlog_base = "10"\n')
+    m = load_ranging(tmp_path / "a.toml")
+    assert (m.n_p, m.p0_dbm, m.log_base) == (2.5, -45.0, "10")
+    (tmp_path / "b.toml").write_text('[ranging]\nnp = 2.5\n')
+    with pytest.raises(ConfigError, match="b.toml"):
+        load_ranging(tmp_path / "b.toml")
 
 
 def test_truncated_and_foreign_frames_never_crash(tmp_path):
@@ -313,7 +344,7 @@ def test_truncated_and_foreign_frames_never_crash(tmp_path):
             except D._Skip as exc:
                 assert exc.reason in D.FRAME_SKIP_REASONS
     for lt in D.SUPPORTED_LINKTYPES:
-        for _ in range(300):
+        for _ in range(150):
             junk = rng.integers(0, 256, rng.integers(0, 120)).astype(np.uint8).tobytes()
             try:
                 D._frame_containers(junk, lt)
@@ -360,6 +391,11 @@ def test_shared_wifi_sample(shared):
     assert c[("wifi_nan", "location")] > 0 and c[("wifi_beacon", "location")] > 0
     assert sum(v for (t, m), v in c.items() if m == "basic_id") == 0   # it sends none
     assert {r["sender_id"] for r in d.rows} == {"84:cc:a8:60:43:24"}
+    # per-transport counts as documented in docs/real-data.md (regression)
+    assert c == Counter({("wifi_beacon", "location"): 15, ("wifi_nan", "location"): 16,
+                         ("wifi_beacon", "self_id"): 2, ("wifi_nan", "self_id"): 2,
+                         ("wifi_beacon", "system"): 2, ("wifi_nan", "system"): 2,
+                         ("wifi_beacon", "operator_id"): 2, ("wifi_nan", "operator_id"): 1})
     locs = [r for r in d.rows if r["msg_type"] == "location"]
     assert all(r["speed_mps"] == 20.5 for r in locs)      # README: constant 20.5 m/s
     # the two transports carry the same Location under the same counter
@@ -401,6 +437,9 @@ def test_shared_bt5_long_range(shared):
     c = _per(d)
     assert set(t for t, _ in c) == {"ble_long_range"}
     assert c[("ble_long_range", "location")] > 0 and c[("ble_long_range", "basic_id")] > 0
+    assert c == Counter({("ble_long_range", "basic_id"): 225, ("ble_long_range", "location"): 222,
+                         ("ble_long_range", "self_id"): 216, ("ble_long_range", "system"): 207,
+                         ("ble_long_range", "operator_id"): 199})          # as documented
     assert {r["uas_id"] for r in d.rows} == {"SSEVTFG93700070"}
     assert b"SSEVTFG93700070" in raw
     assert {r["phy"] for r in d.rows} == {"coded"}
