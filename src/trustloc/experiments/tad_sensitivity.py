@@ -20,8 +20,13 @@ P_d and P_f are counted per (link, time step) over all runs of the batch, TAD in
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from ..attacks import TAB_SETUP2, AttackConfig
+from ..config import Config, param
+from ..detectors.tad import TADParams
+from ..sim.security import SecurityScenario
 from .base import Experiment, Row
 from .registry import register
 
@@ -33,19 +38,39 @@ RATE = 0.7
 BIAS_PER_AT = 0.01
 
 
-def sensitivity_attacks(rate: float = RATE) -> dict:
-    """The attack rows: ``tab:setup2``'s parameters with the swept A_t set per row."""
-    from dataclasses import replace
-
-    from ..attacks import TAB_SETUP2
-
-    out = {"no_attack": replace(TAB_SETUP2, mode="none")}
-    for a in ATTACK_PARAMS:
-        out[f"manipulation@{a:g}"] = replace(TAB_SETUP2, mode="manipulation",
+def sensitivity_attacks(rate: float = RATE, *, attack_params=ATTACK_PARAMS,
+                        bias_per_at: float = BIAS_PER_AT,
+                        base: AttackConfig | None = None) -> dict:
+    """The attack rows: ``base``'s (``tab:setup2``'s) parameters with the swept A_t."""
+    base = TAB_SETUP2 if base is None else base
+    out = {"no_attack": replace(base, mode="none")}
+    for a in attack_params:
+        out[f"manipulation@{a:g}"] = replace(base, mode="manipulation",
                                              strategy="random", rate=rate, sigma_m2=a)
-        out[f"bias@{a:g}"] = replace(TAB_SETUP2, mode="bias", strategy="random", rate=rate,
-                                     bias_m=a * BIAS_PER_AT)
+        out[f"bias@{a:g}"] = replace(base, mode="bias", strategy="random", rate=rate,
+                                     bias_m=a * bias_per_at)
     return out
+
+
+@dataclass(frozen=True)
+class TADSensitivityConfig(Config):
+    """Settings of ``tad-sensitivity`` (``fig:sensi_test``)."""
+
+    scenario: SecurityScenario = param(default_factory=SecurityScenario,
+                                       doc="security scenario (tab:setup2; n_malicious set "
+                                           "from p_a)")
+    attack: AttackConfig = param(TAB_SETUP2, doc="attack parameters (tab:setup2)")
+    p_a: tuple[float, ...] = param(P_AS, gt=0.0, le=1.0, doc="falsified-link rates p_a")
+    attack_params: tuple[float, ...] = param(ATTACK_PARAMS, gt=0.0,
+                                             doc="attack parameters A_t")
+    bias_per_at: float = param(BIAS_PER_AT, gt=0.0, unit="m", reading=True,
+                               doc="bias B̃ per axis per unit of A_t (A_t = 200, 800 "
+                                   "cannot be metres in a 300 m map)")
+    tad: TADParams = param(default_factory=TADParams, doc="TAD (ε^t swept by 'thresholds')")
+    thresholds: tuple[float, ...] = param(THRESHOLDS, ge=0.0, le=1.0,
+                                          doc="thresholds ε^t swept")
+    runs: int = param(20, ge=1, doc="runs per block")
+    blocks: int = param(2, ge=1, doc="blocks (cells) per p_a")
 
 
 @register
@@ -58,30 +83,34 @@ class TADSensitivity(Experiment):
     data_needs = ("euroc_flight",)
     title = "TAD detection and false-alarm rates against the confidence threshold"
 
-    full_runs, full_blocks = 20, 2
-    quick_runs, quick_blocks = 1, 1
+    config_class = TADSensitivityConfig
+    grid = ("p_a", "attack_params", "thresholds")
+    #: quick: the same curves, coarser
+    quick = {"runs": 1, "blocks": 1, "thresholds": THRESHOLDS[::2]}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        runs, blocks = ((self.quick_runs, self.quick_blocks) if quick
-                        else (self.full_runs, self.full_blocks))
-        th = THRESHOLDS[::2] if quick else THRESHOLDS   # quick: the same curves, coarser
-        return [{"p_a": p, "block": b, "runs": runs, "thresholds": list(th)}
-                for p in P_AS for b in range(blocks)]
+    def cells(self, config) -> list[dict]:
+        return [{"p_a": p, "block": b} for p in config.p_a for b in range(config.blocks)]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        from ..sim.security import SecurityScenario, security_rows, simulate_security
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        from ..sim.security import security_rows, simulate_security
+        from .attack_effectiveness import malicious_count
         from .threshold_sweep import tad_columns
 
-        n_mal = int(round(cell["p_a"] / RATE * 100))
-        scn = SecurityScenario(n_malicious=n_mal)
-        cols = tad_columns(cell["thresholds"])
+        rate = config.attack.rate
+        scn = replace(config.scenario, n_malicious=malicious_count(
+            float(cell["p_a"]), rate, config.scenario.n_anchors))
+        cols = tad_columns(config.thresholds, config.tad)
         cols.pop("none")
-        res = simulate_security(scn, sensitivity_attacks(), cols, int(cell["runs"]), rng)
+        attacks = sensitivity_attacks(rate, attack_params=config.attack_params,
+                                      bias_per_at=config.bias_per_at, base=config.attack)
+        res = simulate_security(scn, attacks, cols, int(config.runs), rng)
         return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]),
                              p_a=float(cell["p_a"]))
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means
+
+        P_AS, ATTACK_PARAMS = config.p_a, config.attack_params
 
         red = reduce_means(rows, keys=("p_a", "attack", "detector"))
         ths = sorted({float(r["detector"][4:]) for r in rows if r.get("kind") == "mean"})
@@ -104,7 +133,7 @@ class TADSensitivity(Experiment):
                         red[(p, f"{mode}@{a:g}", f"tad@{ths[0]:.2f}")]["p_a"]
         out["P_f_no_attack"] = {f"{p:.2f}": {f"{t:.2f}": red[(p, "no_attack", f"tad@{t:.2f}")]
                                               ["P_f"] for t in ths} for p in P_AS}
-        out["bias_m_per_attack_parameter"] = BIAS_PER_AT
+        out["bias_m_per_attack_parameter"] = config.bias_per_at
         out["runs"] = red[(P_AS[0], "no_attack", f"tad@{ths[0]:.2f}")]["runs"]
         return out
 
@@ -121,7 +150,8 @@ class TADSensitivity(Experiment):
             for pk, byat in summary[q][mode].items():
                 for ak, curve in byat.items():
                     th = [float(k) for k in curve]
-                    lab = (f"p_a={pk}, A_t={ak}" + (f" (B̃={float(ak) * BIAS_PER_AT:g} m)"
+                    per_at = summary.get("bias_m_per_attack_parameter", BIAS_PER_AT)
+                    lab = (f"p_a={pk}, A_t={ak}" + (f" (B̃={float(ak) * per_at:g} m)"
                                                     if mode == "bias" else ""))
                     ax.plot(th, list(curve.values()), ms=3, label=lab, **style.series(i + 1))
                     i += 1

@@ -13,10 +13,15 @@ strategy). Every threshold of a cell runs on the same world and attack draws.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..attacks import TAB_SETUP2, AttackConfig
+from ..config import Config, param
+from ..detectors.tad import TADParams
+from ..sim.security import SecurityScenario
 from .base import Experiment, Row
 from .registry import register
 
@@ -30,29 +35,45 @@ BIAS_AT = 8.0
 
 
 def sweep_attacks(rate: float = RATE, sigma_m2: float = MANIPULATION_AT,
-                  bias_m: float = BIAS_AT) -> dict:
-    """The attack rows: ``tab:setup2``'s parameters with this sweep's A_t."""
-    from dataclasses import replace
-
-    from ..attacks import TAB_SETUP2
-
-    return {"no_attack": replace(TAB_SETUP2, mode="none"),
-            "manipulation": replace(TAB_SETUP2, mode="manipulation", strategy="random",
+                  bias_m: float = BIAS_AT, base: AttackConfig | None = None) -> dict:
+    """The attack rows: ``base``'s (``tab:setup2``'s) parameters with this sweep's A_t."""
+    base = TAB_SETUP2 if base is None else base
+    return {"no_attack": replace(base, mode="none"),
+            "manipulation": replace(base, mode="manipulation", strategy="random",
                                     rate=rate, sigma_m2=sigma_m2),
-            "bias": replace(TAB_SETUP2, mode="bias", strategy="random", rate=rate,
+            "bias": replace(base, mode="bias", strategy="random", rate=rate,
                             bias_m=bias_m)}
 
 
-def tad_columns(thresholds=THRESHOLDS, **tad_kw) -> dict:
-    """{"none": …, "tad@0.95": …} detector factories."""
+def tad_columns(thresholds=THRESHOLDS, tad: TADParams | None = None, **tad_kw) -> dict:
+    """{"none": …, "tad@0.95": …} detector factories (``tad``'s parameters, ε^t swept)."""
     from ..detectors.base import NoDetector
-    from ..detectors.tad import TADDetector, TADParams
+    from ..detectors.tad import TADDetector
 
+    base = replace(tad if tad is not None else TADParams(), **tad_kw)
     out = {"none": NoDetector}
     for e in thresholds:
-        out[f"tad@{e:.2f}"] = (lambda e=e: TADDetector(TADParams(threshold=float(e),
-                                                                 **tad_kw)))
+        out[f"tad@{e:.2f}"] = (lambda e=e: TADDetector(replace(base, threshold=float(e))))
     return out
+
+
+@dataclass(frozen=True)
+class ThresholdSweepConfig(Config):
+    """Settings of ``threshold-sweep`` (``fig:ERRinopt_ep``)."""
+
+    scenario: SecurityScenario = param(default_factory=SecurityScenario,
+                                       doc="security scenario (tab:setup2; n_malicious set "
+                                           "from p_a)")
+    attack: AttackConfig = param(TAB_SETUP2, doc="attack parameters (tab:setup2)")
+    p_a: float = param(P_A, gt=0.0, le=1.0, doc="falsified-link rate p_a")
+    manipulation_at: float = param(MANIPULATION_AT, gt=0.0, unit="m²",
+                                   doc="manipulation A_t = σ̃²_M")
+    bias_at: float = param(BIAS_AT, gt=0.0, unit="m", doc="bias A_t = B̃ per axis")
+    tad: TADParams = param(default_factory=TADParams, doc="TAD (ε^t swept by 'thresholds')")
+    thresholds: tuple[float, ...] = param(THRESHOLDS, ge=0.0, le=1.0,
+                                          doc="thresholds ε^t swept")
+    runs: int = param(20, ge=1, doc="runs per block")
+    blocks: int = param(4, ge=1, doc="blocks (cells)")
 
 
 @register
@@ -65,26 +86,27 @@ class ThresholdSweep(Experiment):
     data_needs = ("euroc_flight",)
     title = "Localization error against TAD's confidence threshold"
 
-    full_runs, full_blocks = 20, 4
-    quick_runs, quick_blocks = 2, 1
+    config_class = ThresholdSweepConfig
+    grid = ("thresholds",)
+    #: quick: the same curve, coarser
+    quick = {"runs": 2, "blocks": 1, "thresholds": THRESHOLDS[::2]}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        runs, blocks = ((self.quick_runs, self.quick_blocks) if quick
-                        else (self.full_runs, self.full_blocks))
-        th = THRESHOLDS[::2] if quick else THRESHOLDS   # quick: the same curve, coarser
-        return [{"block": b, "runs": runs, "p_a": P_A, "thresholds": list(th)}
-                for b in range(blocks)]
+    def cells(self, config) -> list[dict]:
+        return [{"block": b} for b in range(config.blocks)]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        from ..sim.security import SecurityScenario, security_rows, simulate_security
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        from ..sim.security import security_rows, simulate_security
+        from .attack_effectiveness import malicious_count
 
-        n_mal = int(round(cell["p_a"] / RATE * 100))
-        scn = SecurityScenario(n_malicious=n_mal)
-        res = simulate_security(scn, sweep_attacks(), tad_columns(cell["thresholds"]),
-                                int(cell["runs"]), rng)
+        rate = config.attack.rate
+        scn = replace(config.scenario, n_malicious=malicious_count(
+            config.p_a, rate, config.scenario.n_anchors))
+        attacks = sweep_attacks(rate, config.manipulation_at, config.bias_at, config.attack)
+        res = simulate_security(scn, attacks, tad_columns(config.thresholds, config.tad),
+                                int(config.runs), rng)
         return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]))
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means
 
         red = reduce_means(rows)
@@ -116,6 +138,8 @@ class ThresholdSweep(Experiment):
                                         ["error_m"] for t in ths}
         out["falsified_share"] = {m: red[(m, "none")]["p_a"] for m in ("bias", "manipulation")}
         out["runs"] = red[("no_attack", "none")]["runs"]
+        out["a_t"] = {"manipulation": config.manipulation_at, "bias": config.bias_at}
+        out["p_a"] = config.p_a
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
@@ -124,8 +148,9 @@ class ThresholdSweep(Experiment):
         lo, hi = paper.value("fig:ERRinopt_ep.optimal_threshold").value
         fig, axes = style.subplots(1, 2, figsize=(11, 4.2))
         base = summary["baseline_error_m"]
-        for ax, mode, at in ((axes[0], "manipulation", f"A_t = {MANIPULATION_AT:g}"),
-                             (axes[1], "bias", f"A_t = {BIAS_AT:g}")):
+        a_t = summary.get("a_t", {"manipulation": MANIPULATION_AT, "bias": BIAS_AT})
+        for ax, mode, at in ((axes[0], "manipulation", f"A_t = {a_t['manipulation']:g}"),
+                             (axes[1], "bias", f"A_t = {a_t['bias']:g}")):
             e = summary["error_m"][mode]
             th = [float(k) for k in e]
             ax.plot(th, list(e.values()), label="TAD", **style.series(1))
@@ -140,7 +165,7 @@ class ThresholdSweep(Experiment):
                        label=f"paper's optimum range [{lo:g}, {hi:g}] (fig:ERRinopt_ep)")
             ax.set_xlabel("confidence threshold ε^t (probability)")
             ax.set_ylabel("mean localization error (m)")
-            ax.set_title(f"{mode}, {at}, p_a = {P_A}")
+            ax.set_title(f"{mode}, {at}, p_a = {summary.get('p_a', P_A)}")
             ax.legend(fontsize=7)
         fig.tight_layout()
         return [style.save(fig, out_dir, "threshold_sweep")]
