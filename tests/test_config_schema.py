@@ -193,3 +193,31 @@ def test_scenario_trees_nest_and_keep_the_hand_written_checks():
         from_dict(StalkingScenario, {"base": {"n_anchors": 10, "n_malicious": 20}})
     with pytest.raises(ConfigError, match="uploaders"):
         StalkingScenario(n_uploaders=10, n_lying_uploaders=11)
+
+
+def test_every_config_class_of_these_modules_is_listed():
+    # a parameter set added later to one of these modules must join the round-trip tests
+    listed = {(m, n) for m, n in CLASSES}
+    for mod in sorted({m for m, _ in CLASSES}):
+        module = importlib.import_module(mod)
+        for name, obj in vars(module).items():
+            if (isinstance(obj, type) and issubclass(obj, Config) and obj is not Config
+                    and obj.__module__ == mod and dataclasses.is_dataclass(obj)):
+                assert (mod, name) in listed, f"{mod}.{name} is not in CLASSES"
+
+
+def test_readings_listed_in_the_reproduction_table_are_marked():
+    marked = {(cls, leaf.path) for cls in (_cls(m, n) for m, n in CLASSES)
+              for leaf in iter_leaves(cls) if leaf.reading}
+    names = {(c.__name__, p) for c, p in marked}
+    for key in [("RangingModel", "log_base"), ("PositionErrorModel", "sigma_p_reading"),
+                ("WLSParams", "weight_power"), ("GDParams", "init"),
+                ("MAGDParams", "step_per_anchor"), ("MAGDParams", "loss"),
+                ("MAGDParams", "window"), ("MAGDParams", "init"), ("EscortParams", "radius_m"),
+                ("AttackConfig", "bias_reading"), ("AttackConfig", "manipulation_reading"),
+                ("AttackConfig", "frame_steps"), ("TADParams", "update_reading"),
+                ("TADParams", "branch_reading"), ("TADParams", "cdf_reading"),
+                ("TADParams", "order"), ("RPParams", "propagation"),
+                ("StalkingScenario", "reputation_lie"), ("SecurityScenario", "dt_s"),
+                ("SecurityScenario", "stationary_start")]:
+        assert key in names, key
