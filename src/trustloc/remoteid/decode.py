@@ -728,12 +728,22 @@ def _iter_records(path: Path, stats: CaptureStats):
 
 
 def _frame_containers(data: bytes, linktype: int):
-    if linktype in (LINKTYPE_RADIOTAP, LINKTYPE_IEEE802_11):
-        found, rssi, chan = _wifi_containers(data, linktype)
-        return found, rssi, chan, ""
-    if linktype in (LINKTYPE_NORDIC_BLE, LINKTYPE_BLUETOOTH_LE_LL,
-                    LINKTYPE_BLUETOOTH_LE_LL_WITH_PHDR):
-        return _ble_containers(data, linktype)
+    """(containers, rssi_dbm, channel, phy) of one frame, or :class:`_Skip`.
+
+    scapy dissects arbitrary bytes leniently, but its element classes may still raise on
+    contradictory content; anything but a deliberate skip is counted ``malformed``.
+    """
+    try:
+        if linktype in (LINKTYPE_RADIOTAP, LINKTYPE_IEEE802_11):
+            found, rssi, chan = _wifi_containers(data, linktype)
+            return found, rssi, chan, ""
+        if linktype in (LINKTYPE_NORDIC_BLE, LINKTYPE_BLUETOOTH_LE_LL,
+                        LINKTYPE_BLUETOOTH_LE_LL_WITH_PHDR):
+            return _ble_containers(data, linktype)
+    except _Skip:
+        raise
+    except Exception:
+        raise _Skip("malformed") from None
     raise _Skip("unsupported_linktype")
 
 
