@@ -20,10 +20,14 @@ configuration with 10 % malicious UAVs is reported under ``error_m_by_share``, a
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..attacks import REPUTATION_LIES, TAB_SETUP2, AttackConfig
+from ..config import Config, param
+from ..sim.security import NOISE_SCENARIOS, StalkingScenario
 from .base import Experiment, Row
 from .registry import register
 
@@ -34,6 +38,27 @@ EXTRA_LIES = ("all_zero", "all_one")
 PAPER_SHARE = 0.3
 
 
+@dataclass(frozen=True)
+class ReputationPropagationConfig(Config):
+    """Settings of ``reputation-propagation`` (``tab:performTP``)."""
+
+    stalking: StalkingScenario = param(default_factory=StalkingScenario,
+                                       doc="the stalking scenario (malicious_share is set "
+                                           "from 'shares')")
+    attack: AttackConfig = param(replace(TAB_SETUP2, mode="bias", strategy="stalking"),
+                                 doc="the stalking bias attack (tab:setup2 parameters)")
+    shares: tuple[float, ...] = param(SHARES, gt=0.0, lt=1.0,
+                                      doc="malicious shares; the first is the paper's (30 %)")
+    extra_lies: tuple[str, ...] = param(EXTRA_LIES, item_choices=REPUTATION_LIES,
+                                        doc="further reputation lies run beside the "
+                                            "scenario's own")
+    noise_scenarios: tuple[str, ...] = param(NOISE_SCENARIOS, item_choices=NOISE_SCENARIOS,
+                                             doc="'paper' and the log10 noise-sensitivity "
+                                                 "scenario (at the first share)")
+    runs: int = param(25, ge=1, doc="runs per block (paper: 100 runs)")
+    blocks: int = param(4, ge=1, doc="blocks (cells) per share")
+
+
 @register
 class ReputationPropagation(Experiment):
     """tab:performTP / fig:ERRinTP: stalking bias attack, TAD with and without RP."""
@@ -42,33 +67,27 @@ class ReputationPropagation(Experiment):
     paper_label = "tab:performTP, fig:ERRinTP"
     title = "Stalking attack: TAD, TAD + reputation propagation, falsified reputations"
 
-    full_runs, full_blocks = 25, 4
-    quick_runs, quick_blocks = 3, 1
+    config_class = ReputationPropagationConfig
+    grid = ("shares", "noise_scenarios")
+    quick = {"runs": 3, "blocks": 1, "shares": (PAPER_SHARE,), "noise_scenarios": ("paper",)}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        runs, blocks = ((self.quick_runs, self.quick_blocks) if quick
-                        else (self.full_runs, self.full_blocks))
-        shares = (PAPER_SHARE,) if quick else SHARES
-        cells = [{"malicious_share": s, "block": b, "runs": runs, "noise": "paper"}
-                 for s in shares for b in range(blocks)]
-        if not quick:
-            cells += [{"malicious_share": PAPER_SHARE, "block": b, "runs": runs,
-                       "noise": "log10_pathloss"} for b in range(blocks)]
+    def cells(self, config) -> list[dict]:
+        cells = []
+        for noise in config.noise_scenarios:
+            shares = config.shares if noise == "paper" else config.shares[:1]
+            cells += [{"malicious_share": s, "block": b, "noise": noise}
+                      for s in shares for b in range(config.blocks)]
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        from dataclasses import replace
-
-        from ..attacks import TAB_SETUP2
-        from ..sim.security import StalkingScenario, scenario_ranging, simulate_stalking
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        from ..sim.security import scenario_ranging, simulate_stalking
 
         noise = cell.get("noise", "paper")
-        st = StalkingScenario(malicious_share=float(cell["malicious_share"]))
+        st = replace(config.stalking, malicious_share=float(cell["malicious_share"]))
         st = replace(st, base=replace(st.base, ranging=scenario_ranging(noise,
                                                                         st.base.ranging)))
-        res = simulate_stalking(st, replace(TAB_SETUP2, mode="bias", strategy="stalking"),
-                                int(cell["runs"]), rng,
-                                extra_lies=EXTRA_LIES if noise == "paper" else ())
+        res = simulate_stalking(st, config.attack, int(config.runs), rng,
+                                extra_lies=config.extra_lies if noise == "paper" else ())
         rows: list[Row] = []
         tag = dict(malicious_share=float(cell["malicious_share"]), block=int(cell["block"]),
                    noise=noise)
@@ -87,7 +106,8 @@ class ReputationPropagation(Experiment):
                              error_m=float(v)) for t, v in enumerate(curve))
         return rows
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
+        PAPER_SHARE = config.shares[0]
         low = [r for r in rows if r.get("noise") == "log10_pathloss"]
         rows = [r for r in rows if r.get("noise", "paper") == "paper"]
         acc: dict = {}
@@ -118,9 +138,7 @@ class ReputationPropagation(Experiment):
                     a += [r["runs"] * r["error_m"], r["runs"]]
             ln_extra = {"error_m_log10_pathloss": {k: float(la[k][0] / la[k][1])
                                                 for k in CONFIGS if k in la}}
-        from ..sim.security import StalkingScenario
-
-        lie0 = StalkingScenario().reputation_lie
+        lie0 = config.stalking.reputation_lie
         by_lie = {lie0: main["tad_rp_falsified_reputation"]}
         by_lie.update({k.split(":", 1)[1]: v for k, v in main.items() if ":" in k})
         return {**ln_extra, "error_m": {k: main[k] for k in CONFIGS},
@@ -130,7 +148,8 @@ class ReputationPropagation(Experiment):
                 "error_se_m_by_share": se,
                 "scenario": extra,
                 "no_detection_over_no_attack": main["no_detection"] / main["no_attack"],
-                "rp_gain_over_tad": 1.0 - main["tad_rp"] / main["tad"]}
+                "rp_gain_over_tad": 1.0 - main["tad_rp"] / main["tad"],
+                "paper_share": PAPER_SHARE}
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
         from ..report import paper, style
