@@ -34,6 +34,7 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
     a key that no experiment has is an error.
     """
     from ..config import load_toml, merge_dicts, parse_set
+    from ..config.tree import in_files
     from ..experiments import get
 
     exps = {eid: get(eid) for eid in ids}
@@ -70,14 +71,18 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
             merged = _only(merged, flat)
         own_sets = {k: v for k, v in set_pairs if _has_path(base, k)}
         used.update(own_sets)
-        configs[eid] = exp.config(quick=quick, files=[merged] if merged else (),
-                                  sets=own_sets)
+        try:
+            configs[eid] = exp.config(quick=quick, files=[merged] if merged else (),
+                                      sets=own_sets)
+        except ConfigError as exc:   # name the file and line that set the key
+            raise in_files(exc, tables, skip=own_sets) from None
     every = {k for t in tables for k in _flatten({x: y for x, y in t.items() if x not in exps})}
     every |= {k for k, _ in set_pairs}
     unused = sorted(every - used)
     if unused:
-        raise ConfigError(f"configuration key {unused[0]!r} exists in none of the "
-                          f"experiments {list(ids)}")
+        raise in_files(ConfigError(f"configuration key {unused[0]!r} exists in none of the "
+                                   f"experiments {list(ids)}"), tables,
+                       skip={k for k, _ in set_pairs})
     return configs
 
 

@@ -191,6 +191,10 @@ def _check_number(v, spec: FieldSpec, owner: str, name: str, integer: bool):
         if not (isinstance(v, (np.integer, np.floating)) and not isinstance(v, np.bool_)
                 and (not integer or isinstance(v, np.integer))):
             raise _bad(owner, name, spec.describe(), v)
+    # a TOML integer has no size limit: beyond 64 bits it cannot be a count or a float
+    if isinstance(v, int) and not -2**63 <= v < 2**63:
+        raise _bad(owner, name, f"{spec.describe()} (within 64-bit integers)",
+                   f"an integer of {len(str(abs(v)))} digits")
     if not math.isfinite(float(v)):
         raise _bad(owner, name, f"{spec.describe()} (finite)", v)
     for key, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):

@@ -121,18 +121,25 @@ def _coerce(value, spec: FieldSpec, path: str, owner: str, base):
         return _build(tp, value, f"{path}.", start)
     if isinstance(value, list):
         value = tuple(value)
-    if tp is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if (tp is tuple or typing.get_origin(tp) is tuple) and isinstance(value, tuple):
-        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
-        if args and args[0] is float:
-            value = tuple(float(x) if isinstance(x, int) and not isinstance(x, bool) else x
-                          for x in value)
+    try:   # a TOML integer has no size limit; float() of a 400-digit one overflows
+        if tp is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if (tp is tuple or typing.get_origin(tp) is tuple) and isinstance(value, tuple):
+            args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+            if args and args[0] is float:
+                value = tuple(float(x) if isinstance(x, int) and not isinstance(x, bool)
+                              else x for x in value)
+    except OverflowError:
+        raise ConfigError(f"config key {path!r} must be {spec.describe()} (a finite "
+                          f"number). Got an integer too large for a float instead.") from None
     try:
         check_value(value, spec, owner, spec.name)
     except ConfigError:
+        got = repr(value)
+        if len(got) > 80:   # a huge integer or a long list: the start is enough to find it
+            got = f"{got[:60]}... ({len(got)} characters)"
         raise ConfigError(f"config key {path!r} must be {spec.describe()}. "
-                          f"Got {value!r} instead.") from None
+                          f"Got {got} instead.") from None
     return value
 
 
@@ -238,10 +245,127 @@ def parse_set(text: str) -> tuple[str, Any]:
     return key, value
 
 
-def load_toml(path) -> dict:
-    """Read a TOML file; a one-line :class:`ConfigError` naming the file and line on error."""
+#: largest configuration file read (a configuration is a few kB; this stops a wrong file)
+MAX_TOML_BYTES = 4 * 1024 * 1024
+
+
+class TomlTable(dict):
+    """A parsed TOML file: a plain ``dict`` that also knows its file and where each key is.
+
+    Attributes
+    ----------
+    source : str
+        The file's path.
+    key_lines : dict
+        Dotted key path (tables and leaves) -> 1-based line of its definition.
+    """
+
+    def __init__(self, data: dict, source: str = "", key_lines: dict | None = None):
+        super().__init__(data)
+        self.source = source
+        self.key_lines = dict(key_lines or {})
+
+    def line_of(self, path: str) -> int | None:
+        """Line of ``path`` or of its longest defined prefix, or None."""
+        parts = path.split(".")
+        for n in range(len(parts), 0, -1):
+            ln = self.key_lines.get(".".join(parts[:n]))
+            if ln is not None:
+                return ln
+        return None
+
+
+def _toml_key(text: str) -> str:
+    parts = []
+    for part in _split_dotted(text):
+        part = part.strip()
+        if len(part) >= 2 and part[0] == part[-1] and part[0] in "'\"":
+            part = part[1:-1]
+        parts.append(part)
+    return ".".join(parts)
+
+
+def _split_dotted(text: str) -> list[str]:
+    out, cur, quote = [], "", None
+    for c in text:
+        if quote:
+            cur += c
+            if c == quote:
+                quote = None
+        elif c in "'\"":
+            quote = c
+            cur += c
+        elif c == ".":
+            out.append(cur)
+            cur = ""
+        else:
+            cur += c
+    out.append(cur)
+    return out
+
+
+def _key_lines(text: str) -> dict[str, int]:
+    """Dotted key path -> line of its definition (a line-based scan, for messages only)."""
+    lines: dict[str, int] = {}
+    prefix = ""
+    in_multi = None
+    for n, raw in enumerate(text.splitlines(), start=1):
+        s = raw.strip()
+        if in_multi:
+            if s.count(in_multi) % 2 == 1:
+                in_multi = None
+            continue
+        if not s or s.startswith("#"):
+            continue
+        if s.startswith("["):
+            inner = s.lstrip("[").split("]", 1)[0]
+            prefix = _toml_key(inner)
+            lines.setdefault(prefix, n)
+            prefix += "."
+            continue
+        if "=" in s:
+            key = _toml_key(s.split("=", 1)[0])
+            lines.setdefault(prefix + key, n)
+            for q in ('"""', "'''"):
+                if s.count(q) % 2 == 1:
+                    in_multi = q
+    return lines
+
+
+def in_files(exc: ConfigError, tables, skip=()) -> ConfigError:
+    """``exc`` with ``FILE: line N:`` in front, where the key it names is set in ``tables``.
+
+    ``tables`` are :func:`load_toml` results in merge order (the last one that sets a key
+    wins, so it is the one named); keys in ``skip`` (``--set`` overrides, which come last)
+    are not looked up. Returns ``exc`` itself when no file sets the key.
+    """
+    import re
+
+    msg = str(exc)
+    m = re.search(r"config key '([^']+)'", msg) or re.search(r"key '([^']+)'", msg)
+    if m is None or m.group(1) in skip:
+        return exc
+    for t in reversed(list(tables)):
+        if isinstance(t, TomlTable):
+            ln = t.line_of(m.group(1))
+            if ln is not None:
+                return type(exc)(f"{t.source}: line {ln}: {msg}")
+    return exc
+
+
+def load_toml(path) -> TomlTable:
+    """Read a TOML file; a one-line :class:`ConfigError` naming the file and line on error.
+
+    Returns a :class:`TomlTable` (a dict that remembers the line of each key, so that a later
+    error about a key can name its file and line: :func:`in_files`). An empty file is an
+    empty table. Nothing in the file is evaluated: TOML is data.
+    """
     p = Path(path)
     try:
+        size = p.stat().st_size
+        if size > MAX_TOML_BYTES:
+            raise ConfigError(f"{p}: {size} bytes is not a configuration file (the limit is "
+                              f"{MAX_TOML_BYTES} bytes)")
         raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read config file {str(p)!r}: "
@@ -249,11 +373,14 @@ def load_toml(path) -> dict:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: not a UTF-8 text file (byte {exc.start})") from None
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ConfigError(f"{p}: line {line}: not a UTF-8 text file (byte {exc.start})") \
+            from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    return TomlTable(data, str(p), _key_lines(text))
 
 
 def _toml_scalar(v) -> str:

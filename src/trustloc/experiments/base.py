@@ -30,6 +30,8 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from ..config import Config, load_toml, merge_dicts, parse_set, with_overrides
+from ..config.tree import in_files
+from ..errors import ConfigError
 
 Row = dict[str, Any]
 
@@ -76,10 +78,14 @@ class Experiment:
         if quick and self.quick:
             cfg = with_overrides(cfg, sets=dict(self.quick))
         table: dict = {}
-        for f in files or ():
-            table = merge_dicts(table, f if isinstance(f, dict) else load_toml(f))
+        loaded = [f if isinstance(f, dict) else load_toml(f) for f in files or ()]
+        for t in loaded:
+            table = merge_dicts(table, t)
         if table:
-            cfg = with_overrides(cfg, overrides=table)
+            try:
+                cfg = with_overrides(cfg, overrides=table)
+            except ConfigError as exc:   # name the file and line that set the key
+                raise in_files(exc, loaded) from None
         if sets:
             if not isinstance(sets, dict):
                 sets = dict(parse_set(s) for s in sets)

@@ -588,12 +588,14 @@ class _Table:
 def _read_table(path: Path, delimiter) -> _Table:
     raw = path.read_bytes()
     if b"\x00" in raw[:4096]:
-        raise TrajectoryFormatError(f"{path}: not a text file (binary data)")
+        line = raw[:raw.index(b"\x00")].count(b"\n") + 1
+        raise TrajectoryFormatError(f"{path}: line {line}: not a text file (binary data)")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise TrajectoryFormatError(f"{path}: not a UTF-8 text file ({exc.reason} at byte "
-                                    f"{exc.start})") from None
+        line = raw[:exc.start].count(b"\n") + 1
+        raise TrajectoryFormatError(f"{path}: line {line}: not a UTF-8 text file "
+                                    f"({exc.reason} at byte {exc.start})") from None
     lines = text.splitlines()
     first = next((i for i, s in enumerate(lines) if s.strip() and s.lstrip()[0] not in "#%"),
                  None)
@@ -762,11 +764,13 @@ def _parse_columns(tab: _Table, cols: list[int], col_names: list[str]) -> np.nda
 
 def _check_unit_magnitude(tab: _Table, t_raw: np.ndarray, unit: str, origin: str,
                           fmt: str) -> None:
-    t0 = float(np.abs(t_raw).max())
+    i_max = int(np.argmax(np.abs(t_raw)))
+    t0 = float(abs(t_raw[i_max]))
     if unit == "s" and t0 > 1e11:
         guess = "ns" if t0 > 1e17 else "us" if t0 > 1e14 else "ms"
         raise TrajectoryFormatError(
-            f"{tab.path}: the {fmt} layout gives stamps in seconds, but they reach {t0:.4g} "
+            f"{tab.path}: line {int(tab.line_no[i_max])}: the {fmt} layout gives stamps in "
+            f"seconds, but they reach {t0:.4g} "
             f"(year > 5000 as seconds; they look like {guess} since 1970); give "
             f"time_unit='{guess}' (CLI: --time-unit {guess})")
     if unit == "ns" and origin == "format" and np.any(t_raw != np.round(t_raw)):
@@ -894,8 +898,9 @@ def load_trajectory(path, format: str = "auto", time_col=None, pos_cols=None,
         i = int(np.flatnonzero(dt <= 0)[0])
         what = "duplicate time stamp" if dt[i] == 0 else "time stamp goes backwards"
         raise TrajectoryFormatError(
-            f"{p}: line {int(tab.line_no[i + 1])}: {what} ({t_raw[i + 1]!r} after "
-            f"{t_raw[i]!r} on line {int(tab.line_no[i])}); stamps must strictly increase")
+            f"{p}: line {int(tab.line_no[i + 1])}: {what} ({float(t_raw[i + 1])!r} after "
+            f"{float(t_raw[i])!r} on line {int(tab.line_no[i])}); stamps must strictly "
+            "increase")
     t_s = t_raw * TIME_UNITS[unit]
     meta = {"format": fmt, "time_unit": unit, "time_col": col_names[0],
             "pos_cols": tuple(col_names[1:]),
