@@ -133,12 +133,13 @@ def test_effectiveness_rows_paired_and_growing():
 
 def test_attack_effectiveness_summary_keys():
     exp = get("attack-effectiveness")
-    exp.config = replace(exp.config, duration_s=1.0, n_runs_quick=2,
-                         bias_grid_m=(8.0, 32.0), manipulation_grid_m2=(400.0, 6400.0))
+    cfg = exp.config(quick=True, sets={"duration_s": 1.0, "n_runs": 2,
+                                       "bias_grid_m": (8.0, 32.0),
+                                       "manipulation_grid_m2": (400.0, 6400.0)})
     rows = []
-    for i, cell in enumerate(exp.cells(quick=True)):
-        rows += exp.run_cell(cell, np.random.default_rng(i))
-    s = exp.summarize(rows, quick=True)
+    for i, cell in enumerate(exp.cells(cfg)):
+        rows += exp.run_cell(cell, np.random.default_rng(i), cfg)
+    s = exp.summarize(rows, cfg)
     json.dumps(s)
     for mode in ("bias", "manipulation"):
         d = s[mode]
@@ -163,7 +164,7 @@ def test_refine_grid_and_bootstrap():
 
 def test_search_optimum_small_and_deterministic():
     exp = get("optimal-attack")
-    cfg = replace(exp.config, n_coarse=4, n_fine=2, duration_s=1.0, n_bootstrap=20,
+    cfg = replace(exp.default_config(), n_coarse=4, n_fine=2, duration_s=1.0, n_bootstrap=20,
                   bias_domain_m=(1.0, 27.0))
     r1 = search_optimum("bias", 0.28, cfg, 3, np.random.default_rng(11))
     r2 = search_optimum("bias", 0.28, cfg, 3, np.random.default_rng(11))
@@ -180,10 +181,10 @@ def test_search_optimum_small_and_deterministic():
 
 def test_rp_attack_without_liars_equals_honest_rp():
     exp = get("optimal-attack")
-    row = rp_attack_rows(0, exp.config, 1, np.random.default_rng(2), n_steps=6)[0]
+    row = rp_attack_rows(0, exp.default_config(), 1, np.random.default_rng(2), n_steps=6)[0]
     assert row["tad_rp_falsified_reputation_m"] == row["tad_rp_m"]
     assert row["loss_vs_honest_sum"] == 0.0
-    row3 = rp_attack_rows(3, exp.config, 1, np.random.default_rng(2), n_steps=6)[0]
+    row3 = rp_attack_rows(3, exp.default_config(), 1, np.random.default_rng(2), n_steps=6)[0]
     assert np.isfinite(row3["tad_rp_falsified_reputation_m"])
 
 
@@ -206,7 +207,7 @@ def test_optimal_attack_summary_has_the_issue_keys():
             r[f"{name}_sum"] = 0.0
             r[f"{name}_sq_sum"] = 0.0
         rows.append(r)
-    s = exp.summarize(rows, quick=True)
+    s = exp.summarize(rows, exp.default_config())
     assert set(s) == {"bias", "manipulation", "rp_attack"}
     for mode in ("bias", "manipulation"):
         assert set(s[mode]) == {"0.14", "0.28"}

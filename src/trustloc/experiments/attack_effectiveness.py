@@ -29,9 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
+from ..sim.security import SecurityScenario
+from ._configs import DetectorsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -74,7 +77,7 @@ def detector_factory(name: str):
 
 
 def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng,
-                      world=None):
+                      world=None, factories=None):
     """Simulate the attack rows x detector columns; per-run mean errors and flag counts.
 
     Returns
@@ -87,7 +90,9 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
     """
     from ..sim.security import simulate_security
 
-    res = simulate_security(scn, attacks, {d: detector_factory(d) for d in detectors},
+    factories = factories or {}
+    res = simulate_security(scn, attacks,
+                            {d: factories.get(d) or detector_factory(d) for d in detectors},
                             n_runs, rng, world=world)
     err = {d: np.nanmean(res.error_m[d], axis=-1) for d in detectors}
     rmse = {d: np.sqrt(np.nanmean(res.error_m[d] ** 2, axis=-1)) for d in detectors}
@@ -119,10 +124,14 @@ class EffectivenessConfig(Config):
     strategy : str, attack strategy ("random")
     bias_grid_m : B̃ per axis (m), doubling grid (not given)
     manipulation_grid_m2 : σ̃²_M (m²), quadrupling grid (not given)
-    n_runs : int, Monte-Carlo runs (2000, Sec. VII)
-    n_runs_quick : int
+    n_runs : int, Monte-Carlo runs (2000, Sec. VII; ``--quick``: 16)
     block_runs : int, runs per cell
     duration_s : float, run length (5 s; the paper's T = 15 s is ``tab:setup2``)
+    attack : AttackConfig, the other attack parameters (``tab:setup2``); mode, strategy,
+        rate and the swept parameter are set per row
+    scenario : SecurityScenario, the world (``tab:setup2``); duration and n_malicious are
+        set from ``duration_s`` and ``p_a``
+    detectors : DetectorsConfig, the detectors' parameters (TAD is compared with none)
     """
 
     p_a: float = param(0.14, ge=0.0, le=1.0, doc="falsified-link rate p_a")
@@ -135,32 +144,39 @@ class EffectivenessConfig(Config):
         (25.0, 100.0, 400.0, 1600.0, 6400.0, 25600.0), gt=0.0, unit="m²",
         doc="σ̃²_M, quadrupling grid (not given)")
     n_runs: int = param(2000, ge=1, doc="Monte-Carlo runs (Sec. VII)")
-    n_runs_quick: int = param(16, ge=1, doc="Monte-Carlo runs of --quick")
     block_runs: int = param(250, ge=1, doc="runs per cell")
     duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s",
                               doc="run length (tab:setup2's T is 15 s)")
+    attack: AttackConfig = param(TAB_SETUP2, doc="other attack parameters (tab:setup2)")
+    scenario: SecurityScenario = param(default_factory=SecurityScenario,
+                                       doc="the world (tab:setup2; duration and n_malicious "
+                                           "set from duration_s and p_a)")
+    detectors: DetectorsConfig = param(default_factory=DetectorsConfig,
+                                       doc="detector parameters")
 
 
-def scenario_for(p_a: float, rate: float, duration_s: float, **kw):
-    """The ``tab:setup2`` scenario with the malicious count giving ``p_a``."""
-    from ..sim.security import SecurityScenario
-
-    base = SecurityScenario(duration_s=duration_s, **kw)
+def scenario_for(p_a: float, rate: float, duration_s: float, *, base=None, **kw):
+    """The ``tab:setup2`` scenario (or ``base``) with the malicious count giving ``p_a``."""
+    base = (SecurityScenario(duration_s=duration_s, **kw) if base is None
+            else replace(base, duration_s=duration_s, **kw))
     return replace(base, n_malicious=malicious_count(p_a, rate, base.n_anchors))
 
 
 def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, rng,
-                       detectors=("none", "tad"), extra=None):
+                       detectors=("none", "tad"), extra=None, *, scenario=None,
+                       base_attack=None, factories=None):
     """Rows of E / E_d for one mode over ``grid`` (the A_t = 0 row is added) on one world.
 
     Each row: mode, a_t, detector, n_runs (runs kept), n_dropped_runs (runs without any
     finite estimate, dropped from every row), err_sum, err_sq_sum (per-run mean errors),
     diff_sum, diff_sq_sum (paired per-run differences to A_t = 0), tp, fn, fp, tn, share.
     """
-    scn = scenario_for(cfg_p_a, rate, duration_s)
+    scn = scenario_for(cfg_p_a, rate, duration_s, base=scenario)
     values = [0.0] + [float(v) for v in grid]
-    attacks = {f"{v:g}": attack_config(mode, v, strategy=strategy, rate=rate) for v in values}
-    err, _, counts, share = run_security_rows(scn, attacks, list(detectors), n_runs, rng)
+    attacks = {f"{v:g}": attack_config(mode, v, strategy=strategy, rate=rate, base=base_attack)
+               for v in values}
+    err, _, counts, share = run_security_rows(scn, attacks, list(detectors), n_runs, rng,
+                                              factories=factories)
     # a run without any finite estimate (e.g. a target that never has 4 anchors in range)
     # is dropped from every row and detector of the block, keeping the differences paired
     valid = np.all([np.all(np.isfinite(err[d]), axis=0) for d in detectors], axis=0)
@@ -210,24 +226,28 @@ class AttackEffectiveness(Experiment):
     data_needs = ("euroc_flight",)
     title = "Attack effectiveness E and E_d against the attack parameter, with/without TAD"
 
-    config = EffectivenessConfig()
+    config_class = EffectivenessConfig
+    grid = ("bias_grid_m", "manipulation_grid_m2")
+    quick = {"n_runs": 16}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        c = self.config
-        n = c.n_runs_quick if quick else c.n_runs
+    def cells(self, config) -> list[dict]:
+        c = config
+        n = c.n_runs
         blocks = [min(c.block_runs, n - s) for s in range(0, n, c.block_runs)]
         return [{"mode": mode, "block": b, "n_runs": nb}
                 for mode in ("bias", "manipulation") for b, nb in enumerate(blocks)]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        c = self.config
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        c = config
         grid = c.bias_grid_m if cell["mode"] == "bias" else c.manipulation_grid_m2
         return effectiveness_rows(cell["mode"], grid, c.p_a, c.rate, c.strategy,
                                   c.duration_s, int(cell["n_runs"]), rng,
-                                  extra={"block": cell["block"]})
+                                  extra={"block": cell["block"]}, scenario=c.scenario,
+                                  base_attack=c.attack,
+                                  factories={"tad": c.detectors.factory("tad")})
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
-        c = self.config
+    def summarize(self, rows: list[Row], config) -> dict:
+        c = config
         out: dict = {"p_a": c.p_a, "strategy": c.strategy, "duration_s": c.duration_s,
                      "n_runs": int(sum(r["n_runs"] for r in rows
                                        if r["mode"] == "bias" and r["detector"] == "none"

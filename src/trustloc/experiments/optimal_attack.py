@@ -29,17 +29,19 @@ uploads, and TAD + RP with the k falsified uploads — what RP loses to the lie
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
+from ..sim.security import SecurityScenario, StalkingScenario
+from ._configs import DetectorsConfig
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
     attack_config,
-    detector_factory,
     scenario_for,
 )
 from .base import Experiment, Row
@@ -57,13 +59,18 @@ class OptimalAttackConfig(Config):
     bias_domain_m, manipulation_domain_m2 : (low, high) of the searched A_t
     n_coarse : coarse geometric grid points
     n_fine : refinement points between the neighbours of the best coarse point
-    n_runs, n_runs_quick : runs per (mode, p_a)
+    n_runs : runs per (mode, p_a) (``--quick``: 4)
     duration_s : run length (5 s)
     n_bootstrap : bootstrap resamples for the standard error of the optimum's location
     rp_lying_uploaders : numbers of falsifying uploaders (of 10)
-    rp_runs, rp_runs_quick : stalking runs per k
-    rp_steps : stalking time steps (100, ``tab:performTP``)
-    rp_steps_quick : stalking time steps of ``--quick`` (25: the run-time budget)
+    rp_runs : stalking runs per k (``--quick``: 1)
+    rp_steps : stalking time steps (100, ``tab:performTP``; ``--quick``: 25, the run-time
+        budget)
+    attack : the other attack parameters (``tab:setup2``)
+    scenario : the world of the search (``tab:setup2``; duration and n_malicious set from
+        duration_s and p_a)
+    stalking : the stalking scenario of the attack on RP
+    detectors : the detectors' parameters (TAD)
     """
 
     p_a_values: tuple[float, ...] = param((0.14, 0.28), ge=0.0, le=1.0,
@@ -78,15 +85,19 @@ class OptimalAttackConfig(Config):
     n_coarse: int = param(10, ge=2, doc="coarse geometric grid points")
     n_fine: int = param(6, ge=0, doc="refinement points between the best coarse neighbours")
     n_runs: int = param(300, ge=1, doc="runs per (mode, p_a)")
-    n_runs_quick: int = param(4, ge=1, doc="runs per (mode, p_a) of --quick")
     duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s", doc="run length")
     n_bootstrap: int = param(400, ge=1, doc="bootstrap resamples for the optimum's SE")
     rp_lying_uploaders: tuple[int, ...] = param((0, 3, 6, 9), ge=0,
                                                 doc="numbers of falsifying uploaders (of 10)")
     rp_runs: int = param(50, ge=1, doc="stalking runs per number of liars")
-    rp_runs_quick: int = param(1, ge=1, doc="stalking runs per number of liars of --quick")
     rp_steps: int = param(100, ge=1, doc="stalking time steps (tab:performTP)")
-    rp_steps_quick: int = param(25, ge=1, doc="stalking time steps of --quick")
+    attack: AttackConfig = param(TAB_SETUP2, doc="other attack parameters (tab:setup2)")
+    scenario: SecurityScenario = param(default_factory=SecurityScenario,
+                                       doc="the world of the search (tab:setup2)")
+    stalking: StalkingScenario = param(default_factory=StalkingScenario,
+                                       doc="the stalking scenario of the attack on RP")
+    detectors: DetectorsConfig = param(default_factory=DetectorsConfig,
+                                       doc="detector parameters")
 
 
 def refine_grid(coarse, best: int, n_fine: int):
@@ -118,17 +129,18 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
     """
     from ..sim.security import make_world, simulate_security
 
-    scn = scenario_for(p_a, cfg.rate, cfg.duration_s)
+    scn = scenario_for(p_a, cfg.rate, cfg.duration_s, base=cfg.scenario)
     world_rng, rng_coarse, rng_fine, rng_boot = rng.spawn(4)
     world = make_world(scn, n_runs, world_rng)
     dom = cfg.bias_domain_m if mode == "bias" else cfg.manipulation_domain_m2
     coarse = [float(v) for v in np.geomspace(dom[0], dom[1], cfg.n_coarse)]
 
     def evaluate(values, r):
-        attacks = {"0": attack_config("none", 0.0, rate=cfg.rate)}
+        attacks = {"0": attack_config("none", 0.0, rate=cfg.rate, base=cfg.attack)}
         for v in values:
-            attacks[f"{v:.6g}"] = attack_config(mode, v, strategy=cfg.strategy, rate=cfg.rate)
-        res = simulate_security(scn, attacks, {"tad": detector_factory("tad")}, n_runs, r,
+            attacks[f"{v:.6g}"] = attack_config(mode, v, strategy=cfg.strategy, rate=cfg.rate,
+                                                base=cfg.attack)
+        res = simulate_security(scn, attacks, {"tad": cfg.detectors.factory("tad")}, n_runs, r,
                                 world=world)
         e = np.nanmean(res.error_m["tad"], axis=-1)                  # (R, B)
         return effectiveness_per_run(e[1:], e[0]), res.counts["tad"].total(axis=1)[1:], e[0]
@@ -184,14 +196,11 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
 def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
                    n_steps: int | None = None):
     """Victim errors of the stalking scenario with ``n_lying`` falsifying uploaders."""
-    from dataclasses import replace
+    from ..sim.security import simulate_stalking
 
-    from ..attacks import TAB_SETUP2
-    from ..sim.security import SecurityScenario, StalkingScenario, simulate_stalking
-
-    st = StalkingScenario(base=SecurityScenario(), n_lying_uploaders=int(n_lying),
-                          n_steps=int(n_steps or cfg.rp_steps))
-    res = simulate_stalking(st, replace(TAB_SETUP2, mode="bias", strategy="stalking"), n_runs,
+    st = replace(cfg.stalking, n_lying_uploaders=int(n_lying),
+                 n_steps=int(n_steps or cfg.rp_steps))
+    res = simulate_stalking(st, replace(cfg.attack, mode="bias", strategy="stalking"), n_runs,
                             rng)
     per = {k: np.nanmean(e, axis=-1) for k, e in res.error_m.items()}
     valid = np.all([np.isfinite(v) for v in per.values()], axis=0)
@@ -224,28 +233,28 @@ class OptimalAttack(Experiment):
     data_needs = ("euroc_flight",)
     title = "Optimal attack parameter under TAD, and colluders lying to reputation propagation"
 
-    config = OptimalAttackConfig()
+    config_class = OptimalAttackConfig
+    grid = ("p_a_values", "rp_lying_uploaders")
+    quick = {"n_runs": 4, "rp_runs": 1, "rp_steps": 25}
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        c = self.config
-        n = c.n_runs_quick if quick else c.n_runs
+    def cells(self, config) -> list[dict]:
+        c = config
+        n = c.n_runs
         cells = [{"kind": "search", "mode": m, "p_a": float(p), "n_runs": n}
                  for m in ("bias", "manipulation") for p in c.p_a_values]
-        nr = c.rp_runs_quick if quick else c.rp_runs
-        steps = c.rp_steps_quick if quick else c.rp_steps
-        cells += [{"kind": "rp", "n_lying_uploaders": int(k), "n_runs": nr, "n_steps": steps}
-                  for k in c.rp_lying_uploaders]
+        cells += [{"kind": "rp", "n_lying_uploaders": int(k), "n_runs": c.rp_runs,
+                   "n_steps": c.rp_steps} for k in c.rp_lying_uploaders]
         return cells
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
-        c = self.config
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        c = config
         if cell["kind"] == "search":
             return search_optimum(cell["mode"], float(cell["p_a"]), c, int(cell["n_runs"]),
                                   rng)
         return rp_attack_rows(int(cell["n_lying_uploaders"]), c, int(cell["n_runs"]), rng,
                               n_steps=int(cell.get("n_steps", c.rp_steps)))
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         out: dict = {}
         for mode in ("bias", "manipulation"):
             out[mode] = {}
