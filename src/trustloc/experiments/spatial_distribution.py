@@ -31,6 +31,7 @@ from ..config import Config, param, to_dict
 from ..geometry import R_Z_READINGS
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
+from ..types import Status
 from ._configs import EstimatorsConfig
 from .base import Experiment, Row
 from .registry import register
@@ -73,6 +74,9 @@ class SpatialDistributionConfig(Config):
                                          doc="broadcast position error")
     estimators: EstimatorsConfig = param(default_factory=EstimatorsConfig,
                                          doc="parameters of each estimator")
+    scaled_reading: str = param("printed", choices=("printed", "stretched"), reading=True,
+                                doc="scaled CRLB of Sec. IV-C in crlb_scaled_rmse_m: "
+                                    "eq:scalemat as printed or stretched (both reported)")
     __relations__ = (("r_z_max_m", ">=", "r_z_min_m"),)
 
     def r_z_values(self) -> list[float]:
@@ -154,7 +158,7 @@ class SpatialDistribution(Experiment):
                 "method": method,
                 "n_trials": int(e.size),
                 "n_usable": int(ok.sum()),
-                "n_converged": int(np.sum(res["status"][method] == 0)),
+                "n_converged": int(np.sum(res["status"][method] == Status.OK)),
                 "sum_error_m": float(np.sum(e[ok])),
                 "sum_sq_error_m2": float(np.sum(e[ok] ** 2)),
                 "median_error_m": float(np.median(e[ok])) if ok.any() else float("nan"),
@@ -199,12 +203,18 @@ class SpatialDistribution(Experiment):
             "mean_error_m": mean_err,
             "rmse_m": rmse,
             "crlb_rmse_m": crlb_rmse,
-            "crlb_scaled_rmse_m": crlb_s_rmse,
+            "scaled_reading": config.scaled_reading,
+            "crlb_scaled_rmse_m": (crlb_s_rmse if config.scaled_reading == "printed"
+                                   else crlb_t_rmse),
+            "crlb_printed_rmse_m": crlb_s_rmse,
             # the stretched reading of the scaled FIM (s on every altitude difference)
             "crlb_stretched_rmse_m": crlb_t_rmse,
             "degradation_ratio": {**ratio,
                                   "crlb": crlb_rmse[0] / crlb_rmse[-1],
-                                  "crlb_scaled": crlb_s_rmse[0] / crlb_s_rmse[-1],
+                                  "crlb_scaled": (crlb_s_rmse[0] / crlb_s_rmse[-1]
+                                                  if config.scaled_reading == "printed"
+                                                  else crlb_t_rmse[0] / crlb_t_rmse[-1]),
+                                  "crlb_printed": crlb_s_rmse[0] / crlb_s_rmse[-1],
                                   "crlb_stretched": crlb_t_rmse[0] / crlb_t_rmse[-1]},
             # R_z values at which each scaled bound lies below every method's RMSE
             "scaled_below_every_method": {
