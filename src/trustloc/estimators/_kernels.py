@@ -34,11 +34,15 @@ import math
 import numpy as np
 from numba import njit
 
-OK = 0
-MAX_ITER = 1
-TOO_FEW = 2
-DEGENERATE = 3
-NON_FINITE = 4
+from ..types import Status
+
+# the status codes of trustloc.types.Status as plain ints for the compiled kernels (numba
+# freezes module-level ints as constants); the one place they are derived from the enum
+OK = int(Status.OK)
+MAX_ITER = int(Status.MAX_ITER)
+TOO_FEW = int(Status.TOO_FEW_ANCHORS)
+DEGENERATE = int(Status.DEGENERATE_GEOMETRY)
+NON_FINITE = int(Status.NON_FINITE)
 # invalid input found by a kernel (NaN/inf, weight not finite and > 0, or
 # an overflowing sum); never returned to users: the wrapper raises InputError
 INVALID = -1

@@ -48,16 +48,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .._threads import run_sliced
-from .._validate import as_float_array, check_positive
+from .._validate import as_float_array, check_choice, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..types import Estimate, Links
+from ._kernels import MAX_ITER as _MAX_ITER
+from ._kernels import NON_FINITE as _NON_FINITE
+from ._kernels import OK as _OK
+from ._kernels import TOO_FEW as _TOO_FEW
 from .fit import ls_start
+from .ls import BACKENDS
 
 __all__ = ["MAGDParams", "GDTrackerParams", "MAGDState", "magd_init", "magd_step",
            "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GRADIENT_READINGS"]
@@ -384,7 +390,7 @@ def _step_kernel(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt,
         if n < min_anchors:
             for a in range(3):
                 e_pos[b, a] = np.nan
-            e_status[b] = 2  # TOO_FEW_ANCHORS
+            e_status[b] = _TOO_FEW
             continue
         for j in range(N):
             if valid[b, j]:
@@ -498,16 +504,16 @@ def _step_kernel(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt,
                 and math.isfinite(dk)):
             for a in range(3):
                 e_pos[b, a] = np.nan
-            e_status[b] = 4  # NON_FINITE
+            e_status[b] = _NON_FINITE
             continue
         e_pos[b, 0] = px
         e_pos[b, 1] = py
         e_pos[b, 2] = pz
         e_cost[b] = dk
         if conv:
-            e_status[b] = 0
+            e_status[b] = _OK
         else:
-            e_status[b] = 1
+            e_status[b] = _MAX_ITER
         # commit
         if carry:
             a_next = ah
@@ -660,7 +666,8 @@ def _step_reference(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, 
     finite = np.all(np.isfinite(p), axis=1) & np.isfinite(dk_final)
     commit = ok & finite
     e_pos = np.where(commit[:, None], p, np.nan)
-    e_status = np.where(~ok, 2, np.where(~finite, 4, np.where(conv, 0, 1))).astype(np.int8)
+    e_status = np.where(~ok, _TOO_FEW, np.where(~finite, _NON_FINITE, np.where(
+        conv, _OK, _MAX_ITER))).astype(np.int8)
     e_iter = np.where(ok, it, 0)
     e_cost = np.where(commit, dk_final, np.nan)
     # commit
@@ -721,11 +728,6 @@ def _step_reference(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, 
 # --------------------------------------------------------------------------------------
 # public step functions
 # --------------------------------------------------------------------------------------
-_STATE_FIELDS = ("position_m", "prev_position_m", "alpha", "loss_sum", "loss_count",
-                 "speed_sum", "speed_count", "last_loss", "window", "window_count", "t",
-                 "initialised")
-
-
 def _check_state(state, links: Links, func: str) -> None:
     if not isinstance(state, MAGDState):
         raise bad_param(func, "state", "a MAGDState (see magd_init)", type(state).__name__)
@@ -784,56 +786,121 @@ def _prepare(state: MAGDState, links: Links, params, reputation, mu_f_m, sigma_f
         if need.any():
             pos = pos.copy()
             pos[need] = _ls_start(links, valid)[need]
-    arrays = [pos] + [np.ascontiguousarray(getattr(state, f)) for f in _STATE_FIELDS[1:]]
+    arrays = [pos] + [np.ascontiguousarray(getattr(state, f)) for f in StepArrays._fields[1:]]
     arrays += [np.ascontiguousarray(links.anchor_pos_m, dtype=np.float64),
                np.ascontiguousarray(links.range_m, dtype=np.float64), valid, rep, mu, sig]
     return arrays
 
 
-def _scalars(params, mode: int) -> tuple:
+class KernelScalars(NamedTuple):
+    """The scalar arguments of the tracker kernel, by name (passed positionally, in this
+    order, after the state and link arrays)."""
+
+    mode: int                  #: _MODE_MAGD or _MODE_FIXED
+    loss_code: int             #: _LOSS_CODE of MAGDParams.loss (0 for the fixed tracker)
+    grad_code: int             #: _GRAD_L1 or _GRAD_L2
+    step_per_anchor: bool
+    carry: bool                #: MAGDParams.carry_inner_rate
+    eps_max: float
+    eps_min: float
+    beta_in: float             #: β1 (MAGD) or the step factor β (fixed tracker)
+    beta2: float
+    momentum: float
+    tol: float
+    max_iter: int
+    stable_ratio: float
+    rho_thr: float
+    alpha_max: float           #: −1 for none
+    v_floor: float
+    min_anchors: int
+    alpha_fixed: float         #: α0 of the fixed tracker (0 for MAGD)
+    init_code: int
+
+
+class StepArrays(NamedTuple):
+    """The tracker state as kernel arrays (the fields of :class:`MAGDState`, in order)."""
+
+    position_m: np.ndarray
+    prev_position_m: np.ndarray
+    alpha: np.ndarray
+    loss_sum: np.ndarray
+    loss_count: np.ndarray
+    speed_sum: np.ndarray
+    speed_count: np.ndarray
+    last_loss: np.ndarray
+    window: np.ndarray
+    window_count: np.ndarray
+    t: np.ndarray
+    initialised: np.ndarray
+
+
+#: the kernel's dtypes of the state arrays
+_STATE_DTYPES = StepArrays(np.float64, np.float64, np.float64, np.float64, np.int64,
+                           np.float64, np.int64, np.float64, np.float64, np.int64, np.int64,
+                           np.bool_)
+
+
+class StepOutputs(NamedTuple):
+    """What one kernel call returns: the new state and the estimate's columns."""
+
+    state: StepArrays
+    position_m: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    cost: np.ndarray
+
+
+def _scalars(params, mode: int) -> KernelScalars:
     if mode == _MODE_MAGD:
         p: MAGDParams = params
-        grad = _GRAD_L1 if p.gradient == "l1" else _GRAD_L2
-        return (_MODE_MAGD, _LOSS_CODE[p.loss], grad, bool(p.step_per_anchor),
-                bool(p.carry_inner_rate), float(p.eps_max), float(p.eps_min),
-                float(p.beta1), float(p.beta2), float(p.momentum), float(p.tol),
-                int(p.max_iter), float(p.stable_ratio), float(p.rho_threshold),
-                -1.0 if p.alpha_max is None else float(p.alpha_max), float(p.v_floor_m),
-                int(p.min_anchors), 0.0, _INIT_CODE[p.init])
+        return KernelScalars(
+            mode=_MODE_MAGD, loss_code=_LOSS_CODE[p.loss],
+            grad_code=_GRAD_L1 if p.gradient == "l1" else _GRAD_L2,
+            step_per_anchor=bool(p.step_per_anchor), carry=bool(p.carry_inner_rate),
+            eps_max=float(p.eps_max), eps_min=float(p.eps_min), beta_in=float(p.beta1),
+            beta2=float(p.beta2), momentum=float(p.momentum), tol=float(p.tol),
+            max_iter=int(p.max_iter), stable_ratio=float(p.stable_ratio),
+            rho_thr=float(p.rho_threshold),
+            alpha_max=-1.0 if p.alpha_max is None else float(p.alpha_max),
+            v_floor=float(p.v_floor_m), min_anchors=int(p.min_anchors), alpha_fixed=0.0,
+            init_code=_INIT_CODE[p.init])
     g: GDTrackerParams = params
-    grad = _GRAD_L1 if g.gradient == "l1" else _GRAD_L2
-    return (_MODE_FIXED, 0, grad, False, False, 1.0, 1.0, float(g.beta), 0.0,
-            float(g.momentum), float(g.tol), int(g.max_iter), 0.0, 1.0, 1.0, 1.0,
-            int(g.min_anchors), float(g.alpha0), _INIT_CODE[g.init])
+    return KernelScalars(
+        mode=_MODE_FIXED, loss_code=0, grad_code=_GRAD_L1 if g.gradient == "l1" else _GRAD_L2,
+        step_per_anchor=False, carry=False, eps_max=1.0, eps_min=1.0, beta_in=float(g.beta),
+        beta2=0.0, momentum=float(g.momentum), tol=float(g.tol), max_iter=int(g.max_iter),
+        stable_ratio=0.0, rho_thr=1.0, alpha_max=1.0, v_floor=1.0,
+        min_anchors=int(g.min_anchors), alpha_fixed=float(g.alpha0),
+        init_code=_INIT_CODE[g.init])
 
 
-def _run(arrays, scalars, *, reference: bool, threads=None, func: str = "magd_step"):
+def _run(arrays, scalars: KernelScalars, *, backend: str = "numba", threads=None,
+         func: str = "magd_step") -> StepOutputs:
+    """One kernel call; ``arrays`` = the 12 state arrays then anchors, ranges, valid, rep,
+    mu, sig."""
     B = arrays[0].shape[0]
-    phi = arrays[8].shape[1]
-    if reference:
+    state_in = StepArrays(*arrays[:12])
+    if backend == "numpy":
         st, e_pos, e_status, e_iter, e_cost = _step_reference(*arrays, *scalars)
-        return st, e_pos, e_status, e_iter, e_cost
-    out = [np.empty((B, 3)), np.empty((B, 3)), np.empty(B), np.empty(B),
-           np.empty(B, np.int64), np.empty(B), np.empty(B, np.int64), np.empty(B),
-           np.empty((B, phi)), np.empty(B, np.int64), np.empty(B, np.int64),
-           np.empty(B, dtype=np.bool_)]
+        return StepOutputs(StepArrays(*st), e_pos, e_status, e_iter, e_cost)
+    out = StepArrays(*(np.empty(a.shape, dt) for a, dt in zip(state_in, _STATE_DTYPES)))
     e_pos, e_status = np.empty((B, 3)), np.empty(B, np.int8)
     e_iter, e_cost = np.empty(B, np.int64), np.empty(B)
     # rows are independent: a large batch runs on slices, one thread each (bit-identical)
     run_sliced(_step_kernel, (*arrays, *scalars, *out, e_pos, e_status, e_iter, e_cost), B,
                threads, func, work_per_row=arrays[13].shape[1])
-    return tuple(out), e_pos, e_status, e_iter, e_cost
+    return StepOutputs(out, e_pos, e_status, e_iter, e_cost)
 
 
-def _finish(st, e_pos, e_status, e_iter, e_cost, method) -> tuple[Estimate, MAGDState]:
-    state = MAGDState(**dict(zip(_STATE_FIELDS, st)))
-    est = Estimate(position_m=e_pos, status=np.asarray(e_status, dtype=np.int8),
-                   iterations=np.asarray(e_iter), cost=e_cost, method=method)
+def _finish(res: StepOutputs, method) -> tuple[Estimate, MAGDState]:
+    state = MAGDState(**res.state._asdict())
+    est = Estimate(position_m=res.position_m, status=np.asarray(res.status, dtype=np.int8),
+                   iterations=np.asarray(res.iterations), cost=res.cost, method=method)
     return est, state
 
 
 def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, *,
-              reputation=None, mu_f_m=None, sigma_f_m=None, reference: bool = False,
+              reputation=None, mu_f_m=None, sigma_f_m=None, backend: str = "numba",
               threads: int | None = None) -> tuple[Estimate, MAGDState]:
     """One MAGD time step (``alg:MAGD``, Steps 1–4) for a batch of targets.
 
@@ -852,8 +919,9 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         Fitted per-link error mean μ^f and spread σ^f (m) from the error-model table; the
         residual is d̂ − d° + μ^f and the weight max(σ^f)/σ^f. Defaults: 0 and 1 (no bias
         correction, equal weights).
-    reference : bool
-        Run the plain-NumPy reference instead of the numba kernel (tests).
+    backend : {"numba", "numpy"}
+        The compiled kernel (default) or the plain-NumPy reference (tests), as for every
+        estimator.
     threads : int, optional
         Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core); the
         results are bit-identical whatever the number (:mod:`trustloc._threads`).
@@ -888,12 +956,13 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         raise bad_param("magd_step", "params", "a MAGDParams", type(params).__name__)
     arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "magd_step",
                       params.window)
-    return _finish(*_run(arrays, _scalars(params, _MODE_MAGD), reference=reference,
-                         threads=threads), method="magd")
+    check_choice(backend, BACKENDS, "magd_step", "backend")
+    return _finish(_run(arrays, _scalars(params, _MODE_MAGD), backend=backend,
+                        threads=threads), method="magd")
 
 
 def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | None = None,
-                    *, reputation=None, mu_f_m=None, sigma_f_m=None, reference: bool = False
+                    *, reputation=None, mu_f_m=None, sigma_f_m=None, backend: str = "numba"
                     ) -> tuple[Estimate, MAGDState]:
     """One time step of the fixed-step GD tracker (baseline of ``tab:simuMAGD``).
 
@@ -913,5 +982,6 @@ def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | No
         sigma_f_m = None
     arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "gd_tracker_step",
                       None)
-    return _finish(*_run(arrays, _scalars(params, _MODE_FIXED), reference=reference),
+    check_choice(backend, BACKENDS, "gd_tracker_step", "backend")
+    return _finish(_run(arrays, _scalars(params, _MODE_FIXED), backend=backend),
                    method="gd_fixed")
