@@ -140,35 +140,51 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
         for v in values:
             attacks[f"{v:.6g}"] = attack_config(mode, v, strategy=cfg.strategy, rate=cfg.rate,
                                                 base=cfg.attack)
-        res = simulate_security(scn, attacks, {"tad": cfg.detectors.factory("tad")}, n_runs, r,
-                                world=world)
+        res = simulate_security(scn, attacks, {"tad": cfg.detectors.factory("tad"),
+                                               "none": cfg.detectors.factory("none")},
+                                n_runs, r, world=world)
         e = np.nanmean(res.error_m["tad"], axis=-1)                  # (R, B)
-        return effectiveness_per_run(e[1:], e[0]), res.counts["tad"].total(axis=1)[1:], e[0]
+        e0 = np.nanmean(res.error_m["none"], axis=-1)
+        # counts over every step, and over the steps TAD can evaluate (t >= 1)
+        cnt = res.counts["tad"]
+        return (effectiveness_per_run(e[1:], e[0]), cnt.total(axis=1)[1:], e[0],
+                effectiveness_per_run(e0[1:], e0[0]), cnt[:, 1:].total(axis=1)[1:])
 
-    d_c, c_c, base = evaluate(coarse, rng_coarse)
+    d_c, c_c, base, en_c, ce_c = evaluate(coarse, rng_coarse)
     # runs without any finite estimate are dropped (from the coarse and the fine grid)
     valid = np.all(np.isfinite(d_c), axis=0) & np.isfinite(base)
     best = int(np.argmax(d_c[:, valid].mean(-1)))
     fine = refine_grid(coarse, best, cfg.n_fine)
-    d_f, c_f, _ = evaluate(fine, rng_fine) if fine else (
-        np.zeros((0, n_runs)), ConfusionCounts.zeros((0,)), None)
+    d_f, c_f, _, en_f, ce_f = evaluate(fine, rng_fine) if fine else (
+        np.zeros((0, n_runs)), ConfusionCounts.zeros((0,)), None, np.zeros((0, n_runs)),
+        ConfusionCounts.zeros((0,)))
     values = np.array(coarse + fine)
     valid &= np.all(np.isfinite(d_f), axis=0)
     diff = np.concatenate([d_c, d_f])[:, valid]
+    e_none = np.concatenate([en_c, en_f])[:, valid]
     base = base[valid]
     n_runs = int(np.count_nonzero(valid))
     counts = ConfusionCounts.concat([c_c, c_f])
+    counts_ev = ConfusionCounts.concat([ce_c, ce_f])
     order = np.argsort(values)
     values, diff, counts = values[order], diff[order], counts[order]
+    e_none, counts_ev = e_none[order], counts_ev[order]
     mean = diff.mean(-1)
     se = diff.std(-1, ddof=1) / np.sqrt(n_runs) if n_runs > 1 else np.full(len(values), np.nan)
     rows = []
     pd_pf = list(zip(*counts.rates()))
-    for v, m, s, (pd, pf) in zip(values, mean, se, pd_pf):
+    p_d_ev = np.asarray(counts_ev.detection_rate, dtype=float)
+    e_nd = e_none.mean(-1)
+    # the paper's model eq:atkeffectivesness1, E_d = E (1 − P_d), from the measured E (no
+    # detection) and TAD's P_d over the steps it evaluates
+    e_model = e_nd * (1.0 - p_d_ev)
+    for v, m, s, (pd, pf), pe, en, em in zip(values, mean, se, pd_pf, p_d_ev, e_nd, e_model):
         rows.append({"kind": "curve", "mode": mode, "p_a": p_a, "a_t": float(v),
                      "e_d_m": float(m), "e_d_se_m": float(s), "p_d": float(pd),
-                     "p_f": float(pf), "n_runs": n_runs})
+                     "p_f": float(pf), "p_d_evaluated": float(pe), "e_m": float(en),
+                     "e_d_model_m": float(em), "n_runs": n_runs})
     k = int(np.argmax(mean))
+    km = int(np.nanargmax(e_model)) if np.any(np.isfinite(e_model)) else k
     sd_lin, sd_log = bootstrap_argmax(diff, values, cfg.n_bootstrap, rng_boot)
     p_d = np.array([p for p, _ in pd_pf])
     # A_t where P_d first crosses 1/2 (log-linear interpolation), and E_d there
@@ -188,6 +204,11 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
                  "max_effectiveness_se_m": float(se[k]),
                  "p_d_at_optimum": float(p_d[k]), "p_f_at_optimum": float(pd_pf[k][1]),
                  "at_domain_edge": bool(k in (0, len(values) - 1)),
+                 "model_optimal_attack_parameter": float(values[km]),
+                 "model_max_effectiveness_m": float(e_model[km]),
+                 "model_p_d_at_optimum": float(p_d_ev[km]),
+                 "model_at_domain_edge": bool(km in (0, len(values) - 1)),
+                 "p_d_evaluated_at_optimum": float(p_d_ev[k]),
                  "p_d_half_attack_parameter": a_half, "e_d_at_p_d_half_m": e_half,
                  "no_attack_error_tad_m": float(np.mean(base)), "n_runs": n_runs})
     return rows
@@ -268,6 +289,9 @@ class OptimalAttack(Experiment):
                                    key=lambda q: q["a_t"])
                     d["curve"] = {"a_t": [q["a_t"] for q in curve],
                                   "e_d_m": [q["e_d_m"] for q in curve],
+                                  "e_m": [q.get("e_m") for q in curve],
+                                  "e_d_model_m": [q.get("e_d_model_m") for q in curve],
+                                  "p_d_evaluated": [q.get("p_d_evaluated") for q in curve],
                                   "e_d_se_m": [q["e_d_se_m"] for q in curve],
                                   "p_d": [q["p_d"] for q in curve],
                                   "p_f": [q["p_f"] for q in curve]}
