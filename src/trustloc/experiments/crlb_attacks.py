@@ -301,6 +301,11 @@ class CrlbAttacks(Experiment):
             ratio = float(slope[mid > 0.55].mean() / slope[mid < 0.55].mean())
             out["claims"]["manipulation_slope_ratio_above_below_0.55"] = ratio
             out["claims"]["manipulation_crlb2_growth_0.15_to_0.75"] = float(man2[-1] / man2[0])
+            # knee: the p_a farthest below the chord between the ends of the curve, on the
+            # CRLB itself (m², eq:CRLB: σ_p² ≥ tr I⁻¹) and on its square root (m)
+            for suffix, v in (("", man2), ("_rmse", np.sqrt(man2))):
+                chord = v[0] + (v[-1] - v[0]) * (p - p[0]) / (p[-1] - p[0])
+                out["claims"][f"manipulation_knee_p_a{suffix}"] = float(p[np.argmax(chord - v)])
         coord = {}
         for mode in MODES:
             r_ = np.asarray(out["simulated"][mode]["random"]["rmse_m"])
