@@ -143,10 +143,37 @@ def _hints(cls) -> dict[str, Any]:
 
 def field_spec(cls, f: dataclasses.Field) -> FieldSpec:
     """The :class:`FieldSpec` of field ``f`` of dataclass ``cls``."""
-    meta = dict(f.metadata.get("trustloc", {}))
-    return FieldSpec(name=f.name, type=resolve_hints(cls)[f.name], **meta)
+    return _specs(cls)[f.name]
 
 
+@lru_cache(maxsize=None)
+def _specs(cls) -> dict[str, FieldSpec]:
+    """Every field's :class:`FieldSpec`, computed once per class."""
+    hints = resolve_hints(cls)
+    return {f.name: FieldSpec(name=f.name, type=hints[f.name],
+                              **dict(f.metadata.get("trustloc", {})))
+            for f in dataclasses.fields(cls)}
+
+
+@lru_cache(maxsize=None)
+def _field_plan(cls) -> tuple:
+    """(name, spec, optional, inner type, is-tuple) of every init field, once per class."""
+    plan = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        spec = _specs(cls)[f.name]
+        opt, tp = _is_optional(spec.type)
+        plan.append((f.name, spec, tp, tp is tuple or typing.get_origin(tp) is tuple))
+    return tuple(plan)
+
+
+@lru_cache(maxsize=None)
+def _origin(tp):
+    return typing.get_origin(tp)
+
+
+@lru_cache(maxsize=None)
 def _is_optional(tp) -> tuple[bool, Any]:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
@@ -215,7 +242,7 @@ def check_value(value, spec: FieldSpec, owner: str, name: str | None = None) -> 
         if value not in spec.choices:
             raise _bad(owner, name, f"one of {list(spec.choices)}", value)
         return
-    origin = typing.get_origin(tp)
+    origin = _origin(tp)
     if tp is bool:
         if not isinstance(value, bool):
             import numpy as np
@@ -267,22 +294,16 @@ class Config:
     def __post_init__(self):
         cls = type(self)
         owner = cls.__name__
-        for f in dataclasses.fields(self):
-            if not f.init:
-                continue
-            spec = field_spec(cls, f)
-            value = getattr(self, f.name)
+        for name, spec, tp, is_tuple in _field_plan(cls):
+            value = getattr(self, name)
             # lists from TOML/JSON become tuples (configs are frozen and hashable)
-            if isinstance(value, list) and (spec.type is tuple
-                                            or typing.get_origin(_is_optional(spec.type)[1])
-                                            is tuple):
+            if isinstance(value, list) and is_tuple:
                 value = tuple(value)
-                object.__setattr__(self, f.name, value)
+                object.__setattr__(self, name, value)
             # an int where a float is declared is a float (TOML writes 3 for 3.0)
-            opt, tp = _is_optional(spec.type)
             if tp is float and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
-                object.__setattr__(self, f.name, value)
+                object.__setattr__(self, name, value)
             check_value(value, spec, owner)
         for a, op, b in cls.__relations__:
             va, vb = getattr(self, a), getattr(self, b)
