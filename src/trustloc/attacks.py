@@ -36,6 +36,7 @@ import numpy as np
 from ._validate import as_float_array, check_choice, check_in_range, check_positive
 from .config import Config, param
 from .errors import ConfigError, InputError, bad_param
+from .plugins import NameChoices, registry
 from .types import Links
 
 MODES = ("none", "jamming", "bias", "manipulation")
@@ -58,7 +59,9 @@ class AttackConfig(Config):
 
     Attributes
     ----------
-    mode : {"none", "jamming", "bias", "manipulation"}
+    mode : {"none", "jamming", "bias", "manipulation"} or a plug-in's mode
+        A mode registered with :func:`trustloc.plugins.register_attack` falsifies through
+        its own ``falsify`` (and ``falsify_ranges``); the strategies apply unchanged.
     strategy : {"random", "coordinated", "stalking"}
     rate : float
         Attack rate r_a in [0, 1]: probability that a malicious anchor falsifies a given time
@@ -96,7 +99,8 @@ class AttackConfig(Config):
         ``"zero_mean"``: U(−σ̃_J²/2, σ̃_J²/2), the same variance σ̃_J⁴/12 with zero mean.
     """
 
-    mode: str = param("bias", choices=MODES, doc="attack mode")
+    mode: str = param("bias", choices=NameChoices(MODES, "attack"),
+                      doc="attack mode (a plug-in's registered mode too)")
     strategy: str = param("random", choices=STRATEGIES, doc="attack strategy")
     rate: float = param(0.7, ge=0.0, le=1.0,
                         doc="attack rate r_a: probability a malicious anchor falsifies a step")
@@ -250,7 +254,30 @@ def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
                else np.broadcast_to(np.asarray(offsets_m, dtype=float), pos.shape))
         pos = np.where(a3, pos + off, pos)
         sig = np.where(act, config.claimed_sigma_m, sig)
+    elif config.mode != "none":
+        return _plugin_falsify(config, pos, rng_, sig, act, rng)
     return pos, rng_, sig
+
+
+def _plugin_falsify(config, pos, range_m, sig, act, rng):
+    """A plug-in mode's ``falsify`` (:func:`trustloc.plugins.register_attack`), checked."""
+    mode = registry("attack").entry(config.mode)
+    out = mode.obj.falsify(config, pos, range_m, sig, act, rng)
+    try:
+        p2, r2, s2 = out
+        p2 = np.asarray(p2, dtype=float)
+        s2 = np.asarray(s2, dtype=float)
+        r2 = None if r2 is None else np.asarray(r2, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"Attack mode {config.mode!r} ({mode.origin}): falsify must return "
+                          f"(pos_m, range_m or None, sigma_p_m). Got {type(out).__name__} "
+                          f"instead.") from None
+    if p2.shape != pos.shape or s2.shape != sig.shape or (
+            (r2 is None) != (range_m is None)) or (r2 is not None and r2.shape != range_m.shape):
+        raise ConfigError(f"Attack mode {config.mode!r} ({mode.origin}): falsify must return "
+                          f"arrays of the input shapes {pos.shape}, {sig.shape} (and a range "
+                          f"array exactly when one was given). Got {p2.shape}, {s2.shape}.")
+    return p2, r2, s2
 
 
 def jamming_range_offsets(config: AttackConfig, shape, rng: np.random.Generator) -> np.ndarray:
@@ -272,7 +299,8 @@ def jam_ranges(config: AttackConfig, range_m, active, rng: np.random.Generator) 
     Parameters
     ----------
     config : AttackConfig
-        Modes other than ``"jamming"`` return ``range_m`` unchanged and draw nothing.
+        Modes other than ``"jamming"`` return ``range_m`` unchanged and draw nothing, except
+        a plug-in mode with a ``falsify_ranges`` hook, which is applied.
     range_m : (...) float
         Measured ranges d° (m).
     active : (...) bool
@@ -284,6 +312,11 @@ def jam_ranges(config: AttackConfig, range_m, active, rng: np.random.Generator) 
     -------
     (...) float, a new array (``range_m`` itself for the other modes).
     """
+    if config.mode not in MODES:       # a plug-in's mode: its per-receiver range lie, if any
+        hook = getattr(registry("attack").get(config.mode), "falsify_ranges", None)
+        return range_m if hook is None else np.asarray(
+            hook(config, np.asarray(range_m, dtype=float), np.asarray(active, dtype=bool), rng),
+            dtype=float)
     if config.mode != "jamming":
         return range_m
     d_t = jamming_range_offsets(config, np.shape(range_m), rng)
@@ -401,7 +434,7 @@ def parse_mode_strategy(name: str) -> tuple[str, str]:
         return "none", "random"
     for s in STRATEGIES:
         pre = s + "_"
-        if name.startswith(pre) and name[len(pre):] in MODES:
+        if name.startswith(pre) and name[len(pre):] in NameChoices(MODES, "attack"):
             return name[len(pre):], s
     raise ConfigError(f"The 'attack' name must be 'no_attack' or '<strategy>_<mode>' with "
                       f"strategy in {list(STRATEGIES)} and mode in {list(MODES[1:])}. "

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, as_mask, check_choice
+from ._validate import as_float_array, as_mask
 from .errors import InputError, bad_param
 from .estimators.magd import (
     GDTrackerParams,
@@ -40,6 +40,21 @@ METHODS = TRACKERS + STATIC_METHODS
 _TAKES_X0 = ("gd", "gn")
 
 
+def _plugin_method(method, func: str):
+    """``(method, (kind, Entry))`` of a plug-in tracker or estimator named ``method``."""
+    from .plugins import failed_note, registry
+
+    if isinstance(method, str):
+        for kind in ("tracker", "estimator"):
+            entry = registry(kind).entry(method)
+            if entry is not None:
+                return method, (kind, entry)
+    known = list(METHODS) + [n for k in ("tracker", "estimator")
+                             for n in registry(k).names()]
+    raise InputError(f"The 'method' parameter of {func} must be one of {known}. Got "
+                     f"{method!r} instead.{failed_note()}")
+
+
 class Localizer:
     """Track targets from what their anchors broadcast, one time step per :meth:`update`.
 
@@ -49,7 +64,8 @@ class Localizer:
         ``"magd"`` (default): MAGD (Sec. V-C); ``"gd_fixed"``: the fixed-step GD tracker
         (baseline of ``tab:simuMAGD``); the others are the static estimators of
         :func:`trustloc.estimators.estimate`, ``"gd"`` and ``"gn"`` warm-started from the
-        previous estimate.
+        previous estimate. A name registered with :func:`trustloc.plugins.register_tracker`
+        or :func:`trustloc.plugins.register_estimator` runs that plug-in.
     detector : trustloc.detectors.base.Detector, optional
         Anomaly detector giving per-link reputation weights (``eq:MAGDref``); None: all
         links weighted 1 and no flags. The trackers use the weights as r_n in the gradient
@@ -107,9 +123,17 @@ class Localizer:
     def __init__(self, method: str = "magd", *, detector=None, params=None, error_table=None,
                  n_ids: int | None = None, alpha: float | None = None):
         func = "Localizer"
-        check_choice(method, METHODS, func, "method")
+        self._plugin = None
+        if method not in METHODS:
+            method, self._plugin = _plugin_method(method, func)
         self.method = method
-        if method == "magd":
+        if self._plugin is not None:
+            kind, entry = self._plugin
+            if alpha is not None:
+                raise bad_param(func, "alpha", f"None for the plug-in {kind} {method!r}", alpha)
+            if params is None and entry.options.get("params") is not None:
+                params = entry.options["params"]()
+        elif method == "magd":
             params = MAGDParams() if params is None else params
             if not isinstance(params, MAGDParams):
                 raise bad_param(func, "params", "a MAGDParams for method 'magd'",
@@ -239,6 +263,9 @@ class Localizer:
                             "(call reset() to start over)", got)
 
     def _tracker(self, state, links, w, mu, sig) -> tuple[Estimate, MAGDState]:
+        if self._plugin is not None:
+            return self._plugin[1].obj.step(state, links, self.params, reputation=w,
+                                            mu_f_m=mu, sigma_f_m=sig)
         if self.method == "magd":
             return magd_step(state, links, self.params, reputation=w, mu_f_m=mu,
                              sigma_f_m=sig)
@@ -250,7 +277,8 @@ class Localizer:
 
         used = links.mask if w is None else links.mask & (w > 0)
         kw = {}
-        if self.method in _TAKES_X0:
+        opts = self._plugin[1].options if self._plugin is not None else {}
+        if self.method in _TAKES_X0 or opts.get("takes_x0"):
             prev = self._position
             if np.all(np.isfinite(prev)):
                 kw["x0"] = prev
@@ -259,7 +287,7 @@ class Localizer:
                 cnt = np.maximum(used.sum(axis=1), 1)[:, None]
                 cen = np.einsum("bn,bni->bi", used.astype(float), links.anchor_pos_m) / cnt
                 kw["x0"] = np.where(np.isfinite(prev), prev, cen)
-        if self.method in ("wls", "gn"):
+        if self.method in ("wls", "gn") or opts.get("takes_sigma"):
             kw["sigma_m"] = sig
         return estimate(links.anchor_pos_m, links.range_m, method=self.method, mask=used,
                         params=self.params, **kw)
@@ -352,9 +380,13 @@ class Localizer:
             mu[links.mask], sig[links.mask] = self.error_table.lookup(
                 links.range_m[links.mask], links.sigma_p_m[links.mask])
 
-        tracker = self.method in TRACKERS
+        tracker = self.method in TRACKERS or (self._plugin is not None
+                                              and self._plugin[0] == "tracker")
         if tracker and self.state is None:
-            self.state = magd_init(B, params=self.params if self.method == "magd" else None)
+            if self._plugin is not None:
+                self.state = self._plugin[1].obj.init(B, self.params)
+            else:
+                self.state = magd_init(B, params=self.params if self.method == "magd" else None)
         if self._position is None:
             self._position = np.full((B, 3), np.nan)
         if self.detector is not None and self.detector_state is None:

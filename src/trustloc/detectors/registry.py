@@ -5,6 +5,11 @@ in :mod:`trustloc.detectors.doc` (``wdoc``, ``twdoc``), :mod:`trustloc.detectors
 (``recursive``) and :mod:`trustloc.detectors.robust` (``raim``, ``huber``, ``ransac``),
 imported lazily by name: the class is the :class:`~trustloc.detectors.base.Detector` subclass
 of that module whose ``name`` attribute matches. A missing module raises :class:`ConfigError`.
+
+Any other name is a plug-in's: a detector registered with
+:func:`trustloc.plugins.register_detector` (from code or from an installed package's
+``trustloc.plugins`` entry point, loaded on the first lookup). ``make_detector(name,
+**params)`` calls the registered class or factory with ``params``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 
+from .. import plugins
 from ..errors import ConfigError
 from .base import Detector, NoDetector
 
@@ -24,14 +30,16 @@ DETECTOR_MODULES = {
 
 
 def detector_names() -> list[str]:
-    """All names :func:`make_detector` knows (whether or not their module exists)."""
-    return list(DETECTOR_MODULES)
+    """All names :func:`make_detector` knows (whether or not their module exists): the
+    built-ins, then the plug-ins' registrations."""
+    return list(DETECTOR_MODULES) + [n for n in plugins.registry("detector").names()
+                                     if n not in DETECTOR_MODULES]
 
 
 def available_detectors() -> list[str]:
-    """The names whose module imports and defines them."""
+    """The names whose module imports and defines them, plug-ins' registrations included."""
     out = []
-    for n in DETECTOR_MODULES:
+    for n in detector_names():
         try:
             _find_class(n)
         except ConfigError:
@@ -42,8 +50,12 @@ def available_detectors() -> list[str]:
 
 def _find_class(name: str) -> type[Detector]:
     if name not in DETECTOR_MODULES:
-        raise ConfigError(f"The 'name' parameter of make_detector must be one of "
-                          f"{list(DETECTOR_MODULES)}. Got {name!r} instead.")
+        obj = plugins.registry("detector").get(name) if isinstance(name, str) else None
+        if obj is None:
+            raise ConfigError(f"The 'name' parameter of make_detector must be one of "
+                              f"{detector_names()}. Got {name!r} instead."
+                              f"{plugins.failed_note()}")
+        return obj
     if name == "none":
         return NoDetector
     mod_name = f"{__package__}.{DETECTOR_MODULES[name]}"
@@ -68,6 +80,17 @@ def make_detector(name: str, **params) -> Detector:
     detectors receive ``params`` as keyword arguments of their constructor.
     """
     cls = _find_class(name)
+    if name not in DETECTOR_MODULES:   # a plug-in's class or factory
+        try:
+            det = cls(**params)
+        except TypeError as exc:
+            raise ConfigError(f"Bad parameters for detector {name!r}: {exc}") from exc
+        if not all(callable(getattr(det, a, None)) for a in ("init_state", "weights",
+                                                              "update")):
+            raise ConfigError(f"Detector {name!r} (registered by "
+                              f"{plugins.registry('detector').entry(name).origin}) built a "
+                              f"{type(det).__name__}, which lacks init_state/weights/update.")
+        return det
     if name == "none":
         if params:
             raise ConfigError(f"Detector 'none' takes no parameters. Got {sorted(params)} "

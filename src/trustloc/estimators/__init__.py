@@ -22,6 +22,13 @@ so the methods use them as measured:
   gradient of ‖p − p°_n‖ at the anchor itself is taken as 0.
 
 Only NaN/inf (where ``mask`` is True) and wrong shapes are rejected.
+
+Plug-in estimators
+------------------
+A function registered with :func:`trustloc.plugins.register_estimator` (from code or an
+installed package's ``trustloc.plugins`` entry point) is one more ``method`` of
+:func:`estimate` and of :class:`trustloc.Localizer`; :func:`available_estimators` lists
+the built-ins and the plug-ins.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from __future__ import annotations
 from .._validate import check_choice
 from ..errors import bad_param
 from ..types import Estimate
-from ._common import GEOMETRY_RTOL
+from ._common import GEOMETRY_RTOL, anchor_conditioning
 from .gd import GDParams, gd
 from .gn import GNParams, gn
 from .l1 import ADMMParams, l1
@@ -49,6 +56,8 @@ __all__ = [
     "GNParams",
     "LSParams",
     "WLSParams",
+    "anchor_conditioning",
+    "available_estimators",
     "estimate",
     "gd",
     "gn",
@@ -56,6 +65,37 @@ __all__ = [
     "ls",
     "wls",
 ]
+
+
+def available_estimators() -> list[str]:
+    """The static methods of :func:`estimate`: the built-ins, then plug-ins' registrations."""
+    from ..plugins import registry
+
+    return list(METHODS) + [n for n in registry("estimator").names() if n not in METHODS]
+
+
+def _plugin_estimate(method, anchor_pos_m, range_m, *, sigma_m, mask, x0, max_iter, tol,
+                     params) -> Estimate:
+    """Run the plug-in estimator ``method`` (see :func:`trustloc.plugins.register_estimator`)."""
+    from ..errors import ConfigError, InputError
+    from ..plugins import failed_note, registry
+
+    entry = registry("estimator").entry(method) if isinstance(method, str) else None
+    if entry is None:
+        raise InputError(f"The 'method' parameter of estimate must be one of "
+                          f"{available_estimators()}. Got {method!r} instead.{failed_note()}")
+    if params is None and entry.options.get("params") is not None:
+        params = entry.options["params"]()
+    kw = {"mask": mask, "sigma_m": sigma_m, "x0": x0, "params": params}
+    if max_iter is not None:
+        kw["max_iter"] = max_iter
+    if tol is not None:
+        kw["tol"] = tol
+    est = entry.obj(anchor_pos_m, range_m, **kw)
+    if not isinstance(est, Estimate):
+        raise ConfigError(f"Estimator {method!r} (registered by {entry.origin}) must return a "
+                          f"trustloc.types.Estimate. Got {type(est).__name__} instead.")
+    return est
 
 
 def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=None,
@@ -70,10 +110,12 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
     range_m : array_like, shape (N,) or (..., N)
         Measured ranges d°_n, metres, any finite value (negative ones too); leading axes
         broadcast with ``anchor_pos_m``.
-    method : {"ls", "wls", "l1", "gd", "gn"}
+    method : {"ls", "wls", "l1", "gd", "gn"} or a plug-in's name
         "ls"/"wls": (weighted) linear least squares of Sec. V-A; "l1": LN-1 by ADMM;
         "gd": the paper's normalised gradient descent; "gn": Levenberg–Marquardt maximum
-        likelihood (beyond the paper).
+        likelihood (beyond the paper); any name registered with
+        :func:`trustloc.plugins.register_estimator` (given ``mask``, ``sigma_m``, ``x0``,
+        ``params`` and, when set, ``max_iter``/``tol``).
     sigma_m : float or array_like broadcastable to (..., N), optional
         Per-link modelled range-error std σ_M,n, metres. Required by "wls"
         (weights 1/σ), used by "gn" (weights 1/σ²), ignored by the others.
@@ -120,6 +162,9 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
     array([1., 2., 3.])
     """
     func = "estimate"
+    if method not in METHODS:       # a plug-in's method, or an error listing every method
+        return _plugin_estimate(method, anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask,
+                                x0=x0, max_iter=max_iter, tol=tol, params=params)
     check_choice(method, METHODS, func, "method")
     if method in ("ls", "wls") and (max_iter is not None or tol is not None):
         name = "max_iter" if max_iter is not None else "tol"

@@ -93,9 +93,16 @@ class DetectorComparison(Experiment):
              "noise_scenarios": ("paper",)}
 
     def cells(self, config) -> list[dict]:
-        from ..detectors.registry import available_detectors
+        from ..detectors.registry import available_detectors, detector_names
+        from ..errors import ConfigError
+        from ..plugins import failed_note
 
         avail = set(available_detectors())
+        unknown = [d for d in config.detectors if d not in detector_names()]
+        if unknown:   # a misspelt or unloaded plug-in is an error, never a missing column
+            raise ConfigError(f"The 'detectors' key must name registered detectors "
+                              f"{detector_names()}. Got unknown {unknown} instead."
+                              f"{failed_note()}")
         # a built-in whose module does not import is left out (and named in the summary)
         dets = [d for d in config.detectors
                 if d in avail or d not in PAPER_DETECTORS + EXTRA_DETECTORS]
@@ -197,8 +204,11 @@ class DetectorComparison(Experiment):
         from ..sim.security import PERFORM_AD_ROWS, reduce_curves
 
         cur = reduce_curves(rows)
-        order = ("none", "tad", "recursive", "wdoc", "twdoc", "raim", "huber", "ransac")
-        labels = paper.DETECTOR_LABELS
+        known = ("none", "tad", "recursive", "wdoc", "twdoc", "raim", "huber", "ransac")
+        # every column that ran is drawn: the built-ins in their fixed styles, then any other
+        # (a plug-in's) detector with the next style of the cycle, labelled by its name
+        order = list(known) + sorted({d for (_, d) in cur} - set(known))
+        labels = {d: paper.DETECTOR_LABELS.get(d, d) for d in order}
         titles = {"coordinated_manipulation": "(a) coordinated manipulation",
                   "random_manipulation": "(b) random manipulation",
                   "coordinated_bias": "(c) coordinated bias", "random_bias": "(d) random bias"}

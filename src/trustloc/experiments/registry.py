@@ -2,7 +2,9 @@
 
 Experiment modules live in :mod:`trustloc.experiments` and register their class with the
 :func:`register` decorator; :func:`all_experiments` imports every module of the package once
-(so adding an experiment is adding a file).
+(so adding an experiment is adding a file). The registry is the ``experiment`` kind of
+:mod:`trustloc.plugins`: experiments of installed plug-ins (the ``trustloc.plugins`` entry
+points) register the same way and are listed beside the built-ins.
 """
 
 from __future__ import annotations
@@ -10,22 +12,18 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
+from .. import plugins
 from ..errors import ConfigError
 from .base import Experiment
 
-_REGISTRY: dict[str, type[Experiment]] = {}
 _LOADED = False
 _SKIP = {"base", "registry"}
 
 
 def register(cls: type[Experiment]) -> type[Experiment]:
-    """Class decorator adding an experiment to the registry."""
-    if not cls.id:
-        raise ConfigError(f"experiment class {cls.__name__} has no id")
-    if cls.id in _REGISTRY and _REGISTRY[cls.id] is not cls:
-        raise ConfigError(f"experiment id {cls.id!r} registered twice")
-    _REGISTRY[cls.id] = cls
-    return cls
+    """Class decorator adding an experiment to the registry
+    (:func:`trustloc.plugins.register_experiment`)."""
+    return plugins.register_experiment(cls)
 
 
 def _load_all() -> None:
@@ -43,13 +41,15 @@ def _load_all() -> None:
 
 def registered(exp_id: str) -> type[Experiment] | None:
     """The class registered under ``exp_id`` so far, without importing every module."""
-    return _REGISTRY.get(exp_id)
+    return plugins.registry("experiment").registered(exp_id)
 
 
 def all_experiments() -> dict[str, type[Experiment]]:
-    """Return ``{id: class}`` for every registered experiment, in a stable order."""
+    """Return ``{id: class}`` for every registered experiment (plug-ins' included), in a
+    stable order."""
     _load_all()
-    return dict(sorted(_REGISTRY.items()))
+    reg = plugins.registry("experiment")
+    return {n: reg.registered(n) for n in sorted(reg.names())}   # names() loads plug-ins
 
 
 def get(exp_id: str) -> Experiment:
@@ -57,5 +57,6 @@ def get(exp_id: str) -> Experiment:
     exps = all_experiments()
     if exp_id not in exps:
         raise ConfigError(
-            f"The 'ID' argument must be one of {list(exps)}. Got {exp_id!r} instead.")
+            f"The 'ID' argument must be one of {list(exps)}. Got {exp_id!r} instead."
+            f"{plugins.failed_note()}")
     return exps[exp_id]()

@@ -65,12 +65,15 @@ RC: dict = {
 def series(i: int) -> dict:
     """Keyword arguments (``color``, ``ls``, ``marker``) of series ``i`` of the cycle.
 
-    Use it for every curve of a figure: ``ax.plot(x, y, **series(2), label=...)``. The
-    cycle repeats after ``len(COLORS)`` series.
+    Use it for every curve of a figure: ``ax.plot(x, y, **series(2), label=...)``. After
+    ``len(COLORS)`` series the colours repeat with other line styles and markers, so series
+    ``i`` and ``i + len(COLORS)`` still differ (a plug-in's column beside the eight built-in
+    detectors gets a style of its own). Series past ``len(COLORS)²`` repeat.
     """
     n = len(COLORS)
-    return {"color": COLORS[i % n], "ls": LINESTYLES[i % len(LINESTYLES)],
-            "marker": MARKERS[i % len(MARKERS)]}
+    lap = (i // n) % n
+    return {"color": COLORS[i % n], "ls": LINESTYLES[(i + lap) % len(LINESTYLES)],
+            "marker": MARKERS[(i + 3 * lap) % len(MARKERS)]}
 
 
 def _cycler():

@@ -1,0 +1,504 @@
+"""One registration mechanism for detectors, estimators, trackers, attacks and experiments.
+
+A plug-in adds a component under a name without editing trustloc, either from code::
+
+    from trustloc.detectors import Detector
+    from trustloc.plugins import register_detector
+
+    @register_detector("three_sigma")
+    class ThreeSigma(Detector):
+        ...
+
+or from an installed package that declares an entry point in the ``trustloc.plugins``
+group of its ``pyproject.toml``::
+
+    [project.entry-points."trustloc.plugins"]
+    three_sigma = "my_package.detectors"          # a module: importing it registers
+    extras = "my_package:register_all"            # a callable: calling it registers
+
+Entry points are discovered once per process, lazily, by the first lookup of any kind
+(:func:`trustloc.detectors.make_detector`, :func:`trustloc.detectors.available_detectors`,
+:func:`trustloc.estimators.estimate` with a method it does not know, :class:`trustloc.Localizer`,
+the attack modes of :class:`trustloc.attacks.AttackConfig`, the experiment registry), so the
+worker processes of a sweep (spawned, or on a Dask cluster) see the same plug-ins as the
+parent. An entry point whose import or call fails is left out with one
+:class:`PluginWarning` naming it and the error (in the main process), and every "unknown
+name" error of a lookup lists the plug-ins that failed to load — a broken plug-in is never
+silently missing.
+
+Kinds and what a registered object must be (``docs/plugins.md``):
+
+* ``detector`` — a :class:`~trustloc.detectors.base.Detector` subclass (or a factory
+  returning one); ``make_detector(name, **params)`` calls it with ``params``.
+* ``estimator`` — a static estimator ``fn(anchor_pos_m, range_m, *, mask, sigma_m, x0,
+  params) -> Estimate`` for ``estimate(method=name)`` and ``Localizer(name)``.
+* ``tracker`` — an object with ``init(batch, params) -> state`` and ``step(state, links,
+  params, *, reputation, mu_f_m, sigma_f_m) -> (Estimate, state)`` for ``Localizer(name)``.
+* ``attack`` — an attack mode: an object with ``falsify(config, anchor_pos_m, range_m,
+  sigma_p_m, active, rng) -> (pos_m, range_m or None, sigma_p_m)`` and optionally
+  ``falsify_ranges(config, range_m, active, rng) -> range_m`` (per receiver), for
+  ``AttackConfig(mode=name)``.
+* ``experiment`` — an :class:`~trustloc.experiments.base.Experiment` subclass (its ``id``
+  is the name) for ``trustloc run``.
+
+Check a plug-in with :mod:`trustloc.testing` (``check_detector``, ``check_estimator``,
+``check_experiment``).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import inspect
+import threading
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import ConfigError
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "KINDS",
+    "PluginWarning",
+    "Registry",
+    "failed_plugins",
+    "load_plugins",
+    "loaded_plugins",
+    "register_attack",
+    "register_detector",
+    "register_estimator",
+    "register_experiment",
+    "register_tracker",
+    "registry",
+]
+
+#: the entry-point group scanned for installed plug-ins
+ENTRY_POINT_GROUP = "trustloc.plugins"
+#: the kinds of component a plug-in can register
+KINDS = ("detector", "estimator", "tracker", "attack", "experiment")
+
+
+class PluginWarning(UserWarning):
+    """A ``trustloc.plugins`` entry point could not be loaded (it is left out)."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registration: the object, the keyword options it was registered with and where
+    it came from (the entry point's name, else the defining module)."""
+
+    name: str
+    obj: Any
+    origin: str
+    options: dict
+
+
+class Registry:
+    """Names of one kind of component (``detector``, ``estimator``, ...).
+
+    Lookups (:meth:`get`, :meth:`names`, ``in``) first load the installed plug-ins
+    (:func:`load_plugins`, once per process). ``reserved`` returns the built-in names of the
+    kind, which a registration may not take.
+    """
+
+    def __init__(self, kind: str, reserved: Callable[[], Any] | None = None):
+        self.kind = kind
+        self._entries: dict[str, Entry] = {}
+        self._reserved = reserved
+
+    def reserved(self) -> tuple[str, ...]:
+        """The built-in names of this kind (not registrations; never replaced)."""
+        return tuple(self._reserved()) if self._reserved is not None else ()
+
+    def add(self, name: str, obj: Any, **options) -> Any:
+        """Register ``obj`` under ``name``; return ``obj``.
+
+        Raises
+        ------
+        ConfigError
+            ``name`` is not a non-empty string, is a built-in name, or is already registered
+            for another object (registering the same object again is a no-op).
+        """
+        if not isinstance(name, str) or not name.strip():
+            raise ConfigError(f"The 'name' of a {self.kind} registration must be a non-empty "
+                              f"string. Got {name!r} instead.")
+        origin = _CURRENT.origin or getattr(obj, "__module__", None) or "?"
+        if name in self.reserved():
+            raise ConfigError(f"{self.kind} name {name!r} (registered by {origin}) is a "
+                              f"built-in trustloc {self.kind}; choose another name")
+        old = self._entries.get(name)
+        if old is not None and not _same(old.obj, obj):
+            raise ConfigError(f"{self.kind} name {name!r} is registered twice: by "
+                              f"{old.origin} and by {origin}")
+        self._entries[name] = Entry(name, obj, origin, dict(options))
+        return obj
+
+    def remove(self, name: str) -> None:
+        """Forget the registration ``name`` (tests; unknown names are ignored)."""
+        self._entries.pop(name, None)
+
+    def entry(self, name: str) -> Entry | None:
+        """The :class:`Entry` registered under ``name`` (plug-ins loaded first), or None."""
+        load_plugins()
+        return self._entries.get(name)
+
+    def get(self, name: str, default: Any = None) -> Any:
+        """The object registered under ``name`` (plug-ins loaded first), or ``default``."""
+        e = self.entry(name)
+        return default if e is None else e.obj
+
+    def names(self) -> list[str]:
+        """Registered names (not the built-ins), in registration order."""
+        load_plugins()
+        return list(self._entries)
+
+    def registered(self, name: str) -> Any:
+        """The object under ``name`` *without* loading plug-ins (None when absent)."""
+        e = self._entries.get(name)
+        return None if e is None else e.obj
+
+    def __contains__(self, name) -> bool:
+        return self.entry(name) is not None
+
+    def unknown(self, name: str, func: str, param: str = "name") -> ConfigError:
+        """The error for an unknown ``name``: the known names, and failed plug-ins."""
+        known = list(self.reserved()) + [n for n in self.names() if n not in self.reserved()]
+        return ConfigError(f"The {param!r} parameter of {func} must be one of {known}. Got "
+                           f"{name!r} instead.{failed_note()}")
+
+
+def _same(a, b) -> bool:
+    """The same object, or the same class/function defined again (a module imported under
+    two names, e.g. a script's ``__main__`` and its re-import in a spawned worker)."""
+    if a is b:
+        return True
+    return (getattr(a, "__qualname__", None) is not None
+            and getattr(a, "__qualname__", None) == getattr(b, "__qualname__", None)
+            and getattr(a, "__module__", None) in ("__main__", "__mp_main__")
+            and getattr(b, "__module__", None) in ("__main__", "__mp_main__"))
+
+
+def _reserved_detectors():
+    from .detectors.registry import DETECTOR_MODULES
+
+    return DETECTOR_MODULES
+
+
+def _reserved_estimators():
+    from .estimators import METHODS
+    from .localizer import TRACKERS
+
+    return tuple(METHODS) + tuple(TRACKERS)
+
+
+def _reserved_attacks():
+    from .attacks import MODES
+
+    return MODES
+
+
+_REGISTRIES: dict[str, Registry] = {
+    "detector": Registry("detector", _reserved_detectors),
+    "estimator": Registry("estimator", _reserved_estimators),
+    "tracker": Registry("tracker", _reserved_estimators),
+    "attack": Registry("attack", _reserved_attacks),
+    "experiment": Registry("experiment"),
+}
+
+
+def registry(kind: str) -> Registry:
+    """The :class:`Registry` of ``kind`` (one of :data:`KINDS`)."""
+    try:
+        return _REGISTRIES[kind]
+    except KeyError:
+        raise ConfigError(f"The 'kind' parameter of registry must be one of {list(KINDS)}. "
+                          f"Got {kind!r} instead.") from None
+
+
+# ---------------------------------------------------------------------------- decorators
+def _decorator(kind: str, name, options: dict, default_name: Callable[[Any], str] | None):
+    reg = registry(kind)
+
+    def deco(obj):
+        n = name
+        if n is None and default_name is not None:
+            n = default_name(obj)
+        if n is None:
+            raise ConfigError(f"register_{kind}: give a name (register_{kind}('my_name'))")
+        reg.add(n, obj, **options)
+        return obj
+
+    return deco
+
+
+def _attr_name(attr: str):
+    def get(obj):
+        # a class's own attribute: a Detector subclass inherits the base's name "none"
+        v = vars(obj).get(attr) if inspect.isclass(obj) else getattr(obj, attr, None)
+        return v if isinstance(v, str) and v else None
+
+    return get
+
+
+def register_detector(name: str | None = None):
+    """Class decorator: register a detector under ``name`` (default: its ``name`` attribute).
+
+    The object is a :class:`~trustloc.detectors.base.Detector` subclass or any callable
+    returning a detector; ``make_detector(name, **params)`` returns ``obj(**params)``.
+    Give the class a ``name`` attribute equal to the registered name (figures and tables
+    label columns by the registered name).
+
+    Examples
+    --------
+    >>> from trustloc.detectors import Detector
+    >>> from trustloc.plugins import register_detector, registry
+    >>> @register_detector("doc_example_detector")
+    ... class Mine(Detector):
+    ...     name = "doc_example_detector"
+    >>> from trustloc.detectors import make_detector
+    >>> type(make_detector("doc_example_detector")).__name__
+    'Mine'
+    >>> registry("detector").remove("doc_example_detector")
+    """
+    if callable(name) and not isinstance(name, str):   # used bare: @register_detector
+        return _decorator("detector", None, {}, _attr_name("name"))(name)
+    return _decorator("detector", name, {}, _attr_name("name"))
+
+
+def register_estimator(name: str, *, params: type | None = None, takes_x0: bool = True,
+                       takes_sigma: bool = False):
+    """Decorator: register a static estimator function under ``name``.
+
+    ``fn(anchor_pos_m, range_m, *, mask=None, sigma_m=None, x0=None, params=None)`` returns
+    a :class:`trustloc.types.Estimate` (``position_m (..., 3)``, ``status (...)``), batched
+    over leading axes like the built-ins; it is then ``estimate(..., method=name)`` and
+    ``Localizer(name)``.
+
+    Parameters
+    ----------
+    name : str
+    params : type, optional
+        Its parameter class (a :class:`trustloc.config.Config`); default instance passed
+        when the caller gives none.
+    takes_x0 : bool
+        The Localizer passes the previous estimate as ``x0`` (a warm start).
+    takes_sigma : bool
+        The Localizer passes the fitted per-link error spread as ``sigma_m``.
+    """
+    return _decorator("estimator", name, {"params": params, "takes_x0": takes_x0,
+                                          "takes_sigma": takes_sigma}, None)
+
+
+def register_tracker(name: str, *, params: type | None = None):
+    """Decorator: register a tracker (an object or class with ``init`` and ``step``).
+
+    ``init(batch, params) -> state`` and ``step(state, links, params, *, reputation,
+    mu_f_m, sigma_f_m) -> (Estimate, state)`` (the protocol of MAGD,
+    :func:`trustloc.estimators.magd.magd_step`); ``Localizer(name)`` runs it, with
+    ``params`` (default ``params()``) as its parameters. A class is instantiated once with no
+    argument.
+    """
+    def deco(obj):
+        inst = obj() if inspect.isclass(obj) else obj
+        for attr in ("init", "step"):
+            if not callable(getattr(inst, attr, None)):
+                raise ConfigError(f"register_tracker({name!r}): the tracker must have a "
+                                  f"callable {attr!r}. Got {type(inst).__name__} instead.")
+        registry("tracker").add(name, inst, params=params)
+        return obj
+
+    return deco
+
+
+def register_attack(name: str):
+    """Decorator: register an attack mode (an object or class with ``falsify``).
+
+    ``falsify(config, anchor_pos_m, range_m, sigma_p_m, active, rng)`` returns the
+    falsified ``(pos_m, range_m, sigma_p_m)`` (new arrays; ``range_m`` may be None, then
+    return None in its place) where ``active``; an optional ``falsify_ranges(config, range_m,
+    active, rng)`` falsifies the ranges each receiver measures. ``AttackConfig(mode=name)``
+    accepts the name; the strategies (``random``, ``coordinated``, ``stalking``) and the rate
+    apply unchanged. Draw from ``rng`` for every element (not only the active ones) so that
+    the random stream does not depend on which messages are attacked.
+    """
+    def deco(obj):
+        inst = obj() if inspect.isclass(obj) else obj
+        if not callable(getattr(inst, "falsify", None)):
+            raise ConfigError(f"register_attack({name!r}): the attack must have a callable "
+                              f"'falsify'. Got {type(inst).__name__} instead.")
+        registry("attack").add(name, inst)
+        return obj
+
+    return deco
+
+
+def register_experiment(cls):
+    """Class decorator: register an experiment class under its ``id``.
+
+    The same as :func:`trustloc.experiments.register`.
+    """
+    if not getattr(cls, "id", ""):
+        raise ConfigError(f"experiment class {cls.__name__} has no id")
+    registry("experiment").add(cls.id, cls)
+    return cls
+
+
+# ---------------------------------------------------------------------------- discovery
+class _Current(threading.local):
+    origin: str | None = None
+
+
+_CURRENT = _Current()
+_LOCK = threading.RLock()
+_STATE = {"loaded": False, "loading": False}
+_LOADED: dict[str, str] = {}
+_FAILED: dict[str, str] = {}
+
+
+def _entry_points():
+    return list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+
+
+def _is_main_process() -> bool:
+    import multiprocessing
+
+    return multiprocessing.parent_process() is None
+
+
+def _load_one(ep) -> None:
+    from .detectors.base import Detector
+
+    obj = ep.load()
+    if inspect.ismodule(obj):
+        return                                   # importing it registered its components
+    if inspect.isclass(obj):
+        from .experiments.base import Experiment
+
+        if issubclass(obj, Detector):
+            name = _attr_name("name")(obj) or ep.name
+            if registry("detector").registered(name) is not obj:
+                register_detector(name)(obj)
+            return
+        if issubclass(obj, Experiment):
+            register_experiment(obj)
+            return
+    if callable(obj):
+        obj()
+        return
+    raise TypeError(f"entry point {ep.value!r} is neither a module nor a callable "
+                    f"(got {type(obj).__name__})")
+
+
+def load_plugins(*, reload: bool = False) -> dict[str, str]:
+    """Load every ``trustloc.plugins`` entry point (once per process).
+
+    Parameters
+    ----------
+    reload : bool
+        Scan the entry points again (new installs in a running process; entry points already
+        loaded are not loaded twice).
+
+    Returns
+    -------
+    dict
+        ``{entry point name: value}`` of the plug-ins loaded so far.
+
+    Warns
+    -----
+    PluginWarning
+        For each entry point that fails to import or to register (main process only; the
+        failure is kept in :func:`failed_plugins` and named by lookup errors).
+    """
+    with _LOCK:
+        if (_STATE["loaded"] and not reload) or _STATE["loading"]:
+            return dict(_LOADED)
+        _STATE["loading"] = True
+        try:
+            try:
+                eps = _entry_points()
+            except Exception as exc:   # a broken metadata directory must not break trustloc
+                _FAILED["<entry points>"] = f"{type(exc).__name__}: {exc}"
+                eps = []
+            seen = set()
+            for ep in eps:
+                key = f"{ep.name}={ep.value}"
+                if key in seen or ep.name in _LOADED or ep.name in _FAILED:
+                    continue
+                seen.add(key)
+                _CURRENT.origin = f"plug-in {ep.name!r} ({ep.value})"
+                try:
+                    _load_one(ep)
+                except Exception as exc:
+                    msg = f"{type(exc).__name__}: {exc}"
+                    _FAILED[ep.name] = f"{ep.value}: {msg}"
+                    if _is_main_process():
+                        warnings.warn(f"trustloc plug-in {ep.name!r} ({ep.value}) could not "
+                                      f"be loaded and is left out: {msg}", PluginWarning,
+                                      stacklevel=3)
+                else:
+                    _LOADED[ep.name] = ep.value
+                finally:
+                    _CURRENT.origin = None
+        finally:
+            _STATE["loading"] = False
+            _STATE["loaded"] = True
+    return dict(_LOADED)
+
+
+def loaded_plugins() -> dict[str, str]:
+    """``{entry point name: value}`` of the plug-ins loaded (loads them first)."""
+    return load_plugins()
+
+
+def failed_plugins() -> dict[str, str]:
+    """``{entry point name: "value: error"}`` of the plug-ins that failed to load."""
+    load_plugins()
+    return dict(_FAILED)
+
+
+def failed_note() -> str:
+    """`` (plug-ins that failed to load: ...)`` for error messages; empty when none."""
+    if not _FAILED:
+        return ""
+    return " Plug-ins that failed to load: " + "; ".join(
+        f"{k} ({v})" for k, v in sorted(_FAILED.items())) + "."
+
+
+class NameChoices:
+    """The allowed values of a name field: built-ins plus a kind's registrations.
+
+    A read-only sequence for :func:`trustloc.config.param` ``choices=``: membership, length
+    and iteration see the plug-ins registered at the time of the check, so
+    ``AttackConfig(mode="my_mode")`` validates once a plug-in registered ``my_mode``.
+    """
+
+    def __init__(self, builtins: tuple, kind: str):
+        self.builtins = tuple(builtins)
+        self.kind = kind
+
+    def _all(self) -> tuple:
+        return self.builtins + tuple(n for n in registry(self.kind).names()
+                                     if n not in self.builtins)
+
+    def __contains__(self, v) -> bool:
+        return v in self.builtins or (isinstance(v, str) and v in registry(self.kind))
+
+    def __iter__(self):
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+    def __getitem__(self, i):
+        return self._all()[i]
+
+    def __eq__(self, other) -> bool:
+        return tuple(self) == tuple(other) if isinstance(other, (tuple, list, NameChoices)) \
+            else NotImplemented
+
+    def __hash__(self) -> int:
+        return hash((self.builtins, self.kind))
+
+    def __repr__(self) -> str:
+        return repr(self._all())
