@@ -27,7 +27,8 @@ import numpy as np
 
 from .errors import ConfigError, bad_param
 
-__all__ = ["ENV_VAR", "available_cores", "resolve_threads", "split", "run_sliced"]
+__all__ = ["ENV_VAR", "available_cores", "resolve_threads", "split", "run_sliced",
+           "run_rows"]
 
 #: environment variable read when ``threads=None``
 ENV_VAR = "TRUSTLOC_THREADS"
@@ -174,6 +175,36 @@ def run_sliced(kernel, args: tuple, n_rows: int, threads, func: str, *,
     try:
         call(*parts[0])          # the calling thread takes the first slice
     except BaseException as exc:  # wait for the others before raising
+        err = exc
+    for f in futures:
+        try:
+            f.result()
+        except BaseException as exc:
+            err = err or exc
+    if err is not None:
+        raise err
+    return len(parts)
+
+
+def run_rows(kernel, args: tuple, n_rows: int, threads, func: str, *,
+             work_per_row: int = 1, min_work: int | None = None) -> int:
+    """Call ``kernel(lo, hi, *args)`` for contiguous row ranges, one thread per range.
+
+    For kernels that take their row range explicitly (no argument is sliced): they must
+    write only rows ``lo..hi-1`` of their outputs and release the GIL. Same slicing rules,
+    thread count and error handling as :func:`run_sliced`; returns the number of ranges.
+    """
+    n = resolve_threads(threads, func)
+    parts = split(n_rows, n, work_per_row, min_work) if n > 1 else [(0, n_rows)]
+    if len(parts) == 1:
+        kernel(0, max(n_rows, 0), *args)
+        return 1
+    pool = _executor(len(parts) - 1)
+    futures = [pool.submit(kernel, lo, hi, *args) for lo, hi in parts[1:]]
+    err = None
+    try:
+        kernel(*parts[0], *args)
+    except BaseException as exc:
         err = exc
     for f in futures:
         try:

@@ -17,11 +17,15 @@ import math
 
 import numpy as np
 
-from .._validate import as_float_array, check_positive
+from .._validate import as_float_array, check_choice, check_positive
 from ..errors import InputError, bad_param
+from . import _grid
 
-__all__ = ["neighbors", "neighbors_bruteforce", "take_neighbors", "density_box",
+__all__ = ["neighbors", "neighbor_lists", "neighbors_bruteforce", "take_neighbors", "density_box",
            "mean_neighbors_uniform", "REFERENCE_DENSITY"]
+
+#: search methods of :func:`neighbors`
+NEIGHBOR_METHODS = ("auto", "grid", "kdtree")
 
 #: tab:setup2: 100 UAVs in a [300, 300, 10] m map.
 REFERENCE_DENSITY = (100, (300.0, 300.0, 10.0))
@@ -77,7 +81,8 @@ def _pack(rows: np.ndarray, cols: np.ndarray, dist: np.ndarray, n_rows: int,
 
 
 def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
-              max_neighbors: int | None = None, exclude_self: bool = False):
+              max_neighbors: int | None = None, exclude_self: bool = False,
+              method: str = "auto", threads: int | None = None):
     """Anchors within ``radius_m`` of each query point, as padded arrays.
 
     Parameters
@@ -95,6 +100,16 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
         The queries are the anchors themselves (``Q == M``, query ``i`` is anchor ``i``):
         drop anchor ``i`` from query ``i``'s list ("every UAV localises itself from the
         others"). Other anchors at distance 0 are kept.
+    method : {"auto", "grid", "kdtree"}
+        ``"grid"``: the compiled cell grid of :mod:`trustloc.mobility._grid` (O(n), on
+        ``threads`` threads); ``"kdtree"``: :class:`scipy.spatial.cKDTree`; ``"auto"``
+        (default): the grid unless it would need more than
+        ``MAX_CELLS_PER_POINT`` cells per point (points spread over a map much larger
+        than ``radius_m``), then the k-d tree. Both return the same pairs, order and
+        distances (tested).
+    threads : int, optional
+        Threads of the grid search (default ``TRUSTLOC_THREADS`` or every core); the
+        output does not depend on it.
 
     Returns
     -------
@@ -109,7 +124,9 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
 
     Notes
     -----
-    Cost: two k-d tree builds O((Q + M) log(Q + M)), one dual-tree
+    Cost of the grid: one counting sort of the anchors by cell and two passes over the
+    queries, each looking at the 27 cells around it: O(Q + M) at fixed density. Cost of the
+    k-d tree: two k-d tree builds O((Q + M) log(Q + M)), one dual-tree
     ``sparse_distance_matrix`` pass for all pairs within the radius and one integer sort of
     the pairs on a combined (query, distance) key: O(n log n) at fixed density. Measured
     timings (1k / 10k / 100k UAVs) are in ``docs/repro/mobility.md``.
@@ -123,6 +140,7 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
     ([[1], [0], [-1]], 10.0)
     """
     func = "neighbors"
+    check_choice(method, NEIGHBOR_METHODS, func, "method")
     q = as_float_array(query_pos_m, func, "query_pos_m", ndim_min=2, last=3)
     a = as_float_array(anchor_pos_m, func, "anchor_pos_m", ndim_min=2, last=3)
     check_positive(radius_m, func, "radius_m")
@@ -138,6 +156,15 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
     batch = q.shape[:-2]
     n_b = math.prod(batch)
     Q, M = q.shape[-2], a.shape[-2]
+    if method != "kdtree" and Q and M:
+        found = _grid_neighbors(q.reshape(-1, 3), a.reshape(-1, 3), n_b, Q, M,
+                                float(radius_m), exclude_self, max_neighbors, method, threads,
+                                func)
+        if found is not None:
+            idx, mask, dm = found
+            k = idx.shape[1]
+            return (idx.reshape(batch + (Q, k)), mask.reshape(batch + (Q, k)),
+                    dm.reshape(batch + (Q, k)))
     qf = q.reshape(n_b, Q, 3)
     af = a.reshape(n_b, M, 3)
     if n_b > 1:
@@ -178,6 +205,73 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
     idx, mask, dm = _pack(rows, cols, dist, n_q, max_neighbors)
     k = idx.shape[1]
     return idx.reshape(batch + (Q, k)), mask.reshape(batch + (Q, k)), dm.reshape(batch + (Q, k))
+
+
+def _grid_neighbors(q, a, n_b, Q, M, radius, exclude_self, max_neighbors, method, threads,
+                    func):
+    """The grid search of :func:`neighbors` on flat arrays; None if the map is too sparse."""
+    qrun = np.repeat(np.arange(n_b, dtype=np.int64), Q)
+    arun = np.repeat(np.arange(n_b, dtype=np.int64), M)
+    shape = _grid.grid_shape(q, a, qrun, arun, n_b, radius)
+    if method == "auto" and not _grid.grid_fits(q.shape[0] + a.shape[0], shape[-1]):
+        return None
+    offsets, cols, dist = _grid.grid_pairs(q, a, radius, exclude_self=exclude_self, qrun=qrun,
+                                           arun=arun, n_runs=n_b, shape=shape,
+                                           threads=threads, func=func)
+    if n_b > 1:   # flat anchor index -> index within the run
+        cols -= np.repeat(qrun, np.diff(offsets)) * M
+    return _grid.pad_rows(offsets, cols, dist, max_neighbors, threads, func)
+
+
+def neighbor_lists(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
+                   exclude_self: bool = False, method: str = "auto",
+                   threads: int | None = None):
+    """Anchors within ``radius_m`` of each query as compressed rows (no padding).
+
+    The same pairs, order and distances as :func:`neighbors` (single run), without the
+    ``(Q, K)`` padding: what a whole swarm needs at 10^6 UAVs, where the padded arrays of
+    the largest neighbourhood would cost more than the pairs themselves.
+
+    Parameters
+    ----------
+    query_pos_m : array_like, shape (Q, 3)
+    anchor_pos_m : array_like, shape (M, 3)
+    radius_m, exclude_self, method, threads
+        As :func:`neighbors`.
+
+    Returns
+    -------
+    offsets : ndarray of int64, shape (Q + 1,)
+        Row ``i`` is ``cols[offsets[i]:offsets[i + 1]]``.
+    cols : ndarray of int64, shape (nnz,)
+        Anchor indices, nearest first (ties by index).
+    dist_m : ndarray, shape (nnz,)
+        Distances (m).
+    """
+    func = "neighbor_lists"
+    check_choice(method, NEIGHBOR_METHODS, func, "method")
+    q = as_float_array(query_pos_m, func, "query_pos_m", ndim_min=2, last=3)
+    a = as_float_array(anchor_pos_m, func, "anchor_pos_m", ndim_min=2, last=3)
+    for name, x in (("query_pos_m", q), ("anchor_pos_m", a)):
+        if x.ndim != 2:
+            raise bad_param(func, name, "an array of shape (n, 3)", f"shape {x.shape}")
+    check_positive(radius_m, func, "radius_m")
+    if exclude_self and q.shape[0] != a.shape[0]:
+        raise InputError(f"The 'exclude_self' parameter of {func} needs as many queries as "
+                         f"anchors (the queries are the anchors). Got Q={q.shape[0]} and "
+                         f"M={a.shape[0]} instead.")
+    r = float(radius_m)
+    if method != "kdtree" and q.shape[0] and a.shape[0]:
+        z_q = np.zeros(q.shape[0], np.int64)
+        z_a = np.zeros(a.shape[0], np.int64)
+        shape = _grid.grid_shape(q, a, z_q, z_a, 1, r)
+        if method == "grid" or _grid.grid_fits(q.shape[0] + a.shape[0], shape[-1]):
+            return _grid.grid_pairs(q, a if a is not q else q, r, exclude_self=exclude_self,
+                                    shape=shape, threads=threads, func=func)
+    idx, mask, dm = neighbors(q, a, r, exclude_self=exclude_self, method="kdtree")
+    offsets = np.zeros(q.shape[0] + 1, np.int64)
+    np.cumsum(mask.sum(axis=1), out=offsets[1:])
+    return offsets, idx[mask], dm[mask]
 
 
 def neighbors_bruteforce(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,

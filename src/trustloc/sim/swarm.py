@@ -12,22 +12,29 @@ This is the library function behind ``trustloc bench --only swarm`` and the soak
 from __future__ import annotations
 
 import time
+from dataclasses import fields
 from typing import NamedTuple
 
 import numpy as np
 
+from .._threads import resolve_threads
 from .._validate import as_float_array, check_positive
 from ..errors import bad_param
 from ..estimators import estimate
 from ..estimators.magd import magd_init, magd_step
-from ..mobility.neighbors import neighbors, take_neighbors
+from ..mobility import _grid
+from ..mobility.neighbors import neighbor_lists
 from ..models.position import DEFAULT_POSITION, PositionErrorModel
 from ..models.ranging import DEFAULT_RANGING, RangingModel, measure_range
-from ..types import Links
+from ..types import Estimate, Links
 
 __all__ = ["SwarmFix", "localize_swarm"]
 
 SOLVERS = ("gn", "magd")
+
+#: UAVs per solve of :func:`localize_swarm` (bounds the padded link arrays: at K = 40
+#: neighbour slots about 90 MB per chunk)
+CHUNK = 65_536
 
 
 class SwarmFix(NamedTuple):
@@ -51,8 +58,8 @@ class SwarmFix(NamedTuple):
 
 def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state=None,
                    radius_m: float = 50.0, position_model: PositionErrorModel = DEFAULT_POSITION,
-                   ranging_model: RangingModel = DEFAULT_RANGING,
-                   timings: dict | None = None) -> SwarmFix:
+                   ranging_model: RangingModel = DEFAULT_RANGING, threads: int | None = None,
+                   chunk: int = CHUNK, timings: dict | None = None) -> SwarmFix:
     """One swarm time step: every UAV localises itself from its neighbours.
 
     Parameters
@@ -62,7 +69,7 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     rng : numpy.random.Generator
         Source of the broadcast-position errors and the RSSI noise.
     solver : {"gn", "magd"}
-        ``estimate(method="gn")`` on the padded neighbour links, or one ``magd_step`` from
+        ``estimate(method="gn")`` on each UAV's neighbour links, or one ``magd_step`` from
         ``state``.
     state : MAGDState, optional
         Tracker state for ``solver="magd"`` (a fresh one, ``magd_init(n)``, when omitted).
@@ -72,6 +79,12 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
         Draws each UAV's σ_p and its broadcast position p° (``eq:PosErr2``).
     ranging_model : RangingModel
         RSSI ranging model of the links (``eq:pathloss``).
+    threads : int, optional
+        Threads of the neighbour search, the link assembly and the solve (default
+        ``TRUSTLOC_THREADS`` or every core). The result does not depend on it.
+    chunk : int
+        UAVs per solve: the links are padded to the largest neighbourhood of a chunk, not
+        of the whole swarm, which bounds the memory. The result does not depend on it.
     timings : dict, optional
         Filled with the seconds spent in ``neighbors`` (search), ``links`` (broadcast
         positions, ranges, padded link arrays) and ``solve``.
@@ -80,36 +93,90 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     -------
     SwarmFix
         ``(estimate, state, n_links)``.
+
+    Notes
+    -----
+    The random draws are, in order: σ_p of every UAV, its broadcast error, then the RSSI
+    noise of every link in (UAV, nearest-first) order — the same sequence whatever
+    ``threads`` and ``chunk`` are, so a seeded step is reproducible bit for bit.
+    Neighbours come from :func:`~trustloc.mobility.neighbors.neighbor_lists` (a compiled
+    cell grid; a k-d tree for very sparse maps).
     """
     func = "localize_swarm"
     if solver not in SOLVERS:
-        raise bad_param(func, "solver", f"one of {SOLVERS}", repr(solver))
+        raise bad_param(func, "solver", f"one of {SOLVERS}", solver)
     pos = as_float_array(pos_m, func, "pos_m", ndim_min=2, last=3)
     if pos.ndim != 2:
         raise bad_param(func, "pos_m", "an array of shape (n, 3)", f"shape {pos.shape}")
     check_positive(radius_m, func, "radius_m")
+    check_positive(chunk, func, "chunk", integer=True)
+    resolve_threads(threads, func)
     t = timings if timings is not None else {}
-    t0 = time.perf_counter()
-    idx, mask, dist = neighbors(pos, pos, radius_m, exclude_self=True)
-    t1 = time.perf_counter()
     n = pos.shape[0]
+    t0 = time.perf_counter()
+    offsets, cols, dist = neighbor_lists(pos, pos, radius_m, exclude_self=True,
+                                         threads=threads)
+    t1 = time.perf_counter()
     sigma_p = position_model.sample_sigma((n,), rng)
     broadcast = position_model.perturb(pos, sigma_p, rng)       # each UAV's own p°
-    anchors = take_neighbors(broadcast, idx)                    # (n, K, 3)
-    # RSSI ranges on the real links only (the padded slots are about half of n x K)
-    ranges = np.zeros(mask.shape)
-    ranges[mask] = measure_range(dist[mask], rng, ranging_model)
-    t2 = time.perf_counter()
-    new_state = None
-    if solver == "gn":
-        est = estimate(anchors, ranges, method="gn", mask=mask)
-    else:
-        links = Links.create(anchors, ranges, take_neighbors(sigma_p, idx), mask, idx)
+    # RSSI ranges on the real links only, in CSR order
+    ranges = measure_range(dist, rng, ranging_model)
+    del dist
+    if solver == "magd":
+        feats = np.concatenate([broadcast, sigma_p[:, None]], axis=1)   # p° and σ_p
         if state is None:
             state = magd_init(n)
-        est, new_state = magd_step(state, links)
+    else:
+        feats = broadcast
+    t_links = time.perf_counter() - t1
+    t_solve = 0.0
+    pos_out = np.empty((n, 3))
+    status = np.empty(n, np.int8)
+    iters = np.empty(n, np.int64)
+    cost = np.empty(n)
+    parts = []
+    for lo in range(0, n, int(chunk)):
+        hi = min(lo + int(chunk), n)
+        ta = time.perf_counter()
+        idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, lo, hi, threads,
+                                             func)
+        mask = idx >= 0
+        tb = time.perf_counter()
+        if solver == "gn":
+            est = estimate(pts, rng_c, method="gn", mask=mask, threads=threads)
+        else:
+            links = Links.create(pts[..., :3], rng_c, pts[..., 3], mask, idx)
+            est, new = magd_step(_rows(state, lo, hi), links, threads=threads)
+            parts.append(new)
+        tc = time.perf_counter()
+        t_links += tb - ta
+        t_solve += tc - tb
+        pos_out[lo:hi] = est.position_m
+        status[lo:hi] = est.status
+        iters[lo:hi] = est.iterations
+        cost[lo:hi] = est.cost
     t3 = time.perf_counter()
+    new_state = None
+    if solver == "magd":
+        new_state = parts[0] if len(parts) == 1 else _concat(parts) if parts else magd_init(0)
+        t_solve += time.perf_counter() - t3
     t["neighbors"] = t1 - t0
-    t["links"] = t2 - t1
-    t["solve"] = t3 - t2
-    return SwarmFix(est, new_state, int(mask.sum()))
+    t["links"] = t_links
+    t["solve"] = t_solve
+    out = Estimate(position_m=pos_out, status=status, iterations=iters, cost=cost,
+                   method="gn" if solver == "gn" else "magd")
+    return SwarmFix(out, new_state, int(offsets[-1]))
+
+
+def _rows(state, lo: int, hi: int):
+    """Rows ``lo..hi-1`` of a batched state (views)."""
+    if lo == 0 and hi == state.position_m.shape[0]:
+        return state
+    return type(state)(**{f.name: getattr(state, f.name)[lo:hi] for f in fields(state)})
+
+
+def _concat(states):
+    """States of consecutive row ranges joined into one."""
+    first = states[0]
+    return type(first)(**{f.name: np.concatenate([getattr(s, f.name) for s in states])
+                          for f in fields(first)})
