@@ -38,7 +38,7 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
     from ..experiments import get
 
     exps = {eid: get(eid) for eid in ids}
-    tables = [load_toml(f) for f in files or ()]
+    tables = [f if isinstance(f, dict) else load_toml(f) for f in files or ()]
     set_pairs = [parse_set(s) for s in sets or ()]
     configs = {}
     if strict:
