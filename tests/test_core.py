@@ -134,7 +134,7 @@ def _one_error_line(capsys) -> str:
 @pytest.mark.parametrize("where", ["file", "below-a-file"])
 def test_cli_out_that_is_not_a_directory_one_line(tmp_path, capsys, where):
     # used to escape as a NotADirectoryError / FileExistsError traceback
-    import trustloc.experiments._testing  # noqa: F401  (registers "selftest-sweep")
+    import _exp_fixture  # noqa: F401  (registers "selftest-sweep")
 
     f = tmp_path / "afile"
     f.write_text("x")
@@ -150,7 +150,7 @@ def test_cli_out_without_permission_one_line(tmp_path, capsys, monkeypatch):
     # (simulated: the tests may run as root, who may write anywhere)
     import pathlib
 
-    import trustloc.experiments._testing  # noqa: F401
+    import _exp_fixture  # noqa: F401
 
     real_mkdir = pathlib.Path.mkdir
 
@@ -185,7 +185,7 @@ def test_cli_usage_errors_one_line_exit_1(argv, capsys):
 
 
 def test_cli_reproduce_only_with_an_unknown_id_runs_nothing(tmp_path, capsys):
-    import trustloc.experiments._testing  # noqa: F401
+    import _exp_fixture  # noqa: F401
 
     assert main(["reproduce", "--only", "selftest-sweep", "no-such-id", "--quick", "--out",
                  str(tmp_path), "--workers", "1", "--quiet", "--no-plot"]) == 1
@@ -195,7 +195,7 @@ def test_cli_reproduce_only_with_an_unknown_id_runs_nothing(tmp_path, capsys):
 
 
 def test_cli_reproduce_only_runs_a_repeated_id_once(tmp_path, capsys, monkeypatch):
-    import trustloc.experiments._testing as selftest
+    import _exp_fixture as selftest
 
     monkeypatch.setenv(selftest.SelfTestSweep.sleep_env, "0")
     assert main(["reproduce", "--only", "selftest-sweep", "selftest-sweep", "--quick",

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import _exp_fixture as selftest  # registers "selftest-sweep" (tests/_exp_fixture.py)
 import pytest
 
-import trustloc.experiments._testing as selftest  # registers "selftest-sweep"
 from trustloc.cli import main as cli_main
 from trustloc.errors import ConfigError
 from trustloc.runner import Executor, run_experiment

@@ -9,9 +9,9 @@ import sys
 import time
 from pathlib import Path
 
+import _exp_fixture as selftest  # registers "selftest-sweep" (tests/_exp_fixture.py)
 import pytest
 
-import trustloc.experiments._testing as selftest  # registers "selftest-sweep"
 from trustloc.errors import StoreError
 from trustloc.runner import run_experiment
 from trustloc.runner.store import CellStore
@@ -61,7 +61,7 @@ def _session_pids(sid: int) -> list[int]:
 
 
 def _start_sweep(out: Path, workers: int, sleep_s: float) -> subprocess.Popen:
-    code = ("import sys, trustloc.experiments._testing; from trustloc.cli import main; "
+    code = ("import sys, _exp_fixture; from trustloc.cli import main; "
             f"sys.exit(main(['run', {EXP!r}, '--out', {str(out)!r}, '--workers', "
             f"'{workers}', '--quiet', '--no-plot']))")
     env = dict(os.environ)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import _exp_fixture as selftest  # registers "selftest-sweep" (tests/_exp_fixture.py)
 import numpy as np
 import pytest
 
-import trustloc.experiments._testing as selftest  # registers "selftest-sweep"
 from trustloc.errors import ConfigError
 from trustloc.experiments import all_experiments, get
 from trustloc.runner import Executor, RunResult, load_results, run_experiment
@@ -113,10 +113,10 @@ def test_dumps_rejects_unknown_objects():
 
 # -- executor options -------------------------------------------------------------------------
 @pytest.mark.parametrize("kw, match", [
-    ({"backend": "spark"}, "'--backend' option must be one of"),
-    ({"workers": 0}, "'--workers' option must be an integer >= 1"),
-    ({"workers": 1.5}, "'--workers' option must be an integer >= 1"),
-    ({"scheduler": "tcp://127.0.0.1:8786"}, "needs '--backend dask'"),
+    ({"backend": "spark"}, "'backend' parameter of Executor must be one of"),
+    ({"workers": 0}, "'workers' parameter of Executor must be an integer >= 1"),
+    ({"workers": 1.5}, "'workers' parameter of Executor must be an integer >= 1"),
+    ({"scheduler": "tcp://127.0.0.1:8786"}, "needs backend='dask'"),
 ])
 def test_executor_rejects_bad_options(kw, match):
     with pytest.raises(ConfigError, match=match):
@@ -132,19 +132,21 @@ def test_executor_defaults_to_all_usable_cores():
 
 @pytest.mark.parametrize("seed", [-1, 1.5, True, "0"])
 def test_run_experiment_rejects_bad_seed(seed, tmp_path):
-    with pytest.raises(ConfigError, match="'--seed' option must be a non-negative integer"):
+    # a library error in library words (no CLI option names)
+    with pytest.raises(ConfigError, match="'seed' parameter of run_experiment must be a "
+                                          "non-negative integer"):
         run_experiment(EXP, seed=seed, out=tmp_path, quiet=True)
 
 
 def test_private_experiment_is_not_discovered_but_registered_on_import():
-    # "_testing" is skipped by discovery; importing it (done above) registers it
+    # tests/_exp_fixture.py is not in the package; importing it (done above) registers it
     assert EXP in all_experiments()
     assert get(EXP).id == EXP
 
 
 def test_worker_task_imports_the_experiment_module():
     idx, rows = _run_cell_task(EXP, 2, {"loc": 0.0, "block": 2, "n": 2}, 0,
-                               "trustloc.experiments._testing")
+                               "_exp_fixture")
     assert idx == 2 and len(rows) == 2
     exp = get(EXP)
     expect = exp.run_cell({"loc": 0.0, "block": 2, "n": 2}, cell_rng(0, EXP, 2))
@@ -165,7 +167,37 @@ def test_run_writes_layout_and_load_results_round_trips(tmp_path):
     # cell order, not completion order; floats survive the CSV exactly (repr)
     assert [r["cell"] for r in rows] == sorted(r["cell"] for r in rows)
     assert [r["value"] for r in rows] == [r["value"] for r in res.rows]
-    assert rows[0]["ok"] in ("True", "False")
+    # column types come from results.schema.json: booleans read back as booleans
+    assert {type(r["ok"]) for r in rows} == {bool}
+    assert [r["ok"] for r in rows] == [r["ok"] for r in res.rows]
+    assert all(type(r["tag"]) is int and type(r["value"]) is float for r in rows)
+
+
+def test_load_results_types_come_from_the_schema(tmp_path):
+    """A text column of digits stays text, a missing cell is None, and a folder without a
+    schema (an older run) is read by guessing."""
+    import json
+
+    from trustloc.runner.sweep import SCHEMA_NAME, _rows_to_csv, _schema_json, column_types
+
+    rows = [{"label": "007", "x": 1, "y": 0.5, "flag": True},
+            {"label": "abc", "x": 2.5, "flag": False, "extra": "e"}]
+    assert column_types(rows) == {"label": "str", "x": "float", "y": "float",
+                                  "flag": "bool", "extra": "str"}
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "results.csv").write_text(_rows_to_csv(rows), encoding="utf-8")
+    (d / "summary.json").write_text("{}", encoding="utf-8")
+    (d / SCHEMA_NAME).write_text(_schema_json(rows), encoding="utf-8")
+    back, _ = load_results(d)
+    assert back[0] == {"label": "007", "x": 1.0, "y": 0.5, "flag": True, "extra": None}
+    assert back[1] == {"label": "abc", "x": 2.5, "y": None, "flag": False, "extra": "e"}
+    (d / SCHEMA_NAME).unlink()
+    legacy, _ = load_results(d)
+    assert legacy[0]["label"] == 7 and legacy[0]["flag"] == "True"      # the old guessing
+    (d / SCHEMA_NAME).write_text(json.dumps({"columns": {"x": "complex"}}), encoding="utf-8")
+    with pytest.raises(ConfigError, match="results schema"):
+        load_results(d)
 
 
 def test_results_depend_on_the_root_seed(tmp_path):
@@ -224,7 +256,7 @@ def test_worker_imports_only_the_experiment_module():
     code = ("from trustloc.runner.sweep import _run_cell_task; "
             "from trustloc.experiments import registry; "
             "i, rows = _run_cell_task('selftest-sweep', 1, {'loc': 0.0, 'block': 1, 'n': 2}, "
-            "0, 'trustloc.experiments._testing'); "
+            "0, '_exp_fixture'); "
             "print(registry._LOADED, i, len(rows))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, selftest.SelfTestSweep.sleep_env: "0"})

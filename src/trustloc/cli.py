@@ -30,6 +30,26 @@ class _Parser(argparse.ArgumentParser):
 COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate", "calibrate")
 
 
+#: library parameters the run options set, and the option a CLI user typed for each: the
+#: library's errors name parameters, the CLI's name options (:func:`_cli_words`)
+_OPTION_WORDS = (
+    ("'seed' parameter of run_experiment", "'--seed' option"),
+    ("'out' parameter of run_experiment", "'--out' option"),
+    ("'config_files' and 'sets' parameters of run_experiment", "'--config'/'--set' options"),
+    ("'workers' parameter of Executor", "'--workers' option"),
+    ("'backend' parameter of Executor", "'--backend' option"),
+    ("'scheduler' parameter of Executor", "'--scheduler' option"),
+    ("backend='dask'", "'--backend dask'"),
+)
+
+
+def _cli_words(message: str) -> str:
+    """A library error message with the run options' parameters named as CLI options."""
+    for lib, opt in _OPTION_WORDS:
+        message = message.replace(lib, opt)
+    return message
+
+
 def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="same curves with fewer Monte-Carlo repetitions (seconds)")
@@ -237,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     except (TrustlocError, OSError) as exc:  # OSError: missing file, folder, permission, ...
-        print(f"trustloc: error: {exc}", file=sys.stderr)
+        print(f"trustloc: error: {_cli_words(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("trustloc: interrupted; finished cells are kept, rerun to resume", file=sys.stderr)

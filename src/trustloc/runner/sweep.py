@@ -133,13 +133,14 @@ class Executor:
     def __init__(self, backend: str = "local", workers: int | None = None,
                  scheduler: str | None = None, connect_timeout_s: float = 20.0):
         if backend not in BACKENDS:
-            raise ConfigError(f"The '--backend' option must be one of {list(BACKENDS)}. "
-                              f"Got {backend!r} instead.")
+            raise ConfigError(f"The 'backend' parameter of Executor must be one of "
+                              f"{list(BACKENDS)}. Got {backend!r} instead.")
         if workers is not None and (not isinstance(workers, int) or workers < 1):
-            raise ConfigError(f"The '--workers' option must be an integer >= 1. "
+            raise ConfigError(f"The 'workers' parameter of Executor must be an integer >= 1. "
                               f"Got {workers!r} instead.")
         if scheduler is not None and backend != "dask":
-            raise ConfigError("The '--scheduler' option needs '--backend dask'.")
+            raise ConfigError(f"The 'scheduler' parameter of Executor needs backend='dask'. "
+                              f"Got backend={backend!r} instead.")
         self.backend = backend
         self.workers = workers or default_workers()
         self.scheduler = scheduler
@@ -187,7 +188,8 @@ class Executor:
                     self._client = Client(self.scheduler, timeout=self.connect_timeout_s)
                 except (OSError, TimeoutError) as exc:
                     raise ConfigError(
-                        f"The '--scheduler' option must be the address of a running Dask "
+                        f"The 'scheduler' parameter of Executor must be the address of a "
+                        f"running Dask "
                         f"scheduler. Got {self.scheduler!r} instead, which did not answer "
                         f"within {self.connect_timeout_s:g} s ({type(exc).__name__}).") \
                         from None
@@ -232,6 +234,76 @@ class Executor:
                 yield f.result()
         finally:
             self._client.cancel([f for f in futs if not f.done()])
+
+
+#: the file beside ``results.csv`` that gives each column's type (written by run_experiment)
+SCHEMA_NAME = "results.schema.json"
+#: column types of the schema; a cell left empty (a row without that column) reads as None
+COLUMN_TYPES = ("int", "float", "bool", "str")
+
+
+def _value_type(v) -> str | None:
+    if v is None:
+        return None
+    if isinstance(v, (bool, np.bool_)):
+        return "bool"
+    if isinstance(v, (int, np.integer)):
+        return "int"
+    if isinstance(v, (float, np.floating)):
+        return "float"
+    return "str"
+
+
+def column_types(rows: list[dict]) -> dict[str, str]:
+    """The type of every column of ``rows``, from the values themselves (not their text).
+
+    A column holding ints and floats is ``"float"``; a column mixing numbers or booleans
+    with text, or holding only None, is ``"str"``.
+    """
+    kinds: dict[str, set] = {}
+    for r in rows:
+        for k, v in r.items():
+            t = _value_type(v)
+            kinds.setdefault(k, set())
+            if t is not None:
+                kinds[k].add(t)
+    out = {}
+    for k, ts in kinds.items():
+        if len(ts) == 1:
+            out[k] = next(iter(ts))
+        elif ts == {"int", "float"}:
+            out[k] = "float"
+        else:
+            out[k] = "str"
+    return out
+
+
+def _schema_json(rows: list[dict]) -> str:
+    return json.dumps({"format": "trustloc results schema", "version": 1,
+                       "columns": column_types(rows)}, indent=2) + "\n"
+
+
+def _parse_cell(text: str, kind: str):
+    if text == "":
+        return None
+    if kind == "int":
+        return int(text)
+    if kind == "float":
+        return float(text)
+    if kind == "bool":
+        return text == "True"
+    return text
+
+
+def _guess_cell(v: str):
+    """Type of a cell of a results.csv written without a schema (older runs): guessed."""
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return v
 
 
 def _rows_to_csv(rows: list[dict]) -> str:
@@ -332,15 +404,16 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     from ..experiments import get
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"The '--seed' option must be a non-negative integer. "
-                          f"Got {seed!r} instead.")
+        raise ConfigError(f"The 'seed' parameter of run_experiment must be a non-negative "
+                          f"integer. Got {seed!r} instead.")
     exp = get(exp_id)
     module = type(exp).__module__
     if exp.config_class is not None and config is None:
         config = exp.config(quick=quick, files=config_files, sets=sets)
     elif exp.config_class is None and (config_files or sets):
-        raise ConfigError(f"experiment {exp_id!r} has no configuration tree; "
-                          f"--config/--set cannot apply")
+        raise ConfigError(f"The 'config_files' and 'sets' parameters of run_experiment need "
+                          f"an experiment with a configuration tree. Got experiment "
+                          f"{exp_id!r}, which has none, instead.")
     # recorded data: found, or the fall back reported (and refused by --require-data) before
     # anything is written
     from ..data import check_needs
@@ -359,7 +432,8 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:  # a file, a folder below a file, no permission, ...
-        raise ConfigError(f"The '--out' option must be a directory that can be written. Got "
+        raise ConfigError(f"The 'out' parameter of run_experiment must be a directory that "
+                          f"can be written. Got "
                           f"{str(out)!r} instead ({exc.strerror or exc}: "
                           f"{exc.filename or out_dir}).") from None
     store = CellStore(out_dir)
@@ -425,6 +499,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
             full["effective_config"] = to_dict(config)
             atomic_write_text(out_dir / "config.toml", to_toml(config))
         atomic_write_text(out_dir / "results.csv", _rows_to_csv(rows))
+        atomic_write_text(out_dir / SCHEMA_NAME, _schema_json(rows))
         atomic_write_text(out_dir / "summary.json", json.dumps(json.loads(dumps(full)), indent=2))
         figures: list[Path] = []
         if plot:
@@ -437,20 +512,33 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
 
 
 def load_results(out_dir: str | os.PathLike) -> tuple[list[dict], dict]:
-    """Load ``results.csv`` (as a list of dicts with numbers parsed) and ``summary.json``."""
+    """Load ``results.csv`` and ``summary.json`` of a run folder.
+
+    Column types come from ``results.schema.json`` written beside the CSV (``int``,
+    ``float``, ``bool``, ``str``; an empty cell — a row without that column — is None), so
+    a text column that happens to hold digits stays text. A folder written before the
+    schema existed is read by guessing each cell (int, else float, else text).
+
+    Returns
+    -------
+    rows : list of dict
+    summary : dict
+    """
     out_dir = Path(out_dir)
+    schema_path = out_dir / SCHEMA_NAME
+    types = None
+    if schema_path.is_file():
+        schema = json.loads(schema_path.read_text(encoding="utf-8"))
+        types = schema.get("columns") if isinstance(schema, dict) else None
+        if not isinstance(types, dict) or any(t not in COLUMN_TYPES for t in types.values()):
+            raise ConfigError(f"The results schema {schema_path} must map every column to one "
+                              f"of {list(COLUMN_TYPES)}. Got {types!r} instead.")
     with open(out_dir / "results.csv", newline="", encoding="utf-8") as fh:
         rows = []
         for r in csv.DictReader(fh):
-            parsed = {}
-            for k, v in r.items():
-                try:
-                    parsed[k] = int(v)
-                except ValueError:
-                    try:
-                        parsed[k] = float(v)
-                    except ValueError:
-                        parsed[k] = v
-            rows.append(parsed)
+            if types is None:
+                rows.append({k: _guess_cell(v) for k, v in r.items()})
+            else:
+                rows.append({k: _parse_cell(v, types.get(k, "str")) for k, v in r.items()})
     summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
     return rows, summary
