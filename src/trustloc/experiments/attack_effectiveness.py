@@ -77,7 +77,7 @@ def detector_factory(name: str):
 
 
 def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng,
-                      world=None, factories=None):
+                      world=None, factories=None, *, evaluated: bool = False):
     """Simulate the attack rows x detector columns; per-run mean errors and flag counts.
 
     Returns
@@ -87,6 +87,9 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
     counts : dict detector -> ConfusionCounts of (R,) arrays, summed over runs, steps and
         links
     share : (R,) realised falsified-link share
+    counts_evaluated : dict detector -> ConfusionCounts of (R,) arrays over the steps
+        t >= 1 only (those a detector holding a previous estimate can evaluate); returned
+        only with ``evaluated=True``
     """
     from ..sim.security import simulate_security
 
@@ -97,6 +100,9 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
     err = {d: np.nanmean(res.error_m[d], axis=-1) for d in detectors}
     rmse = {d: np.sqrt(np.nanmean(res.error_m[d] ** 2, axis=-1)) for d in detectors}
     counts = {d: res.counts[d].total(axis=1) for d in detectors}
+    if evaluated:
+        ev = {d: res.counts[d][:, 1:].total(axis=1) for d in detectors}
+        return err, rmse, counts, res.falsified_share, ev
     return err, rmse, counts, res.falsified_share
 
 
@@ -175,8 +181,8 @@ def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, 
     values = [0.0] + [float(v) for v in grid]
     attacks = {f"{v:g}": attack_config(mode, v, strategy=strategy, rate=rate, base=base_attack)
                for v in values}
-    err, _, counts, share = run_security_rows(scn, attacks, list(detectors), n_runs, rng,
-                                              factories=factories)
+    err, _, counts, share, ev = run_security_rows(scn, attacks, list(detectors), n_runs, rng,
+                                                  factories=factories, evaluated=True)
     # a run without any finite estimate (e.g. a target that never has 4 anchors in range)
     # is dropped from every row and detector of the block, keeping the differences paired
     valid = np.all([np.all(np.isfinite(err[d]), axis=0) for d in detectors], axis=0)
@@ -190,7 +196,8 @@ def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, 
                    "err_sum": float(np.sum(e[i])), "err_sq_sum": float(np.sum(e[i] ** 2)),
                    "diff_sum": float(np.sum(diff[i])),
                    "diff_sq_sum": float(np.sum(diff[i] ** 2)),
-                   **counts[d][i].as_row(), "share": float(share[i])}
+                   **counts[d][i].as_row(), **ev[d][i].as_row("eval_"),
+                   "share": float(share[i])}
             if extra:
                 row.update(extra)
             out.append(row)
@@ -202,7 +209,7 @@ def curve_summary(rows, mode, detector):
     sel = [r for r in rows if r["mode"] == mode and r["detector"] == detector]
     values = sorted({r["a_t"] for r in sel})
     out = {"a_t": values, "error_m": [], "effectiveness_m": [], "effectiveness_se_m": [],
-           "p_d": [], "p_f": []}
+           "p_d": [], "p_f": [], "p_d_evaluated": []}
     for v in values:
         rr = [r for r in sel if r["a_t"] == v]
         m, _ = pooled_mean_se(rr, "err_sum", "err_sq_sum")
@@ -213,6 +220,9 @@ def curve_summary(rows, mode, detector):
         out["effectiveness_se_m"].append(se)
         out["p_d"].append(p_d)
         out["p_f"].append(p_f)
+        ev = (ConfusionCounts.sum_rows(rr, prefix="eval_") if all("eval_tp" in r for r in rr)
+              else None)
+        out["p_d_evaluated"].append(ev.rates()[0] if ev is not None else float("nan"))
     return out
 
 
@@ -278,6 +288,13 @@ class AttackEffectiveness(Experiment):
                 "error_no_detection_m": no_ad["error_m"],
                 "error_tad_m": tad["error_m"],
                 "p_d_tad": tad["p_d"], "p_f_tad": tad["p_f"],
+                # P_d over the attacked steps TAD evaluates (t >= 1: at t = 0 no previous
+                # estimate exists), and the paper's model E_d = E (1 − P_d)
+                # (eq:atkeffectivesness1) from the measured E and that P_d
+                "p_d_tad_evaluated": tad["p_d_evaluated"],
+                "e_d_model_m": [float(a * (1.0 - b)) if np.isfinite(b) else float("nan")
+                                for a, b in zip(no_ad["effectiveness_m"],
+                                                tad["p_d_evaluated"])],
                 "e_d_relative_growth_last_step": float(last),
                 "e_relative_growth_last_step": float(last_e),
                 "e_d_converging": bool(last < 0.1),
@@ -306,6 +323,9 @@ class AttackEffectiveness(Experiment):
                 y = np.asarray(s[f"{key}_m"][1:])
                 se = np.asarray(s[f"{key}_se_m"][1:])
                 ax.errorbar(x, y, yerr=2 * se, label=f"{lab} ± 2 SE", **style.series(i + 1))
+            if "e_d_model_m" in s:
+                ax.plot(x, s["e_d_model_m"][1:], color="0.35", ls="--", lw=1.2, marker="none",
+                        label="paper's model E (1 − P_d)")
             ax.set_xscale("log")
             ax.set_xticks(x)
             ax.set_xticklabels([f"{v:g}" for v in x])
