@@ -27,6 +27,7 @@ import numpy as np
 
 from ..attacks import REPUTATION_LIES, TAB_SETUP2, AttackConfig
 from ..config import Config, param
+from ..detectors.rp import RPParams
 from ..sim.security import NOISE_SCENARIOS, StalkingScenario
 from .base import Experiment, Row
 from .registry import register
@@ -55,6 +56,8 @@ class ReputationPropagationConfig(Config):
     noise_scenarios: tuple[str, ...] = param(NOISE_SCENARIOS, item_choices=NOISE_SCENARIOS,
                                              doc="'paper' and the log10 noise-sensitivity "
                                                  "scenario (at the first share)")
+    rp: RPParams = param(default_factory=RPParams,
+                         doc="reputation propagation and the TAD of every localiser")
     runs: int = param(25, ge=1, doc="runs per block (paper: 100 runs)")
     blocks: int = param(4, ge=1, doc="blocks (cells) per share")
 
@@ -87,7 +90,8 @@ class ReputationPropagation(Experiment):
         st = replace(st, base=replace(st.base, ranging=scenario_ranging(noise,
                                                                         st.base.ranging)))
         res = simulate_stalking(st, config.attack, int(config.runs), rng,
-                                extra_lies=config.extra_lies if noise == "paper" else ())
+                                extra_lies=config.extra_lies if noise == "paper" else (),
+                                rp=config.rp)
         rows: list[Row] = []
         tag = dict(malicious_share=float(cell["malicious_share"]), block=int(cell["block"]),
                    noise=noise)

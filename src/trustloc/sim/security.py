@@ -571,8 +571,12 @@ def _upload(uploaders, links, shape, min_seen, up_id, lies, malicious, cloud_h, 
 
 def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
                       rng: np.random.Generator, *, tad: TADParams | None = None,
-                      rp_kw: dict | None = None, extra_lies: tuple = ()) -> StalkingResult:
+                      rp_kw: dict | None = None, extra_lies: tuple = (),
+                      rp=None) -> StalkingResult:
     """Victim errors for no attack, no detection, TAD, TAD+RP, TAD+RP under lies.
+
+    ``rp``: a :class:`~trustloc.detectors.rp.RPParams` (its ``tad`` is the TAD of every
+    localiser); overrides ``tad`` and ``rp_kw``.
 
     ``extra_lies``: further :func:`~trustloc.attacks.falsify_reputations` lies, each run as
     one more victim ``"tad_rp_falsified_reputation:<lie>"`` on the same world (the default
@@ -586,6 +590,8 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     """
     from ..detectors.rp import RPParams
 
+    if rp is not None:
+        tad = rp.tad
     tad = tad if tad is not None else TADParams()
     world_rng, attack_rng = rng.spawn(2)
     w, up_id, lies, scn = make_stalking_world(st, n_runs, world_rng)
@@ -596,7 +602,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     none_sched = np.zeros_like(sched)
     held = ManipulationOffsets(attack)
     cloud_h, cloud_f = ReputationCloud(), ReputationCloud()
-    rp = RPParams(tad=tad, **(rp_kw or {}))
+    rp = rp if rp is not None else RPParams(tad=tad, **(rp_kw or {}))
     victims = {
         "no_attack": (_localizer(Detector(), n, scn.magd, scn.ranging), False),
         "no_detection": (_localizer(Detector(), n, scn.magd, scn.ranging), True),
