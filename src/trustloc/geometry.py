@@ -89,12 +89,12 @@ def sample_sphere(radius_m: float, n: int, rng: np.random.Generator, *, batch=()
     rng : numpy.random.Generator
     batch : int or tuple of int
         Leading batch shape.
-    center_m : array_like, shape (3,) or (*batch, 3), optional
+    center_m : array_like, shape (3,) or ``(*batch, 3)``, optional
         Ball centre (default the origin).
 
     Returns
     -------
-    points_m : ndarray, shape (*batch, n, 3)
+    points_m : ndarray, shape ``(*batch, n, 3)``
     """
     func = "sample_sphere"
     check_positive(radius_m, func, "radius_m")
@@ -138,12 +138,12 @@ def sample_spherical_cap(r_z_m: float, n: int, rng: np.random.Generator, *,
         ``[±R_x] × [±R_y] × [±R_z]`` with ``R_x = R_y = √((d_max² − R_z²)/2)``;
         ``"slab"``: uniform in the ball of radius d_max with ``|Δz| ≤ R_z``.
     batch : int or tuple of int
-    center_m : array_like, shape (3,) or (*batch, 3), optional
+    center_m : array_like, shape (3,) or ``(*batch, 3)``, optional
         The target position (default the origin).
 
     Returns
     -------
-    points_m : ndarray, shape (*batch, n, 3)
+    points_m : ndarray, shape ``(*batch, n, 3)``
     """
     func = "sample_spherical_cap"
     check_positive(r_z_m, func, "r_z_m")
@@ -188,7 +188,7 @@ def sample_box(n: int, rng: np.random.Generator, *, box_m=(300.0, 300.0, 10.0), 
 
     Returns
     -------
-    points_m : ndarray, shape (*batch, n, 3)
+    points_m : ndarray, shape ``(*batch, n, 3)``
     """
     func = "sample_box"
     box = as_float_array(box_m, func, "box_m", ndim_min=1, last=3, nonneg=True)

@@ -539,6 +539,18 @@ def write_report(out_dir, ids=None, *, timings: dict | None = None,
     return path
 
 
+def _other_json(out_dir: Path) -> dict:
+    """``{stem: object}`` of the folder's ``*.json`` files (``meta.json`` as ``_meta``)."""
+    found = {}
+    for p in sorted(out_dir.glob("*.json")):
+        obj = _load_summary(p)
+        if isinstance(obj, dict):
+            found["_meta" if p.stem == "meta" else p.stem] = obj
+    if not found:
+        raise OSError(f"no summary.json in {out_dir}")
+    return found
+
+
 def write_output_page(out_dir, *, title: str | None = None, description: str | None = None,
                       name: str = "report.html") -> Path:
     """A page for one output folder: its ``summary.json`` and figures, self-contained.
@@ -549,7 +561,9 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
     Parameters
     ----------
     out_dir : str or Path
-        The folder. Must contain ``summary.json`` (a JSON object); every ``*.png`` in it is
+        The folder. Should contain ``summary.json`` (a JSON object); without one, its other
+        ``*.json`` objects are shown instead (``metrics.json`` as ``metrics.*``, ``meta.json``
+        as the run facts, as ``trustloc localize`` writes them). Every ``*.png`` in it is
         embedded, in name order. ``summary["_meta"]`` (title, quick, seed, versions) and
         ``summary["effective_config"]`` are shown at the end when present.
     title : str, optional
@@ -574,7 +588,10 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
     out_dir = Path(out_dir)
     sp = out_dir / "summary.json"
     try:
-        summary = _load_summary(sp)
+        if not sp.exists() and out_dir.is_dir():
+            summary = _other_json(out_dir)
+        else:
+            summary = _load_summary(sp)
     except OSError:
         raise InputError(f"The 'out_dir' parameter of write_output_page must be a folder with a "
                          f"summary.json. Got {str(out_dir)!r} instead, which has none.") from None
@@ -596,8 +613,7 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
     parts += ["<h2>Key numbers</h2>", _kv_table(numbers), "<h2>Figures</h2>",
               _figures_html(out_dir, ".")]
     parts.append("<section id='run'><h2>The run</h2>")
-    parts.append(_kv_table([(f"_meta.{k}", v) for k, v in meta.items()]
-                           + sorted(run_environment().items())))
+    parts.append(_kv_table(_flatten(meta, "_meta") + sorted(run_environment().items())))
     cfg = _effective_config(summary)
     if isinstance(cfg, dict):
         parts.append("<h3>Effective configuration</h3>" + _kv_table(_flatten(cfg)))
