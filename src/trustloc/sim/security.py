@@ -395,6 +395,8 @@ class SecurityResult:
     n_links : (B, T) anchors in range of the target
     falsified_share : (n_attacks,) share of falsified links (the realised p_a)
     motion : str, the target motion used
+    run_counts : dict detector -> ConfusionCounts of (n_attacks, B) int arrays, summed over
+        steps and links: the same flags per run (for standard errors over runs)
     """
 
     attacks: list
@@ -404,6 +406,7 @@ class SecurityResult:
     n_links: np.ndarray
     falsified_share: np.ndarray
     motion: str = ""
+    run_counts: dict = field(default_factory=dict)
 
 
 def _broadcast(world: World, t: int, attack: AttackConfig, active_t, rng, held=None):
@@ -477,22 +480,27 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
                       np.concatenate(sig_rows), np.tile(m, (R, 1)), np.tile(ids, (R, 1)),
                       np.concatenate(flag_rows)))
     truth = w.target_m[:, :, 0, :]                                   # (T, B, 3)
-    error, counts = {}, {}
+    error, counts, run_counts = {}, {}, {}
     for dname, factory in detectors.items():
         loop = _localizer(factory(), n, scn.magd, scn.ranging)
         err = np.full((R * B, T), np.nan)
         cnt = ConfusionCounts.zeros((R, T))
+        per_run = ConfusionCounts.zeros((R, B))
         for t, (pos, rl, sg, m, ids, fl) in enumerate(steps):
             est = loop.update(pos, rl, sg, m, ids)
             err[:, t] = np.linalg.norm(est.position_m - np.tile(truth[t], (R, 1)), axis=-1)
             f = (np.asarray(loop.flags, bool) & m).reshape(R, B, -1)
-            c = detection_counts(f, fl.reshape(R, B, -1), m.reshape(R, B, -1), axis=(1, 2))
+            c_run = detection_counts(f, fl.reshape(R, B, -1), m.reshape(R, B, -1), axis=2)
+            per_run = per_run + c_run
+            c = c_run.total(axis=1)
             for k, v in zip(("tp", "fn", "fp", "tn"), (c.tp, c.fn, c.fp, c.tn)):
                 getattr(cnt, k)[:, t] = v
         error[dname] = err.reshape(R, B, T)
         counts[dname] = cnt
+        run_counts[dname] = per_run
     share = fshare[:, 0] / np.maximum(fshare[:, 1], 1)
-    return SecurityResult(names, list(detectors), error, counts, n_links, share, w.motion)
+    return SecurityResult(names, list(detectors), error, counts, n_links, share, w.motion,
+                          run_counts)
 
 
 # ------------------------------------------------------------------------------------------
@@ -500,12 +508,17 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
 # ------------------------------------------------------------------------------------------
 @dataclass
 class StalkingResult:
-    """Errors (B, T) of the victim per configuration, and the uploaders' mean error."""
+    """Errors (B, T) of the victim per configuration, and the uploaders' mean error.
+
+    ``counts``: configuration -> ConfusionCounts of (B,) int arrays, the victim's flags
+    against the falsified links, summed over steps and links (all zero for no detection).
+    """
 
     error_m: dict
     n_links: np.ndarray
     falsified_share: float
     motion: str = ""
+    counts: dict = field(default_factory=dict)
 
 
 def make_stalking_world(st: StalkingScenario, n_runs: int, rng: np.random.Generator):
@@ -620,6 +633,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
                 True)
     uploaders = _localizer(TADDetector(tad), n, scn.magd, scn.ranging)
     err = {k: np.full((B, T), np.nan) for k in victims}
+    cnt = {k: ConfusionCounts.zeros((B,)) for k in victims}
     n_links = np.zeros((B, T), int)
     nf = np.zeros(2)
     not_self = w.self_id[:, :, None] != np.arange(n)[None, None, :]
@@ -656,13 +670,15 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
             _upload(uploaders, up_links, (B, M, n), rp.min_seen, up_id, lies, w.malicious,
                     cloud_h, lie_clouds)
         for name, (loop, attacked) in victims.items():
-            pos_l, sig_l, _, rl_l = built["attacked" if attacked else "clean"]
+            pos_l, sig_l, fl_l, rl_l = built["attacked" if attacked else "clean"]
             est = loop.update(pos_l[vsel], rl_l[vsel], sig_l[vsel], m[vsel], ids[vsel])
             err[name][:, t] = np.linalg.norm(est.position_m - w.target_m[t, :, 0], axis=-1)
+            cnt[name] = cnt[name] + detection_counts(np.asarray(loop.flags, bool) & m[vsel],
+                                                     fl_l[vsel], m[vsel], axis=1)
         if st.cloud_delay_steps == 1:   # after the victims: step t+1 reads these uploads
             _upload(uploaders, up_links, (B, M, n), rp.min_seen, up_id, lies, w.malicious,
                     cloud_h, lie_clouds)
-    return StalkingResult(err, n_links, float(nf[0] / max(nf[1], 1)), w.motion)
+    return StalkingResult(err, n_links, float(nf[0] / max(nf[1], 1)), w.motion, cnt)
 
 
 # ------------------------------------------------------------------------------------------
@@ -685,25 +701,36 @@ def paper_attacks(base: AttackConfig | None = None, names=PERFORM_AD_ROWS
     return out
 
 
-def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True, **tags) -> list:
+def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
+                  attack_tags: dict | None = None, detector_tags: dict | None = None,
+                  **tags) -> list:
     """Flat rows of a :class:`SecurityResult`.
 
     ``kind="mean"``: one per (attack, detector) with the run-mean error over all steps, the
     confusion counts and the number of runs; ``kind="curve"``: one per (attack, detector,
     step) with the error averaged over the runs (for the error-vs-time figures).
+
+    The ``attack`` and ``detector`` columns hold the row and column names of the
+    simulation, unless ``attack_tags`` / ``detector_tags`` map a name to the columns that
+    describe it (e.g. ``{"tad_0.95": {"detector": "tad", "threshold": 0.95}}``): settings
+    travel in columns of their own, never inside a name.
     """
+    attack_tags = attack_tags or {}
+    detector_tags = detector_tags or {}
     rows = []
     for d in res.detectors:
         err = res.error_m[d]                                  # (R, B, T)
         cnt = res.counts[d]                                   # ConfusionCounts (R, T)
+        d_cols = {"detector": d, **detector_tags.get(d, {})}
         for i, a in enumerate(res.attacks):
+            a_cols = {"attack": a, **attack_tags.get(a, {})}
             e = err[i]
             c_all = cnt[i].total()
             # the steps a detector can evaluate (t >= 1: a previous estimate exists)
             c_eval = cnt[i, 1:].total()
             with np.errstate(invalid="ignore"):
                 run_mean = np.nanmean(e, axis=1)
-            rows.append(dict(tags, kind="mean", attack=a, detector=d,
+            rows.append(dict(tags, kind="mean", **a_cols, **d_cols,
                              runs=int(np.isfinite(run_mean).sum()),
                              error_m=float(np.nanmean(run_mean)),
                              error_sq_m2=float(np.nanmean(run_mean ** 2)),
@@ -715,7 +742,7 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True, **ta
                 with np.errstate(invalid="ignore"):
                     c = np.nanmean(e, axis=0)
                 for t, v in enumerate(c):
-                    rows.append(dict(tags, kind="curve", attack=a, detector=d,
+                    rows.append(dict(tags, kind="curve", **a_cols, **d_cols,
                                      t_s=round(t * dt_s, 6), runs=int(e.shape[0]),
                                      error_m=float(v)))
     return rows
@@ -758,7 +785,8 @@ class _MeanAccumulator:
 
 
 def reduce_means(rows, keys=("attack", "detector")) -> dict:
-    """Run-weighted reduction of ``kind="mean"`` rows by ``keys``.
+    """Run-weighted reduction of ``kind="mean"`` rows by ``keys`` (a row without a key
+    column, e.g. no ``threshold`` for the ``"none"`` detector, has None there).
 
     Returns ``{key tuple: {"error_m", "error_se_m", "P_d", "P_d_evaluated", "P_f", "runs",
     "p_a", "mean_links"}}``; ``P_d``/``P_f`` pool the confusion counts over links and steps
@@ -770,7 +798,7 @@ def reduce_means(rows, keys=("attack", "detector")) -> dict:
     for r in rows:
         if r.get("kind") != "mean":
             continue
-        acc.setdefault(tuple(r[x] for x in keys), _MeanAccumulator()).add(r)
+        acc.setdefault(tuple(r.get(x) for x in keys), _MeanAccumulator()).add(r)
     return {k: a.result() for k, a in acc.items()}
 
 
