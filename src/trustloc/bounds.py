@@ -95,7 +95,7 @@ def _inv_var(func, sigma_m, shape, mask, name="sigma_m"):
     if np.any(bad):
         raise bad_param(func, name, "> 0 where 'mask' is True (inf allowed: no information)",
                         float(s[bad].flat[0]))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         return np.where(mask, 1.0 / (s * s), 0.0)
 
 
@@ -168,9 +168,32 @@ def crlb(anchor_pos_m, target_m, sigma_m, mask=None, *, singular_rtol: float = 1
     -------
     crlb_m2 : ndarray, shape (...)
         ``inf`` for singular geometry (never NaN).
+
+    Notes
+    -----
+    Extreme σ (weights 1/σ² beyond 1e±150, e.g. σ = 1e-200 m, whose square underflows) are
+    handled by the homogeneity of the bound, ``CRLB(σ) = σ_ref² CRLB(σ/σ_ref)`` with σ_ref
+    the smallest σ of each problem: the result is the bound to within rounding, 0 or ``inf``
+    only where it is beyond the float range (``tests/test_robustness.py``). A limit: links
+    whose σ is more than ~1e75 times the smallest one of their problem carry weights below
+    the float range relative to it and count as no information (the bound can then be
+    ``inf`` where a wider float would give a finite value).
     """
-    return crlb_from_fim(_fim_checked("crlb", anchor_pos_m, target_m, sigma_m, mask),
-                         singular_rtol=singular_rtol)
+    func = "crlb"
+    u, m, batch, n = _geometry(func, anchor_pos_m, target_m, mask)
+    w = _inv_var(func, sigma_m, batch + (n,), m)
+    wu = w[m]
+    if wu.size == 0 or (np.all(np.isfinite(wu)) and wu.max() < 1e150
+                        and wu[wu > 0].min(initial=1.0) > 1e-150):
+        return crlb_from_fim(_fim_from_u(u, w), singular_rtol=singular_rtol)
+    s = np.broadcast_to(as_float_array(sigma_m, func, "sigma_m", finite=False), m.shape)
+    s_ref = np.min(np.where(m, s, np.inf), axis=-1)                   # (...)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        ratio = np.where(m & np.isfinite(s_ref)[..., None],
+                         s_ref[..., None] / np.where(m, s, 1.0), 0.0)
+        c = crlb_from_fim(_fim_from_u(u, ratio * ratio), singular_rtol=singular_rtol)
+        out = np.where(np.isfinite(c) & np.isfinite(s_ref), s_ref * s_ref * c, np.inf)
+    return out
 
 
 def _closed_form_args(func, sigma_m, n):

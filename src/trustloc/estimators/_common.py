@@ -232,3 +232,42 @@ def resolve_params(func: str, params, cls, max_iter=None, tol=None):
 
 def check_rtol(value, func: str) -> float:
     return check_in_range(value, 0.0, 1.0, func, "geometry_rtol", lo_open=True, hi_open=True)
+
+
+def anchor_conditioning(anchor_pos_m, mask=None) -> np.ndarray:
+    """How far the usable anchors of each problem are from collinear/coplanar.
+
+    The ratio σ_min/σ_max of the centred anchor matrix Q (rows p°_n − c, c the centroid of
+    the usable anchors): 1 for an isotropic spread, 0 for coplanar (or collinear, or fewer
+    than 4 distinct) anchors. The estimators report ``Status.DEGENERATE_GEOMETRY`` when it is
+    below ``geometry_rtol`` (default :data:`GEOMETRY_RTOL` = 1e-6, up to the factor ~3 of
+    the kernels' minor-ratio test). Above it an estimate is returned with status OK, and
+    its error grows like (range noise)/ratio: a nearly coplanar set of anchors is a valid
+    but weak geometry. Raise ``geometry_rtol`` in the method's parameters (e.g.
+    ``LSParams(geometry_rtol=1e-2)``) to have weak geometries reported as degenerate.
+
+    Parameters
+    ----------
+    anchor_pos_m : array_like, shape (..., N, 3)
+    mask : array_like of bool, shape (..., N), optional
+
+    Returns
+    -------
+    ratio : ndarray, shape (...)
+        In [0, 1]; 0 where fewer than 2 anchors are usable.
+    """
+    func = "anchor_conditioning"
+    a = as_float_array(anchor_pos_m, func, "anchor_pos_m", ndim_min=2, last=3, finite=False)
+    m = as_mask(mask, a.shape[:-1], func)
+    _finite_where(a, m, func, "anchor_pos_m", axis3=True)
+    w = m.astype(np.float64)
+    cnt = w.sum(-1)
+    a0 = np.where(m[..., None], a, 0.0)
+    c = a0.sum(-2) / np.maximum(cnt, 1.0)[..., None]
+    q = np.where(m[..., None], a0 - c[..., None, :], 0.0)
+    s = np.linalg.svd(q, compute_uv=False)               # (..., min(N, 3)), descending
+    if s.shape[-1] < 3:
+        return np.zeros(s.shape[:-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(s[..., 0] > 0, s[..., 2] / s[..., 0], 0.0)
+    return np.where(cnt >= 2, r, 0.0)
