@@ -68,8 +68,11 @@ def test_gn_rows_compare_with_fused_and_scipy_at_equal_accuracy(quick_report):
     # every part exists now: an unavailable benchmark is a broken import, not a skip
     assert b["available"], b["reason"]
     figs = [row["figure"] for row in b["rows"]]
-    assert figs[0] == "estimate(method='gn') per trial"
-    assert sum("speed-up over scipy" in f for f in figs) == 2
+    assert figs[0] == "estimate(method='gn') per trial, 1 thread"
+    assert sum("speed-up over scipy" in f for f in figs) == 4   # {default, tuned} x {1, all}
+    multi = b["rows"][1]
+    assert multi["figure"].endswith(f"{multi['threads']} threads")
+    assert multi["identical_to_1_thread"] is True
     mse = [row for row in b["rows"] if row["figure"].startswith("MSE")]
     assert len(mse) == 3
     for row in b["rows"]:
@@ -102,15 +105,17 @@ def test_swarm_rows_report_cost_growth_and_memory(quick_report):
     assert b["available"], b["reason"]
     sizes = sorted(bench.BenchConfig.quick().swarm_sizes)
     steps = [row for row in b["rows"] if "time per step" in row["figure"]]
-    assert len(steps) == 2 * len(sizes)
+    series = b["per_size"][0]["series"]             # gn on all threads, gn on 1, magd
+    assert {"gn", "magd"} <= set(series)
+    assert len(steps) == len(series) * len(sizes)
     for row in steps:
         assert row["extra_per_uav_us"] > 0 and row["peak_rss_mb"] > 0
         assert row["neighbors_s"] + row["links_s"] + row["solve_s"] == pytest.approx(
             row["value"], rel=0.5)
         assert 5.0 < row["mean_neighbors"] < 25.0
     slopes = [row for row in b["rows"] if row["figure"].startswith("growth exponent")]
-    assert len(slopes) == 2
-    assert all(row["target"] == "<= 1.15" for row in slopes)
+    assert len(slopes) == len(series)
+    assert all(row["target"] == "<= 1.1" for row in slopes)
 
 
 def test_table_prints_a_line_per_benchmark(capsys):

@@ -106,6 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="smaller sizes (smoke test)")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="run only these benchmarks")
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="time steps of the soak benchmark (default 100000; --quick 2000)")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads of the all-cores rows (default TRUSTLOC_THREADS or every core)")
 
     p = sub.add_parser("trajectory", help="trajectory tools")
     tsub = p.add_subparsers(dest="tcommand", metavar="SUBCOMMAND")
@@ -200,7 +204,8 @@ def _cmd_reproduce(args) -> int:
 def _cmd_bench(args) -> int:
     from .bench import main as bench_main
 
-    return bench_main(as_json=args.json, quick=args.quick, only=args.only)
+    return bench_main(as_json=args.json, quick=args.quick, only=args.only, steps=args.steps,
+                      threads=args.threads)
 
 
 def _cmd_trajectory(args) -> int:

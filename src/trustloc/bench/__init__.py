@@ -5,27 +5,37 @@ Benchmarks (names for ``--only``)
 ``gn``
     Static batched maximum-likelihood solve, 20,000 trials x 20 anchors:
     ``estimate(method="gn")`` time per trial against the hand-fused numba Gauss–Newton
-    kernel of :mod:`trustloc._fused` (target: at most 1.5x the fused time) and against
-    ``scipy.optimize.least_squares`` looped over a subset of trials (target: at least 300x
-    faster per trial), at equal accuracy (both MSEs reported; target: within 1 %). The
-    library's time is split into its compiled kernel and the rest (input checks, copies).
+    kernel of :mod:`trustloc.bench._fused` (target: at most 1.5x the fused time), once on
+    one thread against the serial kernel and once on every core (``threads=``) against the
+    kernel's numba ``prange`` twin, and against ``scipy.optimize.least_squares`` looped
+    over a subset of trials in one process (target: at least 300x faster per trial), at
+    equal accuracy (both MSEs reported; target: within 1 %). The library's time is split
+    into its compiled kernel and the rest (input checks, copies).
 ``estimators``
     ``ls``, ``wls``, ``l1``, ``gd`` and one MAGD time step (K = 30), each against a fused
     kernel doing the same arithmetic (target: within 2x); the agreement of the positions
     and of the iteration counts is reported, so "same arithmetic" is checked, not assumed.
 ``swarm``
     Every UAV of a swarm localises itself from its neighbours within 50 m in one time step
-    (neighbour search, broadcast positions and RSSI ranges, then a GN or MAGD solve) for
-    1k, 10k and 100k UAVs, each size in a fresh subprocess: time per step, cost per UAV,
-    the log-log growth exponent (target: at most 1.15) and the peak memory.
+    (:func:`trustloc.sim.swarm.localize_swarm`: cell-grid neighbour search, broadcast
+    positions and RSSI ranges, then a GN or MAGD solve) for 1k, 10k, 100k and 1M UAVs,
+    each size in a fresh subprocess: time per step on every core and on one (GN), cost
+    per UAV, the log-log growth exponent (target: at most 1.1), the 1M-UAV step (target:
+    at most 5 s) and the peak memory. MAGD up to ``swarm_magd_max`` UAVs.
+``soak`` (only when named: ``--only soak [--steps N]``)
+    A :class:`~trustloc.localizer.Localizer` (MAGD + TAD) run of 100,000 time steps with
+    a 1,000-UAV swarm, every UAV a target: time per step, resident memory, state bytes
+    and garbage-collected objects, first window against the last (:mod:`.soak`).
 ``reproduce``
     Not timed here: ``benchmarks/time_reproduce.sh`` runs ``trustloc reproduce`` under
     ``/usr/bin/time -v``; this entry only says so.
 
 Method: every figure and its baseline are timed in the same process, alternating, after one
 untimed warm-up call (numba compilation, caches); the figure is the median of ``repeats``
-timings, and ratios are ratios of medians. The library kernels and the fused yardsticks are
-both single-threaded. Nothing here asserts a timing: the tests only check the structure.
+timings, and ratios are ratios of medians. One-thread rows compare one thread with one
+thread; all-cores rows give the library and the yardstick the same thread count
+(``--threads``, default every core). Nothing here asserts a timing: the tests only check
+the structure.
 """
 
 from __future__ import annotations
@@ -34,14 +44,16 @@ import json
 import os
 import platform
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
+from .._threads import available_cores
 from ..errors import ConfigError
 from ._common import BenchConfig, _unavailable
 from ._common import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
 from ._common import _time_pair as _time_pair  # noqa: F401
+from .soak import bench_soak
 from .static import _time_inside as _time_inside  # noqa: F401
 from .static import bench_estimators, bench_gn
 from .swarm import _slope as _slope  # noqa: F401  (tests)
@@ -49,7 +61,8 @@ from .swarm import _swarm_box as _swarm_box  # noqa: F401
 from .swarm import bench_swarm, swarm_step
 
 __all__ = ["NAMES", "BENCHES", "BenchConfig", "run", "main", "format_table", "machine_info",
-           "bench_gn", "bench_estimators", "bench_swarm", "bench_reproduce", "swarm_step"]
+           "bench_gn", "bench_estimators", "bench_swarm", "bench_reproduce", "bench_soak",
+           "swarm_step"]
 
 NAMES = ("gn", "estimators", "swarm", "reproduce")
 
@@ -65,7 +78,7 @@ def bench_reproduce(cfg: BenchConfig) -> dict:
 
 
 BENCHES = {"gn": bench_gn, "estimators": bench_estimators, "swarm": bench_swarm,
-           "reproduce": bench_reproduce}
+           "reproduce": bench_reproduce, "soak": bench_soak}
 
 
 # ------------------------------------------------------------------------------------------
@@ -95,7 +108,10 @@ def machine_info() -> dict:
             "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
             "numba_threads": int(numba.get_num_threads()),
             "numba_threading_layer": str(numba.config.THREADING_LAYER),
-            "kernels": "single-threaded (library and fused)",
+            "kernels": "one thread and all cores (library: nogil slices on threads; "
+                       "fused: numba prange)",
+            "available_cores": available_cores(),
+            "trustloc_threads_env": os.environ.get("TRUSTLOC_THREADS"),
             "cpu": cpu, "cpu_count": os.cpu_count(), "platform": platform.platform(),
             "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
             "load_average_at_start": load,
@@ -156,14 +172,31 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def run(*, quick: bool = False, only=None, config: BenchConfig | None = None) -> dict:
-    """Run the selected benchmarks and return the report (a JSON-serialisable dict)."""
+def run(*, quick: bool = False, only=None, config: BenchConfig | None = None,
+        steps: int | None = None, threads: int | None = None) -> dict:
+    """Run the selected benchmarks and return the report (a JSON-serialisable dict).
+
+    ``only`` defaults to :data:`NAMES` (the soak runs only when named); ``steps`` sets
+    the soak's time steps and ``threads`` the all-cores rows' thread count.
+    """
     names = list(NAMES) if not only else list(only)
     bad = [n for n in names if n not in BENCHES]
     if bad:
-        raise ConfigError(f"The '--only' option must name benchmarks among {list(NAMES)}. "
+        raise ConfigError(f"The '--only' option must name benchmarks among {list(BENCHES)}. "
                           f"Got {bad} instead.")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int)
+                              or steps < 1):
+        raise ConfigError(f"The '--steps' option must be a positive integer. Got {steps!r} "
+                          f"instead.")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
+                                or threads < 1):
+        raise ConfigError(f"The '--threads' option must be a positive integer. Got "
+                          f"{threads!r} instead.")
     cfg = config or (BenchConfig.quick() if quick else BenchConfig())
+    if steps is not None:
+        cfg = replace(cfg, soak_steps=int(steps))
+    if threads is not None:
+        cfg = replace(cfg, threads=int(threads))
     report = {"quick": bool(quick), "config": asdict(cfg), "meta": machine_info(),
               "benchmarks": {}}
     for name in names:
@@ -182,13 +215,14 @@ def run(*, quick: bool = False, only=None, config: BenchConfig | None = None) ->
     return report
 
 
-def main(as_json: bool = False, quick: bool = False, only=None) -> int:
-    """Entry point of ``trustloc bench [--json] [--quick] [--only NAME ...]``.
+def main(as_json: bool = False, quick: bool = False, only=None, steps: int | None = None,
+         threads: int | None = None) -> int:
+    """Entry point of ``trustloc bench [--json] [--quick] [--only NAME ...] [--steps N]``.
 
     Prints a table (or the JSON report) and returns 0; targets that are missed are reported
     in the output (``meets_target``), never turned into a failing exit status.
     """
-    report = run(quick=quick, only=only)
+    report = run(quick=quick, only=only, steps=steps, threads=threads)
     if as_json:
         print(json.dumps(report, indent=2, default=_json_default))
     else:

@@ -31,7 +31,10 @@ class BenchConfig:
         the converged ML accuracy here (the MSE changes by < 0.01 % from 3 iterations on;
         the library's damped Newton stops on a step tolerance after about 4).
     swarm_sizes : tuple of int
-        Swarm sizes (UAVs).
+        Swarm sizes (UAVs); the GN step runs at every size, on all cores and on one.
+    swarm_magd_max : int
+        Largest size at which the MAGD step is timed too (its K = 30 iterations per UAV
+        make a 10^6-UAV row a minute of benchmark for no new information on scaling).
     swarm_neighbors : float
         Mean neighbours within 50 m that sets the swarm density. The paper states "about 15
         anchor UAVs within 50 m" (Sec. VII); the ``tab:setup2`` map (100 UAVs in
@@ -47,6 +50,12 @@ class BenchConfig:
         sample lasts this long (see :func:`_time_pair`).
     seed : int
         Seed of every random draw.
+    threads : int or None
+        Threads of the all-cores rows (library ``threads=`` and the fused prange kernel);
+        None: every core this process may use.
+    soak_steps, soak_uav, soak_windows : int
+        Soak benchmark: measured time steps, swarm size and number of windows the run is
+        cut into (``--steps`` sets ``soak_steps``; quick: 2,000 steps of 300 UAVs).
     """
 
     n_trials: int = 20_000
@@ -56,17 +65,23 @@ class BenchConfig:
     anchor_radius_m: float = 50.0
     sigma_range_m: tuple = (0.5, 2.0)
     gn_fused_iters: int = 5
-    swarm_sizes: tuple = (1_000, 10_000, 100_000)
+    swarm_sizes: tuple = (1_000, 10_000, 100_000, 1_000_000)
+    swarm_magd_max: int = 100_000
     swarm_neighbors: float = 15.0
     swarm_repeats: int = 5
     swarm_fresh_process: bool = True
     min_sample_s: float = 0.05
     seed: int = 2026
+    threads: int | None = None
+    soak_steps: int = 100_000
+    soak_uav: int = 1_000
+    soak_windows: int = 20
 
     @classmethod
     def quick(cls) -> BenchConfig:
         """Small sizes for a smoke test (seconds)."""
         return cls(n_trials=2_000, n_scipy=10, repeats=3, swarm_sizes=(300, 1_000, 3_000),
+                   soak_steps=2_000, soak_uav=300, soak_windows=10,
                    swarm_repeats=2, swarm_fresh_process=False, min_sample_s=0.01)
 
 

@@ -8,8 +8,10 @@ hand for one fixed problem shape, so ``library time / fused time`` measures the 
 library's generality (validation, masks, statuses, damping, restarts).
 
 All kernels run serially (``parallel=False``) like the library kernels, so a ratio compares
-one thread with one thread. Shapes: ``a`` (B, N, 3) anchor positions p°_n (m), ``d`` (B, N)
-ranges d°_n (m), ``pos`` (B, 3) output positions (m), ``iters`` (B,) iterations used.
+one thread with one thread; :func:`gn_fused_parallel` is the all-cores yardstick (a numba
+``prange`` over trials) for the library's multi-threaded calls. Shapes: ``a`` (B, N, 3)
+anchor positions p°_n (m), ``d`` (B, N) ranges d°_n (m), ``pos`` (B, 3) output positions
+(m), ``iters`` (B,) iterations used.
 
 Every kernel has a plain-NumPy reference (``*_numpy``, vectorised over trials, looping over
 iterations only) written independently of the loop structure; ``tests/test_bench.py`` checks
@@ -21,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 # ------------------------------------------------------------------------------------------
@@ -128,43 +130,60 @@ def gn_fused(a, d, w, n_iter, pos):
     Exactly ``n_iter`` undamped steps p ← p − H⁻¹ g, H = Σ w u uᵀ, g = Σ w r u, one pass over
     the anchors each (u the unit vector from anchor to p, r = ‖p − p°_n‖ − d°_n).
     """
-    B, N = d.shape
-    for i in range(B):
-        _, _, _, px, py, pz, _ = _ls_start1(a, d, i)
-        for _k in range(n_iter):
-            h00 = 0.0
-            h01 = 0.0
-            h02 = 0.0
-            h11 = 0.0
-            h12 = 0.0
-            h22 = 0.0
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            for n in range(N):
-                dx = px - a[i, n, 0]
-                dy = py - a[i, n, 1]
-                dz = pz - a[i, n, 2]
-                rr = math.sqrt(dx * dx + dy * dy + dz * dz)
-                inv = 1.0 / rr
-                s = w[i, n] * inv * inv          # w u uᵀ = (w/r²) δ δᵀ
-                h00 += s * dx * dx
-                h01 += s * dx * dy
-                h02 += s * dx * dz
-                h11 += s * dy * dy
-                h12 += s * dy * dz
-                h22 += s * dz * dz
-                wr = s * rr * (rr - d[i, n])     # w r u = (w r/‖δ‖) δ
-                g0 += wr * dx
-                g1 += wr * dy
-                g2 += wr * dz
-            s0, s1, s2 = _solve3_sym(h00, h01, h02, h11, h12, h22, g0, g1, g2)
-            px -= s0
-            py -= s1
-            pz -= s2
-        pos[i, 0] = px
-        pos[i, 1] = py
-        pos[i, 2] = pz
+    for i in range(d.shape[0]):
+        _gn_trial(a, d, w, n_iter, pos, i)
+
+
+@njit(cache=True, parallel=True)
+def gn_fused_parallel(a, d, w, n_iter, pos):
+    """:func:`gn_fused` on every core: the trial loop is a numba ``prange``.
+
+    The all-cores yardstick (numba's own threading layer and thread count,
+    ``numba.set_num_threads``); each trial is the same arithmetic as :func:`gn_fused`.
+    """
+    for i in prange(d.shape[0]):
+        _gn_trial(a, d, w, n_iter, pos, i)
+
+
+@njit(cache=True, inline="always")
+def _gn_trial(a, d, w, n_iter, pos, i):
+    """One trial of :func:`gn_fused` (inlined into the serial and the parallel loop)."""
+    N = d.shape[1]
+    _, _, _, px, py, pz, _ = _ls_start1(a, d, i)
+    for _k in range(n_iter):
+        h00 = 0.0
+        h01 = 0.0
+        h02 = 0.0
+        h11 = 0.0
+        h12 = 0.0
+        h22 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        for n in range(N):
+            dx = px - a[i, n, 0]
+            dy = py - a[i, n, 1]
+            dz = pz - a[i, n, 2]
+            rr = math.sqrt(dx * dx + dy * dy + dz * dz)
+            inv = 1.0 / rr
+            s = w[i, n] * inv * inv          # w u uᵀ = (w/r²) δ δᵀ
+            h00 += s * dx * dx
+            h01 += s * dx * dy
+            h02 += s * dx * dz
+            h11 += s * dy * dy
+            h12 += s * dy * dz
+            h22 += s * dz * dz
+            wr = s * rr * (rr - d[i, n])     # w r u = (w r/‖δ‖) δ
+            g0 += wr * dx
+            g1 += wr * dy
+            g2 += wr * dz
+        s0, s1, s2 = _solve3_sym(h00, h01, h02, h11, h12, h22, g0, g1, g2)
+        px -= s0
+        py -= s1
+        pz -= s2
+    pos[i, 0] = px
+    pos[i, 1] = py
+    pos[i, 2] = pz
 
 
 @njit(cache=True, inline="always")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 from dataclasses import asdict
@@ -70,6 +71,35 @@ def _scipy_gn(anchors, ranges, sigma, x0, tuned: bool):
     return out
 
 
+def _bench_threads(cfg: BenchConfig) -> int:
+    """Threads of the all-cores rows: ``cfg.threads`` or every available core."""
+    from .._threads import available_cores
+
+    return int(cfg.threads) if cfg.threads else available_cores()
+
+
+@contextlib.contextmanager
+def _numba_threads(n: int):
+    """numba's thread count set to ``n`` (the prange yardstick), restored afterwards."""
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+def _threading_layer() -> str:
+    import numba
+
+    try:
+        return str(numba.threading_layer())
+    except ValueError:   # no parallel kernel has run yet
+        return str(numba.config.THREADING_LAYER)
+
+
 def bench_gn(cfg: BenchConfig) -> dict:
     """(a) ``estimate(method="gn")`` vs the fused GN kernel and vs looped scipy."""
     title = (f"Static batched ML solve, {cfg.n_trials} trials x {cfg.n_anchors} anchors: "
@@ -85,15 +115,31 @@ def bench_gn(cfg: BenchConfig) -> dict:
     w = np.ascontiguousarray(sig ** -2.0)
     k_fused = int(cfg.gn_fused_iters)
 
+    n_thr = _bench_threads(cfg)
+    pos_fp = np.empty((B, 3))
+
     def lib():
-        return estimate(a, d, method="gn", sigma_m=sig)
+        return estimate(a, d, method="gn", sigma_m=sig, threads=1)
 
     def fused():
         _fused.gn_fused(a, d, w, k_fused, pos_f)
 
-    t = _time_pair({"library": lib, "fused": fused}, cfg.repeats, cfg.min_sample_s)
+    def lib_all():
+        return estimate(a, d, method="gn", sigma_m=sig, threads=n_thr)
+
+    def fused_all():
+        _fused.gn_fused_parallel(a, d, w, k_fused, pos_fp)
+
+    with _numba_threads(n_thr):
+        t = _time_pair({"library": lib, "fused": fused, "library_all": lib_all,
+                        "fused_all": fused_all}, cfg.repeats, cfg.min_sample_s)
     est = lib()
+    est_all = lib_all()
     fused()
+    with _numba_threads(n_thr):
+        fused_all()
+    same_all = all(np.array_equal(getattr(est_all, f), getattr(est, f))
+                   for f in ("position_m", "status", "iterations", "cost"))
     mse_lib = _mse(est.position_m, truth)
     mse_fused = _mse(pos_f, truth)
 
@@ -115,20 +161,32 @@ def bench_gn(cfg: BenchConfig) -> dict:
     per_lib = t["library"]["median_s"] / B
     per_fused = t["fused"]["median_s"] / B
     r_fused = per_lib / per_fused
+    per_lib_all = t["library_all"]["median_s"] / B
+    per_fused_all = t["fused_all"]["median_s"] / B
+    r_fused_all = per_lib_all / per_fused_all
     rel_mse = abs(mse_lib - mse_fused) / mse_fused
     rows = [
-        _row("estimate(method='gn') per trial", per_lib * 1e6, "us",
-             baseline=f"fused numba GN ({k_fused} fixed iterations)",
+        _row("estimate(method='gn') per trial, 1 thread", per_lib * 1e6, "us",
+             baseline=f"fused numba GN ({k_fused} fixed iterations), 1 thread",
              baseline_value=per_fused * 1e6, ratio=r_fused, target="ratio <= 1.5",
-             meets=bool(r_fused <= 1.5))]
+             meets=bool(r_fused <= 1.5)),
+        _row(f"estimate(method='gn') per trial, {n_thr} threads", per_lib_all * 1e6, "us",
+             baseline=f"fused numba GN, prange on {n_thr} threads",
+             baseline_value=per_fused_all * 1e6, ratio=r_fused_all, target="ratio <= 1.5",
+             meets=bool(r_fused_all <= 1.5), threads=n_thr,
+             speedup_over_1_thread=per_lib / per_lib_all,
+             fused_speedup_over_1_thread=per_fused / per_fused_all,
+             identical_to_1_thread=same_all)]
     labels = {"default": "scipy least_squares(fun, x0) defaults (trf, 2-point jac)",
               "tuned": "scipy least_squares(method='lm', analytic jac)"}
     for variant in ("default", "tuned"):
-        r_sc = sc[variant]["per_trial_s"] / per_lib
-        rows.append(_row(f"speed-up over {labels[variant]}", r_sc, "x",
-                         baseline=f"scipy per trial (looped over {ns} trials)",
-                         baseline_value=sc[variant]["per_trial_s"] * 1e6, ratio=r_sc,
-                         target=">= 300x", meets=bool(r_sc >= 300.0)))
+        for per, thr in ((per_lib, 1), (per_lib_all, n_thr)):
+            r_sc = sc[variant]["per_trial_s"] / per
+            rows.append(_row(f"speed-up over {labels[variant]}, library on {thr} "
+                             f"thread{'s' if thr > 1 else ''}", r_sc, "x",
+                             baseline=f"scipy per trial (looped over {ns} trials, 1 process)",
+                             baseline_value=sc[variant]["per_trial_s"] * 1e6, ratio=r_sc,
+                             target=">= 300x", meets=bool(r_sc >= 300.0)))
     rows.append(_row("MSE estimate(gn) vs fused GN", mse_lib, "m^2", baseline="fused GN MSE",
                      baseline_value=mse_fused, ratio=mse_lib / mse_fused, target="within 1 %",
                      meets=bool(rel_mse <= 0.01)))
@@ -140,7 +198,11 @@ def bench_gn(cfg: BenchConfig) -> dict:
                          ratio=mse_lib_sub / m_sc, target="within 1 %",
                          meets=bool(abs(mse_lib_sub - m_sc) / m_sc <= 0.01)))
     pos_sc = sc["tuned"]["pos"]
-    notes = [(f"library iterations: mean {float(np.mean(est.iterations)):.2f}, "
+    notes = [(f"{n_thr} threads: the library {per_lib / per_lib_all:.2f}x faster than on one "
+              f"thread, results {'bit-identical' if same_all else 'DIFFERENT'}; the fused "
+              f"kernel {per_fused / per_fused_all:.2f}x (numba prange, threading layer "
+              f"{_threading_layer()})"),
+             (f"library iterations: mean {float(np.mean(est.iterations)):.2f}, "
               f"max {int(np.max(est.iterations))}; status OK for "
               f"{100.0 * float(np.mean(est.converged)):.2f} % of trials"),
              (f"max |p_library - p_fused| = "
@@ -211,7 +273,16 @@ def bench_estimators(cfg: BenchConfig) -> dict:
            lambda: _fused.ls_fused(a, d, winv, pos), lib_iters=False,
            params_note=" (W = 1/sigma)")
     l1p = _params("l1")
-    static("l1", lambda: estimate(a, d, method="l1"),
+    l1_kw = {}
+    if l1p.get("stopping", "slack_change") != "slack_change":
+        # the fused ADMM kernel implements the slack-change stopping rule: time the library
+        # under that rule too, so that both do the same iterations
+        from ..estimators import PARAMS
+
+        l1_kw["params"] = PARAMS["l1"](stopping="slack_change")
+        notes.append(f"l1: library default stopping={l1p['stopping']!r}; timed with "
+                     f"stopping='slack_change', the rule the fused ADMM kernel implements")
+    static("l1", lambda: estimate(a, d, method="l1", **l1_kw),
            lambda: _fused.admm_fused(a, d, l1p["rho"], l1p["max_iter"], l1p["tol"], pos,
                                      iters),
            params_note=f" (ADMM rho={l1p['rho']}, K_max={l1p['max_iter']}, "
