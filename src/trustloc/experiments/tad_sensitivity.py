@@ -45,11 +45,23 @@ def sensitivity_attacks(rate: float = RATE, *, attack_params=ATTACK_PARAMS,
     base = TAB_SETUP2 if base is None else base
     out = {"no_attack": replace(base, mode="none")}
     for a in attack_params:
-        out[f"manipulation@{a:g}"] = replace(base, mode="manipulation",
-                                             strategy="random", rate=rate, sigma_m2=a)
-        out[f"bias@{a:g}"] = replace(base, mode="bias", strategy="random", rate=rate,
-                                     bias_m=a * bias_per_at)
+        out[_attack_name("manipulation", a)] = replace(base, mode="manipulation",
+                                                       strategy="random", rate=rate, sigma_m2=a)
+        out[_attack_name("bias", a)] = replace(base, mode="bias", strategy="random",
+                                               rate=rate, bias_m=a * bias_per_at)
     return out
+
+
+def _attack_name(mode: str, a_t: float) -> str:
+    """The simulation's row name of ``mode`` at A_t (internal: the rows carry the settings as
+    ``attack=mode``, ``a_t=A_t``, see :func:`sensitivity_attack_tags`)."""
+    return f"{mode}_{float(a_t):.6g}"
+
+
+def sensitivity_attack_tags(attack_params=ATTACK_PARAMS) -> dict:
+    """The row columns of each attack row of :func:`sensitivity_attacks`: attack and a_t."""
+    return {_attack_name(m, a): {"attack": m, "a_t": float(a)}
+            for a in attack_params for m in ("manipulation", "bias")}
 
 
 @dataclass(frozen=True)
@@ -94,7 +106,7 @@ class TADSensitivity(Experiment):
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
         from ..sim.security import security_rows, simulate_security
         from .attack_effectiveness import malicious_count
-        from .threshold_sweep import tad_columns
+        from .threshold_sweep import tad_column_tags, tad_columns
 
         rate = config.attack.rate
         scn = replace(config.scenario, n_malicious=malicious_count(
@@ -105,15 +117,17 @@ class TADSensitivity(Experiment):
                                       bias_per_at=config.bias_per_at, base=config.attack)
         res = simulate_security(scn, attacks, cols, int(config.runs), rng)
         return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]),
-                             p_a=float(cell["p_a"]))
+                             p_a=float(cell["p_a"]),
+                             attack_tags=sensitivity_attack_tags(config.attack_params),
+                             detector_tags=tad_column_tags(config.thresholds))
 
     def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means
 
         P_AS, ATTACK_PARAMS = config.p_a, config.attack_params
 
-        red = reduce_means(rows, keys=("p_a", "attack", "detector"))
-        ths = sorted({float(r["detector"][4:]) for r in rows if r.get("kind") == "mean"})
+        red = reduce_means(rows, keys=("p_a", "attack", "a_t", "detector", "threshold"))
+        ths = sorted({r["threshold"] for r in rows if r.get("kind") == "mean"})
         out: dict = {"P_d": {}, "P_f": {}, "error_m": {}, "falsified_share": {}}
         for mode in ("manipulation", "bias"):
             for q in ("P_d", "P_f", "error_m"):
@@ -127,14 +141,14 @@ class TADSensitivity(Experiment):
                     ak = f"{a:g}"
                     for q in ("P_d", "P_f", "error_m"):
                         out[q][mode][pk][ak] = {
-                            f"{t:.2f}": red[(p, f"{mode}@{a:g}", f"tad@{t:.2f}")][q]
+                            f"{t:.2f}": red[(p, mode, a, "tad", t)][q]
                             for t in ths}
                     out["falsified_share"][mode].setdefault(pk, {})[ak] = \
-                        red[(p, f"{mode}@{a:g}", f"tad@{ths[0]:.2f}")]["p_a"]
-        out["P_f_no_attack"] = {f"{p:.2f}": {f"{t:.2f}": red[(p, "no_attack", f"tad@{t:.2f}")]
+                        red[(p, mode, a, "tad", ths[0])]["p_a"]
+        out["P_f_no_attack"] = {f"{p:.2f}": {f"{t:.2f}": red[(p, "no_attack", None, "tad", t)]
                                               ["P_f"] for t in ths} for p in P_AS}
         out["bias_m_per_attack_parameter"] = config.bias_per_at
-        out["runs"] = red[(P_AS[0], "no_attack", f"tad@{ths[0]:.2f}")]["runs"]
+        out["runs"] = red[(P_AS[0], "no_attack", None, "tad", ths[0])]["runs"]
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:

@@ -45,16 +45,27 @@ def sweep_attacks(rate: float = RATE, sigma_m2: float = MANIPULATION_AT,
                             bias_m=bias_m)}
 
 
+def _tad_name(threshold: float) -> str:
+    """The simulation's column name of TAD at ε^t (internal: the rows carry the settings as
+    ``detector="tad"``, ``threshold=ε^t``, see :func:`tad_column_tags`)."""
+    return f"tad_{float(threshold):.6g}"
+
+
 def tad_columns(thresholds=THRESHOLDS, tad: TADParams | None = None, **tad_kw) -> dict:
-    """{"none": …, "tad@0.95": …} detector factories (``tad``'s parameters, ε^t swept)."""
+    """Detector factories: ``"none"`` and TAD at every ε^t (``tad``'s other parameters)."""
     from ..detectors.base import NoDetector
     from ..detectors.tad import TADDetector
 
     base = replace(tad if tad is not None else TADParams(), **tad_kw)
     out = {"none": NoDetector}
     for e in thresholds:
-        out[f"tad@{e:.2f}"] = (lambda e=e: TADDetector(replace(base, threshold=float(e))))
+        out[_tad_name(e)] = (lambda e=e: TADDetector(replace(base, threshold=float(e))))
     return out
+
+
+def tad_column_tags(thresholds=THRESHOLDS) -> dict:
+    """The row columns of each TAD column of :func:`tad_columns`: detector and threshold."""
+    return {_tad_name(e): {"detector": "tad", "threshold": float(e)} for e in thresholds}
 
 
 @dataclass(frozen=True)
@@ -104,22 +115,23 @@ class ThresholdSweep(Experiment):
         attacks = sweep_attacks(rate, config.manipulation_at, config.bias_at, config.attack)
         res = simulate_security(scn, attacks, tad_columns(config.thresholds, config.tad),
                                 int(config.runs), rng)
-        return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]))
+        return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]),
+                             detector_tags=tad_column_tags(config.thresholds))
 
     def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means
 
-        red = reduce_means(rows)
-        ths = sorted({float(r["detector"][4:]) for r in rows
-                      if r.get("kind") == "mean" and r["detector"].startswith("tad@")})
+        red = reduce_means(rows, keys=("attack", "detector", "threshold"))
+        ths = sorted({r["threshold"] for r in rows
+                      if r.get("kind") == "mean" and r["detector"] == "tad"})
         out = {"optimal_threshold": {}, "error_m": {}, "P_d": {}, "P_f": {},
                "optimal_threshold_fit": {}}
         for mode in ("bias", "manipulation"):
-            e = {f"{t:.2f}": red[(mode, f"tad@{t:.2f}")]["error_m"] for t in ths}
+            e = {f"{t:.2f}": red[(mode, "tad", t)]["error_m"] for t in ths}
             out["error_m"][mode] = e
-            out["P_d"][mode] = {f"{t:.2f}": red[(mode, f"tad@{t:.2f}")]["P_d"]
+            out["P_d"][mode] = {f"{t:.2f}": red[(mode, "tad", t)]["P_d"]
                                 for t in ths}
-            out["P_f"][mode] = {f"{t:.2f}": red[(mode, f"tad@{t:.2f}")]["P_f"]
+            out["P_f"][mode] = {f"{t:.2f}": red[(mode, "tad", t)]["P_f"]
                                 for t in ths}
             th = np.array(ths)
             ev = np.array(list(e.values()))
@@ -131,13 +143,14 @@ class ThresholdSweep(Experiment):
             v = -c[1] / (2 * c[0]) if c[0] > 0 else th[i]
             out["optimal_threshold_fit"][mode] = float(np.clip(v, th[0], th[-1]))
         out["baseline_error_m"] = {
-            "no_attack": red[("no_attack", "none")]["error_m"],
-            "no_tad_bias": red[("bias", "none")]["error_m"],
-            "no_tad_manipulation": red[("manipulation", "none")]["error_m"]}
-        out["no_attack_tad_error_m"] = {f"{t:.2f}": red[("no_attack", f"tad@{t:.2f}")]
+            "no_attack": red[("no_attack", "none", None)]["error_m"],
+            "no_tad_bias": red[("bias", "none", None)]["error_m"],
+            "no_tad_manipulation": red[("manipulation", "none", None)]["error_m"]}
+        out["no_attack_tad_error_m"] = {f"{t:.2f}": red[("no_attack", "tad", t)]
                                         ["error_m"] for t in ths}
-        out["falsified_share"] = {m: red[(m, "none")]["p_a"] for m in ("bias", "manipulation")}
-        out["runs"] = red[("no_attack", "none")]["runs"]
+        out["falsified_share"] = {m: red[(m, "none", None)]["p_a"]
+                                  for m in ("bias", "manipulation")}
+        out["runs"] = red[("no_attack", "none", None)]["runs"]
         out["a_t"] = {"manipulation": config.manipulation_at, "bias": config.bias_at}
         out["p_a"] = config.p_a
         return out
