@@ -216,12 +216,9 @@ def _cmd_trajectory(args) -> int:
     from .mobility.trajectories import load_trajectory
 
     pos_cols = args.pos_cols.split(",") if args.pos_cols else None
-    file = Path(args.file)
-    if not file.exists() and not file.is_absolute():
-        from .data import find
+    from .data import resolve_input
 
-        found = find(str(file), data_dir=args.data)   # e.g. trajectories/<name>.csv
-        file = found if found is not None else file
+    file = resolve_input(args.file, args.data)   # e.g. trajectories/<name>.csv
     traj = load_trajectory(file, format=args.format, time_col=args.time_col,
                            pos_cols=pos_cols, time_unit=args.time_unit,
                            delimiter=args.delimiter)

@@ -41,8 +41,9 @@ DATA_ENV = "TRUSTLOC_DATA"
 REQUIRE_ENV = "TRUSTLOC_REQUIRE_DATA"
 
 __all__ = ["DATA_ENV", "DATASETS", "REQUIRE_ENV", "DataNotFoundError", "Dataset", "Location",
-           "add_data_options", "apply_data_options", "check_needs", "checkout_data_dir",
-           "configure", "data_folder", "find", "fingerprint", "locate", "require_data"]
+           "add_data_option", "add_data_options", "apply_data_options", "check_needs",
+           "checkout_data_dir", "configure", "data_folder", "find", "fingerprint", "locate",
+           "require_data", "resolve_input"]
 
 
 class DataNotFoundError(ConfigError):
@@ -215,6 +216,31 @@ def configure(data: str | os.PathLike | None = None, require: bool | None = None
             os.environ[REQUIRE_ENV] = "1"
         else:
             os.environ.pop(REQUIRE_ENV, None)
+
+
+def add_data_option(p) -> None:
+    """Add ``--data DIR`` to an argparse parser of a command that reads input files."""
+    p.add_argument("--data", default=None, metavar="DIR",
+                   help=f"data folder in which relative input names that do not exist are "
+                        f"looked for (default: ${DATA_ENV}, else the checkout's "
+                        "../shared/data)")
+
+
+def resolve_input(path: str | os.PathLike, data_dir: str | os.PathLike | None = None) -> Path:
+    """An input named on the command line: as given if it exists (or is absolute), else
+    the same relative path inside the data folder if it is there, else as given (so that
+    the reader reports the missing file under the name the user typed).
+
+    Raises
+    ------
+    ConfigError
+        ``data_dir`` (or ``$TRUSTLOC_DATA``) is set and is not an existing folder.
+    """
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    found = find(str(p), data_dir=data_dir)
+    return found if found is not None else p
 
 
 def add_data_options(p) -> None:

@@ -36,6 +36,10 @@ class StoreError(TrustlocError, RuntimeError):
     """The result store under an output directory is unreadable or inconsistent."""
 
 
+class WorkerLostError(TrustlocError, RuntimeError):
+    """A worker process (local or Dask) died while running cells; finished cells are kept."""
+
+
 def bad_param(func: str, name: str, expected: str, got: object, cls: type = InputError):
     """Build an error in the package's message form.
 
