@@ -107,6 +107,22 @@ def _cost(p, anchor_pos_m, rho_m, w):
     return np.sum(w * r * r, -1)
 
 
+def _flat_problem(anchor_pos_m, rho_m, weight, x0_m):
+    """The batch shape and C-contiguous float64 ``(P, N, 3)``, ``(P, N)``, ``(P, N)`` arrays
+    and a fresh ``(P, 3)`` start (P rows of the broadcast batch)."""
+    x0 = np.asarray(x0_m, dtype=np.float64)
+    shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
+    N = np.shape(rho_m)[-1]
+    a = np.ascontiguousarray(np.broadcast_to(anchor_pos_m, shape + (N, 3)).reshape(-1, N, 3),
+                             dtype=np.float64)
+    rho = np.ascontiguousarray(np.broadcast_to(rho_m, shape + (N,)).reshape(-1, N),
+                               dtype=np.float64)
+    w = np.ascontiguousarray(np.broadcast_to(np.asarray(weight, dtype=np.float64),
+                                             shape + (N,)).reshape(-1, N))
+    x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
+    return shape, a, rho, w, x
+
+
 def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
                      tol_m: float = 1e-7, backend: str = "numba"):
     """Batched weighted range-only Gauss-Newton with backtracking.
@@ -136,16 +152,7 @@ def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
     if backend == "numpy" or _gn_nb is None:
         return gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, n_iter=n_iter,
                                       tol_m=tol_m)
-    x0 = np.asarray(x0_m, dtype=np.float64)
-    shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
-    N = np.shape(rho_m)[-1]
-    a = np.ascontiguousarray(np.broadcast_to(anchor_pos_m, shape + (N, 3)).reshape(-1, N, 3),
-                             dtype=np.float64)
-    rho = np.ascontiguousarray(np.broadcast_to(rho_m, shape + (N,)).reshape(-1, N),
-                               dtype=np.float64)
-    w = np.ascontiguousarray(np.broadcast_to(np.asarray(weight, dtype=np.float64),
-                                             shape + (N,)).reshape(-1, N))
-    x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
+    shape, a, rho, w, x = _flat_problem(anchor_pos_m, rho_m, weight, x0_m)
     cost = _gn_nb(a, rho, w, x, int(n_iter), float(tol_m))
     return x.reshape(shape + (3,)), cost.reshape(shape)
 
@@ -245,35 +252,10 @@ def _gn_py(a, rho, w, x, n_iter, tol_m):  # pragma: no cover - compiled by numba
 
 def gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
                            tol_m: float = 1e-7):
-    """Plain-NumPy reference of :func:`gauss_newton_fit` (same arguments and results).
-
-    Batched weighted range-only Gauss-Newton with backtracking.
-
-    Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)²`` independently for every leading index. Each row
-    stops once its step is below ``tol_m`` (so batched and per-row calls agree). A step that
-    increases the cost is halved up to 4 times, otherwise the row keeps its iterate and stops.
-
-    Parameters
-    ----------
-    anchor_pos_m : (..., N, 3)
-    rho_m : (..., N)
-    weight : (..., N) non-negative weights
-    x0_m : (..., 3) starting points (rows with NaN stay NaN)
-    n_iter : int
-    tol_m : float
-
-    Returns
-    -------
-    position_m : (..., 3)
-    cost : (...) weighted residual sum of squares at ``position_m`` (m² x weight)
-    """
-    x0 = np.asarray(x0_m, dtype=np.float64)
-    shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
-    N = np.shape(rho_m)[-1]
-    a = np.broadcast_to(anchor_pos_m, shape + (N, 3)).reshape(-1, N, 3)
-    rho = np.broadcast_to(rho_m, shape + (N,)).reshape(-1, N)
-    w = np.broadcast_to(np.asarray(weight, dtype=np.float64), shape + (N,)).reshape(-1, N)
-    x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
+    """Plain-NumPy reference of :func:`gauss_newton_fit`: the same arguments (less
+    ``backend``), the same iteration and results to rounding, vectorised over the rows that
+    are still moving."""
+    shape, a, rho, w, x = _flat_problem(anchor_pos_m, rho_m, weight, x0_m)
     cost = np.full(x.shape[0], np.nan)
     act = np.flatnonzero(np.all(np.isfinite(x), -1))
     if act.size:

@@ -47,6 +47,7 @@ Fang, Han, Schotten, "Trustworthy UAV Cooperative Localization", IEEE TVT 2025, 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -817,21 +818,9 @@ class KernelScalars(NamedTuple):
     init_code: int
 
 
-class StepArrays(NamedTuple):
-    """The tracker state as kernel arrays (the fields of :class:`MAGDState`, in order)."""
-
-    position_m: np.ndarray
-    prev_position_m: np.ndarray
-    alpha: np.ndarray
-    loss_sum: np.ndarray
-    loss_count: np.ndarray
-    speed_sum: np.ndarray
-    speed_count: np.ndarray
-    last_loss: np.ndarray
-    window: np.ndarray
-    window_count: np.ndarray
-    t: np.ndarray
-    initialised: np.ndarray
+#: the tracker state as kernel arrays: a record with the fields of :class:`MAGDState`, in
+#: order (the kernel's positional state arguments and outputs)
+StepArrays = namedtuple("StepArrays", [f.name for f in fields(MAGDState)])
 
 
 #: the kernel's dtypes of the state arrays
