@@ -20,16 +20,16 @@ Readings of the printed algorithm (PAPER-NOTES §9; docs/repro/security.md):
 * ``branch_reading="penalise_large"`` (default): the penalty goes with ξ > ε^t, the only
   reading under which "a lower ε^t is more sensitive, with more false alarms".
   ``"printed"``: the reward goes with ξ > ε^t as printed.
-* ``cdf_reading="one_sided"`` (default): ξ = Φ(Ê/σ^f), the normal CDF evaluated at the
-  absolute error; an honest anchor whose residual is N(0, σ^f²) is penalised with
-  probability 2(1 − ε^t) (10 % at ε^t = 0.95). ``"two_sided"``: ξ = 2Φ(Ê/σ^f) − 1 =
-  P(|X| ≤ Ê), the CDF of the folded normal, penalising 1 − ε^t (5 %). The two are the same
-  detector on different threshold scales (ε₁ = (1 + ε₂)/2); the default was chosen by where
-  ``fig:ERRinopt_ep`` puts the optimal threshold ([0.89, 0.95]) when ``eq:pathloss`` was
-  read with log10: the sweep then found 0.92–0.94 on the one-sided scale (0.84–0.88
-  two-sided). With the package's natural-log reading the one-sided optima are 0.95 (bias)
-  and 0.99 (manipulation, end of the swept grid), i.e. 0.90 / 0.98 two-sided, so that
-  evidence no longer separates the two readings (docs/repro/security.md).
+* ``cdf_reading="two_sided"`` (default): ξ = 2Φ(Ê/σ^f) − 1 = P(|X| ≤ Ê), the CDF of the
+  folded normal — the distribution of Ê itself, which ``alg:TDAD`` defines as an absolute
+  value and whose CDF it evaluates (ξ_n ← P_Ê[Ê_n | μ^f_n, (σ^f_n)²]); an honest anchor
+  whose residual is N(0, σ^f²) is penalised with probability 1 − ε^t (5 % at ε^t = 0.95).
+  ``"one_sided"``: ξ = Φ(Ê/σ^f), the normal CDF evaluated at the absolute error,
+  penalising 2(1 − ε^t) (10 %). The two are the same detector on different threshold
+  scales (ε₁ = (1 + ε₂)/2). Evidence beside the text: under the package's current defaults
+  (natural-log ``eq:pathloss``, L1 MAGD gradient) the threshold sweep of ``fig:ERRinopt_ep``
+  puts the bias optimum at 0.91 two-sided (paper: [0.89, 0.95]) but at 0.99, the end of the
+  grid, one-sided (docs/repro/readings.md).
 
 Order within a step (the algorithm's "get current position estimate", ``order``): by default
 (``order="before"``) TAD runs when the step's messages arrive, with the estimate the target
@@ -101,7 +101,7 @@ class TADParams(Config):
     threshold: float = param(0.95, ge=0.0, le=1.0, doc="confidence threshold ε^t")
     sigma_floor_m: float = param(SIGMA_P_MIN_M, ge=0.0, unit="m",
                                  doc="floor σ_p,min on σ^f (variance reading: √0.1)")
-    cdf_reading: str = param("one_sided", choices=CDF_READINGS, reading=True,
+    cdf_reading: str = param("two_sided", choices=CDF_READINGS, reading=True,
                              doc="ξ from the one- or two-sided CDF of Ê/σ^f (alg:TDAD)")
     update_reading: str = param("forget_to_trust", choices=UPDATE_READINGS, reading=True,
                                 doc="reputation update: forget towards trust, or as printed")
@@ -110,8 +110,9 @@ class TADParams(Config):
     initial_reputation: float = param(1.0, ge=0.0, le=1.0, doc="reputation r at t = 1")
     order: str = param("before", choices=ORDERS, reading=True,
                        doc="detect with the estimate before or after this step's messages")
-    exclude_flagged: bool = param(False, doc="a link flagged at its latest evaluation gets "
-                                  "weight 0 (detection as exclusion)")
+    exclude_flagged: bool = param(False, reading=True,
+                                  doc="a link flagged at its latest evaluation gets "
+                                      "weight 0 (detection as exclusion)")
 
 
 def residual_cdf(position_m, links: Links, mu_f_m, sigma_f_m, params: TADParams) -> np.ndarray:

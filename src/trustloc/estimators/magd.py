@@ -147,15 +147,17 @@ class MAGDParams(Config):
         anchors' positions; ``"ls"``: the linear LS solution of Sec. V-A (centroid where
         it is rank-deficient). MAGD's Step 1 rate makes it much less sensitive to this
         than the fixed-step trackers with small α0 (docs/repro/magd.md).
-    gradient : {"l2", "l1"}
+    gradient : {"l1", "l2"}
         The descent direction of Step 2 (one key shared with :class:`GDTrackerParams`).
-        ``"l2"`` (default): ``alg:MAGD`` line 4 / ``eq:MAGDref`` as printed,
-        G = Σ c_n (p̂ − p°_n)/d̂_n · e_n — the gradient of ½ Σ c_n e_n², an L2 loss, whose
-        links pull in proportion to their residual. ``"l1"``: the (sub-)gradient of the
-        loss the text states, f = Σ |‖p°_n − p̂‖ − d°_n| (Sec. V-C and ``eq:optimize``),
-        with the same weights c_n = w^f_n r_n as D̄: G = Σ c_n (p̂ − p°_n)/d̂_n · sign(e_n),
-        every link pulls with its weight only (a falsified link with a 60–110 m residual
-        no longer dominates). Evidence for the default: docs/reproduction.md.
+        ``"l1"`` (default): the (sub-)gradient of the loss the text states three times —
+        the MLE of ``eq:optimize``, the GD of Sec. V-A ("g = −∇f" of that cost) and "the
+        primary object of GD is to minimize the loss function f = Σ |‖p°_n − p̂‖ − d°_n|"
+        (Sec. V-C) — with the weights c_n = w^f_n r_n of D̄, whose rise Step 2 watches:
+        G = Σ c_n (p̂ − p°_n)/d̂_n · sign(e_n); every link pulls with its weight only (a
+        falsified link with a 60–110 m residual no longer dominates). ``"l2"``:
+        ``alg:MAGD`` line 4 / ``eq:MAGDref`` as printed, G = Σ c_n (p̂ − p°_n)/d̂_n · e_n —
+        the gradient of ½ Σ c_n e_n², an L2 loss, whose links pull in proportion to their
+        residual. Measured under both: docs/repro/readings.md.
     """
 
     eps_max: float = param(50.0, gt=0.0, doc="step-size threshold ε_max (Step 1)")
@@ -181,8 +183,9 @@ class MAGDParams(Config):
     min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged")
     init: str = param("first_anchor", choices=INIT_READINGS, reading=True,
                       doc="start point at t = 0 when no x0 is given")
-    gradient: str = param("l2", choices=GRADIENT_READINGS, reading=True,
-                          doc="descent direction of Step 2: printed L2 gradient or L1 sub-gradient")
+    gradient: str = param("l1", choices=GRADIENT_READINGS, reading=True,
+                          doc="descent direction of Step 2: L1 sub-gradient of the loss the "
+                              "text states (eq:optimize), or alg:MAGD's printed L2 gradient")
 
 
 @dataclass(frozen=True)
