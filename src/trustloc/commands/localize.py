@@ -120,7 +120,7 @@ def build_config(args, fmt: str):
         data.update(d)
     for s in args.sets:
         k, v = parse_set(s)
-        data[k] = v
+        data[k] = None if isinstance(v, str) and v.lower() == "none" else v  # off switches
     if args.method:
         data["method"] = args.method
     if args.height is not None:

@@ -198,7 +198,15 @@ def read_table(path, delimiter: str | None = ",") -> Table:
             raise MeasurementFormatError(f"{p}: line {i + 1}: cannot tell the delimiter of "
                                          "the header; give it (--delimiter)")
     header_line = i + 1
-    reader = csv.reader(lines[i:], delimiter=delimiter)
+    body = lines[i:]
+    for k, ln in enumerate(body):
+        if "\x00" in ln:               # NUL padding of a truncated recording
+            if ln.replace("\x00", "").strip():
+                raise MeasurementFormatError(f"{p}: line {header_line + k}: NUL bytes "
+                                             "inside a data line")
+            body[k] = ""
+            report["nul_lines"] = report.get("nul_lines", 0) + 1
+    reader = csv.reader(body, delimiter=delimiter)
     header = [h.strip() for h in next(reader)]
     rows, nums = [], []
     width = len(header)

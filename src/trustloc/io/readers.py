@@ -388,7 +388,7 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
     dist, vals = [], {c: [] for c in columns}
     per_file = {}
     tot = {"rows": 0, "skipped_short": 0, "blank_cells": {c: 0 for c in columns},
-           "blank_lines": 0}
+           "blank_lines": 0, "nul_lines": 0}
     for dm, f in files:
         tab = read_table(f, ",")
         idx = {}
@@ -413,6 +413,7 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
         tot["rows"] += len(tab.rows)
         tot["skipped_short"] += tab.report["skipped_short"]
         tot["blank_lines"] += tab.report["blank_lines"]
+        tot["nul_lines"] += tab.report.get("nul_lines", 0)
     rep = dict(tot, files=per_file)
     return StaticSamples(np.asarray(dist), {c: np.asarray(v, float) for c, v in vals.items()},
                          rep, str(d))

@@ -41,6 +41,7 @@ HEIGHT_METHODS = ("ls-h", "gn-h", "ekf-h")
 METHODS = LOCALIZER_METHODS + HEIGHT_METHODS + ("ekf",)
 ASSOCIATIONS = ("latest", "sweep")
 RANGE_SOURCES = ("range", "rssi")
+DETECTOR_POLICIES = ("reputation", "exclude")
 #: what ``localize --format hanyang-uwb`` runs without options: the tag rides 1 m above the
 #: truth frame's ground (dataset README), so its height is a known prior
 HANYANG_DEFAULTS = {"method": "ekf-h", "height_m": 1.0}
@@ -80,6 +81,10 @@ class LocalizeConfig(Config):
                                  doc="EKF: consecutive gated ranges of an anchor, then taken")
     anchor_sigma_m: float = param(0.0, ge=0.0, unit="m",
                                   doc="σ_p of anchors when the log has no anchor_sigma_m")
+    detector_policy: str = param(
+        "reputation", choices=DETECTOR_POLICIES,
+        doc="'reputation': links weighted by the detector's reputations (alg:TDAD, "
+            "eq:MAGDref); 'exclude': links flagged at this step also get weight 0")
     ranges: str = param("range", choices=RANGE_SOURCES,
                         doc="range_m, or ranges inverted from rssi_dbm with a RangingModel")
 
@@ -121,6 +126,49 @@ class LocalizeResult:
     @property
     def usable(self) -> np.ndarray:
         return (self.status == Status.OK) | (self.status == Status.MAX_ITER)
+
+
+class KeepFix:
+    """Detector wrapper: never leave fewer than ``need`` links weighted (stated policy).
+
+    A detector that excludes links can starve the solver (four anchors, one excluded: no
+    3-D fix). With the "before" order a lost fix then freezes the estimate, every residual
+    grows as the target moves and every link is excluded for good. So when the wrapped
+    detector's weights leave fewer than ``need`` used links with weight > 0, the ``need``
+    links of highest weight (ties: slot order) get weight 1 for this step; the number of
+    such forced links is counted in ``forced``. Flags and reputations are the wrapped
+    detector's own. With ``exclude_flagged`` (``detector_policy="exclude"``) links the
+    detector flags at this step (its ``pending_flags``, TAD's "before" order) get weight 0
+    before that rule.
+    """
+
+    def __init__(self, detector, need: int, exclude_flagged: bool = False):
+        self.detector = detector
+        self.need = int(need)
+        self.exclude = bool(exclude_flagged)
+        self.forced = 0
+        self.name = getattr(detector, "name", type(detector).__name__)
+
+    def init_state(self, batch, n_ids):
+        return self.detector.init_state(batch, n_ids)
+
+    def weights(self, state, links, ctx):
+        w, state = self.detector.weights(state, links, ctx)
+        w = np.where(links.mask, np.asarray(w, dtype=float), 0.0)
+        flagged = state.get("pending_flags") if isinstance(state, dict) else None
+        if self.exclude and flagged is not None and np.shape(flagged) == w.shape:
+            w = np.where(flagged, 0.0, w)
+        for b in range(w.shape[0]):
+            m = links.mask[b]
+            if np.count_nonzero(w[b] > 0) < self.need <= np.count_nonzero(m):
+                order = np.lexsort((np.arange(m.size), -np.where(m, w[b], -1.0)))
+                top = order[:self.need]
+                self.forced += int(np.count_nonzero(w[b, top] <= 0))
+                w[b, top] = np.where(w[b, top] > 0, w[b, top], 1.0)
+        return w, state
+
+    def update(self, state, links, position_m, ctx):
+        return self.detector.update(state, links, position_m, ctx)
 
 
 def ranges_of(log, config: LocalizeConfig, ranging=None) -> np.ndarray:
@@ -287,6 +335,11 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
     R = np.where(has, r_all[safe], 0.0)
     S = np.where(has, sig_p[safe], 0.0)
     ids = np.broadcast_to(np.arange(N), (E, N))
+    keep = None
+    if detector is not None:
+        keep = KeepFix(detector, 3 if cfg.method in HEIGHT_METHODS else 4,
+                       exclude_flagged=cfg.detector_policy == "exclude")
+        detector = keep
     if cfg.method in LOCALIZER_METHODS:
         loc = Localizer(cfg.method, detector=detector, error_table=table, n_ids=N)
         for k in range(E):
@@ -301,7 +354,7 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
             if detector is not None:
                 _log_reps(rr, grid[k], np.flatnonzero(m), loc.reputation, loc.flags, held[k])
         return LocalizeResult(grid, pos, status, anchor_ids, _finish_rows(rr) if detector
-                              is not None else {}, {})
+                              is not None else {}, _forced(keep))
     # height-prior epoch solvers with the detector protocol of trustloc.detectors.base
     dstate = detector.init_state(1, N) if detector is not None else None
     prev = np.full(3, np.nan)
@@ -330,7 +383,11 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
             rep[0, m] = w[m]
             _log_reps(rr, grid[k], np.flatnonzero(m), rep[0], np.asarray(flags)[0], held[k])
     return LocalizeResult(grid, pos, status, anchor_ids,
-                          _finish_rows(rr) if detector is not None else {}, {})
+                          _finish_rows(rr) if detector is not None else {}, _forced(keep))
+
+
+def _forced(keep) -> dict:
+    return {} if keep is None else {"forced_links": keep.forced}
 
 
 def _solve_height(A, R, w, sf, prev, cfg):
@@ -376,6 +433,8 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
     rr = _rep_rows()
     g = 0
     n_init_wait = 0
+    last_w: dict = {}       # anchor -> its last detector weight (KeepFix policy)
+    n_forced = 0
     for i in rows:
         ti = t[i]
         while g < grid.size and grid[g] < ti:
@@ -423,6 +482,13 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
                                    prev_position_m=ekf.position_m[None])
             wv, dstate = detector.weights(dstate, links, ctx)
             w = float(np.asarray(wv)[0, 0])
+            pend = dstate.get("pending_flags") if isinstance(dstate, dict) else None
+            if cfg.detector_policy == "exclude" and pend is not None and np.asarray(pend)[0, 0]:
+                w = 0.0
+            last_w[a] = w
+            if w <= 0 and sum(v > 0 for v in last_w.values()) < need:
+                w = 1.0                      # KeepFix's policy, per range
+                n_forced += 1
         ekf.update_range(ti, lg.anchor_pos_m[i], r_all[i], key=a, sigma_p_m=sig_p[i],
                          weight=w)
         if detector is not None:
@@ -439,5 +505,7 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
     rep = {"init_wait_ranges": n_init_wait,
            "ekf_gated": 0 if ekf is None else ekf.n_gated,
            "ekf_forced": 0 if ekf is None else ekf.n_forced}
+    if detector is not None:
+        rep["forced_links"] = n_forced
     return LocalizeResult(grid, pos, status, anchor_ids,
                           _finish_rows(rr) if detector is not None else {}, rep)

@@ -1,0 +1,325 @@
+"""``real-uwb``: trustloc's methods on real outdoor UWB ranges, attacks replayed on them.
+
+Data: the Hanyang outdoor UWB cases (``measurements/uwb-hanyang`` in the data folder,
+:mod:`trustloc.data`): four anchors broadcasting their positions, a tag carried along a
+~50 m trajectory, RTK truth, and the dataset authors' own LS and ESKF results. Three parts,
+each a kind of cell:
+
+* ``methods`` — per case, every method of :mod:`trustloc.real.pipeline` (3-D: LS, WLS,
+  GN, MAGD, EKF; with the known tag height: LS-h, GN-h, EKF-h), without and with TAD,
+  scored by the authors' protocol (:mod:`trustloc.real.evaluate`, ``hanyang``) beside
+  the authors' LS and ESKF scored the same way;
+* ``attack`` — per case, method, attack mode, strategy and seed: anchor
+  ``malicious_anchor`` broadcasts falsified positions (:mod:`trustloc.real.replay`); the
+  error without detection and with TAD under two policies — ``tad``: links weighted by
+  their reputations as in ``alg:TDAD``/``eq:MAGDref``; ``tad-x``: links flagged at this
+  step also excluded — and TAD's P_d/P_f. TAD keeps the paper's parameters
+  (``tab:setup2``); its σ^f is the radio's ``range_sigma_m`` floored at σ_p,min = √0.1 m;
+* ``rssi`` — per case, ranges inverted from the RSSI with the path-loss model fitted to the
+  static data of the same environment (``trustloc calibrate``), beside the UWB ranges.
+
+Not a reproduction of a paper figure: it tests the paper's models and its security claim
+(Sec. VI-B, ``alg:TDAD``) on a real radio. Every setting is in :class:`RealUWBConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..attacks import AttackConfig
+from ..config import Config, param
+from ..errors import ConfigError
+from ..real.pipeline import METHODS, LocalizeConfig
+from .base import Experiment, Row
+from .registry import register
+
+CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
+
+
+@dataclass(frozen=True)
+class RealUWBConfig(Config):
+    """Settings of ``real-uwb``."""
+
+    data: str = param("measurements/uwb-hanyang",
+                      doc="dataset folder, relative to the data folder (or absolute)")
+    cases: tuple[str, ...] = param(CASES, doc="case folders under dynamic/")
+    localize: LocalizeConfig = param(
+        default_factory=lambda: LocalizeConfig(height_m=1.0),
+        doc="pipeline settings (height_m: the tag rides 1 m above the truth frame)")
+    methods: tuple[str, ...] = param(("ls", "wls", "gn", "magd", "ekf", "ls-h", "gn-h",
+                                      "ekf-h"), item_choices=METHODS,
+                                     doc="methods scored on every case")
+    tad_methods: tuple[str, ...] = param(("ls", "wls", "gn", "magd", "ekf", "gn-h", "ekf-h"),
+                                         item_choices=METHODS,
+                                         doc="methods also run with TAD")
+    attack: AttackConfig = param(
+        default_factory=lambda: AttackConfig(mode="bias", strategy="random", rate=0.7,
+                                             bias_m=6.0, sigma_m2=600.0),
+        doc="attack parameters (tab:setup2: r_a 0.7, B 6 m per axis, σ_M² 600)")
+    attack_methods: tuple[str, ...] = param(("gn-h", "ekf-h"), item_choices=METHODS,
+                                            doc="methods under attack (3 anchors must "
+                                                "suffice: height prior)")
+    attack_modes: tuple[str, ...] = param(("bias", "manipulation"),
+                                          item_choices=("bias", "manipulation"),
+                                          doc="falsified broadcast-position modes")
+    attack_strategies: tuple[str, ...] = param(("random", "coordinated"),
+                                               item_choices=("random", "coordinated"),
+                                               doc="when the malicious anchor lies")
+    malicious_anchor: str = param("12", doc="anchor id that falsifies its position")
+    frame_s: float = param(1.0, gt=0.0, unit="s", doc="coordinated attack frame")
+    seeds: int = param(3, ge=1, doc="attack draws per case/method/mode/strategy cell")
+    rssi_methods: tuple[str, ...] = param(("gn-h", "ekf-h"), item_choices=METHODS,
+                                          doc="methods run on RSSI-derived ranges")
+    rssi_sigma_m: float = param(10.0, gt=0.0, unit="m",
+                                doc="range-error std assumed for RSSI ranges")
+    log_base: str = param("10", choices=("10", "e"), doc="path-loss log base of the fit")
+
+
+def _root(config) -> Path:
+    p = Path(config.data)
+    if p.is_absolute():
+        if not p.is_dir():
+            raise ConfigError(f"real-uwb: data folder {str(p)!r} does not exist")
+        return p
+    from ..data import locate
+
+    loc = locate(config.data)
+    if loc.path is None:
+        raise ConfigError(f"real-uwb needs the Hanyang UWB data: looked at {loc.searched} "
+                          "(set --data DIR or TRUSTLOC_DATA)")
+    return loc.path
+
+
+_CACHE: dict = {}
+
+
+def _case(config, case: str):
+    root = _root(config)
+    key = (str(root), case)
+    if key not in _CACHE:
+        from ..io.readers import read_hanyang_uwb
+        from ..real.evaluate import read_hanyang_truth
+
+        folder = root / "dynamic" / case
+        _CACHE[key] = (folder, read_hanyang_uwb(folder),
+                       read_hanyang_truth(folder / "trajectory.csv"))
+    return _CACHE[key]
+
+
+def _score(res, truth, case) -> dict:
+    from ..real.evaluate import Track, hanyang_errors, metrics_from_errors, trajectory_type_of
+
+    tr = Track(res.t_s, "s", res.position_m, res.usable)
+    kind = trajectory_type_of(case) or "A"
+    _, e3, e2, info = hanyang_errors(tr, truth[0], truth[1], kind)
+    if e3.size == 0:
+        return {"rmse_3d_m": float("nan"), "rmse_2d_m": float("nan"),
+                "median_3d_m": float("nan"), "p95_3d_m": float("nan"), "n_epochs": 0,
+                "rows_in_window": info["rows_in_window"]}
+    m = metrics_from_errors(e3, e2)
+    m["rows_in_window"] = info["rows_in_window"]
+    return m
+
+
+@register
+class RealUWB(Experiment):
+    """Real UWB: methods vs the dataset authors' LS/ESKF, attack replay, RSSI ranging."""
+
+    id = "real-uwb"
+    paper_label = "Sec. VI-B (real data)"
+    title = "Real outdoor UWB (Hanyang): methods, TAD under replayed attacks, RSSI ranging"
+    config_class = RealUWBConfig
+    grid = ("cases", "attack_methods", "attack_modes", "attack_strategies")
+    quick = {"seeds": 1, "methods": ("gn", "gn-h", "ekf-h"), "tad_methods": ("gn-h",),
+             "attack_methods": ("gn-h",), "rssi_methods": ("gn-h",)}
+
+    def cells(self, config) -> list[dict]:
+        _root(config)   # fail before any cell when the data are missing
+        out = []
+        for case in config.cases:
+            out.append({"kind": "methods", "case": case})
+            out.append({"kind": "rssi", "case": case})
+            for m in config.attack_methods:
+                for mode in config.attack_modes:
+                    for strat in config.attack_strategies:
+                        out.append({"kind": "attack", "case": case, "method": m,
+                                    "mode": mode, "strategy": strat})
+        return out
+
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        from ..detectors import make_detector
+        from ..real.evaluate import read_track
+        from ..real.pipeline import localize_log
+
+        folder, log, truth = _case(config, cell["case"])
+        case = cell["case"]
+        base = config.localize
+        rows: list[Row] = []
+        if cell["kind"] == "methods":
+            for who in ("LS", "ESKF"):
+                f = folder / f"{who}.csv"
+                if f.is_file():
+                    tr = read_track(f)
+                    from ..real.evaluate import hanyang_errors, metrics_from_errors
+
+                    _, e3, e2, _ = hanyang_errors(tr, truth[0], truth[1], "A")
+                    rows.append({"kind": "methods", "case": case, "method": f"authors-{who}",
+                                 "detector": "none", **metrics_from_errors(e3, e2),
+                                 "ranges_per_s": float("nan"), "epochs_no_fix": 0})
+            for m in config.methods:
+                for det in (("none", "tad", "tad-x") if m in config.tad_methods
+                            else ("none",)):
+                    cfg = replace(base, method=m, detector_policy="exclude" if det == "tad-x"
+                                  else "reputation")
+                    d = make_detector("tad") if det != "none" else None
+                    res = localize_log(log, cfg, detector=d)
+                    sc = _score(res, truth, case)
+                    n_used = res.report["with_range"] - res.report["jump_gated"]
+                    rows.append({"kind": "methods", "case": case, "method": m,
+                                 "detector": det, **sc,
+                                 "ranges_per_s": n_used / res.report["solve_s"],
+                                 "realtime_ranges_per_s": n_used / log.duration_s,
+                                 "epochs_no_fix": res.report["epochs_no_fix"],
+                                 "forced_links": int(res.report.get("forced_links", 0))})
+            return rows
+        if cell["kind"] == "rssi":
+            return self._rssi(cell, config, folder, log, truth)
+        # attack replay: the same falsified logs for no detection and both TAD policies
+        from ..real.replay import detection_rates_of, replay_attack
+
+        cfg = replace(base, method=cell["method"])
+        pol = {"tad": replace(cfg, detector_policy="reputation"),
+               "tad-x": replace(cfg, detector_policy="exclude")}
+        clean = {"none": _score(localize_log(log, cfg), truth, case)}
+        p_f_clean = {}
+        for k, c in pol.items():
+            rc = localize_log(log, c, detector=make_detector("tad"))
+            clean[k] = _score(rc, truth, case)
+            p_f_clean[k] = detection_rates_of(rc.rep_rows, np.zeros(len(log), bool))["p_f"]
+        ac = replace(config.attack, mode=cell["mode"], strategy=cell["strategy"])
+        rows = []
+        for seed in range(config.seeds):
+            att, active = replay_attack(log, ac, config.malicious_anchor, rng,
+                                        frame_s=config.frame_s)
+            for k, c in (("none", cfg), *pol.items()):
+                res = localize_log(att, c, detector=None if k == "none"
+                                   else make_detector("tad"))
+                sc = _score(res, truth, case)
+                rates = detection_rates_of(res.rep_rows, active) if k != "none" else \
+                    {"p_d": float("nan"), "p_f": float("nan")}
+                rows.append({"kind": "attack", "case": case, "method": cell["method"],
+                             "mode": cell["mode"], "strategy": cell["strategy"],
+                             "seed": seed, "detector": k,
+                             "rmse_clean_m": clean[k]["rmse_3d_m"],
+                             "p_f_clean": p_f_clean.get(k, float("nan")),
+                             "rmse_attack_m": sc["rmse_3d_m"],
+                             "median_attack_m": sc["median_3d_m"],
+                             "n_epochs": sc["n_epochs"],
+                             "p_d": rates["p_d"], "p_f": rates["p_f"],
+                             "falsified_messages": int(active.sum()),
+                             "forced_links": int(res.report.get("forced_links", 0))})
+        return rows
+
+    def _rssi(self, cell, config, folder, log, truth) -> list[Row]:
+        from ..io.readers import read_hanyang_static
+        from ..real.calibrate import fit_path_loss
+        from ..real.pipeline import localize_log, ranges_of
+
+        env = cell["case"].split("_")[0]          # LOS / NLOS
+        static = _root(config) / "static" / f"{env}_height_100.0cm"
+        if not static.is_dir():
+            return []
+        s = read_hanyang_static(static, columns=("RSSI(dBm)",))
+        fit = fit_path_loss(s.distance_m, s.values["RSSI(dBm)"], log_base=config.log_base)
+        model = fit.ranging_model()
+        cfg_r = replace(config.localize, ranges="rssi", range_sigma_m=config.rssi_sigma_m,
+                        jump_gate_m=None)
+        rows = []
+        # ranging error of the two sources against the truth distance at each message
+        from ..real.evaluate import Track  # noqa: F401  (documented pairing)
+
+        t_truth = truth[0] * 1e-9
+        tz = truth[1] + np.array([0.0, 0.0, 1.0])
+        inside = (log.t_s >= t_truth[0]) & (log.t_s <= t_truth[-1])
+        ptrue = np.column_stack([np.interp(log.t_s[inside], t_truth, tz[:, k])
+                                 for k in range(3)])
+        dtrue = np.linalg.norm(ptrue - log.anchor_pos_m[inside], axis=1)
+        r_rssi = ranges_of(log, cfg_r, model)[inside]
+        r_uwb = log.range_m[inside]
+        for src, rr in (("uwb", r_uwb), ("rssi", r_rssi)):
+            e = rr - dtrue
+            rows.append({"kind": "ranging", "case": cell["case"], "source": src,
+                         "median_abs_range_err_m": float(np.median(np.abs(e))),
+                         "rms_range_err_m": float(np.sqrt(np.mean(e ** 2))),
+                         "p0_dbm": fit.p0_dbm, "n_p": fit.n_p, "sigma_db": fit.sigma_db})
+        for m in config.rssi_methods:
+            for src in ("uwb", "rssi"):
+                cfg = replace(cfg_r if src == "rssi" else config.localize, method=m)
+                res = localize_log(log, cfg, ranging=model if src == "rssi" else None)
+                rows.append({"kind": "rssi", "case": cell["case"], "method": m,
+                             "source": src, **_score(res, truth, cell["case"])})
+        return rows
+
+    # ------------------------------------------------------------------ summary
+    def summarize(self, rows: list[Row], config) -> dict:
+        out: dict = {"methods": {}, "attack": {}, "rssi": {}, "ranging": {}}
+        for r in rows:
+            if r["kind"] == "methods":
+                key = r["method"] if r["detector"] == "none" else \
+                    f"{r['method']}+{r['detector']}"
+                out["methods"].setdefault(r["case"], {})[key] = {
+                    k: r[k] for k in ("rmse_3d_m", "rmse_2d_m", "median_3d_m", "p95_3d_m",
+                                      "n_epochs", "ranges_per_s") if k in r}
+            elif r["kind"] == "rssi":
+                out["rssi"].setdefault(r["case"], {})[f"{r['method']}:{r['source']}"] = {
+                    "rmse_3d_m": r["rmse_3d_m"], "rmse_2d_m": r["rmse_2d_m"],
+                    "n_epochs": r["n_epochs"]}
+            elif r["kind"] == "ranging":
+                out["ranging"].setdefault(r["case"], {})[r["source"]] = {
+                    k: r[k] for k in ("median_abs_range_err_m", "rms_range_err_m", "p0_dbm",
+                                      "n_p", "sigma_db")}
+        groups: dict = {}
+        for r in rows:
+            if r["kind"] == "attack":
+                groups.setdefault((r["case"], r["method"], r["mode"], r["strategy"],
+                                   r["detector"]), []).append(r)
+        for (case, m, mode, strat, det), rs in sorted(groups.items()):
+            def mean(k, rs=rs):
+                v = np.array([x[k] for x in rs], float)
+                return float(np.nanmean(v)) if np.isfinite(v).any() else None
+
+            att = np.array([x["rmse_attack_m"] for x in rs], float)
+            out["attack"].setdefault(case, {})[f"{m}:{mode}:{strat}:{det}"] = {
+                "runs": len(rs), "p_d": mean("p_d"), "p_f": mean("p_f"),
+                "p_f_clean": mean("p_f_clean"), "rmse_clean_m": mean("rmse_clean_m"),
+                "rmse_attack_m": mean("rmse_attack_m"),
+                "rmse_attack_range_m": [float(np.nanmin(att)), float(np.nanmax(att))],
+                "median_attack_m": mean("median_attack_m")}
+        return out
+
+    def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
+        from ..report import style
+
+        cases = list(summary.get("methods", {}))
+        if not cases:
+            return []
+        fig, axes = style.subplots(1, len(cases), figsize=(6 * len(cases), 4), squeeze=False)
+        for ax, case in zip(axes[0], cases):
+            tab = summary["methods"][case]
+            names = [k for k in tab if not k.startswith("authors")]
+            vals = [tab[k]["rmse_3d_m"] for k in names]
+            ax.bar(range(len(names)), vals, color=style.COLORS[2])
+            for i, who in enumerate(("authors-LS", "authors-ESKF")):
+                if who in tab:
+                    ax.axhline(tab[who]["rmse_3d_m"], color=style.COLORS[1 + 2 * i],
+                               ls=style.LINESTYLES[1 + i], label=f"{who}")
+            ax.set_xticks(range(len(names)))
+            ax.set_xticklabels(names, rotation=60, ha="right")
+            ax.set_ylabel("RMSE 3-D (m), authors' protocol")
+            ax.set_title(case)
+            ax.set_ylim(0, min(4.0, max(vals) * 1.1))
+            ax.legend()
+        return [style.save(fig, out_dir, "real_uwb_methods")]
