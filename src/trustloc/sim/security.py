@@ -50,12 +50,14 @@ from ..attacks import (
     parse_mode_strategy,
 )
 from ..config import Config, param
+from ..data import find
 from ..detectors.base import Detector
 from ..detectors.metrics import ConfusionCounts, detection_counts
-from ..detectors.rp import ReputationCloud, TadRpDetector
+from ..detectors.rp import ReputationCloud, RPParams, TadRpDetector
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..estimators.magd import MAGDParams
+from ..localizer import Localizer
 from ..mobility.swarm import (
     RandomWaypointParams,
     StalkingParams,
@@ -64,8 +66,10 @@ from ..mobility.swarm import (
     simulate_stalkers,
     simulate_swarm,
 )
+from ..mobility.trajectories import load_trajectory
+from ..models.combined import default_table
 from ..models.position import PositionErrorModel
-from ..models.ranging import RangingModel
+from ..models.ranging import RangingModel, sample_sigma_r
 
 TARGET_MOTIONS = ("trajectory", "synthetic")
 TRAJECTORY_ENV = "TRUSTLOC_TRAJECTORY"
@@ -242,9 +246,6 @@ def _localizer(detector: Detector | None, n_ids: int, magd: MAGDParams,
     """MAGD + detector with the error-model table (μ^f, σ^f) of *this scenario's* ranging
     model (the table must describe the simulated noise; a scenario with another
     ``RangingModel`` previously got the default table)."""
-    from ..localizer import Localizer
-    from ..models.combined import default_table
-
     # default_table() and default_table(RangingModel()) are separate cache entries: keep
     # the no-argument call for the default model so that every user shares one table
     table = (default_table() if ranging is None or ranging == RangingModel()
@@ -277,15 +278,12 @@ def default_trajectory_path() -> Path | None:
 
     ``$TRUSTLOC_TRAJECTORY`` (a file) is a deprecated alias, honoured with a warning.
     """
-    from ..data import find
-
     p = find("euroc_flight")
     return p if p is not None and p.is_file() else None
 
 
 @lru_cache(maxsize=4)
 def _load_resampled(path: str, dt_s: float):
-    from ..mobility.trajectories import load_trajectory
 
     tr = load_trajectory(path)
     rs = tr.resample(dt_s, gap_policy="interpolate")
@@ -340,7 +338,6 @@ def _ranges(world: World, t: int, ranging: RangingModel) -> tuple[np.ndarray, np
 
 
 def _noise_draws(shape, scn: SecurityScenario, rng):
-    from ..models.ranging import sample_sigma_r
 
     return rng.standard_normal(shape), sample_sigma_r(shape, rng, scn.ranging)
 
@@ -601,8 +598,6 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     RP: all ten upload their own TAD reputations; falsified RP: the three malicious
     uploaders upload :func:`~trustloc.attacks.falsify_reputations` instead.
     """
-    from ..detectors.rp import RPParams
-
     if rp is not None:
         tad = rp.tad
     tad = tad if tad is not None else TADParams()

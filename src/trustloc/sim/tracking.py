@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config, param
+from ..data import find
 from ..errors import ConfigError, InputError, bad_param
+from ..localizer import Localizer
 from ..mobility.swarm import (
     EscortParams,
     TargetMotionParams,
@@ -38,6 +40,7 @@ from ..mobility.swarm import (
     simulate_target,
     step_escort,
 )
+from ..mobility.trajectories import load_trajectory
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel, measure_range
 
@@ -182,8 +185,6 @@ def find_flight() -> Path | None:
 
     ``$TRUSTLOC_FLIGHT`` (a file) is a deprecated alias, honoured with a warning.
     """
-    from ..data import find
-
     p = find("uzhfpv_flight")
     return p if p is not None and p.is_file() else None
 
@@ -203,8 +204,6 @@ def load_flight(path: str | None = None):
     -------
     Trajectory
     """
-    from ..mobility.trajectories import load_trajectory
-
     p = Path(path) if path else find_flight()
     if p is None or not p.is_file():
         raise ConfigError(f"The flight file of the real-trajectory driver was not found "
@@ -330,8 +329,6 @@ def simulate_tracking(scenario: TrackingScenario, n_anchors, rng: np.random.Gene
     >>> res.error_m.shape
     (50, 2)
     """
-    from ..localizer import Localizer
-
     frames = make_frames(scenario, n_anchors, rng, flight=flight)
     try:
         loc = Localizer(method, **localizer_kwargs)
