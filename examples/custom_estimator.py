@@ -1,9 +1,11 @@
-"""Add your own estimator and study it like the paper's: a registered experiment.
+"""Add your own estimator and study it like the paper's: two plug-ins.
 
 ``trimmed_ls`` solves least squares, drops the link with the largest residual and solves
-again. The experiment ``my-trimmed-ls`` compares it with LS and Gauss-Newton when one link
-in ten trials carries a bias, over a grid of bias sizes, through the project's runner (seeds,
-resume, results.csv, summary.json) and the report.
+again; registered with ``trustloc.plugins.register_estimator`` it is
+``trustloc.estimate(method="trimmed_ls")`` (and ``Localizer("trimmed_ls")``). The experiment
+``my-trimmed-ls`` (``register_experiment``) compares it with LS and Gauss-Newton when one
+link per trial carries a bias, over a grid of bias sizes, through the project's runner
+(seeds, resume, results.csv, summary.json) and the report.
 
 Run: python examples/custom_estimator.py
 """
@@ -16,20 +18,22 @@ import numpy as np
 import trustloc
 from trustloc.config import Config, param
 from trustloc.experiments import Experiment
-from trustloc.experiments.registry import register
+from trustloc.plugins import register_estimator, register_experiment
 from trustloc.report import write_report
 from trustloc.runner import run_experiment
 
 
-def trimmed_ls(anchor_pos_m, range_m, mask):
-    """LS, then LS again without the link of the largest residual; positions (..., 3)."""
+@register_estimator("trimmed_ls")
+def trimmed_ls(anchor_pos_m, range_m, *, mask=None, sigma_m=None, x0=None, params=None):
+    """LS, then LS again without the link of the largest residual (an ``Estimate``)."""
+    mask = np.ones(np.shape(range_m), dtype=bool) if mask is None else np.asarray(mask, bool)
     first = trustloc.estimate(anchor_pos_m, range_m, method="ls", mask=mask)
     res = np.abs(np.linalg.norm(anchor_pos_m - first.position_m[..., None, :], axis=-1)
                  - range_m)
-    res = np.where(mask, res, -np.inf)
     keep = mask.copy()
-    np.put_along_axis(keep, res.argmax(axis=-1)[..., None], False, axis=-1)
-    return trustloc.estimate(anchor_pos_m, range_m, method="ls", mask=keep).position_m
+    np.put_along_axis(keep, np.where(mask, res, -np.inf).argmax(axis=-1)[..., None], False,
+                      axis=-1)
+    return trustloc.estimate(anchor_pos_m, range_m, method="ls", mask=keep)
 
 
 @dataclass(frozen=True)
@@ -40,7 +44,7 @@ class TrimmedConfig(Config):
     repetitions: int = param(2000, ge=1, doc="trials per cell")
 
 
-@register
+@register_experiment
 class TrimmedLS(Experiment):
     id = "my-trimmed-ls"
     paper_label = ""
@@ -58,11 +62,9 @@ class TrimmedLS(Experiment):
         ranges = np.linalg.norm(anchors, axis=-1) + rng.normal(0.0, config.sigma_m,
                                                                (n, config.n_anchors))
         ranges[:, 0] += cell["bias_m"]
-        mask = np.ones(ranges.shape, dtype=bool)
-        pos = {"ls": trustloc.estimate(anchors, ranges, method="ls").position_m,
-               "gn": trustloc.estimate(anchors, ranges, method="gn",
-                                       sigma_m=config.sigma_m).position_m,
-               "trimmed_ls": trimmed_ls(anchors, ranges, mask)}
+        pos = {m: trustloc.estimate(anchors, ranges, method=m,
+                                    sigma_m=config.sigma_m if m == "gn" else None).position_m
+               for m in ("ls", "gn", "trimmed_ls")}
         return [{"bias_m": cell["bias_m"], "method": m,
                  "median_error_m": float(np.median(np.linalg.norm(p, axis=-1)))}
                 for m, p in pos.items()]

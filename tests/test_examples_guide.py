@@ -39,20 +39,21 @@ def test_trimmed_ls_resists_one_biased_link():
     import numpy as np
 
     import trustloc
-    from trustloc.experiments import registry
+    from trustloc import plugins
 
     spec = importlib.util.spec_from_file_location("custom_estimator",
                                                   EXAMPLES / "custom_estimator.py")
     mod = importlib.util.module_from_spec(spec)
-    try:
-        spec.loader.exec_module(mod)
-    finally:  # the module registers its experiment: keep the registry as other tests see it
-        registry._REGISTRY.pop("my-trimmed-ls", None)
     rng = np.random.default_rng(5)
     anchors = rng.uniform(-30.0, 30.0, (400, 10, 3))
     ranges = np.linalg.norm(anchors, axis=-1)            # exact ranges, target at the origin
     ranges[:, 0] += 20.0
-    pos = mod.trimmed_ls(anchors, ranges, np.ones(ranges.shape, bool))
+    try:
+        spec.loader.exec_module(mod)                     # registers the two plug-ins
+        pos = trustloc.estimate(anchors, ranges, method="trimmed_ls").position_m
+    finally:  # keep the registries as the other tests see them
+        plugins.registry("experiment").remove("my-trimmed-ls")
+        plugins.registry("estimator").remove("trimmed_ls")
     # with exact ranges on the other nine links, dropping the biased one recovers the origin
     assert np.median(np.linalg.norm(pos, axis=-1)) < 1e-6
     ls = trustloc.estimate(anchors, ranges, method="ls").position_m
