@@ -155,6 +155,7 @@ def format_table(report: dict) -> str:
             if "extra_per_uav_us" in r:
                 val += (f" ({r['extra_per_uav_us']:.2f} us/UAV; nbr {r['neighbors_s']:.3g} + "
                         f"links {r['links_s']:.3g} + solve {r['solve_s']:.3g} s; "
+                        f"cpu {r.get('cpu_s', float('nan')):.3g} s; "
                         f"{r['peak_rss_mb']:.0f} MB rss, {r['traced_peak_mb']:.0f} MB traced)")
             bunit = r["unit"] if r["unit"] not in ("x", "") else ""
             if r["figure"].startswith("speed-up"):

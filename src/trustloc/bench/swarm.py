@@ -7,6 +7,7 @@ import math
 import statistics
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -63,8 +64,10 @@ def _swarm_child(n: int, repeats: int, seed: int, mean_neighbors: float, threads
     for _ in range(repeats):
         for k, (solver, thr) in series.items():
             tk: dict = {}
+            c0 = time.process_time()
             est, _, n_links = swarm_step(pos, rng, solver=solver, threads=thr,
                                          state=st if solver == "magd" else None, timings=tk)
+            res.setdefault(f"cpu_{k}", []).append(time.process_time() - c0)
             res[k].append(tk)
             if k == "gn":
                 est_gn = est
@@ -159,7 +162,8 @@ def bench_swarm(cfg: BenchConfig) -> dict:
                              neighbors_s=med["neighbors"], links_s=med["links"],
                              solve_s=med["solve"], mean_neighbors=r["mean_neighbors"],
                              peak_rss_mb=r["peak_rss_mb"],
-                             traced_peak_mb=r[f"traced_peak_mb_{k}"], **extra))
+                             traced_peak_mb=r[f"traced_peak_mb_{k}"],
+                             cpu_s=statistics.median(r[f"cpu_{k}"]), **extra))
     for k in keys:
         if len(ns[k]) < 2:
             continue

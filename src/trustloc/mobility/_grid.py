@@ -2,11 +2,13 @@
 
 Space is cut into cubic cells of side ``radius``; the anchors are counting-sorted by cell,
 and each query looks at the anchors of the 27 cells around its own: every anchor within
-``radius`` lies in one of them. Two passes over the queries — count, then fill — write the
-pairs as compressed rows (CSR: ``offsets (Q + 1,)``, ``cols``, ``dist``), each row sorted by
-(distance, anchor index). Cost O(n) at a fixed density, against O(n log n) for the k-d tree,
-and no Python-level pair arrays: at 1,000,000 UAVs this replaces a 7.8 s
-``cKDTree.sparse_distance_matrix`` pass (``docs/performance.md``).
+``radius`` lies in one of them. One pass over the queries, in cell order (neighbouring
+queries read the same cells), writes each slice's rows into its own growing buffer; the
+rows are then copied into compressed rows in query order (CSR: ``offsets (Q + 1,)``,
+``cols``, ``dist``), each row sorted by (distance, anchor index). Cost O(n) at a fixed
+density, against O(n log n) for the k-d tree, and no Python-level pair arrays: at
+1,000,000 UAVs this replaces a 7.8 s ``cKDTree.sparse_distance_matrix`` pass
+(``docs/performance.md``).
 
 A pair is a neighbour when ``dx² + dy² + dz² <= radius²`` (summed in that order) and its
 distance is the square root of that sum — the test and the arithmetic of
@@ -25,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .._threads import run_rows
+from .._threads import _executor, resolve_threads, run_rows, split
 
 #: the grid is used while it has at most this many cells per point (else the k-d tree)
 MAX_CELLS_PER_POINT = 8
@@ -100,37 +102,55 @@ def _visit(i, q, qcell, a_sorted, order, start, gx1, gy, gz, r2, exclude_self, w
 
 
 @njit(cache=True, nogil=True)
-def _count(lo_i, hi_i, qorder, q, qcell, a_sorted, order, start, gx1, gy, gz, r2,
-           exclude_self, counts):
-    """Neighbour count of the queries ``qorder[lo_i:hi_i]`` (visited in cell order)."""
-    dummy_i = np.empty(0, np.int64)
-    dummy_f = np.empty(0)
+def _fill_buffer(lo_i, hi_i, qorder, q, qcell, a_sorted, order, start, gx1, gy, gz, r2,
+                 exclude_self, bound, counts, rowpos):
+    """One pass for the queries ``qorder[lo_i:hi_i]``: their sorted rows, back to back.
+
+    Rows go into a buffer of this slice (grown by doubling; ``bound`` is an upper bound of
+    one row's length); ``counts[i]`` and ``rowpos[i]`` (start of row ``i`` in the buffer)
+    are written for each query. Returns the used part of the buffer (cols, dist).
+    """
+    cap = max(16, 2 * bound + 16 * (hi_i - lo_i))
+    cols = np.empty(cap, np.int64)
+    dist = np.empty(cap)
+    used = 0
     for t in range(lo_i, hi_i):
         i = qorder[t]
-        counts[i] = _visit(i, q, qcell, a_sorted, order, start, gx1, gy, gz, r2,
-                           exclude_self, False, dummy_i, dummy_f, 0)
-
-
-@njit(cache=True, nogil=True)
-def _fill(lo_i, hi_i, qorder, q, qcell, a_sorted, order, start, gx1, gy, gz, r2,
-          exclude_self, offsets, cols, dist):
-    """Sorted neighbour rows of the queries ``qorder[lo_i:hi_i]`` into the CSR arrays."""
-    for t in range(lo_i, hi_i):
-        i = qorder[t]
-        o = offsets[i]
+        if used + bound > cols.shape[0]:
+            new_cap = max(2 * cols.shape[0], used + bound)
+            c2 = np.empty(new_cap, np.int64)
+            d2 = np.empty(new_cap)
+            c2[:used] = cols[:used]
+            d2[:used] = dist[:used]
+            cols = c2
+            dist = d2
         k = _visit(i, q, qcell, a_sorted, order, start, gx1, gy, gz, r2, exclude_self,
-                   True, cols, dist, o)
-        # insertion sort of the row by (distance, index): rows are short (tens)
-        for u in range(o + 1, o + k):
+                   True, cols, dist, used)
+        for u in range(used + 1, used + k):
             dv = dist[u]
             cv = cols[u]
             v = u - 1
-            while v >= o and (dist[v] > dv or (dist[v] == dv and cols[v] > cv)):
+            while v >= used and (dist[v] > dv or (dist[v] == dv and cols[v] > cv)):
                 dist[v + 1] = dist[v]
                 cols[v + 1] = cols[v]
                 v -= 1
             dist[v + 1] = dv
             cols[v + 1] = cv
+        counts[i] = k
+        rowpos[i] = used
+        used += k
+    return cols[:used], dist[:used]
+
+
+@njit(cache=True, nogil=True)
+def _scatter_rows(lo_i, hi_i, offsets, rowpos, buf_cols, buf_dist, cols, dist):
+    """Rows ``lo_i..hi_i-1`` from the joined slice buffers into query-order CSR."""
+    for i in range(lo_i, hi_i):
+        o = offsets[i]
+        p = rowpos[i]
+        for j in range(offsets[i + 1] - o):
+            cols[o + j] = buf_cols[p + j]
+            dist[o + j] = buf_dist[p + j]
 
 
 def grid_shape(q, a, qrun, arun, n_runs, radius):
@@ -208,15 +228,41 @@ def grid_pairs(q, a, radius: float, *, exclude_self: bool, qrun=None, arun=None,
     gx1 = n_runs * (gx + 1)
     r2 = r * r
     counts = np.empty(Q, np.int64)
+    rowpos = np.empty(Q, np.int64)
     work = max(1, int(round(27 * M / max(n_cells, 1))))   # candidates per query, about
-    common = (qorder, q, qcell, a_sorted, order, start, gx1, gy, gz, r2, bool(exclude_self))
-    run_rows(_count, common + (counts,), Q, threads, func, work_per_row=work)
+    cell_max = int(np.max(start[1:] - start[:-1])) if n_cells else 0
+    bound = cell_max * 3 * min(3, gy) * min(3, gz)         # no row is longer than this
+    common = (qorder, q, qcell, a_sorted, order, start, gx1, gy, gz, r2, bool(exclude_self),
+              bound, counts, rowpos)
+    parts = split(Q, resolve_threads(threads, func), work) if Q else [(0, 0)]
+    bufs = [None] * len(parts)
+
+    def one(s):
+        bufs[s] = _fill_buffer(*parts[s], *common)
+
+    if len(parts) == 1:
+        one(0)
+    else:
+        pool = _executor(len(parts) - 1)
+        futures = [pool.submit(one, s) for s in range(1, len(parts))]
+        one(0)
+        for f in futures:
+            f.result()
+    # one buffer: shift each slice's row starts by the slice's base
+    base = 0
+    for s, (lo_s, hi_s) in enumerate(parts):
+        if s:
+            rowpos[qorder[lo_s:hi_s]] += base
+        base += bufs[s][0].shape[0]
+    buf_cols = bufs[0][0] if len(parts) == 1 else np.concatenate([b[0] for b in bufs])
+    buf_dist = bufs[0][1] if len(parts) == 1 else np.concatenate([b[1] for b in bufs])
     offsets = np.zeros(Q + 1, np.int64)
     np.cumsum(counts, out=offsets[1:])
     nnz = int(offsets[-1])
     cols = np.empty(nnz, np.int64)
     dist = np.empty(nnz)
-    run_rows(_fill, common + (offsets, cols, dist), Q, threads, func, work_per_row=work)
+    run_rows(_scatter_rows, (offsets, rowpos, buf_cols, buf_dist, cols, dist), Q, threads,
+             func, work_per_row=16)
     return offsets, cols, dist
 
 
