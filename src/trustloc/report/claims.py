@@ -489,17 +489,24 @@ def _mg_table(s):
 # crlb-attacks: fig:CRLB4mode
 @claim("crlb-attacks", "fig:crlb_eva", "the bias CRLB-2 is linear in p_a")
 def _cra_lin(s):
+    """True by construction: Sec. VI-C *defines* the bias CRLB-2 as CRLB-1 plus a linearly
+    varied bias, so a straight line is no evidence; not counted as reproduced."""
     r2 = get(s, "claims.bias_crlb2_linear_r2")
-    return Verdict(HOLDS if r2 >= 0.98 else (PARTLY if r2 >= 0.9 else NOT_HOLD),
-                   f"R² of a straight line = {r2:.3f} (linear: ≥ 0.98)")
+    return Verdict(NOT_EVALUATED, f"true by construction of Sec. VI-C's linear reading "
+                                  f"(CRLB-2 = CRLB-1 + p_a-linear bias; R² = {r2:.3f}); "
+                                  f"not counted as reproduced")
 
 
 @claim("crlb-attacks", "fig:crlb_eva", "the manipulation CRLB-2 rises steeply beyond 55 %")
 def _cra_knee(s):
-    """Holds when the slope above p_a = 0.55 is at least twice the slope below it."""
+    """Holds when the knee of the curve — the p_a farthest below the chord between its
+    ends, on the CRLB in m² (eq:CRLB) — lies within 0.05 of 0.55; partly within 0.1."""
     r = get(s, "claims|manipulation_slope_ratio_above_below_0.55")
-    return Verdict(HOLDS if r >= 2 else (PARTLY if r > 1.2 else NOT_HOLD),
-                   f"slope above 0.55 is {r:.1f}× the slope below (steep: ≥ 2×)")
+    k = get(s, "claims.manipulation_knee_p_a")
+    d = abs(k - 0.55)
+    return Verdict(HOLDS if d <= 0.05 + 1e-9 else (PARTLY if d <= 0.1 + 1e-9 else NOT_HOLD),
+                   f"knee (farthest below the chord) at p_a = {k:.2f}; slope above 0.55 is "
+                   f"{r:.1f}× the slope below (qualitative: the curve steepens throughout)")
 
 
 @claim("crlb-attacks", "fig:bias_eva", "a coordinated strategy is more effective than random")
@@ -704,6 +711,27 @@ def _ae_conv(s):
     return Verdict(_share_status(k, 2), "; ".join(parts))
 
 
+@claim("attack-effectiveness", "eq:atkeffectivesness1",
+       "E_d = E (1 − P_d) describes the simulated E_d")
+def _ae_model(s):
+    """The model from the measured E (no detection) and TAD's P_d (evaluated steps) against
+    the simulated E_d: holds when within a factor 2 at every A_t, partly at half or more."""
+    k = n = 0
+    parts = []
+    for m in ("bias", "manipulation"):
+        sim = get(s, f"{m}.e_d_tad_m")[1:]
+        mod = get(s, f"{m}.e_d_model_m")[1:]
+        for a, b in zip(sim, mod):
+            if _num(a) and _num(b) and a > 0:
+                n += 1
+                k += 0.5 <= b / a <= 2.0
+        parts.append(f"{m}: model/simulated "
+                     + ", ".join(f"{b / a:.2f}" for a, b in zip(sim, mod)
+                                 if _num(a) and _num(b) and a > 0))
+    st = HOLDS if n and k == n else (PARTLY if n and k >= n / 2 else NOT_HOLD)
+    return Verdict(st if n else NOT_EVALUATED, "; ".join(parts) + f" ({k} of {n} within 2×)")
+
+
 @comparison_table("attack-effectiveness")
 def _ae_table(s):
     rows = []
@@ -812,6 +840,25 @@ def _oa_half(s):
             k += abs(pd - 0.5) <= 0.15
             parts.append(f"{mode} p_a = {pk}: P_d = {pd:.2f}"
                          + (" (edge of the search)" if d.get("at_domain_edge") else ""))
+    return Verdict(_share_status(k, n), "; ".join(parts))
+
+
+@claim("optimal-attack", "eq:atkeffectivesness1",
+       "the paper's own model E (1 − P_d) peaks where P_d = 1/2")
+def _oa_model(s):
+    """The derivation of Sec. VI-D applied to the paper's model itself, with the measured
+    E (no detection) and TAD's P_d: holds for a case when the model's argmax has
+    P_d within 0.5 ± 0.15. (The step that fails: dividing P'_d ∫E' by E' gives ∫P'_d only
+    if E/E' = P_d/P'_d, i.e. P_d ∝ E.)"""
+    k = n = 0
+    parts = []
+    for mode in ("bias", "manipulation"):
+        for pk, d in get(s, mode).items():
+            n += 1
+            pd = get(d, "model_p_d_at_optimum")
+            k += abs(pd - 0.5) <= 0.15
+            parts.append(f"{mode} p_a = {pk}: model argmax A_t = "
+                         f"{get(d, 'model_optimal_attack_parameter'):.3g}, P_d = {pd:.2f}")
     return Verdict(_share_status(k, n), "; ".join(parts))
 
 
