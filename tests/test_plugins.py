@@ -384,6 +384,23 @@ def test_registered_detector_gets_a_column_and_a_line(clean_plugins, tmp_path):
 
 
 # ------------------------------------------------------------------------ an installed package
+def test_example_package_own_tests_pass_in_process(clean_plugins):
+    """The example's own tests (its module imported from source, registering itself)."""
+    clean_plugins.syspath_prepend(str(ROOT / "examples" / "plugin_detector" / "src"))
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "_three_sigma_tests", ROOT / "examples" / "plugin_detector" / "tests" /
+        "test_three_sigma.py")
+    mod = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(mod)
+        mod.test_conforms()
+        mod.test_a_lying_link_is_excluded_and_flagged()
+    finally:
+        sys.modules.pop("trustloc_three_sigma", None)
+
+
 def test_example_package_installs_and_is_found_through_its_entry_point(tmp_path):
     """pip-installs examples/plugin_detector into a temporary target, then, in fresh
     processes with that target on PYTHONPATH (and a spawned worker running the cell),
