@@ -56,6 +56,10 @@ class Experiment:
     #: they are found; the runner reports a fall back (stderr, ``summary.json`` ``data``)
     #: and ``--require-data`` makes it an error
     data_needs: ClassVar[tuple[str, ...]] = ()
+    #: not one of the paper's experiments (e.g. ``simulate``, the runner of a user's
+    #: scenario): left out of ``trustloc list``, ``reproduce`` and the report, but
+    #: ``trustloc run ID`` / ``config show ID`` and :func:`~trustloc.experiments.get` find it
+    hidden: ClassVar[bool] = False
 
     def default_config(self) -> Config:
         """The experiment's base configuration (the paper's settings)."""

@@ -44,17 +44,20 @@ def registered(exp_id: str) -> type[Experiment] | None:
     return plugins.registry("experiment").registered(exp_id)
 
 
-def all_experiments() -> dict[str, type[Experiment]]:
+def all_experiments(*, include_hidden: bool = False) -> dict[str, type[Experiment]]:
     """Return ``{id: class}`` for every registered experiment (plug-ins' included), in a
-    stable order."""
+    stable order; those marked ``hidden`` (not the paper's: ``simulate``) only with
+    ``include_hidden``."""
     _load_all()
     reg = plugins.registry("experiment")
-    return {n: reg.registered(n) for n in sorted(reg.names())}   # names() loads plug-ins
+    exps = {n: reg.registered(n) for n in sorted(reg.names())}   # names() loads plug-ins
+    return {n: c for n, c in exps.items()
+            if include_hidden or not getattr(c, "hidden", False)}
 
 
 def get(exp_id: str) -> Experiment:
     """Instantiate the experiment registered under ``exp_id``."""
-    exps = all_experiments()
+    exps = all_experiments(include_hidden=True)
     if exp_id not in exps:
         raise ConfigError(
             f"The 'ID' argument must be one of {list(exps)}. Got {exp_id!r} instead."

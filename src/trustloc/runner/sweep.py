@@ -352,7 +352,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                    seed: int = 0, workers: int | None = None, backend: str = "local",
                    scheduler: str | None = None, quiet: bool = False, plot: bool = True,
                    executor: Executor | None = None, config_files=(), sets=None,
-                   config=None) -> RunResult:
+                   config=None, out_dir: str | os.PathLike | None = None) -> RunResult:
     """Run (or resume) one registered experiment and write its outputs.
 
     Writes ``<out>/<id>/results.csv``, ``summary.json``, PNG figures and the per-cell store
@@ -382,6 +382,9 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     config : Config, optional
         A complete effective configuration (then ``quick``'s overrides, ``config_files`` and
         ``sets`` are not applied).
+    out_dir : path, optional
+        Write into this folder itself instead of ``<out>/<id>`` (``trustloc simulate``:
+        ``results/<config stem>/``).
 
     Returns
     -------
@@ -428,7 +431,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                   f"{d['fallback']} (pass --data DIR, or --require-data to refuse)",
                   file=sys.stderr)
     t0 = time.perf_counter()
-    out_dir = Path(out) / exp_id
+    out_dir = Path(out) / exp_id if out_dir is None else Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:  # a file, a folder below a file, no permission, ...
