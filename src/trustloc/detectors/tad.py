@@ -10,7 +10,7 @@ fitted error mean and spread from the error-model table::
     r̂_n  = λ_p if ξ_n > ε^t else λ_r          (penalty for an improbable error)
     r_t  = clip(γ (r_{t−1} − 1) + 1 + r̂_n, 0, 1)
 
-Readings of the printed algorithm (PAPER-NOTES §9; docs/repro/security.md):
+Readings of the printed algorithm (``alg:TDAD``; evidence in docs/repro/security.md):
 
 * ``update_reading="forget_to_trust"`` (default): r_t = γ(r_{t−1} − 1) + 1 + r̂, forgetting
   pulls towards full trust. With ``tab:setup2`` (λ_r, λ_p, γ) = (0.2, −0.8, 0.5) the sequence

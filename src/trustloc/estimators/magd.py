@@ -69,7 +69,7 @@ from .ls import BACKENDS
 __all__ = ["MAGDParams", "GDTrackerParams", "MAGDState", "magd_init", "magd_step",
            "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GRADIENT_READINGS"]
 
-#: readings of the loss D̄ of Step 2 (PAPER-NOTES §9)
+#: readings of the loss D̄ of Step 2 (Sec. V-C)
 LOSS_READINGS = ("mean_abs", "signed", "mean_sq")
 #: where p̂ starts at t = 0 when no x0 is given
 INIT_READINGS = ("centroid", "first_anchor", "nearest_anchor", "ls")
@@ -97,7 +97,7 @@ class MAGDParams(Config):
         Decrement of α after a stable time step (Step 3), 0.05.
     momentum : float
         Heavy-ball momentum m on the previous iteration's step, 1e-5 (``alg:MAGD`` prints
-        ``m*p̂``; read as momentum, PAPER-NOTES §9). Reset to zero at every time step.
+        ``m*p̂``; read as heavy-ball momentum). Reset to zero at every time step.
     tol : float
         Convergence threshold θ = 1e-8 on the change of D̄ between iterations.
     max_iter : int
@@ -112,7 +112,7 @@ class MAGDParams(Config):
         :mod:`trustloc.sim.tracking`). The printed normalisation 1/(t − φ) is read as 1/φ
         (a mean over the window; fewer terms while t < φ).
     loss : {"mean_abs", "signed", "mean_sq"}
-        Reading of D̄ (Step 2): ``"mean_abs"`` (default, PAPER-NOTES §9: "the loss") is
+        Reading of D̄ (Step 2): ``"mean_abs"`` (default; Step 2 calls it "the loss") is
         (1/n) Σ c_n |e_n|; ``"signed"`` is the printed (1/n) Σ c_n e_n (then Steps 3 and 4
         use |D̿| and |D̄_t/D̿|); ``"mean_sq"`` is (1/n) Σ c_n e_n².
     step_per_anchor : bool
