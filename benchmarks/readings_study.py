@@ -1,0 +1,366 @@
+"""Readings study (issue 10): every experiment under the package defaults and under each
+alternative reading of an ambiguous passage, with the paper's claims re-judged.
+
+For each reading (a set of field values of the parameter classes that declare it, e.g.
+``MAGDParams.gradient = "l2"``) the script finds, in every registered experiment's
+configuration tree, the fields of those classes and runs the experiment with the dotted-key
+overrides (``run_experiment(id, sets=...)``). An experiment none of whose fields the reading
+changes is not rerun: its defaults' summary stands for it. Every summary is judged by the
+claims registry (:mod:`trustloc.report.claims`) and the paper-vs-ours tables
+(``tab:simuMAGD``, ``tab:performAD``, ``tab:performTP``) are built from the summaries, with the
+mean absolute deviation from the paper per reading.
+
+Outputs: ``benchmarks/results/readings_study.json`` (every number) and
+``docs/repro/readings.md`` (the tables, generated — do not edit by hand); with ``--docs``
+the summary block of ``docs/reproduction.md`` between the ``readings-study`` markers is
+replaced too.
+
+Usage::
+
+    python benchmarks/readings_study.py [--quick] [--readings a,b] [--experiments x,y]
+                                        [--workers 1] [--out results/readings] [--docs]
+
+Cost (full, one worker on the project's 2-core machine): see the header of the generated
+page (each run's wall time is recorded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: per-experiment overrides that keep the study affordable (documented in the output)
+BASE_SETS = {
+    # the paper's five columns only (the robust baselines do not depend on any reading here
+    # and dominate the cost), no log10 noise scenario
+    "detector-comparison": {"detectors": ["none", "recursive", "tad", "wdoc", "twdoc"],
+                            "noise_scenarios": ["paper"]},
+}
+BASE_SETS.update({
+    # fewer Monte-Carlo runs than the experiments' defaults (2000 / 300): the study runs
+    # every reading, and these two dominate its cost
+    "attack-effectiveness": {"n_runs": 500},
+    "optimal-attack": {"n_runs": 100, "rp_runs": 20},
+})
+QUICK_SETS: dict = {}
+#: experiments each reading is run on (the others do not simulate what it changes, or the
+#: claim it bears on is elsewhere); None: every experiment whose configuration it changes
+RELEVANT = {
+    "gradient=l2": ("magd-step-size", "detector-comparison", "reputation-propagation",
+                    "threshold-sweep", "attack-effectiveness", "crlb-attacks"),
+    "cdf=one_sided": ("detector-comparison", "threshold-sweep", "reputation-propagation"),
+    "exclusion": ("detector-comparison", "attack-effectiveness", "reputation-propagation"),
+    "attack_start=1": ("detector-comparison",),
+    "manipulation_hold=per_frame": ("detector-comparison", "crlb-attacks"),
+    "jamming=zero_mean": ("crlb-attacks",),
+}
+#: experiments run under the defaults only
+DEFAULTS_ONLY = ("rp-gain-map", "real-uwb")
+
+
+@dataclasses.dataclass(frozen=True)
+class Reading:
+    """A named alternative: ``{(class name, field): value}``."""
+
+    name: str
+    doc: str
+    values: dict
+    item: str   # issue-10 item ("1".."6", or "before")
+
+
+def readings() -> list[Reading]:
+    return [
+        Reading("before", "the defaults before this study: MAGD gradient l2 (alg:MAGD as "
+                "printed), TAD one-sided CDF, ADMM slack-change stopping",
+                {("MAGDParams", "gradient"): "l2", ("TADParams", "cdf_reading"): "one_sided",
+                 ("ADMMParams", "stopping"): "slack_change"}, "before"),
+        Reading("gradient=l2", "MAGD's descent direction as printed in alg:MAGD / eq:MAGDref "
+                "(residual-weighted, an L2 loss)", {("MAGDParams", "gradient"): "l2"}, "1"),
+        Reading("gradient=l1", "MAGD's descent direction: sub-gradient of the L1 loss of "
+                "eq:optimize / Sec. V-C", {("MAGDParams", "gradient"): "l1"}, "1"),
+        Reading("cdf=one_sided", "TAD's ξ = Φ(Ê/σ^f)", {("TADParams", "cdf_reading"):
+                                                        "one_sided"}, "2"),
+        Reading("cdf=two_sided", "TAD's ξ = 2Φ(Ê/σ^f) − 1 (CDF of the folded error Ê)",
+                {("TADParams", "cdf_reading"): "two_sided"}, "2"),
+        Reading("exclusion", "TAD excludes links flagged at their latest evaluation and "
+                "attacks start after the first estimate (detection live from the first "
+                "attacked step)", {("TADParams", "exclude_flagged"): True,
+                                   ("SecurityScenario", "attack_start_step"): 1}, "3"),
+        Reading("attack_start=1", "attacks start after the first estimate only",
+                {("SecurityScenario", "attack_start_step"): 1}, "3"),
+        Reading("manipulation_hold=per_frame", "each attacker's manipulation offset held for a "
+                "frame of 10 steps", {("AttackConfig", "manipulation_hold"): "per_frame"}, "4"),
+        Reading("jamming=zero_mean", "jamming range offset zero-mean, same variance as the "
+                "printed U(0, σ̃_J²)", {("AttackConfig", "jamming_reading"): "zero_mean"}, "4"),
+        Reading("scaled=stretched", "scaled CRLB: s applied to every altitude difference "
+                "(the FIM of the stretched geometry)",
+                {("CrlbAltitudeConfig", "scaled_reading"): "stretched",
+                 ("SpatialDistributionConfig", "scaled_reading"): "stretched"}, "5"),
+        Reading("admm=slack_change", "LN-1's ADMM stops on the former slack-change rule",
+                {("ADMMParams", "stopping"): "slack_change"}, "6"),
+    ]
+
+
+# ------------------------------------------------------------------------------------------
+# configuration trees
+# ------------------------------------------------------------------------------------------
+def _walk(cfg, prefix=""):
+    """(dotted path, owner object, field name) of every field of a Config tree."""
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        path = f"{prefix}{f.name}"
+        yield path, cfg, f.name
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            yield from _walk(v, path + ".")
+
+
+def reading_sets(cfg, reading: Reading) -> dict:
+    """The dotted-key overrides of ``reading`` that change ``cfg`` (empty: unaffected)."""
+    out = {}
+    for path, owner, name in _walk(cfg):
+        key = (type(owner).__name__, name)
+        if key in reading.values and getattr(owner, name) != reading.values[key]:
+            out[path] = reading.values[key]
+    return out
+
+
+def _exp_config(exp, sets):
+    return exp.config(sets=sets or None)
+
+
+# ------------------------------------------------------------------------------------------
+# running
+# ------------------------------------------------------------------------------------------
+def run_one(exp_id: str, sets: dict, out: Path, workers: int, quick: bool) -> tuple[dict, float]:
+    from trustloc.runner.sweep import run_experiment
+
+    t0 = time.time()
+    run_experiment(exp_id, quick=quick, out=str(out), quiet=True, plot=False,
+                   workers=workers, sets=sets or None)
+    s = json.loads((out / exp_id / "summary.json").read_text())
+    return s, time.time() - t0
+
+
+def assess(exp_id: str, summary: dict) -> dict:
+    try:
+        from trustloc.report import claims
+    except ImportError:        # the registry is optional for the tables
+        return {}
+    a = claims.assess(exp_id, summary)
+    return {"claims": [{"label": c.label, "text": c.text, "status": v.status,
+                        "reason": v.reason} for c, v in a.results],
+            "overall": a.overall.status}
+
+
+# ------------------------------------------------------------------------------------------
+# paper tables
+# ------------------------------------------------------------------------------------------
+def _paper():
+    from trustloc.report import paper
+    return paper
+
+
+def performad_cells(summary: dict) -> dict:
+    """{"row|column": ours} for every cell the paper prints in tab:performAD."""
+    p = _paper().PERFORMAD_ERROR_M
+    e = summary.get("error_m", {})
+    return {f"{a}|{d}": e[a][d] for a, cols in p.items() for d in cols
+            if d in e.get(a, {})}
+
+
+def performtp_cells(summary: dict) -> dict:
+    p = _paper().PERFORMTP_ERROR_M
+    e = summary.get("error_m", {})
+    return {k: e[k] for k in p if k in e}
+
+
+def simumagd_cells(summary: dict) -> dict:
+    p = _paper().SIMUMAGD_FIXED_STEP_ERROR_M
+    ours = summary.get("fixed_step_error_m", {})
+    out = {f"alpha={k}": ours[k] for k in p if k in ours}
+    if "magd_error_m" in summary:
+        out["magd"] = summary["magd_error_m"]
+    return out
+
+
+def paper_values(table: str) -> dict:
+    p = _paper()
+    if table == "tab:performAD":
+        return {f"{a}|{d}": v for a, cols in p.PERFORMAD_ERROR_M.items()
+                for d, v in cols.items()}
+    if table == "tab:performTP":
+        return dict(p.PERFORMTP_ERROR_M)
+    out = {f"alpha={k}": v for k, v in p.SIMUMAGD_FIXED_STEP_ERROR_M.items()}
+    out["magd"] = p.value("tab:simuMAGD.magd_error_m").value
+    return out
+
+
+TABLES = {"tab:simuMAGD": ("magd-step-size", simumagd_cells),
+          "tab:performAD": ("detector-comparison", performad_cells),
+          "tab:performTP": ("reputation-propagation", performtp_cells)}
+
+
+def mad(ours: dict, paper: dict) -> float:
+    d = [abs(ours[k] - paper[k]) for k in paper if k in ours
+         and isinstance(ours[k], (int, float)) and math.isfinite(ours[k])]
+    return float(sum(d) / len(d)) if d else float("nan")
+
+
+# ------------------------------------------------------------------------------------------
+# main
+# ------------------------------------------------------------------------------------------
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--readings", default="")
+    ap.add_argument("--experiments", default="")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", default=str(ROOT / "results" / "readings"))
+    ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" /
+                                          "readings_study.json"))
+    ap.add_argument("--docs", action="store_true", help="rewrite the generated docs")
+    ap.add_argument("--strength", action="store_true",
+                    help="also the manipulation law x strength study (no detection)")
+    args = ap.parse_args(argv)
+
+    from trustloc.config import fingerprint
+    from trustloc.experiments.registry import all_experiments, get
+
+    exps = [e for e, cls in all_experiments().items() if cls.config_class is not None]
+    if args.experiments:
+        exps = [e for e in exps if e in args.experiments.split(",")]
+    rds = readings()
+    if args.readings:
+        rds = [r for r in rds if r.name in args.readings.split(",")]
+    out = Path(args.out) / ("quick" if args.quick else "full")
+    jpath = Path(args.json)
+    data = json.loads(jpath.read_text()) if jpath.is_file() else {}
+    key = "quick" if args.quick else "full"
+    store = data.setdefault(key, {"runs": {}})
+
+    def save():
+        jpath.parent.mkdir(parents=True, exist_ok=True)
+        jpath.write_text(json.dumps(data, indent=1, default=float))
+
+    for name, reading in [("defaults", None)] + [(r.name, r) for r in rds]:
+        for exp_id in exps:
+            exp = get(exp_id)
+            base = dict(BASE_SETS.get(exp_id, {}))
+            if args.quick:
+                base.update(QUICK_SETS.get(exp_id, {}))
+            rs = reading_sets(_exp_config(exp, base), reading) if reading else {}
+            if reading and (not rs or exp_id in DEFAULTS_ONLY
+                            or exp_id not in RELEVANT.get(name, (exp_id,))):
+                continue            # the reading changes nothing (relevant) here
+            sets = {**base, **rs}
+            rec_key = f"{exp_id}|{name}"
+            if rec_key in store["runs"] and store["runs"][rec_key]["sets"] == \
+                    json.loads(json.dumps(sets)):
+                continue
+            print(f"{exp_id:24s} {name:28s} ...", end=" ", flush=True)
+            # one folder per effective configuration: readings that leave an experiment's
+            # configuration identical (e.g. "before" and "gradient=l2" for MAGD alone)
+            # resume the same cells
+            fp = fingerprint(_exp_config(exp, sets))[:12]
+            s, dt = run_one(exp_id, sets, out / exp_id / fp, args.workers, args.quick)
+            rec = {"sets": sets, "seconds": round(dt, 1), "config_fp": fp,
+                   **assess(exp_id, s)}
+            for table, (tid, fn) in TABLES.items():
+                if tid == exp_id:
+                    rec["table"] = {"id": table, "cells": fn(s)}
+            rec["summary_keys"] = extract(exp_id, s)
+            store["runs"][rec_key] = rec
+            print(f"{dt:6.1f} s  {rec.get('overall', '')}", flush=True)
+            save()
+    if args.strength:
+        strength_study(store, out, args, save)
+    if args.docs:
+        from readings_report import write_docs  # noqa: E402  (sibling module)
+
+        refresh(store, out)
+        save()
+
+        write_docs(data[key], rds, quick=args.quick)
+
+
+#: manipulation law x strength, no detection (item 4a): which reproduces 2.76 / 3.06 m
+STRENGTH_SIGMA_M2 = (25.0, 100.0, 200.0, 600.0)
+STRENGTH_READINGS = (("zero_mean", "per_step"), ("zero_mean", "per_frame"),
+                     ("zero_mean_printed_width", "per_step"),
+                     ("zero_mean_printed_width", "per_frame"))
+
+
+def strength_study(store, out, args, save):
+    from trustloc.config import fingerprint
+    from trustloc.experiments.registry import get
+
+    exp = get("detector-comparison")
+    st = store.setdefault("strength", {})
+    for law, hold in STRENGTH_READINGS:
+        for s2 in STRENGTH_SIGMA_M2:
+            k = f"{law}|{hold}|{s2:g}"
+            if k in st:
+                continue
+            sets = {"detectors": ["none"], "noise_scenarios": ["paper"],
+                    "attack_rows": ["no_attack", "coordinated_manipulation",
+                                    "random_manipulation"],
+                    "attack.manipulation_reading": law, "attack.manipulation_hold": hold,
+                    "attack.sigma_m2": s2, "blocks": 2}
+            fp = fingerprint(exp.config(sets=sets))[:12]
+            s, dt = run_one("detector-comparison", sets, out / "strength" / fp, args.workers,
+                            args.quick)
+            e = s["error_m"]
+            st[k] = {"law": law, "hold": hold, "sigma_m2": s2, "seconds": round(dt, 1),
+                     "coordinated_manipulation": e["coordinated_manipulation"]["none"],
+                     "random_manipulation": e["random_manipulation"]["none"],
+                     "no_attack": e["no_attack"]["none"]}
+            print(f"strength {k:40s} {dt:6.1f} s  coord {st[k]['coordinated_manipulation']:.2f}"
+                  f" rand {st[k]['random_manipulation']:.2f}", flush=True)
+            save()
+
+
+def refresh(store: dict, out: Path) -> None:
+    """Re-judge every recorded run from its summary.json with the current claims registry
+    and tables (the verdicts never come from a stored state)."""
+    for rec_key, rec in store["runs"].items():
+        exp_id = rec_key.split("|")[0]
+        path = out / exp_id / rec["config_fp"] / exp_id / "summary.json"
+        if not path.is_file():
+            continue
+        s = json.loads(path.read_text())
+        rec.update(assess(exp_id, s))
+        for table, (tid, fn) in TABLES.items():
+            if tid == exp_id:
+                rec["table"] = {"id": table, "cells": fn(s)}
+        rec["summary_keys"] = extract(exp_id, s)
+
+
+def extract(exp_id: str, s: dict) -> dict:
+    """The few numbers of a summary that the study reports beside the claims."""
+    pick = {
+        "detector-comparison": ("detection", "falsified_share"),
+        "threshold-sweep": ("optimal_threshold", "baseline_error_m"),
+        "attack-effectiveness": ("bias", "manipulation"),
+        "optimal-attack": ("bias", "manipulation"),
+        "crlb-attacks": ("claims",),
+        "crlb-altitude": ("scaled_by_reading", "scaled_reading"),
+        "spatial-distribution": ("degradation_ratio", "mean_error_m",
+                                 "scaled_below_every_method"),
+        "magd-step-size": ("best_fixed", "magd_error_m", "magd_below_best_fixed_every_n"),
+        "reputation-propagation": ("error_se_m",),
+        "tad-sensitivity": (),
+    }.get(exp_id, ())
+    return {k: s[k] for k in pick if k in s}
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    main()
