@@ -33,8 +33,10 @@ __all__ = ["ENV_VAR", "available_cores", "resolve_threads", "split", "run_sliced
 #: environment variable read when ``threads=None``
 ENV_VAR = "TRUSTLOC_THREADS"
 
-#: default smallest slice, in work units (trials x anchor slots): ~50-100 us of kernel time,
-#: measured on the GN and LS kernels (docs/performance.md, "All cores")
+#: default smallest slice, in work units (trials x anchor slots). Handing a slice to a
+#: pool thread and joining it costs about 90 us here (2 cores under load); a slice of
+#: 32,768 units is ~2 ms of GN kernel time (20 anchors) and ~0.2 ms of LS, so a split pays
+#: for GN and the iterative methods from a few thousand trials on (docs/performance.md)
 MIN_WORK = 32_768
 
 #: slice boundaries are multiples of this (the LS kernel works in blocks of 32 trials)

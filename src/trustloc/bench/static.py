@@ -234,7 +234,7 @@ def bench_gn(cfg: BenchConfig) -> dict:
 # (b) every estimator vs a fused kernel doing the same arithmetic
 # ------------------------------------------------------------------------------------------
 def bench_estimators(cfg: BenchConfig) -> dict:
-    """(b) ls, wls, l1, gd and one MAGD step (K = 30) vs fused kernels."""
+    """(b) ls, wls, l1, gd and one MAGD step (K = 30) vs fused kernels, one thread each."""
     title = (f"Estimators vs fused kernels doing the same arithmetic, {cfg.n_trials} trials x "
              f"{cfg.n_anchors} anchors")
     estimate, why = _estimate_api()
@@ -267,9 +267,9 @@ def bench_estimators(cfg: BenchConfig) -> dict:
                          baseline_value=t["fused"]["median_s"] / B * 1e6, ratio=r,
                          target="ratio <= 2", meets=bool(r <= 2.0), **extra))
 
-    static("ls", lambda: estimate(a, d, method="ls"),
+    static("ls", lambda: estimate(a, d, method="ls", threads=1),
            lambda: _fused.ls_fused(a, d, ones, pos), lib_iters=False)
-    static("wls", lambda: estimate(a, d, method="wls", sigma_m=sig),
+    static("wls", lambda: estimate(a, d, method="wls", sigma_m=sig, threads=1),
            lambda: _fused.ls_fused(a, d, winv, pos), lib_iters=False,
            params_note=" (W = 1/sigma)")
     l1p = _params("l1")
@@ -282,13 +282,13 @@ def bench_estimators(cfg: BenchConfig) -> dict:
         l1_kw["params"] = PARAMS["l1"](stopping="slack_change")
         notes.append(f"l1: library default stopping={l1p['stopping']!r}; timed with "
                      f"stopping='slack_change', the rule the fused ADMM kernel implements")
-    static("l1", lambda: estimate(a, d, method="l1", **l1_kw),
+    static("l1", lambda: estimate(a, d, method="l1", threads=1, **l1_kw),
            lambda: _fused.admm_fused(a, d, l1p["rho"], l1p["max_iter"], l1p["tol"], pos,
                                      iters),
            params_note=f" (ADMM rho={l1p['rho']}, K_max={l1p['max_iter']}, "
                        f"tol={l1p['tol']})")
     gdp = _params("gd")
-    static("gd", lambda: estimate(a, d, method="gd"),
+    static("gd", lambda: estimate(a, d, method="gd", threads=1),
            lambda: _fused.gd_fused(a, d, gdp["alpha0"], gdp["beta"], gdp["max_iter"],
                                    gdp["tol"], pos, iters),
            params_note=f" (alpha0={gdp['alpha0']}, beta={gdp['beta']}, "
@@ -342,7 +342,7 @@ def _bench_magd(cfg, a, d, sig, truth, rng, timings):
     s0 = state
 
     def lib():
-        return magd_step(s0, links, p, mu_f_m=mu, sigma_f_m=sig)
+        return magd_step(s0, links, p, mu_f_m=mu, sigma_f_m=sig, threads=1)
 
     def fused():
         # the fused kernel updates the running sums in place: give it fresh copies
