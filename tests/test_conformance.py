@@ -41,6 +41,8 @@ EXPERIMENT_SETS: dict[str, tuple[dict, int]] = {
     "optimal-attack": ({"n_runs": 1, "rp_runs": 1, "rp_steps": 5, "p_a_values": [0.14],
                         "n_coarse": 3, "n_fine": 2, "duration_s": 1.0}, 1),
     "ranging-error": ({"n_rep": 10, "n_blocks": 1}, 1),
+    "simulate": ({"runs": 1, "blocks": 1, "scenario.duration_s": 1.0,
+                  "detectors": ["none", "tad"]}, 1),
     "reputation-propagation": ({"runs": 1, "stalking.n_steps": 5}, 1),
     "spatial-distribution": ({"repetitions": 2, "r_z_min_m": 3.0, "r_z_max_m": 5.0}, 2),
     "tad-sensitivity": ({"runs": 1, "p_a": [0.14], "thresholds": [0.9],
@@ -59,7 +61,15 @@ def test_builtin_estimator_conforms(method):
     check_estimator(method, exact_tol_m=EXACT_TOL_M.get(method, 1e-4))
 
 
-@pytest.mark.parametrize("exp_id", sorted(all_experiments()))
+def _every_experiment() -> list[str]:
+    """Every registered experiment, the hidden ones (``simulate``) included."""
+    try:
+        return sorted(all_experiments(include_hidden=True))
+    except TypeError:            # a registry without hidden experiments
+        return sorted(all_experiments())
+
+
+@pytest.mark.parametrize("exp_id", _every_experiment())
 def test_builtin_experiment_conforms(exp_id):
     if exp_id not in EXPERIMENT_SETS:
         warnings.warn(f"{exp_id}: no tiny overrides in tests/test_conformance.py; checked "

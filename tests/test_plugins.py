@@ -365,22 +365,16 @@ def test_check_experiment_catches_an_impure_run_cell(clean_plugins):
 
 
 # ------------------------------------------------------------------------ in the figures
-def test_registered_detector_gets_a_column_and_a_line(clean_plugins, tmp_path):
-    from trustloc.runner.sweep import run_experiment
+def test_an_unknown_detector_column_is_refused_before_any_cell(clean_plugins, tmp_path):
+    """(The column and line of a registered detector: the installed-package test below.)"""
+    from trustloc.experiments import get
 
     plugins.register_detector("halve")(Halve)
-    res = run_experiment("detector-comparison", quick=True, out=tmp_path, quiet=True,
-                         workers=1, sets=['detectors=["none", "tad", "halve"]', "runs=1",
-                                          'attack_rows=["no_attack", "random_bias"]',
-                                          "scenario.duration_s=1.0"])
-    err = res.summary["all_error_m"]["random_bias"]
-    assert list(err) == ["none", "tad", "halve"] and math.isfinite(err["halve"])
-    assert "halve" in res.summary["detection"]["random_bias"]
-    svg = (tmp_path / "detector-comparison" / "detector_comparison.svg").read_text()
-    assert f"halve ({err['halve']:.2f} m)" in svg and f"TAD ({err['tad']:.2f} m)" in svg
+    exp = get("detector-comparison")
+    cells = exp.cells(exp.config(quick=True, sets=['detectors=["none", "halve"]']))
+    assert cells[0]["detectors"] == ["none", "halve"]
     with pytest.raises(ConfigError, match="'detectors'.*halvee"):
-        run_experiment("detector-comparison", quick=True, out=tmp_path / "x", quiet=True,
-                       workers=1, sets=['detectors=["none", "halvee"]'])
+        exp.cells(exp.config(quick=True, sets=['detectors=["none", "halvee"]']))
 
 
 # ------------------------------------------------------------------------ an installed package
