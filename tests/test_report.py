@@ -235,3 +235,16 @@ def test_fmt_numbers():
 
     assert _fmt(1.4712) == "1.47" and _fmt(0.0441) == "0.044" and _fmt(12345.0) == "1.23e+04"
     assert _fmt(math.nan) == "nan" and _fmt(True) == "yes" and _fmt((0.89, 0.95)) == "[0.89, 0.95]"
+
+
+def test_real_uwb_claim_counts_replayed_attacks():
+    att = {"caseA": {"ekf:bias:random:none": {"rmse_attack_m": 3.0},
+                     "ekf:bias:random:tad": {"rmse_attack_m": 1.0},
+                     "ekf:manipulation:random:none": {"rmse_attack_m": 2.0},
+                     "ekf:manipulation:random:tad": {"rmse_attack_m": 2.5}}}
+    methods = {"caseA": {"ekf": {"rmse_3d_m": 0.4}, "authors-LS": {"rmse_3d_m": 0.5}}}
+    a = claims.assess("real-uwb", {"attack": att, "methods": methods})
+    (c, v), = a.results
+    assert v.status == claims.PARTLY and "1 of 2" in v.reason
+    row, = a.comparisons
+    assert row.ours == 0.4 and "authors-LS 0.50 m" in row.quantity and row.deviation == "–"

@@ -902,3 +902,59 @@ def summary_lines(exp_id: str, summary: dict, n: int = 3) -> list[str]:
         n_hold = sum(v.status == HOLDS for _, v in a.results)
         lines.append(f"verdict: {ov.status} ({n_hold} of {n_ev} claims of the paper hold)")
     return lines
+
+
+# --------------------------------------------------------------------------------------
+# real-uwb: the real-data study (Hanyang outdoor UWB; beyond the paper's own data)
+def _real_attack_pairs(s):
+    """``[(case, "method:mode:strategy", none_rmse, {detector: rmse})]`` of the replay."""
+    out = []
+    for case, tab in get(s, "attack").items():
+        groups: dict = {}
+        for key, v in tab.items():
+            m, mode, strat, det = key.split(":")
+            groups.setdefault(f"{m}:{mode}:{strat}", {})[det] = v.get("rmse_attack_m")
+        for g, dets in groups.items():
+            base = dets.get("none")
+            others = {d: e for d, e in dets.items() if d != "none" and _num(e)}
+            if _num(base) and others:
+                out.append((case, g, base, others))
+    return out
+
+
+@claim("real-uwb", "tab:performAD (real data)",
+       "TAD lowers the error under attacks replayed on real UWB data")
+def _ru_tad(s):
+    pairs = _real_attack_pairs(s)
+    n = k = 0
+    worst = []
+    for case, g, base, others in pairs:
+        for d, e in others.items():
+            if not d.startswith("tad"):
+                continue
+            n += 1
+            k += e < base
+            if e >= base:
+                worst.append(f"{case} {g} {d}: {e:.2f} vs {base:.2f} m")
+    return Verdict(_share_status(k, n), f"TAD below no detection in {k} of {n} replayed "
+                                        f"attacks" + (f" (not: {'; '.join(worst[:3])})"
+                                                      if worst else ""))
+
+
+@comparison_table("real-uwb")
+def _ru_table(s):
+    """The paper has no real-data number; the dataset authors' own result is named in the
+    quantity instead (never put in the paper column)."""
+    rows = []
+    for case, tab in get(s, "methods").items():
+        ours = {k: v["rmse_3d_m"] for k, v in tab.items()
+                if not k.startswith("authors") and _num(v.get("rmse_3d_m"))}
+        ref = {k: tab[k]["rmse_3d_m"] for k in ("authors-LS", "authors-ESKF")
+               if k in tab and _num(tab[k].get("rmse_3d_m"))}
+        if ours:
+            best = min(ours, key=ours.get)
+            note = ", ".join(f"{k} {v:.2f} m" for k, v in ref.items()) or "none given"
+            rows.append(Comparison(f"RMSE 3-D, {case}, best of ours ({best}); dataset "
+                                   f"authors: {note}", "real data", "not in the paper",
+                                   ours[best], "m"))
+    return rows
