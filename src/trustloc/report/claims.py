@@ -958,3 +958,27 @@ def _ru_table(s):
                                    f"authors: {note}", "real data", "not in the paper",
                                    ours[best], "m"))
     return rows
+
+
+# --------------------------------------------------------------------------------------
+# rp-gain-map: where RP helps (beyond the paper: the settings tab:performTP leaves open)
+@claim("rp-gain-map", "tab:performTP",
+       "TAD + RP improves on TAD alone (over the settings the paper leaves open)")
+def _rg_helps(s):
+    """Counted per setting: helps when the gain exceeds 2 standard errors."""
+    k, h, n = get(s, "n_helps"), get(s, "n_hurts"), get(s, "n_entries")
+    return Verdict(_share_status(k, n), f"RP helps (gain > 2 SE) in {k} of {n} settings and "
+                                        f"hurts (< −2 SE) in {h}")
+
+
+@comparison_table("rp-gain-map")
+def _rg_table(s):
+    paper_gain = paper.PERFORMTP_ERROR_M["tad"] - paper.PERFORMTP_ERROR_M["tad_rp"]
+    rows = []
+    for v, g in get(s, "best_gain_m").items():
+        if _num(g):
+            at = get(s, "best_gain_at").get(v, {})
+            where = ", ".join(f"{k} {x:g}" for k, x in at.items() if _num(x))
+            rows.append(Comparison(f"largest RP gain over TAD, uploads {v} ({where})",
+                                   "tab:performTP", round(paper_gain, 2), g, "m"))
+    return rows
