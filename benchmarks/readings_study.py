@@ -47,6 +47,10 @@ BASE_SETS.update({
     # every reading, and these two dominate its cost
     "attack-effectiveness": {"n_runs": 500},
     "optimal-attack": {"n_runs": 100, "rp_runs": 20},
+    # the paper's setting only (30 % malicious, natural-log noise): the 10 % share and the
+    # log10 scenario are reported by the experiment itself, not by a claim
+    "reputation-propagation": {"shares": [0.3], "noise_scenarios": ["paper"]},
+    "tad-sensitivity": {"runs": 10},
 })
 QUICK_SETS: dict = {}
 #: experiments each reading is run on (the others do not simulate what it changes, or the
