@@ -18,6 +18,10 @@ from trustloc.experiments.registry import register
 FAULT_ENV = "TRUSTLOC_TEST_FAULT"          # "exit:<index>", "kill:<index>", "raise:<index>"
 FAULT_ONCE_ENV = "TRUSTLOC_TEST_FAULT_ONCE"  # a file: the fault fires only if it is absent
 SLEEP_ENV = "TRUSTLOC_TEST_SLEEP_S"
+GATE_ENV = "TRUSTLOC_TEST_GATE"            # a file: cells after the first wait until it exists
+#: a file holding "<fault> [<once file>]", read at every cell: for workers started before the
+#: test sets its fault (a Dask cluster shared by several tests)
+CONTROL_ENV = "TRUSTLOC_TEST_FAULT_CONTROL"
 
 
 @register
@@ -56,6 +60,11 @@ class FaultSweep(Experiment):
     def run_cell(self, cell, rng) -> list[dict]:
         fault = os.environ.get(FAULT_ENV, "")
         once = os.environ.get(FAULT_ONCE_ENV)
+        ctl = os.environ.get(CONTROL_ENV)
+        if not fault and ctl and os.path.exists(ctl):
+            parts = open(ctl).read().split()
+            fault = parts[0] if parts else ""
+            once = parts[1] if len(parts) > 1 else None
         if fault and (once is None or not os.path.exists(once)):
             kind, _, idx = fault.partition(":")
             if int(idx) == cell["i"]:
@@ -69,6 +78,11 @@ class FaultSweep(Experiment):
                     os.kill(os.getpid(), signal.SIGKILL)
                 if kind == "raise":
                     raise RuntimeError(f"injected failure in cell {cell['i']}")
+        gate = os.environ.get(GATE_ENV)
+        if gate and cell["i"] >= 1:
+            t0 = time.monotonic()
+            while not os.path.exists(gate) and time.monotonic() - t0 < 120:
+                time.sleep(0.02)
         time.sleep(float(os.environ.get(SLEEP_ENV, "0")))
         v = rng.normal(size=3)
         return [{"i": cell["i"], "k": k, "v": float(v[k])} for k in range(3)]

@@ -80,6 +80,33 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
+def atomic_write_texts(folder: Path, texts: dict[str, str]) -> None:
+    """Write several files of ``folder`` all or none: every temp file is written and
+    ``fsync``-ed before the first rename, so a full disk or an unwritable folder leaves the
+    previous outputs untouched (and no temp file) instead of a mix of old and new files."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    temps: list[tuple[str, Path]] = []
+    try:
+        for name, text in texts.items():
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
+            temps.append((name, Path(tmp)))
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+    except BaseException:
+        for _, tmp in temps:
+            try:
+                tmp.unlink()
+            except FileNotFoundError:
+                pass
+        raise
+    for name, tmp in temps:
+        os.replace(tmp, folder / name)
+    _fsync_dir(folder)
+
+
 def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool, *,
              config_fp: str | None = None, version: str | None = None) -> str:
     """File stem of one cell: ``<index:05d>-<16 hex digits of sha256(settings)>``.

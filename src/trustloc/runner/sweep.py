@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, StoreError, WorkerLostError
 from .seeds import cell_rng
-from .store import CellStore, atomic_write_text, cell_key, dumps
+from .store import CellStore, atomic_write_texts, cell_key, dumps
 
 BACKENDS = ("local", "dask")
 
@@ -216,22 +216,60 @@ class Executor:
                 yield _run_cell_task(*t)
             return
         if self.backend == "local":
+            from concurrent.futures.process import BrokenProcessPool
+
             pending = {self._pool.submit(_run_cell_task, *t) for t in tasks}
             try:
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    failed = [f for f in done if f.exception() is not None]
+                    # results that are in are handed out before a failure is raised, so the
+                    # caller stores every finished cell
                     for f in done:
-                        yield f.result()
+                        if f.exception() is None:
+                            yield f.result()
+                    if not failed:
+                        continue
+                    for f in [f for f in pending if f.done()]:
+                        if not f.cancelled() and f.exception() is None:
+                            yield f.result()
+                    exc = failed[0].exception()
+                    if isinstance(exc, BrokenProcessPool):
+                        # the pool is unusable: drop it, a later map starts a fresh one
+                        self._pool.shutdown(wait=False, cancel_futures=True)
+                        self._pool = None
+                        raise WorkerLostError("a worker process died (killed, or exited "
+                                              "without returning) while running a cell") \
+                            from None
+                    raise exc
             finally:
                 for f in pending:
                     f.cancel()
             return
         from dask.distributed import as_completed
 
+        try:
+            from distributed.scheduler import KilledWorker
+        except ImportError:  # pragma: no cover - older layout
+            from distributed import KilledWorker
         futs = [self._client.submit(_run_cell_task, *t, pure=False) for t in tasks]
+        handed: set[int] = set()
         try:
             for f in as_completed(futs):
-                yield f.result()
+                try:
+                    res = f.result()
+                except KilledWorker as exc:
+                    # a cell that took down every worker it was tried on (Dask reruns the
+                    # cells of a worker lost once elsewhere, by itself); keep what finished
+                    for g in futs:
+                        if id(g) not in handed and g.status == "finished":
+                            handed.add(id(g))
+                            yield g.result()
+                    what = exc.args[0] if exc.args else "a cell"
+                    raise WorkerLostError(f"a Dask worker died while running a cell, every "
+                                          f"time it was tried ({what})") from None
+                handed.add(id(f))
+                yield res
         finally:
             self._client.cancel([f for f in futs if not f.done()])
 
@@ -467,6 +505,11 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                        dynamic_ncols=True, leave=True)
         own = executor is None
         ex = executor or Executor(backend=backend, workers=workers, scheduler=scheduler)
+
+        def kept() -> str:
+            return (f"{len(rows_by_cell)} of {len(cells)} cells are finished and kept in "
+                    f"{store.cells_dir}; rerun the same command to compute the rest")
+
         try:
             for index, rows in ex.map_unordered(todo):
                 rows = [dict(r, cell=index) for r in rows]
@@ -477,6 +520,11 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                 rows_by_cell[index] = rec["rows"]
                 if bar is not None:
                     bar.update(1)
+        except WorkerLostError as exc:
+            raise WorkerLostError(f"{exp_id}: {exc}; {kept()}") from None
+        except OSError as exc:   # a full disk, a read-only or unwritable folder
+            raise StoreError(f"{exp_id}: cannot write {exc.filename or store.cells_dir}: "
+                             f"{exc.strerror or exc}; {kept()}") from None
         finally:
             if bar is not None:
                 bar.close()
@@ -500,10 +548,18 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
 
             meta["config_fingerprint"] = fingerprint(config)
             full["effective_config"] = to_dict(config)
-            atomic_write_text(out_dir / "config.toml", to_toml(config))
-        atomic_write_text(out_dir / "results.csv", _rows_to_csv(rows))
-        atomic_write_text(out_dir / SCHEMA_NAME, _schema_json(rows))
-        atomic_write_text(out_dir / "summary.json", json.dumps(json.loads(dumps(full)), indent=2))
+        outputs = {}
+        if config is not None:
+            outputs["config.toml"] = to_toml(config)
+        outputs["results.csv"] = _rows_to_csv(rows)
+        outputs[SCHEMA_NAME] = _schema_json(rows)
+        outputs["summary.json"] = json.dumps(json.loads(dumps(full)), indent=2)
+        try:
+            atomic_write_texts(out_dir, outputs)
+        except OSError as exc:
+            raise StoreError(f"{exp_id}: cannot write {exc.filename or out_dir}: "
+                             f"{exc.strerror or exc}; no output was replaced; {kept()}") \
+                from None
         figures: list[Path] = []
         if plot:
             import matplotlib
