@@ -289,12 +289,23 @@ class SimulationConfig(Config):
     def _check_world_keys(self, flat_keys) -> None:
         """Refuse keys of the world table this kind does not read (and RP's TAD table, which
         the stalking simulation replaces by ``detector_params.tad``)."""
+        from ..config import get_path
+
         other = _WORLD["stalking" if self.kind == "swarm" else "swarm"]
+        default = SimulationConfig()
         for k in flat_keys:
+            try:   # a value equal to the default is harmless (a full template, config.toml)
+                if get_path(self, k) == get_path(default, k):
+                    continue
+            except ConfigError:
+                pass
             if k == other or k.startswith(other + "."):
                 rest = k.split(".", 1)[1] if "." in k else ""
-                mine = _WORLD[self.kind] + (".base" if self.kind == "stalking" else "")
-                alt = f"; did you mean {mine + '.' + rest!r}?" if rest else ""
+                if self.kind == "swarm":   # stalking.base.X is scenario.X
+                    alt = f"scenario.{rest[5:]}" if rest.startswith("base.") else ""
+                else:
+                    alt = f"stalking.base.{rest}" if rest else ""
+                alt = f"; did you mean {alt!r}?" if alt else ""
                 raise ConfigError(f"config key {k!r} is not read with kind = {self.kind!r} "
                                   f"(its world is the [{_WORLD[self.kind]}] table{alt})")
             if self.kind == "stalking" and (k == "detector_params.tad_rp.tad" or
@@ -617,8 +628,9 @@ class Simulate(Experiment):
             figs[1][0].suptitle("error CDF (all runs and steps; x up to the largest p99.5)")
         for f, _ in figs:
             f.tight_layout()
-        return [style.save(figs[0][0], out_dir, "error_over_time"),
-                style.save(figs[1][0], out_dir, "error_cdf")]
+        # PNG only (what the report page embeds): a user run should not wait on SVG
+        return [style.save(figs[0][0], out_dir, "error_over_time", svg=False),
+                style.save(figs[1][0], out_dir, "error_cdf", svg=False)]
 
 
 def _simulate(p: SimulationConfig, names: list[str], rng):
@@ -663,14 +675,14 @@ def _rows(sim: dict, p: SimulationConfig, point: int, sets: dict, block: int) ->
             run = block * int(p.runs) + b
             e = err[b]
             fin = np.isfinite(e)
-            rows.append(dict(cols, kind="run", point=point, detector=d, block=block, run=run,
-                             steps=int(T), failed_steps=int((~fin).sum()),
+            rows.append(dict(kind="run", point=point, detector=d, **cols, block=block,
+                             run=run, steps=int(T), failed_steps=int((~fin).sum()),
                              error_mean_m=float(e[fin].mean()) if fin.any() else float("nan"),
                              tp=int(cnt[b, 0]), fn=int(cnt[b, 1]), fp=int(cnt[b, 2]),
                              tn=int(cnt[b, 3]), mean_links=float(links[b]),
                              falsified_share=float(sim["falsified_share"]),
                              motion=sim["motion"]))
-            rows.extend(dict(cols, kind="step", point=point, detector=d, block=block, run=run,
-                             step=t, t_s=round(t * dt, 6), error_m=float(e[t]))
+            rows.extend(dict(kind="step", point=point, detector=d, **cols, block=block,
+                             run=run, step=t, t_s=round(t * dt, 6), error_m=float(e[t]))
                         for t in range(T))
     return rows
