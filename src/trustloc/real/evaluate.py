@@ -180,7 +180,9 @@ def write_track(path_csv, path_tum, t_s, position_m, status) -> None:
     names = {int(s): s.name for s in Status}
     with open(path_csv, "w") as fh:
         fh.write("t_s,x_m,y_m,z_m,status\n")
-        for t, p, s in zip(t_s, position_m, status):
+        for t, p, s in zip(np.asarray(t_s, float).tolist(), np.asarray(position_m, float),
+                           status):
+            p = p.tolist()
             if np.all(np.isfinite(p)):
                 fh.write(f"{t!r},{p[0]!r},{p[1]!r},{p[2]!r},{names[int(s)]}\n")
             else:

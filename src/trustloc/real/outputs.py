@@ -17,7 +17,7 @@ def write_reputations(path, rep_rows: dict, anchor_ids) -> None:
         fh.write("t_s,anchor_id,reputation,flagged\n")
         for t, a, r, f in zip(rep_rows["t_s"], rep_rows["anchor"], rep_rows["reputation"],
                               rep_rows["flagged"]):
-            fh.write(f"{t!r},{anchor_ids[int(a)]},{float(r)!r},{int(bool(f))}\n")
+            fh.write(f"{float(t)!r},{anchor_ids[int(a)]},{float(r)!r},{int(bool(f))}\n")
 
 
 def _clean(v):

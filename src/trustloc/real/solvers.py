@@ -220,11 +220,12 @@ class RangeEKF:
         self.t = float(t)
 
     def _update(self, H, nu, R) -> None:
-        S = float(H @ self.P @ H + R)
-        K = self.P @ H / S
+        PH = self.P @ H
+        S = float(H @ PH + R)
+        K = PH / S
         self.x = self.x + K * nu
-        IKH = np.eye(6) - np.outer(K, H)
-        self.P = IKH @ self.P @ IKH.T + R * np.outer(K, K)   # Joseph form
+        self.P = self.P - np.outer(K, PH)
+        self.P = 0.5 * (self.P + self.P.T)
 
     def update_range(self, t: float, anchor_m, range_m: float, *, key=None,
                      sigma_p_m: float = 0.0, weight: float = 1.0) -> bool:
