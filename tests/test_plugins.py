@@ -8,6 +8,7 @@ a temporary directory and discovered through its entry point in fresh processes.
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata
 import json
 import math
@@ -262,6 +263,11 @@ def test_entry_points_load_once_and_failures_are_warned_and_named(clean_plugins,
     # an unknown name's error names the broken plug-in
     with pytest.raises(ConfigError, match="failed to load: broken"):
         make_detector("fake_ep3")
+    # once fixed (installed), a reload tries it again
+    (tmp_path / "tl_no_such_module_xyz.py").write_text("")
+    importlib.invalidate_caches()
+    assert "broken" in plugins.load_plugins(reload=True)
+    assert "broken" not in plugins.failed_plugins()
 
 
 def test_a_plugin_that_registers_a_builtin_name_is_warned(clean_plugins, tmp_path):

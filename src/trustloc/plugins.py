@@ -396,8 +396,8 @@ def load_plugins(*, reload: bool = False) -> dict[str, str]:
     Parameters
     ----------
     reload : bool
-        Scan the entry points again (new installs in a running process; entry points already
-        loaded are not loaded twice).
+        Scan the entry points again (new installs in a running process): entry points that
+        failed are tried again, those already loaded are not loaded twice.
 
     Returns
     -------
@@ -414,6 +414,8 @@ def load_plugins(*, reload: bool = False) -> dict[str, str]:
         if (_STATE["loaded"] and not reload) or _STATE["loading"]:
             return dict(_LOADED)
         _STATE["loading"] = True
+        if reload:
+            _FAILED.clear()
         try:
             try:
                 eps = _entry_points()
