@@ -15,7 +15,6 @@ from trustloc.io.readers import (
     concat_logs,
     read_csv_log,
     read_hanyang_static,
-    read_hanyang_uwb,
     read_measurements,
     read_rosbag,
 )
@@ -217,7 +216,7 @@ MSGS = [(1.5, "3", (1.0, 2.0, 0.5), 7.25, -80.0), (1.6, "5", (1.0, -2.0, 2.0), 6
 
 def _write_bag(path, ros: int):
     pytest.importorskip("rosbags")
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     if ros == 2:
         from rosbags.rosbag2 import Writer
