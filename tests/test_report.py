@@ -248,3 +248,11 @@ def test_real_uwb_claim_counts_replayed_attacks():
     assert v.status == claims.PARTLY and "1 of 2" in v.reason
     row, = a.comparisons
     assert row.ours == 0.4 and "authors-LS 0.50 m" in row.quantity and row.deviation == "–"
+
+
+def test_real_uwb_claim_reads_tad_numbers_beside_the_attack():
+    att = {"c": {"gn-h:bias:random": {"rmse_attack_m": 9.0, "rmse_attack_tad_m": 3.0,
+                                      "rmse_attack_tad_range_m": [3.0, 3.0]},
+                 "gn-h:manipulation:random": {"rmse_attack_m": 9.0, "rmse_attack_tad_m": 3.0}}}
+    (c, v), = claims.assess("real-uwb", {"attack": att, "methods": {}}).results
+    assert v.status == claims.HOLDS and "2 of 2" in v.reason

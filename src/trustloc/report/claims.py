@@ -912,8 +912,16 @@ def _real_attack_pairs(s):
     for case, tab in get(s, "attack").items():
         groups: dict = {}
         for key, v in tab.items():
-            m, mode, strat, det = key.split(":")
-            groups.setdefault(f"{m}:{mode}:{strat}", {})[det] = v.get("rmse_attack_m")
+            parts = key.split(":")
+            if len(parts) == 4:   # one entry per detector: method:mode:strategy:detector
+                groups.setdefault(":".join(parts[:3]), {})[parts[3]] = v.get("rmse_attack_m")
+            else:                 # method:mode:strategy with the TAD numbers beside
+                g = groups.setdefault(key, {})
+                g["none"] = v.get("rmse_attack_m")
+                for k, x in v.items():
+                    if k.startswith("rmse_attack_") and k.endswith("_m") and \
+                            k != "rmse_attack_range_m" and "range" not in k:
+                        g[k[len("rmse_attack_"):-2]] = x
         for g, dets in groups.items():
             base = dets.get("none")
             others = {d: e for d, e in dets.items() if d != "none" and _num(e)}
