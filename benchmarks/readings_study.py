@@ -64,6 +64,22 @@ RELEVANT = {
     "manipulation_hold=per_frame": ("detector-comparison", "crlb-attacks"),
     "jamming=zero_mean": ("crlb-attacks",),
 }
+#: extra overrides of an experiment under the alternative readings (not the defaults): fewer
+#: runs, and only the columns a TAD-only reading can change (the others are shown as "–")
+_DC_HALF = {"blocks": 2}
+_DC_TAD = {"blocks": 2, "detectors": ["none", "recursive", "tad"]}
+READING_SETS = {
+    ("detector-comparison", "before"): _DC_HALF,
+    ("detector-comparison", "gradient=l2"): _DC_HALF,
+    ("detector-comparison", "manipulation_hold=per_frame"): _DC_HALF,
+    ("detector-comparison", "cdf=one_sided"): _DC_TAD,
+    ("detector-comparison", "exclusion"): _DC_TAD,
+    ("detector-comparison", "attack_start=1"): _DC_TAD,
+    ("threshold-sweep", "before"): {"runs": 10},
+    ("threshold-sweep", "gradient=l2"): {"runs": 10},
+    ("threshold-sweep", "exclusion"): {"runs": 10},
+    ("optimal-attack", "before"): {"n_runs": 50, "rp_runs": 10},
+}
 #: experiments run under the defaults only
 DEFAULTS_ONLY = ("rp-gain-map", "real-uwb")
 
@@ -229,6 +245,10 @@ def main(argv=None):
     ap.add_argument("--json", default=str(ROOT / "benchmarks" / "results" /
                                           "readings_study.json"))
     ap.add_argument("--docs", action="store_true", help="rewrite the generated docs")
+    ap.add_argument("--collect", action="store_true",
+                    help="run nothing: record the summaries already in --out")
+    ap.add_argument("--reverse", action="store_true", help="readings in reverse order")
+    ap.add_argument("--skip-defaults", action="store_true")
     ap.add_argument("--strength", action="store_true",
                     help="also the manipulation law x strength study (no detection)")
     args = ap.parse_args(argv)
@@ -252,7 +272,9 @@ def main(argv=None):
         jpath.parent.mkdir(parents=True, exist_ok=True)
         jpath.write_text(json.dumps(data, indent=1, default=float))
 
-    for name, reading in [("defaults", None)] + [(r.name, r) for r in rds]:
+    order = ([] if args.skip_defaults else [("defaults", None)]) + \
+        [(r.name, r) for r in (reversed(rds) if args.reverse else rds)]
+    for name, reading in order:
         for exp_id in exps:
             exp = get(exp_id)
             base = dict(BASE_SETS.get(exp_id, {}))
@@ -262,7 +284,7 @@ def main(argv=None):
             if reading and (not rs or exp_id in DEFAULTS_ONLY
                             or exp_id not in RELEVANT.get(name, (exp_id,))):
                 continue            # the reading changes nothing (relevant) here
-            sets = {**base, **rs}
+            sets = {**base, **rs, **READING_SETS.get((exp_id, name), {})}
             rec_key = f"{exp_id}|{name}"
             if rec_key in store["runs"] and store["runs"][rec_key]["sets"] == \
                     json.loads(json.dumps(sets)):
@@ -272,7 +294,13 @@ def main(argv=None):
             # configuration identical (e.g. "before" and "gradient=l2" for MAGD alone)
             # resume the same cells
             fp = fingerprint(_exp_config(exp, sets))[:12]
-            s, dt = run_one(exp_id, sets, out / exp_id / fp, args.workers, args.quick)
+            if args.collect:
+                path = out / exp_id / fp / exp_id / "summary.json"
+                if not path.is_file():
+                    continue
+                s, dt = json.loads(path.read_text()), float("nan")
+            else:
+                s, dt = run_one(exp_id, sets, out / exp_id / fp, args.workers, args.quick)
             rec = {"sets": sets, "seconds": round(dt, 1), "config_fp": fp,
                    **assess(exp_id, s)}
             for table, (tid, fn) in TABLES.items():
@@ -295,9 +323,7 @@ def main(argv=None):
 
 #: manipulation law x strength, no detection (item 4a): which reproduces 2.76 / 3.06 m
 STRENGTH_SIGMA_M2 = (25.0, 100.0, 200.0, 600.0)
-STRENGTH_READINGS = (("zero_mean", "per_step"), ("zero_mean", "per_frame"),
-                     ("zero_mean_printed_width", "per_step"),
-                     ("zero_mean_printed_width", "per_frame"))
+STRENGTH_READINGS = (("zero_mean", "per_step"), ("zero_mean", "per_frame"))
 
 
 def strength_study(store, out, args, save):
