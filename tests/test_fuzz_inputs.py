@@ -17,7 +17,7 @@ from trustloc.config import load_toml
 from trustloc.errors import ConfigError, TrajectoryFormatError
 from trustloc.mobility.trajectories import Trajectory, load_trajectory
 
-FUZZ = settings(max_examples=40, deadline=None,
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 _GOOD = "timestamp,tx,ty,tz\n" + "".join(f"{i * 0.1:.1f},{i},0,1\n" for i in range(20))
