@@ -93,6 +93,29 @@ def test_builtin_names_and_double_registrations_are_refused(clean_plugins):
         plugins.register_detector()(type("Nameless", (Detector,), {}))
 
 
+def test_estimators_and_trackers_share_one_namespace(clean_plugins):
+    plugins.register_estimator("shared_name")(lambda *a, **k: None)
+    with pytest.raises(ConfigError, match="shared_name"):
+        plugins.register_tracker("shared_name")(type("T", (), {"init": print, "step": print}))
+
+
+def test_plugins_command_lists_registrations_and_failures(clean_plugins, capsys):
+    from trustloc.cli import main
+
+    plugins.register_detector("halve")(Halve)
+    _fake_entry_points(clean_plugins, [importlib.metadata.EntryPoint(
+        "broken", "tl_no_such_module_abc", plugins.ENTRY_POINT_GROUP)])
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "detectors: none, tad, tad_rp" in out and "+ halve  (" in out
+    assert "FAILED plug-in broken: tl_no_such_module_abc: ModuleNotFoundError" in out
+    assert main(["plugins", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert "halve" in info["kinds"]["detector"]["registered"]
+    assert info["kinds"]["tracker"]["builtin"] == ["magd", "gd_fixed"]
+    assert "detector-comparison" in info["kinds"]["experiment"]["builtin"]
+
+
 def test_unknown_detector_lists_registered_ones(clean_plugins):
     plugins.register_detector("halve")(Halve)
     with pytest.raises(ConfigError, match="'halve'.*Got 'halvee'"):

@@ -125,8 +125,9 @@ class Registry:
                               f"string. Got {name!r} instead.")
         origin = _CURRENT.origin or getattr(obj, "__module__", None) or "?"
         if name in self.reserved():
-            raise ConfigError(f"{self.kind} name {name!r} (registered by {origin}) is a "
-                              f"built-in trustloc {self.kind}; choose another name")
+            raise ConfigError(f"{self.kind} name {name!r} (registered by {origin}) is taken "
+                              f"by a built-in trustloc component or another kind's "
+                              f"registration; choose another name")
         old = self._entries.get(name)
         if old is not None and not _same(old.obj, obj):
             raise ConfigError(f"{self.kind} name {name!r} is registered twice: by "
@@ -161,11 +162,6 @@ class Registry:
     def __contains__(self, name) -> bool:
         return self.entry(name) is not None
 
-    def unknown(self, name: str, func: str, param: str = "name") -> ConfigError:
-        """The error for an unknown ``name``: the known names, and failed plug-ins."""
-        known = list(self.reserved()) + [n for n in self.names() if n not in self.reserved()]
-        return ConfigError(f"The {param!r} parameter of {func} must be one of {known}. Got "
-                           f"{name!r} instead.{failed_note()}")
 
 
 def _same(a, b) -> bool:
@@ -185,11 +181,16 @@ def _reserved_detectors():
     return DETECTOR_MODULES
 
 
-def _reserved_estimators():
-    from .estimators import METHODS
-    from .localizer import TRACKERS
+def _reserved_methods(other: str):
+    """Names a ``Localizer`` method may not take: the built-in estimators and trackers,
+    and the registrations of the ``other`` kind (one namespace for both)."""
+    def names():
+        from .estimators import METHODS
+        from .localizer import TRACKERS
 
-    return tuple(METHODS) + tuple(TRACKERS)
+        return tuple(METHODS) + tuple(TRACKERS) + tuple(_REGISTRIES[other]._entries)
+
+    return names
 
 
 def _reserved_attacks():
@@ -200,8 +201,8 @@ def _reserved_attacks():
 
 _REGISTRIES: dict[str, Registry] = {
     "detector": Registry("detector", _reserved_detectors),
-    "estimator": Registry("estimator", _reserved_estimators),
-    "tracker": Registry("tracker", _reserved_estimators),
+    "estimator": Registry("estimator", _reserved_methods("tracker")),
+    "tracker": Registry("tracker", _reserved_methods("estimator")),
     "attack": Registry("attack", _reserved_attacks),
     "experiment": Registry("experiment"),
 }
