@@ -52,9 +52,9 @@ class RealUWBConfig(Config):
     methods: tuple[str, ...] = param(("ls", "wls", "gn", "magd", "ekf", "ls-h", "gn-h",
                                       "ekf-h"), item_choices=METHODS,
                                      doc="methods scored on every case")
-    tad_methods: tuple[str, ...] = param(("ls", "wls", "gn", "magd", "ekf", "gn-h", "ekf-h"),
+    tad_methods: tuple[str, ...] = param(("gn", "ekf", "gn-h", "ekf-h"),
                                          item_choices=METHODS,
-                                         doc="methods also run with TAD")
+                                         doc="methods also run with TAD (both policies)")
     attack: AttackConfig = param(
         default_factory=lambda: AttackConfig(mode="bias", strategy="random", rate=0.7,
                                              bias_m=6.0, sigma_m2=600.0),
@@ -70,7 +70,7 @@ class RealUWBConfig(Config):
                                                doc="when the malicious anchor lies")
     malicious_anchor: str = param("12", doc="anchor id that falsifies its position")
     frame_s: float = param(1.0, gt=0.0, unit="s", doc="coordinated attack frame")
-    seeds: int = param(3, ge=1, doc="attack draws per case/method/mode/strategy cell")
+    seeds: int = param(2, ge=1, doc="attack draws per case/method/mode/strategy cell")
     rssi_methods: tuple[str, ...] = param(("gn-h", "ekf-h"), item_choices=METHODS,
                                           doc="methods run on RSSI-derived ranges")
     rssi_sigma_m: float = param(10.0, gt=0.0, unit="m",
@@ -94,6 +94,7 @@ def _root(config) -> Path:
 
 
 _CACHE: dict = {}
+_CLEAN: dict = {}
 
 
 def _case(config, case: str):
@@ -193,12 +194,17 @@ class RealUWB(Experiment):
         cfg = replace(base, method=cell["method"])
         pol = {"tad": replace(cfg, detector_policy="reputation"),
                "tad-x": replace(cfg, detector_policy="exclude")}
-        clean = {"none": _score(localize_log(log, cfg), truth, case)}
-        p_f_clean = {}
-        for k, c in pol.items():
-            rc = localize_log(log, c, detector=make_detector("tad"))
-            clean[k] = _score(rc, truth, case)
-            p_f_clean[k] = detection_rates_of(rc.rep_rows, np.zeros(len(log), bool))["p_f"]
+        ckey = (str(folder), cell["method"], cfg)
+        if ckey not in _CLEAN:       # shared by the mode/strategy cells of this process
+            clean = {"none": _score(localize_log(log, cfg), truth, case)}
+            p_f_clean = {}
+            for k, c in pol.items():
+                rc = localize_log(log, c, detector=make_detector("tad"))
+                clean[k] = _score(rc, truth, case)
+                p_f_clean[k] = detection_rates_of(rc.rep_rows,
+                                                  np.zeros(len(log), bool))["p_f"]
+            _CLEAN[ckey] = (clean, p_f_clean)
+        clean, p_f_clean = _CLEAN[ckey]
         ac = replace(config.attack, mode=cell["mode"], strategy=cell["strategy"])
         rows = []
         for seed in range(config.seeds):
