@@ -233,7 +233,8 @@ def _luminance(hexcolor: str) -> float:
 def test_fmt_numbers():
     from trustloc.report.html import _fmt
 
-    assert _fmt(1.4712) == "1.47" and _fmt(0.0441) == "0.044" and _fmt(12345.0) == "1.23e+04"
+    assert _fmt(1.4712) == "1.47" and _fmt(0.0441) == "0.044" and _fmt(12345.4) == "12345"
+    assert _fmt(1.5e7) == "1.5e+07" and _fmt(2.5e-4) == "0.00025"
     assert _fmt(math.nan) == "nan" and _fmt(True) == "yes" and _fmt((0.89, 0.95)) == "[0.89, 0.95]"
 
 

@@ -92,6 +92,8 @@ def _fmt(v) -> str:
             return "0"
         if 0.01 <= a < 1000:
             return f"{v:.3f}".rstrip("0").rstrip(".") if a < 1 else f"{v:.2f}"
+        if 1000 <= a < 1e6:
+            return f"{v:.0f}"
         return f"{v:.3g}"
     if isinstance(v, tuple) and len(v) == 2:
         return f"[{_fmt(v[0])}, {_fmt(v[1])}]"
