@@ -7,8 +7,9 @@
   around the target), stalkers, :class:`TrajectoryTarget` (a real flight placed in the map),
   random flight windows and synthetic heading legs. The simulations (:mod:`trustloc.sim`)
   take all their motion from here.
-* :mod:`~trustloc.mobility.neighbors` — fixed-radius neighbour search with a k-d tree,
-  padded ``(Q, K)`` outputs, and :func:`density_box` for swarms of any size.
+* :mod:`~trustloc.mobility.neighbors` — fixed-radius neighbour search (a compiled cell
+  grid, a k-d tree for very sparse maps), padded ``(Q, K)`` outputs or compressed rows
+  (:func:`neighbor_lists`), and :func:`density_box` for swarms of any size.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from .neighbors import (
                         REFERENCE_DENSITY,
                         density_box,
                         mean_neighbors_uniform,
+                        neighbor_lists,
                         neighbors,
                         neighbors_bruteforce,
                         take_neighbors,
@@ -53,7 +55,7 @@ from .trajectories import FORMATS, GAP_POLICIES, TIME_UNITS, Trajectory, load_tr
 
 __all__ = [
     "Trajectory", "load_trajectory", "FORMATS", "GAP_POLICIES", "TIME_UNITS",
-    "neighbors", "neighbors_bruteforce", "take_neighbors", "density_box",
+    "neighbors", "neighbor_lists", "neighbors_bruteforce", "take_neighbors", "density_box",
     "mean_neighbors_uniform", "REFERENCE_DENSITY",
     "TargetMotionParams", "TargetState", "init_target", "step_target", "simulate_target",
     "RandomWaypointParams", "SwarmState", "init_swarm", "step_swarm",

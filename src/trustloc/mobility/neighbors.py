@@ -1,10 +1,12 @@
 """Who hears whom: fixed-radius neighbour search for swarms of any size.
 
 3GPP Rel-17 lets a UAV broadcast its position within at least 50 m (Sec. I of the paper), so
-a target localises itself from the anchors within ``radius_m = 50``. With a k-d tree
-(:class:`scipy.spatial.cKDTree`) the search costs O(n log n) for n UAVs at a fixed density,
-and the pairs are packed into padded ``(Q, K)`` arrays without a Python loop over queries
+a target localises itself from the anchors within ``radius_m = 50``. The default search is
+a compiled cell grid (:mod:`trustloc.mobility._grid`, O(n) for n UAVs at a fixed density,
+on every core); for very sparse maps, a k-d tree (:class:`scipy.spatial.cKDTree`, O(n log n))
+whose pairs are packed into padded ``(Q, K)`` arrays without a Python loop over queries
 (one integer sort on a combined (query, distance) key, rank within a query by ``cumsum``).
+Both give the same pairs, order and distances.
 
 Leading batch axes (independent runs) are handled by one tree: run ``b`` is translated by
 ``b`` times a shift larger than every run's extent plus the radius, so runs can never see
