@@ -158,3 +158,27 @@ def test_trajectory_info_resolves_relative_names_in_data(clean_env, data_dir, ca
     assert main(["trajectory", "info", EUROC, "--data", str(data_dir), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["source"] == str(data_dir / EUROC)
+
+
+@pytest.mark.parametrize("cmd", ["remoteid", "localize"])
+def test_commands_reading_files_take_data(clean_env, tmp_path, cmd, capsys):
+    """A relative input that is not here is looked for in the --data folder."""
+    rel = {"remoteid": "remoteid/odid_wifi_bcn_sample.pcap",
+           "localize": "measurements/uwb-hanyang/dynamic/LOS_Trajectory_A_Case_1"}[cmd]
+    src = data.find(rel)
+    if src is None:
+        pytest.skip(f"{rel} not in the project's data")
+    if cmd == "remoteid":
+        pytest.importorskip("scapy")
+    d = tmp_path / "d"
+    (d / rel).parent.mkdir(parents=True)
+    (shutil.copytree if src.is_dir() else shutil.copy)(src, d / rel)
+    argv = {"remoteid": ["remoteid", rel, "--no-plot"],
+            "localize": ["localize", rel, "--format", "hanyang-uwb", "--no-plot"]}[cmd]
+    out = tmp_path / "out"
+    assert main([*argv, "--data", str(d), "--out", str(out), "--quiet"]) == 0
+    assert any(out.iterdir())
+    capsys.readouterr()
+    assert main([*argv, "--out", str(tmp_path / "o2"), "--quiet",
+                 "--data", str(tmp_path)]) == 1           # not in that folder: one line
+    assert capsys.readouterr().err.count("\n") == 1

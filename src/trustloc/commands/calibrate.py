@@ -23,6 +23,9 @@ def register(sub) -> None:
                    help="measured-range column, summarised beside the fit ('' none)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (0.95)")
     p.add_argument("--out", default="calibrate", metavar="DIR", help="output folder")
+    from ..data import add_data_option
+
+    add_data_option(p)
     p.add_argument("--no-plot", action="store_true", help="skip the residual figure")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_handler)
@@ -30,6 +33,10 @@ def register(sub) -> None:
 
 def _handler(args) -> int:
     from pathlib import Path
+
+    from ..data import resolve_input
+
+    args.input = str(resolve_input(args.input, args.data))   # relative: also the data folder
 
     import numpy as np
 

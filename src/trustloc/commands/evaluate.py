@@ -27,6 +27,9 @@ def register(sub) -> None:
     p.add_argument("--truth-time-unit", default=None, choices=["s", "ms", "us", "ns"],
                    help="unit of the truth's time column (plain protocol)")
     p.add_argument("--out", default="evaluate", metavar="DIR", help="output folder")
+    from ..data import add_data_option
+
+    add_data_option(p)
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_handler)
@@ -37,12 +40,13 @@ def _handler(args) -> int:
 
     import numpy as np
 
+    from ..data import resolve_input
     from ..errors import ConfigError
     from ..real.evaluate import evaluate_track, read_track
     from ..real.outputs import write_json
 
     track = read_track(args.track, time_unit=args.time_unit)
-    truth = args.truth
+    truth = None if args.truth is None else str(resolve_input(args.truth, args.data))
     if truth is None:
         cand = Path(args.track).parent / "trajectory.csv"
         if not cand.is_file():

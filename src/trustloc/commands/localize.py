@@ -65,6 +65,9 @@ def register(sub) -> None:
     g.add_argument("--range-field", default="distanceFromTag", help="range field ('' none)")
     g.add_argument("--rssi-field", default="rssi", help="RSSI field ('' none)")
     p.add_argument("--out", default="localize", metavar="DIR", help="output folder")
+    from ..data import add_data_option
+
+    add_data_option(p)
     p.add_argument("--no-plot", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_handler)
@@ -133,6 +136,13 @@ def build_config(args, fmt: str):
 def _handler(args) -> int:
     import time
     from pathlib import Path
+
+    from ..data import resolve_input
+
+    # relative names that do not exist here are looked for in the data folder
+    args.input = str(resolve_input(args.input, args.data))
+    if args.truth is not None:
+        args.truth = str(resolve_input(args.truth, args.data))
 
     import numpy as np
 

@@ -25,6 +25,9 @@ def register(sub) -> None:
                     "sender's claimed track is against its RSSI with TAD's reputation.")
     p.add_argument("files", nargs="+", metavar="FILE", help="pcap or pcapng capture(s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    from ..data import add_data_option
+
+    add_data_option(p)
     p.add_argument("--receiver", action="append", default=[], metavar="LAT,LON,ALT",
                    help="receiver position (WGS-84 deg, deg, ellipsoidal m): once for all "
                         "captures, or once per capture in the order given")
@@ -62,6 +65,11 @@ def parse_receiver(text: str) -> tuple[float, float, float]:
 def _handler(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
+
+    from ..data import resolve_input
+
+    # relative names that do not exist here are looked for in the data folder
+    args.files = [str(resolve_input(f, args.data)) for f in args.files]
 
     from ..remoteid import report
     from ..remoteid.decode import decode_captures, require_scapy
