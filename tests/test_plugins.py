@@ -425,10 +425,10 @@ def test_example_package_own_tests_pass_in_process(clean_plugins):
 
 
 def test_example_package_installs_and_is_found_through_its_entry_point(tmp_path):
-    """pip-installs examples/plugin_detector into a temporary target, then, in fresh
-    processes with that target on PYTHONPATH (and a spawned worker running the cell),
-    finds ``three_sigma`` through its entry point, passes the conformance check and gets
-    its column in detector-comparison's results and its line in the figure."""
+    """pip-installs examples/plugin_detector into a temporary target, then, in a fresh
+    process with that target on PYTHONPATH (and a spawned worker running the cell), finds
+    ``three_sigma`` through its entry point and gets its column in detector-comparison's
+    results and its line in the figure. (Its conformance: the test above.)"""
     target = tmp_path / "site"
     pip = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps",
                           "--no-build-isolation", "--no-index", "--quiet", "--target",
@@ -441,11 +441,9 @@ def test_example_package_installs_and_is_found_through_its_entry_point(tmp_path)
     out = tmp_path / "out"
     code = (
         "import sys, trustloc.plugins as P\n"
-        "from trustloc.testing import check_detector\n"
         "from trustloc.detectors import available_detectors\n"
         "assert 'three_sigma' in available_detectors(), available_detectors()\n"
         "assert P.loaded_plugins().get('three_sigma') == 'trustloc_three_sigma'\n"
-        "check_detector('three_sigma')\n"
         "from trustloc.cli import main\n"
         "sys.exit(main(sys.argv[1:]))\n")
     p = subprocess.run([sys.executable, "-c", code, "run", "detector-comparison", "--quick",

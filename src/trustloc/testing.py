@@ -106,9 +106,10 @@ def _world(seed: int, batch: int, n_slots: int, n_steps: int, n_ids: int, junk: 
         bc = np.where(mask[..., None], bc, g)
         rng_m = np.where(mask, rng_m, junk * grng.uniform(1.0, 2.0, size=d.shape))
         sp = np.where(mask, sp, junk * 0.01 + 0.1)
-        aid = np.where(mask, ids, ids)               # ids of empty slots are kept in range
+        # the ids of empty slots stay in range(n_ids): a detector may index its tables
+        # with every slot before masking
         steps.append((Links(np.ascontiguousarray(bc), np.ascontiguousarray(rng_m),
-                            np.ascontiguousarray(sp), mask, aid.astype(np.int64)), target))
+                            np.ascontiguousarray(sp), mask, ids.astype(np.int64)), target))
     return steps
 
 
@@ -360,7 +361,7 @@ def check_estimator(method, *, seed: int = 0, exact_tol_m: float = 1e-4) -> None
         _fail(who, f"must recover the position exactly at zero noise: error {err:.3g} m "
                    f"> {exact_tol_m:g} m (status {int(e1.status)}).")
     # a batch
-    eb = call(anchors, d, x0=x0, mask=np.ones((B, N), bool))
+    eb = call(anchors, d, x0=x0, mask=np.ones((B, N), bool), sigma_m=sigma)
     pb = np.asarray(eb.position_m)
     if pb.shape != (B, 3) or np.shape(eb.status) != (B,):
         _fail(who, f"a batch ((B, N, 3), (B, N)) must give positions (B, 3) and statuses (B,)."
