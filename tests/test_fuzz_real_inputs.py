@@ -1,0 +1,208 @@
+"""Fuzzed measurement logs (trustloc.io) and Remote ID captures (trustloc.remoteid)
+(issue 14, item 3). A bad log gives one MeasurementFormatError line naming the file, the line
+and the problem; its counted policies (blank cells, summary lines) stay. A capture is either
+not a capture (one InputError line naming the file) or decoded with every unreadable frame
+skipped and counted by reason — never another exception."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from trustloc.errors import InputError, MeasurementFormatError
+
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+HEADER = "t_s,target_id,anchor_id,anchor_x_m,anchor_y_m,anchor_z_m,range_m,rssi_dbm"
+_ROWS = [f"{0.1 * i:.1f},tag,A{i % 4},{i % 4 * 10.0},{(i % 3) * 5.0},2.0,{5 + i * 0.5},-60"
+         for i in range(12)]
+GOOD = HEADER + "\n" + "\n".join(_ROWS) + "\n"
+
+
+def _write(tmp_path, name, content) -> str:
+    p = tmp_path / name
+    p.write_bytes(content if isinstance(content, bytes) else content.encode())
+    return str(p)
+
+
+def _read(path):
+    from trustloc.io.log import read_log
+
+    return read_log(path)
+
+
+def test_good_log_reads():
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        log = _read(_write(Path(d), "good.csv", GOOD))
+    assert len(log) == 12 and np.all(np.isfinite(log.range_m))
+
+
+_BAD_LOGS = [
+    ("binary", GOOD.replace(_ROWS[4], "1.2,ta\x00g,A1,0,0,2,5,-60"), "NUL", 6),
+    ("not-utf8", GOOD.encode().replace(b"A3", b"A\xe9"), "not a text file", None),
+    ("empty", "", "empty file", None),
+    ("header-only", HEADER + "\n", "no data rows", None),
+    ("nan", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")), "non-finite", 4),
+    ("inf", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",inf,")), "non-finite", 5),
+    ("overflow", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",1e400,")), "non-finite", 5),
+    ("text-number", GOOD.replace(_ROWS[5], _ROWS[5].replace(",-60", ",-60 dBm")),
+     "not a number", 7),
+    ("wrong-delimiter", GOOD.replace(",", ";"), "missing required column", None),
+    ("missing-header", "\n".join(_ROWS) + "\n", "missing required column", None),
+    ("other-units", GOOD.replace("range_m,rssi_dbm", "range_mm,rssi_mw"), "range_m or rssi_dbm",
+     None),
+    ("too-many-fields", GOOD.replace(_ROWS[6], _ROWS[6] + ",7"), "fields", 8),
+]
+
+
+@pytest.mark.parametrize("name, content, problem, line", _BAD_LOGS,
+                         ids=[c[0] for c in _BAD_LOGS])
+def test_bad_log_one_line_with_file_line_problem(tmp_path, name, content, problem, line):
+    path = _write(tmp_path, f"{name}.csv", content)
+    with pytest.raises(MeasurementFormatError) as ei:
+        _read(path)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(path), msg
+    assert problem.lower() in msg.lower(), msg
+    if line is not None:
+        assert f"line {line}" in msg, msg
+
+
+def test_log_column_in_other_units_is_reported_not_used(tmp_path):
+    """A range column in another unit (``range_mm``) is not read as metres: it is an extra
+    column, named in the report, and the log keeps its RSSI only."""
+    log = _read(_write(tmp_path, "mm.csv", GOOD.replace("range_m", "range_mm")))
+    assert "range_mm" in log.report["extra_columns"] and np.all(np.isnan(log.range_m))
+
+
+def test_log_policies_stay_skipped_and_counted(tmp_path):
+    """Blank cells in a required field and trailing summary lines are skipped and counted,
+    not errors (the measurement-log rules)."""
+    text = (HEADER + "\n" + "\n".join(_ROWS[:6]) + "\n"
+            + _ROWS[6].replace(",tag,", ",,") + "\n" + "\n".join(_ROWS[7:]) + "\n\n"
+            + "Distance Mean,10.08\n")
+    log = _read(_write(tmp_path, "policy.csv", text))
+    assert len(log) == 11
+    assert log.report["skipped_blank"] == 1 and log.report["skipped_short"] == 1
+
+
+_LOG_TOKENS = st.sampled_from([",", ";", "\n", "\r\n", "\t", " ", "0", "1.5", "-3", "1e400",
+                               "nan", "inf", "tag", "A1", '"', "#", "\x00", "é", "t_s",
+                               "target_id", "anchor_id", "anchor_x_m", "range_m", "rssi_dbm",
+                               "#trustloc-log {", "}"])
+
+
+@FUZZ
+@given(st.one_of(st.binary(max_size=300),
+                 st.lists(_LOG_TOKENS, max_size=80).map(lambda t: "".join(t).encode())))
+def test_fuzzed_log_bytes(tmp_path, data):
+    path = _write(tmp_path, "fuzz.csv", data)
+    try:
+        log = _read(path)
+    except MeasurementFormatError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(path)
+        return
+    assert np.all(np.isfinite(log.t_s)) and np.all(np.isfinite(log.anchor_pos_m))
+    assert np.all(np.diff(log.t_s) >= 0)
+
+
+@FUZZ
+@given(st.data())
+def test_fuzzed_mutations_of_a_valid_log(tmp_path, data):
+    raw = bytearray(GOOD.encode())
+    op = data.draw(st.sampled_from(["replace", "insert", "delete", "truncate"]))
+    i = data.draw(st.integers(0, len(raw) - 1))
+    b = data.draw(st.integers(0, 255))
+    if op == "replace":
+        raw[i] = b
+    elif op == "insert":
+        raw.insert(i, b)
+    elif op == "delete":
+        del raw[i]
+    else:
+        raw = raw[:i]
+    path = _write(tmp_path, "mut.csv", bytes(raw))
+    try:
+        log = _read(path)
+    except MeasurementFormatError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(path)
+        return
+    assert np.all(np.isfinite(log.anchor_pos_m)) and len(log) >= 1
+
+
+def test_bad_log_cli_exit_1_no_outputs(tmp_path, capsys):
+    from trustloc.cli import main
+
+    path = _write(tmp_path, "bad.csv", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")))
+    out = tmp_path / "out"
+    assert main(["localize", path, "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("trustloc: error: ") and path in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+# ------------------------------------------------------------------ Remote ID captures
+def _capture(name):
+    from trustloc.data import find
+
+    p = find(f"remoteid/{name}")
+    if p is None:
+        pytest.skip(f"remoteid/{name} not in the data folder")
+    return p.read_bytes()
+
+
+def _decode(path):
+    pytest.importorskip("scapy")
+    from trustloc.remoteid.decode import decode_capture
+
+    return decode_capture(path)
+
+
+@pytest.mark.parametrize("content", [b"", b"\x00" * 10, b"not a capture at all\n",
+                                     b"\xd4\xc3\xb2\xa1"])   # a pcap magic and nothing else
+def test_not_a_capture_one_line(tmp_path, content):
+    path = _write(tmp_path, "bad.pcap", content)
+    try:
+        res = _decode(path)
+    except InputError as exc:
+        assert "\n" not in str(exc) and path in str(exc)
+        return
+    assert res.rows == [] and res.stats.frames_read == 0
+
+
+@FUZZ
+@given(st.sampled_from(["odid_wifi_bcn_sample.pcap", "odid_wifi_sample.pcap",
+                        "odid_bt5_lr_sample.pcapng"]), st.data())
+def test_fuzzed_captures(tmp_path, name, data):
+    """Real sample captures with bytes flipped, inserted or the file cut: decoded (with the
+    damage skipped and counted by reason) or one InputError line; decoded positions finite
+    or absent (NaN marks absent)."""
+    raw = bytearray(_capture(name))
+    for _ in range(data.draw(st.integers(1, 8))):
+        op = data.draw(st.sampled_from(["replace", "insert", "truncate"]))
+        i = data.draw(st.integers(0, len(raw) - 1))
+        if op == "replace":
+            raw[i] = data.draw(st.integers(0, 255))
+        elif op == "insert":
+            raw.insert(i, data.draw(st.integers(0, 255)))
+        else:
+            raw = raw[: max(i, 1)]
+    path = _write(tmp_path, name, bytes(raw))
+    try:
+        res = _decode(path)
+    except InputError as exc:
+        assert "\n" not in str(exc) and path in str(exc)
+        return
+    st_ = res.stats
+    assert st_.frames_read >= st_.frames_with_odid
+    for r in res.rows:
+        for k in ("lat_deg", "lon_deg"):
+            v = r.get(k)
+            if v is not None and not (isinstance(v, float) and np.isnan(v)):
+                assert np.isfinite(v) and abs(v) <= 180
