@@ -29,6 +29,7 @@ class DataProbe(Experiment):
     """``robust-data-probe``: records which target motion the security scenario would use."""
 
     id = "robust-data-probe"
+    hidden = True     # not listed, not part of reproduce
     paper_label = "(test)"
     title = "data search probe"
     data_needs = ("euroc_flight",)
@@ -51,6 +52,7 @@ class FaultSweep(Experiment):
     """``robust-fault-sweep``: 8 cells of random draws; one can be told to die."""
 
     id = "robust-fault-sweep"
+    hidden = True
     paper_label = "(test)"
     title = "fault-injection sweep"
 
