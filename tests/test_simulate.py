@@ -262,3 +262,28 @@ def test_run_counts_agree_with_step_counts():
     assert first.sum() > 0 and all((v == first).all() for v in falsified.values())
     assert res.counts["no_detection"].tp.sum() == 0
     assert (res.counts["no_attack"].tp + res.counts["no_attack"].fn).sum() == 0
+
+
+def test_plugin_detector_runs_as_a_column():
+    """A detector registered by a plug-in is a valid name and gets its own rows."""
+    from trustloc.detectors import Detector
+    from trustloc.plugins import register_detector, registry
+
+    @register_detector("sim_test_flag_all")
+    class FlagAll(Detector):      # weights 1, flags every link: P_f = P_d = 1
+        name = "sim_test_flag_all"
+
+        def update(self, state, links, position_m, ctx):
+            return links.mask.copy(), state
+
+    try:
+        cfg = from_dict(SimulationConfig, {**TINY, "attack": {"mode": "bias"},
+                                           "detectors": ["none", "sim_test_flag_all"]})
+        exp = get("simulate")
+        rows = exp.run_cell({"block": 0}, np.random.default_rng(0), cfg)
+        st = exp.summarize(rows, cfg)["points"][0]["detectors"]["sim_test_flag_all"]
+        assert st["P_d"] == 1.0 and st["P_f"] == 1.0
+    finally:
+        registry("detector").remove("sim_test_flag_all")
+    with pytest.raises(Exception, match="sim_test_flag_all"):
+        from_dict(SimulationConfig, {"detectors": ["sim_test_flag_all"]})
