@@ -75,6 +75,19 @@ class TrimmedLS(Experiment):
             out.setdefault(r["method"], {})[f"{r['bias_m']:g}"] = r["median_error_m"]
         return {"median_error_m": out}
 
+    def plot(self, rows, summary, out_dir):
+        from trustloc.report import style
+
+        fig, ax = style.subplots(figsize=(5, 3.5))
+        for i, (method, by_bias) in enumerate(summary["median_error_m"].items()):
+            ax.plot([float(b) for b in by_bias], list(by_bias.values()), label=method,
+                    **style.series(i))
+        ax.set_xlabel("bias on one link (m)")
+        ax.set_ylabel("median localization error (m)")
+        ax.legend()
+        fig.tight_layout()
+        return [style.save(fig, out_dir, "trimmed_ls")]
+
 
 if __name__ == "__main__":
     out = tempfile.mkdtemp(prefix="trustloc-estimator-")
