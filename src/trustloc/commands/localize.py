@@ -211,6 +211,10 @@ def _handler(args) -> int:
                                if protocol == "hanyang" else t_err, np.sqrt(e3),
                                anchors_xy=anchors, label=cfg.method)
     write_json(out / "meta.json", meta)
+    if not args.no_plot:   # the output page: metrics, figures and the run's facts
+        from ..report import write_output_page
+
+        write_output_page(out, title=f"trustloc localize: {Path(args.input).name}")
     if not args.quiet:
         n_fix = int(res.usable.sum())
         print(f"{len(log)} messages from {len(res.anchor_ids)} anchors over "
