@@ -287,3 +287,20 @@ def test_plugin_detector_runs_as_a_column():
         registry("detector").remove("sim_test_flag_all")
     with pytest.raises(Exception, match="sim_test_flag_all"):
         from_dict(SimulationConfig, {"detectors": ["sim_test_flag_all"]})
+
+
+def test_tracker_key_selects_the_localizer():
+    """``tracker`` reaches the simulation: another localiser, other errors on the same
+    world; its parameter table is read (a changed Gauss–Newton iteration cap changes them)."""
+    exp = get("simulate")
+
+    def mean_error(**over):
+        cfg = from_dict(SimulationConfig, {**TINY, **over})
+        rows = exp.run_cell({"block": 0}, np.random.default_rng(5), cfg)
+        return exp.summarize(rows, cfg)["points"][0]["detectors"]["none"]["error_mean_m"]
+
+    magd, gn = mean_error(), mean_error(tracker="gn")
+    assert np.isfinite(magd) and np.isfinite(gn) and magd != gn
+    assert mean_error(tracker="gn", tracker_params={"gn": {"max_iter": 1}}) != gn
+    with pytest.raises(Exception, match="did you mean 'magd'"):
+        from_dict(SimulationConfig, {"tracker": "mgad"})

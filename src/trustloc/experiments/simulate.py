@@ -16,7 +16,9 @@ Cells are the repetition blocks. A cell draws one seed from its generator and ru
 sweep point from it, so all points of a block see the same random draws where their
 settings let them (common random numbers: a sweep over the attack rate or the detector
 compares configurations on the same worlds). Points that differ only in ``detectors`` share
-one simulation. The tracker is MAGD (``alg:MAGD``) with the world's ``magd`` parameters.
+one simulation. The localiser (``tracker``) is MAGD (``alg:MAGD``) with the world's ``magd``
+parameters by default; the fixed-step GD tracker, the static estimators of Sec. V-A/B and
+plug-ins' trackers or estimators run through the same :class:`~trustloc.localizer.Localizer`.
 
 Statistics of a point and detector pool the per-step errors of all its runs and steps; the
 standard errors are those of a bootstrap over runs (the runs are independent, the steps of a
@@ -40,6 +42,8 @@ import numpy as np
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..errors import ConfigError
+from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
+from ..estimators.magd import GDTrackerParams
 from ..sim.security import SecurityScenario, StalkingScenario
 from ._configs import DetectorsConfig
 from .base import Experiment, Row
@@ -173,6 +177,23 @@ def _bad(key: str, expected: str, got) -> ConfigError:
 # ------------------------------------------------------------------------------------------
 # the configuration tree
 # ------------------------------------------------------------------------------------------
+#: the localiser methods of trustloc.localizer.Localizer with a parameter table here
+TRACKER_TABLES = ("gd_fixed", "ls", "wls", "l1", "gd", "gn")
+
+
+@dataclass(frozen=True)
+class TrackerParamsConfig(Config):
+    """Parameters of the localisers other than MAGD (whose table is the world's ``magd``)."""
+
+    gd_fixed: GDTrackerParams = param(default_factory=GDTrackerParams,
+                                      doc="fixed-step GD tracker (Sec. V-B)")
+    ls: LSParams = param(default_factory=LSParams, doc="linear least squares (Sec. V-A)")
+    wls: WLSParams = param(default_factory=WLSParams, doc="weighted least squares (Sec. V-A)")
+    l1: ADMMParams = param(default_factory=ADMMParams, doc="LN-1 by ADMM (Sec. V-A)")
+    gd: GDParams = param(default_factory=GDParams, doc="gradient descent (Sec. V-B)")
+    gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton maximum likelihood")
+
+
 @dataclass(frozen=True)
 class SimulationConfig(Config):
     """A user's scenario: world, attack, detectors, counts and a sweep (``trustloc simulate``).
@@ -199,6 +220,11 @@ class SimulationConfig(Config):
                        "tad_rp_falsified_reputation")
     detector_params: DetectorsConfig = param(default_factory=DetectorsConfig,
                                              doc="parameters of each detector")
+    tracker: str = param("magd", doc="the localiser of every UAV: 'magd' (alg:MAGD, its "
+                                     "parameters in the world's magd table), 'gd_fixed', a "
+                                     "static estimator ls/wls/l1/gd/gn, or a plug-in's name")
+    tracker_params: TrackerParamsConfig = param(
+        default_factory=TrackerParamsConfig, doc="parameters of the localisers other than MAGD")
     runs: int = param(8, ge=1, doc="Monte-Carlo runs per block")
     blocks: int = param(2, ge=1, doc="blocks (cells of the run store, run in parallel)")
     sweep: Any = param(default_factory=SweepTable,
@@ -212,6 +238,7 @@ class SimulationConfig(Config):
             object.__setattr__(self, "sweep", SweepTable(self.sweep))
         object.__setattr__(self, "_points", None)   # the sweep points, built once
         self._check_detectors()
+        self._check_tracker()
         if self.sweep:
             self._check_sweep()
 
@@ -234,6 +261,27 @@ class SimulationConfig(Config):
                                   f"{d!r} at detectors[{i}] instead{hint}.")
         if len(set(self.detectors)) != len(self.detectors):
             raise _bad("detectors", "a list without repeats", list(self.detectors))
+
+    def _check_tracker(self) -> None:
+        from .. import plugins
+        from ..localizer import METHODS
+
+        known = list(METHODS) + [n for k in ("tracker", "estimator")
+                                 for n in plugins.registry(k).names() if n not in METHODS]
+        if self.tracker not in known:
+            near = difflib.get_close_matches(str(self.tracker), known, n=1, cutoff=0.6)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise ConfigError(f"The 'tracker' parameter of SimulationConfig must be one of "
+                              f"{known}. Got {self.tracker!r} instead{hint}.")
+
+    def tracker_spec(self) -> tuple | None:
+        """``(method, params)`` for :func:`~trustloc.sim.security.simulate_security`, or
+        None for MAGD with the world's ``magd`` table."""
+        if self.tracker == "magd":
+            return None
+        if self.tracker in TRACKER_TABLES:
+            return self.tracker, getattr(self.tracker_params, self.tracker)
+        return self.tracker, None        # a plug-in: its own default parameters
 
     def _check_sweep(self) -> None:
         paths = _tree_paths(type(self))
@@ -639,7 +687,8 @@ def _simulate(p: SimulationConfig, names: list[str], rng):
 
     if p.kind == "swarm":
         facs = {n: p.detector_params.factory(n) for n in names}
-        res = simulate_security(p.scenario, {"attack": p.attack}, facs, int(p.runs), rng)
+        res = simulate_security(p.scenario, {"attack": p.attack}, facs, int(p.runs), rng,
+                                tracker=p.tracker_spec())
         out = {}
         for n in names:
             c = res.run_counts[n]
@@ -650,7 +699,7 @@ def _simulate(p: SimulationConfig, names: list[str], rng):
     rp = p.detector_params.tad_rp
     rp_kw = {f.name: getattr(rp, f.name) for f in dataclasses.fields(rp) if f.name != "tad"}
     res = simulate_stalking(p.stalking, p.attack, int(p.runs), rng,
-                            tad=p.detector_params.tad, rp_kw=rp_kw)
+                            tad=p.detector_params.tad, rp_kw=rp_kw, tracker=p.tracker_spec())
     out = {}
     for n in [STALKING_REFERENCE] + names:
         v = STALKING_REFERENCE if n == STALKING_REFERENCE else _STALKING_VICTIM[n]

@@ -242,15 +242,18 @@ def scenario_ranging(noise: str, ranging: RangingModel | None = None) -> Ranging
 # the tracking loop: trustloc.localizer.Localizer, one update per time step
 # ------------------------------------------------------------------------------------------
 def _localizer(detector: Detector | None, n_ids: int, magd: MAGDParams,
-               ranging: RangingModel | None = None):
+               ranging: RangingModel | None = None, tracker: tuple | None = None):
     """MAGD + detector with the error-model table (μ^f, σ^f) of *this scenario's* ranging
     model (the table must describe the simulated noise; a scenario with another
-    ``RangingModel`` previously got the default table)."""
+    ``RangingModel`` previously got the default table). ``tracker``: ``(method, params)``
+    of another :class:`~trustloc.localizer.Localizer` method instead of MAGD with
+    ``magd``."""
     # default_table() and default_table(RangingModel()) are separate cache entries: keep
     # the no-argument call for the default model so that every user shares one table
     table = (default_table() if ranging is None or ranging == RangingModel()
              else default_table(ranging))
-    return Localizer("magd", detector=detector, params=magd, n_ids=int(n_ids),
+    method, params = tracker if tracker is not None else ("magd", magd)
+    return Localizer(method, detector=detector, params=params, n_ids=int(n_ids),
                      error_table=table)
 
 
@@ -427,8 +430,8 @@ def _delay(schedule: np.ndarray, start: int) -> np.ndarray:
 
 def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
                       detectors: dict[str, Callable[[], Detector]], n_runs: int,
-                      rng: np.random.Generator, *, world: World | None = None
-                      ) -> SecurityResult:
+                      rng: np.random.Generator, *, world: World | None = None,
+                      tracker: tuple | None = None) -> SecurityResult:
     """Run every (attack row x detector column) on the same world.
 
     Parameters
@@ -439,6 +442,9 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
     n_runs : int, independent runs B
     rng : numpy.random.Generator
     world : World, optional (drawn from ``rng`` when omitted)
+    tracker : (method, params), optional
+        The target's :class:`~trustloc.localizer.Localizer` method and its parameters
+        (default: MAGD with ``scn.magd``).
 
     Returns
     -------
@@ -479,7 +485,7 @@ def simulate_security(scn: SecurityScenario, attacks: dict[str, AttackConfig],
     truth = w.target_m[:, :, 0, :]                                   # (T, B, 3)
     error, counts, run_counts = {}, {}, {}
     for dname, factory in detectors.items():
-        loop = _localizer(factory(), n, scn.magd, scn.ranging)
+        loop = _localizer(factory(), n, scn.magd, scn.ranging, tracker)
         err = np.full((R * B, T), np.nan)
         cnt = ConfusionCounts.zeros((R, T))
         per_run = ConfusionCounts.zeros((R, B))
@@ -582,11 +588,12 @@ def _upload(uploaders, links, shape, min_seen, up_id, lies, malicious, cloud_h, 
 def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
                       rng: np.random.Generator, *, tad: TADParams | None = None,
                       rp_kw: dict | None = None, extra_lies: tuple = (),
-                      rp=None) -> StalkingResult:
+                      rp=None, tracker: tuple | None = None) -> StalkingResult:
     """Victim errors for no attack, no detection, TAD, TAD+RP, TAD+RP under lies.
 
     ``rp``: a :class:`~trustloc.detectors.rp.RPParams` (its ``tad`` is the TAD of every
-    localiser); overrides ``tad`` and ``rp_kw``.
+    localiser); overrides ``tad`` and ``rp_kw``. ``tracker``: ``(method, params)`` of the
+    victims' and uploaders' :class:`~trustloc.localizer.Localizer` (default MAGD).
 
     ``extra_lies``: further :func:`~trustloc.attacks.falsify_reputations` lies, each run as
     one more victim ``"tad_rp_falsified_reputation:<lie>"`` on the same world (the default
@@ -612,21 +619,21 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     cloud_h, cloud_f = ReputationCloud(), ReputationCloud()
     rp = rp if rp is not None else RPParams(tad=tad, **(rp_kw or {}))
     victims = {
-        "no_attack": (_localizer(Detector(), n, scn.magd, scn.ranging), False),
-        "no_detection": (_localizer(Detector(), n, scn.magd, scn.ranging), True),
-        "tad": (_localizer(TADDetector(tad), n, scn.magd, scn.ranging), True),
-        "tad_rp": (_localizer(TadRpDetector(rp, cloud_h), n, scn.magd, scn.ranging), True),
+        "no_attack": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), False),
+        "no_detection": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), True),
+        "tad": (_localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker), True),
+        "tad_rp": (_localizer(TadRpDetector(rp, cloud_h), n, scn.magd, scn.ranging, tracker), True),
         "tad_rp_falsified_reputation": (_localizer(TadRpDetector(rp, cloud_f), n,
-                                                     scn.magd, scn.ranging), True),
+                                                     scn.magd, scn.ranging, tracker), True),
     }
     lie_clouds = {st.reputation_lie: cloud_f}
     for lie in extra_lies:
         if lie not in lie_clouds:
             lie_clouds[lie] = ReputationCloud()
             victims[f"tad_rp_falsified_reputation:{lie}"] = (
-                _localizer(TadRpDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging),
+                _localizer(TadRpDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging, tracker),
                 True)
-    uploaders = _localizer(TADDetector(tad), n, scn.magd, scn.ranging)
+    uploaders = _localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker)
     err = {k: np.full((B, T), np.nan) for k in victims}
     cnt = {k: ConfusionCounts.zeros((B,)) for k in victims}
     n_links = np.zeros((B, T), int)
