@@ -90,7 +90,7 @@ def test_messy_rules_counted(tmp_path):
 
 
 @pytest.mark.parametrize("bad, what", [("nan", "non-finite"), ("inf", "non-finite"),
-                                        ("abc", "is not a number"), ("-1", "negative")])
+                                        ("abc", "is not a number")])
 def test_bad_numeric_names_file_and_line(tmp_path, bad, what):
     text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,{bad},-60\n"
     p = _write(tmp_path, text)
@@ -98,6 +98,16 @@ def test_bad_numeric_names_file_and_line(tmp_path, bad, what):
         read_log(p)
     msg = str(e.value)
     assert str(p) in msg and "line 3" in msg and what in msg and "\n" not in msg
+
+
+def test_negative_range_kept_negative_sigma_refused(tmp_path):
+    """A range is kept as measured, negative too (issue 14); a negative σ_p is an error."""
+    text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,-0.25,-60\n"
+    assert read_log(_write(tmp_path, text)).range_m[1] == -0.25
+    bad = (f"{HEADER},anchor_sigma_m\n1.0,t,a,0,0,0,4.0,-60,0.5\n"
+           f"2.0,t,a,0,0,0,4.0,-60,-0.5\n")
+    with pytest.raises(MeasurementFormatError, match="line 3.*negative"):
+        read_log(_write(tmp_path, bad))
 
 
 def test_missing_columns_and_unreadable(tmp_path):

@@ -15,7 +15,7 @@ column              required   meaning
 ``anchor_x_m``      yes [1]_   broadcast anchor position, local Cartesian frame, m
 ``anchor_y_m``      yes [1]_
 ``anchor_z_m``      yes [1]_
-``range_m``         [2]_       measured range (time of flight), m, >= 0
+``range_m``         [2]_       measured range (time of flight), m, any finite value
 ``rssi_dbm``        [2]_       received signal strength, dBm
 ``anchor_sigma_m``  no         the anchor's claimed position-error std σ_p, m, >= 0
 ==================  =========  ==========================================================
@@ -29,6 +29,8 @@ column              required   meaning
 
 Rules, each applied and counted in :attr:`MeasurementLog.report` (never silently):
 
+* a negative range is kept as measured (an offset-corrected UWB range or additive noise near
+  an anchor gives one; the estimators accept it, see :mod:`trustloc.estimators`);
 * extra columns are ignored (``extra_columns``: their names);
 * column names are taken verbatim (``#`` inside a name is part of it, not a comment);
 * a blank cell in a required field skips the row (``skipped_blank``); a blank optional cell
@@ -38,8 +40,8 @@ Rules, each applied and counted in :attr:`MeasurementLog.report` (never silently
 * rows out of time order are sorted (stable; ``sorted_rows`` counts rows that moved);
   rows with the same ``(t_s, target_id, anchor_id)`` are merged into one (range and RSSI
   averaged; ``merged_duplicates``);
-* a literal NaN/inf in a numeric field, text that is not a number, a negative range or
-  sigma, a missing required column and an unreadable file raise
+* a literal NaN/inf in a numeric field, text that is not a number, a negative sigma, a
+  missing required column and an unreadable file raise
   :class:`~trustloc.errors.MeasurementFormatError` with the file, the 1-based line and the
   problem.
 

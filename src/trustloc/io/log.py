@@ -33,7 +33,8 @@ META_PREFIX = "#trustloc-log"
 _REQUIRED = ("t_s", "target_id", "anchor_id")
 _XYZ = ("anchor_x_m", "anchor_y_m", "anchor_z_m")
 _STRING = ("target_id", "anchor_id")
-_NONNEG = ("range_m", "anchor_sigma_m")
+# a range may be negative (additive noise, offset-corrected UWB; issue 14): only σ_p may not
+_NONNEG = ("anchor_sigma_m",)
 
 
 def _new_report() -> dict:

@@ -304,8 +304,6 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
             bad = [f"{name}={v!r}" for name, v in checks if not np.isfinite(v)]
             if bad:
                 raise MeasurementFormatError(f"{where}: non-finite value {', '.join(bad)}")
-            if np.isfinite(r) and r < 0:
-                raise MeasurementFormatError(f"{where}: negative range {r!r}")
             for k, v in zip(rows, (t, anc, *xyz, r, s)):
                 rows[k].append(v)
     finally:
