@@ -45,7 +45,7 @@ def test_good_log_reads():
 
 _BAD_LOGS = [
     ("binary", GOOD.replace(_ROWS[4], "1.2,ta\x00g,A1,0,0,2,5,-60"), "NUL", 6),
-    ("not-utf8", GOOD.encode().replace(b"A3", b"A\xe9"), "not a text file", None),
+    ("not-utf8", GOOD.encode().replace(b"A3", b"A\xe9"), "not a text file", 5),
     ("empty", "", "empty file", None),
     ("header-only", HEADER + "\n", "no data rows", None),
     ("nan", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")), "non-finite", 4),

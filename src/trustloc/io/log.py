@@ -169,10 +169,12 @@ def read_table(path, delimiter: str | None = ",") -> Table:
     if not p.exists():
         raise FileNotFoundError(f"No such measurement file: '{p}'")
     try:
-        text = p.read_text(encoding="utf-8-sig")
+        raw = p.read_bytes()
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise MeasurementFormatError(f"{p}: not a text file ({exc.reason} at byte "
-                                     f"{exc.start})") from None
+        line = raw[:exc.start].count(b"\n") + 1
+        raise MeasurementFormatError(f"{p}: line {line}: not a text file ({exc.reason} at "
+                                     f"byte {exc.start})") from None
     except OSError as exc:
         raise MeasurementFormatError(f"{p}: cannot read: {exc.strerror or exc}") from None
     lines = text.splitlines()
