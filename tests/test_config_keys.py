@@ -112,7 +112,10 @@ def _equal(a, b) -> bool:
     return a == b
 
 
-EXPERIMENTS = sorted(all_experiments())
+#: the package's experiments (test fixtures and plug-ins registered by other test files are
+#: not trustloc's to check here)
+EXPERIMENTS = sorted(k for k, c in all_experiments(include_hidden=True).items()
+                     if c.__module__.startswith("trustloc."))
 
 
 @pytest.mark.parametrize("exp_id", EXPERIMENTS)

@@ -198,7 +198,11 @@ def _cmd_run(args, ids) -> int:
 def _cmd_reproduce(args) -> int:
     from .experiments import all_experiments
 
-    ids = list(dict.fromkeys(args.only)) if args.only else list(all_experiments())  # no repeats
+    if args.only:
+        ids = list(dict.fromkeys(args.only))       # no repeats
+    else:   # the package's own studies; a plug-in experiment runs when named with --only
+        ids = [k for k, c in all_experiments().items()
+               if c.__module__.startswith(f"{__package__}.")]
     return _cmd_run(args, ids)
 
 
