@@ -182,3 +182,17 @@ def test_commands_reading_files_take_data(clean_env, tmp_path, cmd, capsys):
     assert main([*argv, "--out", str(tmp_path / "o2"), "--quiet",
                  "--data", str(tmp_path)]) == 1           # not in that folder: one line
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_report_shows_the_fallback(clean_env, tmp_path, capsys):
+    from trustloc.report.html import write_report
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _run_probe(tmp_path, "--data", str(empty)) == 0
+    capsys.readouterr()
+    page = write_report(tmp_path / "out", ids=["robust-data-probe"])
+    html = (page if str(page).endswith(".html") else tmp_path / "out" / "report.html")
+    text = open(html, encoding="utf-8").read()
+    assert "<strong>Data:</strong> euroc_flight was not found" in text
+    assert "synthetic target motion" in text

@@ -385,6 +385,7 @@ def _section(eid: str, cls, summary: dict | None, out_dir: Path) -> tuple[str, d
     parts = [head,
              f"<p class='reason'><strong>Verdict:</strong> {_verdict_html(ov.status)}{quick} "
              f"— {_e(ov.reason)}</p>",
+             _data_html(summary),
              _figures_html(out_dir / eid, eid),
              "<h3>Paper beside ours</h3>", _comparison_html(a.comparisons),
              "<h3>The paper's claims</h3>", _claims_html(a),
@@ -397,6 +398,17 @@ def _section(eid: str, cls, summary: dict | None, out_dir: Path) -> tuple[str, d
     key = _claims.key_numbers(eid, summary)
     return "\n".join(parts), {"status": ov.status, "reason": ov.reason, "label": label,
                               "title": title, "key": key}
+
+
+def _data_html(summary: dict) -> str:
+    """A visible note for every recorded data set the run fell back from (trustloc.data)."""
+    notes = []
+    for name, d in (summary.get("data") or {}).items():
+        if isinstance(d, dict) and d.get("fallback"):
+            notes.append(f"<p class='missing'><strong>Data:</strong> {_e(name)} was not found "
+                         f"(<code>{_e(d.get('searched', ''))}</code>); this run used "
+                         f"{_e(d['fallback'])}.</p>")
+    return "\n".join(notes)
 
 
 def _summary_table(rows: list[tuple[str, dict]]) -> str:
