@@ -120,6 +120,15 @@ def _cmd_simulate(args) -> int:
     note = _motion_note(cfg)
     out_dir = (Path(args.out) if args.out is not None
                else Path("results") / Path(args.config_files[-1]).stem)
+    if args.scheduler is not None and args.backend != "dask":
+        raise ConfigError(f"The '--scheduler' option needs '--backend dask'. Got --backend "
+                          f"{args.backend} instead.")
+    if args.backend == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ConfigError("'--backend dask' needs dask.distributed: "
+                              "pip install 'trustloc[dask]'") from None
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"The '--out' option must be a folder. Got {str(out_dir)!r} "
                           f"instead, which is a file.")
