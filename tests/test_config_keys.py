@@ -42,9 +42,20 @@ def _numbers(v: float, spec, integer: bool):
     return [c for c in cands if c != v and _bounded(c, spec)]
 
 
-def candidates(leaf):
+def _registered_names() -> list[str]:
+    """Names a free string key may hold: registered detectors, estimators and trackers."""
+    from trustloc.detectors.registry import detector_names
+    from trustloc.estimators import available_estimators
+
+    return list(dict.fromkeys([*detector_names(), *available_estimators(), "magd",
+                               "gd_fixed"]))
+
+
+def candidates(leaf, root=None):
     """Other valid values for a leaf, in order of preference."""
     spec, v = leaf.spec, leaf.value
+    if isinstance(v, dict):           # a free table (simulate's [sweep]): sweep a count
+        return [{"runs": [1, 2]}, {"n_runs": [1, 2]}]
     opt, tp = _is_optional(spec.type)
     origin = typing.get_origin(tp)
     if spec.choices is not None:
@@ -63,7 +74,7 @@ def candidates(leaf):
     if tp in (int, float):
         return _numbers(v, spec, integer=tp is int or spec.integer)
     if tp is str:
-        return [v + "_changed"]
+        return [v + "_changed"] + [n for n in _registered_names() if n != v]
     if tp is tuple or origin is tuple:
         v = tuple(v)
         out = []
@@ -89,6 +100,7 @@ def candidates(leaf):
             if len(v) > 1 and spec.length is None:
                 out.append(v[:-1])
             out.append(v[:-1] + (v[-1] + "_changed",))
+            out += [v + (n,) for n in _registered_names() if n not in v]
         return out
     return []
 
@@ -109,6 +121,8 @@ def _equal(a, b) -> bool:
         return a == b or (math.isnan(a) and math.isnan(b))
     if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
         return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
     return a == b
 
 
