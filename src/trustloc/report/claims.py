@@ -67,6 +67,8 @@ class Claim:
             return self.check(summary)
         except MissingNumber as exc:
             return Verdict(NOT_EVALUATED, f"summary.json lacks {exc.args[0]!r}")
+        except KeyError as exc:    # a run configured without a row/column the claim needs
+            return Verdict(NOT_EVALUATED, f"this run has no {exc.args[0]!r} (configuration)")
         except (TypeError, ValueError, ZeroDivisionError, IndexError) as exc:
             return Verdict(NOT_EVALUATED, f"numbers unusable ({type(exc).__name__}: {exc})")
 
