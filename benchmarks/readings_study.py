@@ -80,6 +80,8 @@ READING_SETS = {
     ("threshold-sweep", "exclusion"): {"runs": 10},
     ("optimal-attack", "before"): {"n_runs": 50, "rp_runs": 10},
 }
+#: experiments outside the study: they test no claim of the paper (real measurements)
+EXCLUDED = ("real-uwb",)
 #: experiments run under the defaults only
 DEFAULTS_ONLY = ("rp-gain-map", "real-uwb")
 
@@ -256,7 +258,8 @@ def main(argv=None):
     from trustloc.config import fingerprint
     from trustloc.experiments.registry import all_experiments, get
 
-    exps = [e for e, cls in all_experiments().items() if cls.config_class is not None]
+    exps = [e for e, cls in all_experiments().items() if cls.config_class is not None
+            and e not in EXCLUDED]
     if args.experiments:
         exps = [e for e in exps if e in args.experiments.split(",")]
     rds = readings()

@@ -21,8 +21,8 @@ absolute and at the paper's K_max = 300 most trials use every iteration, ending 
 ~0.01 % of the exact ℓ1 optimum (tested against an LP solve). The former rule
 (``"slack_change"``: ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…)) stopped after about 50 iterations,
 0.2–1.8 % above it. Both are evaluated in the anchor-centred frame so that the iteration is
-exactly translation invariant. Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3. The u-update reuses one Cholesky
-factor of the 3x3 centred scatter matrix per trial.
+exactly translation invariant. Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3. The u-update
+reuses one Cholesky factor of the 3x3 centred scatter matrix per trial.
 """
 
 from __future__ import annotations
