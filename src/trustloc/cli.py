@@ -27,8 +27,8 @@ class _Parser(argparse.ArgumentParser):
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
-COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate", "calibrate",
-                                     "simulate", "plugins")
+COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate",
+                                     "calibrate", "simulate", "plugins")
 
 
 #: library parameters the run options set, and the option a CLI user typed for each: the
@@ -161,12 +161,9 @@ def _print_summary(res) -> None:
 
 
 def _cmd_run(args, ids) -> int:
-    from .experiments import get
-    from .runner import Executor, run_experiment
-
     from .commands.config import effective_configs
-
     from .data import apply_data_options
+    from .runner import Executor, run_experiment
 
     apply_data_options(args)   # --data / --require-data, inherited by the workers
     # every id and every override is checked before anything starts

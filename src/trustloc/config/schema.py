@@ -25,7 +25,7 @@ import math
 import types
 import typing
 from dataclasses import MISSING
-from functools import lru_cache
+from functools import cache
 from typing import Any, ClassVar
 
 from ..errors import ConfigError
@@ -136,7 +136,7 @@ def resolve_hints(cls) -> dict[str, Any]:
     return _hints(cls)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _hints(cls) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -146,7 +146,7 @@ def field_spec(cls, f: dataclasses.Field) -> FieldSpec:
     return _specs(cls)[f.name]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _specs(cls) -> dict[str, FieldSpec]:
     """Every field's :class:`FieldSpec`, computed once per class."""
     hints = resolve_hints(cls)
@@ -155,7 +155,7 @@ def _specs(cls) -> dict[str, FieldSpec]:
             for f in dataclasses.fields(cls)}
 
 
-@lru_cache(maxsize=None)
+@cache
 def _field_plan(cls) -> tuple:
     """(name, spec, optional, inner type, is-tuple) of every init field, once per class."""
     plan = []
@@ -168,18 +168,18 @@ def _field_plan(cls) -> tuple:
     return tuple(plan)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _origin(tp):
     return typing.get_origin(tp)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _is_optional(tp) -> tuple[bool, Any]:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if len(args) < len(typing.get_args(tp)):
-            return True, (args[0] if len(args) == 1 else typing.Union[tuple(args)])
+            return True, (args[0] if len(args) == 1 else typing.Union[tuple(args)])  # noqa: UP007
     return False, tp
 
 

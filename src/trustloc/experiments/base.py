@@ -1,9 +1,9 @@
 """The experiment protocol: defaults + a grid, each cell run with its own seed.
 
 An experiment is a class with a stable ``id``, the paper label it reproduces, a
-configuration class, ``config_class`` (a :class:`trustloc.config.Config` tree holding *every* setting the
-experiment depends on: scenario, models, estimator, detector, attack, Monte-Carlo counts and
-every reading of an ambiguous passage) and four methods. The runner
+configuration class, ``config_class`` (a :class:`trustloc.config.Config` tree holding
+*every* setting the experiment depends on: scenario, models, estimator, detector, attack,
+Monte-Carlo counts and every reading of an ambiguous passage) and four methods. The runner
 (:mod:`trustloc.runner.sweep`) builds the effective configuration (defaults, then the
 experiment's ``quick`` overrides when ``--quick``, then ``--config`` files, then ``--set``
 overrides), calls :meth:`Experiment.cells` once, then :meth:`Experiment.run_cell` for each
