@@ -334,7 +334,13 @@ def test_static_estimators_invariance(prob, method):
 @given(_problem, st.sampled_from(LOC_METHODS))
 def test_trackers_invariance(prob, method):
     """A Localizer run of a few steps: equivariant to rotation and translation of the whole
-    scene, invariant to the order of the anchors."""
+    scene, invariant to the order of the anchors. The trackers start at an order-free point
+    here (``init="nearest_anchor"``): the default reading, ``"first_anchor"`` (start at the
+    first anchor slot), depends on the order by definition."""
+    from trustloc.estimators.magd import GDTrackerParams, MAGDParams
+
+    params = {"magd": MAGDParams(init="nearest_anchor"),
+              "gd_fixed": GDTrackerParams(init="nearest_anchor")}.get(method)
     seed, n, noise, c, q = prob
     rng = np.random.default_rng(seed)
     off = rng.uniform(-30, 30, (n, 3))
@@ -343,7 +349,7 @@ def test_trackers_invariance(prob, method):
     rot, c = _rotation(q), np.asarray(c)
 
     def run(transform, order):
-        loc = Localizer(method)
+        loc = Localizer(method, params=params)
         for t in range(5):
             tgt = np.array([1.5 * t, 0.5 * t, 10.0])
             est = loc.update(transform(tgt + off)[order],
@@ -355,12 +361,9 @@ def test_trackers_invariance(prob, method):
     e0 = run(lambda p: p, ident)
     e1 = run(lambda p: p @ rot.T + c, ident)
     e2 = run(lambda p: p, perm)
-    # the trackers' accept/shrink decisions compare nearly equal losses: a rounding flip
-    # changes the path by a fraction of a step (measured <= 3e-4 m); a frame-dependent bug
-    # (a per-axis rate, say) would move it by whole steps (0.1 m and more)
-    tol = 1e-5 * (1 + np.abs(c).max() * 1e-6) if method in ("ls", "wls", "gn") else 1e-2
-    np.testing.assert_allclose(e1.position_m, e0.position_m @ rot.T + c, rtol=0,
-                               atol=tol + 1e-9 * np.abs(c).max())
+    # measured over 30 random scenes with translations up to 1e6 m: <= 2e-9 m for every method
+    tol = 1e-6 + 1e-11 * np.abs(c).max()
+    np.testing.assert_allclose(e1.position_m, e0.position_m @ rot.T + c, rtol=0, atol=tol)
     np.testing.assert_allclose(e2.position_m, e0.position_m, rtol=0, atol=tol)
 
 
