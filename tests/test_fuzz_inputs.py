@@ -150,6 +150,7 @@ _BAD_TOML = [
     ("beyond-int64", "pdf_blocks = 9223372036854775808\n", "pdf_blocks", 1),
     ("wrong-type", "[ranging]\nn_p = \"3\"\n", "ranging.n_p", 2),
     ("unknown-key", "d_max_m = 5.0\n\n[ranging]\nn_pp = 3\n", "did you mean 'n_p'", 4),
+    ("missing-table-header", "d_max_m = 5.0\nn_p = 3.0\n", "unknown config key 'n_p'", 2),
     ("array-of-tables", "[[ranging]]\nn_p = 1\n", "must be a table", 1),
     ("mixed-units", "d_max_m = \"50 m\"\n", "d_max_m", 1),
     ("csv-not-toml", "a,b,c\n1,2,3\n", "invalid TOML", 1),
