@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import statistics
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -326,6 +326,13 @@ def _bench_magd(cfg, a, d, sig, truth, rng, timings):
     if p.loss != "mean_abs" or p.carry_inner_rate:
         return ("magd: the fused kernel implements loss='mean_abs', carry_inner_rate=False; "
                 "the library defaults differ, row skipped")
+    gradient_note = ""
+    if getattr(p, "gradient", "l2") != "l2":
+        # the fused kernel descends alg:MAGD's residual-weighted L2 gradient: time the
+        # library under that reading too, so that both do the same iterations
+        gradient_note = (f"; library default gradient={p.gradient!r}, timed with "
+                         f"gradient='l2', the reading the fused kernel implements")
+        p = replace(p, gradient="l2")
     B, N = d.shape
     alpha_max = getattr(p, "alpha_max", None)
     # the cap on α after Step 4: alpha_max, or (alpha_max=None) the Step-1 rate
@@ -357,7 +364,8 @@ def _bench_magd(cfg, a, d, sig, truth, rng, timings):
     fused()
     r = t["library"]["median_s"] / t["fused"]["median_s"]
     return _row(f"magd_step (K={p.max_iter}) per target", t["library"]["median_s"] / B * 1e6,
-                "us", baseline="fused MAGD step (same rules, all links, reputation 1)",
+                "us", baseline="fused MAGD step (same rules, all links, reputation 1)"
+                + gradient_note,
                 baseline_value=t["fused"]["median_s"] / B * 1e6, ratio=r, target="ratio <= 2",
                 meets=bool(r <= 2.0),
                 max_abs_diff_m=float(np.max(np.abs(est.position_m - out[0]))),
