@@ -90,6 +90,7 @@ def test_cli_on_static_slice(tmp_path, capsys):
     assert fit["n_skipped"] == 1 and fit["log_base"] == "10" and fit["d0_m"] == 1.0
     assert fit["reader"]["skipped_short"] == 4 * 6                 # summary lines
     # ranging.toml is a RangingModel with the fitted values
+    assert "[scenario.ranging]" in (out / "ranging.toml").read_text()   # simulate merges it
     model = load_ranging(out / "ranging.toml")
     assert isinstance(model, RangingModel)
     assert model.n_p == pytest.approx(fit["n_p"]) and model.p0_dbm == pytest.approx(

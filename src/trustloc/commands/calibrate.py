@@ -64,7 +64,9 @@ def _handler(args) -> int:
     model = fit.ranging_model()
     head = (f"# RangingModel fitted by 'trustloc calibrate' to {fit.n_samples} RSSI samples of "
             f"{args.input}\n# (OLS, log base {fit.log_base}; sigma_r fixed at the residual "
-            f"std: min = max)\n")
+            "std: min = max).\n# Under [scenario.ranging] so that 'trustloc simulate --config "
+            "SCENARIO.toml --config ranging.toml'\n# uses it; 'trustloc localize --ranging "
+            "ranging.toml' reads it too.\n\n[scenario.ranging]\n")
     (out / "ranging.toml").write_text(head + to_toml(model))
     if not args.no_plot:
         from ..report import style

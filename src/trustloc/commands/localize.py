@@ -101,12 +101,17 @@ def read_input(args: argparse.Namespace):
 
 
 def load_ranging(path):
-    """A RangingModel from a TOML file (top-level keys or a ``[ranging]`` table)."""
+    """A RangingModel from a TOML file: a ``[scenario.ranging]`` table (what ``calibrate``
+    writes, mergeable into a ``simulate`` scenario), a ``[ranging]`` table or top-level keys.
+    """
     from ..config import from_dict, load_toml
     from ..models.ranging import RangingModel
 
     data = load_toml(path)
-    if "ranging" in data and isinstance(data["ranging"], dict):
+    if isinstance(data.get("scenario"), dict) and isinstance(data["scenario"].get("ranging"),
+                                                             dict):
+        data = data["scenario"]["ranging"]
+    elif isinstance(data.get("ranging"), dict):
         data = data["ranging"]
     return from_dict(RangingModel, data)
 
