@@ -99,3 +99,14 @@ def test_changed_settings_never_reuse_cells_and_old_ones_are_set_aside(tmp_path,
     assert s["_meta"]["config_fingerprint"]
     toml = tomllib.loads((tmp_path / "ranging-error" / "config.toml").read_text())
     assert toml["ranging"]["n_p"] == 2.0
+
+
+def test_worker_processes_run_one_kernel_thread_each(monkeypatch):
+    """N worker processes x every core would oversubscribe: workers get one thread each,
+    unless the user chose TRUSTLOC_THREADS."""
+    from trustloc.runner.sweep import _worker_env
+
+    monkeypatch.delenv("TRUSTLOC_THREADS", raising=False)
+    assert _worker_env() == {"TRUSTLOC_THREADS": "1"}
+    monkeypatch.setenv("TRUSTLOC_THREADS", "3")
+    assert _worker_env() == {"TRUSTLOC_THREADS": "3"}

@@ -63,13 +63,23 @@ def _worker_experiment(exp_id: str, module: str | None):
     return cls()
 
 
-def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
-    """Worker initializer: exit when the parent process is gone.
+def _worker_env() -> dict[str, str]:
+    """Environment of worker processes: one compiled-kernel thread each, unless the user set
+    ``TRUSTLOC_THREADS`` (N processes x all cores would oversubscribe the machine)."""
+    from .._threads import ENV_VAR
+
+    return {ENV_VAR: os.environ.get(ENV_VAR) or "1"}
+
+
+def _watch_parent(parent_pid: int, period_s: float = 0.5, env: dict | None = None) -> None:
+    """Worker initializer: set ``env``, then exit when the parent process is gone.
 
     A ``ProcessPoolExecutor`` worker whose parent was SIGKILLed would otherwise wait on its
     task queue forever (it holds a copy of the queue's write end, so it never sees EOF).
     """
     import threading
+
+    os.environ.update(env or {})
 
     def watch():
         while True:
@@ -176,7 +186,7 @@ class Executor:
                 self._pool = ProcessPoolExecutor(self.workers,
                                                  mp_context=mp.get_context("spawn"),
                                                  initializer=_watch_parent,
-                                                 initargs=(os.getpid(),))
+                                                 initargs=(os.getpid(), 0.5, _worker_env()))
         elif self._client is None:
             try:
                 from dask.distributed import Client, LocalCluster
@@ -196,7 +206,7 @@ class Executor:
             else:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                              host="127.0.0.1", dashboard_address=None,
-                                             processes=True)
+                                             processes=True, env=_worker_env())
                 self._client = Client(self._cluster)
 
     # -- execution -------------------------------------------------------------------------
