@@ -29,6 +29,7 @@ from scapy.packet import Raw
 from scapy.utils import PcapNgWriter, wrpcap
 
 from trustloc.data import find
+from trustloc.detectors.tad import TADParams
 from trustloc.remoteid import decode as D
 from trustloc.remoteid.encode import (
     encode_basic_id,
@@ -569,8 +570,10 @@ def test_screening_zero_noise_honest_vs_offset_and_circle():
     for r in res.rows:
         mu, sf = link_stats(r["range_m"], r["sigma_p_m"], model)
         e = abs(r["claimed_dist_m"] - r["range_m"] + float(mu))
-        assert r["xi"] == pytest.approx(ndtr(e / max(float(sf), math.sqrt(0.1))),
-                                        abs=1e-9)
+        z = ndtr(e / max(float(sf), math.sqrt(0.1)))
+        if TADParams().cdf_reading == "two_sided":     # alg:TDAD's CDF of the folded Ê
+            z = 2.0 * z - 1.0
+        assert r["xi"] == pytest.approx(z, abs=1e-9)
 
 
 def test_screening_input_errors():
@@ -585,8 +588,9 @@ def test_screening_input_errors():
 
 def test_synthetic_demo_statistics(tmp_path):
     """SYNTHETIC demo on a decoded claimed track: the ghost spoofer's reputation is far
-    below the honest sender's, the honest penalty rate is near TAD's nominal 2(1 − ε^t)
-    = 10 % (one-sided reading), the circle spoofer escapes rx0 but not the others, and a
+    below the honest sender's, the honest penalty rate is near TAD's nominal rate (1 − ε^t
+    = 5 % under the two-sided CDF reading, 10 % one-sided), the circle spoofer escapes rx0
+    but not the others, and a
     6 dB calibration error ruins the honest sender."""
     from trustloc.remoteid.report import plot_demo
     from trustloc.remoteid.screen import DemoParams, synthetic_demo
@@ -607,7 +611,10 @@ def test_synthetic_demo_statistics(tmp_path):
     assert g["spoofer"]["sender_reputation_mean"] < 0.4
     rate = np.mean(g["honest"]["penalty_rate_per_receiver"] +
                    c["honest"]["penalty_rate_per_receiver"])
-    assert 0.05 < rate < 0.15
+    tad = TADParams()
+    # an honest |Ê| exceeds ε^t's quantile with 1 − ε^t (two-sided ξ) or 2(1 − ε^t) (one-sided)
+    nominal = (1.0 - tad.threshold) * (1.0 if tad.cdf_reading == "two_sided" else 2.0)
+    assert 0.5 * nominal < rate < 1.5 * nominal
     assert c["spoofer"]["penalty_rate_per_receiver"][0] < 0.1       # on rx0's sphere
     assert max(c["spoofer"]["penalty_rate_per_receiver"][1:]) > 0.5
     assert demo["calibration_sweep"]["+6.0"]["honest"]["sender_reputation_mean"] < 0.3
