@@ -347,7 +347,12 @@ def _items(runs) -> list[str]:
         f"{_f(a2.get('coordinated_manipulation|none'))} / "
         f"{_f(a2.get('random_manipulation|none'))} m under `l2` (paper 2.76 / 3.06 m), "
         f"mean absolute deviation over the 21 cells {_f(rs.mad(a1, pv['tab:performAD']))} "
-        f"against {_f(rs.mad(a2, pv['tab:performAD']))} m.")
+        f"against {_f(rs.mad(a2, pv['tab:performAD']))} m; but `tab:performTP`'s TAD row "
+        "(stalking, paper 2.12 m) is "
+        f"{_f(_cells(runs, 'reputation-propagation|defaults').get('tad'))} m under `l1` against "
+        f"{_f(_cells(runs, 'reputation-propagation|gradient=l2').get('tad'))} m under `l2` — "
+        "with the stalkers around the victim the L1 direction follows their majority and TAD "
+        "then distrusts the honest links, unless flagged links are excluded (item 3).")
     # 2 CDF
     t1 = _get(runs, "threshold-sweep|defaults", "summary_keys", "optimal_threshold") or {}
     t2 = _get(runs, "threshold-sweep|cdf=one_sided", "summary_keys", "optimal_threshold") or {}
@@ -386,7 +391,20 @@ def _items(runs) -> list[str]:
         f"links excluded and attacks after the first estimate; manipulation "
         f"{ed(e0, 'manipulation')} m against {ed(ex, 'manipulation')} m. TAD's P_d, bias: "
         f"{pde(e0, 'bias')} (the unevaluated first step caps the former). The paper's model "
-        "E(1 − P_d) is reported beside the simulated curves (`e_d_model_m`).")
+        "E(1 − P_d) is reported beside the simulated curves (`e_d_model_m`). The same reading "
+        "reproduces `tab:performTP`'s detection rows: TAD / TAD + RP / TAD + RP under "
+        "falsified reputations "
+        + " / ".join(_f(_cells(runs, "reputation-propagation|exclusion").get(k)) for k in
+                     ("tad", "tad_rp", "tad_rp_falsified_reputation"))
+        + " m (paper 2.12 / 1.82 / 1.78 m; defaults "
+        + " / ".join(_f(_cells(runs, "reputation-propagation|defaults").get(k)) for k in
+                     ("tad", "tad_rp", "tad_rp_falsified_reputation"))
+        + " m; with MAGD's printed gradient "
+        + " / ".join(_f(_cells(runs, "reputation-propagation|exclusion+gradient=l2").get(k))
+                     for k in ("tad", "tad_rp", "tad_rp_falsified_reputation"))
+        + " m). The default stays as `alg:TDAD` prints it: Sec. VII sets TAD apart from TWDOC "
+        "precisely because TWDOC \"filters detected anomalies ... before applying them in "
+        "localization\", and calls that practice counterproductive.")
     # 4 attack laws
     j0 = _get(runs, "crlb-attacks|defaults", "summary_keys", "claims",
               "jamming_sim_over_crlb2") or []

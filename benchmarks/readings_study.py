@@ -51,6 +51,7 @@ BASE_SETS.update({
     # log10 scenario are reported by the experiment itself, not by a claim
     "reputation-propagation": {"shares": [0.3], "noise_scenarios": ["paper"]},
     "tad-sensitivity": {"runs": 10},
+    "threshold-sweep": {"runs": 10},
 })
 QUICK_SETS: dict = {}
 #: experiments each reading is run on (the others do not simulate what it changes, or the
@@ -61,6 +62,7 @@ RELEVANT = {
     "cdf=one_sided": ("detector-comparison", "threshold-sweep", "reputation-propagation"),
     "exclusion": ("detector-comparison", "attack-effectiveness", "reputation-propagation"),
     "attack_start=1": ("detector-comparison",),
+    "exclusion+gradient=l2": ("detector-comparison", "reputation-propagation"),
     "manipulation_hold=per_frame": ("detector-comparison", "crlb-attacks"),
     "jamming=zero_mean": ("crlb-attacks",),
 }
@@ -75,9 +77,7 @@ READING_SETS = {
     ("detector-comparison", "cdf=one_sided"): _DC_TAD,
     ("detector-comparison", "exclusion"): _DC_TAD,
     ("detector-comparison", "attack_start=1"): _DC_TAD,
-    ("threshold-sweep", "before"): {"runs": 10},
-    ("threshold-sweep", "gradient=l2"): {"runs": 10},
-    ("threshold-sweep", "exclusion"): {"runs": 10},
+    ("detector-comparison", "exclusion+gradient=l2"): _DC_TAD,
     ("optimal-attack", "before"): {"n_runs": 50, "rp_runs": 10},
 }
 #: experiments outside the study: they test no claim of the paper (real measurements)
@@ -114,6 +114,10 @@ def readings() -> list[Reading]:
                 "attacks start after the first estimate (detection live from the first "
                 "attacked step)", {("TADParams", "exclude_flagged"): True,
                                    ("SecurityScenario", "attack_start_step"): 1}, "3"),
+        Reading("exclusion+gradient=l2", "the exclusion reading with MAGD's printed L2 "
+                "gradient", {("TADParams", "exclude_flagged"): True,
+                             ("SecurityScenario", "attack_start_step"): 1,
+                             ("MAGDParams", "gradient"): "l2"}, "3"),
         Reading("attack_start=1", "attacks start after the first estimate only",
                 {("SecurityScenario", "attack_start_step"): 1}, "3"),
         Reading("manipulation_hold=per_frame", "each attacker's manipulation offset held for a "
