@@ -227,7 +227,7 @@ def dask_cluster(tmp_path_factory):
 
 
 def test_dask_worker_lost_mid_sweep_is_retried(tmp_path, reference, monkeypatch,
-                                               dask_cluster):
+                                               dask_cluster, capsys):
     """A Dask worker SIGKILLed in the middle of a cell: the scheduler reruns the cell on
     another worker, and the sweep completes with the outputs of an uninterrupted run."""
     from trustloc.runner import Executor
@@ -240,6 +240,8 @@ def test_dask_worker_lost_mid_sweep_is_retried(tmp_path, reference, monkeypatch,
         dask_cluster.fault_control.unlink()
     assert (tmp_path / "fired").exists()
     _same(res.out_dir, reference)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "Dask worker" in ln]
+    assert len(lines) == 1 and "were lost during the sweep" in lines[0]
 
 
 def test_dask_cell_that_kills_every_worker_is_reported(tmp_path, reference, monkeypatch,

@@ -262,6 +262,13 @@ class Executor:
             from distributed.scheduler import KilledWorker
         except ImportError:  # pragma: no cover - older layout
             from distributed import KilledWorker
+        def workers() -> set:
+            try:
+                return set(self._client.scheduler_info().get("workers", {}))
+            except Exception:  # pragma: no cover - a scheduler that does not answer
+                return set()
+
+        before = workers()
         futs = [self._client.submit(_run_cell_task, *t, pure=False) for t in tasks]
         handed: set[int] = set()
         try:
@@ -280,6 +287,15 @@ class Executor:
                                           f"time it was tried ({what})") from None
                 handed.add(id(f))
                 yield res
+            lost = before - workers()
+            if lost:
+                # Dask reran the cells of the lost workers elsewhere (each cell draws from its
+                # own seed, so the results are unaffected); say so, once
+                import sys
+
+                print(f"trustloc: {len(lost)} Dask worker(s) were lost during the sweep "
+                      f"({', '.join(sorted(lost))}); their cells were rerun on other "
+                      f"workers", file=sys.stderr)
         finally:
             self._client.cancel([f for f in futs if not f.done()])
 
