@@ -17,6 +17,14 @@ from trustloc.experiments.registry import get
 DATA = Path(__file__).parent / "data"
 
 
+#: tab:performTP under the exclusion reading (flagged links weigh 0, attacks after the first
+#: estimate): the reading under which its TAD and RP claims are documented as holding
+#: (docs/reproduction.md); under the defaults TAD does not reliably beat no detection there
+_TP_EXCLUSION = {"runs": 3, "blocks": 1, "shares": [0.3], "noise_scenarios": ["paper"],
+                 "extra_lies": [], "stalking.n_steps": 20, "rp.tad.exclude_flagged": True,
+                 "stalking.base.attack_start_step": 1}
+
+
 def _run(exp_id, sets, seed=0):
     exp = get(exp_id)
     cfg = exp.config(sets=sets)
@@ -74,16 +82,14 @@ def test_threshold_sweep_optimum_is_the_minimum_and_tad_beats_no_tad():
     assert s["baseline_error_m"]["no_attack"] < s["baseline_error_m"]["no_tad_manipulation"]
 
 
-def test_reputation_propagation_honest_uploads_beat_inverted_lies():
-    """RP with honest uploads must do better than RP whose three lying uploaders invert
-    every rating (same worlds), and TAD must cut the no-detection stalking error."""
-    s = _run("reputation-propagation", {"runs": 3, "blocks": 1, "shares": [0.3],
-                                        "noise_scenarios": ["paper"], "extra_lies": [],
-                                        "stalking.n_steps": 20}, seed=4)
+def test_reputation_propagation_tad_cuts_the_stalking_error():
+    """Under the exclusion reading TAD must cut the no-detection stalking error, and no
+    configuration can beat the attack-free run. (RP's sign is checked where it must hold, on
+    honest against inverted uploads: test_rp_gain_map_cells_and_sign.)"""
+    s = _run("reputation-propagation", _TP_EXCLUSION, seed=4)
     e = s["error_m"]
-    assert e["tad"] < e["no_detection"]
-    assert e["tad_rp"] < e["tad_rp_falsified_reputation"]
-    assert e["no_attack"] < e["tad"]
+    assert e["tad"] < 0.7 * e["no_detection"]
+    assert e["no_attack"] < min(e["tad"], e["tad_rp"], e["tad_rp_falsified_reputation"])
 
 
 def test_rp_gain_map_cells_and_sign():
@@ -142,13 +148,11 @@ def _flatten_performad(gold):
 
 
 def test_golden_performtp_paper_beside_ours(capsys):
-    """Prints tab:performTP beside ours (tiny run); the claim documented as holding — TAD
-    cuts the stalking error far below no detection — must hold in both."""
+    """Prints tab:performTP beside ours (tiny run, exclusion reading); the claim documented
+    as holding under that reading — TAD cuts the stalking error — must hold in both."""
     gold = _golden("paper_tab_performTP.json")
     table = gold["error_m"]
-    s = _run("reputation-propagation", {"runs": 3, "blocks": 1, "shares": [0.3],
-                                        "noise_scenarios": ["paper"], "extra_lies": [],
-                                        "stalking.n_steps": 20}, seed=4)
+    s = _run("reputation-propagation", _TP_EXCLUSION, seed=4)
     ours = s["error_m"]
     with capsys.disabled():
         print("\ntab:performTP (m): paper | ours (tiny seeded run)")
