@@ -138,7 +138,7 @@ class RealUWB(Experiment):
              "attack_methods": ("gn-h",), "rssi_methods": ("gn-h",)}
 
     def cells(self, config) -> list[dict]:
-        _root(config)   # fail before any cell when the data are missing
+        # the grid needs no data; run_cell says in one line when the data are missing
         out = []
         for case in config.cases:
             out.append({"kind": "methods", "case": case})
