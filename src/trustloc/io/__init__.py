@@ -37,6 +37,8 @@ Rules, each applied and counted in :attr:`MeasurementLog.report` (never silently
   means "absent";
 * rows with fewer fields than the header (trailing summary lines such as
   ``Distance Mean,10.08``) are skipped (``skipped_short``); blank lines are skipped;
+  lines of NUL bytes (the padding of a truncated recording) are skipped (``nul_lines``),
+  NUL bytes inside a data line are an error;
 * rows out of time order are sorted (stable; ``sorted_rows`` counts rows that moved);
   rows with the same ``(t_s, target_id, anchor_id)`` are merged into one (range and RSSI
   averaged; ``merged_duplicates``);
