@@ -328,9 +328,15 @@ def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
                                          if height_offset_m is None else height_offset_m)
         info["trajectory_type"] = kind
     else:
+        from ..errors import TrajectoryFormatError
         from ..mobility.trajectories import load_trajectory
 
-        truth = load_trajectory(truth_path, **(truth_options or {}))
+        try:
+            truth = load_trajectory(truth_path, **(truth_options or {}))
+        except TrajectoryFormatError as exc:
+            # the loader's hint names its own option; on these commands it is --truth-...
+            msg = str(exc).replace("(CLI: --time-unit)", "(CLI: --truth-time-unit)")
+            raise TrajectoryFormatError(msg) from None
         t, e3, e2, info = plain_errors(track, truth, height_offset_m=height_offset_m or 0.0)
     m = metrics_from_errors(e3, e2)
     m.update(protocol=protocol, **info)
