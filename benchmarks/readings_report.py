@@ -148,11 +148,26 @@ def write_docs(store: dict, readings, *, quick: bool = False) -> None:
                   f"`{best['hold']}`, σ̃²_M = {best['sigma_m2']:g} m² "
                   f"({_f(best['coordinated_manipulation'])} / "
                   f"{_f(best['random_manipulation'])} m).", ""]
-    secs = sum(r.get("seconds", 0) for r in runs.values()) + sum(
-        v.get("seconds", 0) for v in (st or {}).values())
-    lines += [f"Total wall time of the runs recorded here: {secs / 60:.0f} min.", ""]
+    lines += ["## Runs: the overrides of each (experiment, reading)", "",
+              "Everything not listed is the experiment's default configuration (`trustloc "
+              "config show ID`); root seed 0 for every run.", "",
+              "| experiment | reading | overrides |", "|---|---|---|"]
+    for k in sorted(runs):
+        e, n = k.split("|")
+        sets = runs[k].get("sets", {})
+        txt = ", ".join(f"`{a}={b}`" for a, b in sets.items()) or "–"
+        lines.append(f"| {e} | {n} | {txt} |")
+    lines.append("")
+    secs = sum(x for x in [r.get("seconds", 0) for r in runs.values()]
+               + [v.get("seconds", 0) for v in (st or {}).values()]
+               if isinstance(x, (int, float)) and math.isfinite(x))
+    lines += [f"Wall time of the runs whose time was recorded (two study processes ran side "
+              f"by side on the shared 2-core machine; runs collected from disk have none): "
+              f"{secs / 60:.0f} min.", ""]
     (ROOT / "docs" / "repro" / "readings.md").write_text("\n".join(lines))
-    _write_block(runs, names, exps, pv, rs)
+    best = (min(st.values(), key=lambda v: abs(v["coordinated_manipulation"] - 2.76)
+                + abs(v["random_manipulation"] - 3.06)) if st else None)
+    _write_block(runs, names, exps, pv, rs, best)
 
 
 def _specific(runs, names) -> list[str]:
@@ -248,7 +263,7 @@ def _specific(runs, names) -> list[str]:
     return out
 
 
-def _write_block(runs, names, exps, pv, rs) -> None:
+def _write_block(runs, names, exps, pv, rs, strength_best=None) -> None:
     path = ROOT / "docs" / "reproduction.md"
     text = path.read_text()
     if BEGIN not in text or END not in text:
@@ -301,7 +316,8 @@ def _write_block(runs, names, exps, pv, rs) -> None:
     text = text[:i] + "\n".join(b) + text[j:]
     if IBEGIN in text and IEND in text:
         i, j = text.index(IBEGIN), text.index(IEND) + len(IEND)
-        text = text[:i] + "\n".join([IBEGIN, ""] + _items(runs) + ["", IEND]) + text[j:]
+        text = text[:i] + "\n".join([IBEGIN, ""] + _items(runs, strength_best) + ["", IEND]) \
+            + text[j:]
     path.write_text(text)
 
 
@@ -319,7 +335,7 @@ def _cells(runs, key):
     return _get(runs, key, "table", "cells") or {}
 
 
-def _items(runs) -> list[str]:
+def _items(runs, strength_best=None) -> list[str]:
     """One bullet per issue-10 item, its numbers read from the recorded runs."""
     rs = _paper()
     out = []
@@ -327,6 +343,10 @@ def _items(runs) -> list[str]:
     # 1 gradient
     m1, m2 = _cells(runs, "magd-step-size|defaults"), _cells(runs, "magd-step-size|gradient=l2")
     bf1 = _get(runs, "magd-step-size|defaults", "summary_keys", "best_fixed_step") or {}
+    n1 = _get(runs, "magd-step-size|defaults", "summary_keys", "magd_error_by_n_anchors_m") or {}
+    b1 = _get(runs, "magd-step-size|defaults", "summary_keys",
+              "best_fixed_error_by_n_anchors_m") or {}
+    worse = [k for k in n1 if k in b1 and n1[k] >= b1[k]]
     bf2 = _get(runs, "magd-step-size|gradient=l2", "summary_keys", "best_fixed_step") or {}
     a1, a2 = _cells(runs, "detector-comparison|defaults"), _cells(runs,
                                                                   "detector-comparison|gradient=l2")
@@ -340,7 +360,9 @@ def _items(runs) -> list[str]:
         f"`tab:simuMAGD` MAGD {_f(m1.get('magd'))} m against the best fixed step "
         f"{_f(bf1.get('error_m'))} m (α0 = {_f(bf1.get('alpha'), 1)}) under `l1`, "
         f"{_f(m2.get('magd'))} against {_f(bf2.get('error_m'))} m under `l2` (paper 1.47 "
-        "against 1.63 m) — the MAGD claim holds clearly only under the printed gradient; "
+        "against 1.63 m); under `l1` MAGD is not below the best fixed step at n_a = "
+        + (", ".join(sorted(worse, key=int)) or "none")
+        + " — the MAGD claim holds clearly only under the printed gradient; "
         "`tab:performAD` no-detection manipulation rows "
         f"{_f(a1.get('coordinated_manipulation|none'))} / "
         f"{_f(a1.get('random_manipulation|none'))} m under `l1`, "
@@ -360,10 +382,13 @@ def _items(runs) -> list[str]:
     out.append(
         "2. **TAD's CDF** (`TADParams.cdf_reading`). `alg:TDAD` evaluates the CDF of Ê, "
         "which it defines as an absolute value, so ξ is the CDF of a folded normal: "
-        "`\"two_sided\"`, now the default. Under the current defaults the threshold sweep "
-        f"(`fig:ERRinopt_ep`, paper [0.89, 0.95]) puts the optimum at {_f(t1.get('bias'))} "
-        f"(bias) / {_f(t1.get('manipulation'))} (manipulation) two-sided and at "
-        f"{_f(t2.get('bias'))} / {_f(t2.get('manipulation'))} one-sided; `tab:performAD` "
+        "`\"two_sided\"`, now the default, decided by the text. The threshold sweep "
+        "(`fig:ERRinopt_ep`, paper [0.89, 0.95]; 40 runs here) puts the optimum at "
+        f"{_f(t1.get('bias'))} (bias) / {_f(t1.get('manipulation'))} (manipulation) "
+        f"two-sided and at {_f(t2.get('bias'))} / {_f(t2.get('manipulation'))} one-sided — "
+        "the error curves are flat within about 0.1 m above ε^t = 0.9, so the sweep barely "
+        "separates the readings; "
+        "`tab:performAD` "
         f"MAD {_f(rs.mad(a1, pv['tab:performAD']))} m two-sided, "
         f"{_f(rs.mad(a3, pv['tab:performAD']))} m one-sided.")
     # 3 exclusion
@@ -422,8 +447,14 @@ def _items(runs) -> list[str]:
         f"{_f(hf.get('coordinated_manipulation|none'))} / "
         f"{_f(hf.get('random_manipulation|none'))} m (redrawn per step: "
         f"{_f(a1.get('coordinated_manipulation|none'))} / "
-        f"{_f(a1.get('random_manipulation|none'))} m); the strength scan is in "
-        "[`repro/readings.md`](repro/readings.md). Both defaults stay as printed / per step.")
+        f"{_f(a1.get('random_manipulation|none'))} m). "
+        + (f"The paper's weak manipulation effect (2.76 / 3.06 m without detection) is met "
+           f"at σ̃²_M ≈ {strength_best['sigma_m2']:g} m² (`{strength_best['law']}`, "
+           f"`{strength_best['hold']}`: {_f(strength_best['coordinated_manipulation'])} / "
+           f"{_f(strength_best['random_manipulation'])} m), not at the printed 600 m²; "
+           if strength_best else "")
+        + "the strength scan is in [`repro/readings.md`](repro/readings.md). Both defaults "
+        "stay as printed / per step.")
     # 5 scaled
     sb = _get(runs, "crlb-altitude|defaults", "summary_keys", "scaled_by_reading") or {}
 

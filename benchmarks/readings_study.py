@@ -389,7 +389,8 @@ def extract(exp_id: str, s: dict) -> dict:
         "crlb-altitude": ("scaled_by_reading", "scaled_reading"),
         "spatial-distribution": ("degradation_ratio", "mean_error_m",
                                  "scaled_below_every_method"),
-        "magd-step-size": ("best_fixed", "magd_error_m", "magd_below_best_fixed_every_n"),
+        "magd-step-size": ("best_fixed_step", "magd_error_m", "magd_gain_over_best_fixed",
+                           "magd_error_by_n_anchors_m", "best_fixed_error_by_n_anchors_m"),
         "reputation-propagation": ("error_se_m",),
         "tad-sensitivity": (),
     }.get(exp_id, ())

@@ -26,10 +26,10 @@ Readings of the printed algorithm (``alg:TDAD``; evidence in docs/repro/security
   whose residual is N(0, σ^f²) is penalised with probability 1 − ε^t (5 % at ε^t = 0.95).
   ``"one_sided"``: ξ = Φ(Ê/σ^f), the normal CDF evaluated at the absolute error,
   penalising 2(1 − ε^t) (10 %). The two are the same detector on different threshold
-  scales (ε₁ = (1 + ε₂)/2). Evidence beside the text: under the package's current defaults
-  (natural-log ``eq:pathloss``, L1 MAGD gradient) the threshold sweep of ``fig:ERRinopt_ep``
-  puts the bias optimum at 0.91 two-sided (paper: [0.89, 0.95]) but at 0.99, the end of the
-  grid, one-sided (docs/repro/readings.md).
+  scales (ε₁ = (1 + ε₂)/2). The text decides: under the package's current defaults the
+  threshold sweep of ``fig:ERRinopt_ep`` is flat within about 0.1 m above ε^t = 0.9 and
+  separates the readings only weakly (both optima at 0.96–0.99 in the readings study,
+  docs/repro/readings.md).
 
 Order within a step (the algorithm's "get current position estimate", ``order``): by default
 (``order="before"``) TAD runs when the step's messages arrive, with the estimate the target
