@@ -244,13 +244,11 @@ def test_replay_schedules_and_offsets():
 def test_tad_on_replayed_bias(policy):
     lg = _synthetic_log(lambda t: STATIC, duration_s=10.0, noise_m=0.02)
     att, act = replay_attack(lg, AttackConfig(mode="bias", strategy="random", rate=0.7),
-                             "12", np.random.default_rng(5))
+                             "12", np.random.default_rng(5), start_s=3.0)
     # the attack starts once the track is established (the first 3 s are honest): with
     # anchor 12 excluded the other three are collinear in x-y, and a first fix taken from
     # falsified data could lock onto the mirror image
-    early = lg.t_s - lg.t_s[0] < 3.0
-    act = act & ~early
-    att = att.replace(anchor_pos_m=np.where(act[:, None], att.anchor_pos_m, lg.anchor_pos_m))
+    assert not act[lg.t_s - lg.t_s[0] < 3.0].any()
     cfg = LocalizeConfig(method="ekf-h", height_m=1.0, detector_policy=policy)
     clean = localize_log(lg, cfg, detector=make_detector("tad"))
     pf0 = detection_rates_of(clean.rep_rows, np.zeros(len(lg), bool))["p_f"]

@@ -70,6 +70,8 @@ class RealUWBConfig(Config):
                                                doc="when the malicious anchor lies")
     malicious_anchor: str = param("12", doc="anchor id that falsifies its position")
     frame_s: float = param(1.0, gt=0.0, unit="s", doc="coordinated attack frame")
+    attack_start_s: float = param(0.0, ge=0.0, unit="s",
+                                  doc="no message falsified before this time into the log")
     seeds: int = param(2, ge=1, doc="attack draws per case/method/mode/strategy cell")
     rssi_methods: tuple[str, ...] = param(("gn-h", "ekf-h"), item_choices=METHODS,
                                           doc="methods run on RSSI-derived ranges")
@@ -209,7 +211,8 @@ class RealUWB(Experiment):
         rows = []
         for seed in range(config.seeds):
             att, active = replay_attack(log, ac, config.malicious_anchor, rng,
-                                        frame_s=config.frame_s)
+                                        frame_s=config.frame_s,
+                                        start_s=config.attack_start_s)
             for k, c in (("none", cfg), *pol.items()):
                 res = localize_log(att, c, detector=None if k == "none"
                                    else make_detector("tad"))

@@ -25,7 +25,7 @@ __all__ = ["replay_attack", "detection_rates_of"]
 
 
 def replay_attack(log, config, anchor_id: str, rng: np.random.Generator, *,
-                  frame_s: float = 1.0, honest_sigma_m: float = 0.0):
+                  frame_s: float = 1.0, honest_sigma_m: float = 0.0, start_s: float = 0.0):
     """Falsify the broadcast positions of ``anchor_id`` in ``log``.
 
     Parameters
@@ -42,6 +42,9 @@ def replay_attack(log, config, anchor_id: str, rng: np.random.Generator, *,
     honest_sigma_m : float
         σ_p written for messages without ``anchor_sigma_m`` (the falsified ones get the
         attack's claimed σ_p).
+    start_s : float
+        No message earlier than ``start_s`` after the log's first is falsified (the draws
+        are made all the same, so the schedule after ``start_s`` does not depend on it).
 
     Returns
     -------
@@ -60,6 +63,8 @@ def replay_attack(log, config, anchor_id: str, rng: np.random.Generator, *,
         raise bad_param(func, "anchor_id", f"one of {log.anchors()}", anchor_id)
     if not frame_s > 0:
         raise bad_param(func, "frame_s", "a positive number", frame_s)
+    if not start_s >= 0:
+        raise bad_param(func, "start_s", "a number >= 0", start_s)
     mine = log.anchor_id == anchor_id
     if config.mode == "none" or config.rate == 0:
         active = np.zeros(len(log), dtype=bool)
@@ -69,6 +74,7 @@ def replay_attack(log, config, anchor_id: str, rng: np.random.Generator, *,
         frame = np.floor((log.t_s - log.t_s[0]) / frame_s).astype(np.int64)
         on = rng.random(int(frame.max()) + 1) < config.rate
         active = mine & on[frame]
+    active &= (log.t_s - log.t_s[0]) >= start_s
     sig = np.where(np.isfinite(log.anchor_sigma_m), log.anchor_sigma_m, honest_sigma_m)
     pos, _, sig2 = falsify(config, log.anchor_pos_m, None, sig, active, rng)
     return log.replace(anchor_pos_m=pos, anchor_sigma_m=sig2), active
