@@ -171,7 +171,7 @@ class RealUWB(Experiment):
                     _, e3, e2, _ = hanyang_errors(tr, truth[0], truth[1], "A")
                     rows.append({"kind": "methods", "case": case, "method": f"authors-{who}",
                                  "detector": "none", **metrics_from_errors(e3, e2),
-                                 "ranges_per_s": float("nan"), "epochs_no_fix": 0})
+                                 "epochs_no_fix": 0})
             for m in config.methods:
                 for det in (("none", "tad", "tad-x") if m in config.tad_methods
                             else ("none",)):
@@ -183,7 +183,8 @@ class RealUWB(Experiment):
                     n_used = res.report["with_range"] - res.report["jump_gated"]
                     rows.append({"kind": "methods", "case": case, "method": m,
                                  "detector": det, **sc,
-                                 "ranges_per_s": n_used / res.report["solve_s"],
+                                 # throughput is timed by benchmarks/real_localize_throughput.py:
+                                 # a row holds only what the cell and its rng determine
                                  "realtime_ranges_per_s": n_used / log.duration_s,
                                  "epochs_no_fix": res.report["epochs_no_fix"],
                                  "forced_links": int(res.report.get("forced_links", 0))})
@@ -281,7 +282,7 @@ class RealUWB(Experiment):
                     f"{r['method']}+{r['detector']}"
                 out["methods"].setdefault(r["case"], {})[key] = {
                     k: r[k] for k in ("rmse_3d_m", "rmse_2d_m", "median_3d_m", "p95_3d_m",
-                                      "n_epochs", "ranges_per_s") if k in r}
+                                      "n_epochs") if k in r}
             elif r["kind"] == "rssi":
                 out["rssi"].setdefault(r["case"], {})[f"{r['method']}:{r['source']}"] = {
                     "rmse_3d_m": r["rmse_3d_m"], "rmse_2d_m": r["rmse_2d_m"],
