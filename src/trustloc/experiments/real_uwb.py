@@ -136,8 +136,10 @@ class RealUWB(Experiment):
     title = "Real outdoor UWB (Hanyang): methods, TAD under replayed attacks, RSSI ranging"
     config_class = RealUWBConfig
     grid = ("cases", "attack_methods", "attack_modes", "attack_strategies")
-    quick = {"seeds": 1, "methods": ("gn", "gn-h", "ekf-h"), "tad_methods": ("gn-h",),
-             "attack_methods": ("gn-h",), "rssi_methods": ("gn-h",)}
+    #: quick: the LOS case and the random strategy only (each real log is minutes long)
+    quick = {"seeds": 1, "cases": CASES[:1], "methods": ("gn", "gn-h", "ekf-h"),
+             "tad_methods": ("gn-h",), "attack_methods": ("gn-h",),
+             "attack_strategies": ("random",), "rssi_methods": ("gn-h",)}
 
     def cells(self, config) -> list[dict]:
         # the grid needs no data; run_cell says in one line when the data are missing

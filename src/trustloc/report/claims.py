@@ -887,7 +887,9 @@ def summary_lines(exp_id: str, summary: dict, n: int = 3) -> list[str]:
     rows = key_numbers(exp_id, summary, n)
     for c in rows:
         unit = f" {c.unit}" if c.unit else ""
-        lines.append(f"{c.quantity}: paper {_fmt(c.paper)}, ours {_fmt(c.ours)}{unit}"
+        paper_part = ("no paper value" if c.paper == "not in the paper"
+                      else f"paper {_fmt(c.paper)}")
+        lines.append(f"{c.quantity}: {paper_part}, ours {_fmt(c.ours)}{unit}"
                      + (f" ({c.deviation})" if c.deviation != "–" else ""))
     if not rows:
         for k, v in summary.items():
