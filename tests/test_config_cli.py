@@ -110,3 +110,14 @@ def test_worker_processes_run_one_kernel_thread_each(monkeypatch):
     assert _worker_env() == {"TRUSTLOC_THREADS": "1"}
     monkeypatch.setenv("TRUSTLOC_THREADS", "3")
     assert _worker_env() == {"TRUSTLOC_THREADS": "3"}
+
+
+def test_one_file_serves_run_and_reproduce():
+    """Experiment-id tables: the run of one experiment takes its own table, ignores the
+    others' (they name experiments, not unknown keys)."""
+    table = {"ranging-error": {"n_rep": 13}, "crlb-coverage": {"n_rep": 7}}
+    cfg = effective_configs(["ranging-error"], quick=False, files=[table])["ranging-error"]
+    assert cfg.n_rep == 13
+    with pytest.raises(ConfigError, match="unknown config key 'n_rpe'"):
+        effective_configs(["ranging-error"], quick=False,
+                          files=[{"ranging-error": {"n_rpe": 1}}])

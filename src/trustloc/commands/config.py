@@ -28,10 +28,11 @@ def _has_path(cfg, path: str) -> bool:
 def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = True) -> dict:
     """``{id: effective Config}`` for the experiments ``ids``.
 
-    With ``strict`` (one experiment) every key of ``files`` and ``sets`` must exist in its
-    tree. Otherwise (``reproduce``) a top-level table named by an experiment id applies to
-    that experiment only, and every other key applies to each experiment whose tree has it;
-    a key that no experiment has is an error.
+    A top-level table named by an experiment id applies to that experiment only (so one
+    file serves ``run`` and ``reproduce``). With ``strict`` (one experiment) every other key
+    of ``files`` and ``sets`` must exist in its tree. Otherwise (``reproduce``) every other
+    key applies to each experiment whose tree has it; a key that no experiment has is an
+    error.
     """
     from ..config import load_toml, merge_dicts, parse_set
     from ..config.tree import in_files
@@ -42,6 +43,9 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
     set_pairs = [parse_set(s) for s in sets or ()]
     configs = {}
     if strict:
+        from ..experiments import all_experiments
+
+        known = set(all_experiments(include_hidden=True))
         for eid, exp in exps.items():
             if exp.config_class is None:
                 if tables or set_pairs:
@@ -49,7 +53,16 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
                                       f"--config/--set cannot apply")
                 configs[eid] = None
                 continue
-            configs[eid] = exp.config(quick=quick, files=tables, sets=dict(set_pairs))
+            own = []
+            for t in tables:
+                if not any(k in known for k in t):
+                    own.append(t)       # a plain table: all of it is this experiment's
+                    continue
+                per = {k: v for k, v in t.items() if k not in known}
+                if isinstance(t.get(eid), dict):
+                    per = merge_dicts(per, t[eid])
+                own.append(per)
+            configs[eid] = exp.config(quick=quick, files=own, sets=dict(set_pairs))
         return configs
     used: set[str] = set()
     for eid, exp in exps.items():

@@ -221,8 +221,9 @@ def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
 
     st = replace(cfg.stalking, n_lying_uploaders=int(n_lying),
                  n_steps=int(n_steps or cfg.rp_steps))
+    # the victim's and the uploaders' TAD + RP: the configuration's tad_rp table
     res = simulate_stalking(st, replace(cfg.attack, mode="bias", strategy="stalking"), n_runs,
-                            rng)
+                            rng, rp=cfg.detectors.tad_rp)
     per = {k: np.nanmean(e, axis=-1) for k, e in res.error_m.items()}
     valid = np.all([np.isfinite(v) for v in per.values()], axis=0)
     n_ok = int(np.count_nonzero(valid))
