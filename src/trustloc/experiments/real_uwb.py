@@ -31,6 +31,7 @@ import numpy as np
 
 from ..attacks import AttackConfig
 from ..config import Config, param
+from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..real.pipeline import METHODS, LocalizeConfig
 from .base import Experiment, Row
@@ -68,6 +69,8 @@ class RealUWBConfig(Config):
     attack_strategies: tuple[str, ...] = param(("random", "coordinated"),
                                                item_choices=("random", "coordinated"),
                                                doc="when the malicious anchor lies")
+    tad: TADParams = param(default_factory=TADParams,
+                           doc="TAD (alg:TDAD, tab:setup2) on the real logs")
     malicious_anchor: str = param("12", doc="anchor id that falsifies its position")
     frame_s: float = param(1.0, gt=0.0, unit="s", doc="coordinated attack frame")
     attack_start_s: float = param(0.0, ge=0.0, unit="s",
@@ -155,7 +158,6 @@ class RealUWB(Experiment):
         return out
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..detectors import make_detector
         from ..real.evaluate import read_track
         from ..real.pipeline import localize_log
 
@@ -179,7 +181,7 @@ class RealUWB(Experiment):
                             else ("none",)):
                     cfg = replace(base, method=m, detector_policy="exclude" if det == "tad-x"
                                   else "reputation")
-                    d = make_detector("tad") if det != "none" else None
+                    d = TADDetector(config.tad) if det != "none" else None
                     res = localize_log(log, cfg, detector=d)
                     sc = _score(res, truth, case)
                     n_used = res.report["with_range"] - res.report["jump_gated"]
@@ -204,7 +206,7 @@ class RealUWB(Experiment):
             clean = {"none": _score(localize_log(log, cfg), truth, case)}
             p_f_clean = {}
             for k, c in pol.items():
-                rc = localize_log(log, c, detector=make_detector("tad"))
+                rc = localize_log(log, c, detector=TADDetector(config.tad))
                 clean[k] = _score(rc, truth, case)
                 p_f_clean[k] = detection_rates_of(rc.rep_rows,
                                                   np.zeros(len(log), bool))["p_f"]
@@ -218,7 +220,7 @@ class RealUWB(Experiment):
                                         start_s=config.attack_start_s)
             for k, c in (("none", cfg), *pol.items()):
                 res = localize_log(att, c, detector=None if k == "none"
-                                   else make_detector("tad"))
+                                   else TADDetector(config.tad))
                 sc = _score(res, truth, case)
                 rates = detection_rates_of(res.rep_rows, active) if k != "none" else \
                     {"p_d": float("nan"), "p_f": float("nan")}
