@@ -41,6 +41,7 @@ import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
+from ..detectors.metrics import COUNT_FIELDS, ConfusionCounts
 from ..errors import ConfigError
 from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
 from ..estimators.magd import GDTrackerParams
@@ -400,10 +401,10 @@ def _stats(err: np.ndarray) -> dict:
 
 
 def _rates(c: np.ndarray) -> tuple[float | None, float | None]:
-    """(P_d, P_f) of summed counts ``c`` = (tp, fn, fp, tn); None where undefined."""
-    tp, fn, fp, tn = (float(x) for x in c)
-    return (tp / (tp + fn) if tp + fn > 0 else None,
-            fp / (fp + tn) if fp + tn > 0 else None)
+    """(P_d, P_f) of summed counts ``c`` in :data:`~trustloc.detectors.metrics.COUNT_FIELDS`
+    order, by :class:`~trustloc.detectors.metrics.ConfusionCounts` (None where undefined)."""
+    rates = ConfusionCounts(*(int(x) for x in c)).rates()
+    return tuple(None if not np.isfinite(r) else float(r) for r in rates)
 
 
 def point_statistics(err: np.ndarray, counts: np.ndarray | None, *,
@@ -573,7 +574,7 @@ class Simulate(Experiment):
                 for s in steps.get((i, d), []):
                     err[run_index[s["run"]], s["step"]] = s["error_m"]
                 has_det = d not in ("none", STALKING_REFERENCE)
-                counts = (np.array([[r["tp"], r["fn"], r["fp"], r["tn"]] for r in rr])
+                counts = (np.array([[r[k] for k in COUNT_FIELDS] for r in rr])
                           if has_det else None)
                 st = point_statistics(err, counts)
                 st["mean_links"] = float(np.mean([r["mean_links"] for r in rr]))
