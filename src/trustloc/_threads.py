@@ -171,6 +171,12 @@ def run_sliced(kernel, args: tuple, n_rows: int, threads, func: str, *,
     def call(lo, hi):
         kernel(*[x[lo:hi] if b else x for x, b in zip(args, batched)])
 
+    return _run_parts(call, parts)
+
+
+def _run_parts(call, parts) -> int:
+    """``call(lo, hi)`` for every part, the first on this thread, the rest on the pool;
+    the first exception is raised once every part has finished."""
     pool = _executor(len(parts) - 1)
     futures = [pool.submit(call, lo, hi) for lo, hi in parts[1:]]
     err = None
@@ -201,18 +207,4 @@ def run_rows(kernel, args: tuple, n_rows: int, threads, func: str, *,
     if len(parts) == 1:
         kernel(0, max(n_rows, 0), *args)
         return 1
-    pool = _executor(len(parts) - 1)
-    futures = [pool.submit(kernel, lo, hi, *args) for lo, hi in parts[1:]]
-    err = None
-    try:
-        kernel(*parts[0], *args)
-    except BaseException as exc:
-        err = exc
-    for f in futures:
-        try:
-            f.result()
-        except BaseException as exc:
-            err = err or exc
-    if err is not None:
-        raise err
-    return len(parts)
+    return _run_parts(lambda lo, hi: kernel(lo, hi, *args), parts)
