@@ -2,17 +2,8 @@
 
 from __future__ import annotations
 
+from ..config.tree import flatten as _flatten
 from ..errors import ConfigError
-
-
-def _flatten(table: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in table.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _has_path(cfg, path: str) -> bool:

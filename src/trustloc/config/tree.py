@@ -23,7 +23,7 @@ from ..errors import ConfigError
 from .schema import FieldSpec, _is_optional, check_value, field_spec
 
 __all__ = ["Leaf", "to_dict", "from_dict", "iter_leaves", "with_overrides", "parse_set",
-           "load_toml", "to_toml", "fingerprint", "get_path", "merge_dicts"]
+           "load_toml", "to_toml", "fingerprint", "get_path", "merge_dicts", "flatten"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,6 +182,19 @@ def from_dict(cls, data: dict, *, base=None):
     if not isinstance(data, dict):
         raise ConfigError(f"a configuration must be a table of keys. Got {data!r} instead.")
     return _build(cls, data, "", base)
+
+
+def flatten(table: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``: dotted key paths of a nested table (any value
+    that is not a table, a list included, ends its path)."""
+    out: dict = {}
+    for k, v in table.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{path}."))
+        else:
+            out[path] = v
+    return out
 
 
 def merge_dicts(a: dict, b: dict) -> dict:

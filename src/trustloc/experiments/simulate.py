@@ -41,6 +41,7 @@ import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
+from ..config.tree import flatten
 from ..detectors.metrics import COUNT_FIELDS, ConfusionCounts
 from ..errors import ConfigError
 from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
@@ -106,16 +107,8 @@ class SweepTable(dict):
         return (SweepTable, (dict(self),))
 
 
-def flatten_sweep(table: dict, prefix: str = "") -> dict:
-    """``{"attack": {"rate": [..]}}`` -> ``{"attack.rate": [..]}`` (lists end the path)."""
-    out: dict = {}
-    for k, v in table.items():
-        path = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten_sweep(v, f"{path}."))
-        else:
-            out[path] = v
-    return out
+#: ``{"attack": {"rate": [..]}}`` -> ``{"attack.rate": [..]}`` (lists end the path)
+flatten_sweep = flatten
 
 
 def _nest(flat: dict) -> dict:
