@@ -83,47 +83,61 @@ ATTACK_ROW_LABELS: dict[str, str] = {
     "random_bias": "random bias",
 }
 
-VALUES: tuple[PaperValue, ...] = (
-    PaperValue("tab:simuMAGD.magd_error_m", "tab:simuMAGD", 1.47, "m",
-               "MAGD mean localization error, tab:setup1 scenario"),
-    PaperValue("tab:simuMAGD.best_fixed_error_m", "tab:simuMAGD", 1.63, "m",
-               "best fixed step size (α0 = 1.5) mean error"),
-    PaperValue("tab:simuMAGD.best_fixed_alpha", "tab:simuMAGD", 1.5, "m",
-               "best fixed initial step size α0"),
-    PaperValue("tab:simuMAGD.alpha_0.1_error_m", "tab:simuMAGD", 16.44, "m",
-               "mean error with the smallest fixed step α0 = 0.1"),
-    PaperValue("tab:simuMAGD.reliable_range", "Sec. V-D", (1.4, 3.0), "m",
-               "range of α0 the text calls reliable"),
-    PaperValue("tab:performAD.no_attack_m", "tab:performAD", 1.99, "m",
-               "mean error without attack, tab:setup2 scenario"),
-    PaperValue("tab:performTP.no_attack_m", "tab:performTP", 1.60, "m",
-               "stalking scenario, no attacks"),
-    PaperValue("tab:performTP.no_detection_m", "tab:performTP", 9.42, "m",
-               "stalking, without TAD"),
-    PaperValue("tab:performTP.tad_m", "tab:performTP", 2.12, "m", "stalking, TAD"),
-    PaperValue("tab:performTP.tad_rp_m", "tab:performTP", 1.82, "m", "stalking, TAD and RP"),
-    PaperValue("tab:performTP.tad_rp_falsified_reputation_m", "tab:performTP", 1.78, "m",
-               "stalking, TAD and RP under falsified reputations"),
-    PaperValue("fig:ERRinopt_ep.optimal_threshold", "fig:ERRinopt_ep", (0.89, 0.95), "",
-               "range of the optimal TAD confidence threshold ε^t"),
-    PaperValue("theorem:crlb.factor", "theorem:crlb", 6.0, "σ²/N",
-               "closed-form lower bound CRLB ≥ 6σ²/N (eq:CRLBclosed41)"),
-    PaperValue("fig:crlb_eva.manipulation_knee_p_a", "fig:crlb_eva", 0.55, "",
-               "rate above which the manipulation CRLB-2 rises steeply (Sec. VI-C)"),
-    PaperValue("fig:concave.optimal_p_d", "Sec. VI-D", 0.5, "",
-               "detection rate at the attacker's optimum (P_d = 1/2)"),
-    PaperValue("fig:coverteddist.coverage_range", "fig:coverteddist", (5.0, 100.0), "m",
-               "coverage range over which σ_M is shown"),
+#: tab:performTP: what each row of :data:`PERFORMTP_ERROR_M` is, in words (for :data:`VALUES`)
+_PERFORMTP_TEXT: dict[str, str] = {
+    "no_attack": "stalking scenario, no attacks", "no_detection": "stalking, without TAD",
+    "tad": "stalking, TAD", "tad_rp": "stalking, TAD and RP",
+    "tad_rp_falsified_reputation": "stalking, TAD and RP under falsified reputations",
+}
+
+#: what :data:`VALUES` is made of: ``(label, unit, rows)`` with rows of ``(key, value, text)``;
+#: the values the tables above already hold are taken from them, not written again
+_PRINTED: tuple[tuple[str, str, tuple[tuple[str, float | tuple[float, float], str], ...]], ...] = (
+    ("tab:simuMAGD", "m", (
+        ("tab:simuMAGD.magd_error_m", 1.47, "MAGD mean localization error, tab:setup1 scenario"),
+        ("tab:simuMAGD.best_fixed_error_m", SIMUMAGD_FIXED_STEP_ERROR_M["1.5"],
+         "best fixed step size (α0 = 1.5) mean error"),
+        ("tab:simuMAGD.best_fixed_alpha", 1.5, "best fixed initial step size α0"),
+        ("tab:simuMAGD.alpha_0.1_error_m", SIMUMAGD_FIXED_STEP_ERROR_M["0.1"],
+         "mean error with the smallest fixed step α0 = 0.1"),
+    )),
+    ("Sec. V-D", "m", (
+        ("tab:simuMAGD.reliable_range", (1.4, 3.0), "range of α0 the text calls reliable"),
+    )),
+    ("tab:performAD", "m", (
+        ("tab:performAD.no_attack_m", PERFORMAD_ERROR_M["no_attack"]["none"],
+         "mean error without attack, tab:setup2 scenario"),
+    )),
+    ("tab:performTP", "m", tuple((f"tab:performTP.{k}_m", v, _PERFORMTP_TEXT[k])
+                                 for k, v in PERFORMTP_ERROR_M.items())),
+    ("fig:ERRinopt_ep", "", (
+        ("fig:ERRinopt_ep.optimal_threshold", (0.89, 0.95),
+         "range of the optimal TAD confidence threshold ε^t"),
+    )),
+    ("theorem:crlb", "σ²/N", (
+        ("theorem:crlb.factor", 6.0, "closed-form lower bound CRLB ≥ 6σ²/N (eq:CRLBclosed41)"),
+    )),
+    ("fig:crlb_eva", "", (
+        ("fig:crlb_eva.manipulation_knee_p_a", 0.55,
+         "rate above which the manipulation CRLB-2 rises steeply (Sec. VI-C)"),
+    )),
+    ("Sec. VI-D", "", (
+        ("fig:concave.optimal_p_d", 0.5, "detection rate at the attacker's optimum (P_d = 1/2)"),
+    )),
+    ("fig:coverteddist", "m", (
+        ("fig:coverteddist.coverage_range", (5.0, 100.0), "coverage range over which σ_M is shown"),
+    )),
+    ("tab:simuMAGD", "m", tuple((f"tab:simuMAGD.fixed_step_error_m.{k}", v, f"fixed step α0 = {k}")
+                                for k, v in SIMUMAGD_FIXED_STEP_ERROR_M.items())),
+    ("tab:performAD", "m", tuple((f"tab:performAD.{a}.{d}", v,
+                                  f"{ATTACK_ROW_LABELS[a]}, {DETECTOR_LABELS[d]}")
+                                 for a, cols in PERFORMAD_ERROR_M.items()
+                                 for d, v in cols.items())),
 )
 
-for _k, _v in SIMUMAGD_FIXED_STEP_ERROR_M.items():
-    VALUES += (PaperValue(f"tab:simuMAGD.fixed_step_error_m.{_k}", "tab:simuMAGD", _v, "m",
-                          f"fixed step α0 = {_k}"),)
-for _row, _cols in PERFORMAD_ERROR_M.items():
-    for _col, _v in _cols.items():
-        VALUES += (PaperValue(f"tab:performAD.{_row}.{_col}", "tab:performAD", _v, "m",
-                              f"{ATTACK_ROW_LABELS[_row]}, {DETECTOR_LABELS[_col]}"),)
-del _k, _v, _row, _cols, _col
+VALUES: tuple[PaperValue, ...] = tuple(PaperValue(key, label, v, unit, text)
+                                       for label, unit, rows in _PRINTED
+                                       for key, v, text in rows)
 
 _BY_KEY = {v.key: v for v in VALUES}
 
