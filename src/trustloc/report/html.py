@@ -24,6 +24,7 @@ import os
 import platform
 from pathlib import Path
 
+from ..runner.store import atomic_write_text
 from . import claims as _claims
 
 __all__ = ["write_report", "write_output_page", "aggregate", "run_environment"]
@@ -315,10 +316,7 @@ def aggregate(out_dir, ids=None, *, timings: dict | None = None,
     run["seeds"] = seeds
     run["quick"] = sorted({bool(s.get("_meta", {}).get("quick")) for s in exps.values()})
     agg = {"_run": run, "experiments": exps}
-    text = json.dumps(_strict(agg), indent=1, allow_nan=False)
-    tmp = agg_path.with_suffix(".json.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, agg_path)
+    atomic_write_text(agg_path, json.dumps(_strict(agg), indent=1, allow_nan=False))
     return agg
 
 
@@ -502,7 +500,7 @@ def write_report(out_dir, ids=None, *, timings: dict | None = None,
     Returns
     -------
     Path
-        The page's path.
+        ``out_dir/report.html``.
 
     Raises
     ------
@@ -547,9 +545,7 @@ def write_report(out_dir, ids=None, *, timings: dict | None = None,
     head.append(_summary_table(rows))
     body = "\n".join(head + sections + [_run_html(agg, out_dir)])
     path = out_dir / "report.html"
-    tmp = path.with_suffix(".html.tmp")
-    tmp.write_text(_page("trustloc reproduction report", body), encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(path, _page("trustloc reproduction report", body))
     return path
 
 
@@ -590,7 +586,7 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
     Returns
     -------
     Path
-        The page's path.
+        ``out_dir/name``.
 
     Raises
     ------
@@ -633,7 +629,5 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
         parts.append("<h3>Effective configuration</h3>" + _kv_table(_flatten(cfg)))
     parts.append("</section>")
     path = out_dir / name
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(_page(str(heading), "\n".join(parts)), encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(path, _page(str(heading), "\n".join(parts)))
     return path
