@@ -10,6 +10,8 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
+    from ._common import add_output_options
+
     p = sub.add_parser("calibrate", help="fit the path-loss model to RSSI at known distances",
                        description="OLS fit of P_r(d) = P_r(d0) - 10 n_p log(d/d0) + "
                                    "N(0, σ_r²) with confidence intervals.")
@@ -22,12 +24,7 @@ def register(sub) -> None:
     p.add_argument("--range-column", default="Distance",
                    help="measured-range column, summarised beside the fit ('' none)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (0.95)")
-    p.add_argument("--out", default="calibrate", metavar="DIR", help="output folder")
-    from ..data import add_data_option
-
-    add_data_option(p)
-    p.add_argument("--no-plot", action="store_true", help="skip the residual figure")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_output_options(p, "calibrate", plot="skip the residual figure")
     p.set_defaults(func=_handler)
 
 

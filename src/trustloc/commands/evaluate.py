@@ -9,6 +9,8 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
+    from ._common import add_output_options
+
     p = sub.add_parser("evaluate", help="score a track against ground truth",
                        description="Score a track against ground truth (RMSE 3-D/2-D, median, "
                                    "p95) by a stated protocol.")
@@ -26,12 +28,7 @@ def register(sub) -> None:
     p.add_argument("--truth-format", default="auto", help="truth layout (plain protocol)")
     p.add_argument("--truth-time-unit", default=None, choices=["s", "ms", "us", "ns"],
                    help="unit of the truth's time column (plain protocol)")
-    p.add_argument("--out", default="evaluate", metavar="DIR", help="output folder")
-    from ..data import add_data_option
-
-    add_data_option(p)
-    p.add_argument("--no-plot", action="store_true", help="skip the figures")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_output_options(p, "evaluate")
     p.set_defaults(func=_handler)
 
 

@@ -14,6 +14,8 @@ FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
 
 
 def register(sub) -> None:
+    from ._common import add_output_options
+
     p = sub.add_parser("localize", help="localise a target from a real measurement log",
                        description="Localise a target from recorded ranges (UWB/RSSI) to "
                                    "anchors that broadcast their positions.")
@@ -64,12 +66,7 @@ def register(sub) -> None:
     g.add_argument("--position-fields", default="x,y,z", help="anchor position fields")
     g.add_argument("--range-field", default="distanceFromTag", help="range field ('' none)")
     g.add_argument("--rssi-field", default="rssi", help="RSSI field ('' none)")
-    p.add_argument("--out", default="localize", metavar="DIR", help="output folder")
-    from ..data import add_data_option
-
-    add_data_option(p)
-    p.add_argument("--no-plot", action="store_true", help="skip the figures")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_output_options(p, "localize")
     p.set_defaults(func=_handler)
 
 

@@ -17,6 +17,8 @@ from ..errors import ConfigError
 
 
 def register(sub) -> None:
+    from ._common import add_out_data_options, add_plot_quiet_options
+
     p = sub.add_parser(
         "remoteid", help="decode Remote ID (ASTM F3411 / Open Drone ID) captures; screen claims",
         description="Decode Open Drone ID broadcasts (Wi-Fi Beacon, Wi-Fi NAN, Bluetooth 4 "
@@ -24,10 +26,7 @@ def register(sub) -> None:
                     "captures and, given receiver positions, rate how plausible each "
                     "sender's claimed track is against its RSSI with TAD's reputation.")
     p.add_argument("files", nargs="+", metavar="FILE", help="pcap or pcapng capture(s)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    from ..data import add_data_option
-
-    add_data_option(p)
+    add_out_data_options(p, None, help="output directory")
     p.add_argument("--receiver", action="append", default=[], metavar="LAT,LON,ALT",
                    help="receiver position (WGS-84 deg, deg, ellipsoidal m): once for all "
                         "captures, or once per capture in the order given")
@@ -41,8 +40,7 @@ def register(sub) -> None:
     p.add_argument("--demo-runs", type=int, default=200, metavar="N",
                    help="Monte-Carlo runs of the synthetic demo (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic demo")
-    p.add_argument("--no-plot", action="store_true", help="skip the figure")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    add_plot_quiet_options(p, plot="skip the figure", quiet="print nothing on success")
     p.set_defaults(func=_handler)
 
 

@@ -1,0 +1,35 @@
+"""Argument declarations the command modules share.
+
+Every command that reads input files and writes an output folder (``localize``,
+``evaluate``, ``calibrate``, ``remoteid``) declares ``--out DIR`` and ``--data DIR`` together
+and ``--no-plot`` and ``--quiet`` together, through these helpers, so that the options mean
+the same everywhere.
+"""
+
+from __future__ import annotations
+
+
+def add_out_data_options(p, out: str | None, *, help: str = "output folder") -> None:
+    """``--out DIR`` (default ``out``; required where ``out`` is ``None``), then ``--data DIR``
+    (:func:`trustloc.data.add_data_option`: where relative input names are looked for)."""
+    from ..data import add_data_option
+
+    if out is None:
+        p.add_argument("--out", required=True, metavar="DIR", help=help)
+    else:
+        p.add_argument("--out", default=out, metavar="DIR", help=help)
+    add_data_option(p)
+
+
+def add_plot_quiet_options(p, *, plot: str = "skip the figures",
+                           quiet: str = "print nothing but errors") -> None:
+    """``--no-plot`` (help ``plot``) and ``--quiet`` (help ``quiet``)."""
+    p.add_argument("--no-plot", action="store_true", help=plot)
+    p.add_argument("--quiet", action="store_true", help=quiet)
+
+
+def add_output_options(p, out: str, *, plot: str = "skip the figures") -> None:
+    """The last options of a command that writes figures into an output folder:
+    ``--out DIR`` (default ``out``), ``--data DIR``, ``--no-plot`` and ``--quiet``."""
+    add_out_data_options(p, out)
+    add_plot_quiet_options(p, plot=plot)
