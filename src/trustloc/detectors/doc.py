@@ -51,6 +51,7 @@ from .robust import (
     _initial_position,
     _MemorylessDetector,
     prepare_links,
+    sigma_floor_param,
 )
 
 __all__ = ["TWDOCDetector", "WDOCDetector", "degree_of_consistency"]
@@ -145,7 +146,7 @@ class WDOCDetector(_MemorylessDetector, Config):
     doc_threshold: float = param(0.05, ge=0.0, lt=1.0, doc="links with DOC below it are flagged")
     n_passes: int = param(3, ge=1, doc="DOC passes (more: DOC-weighted re-passes)")
     n_iter: int = param(4, ge=1, doc="Gauss-Newton iterations of each fit")
-    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+    sigma_floor_m: float = sigma_floor_param()
 
     name: ClassVar[str] = "wdoc"
     flag_z: ClassVar[float] = 3.0

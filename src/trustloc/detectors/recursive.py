@@ -38,6 +38,7 @@ from .robust import (
     _two_sided_z,
     normalised_residuals,
     prepare_links,
+    sigma_floor_param,
 )
 
 __all__ = ["RecursiveDetector"]
@@ -68,7 +69,7 @@ class RecursiveDetector(_MemorylessDetector, Config):
                                   doc="weight of flagged links in the second localisation")
     n_rounds: int = param(1, ge=1, doc="detection rounds before the final localisation")
     n_iter: int = param(10, ge=1, doc="Gauss-Newton iterations of the internal fit")
-    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+    sigma_floor_m: float = sigma_floor_param()
 
     name: ClassVar[str] = "recursive"
 

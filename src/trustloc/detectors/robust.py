@@ -79,6 +79,13 @@ _SIGMA_EPS_M = 1e-6
 # ---------------------------------------------------------------------------------------------
 # shared batched helpers (also used by detectors.doc and detectors.recursive)
 # ---------------------------------------------------------------------------------------------
+def sigma_floor_param():
+    """The ``sigma_floor_m`` field of the residual-test detectors (RAIM, Huber, RANSAC,
+    recursive, WDOC/TWDOC): a floor on σ^f (m), 0 by default; :func:`prepare_links` applies
+    it."""
+    return param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+
+
 def prepare_links(links: Links, ctx: DetectionContext, func: str, sigma_floor_m: float = 0.0):
     """Check the context against the links and return clean arrays.
 
@@ -237,7 +244,7 @@ class RAIMDetector(_MemorylessDetector, Config):
     min_links: int = param(5, ge=5, doc="exclusion needs at least this many links in use")
     max_exclusions: int | None = param(None, ge=0, doc="cap on exclusions per step")
     n_iter: int = param(10, ge=1, doc="Gauss-Newton iterations per fit")
-    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+    sigma_floor_m: float = sigma_floor_param()
 
     name: ClassVar[str] = "raim"
     flag_z: ClassVar[float] = 3.0
@@ -333,7 +340,7 @@ class HuberDetector(_MemorylessDetector, Config):
     n_irls: int = param(8, ge=1, doc="re-weighting rounds")
     n_gn: int = param(3, ge=1, doc="Gauss-Newton iterations per round")
     flag_z: float = param(3.0, gt=0.0, doc="flag threshold on |z|")
-    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+    sigma_floor_m: float = sigma_floor_param()
 
     name: ClassVar[str] = "huber"
 
@@ -710,7 +717,7 @@ class RANSACDetector(_MemorylessDetector, Config):
     n_hyp_iter: int = param(2, ge=0, doc="Gauss-Newton steps on each minimal subset")
     n_refit: int = param(2, ge=1, doc="refit-and-reclassify rounds on the consensus set")
     seed: int = param(0, ge=0, doc="seed of the subset draws")
-    sigma_floor_m: float = param(0.0, ge=0.0, unit="m", doc="floor on σ^f")
+    sigma_floor_m: float = sigma_floor_param()
 
     name: ClassVar[str] = "ransac"
 
