@@ -14,53 +14,14 @@
 
 from __future__ import annotations
 
-from .neighbors import (
-                        REFERENCE_DENSITY,
-                        density_box,
-                        mean_neighbors_uniform,
-                        neighbor_lists,
-                        neighbors,
-                        neighbors_bruteforce,
-                        take_neighbors,
-)
-from .swarm import (
-                        EscortParams,
-                        EscortState,
-                        RandomWaypointParams,
-                        StalkerState,
-                        StalkingParams,
-                        SwarmState,
-                        TargetMotionParams,
-                        TargetState,
-                        TrajectoryTarget,
-                        flight_windows,
-                        heading_legs,
-                        init_escort,
-                        init_stalkers,
-                        init_swarm,
-                        init_swarm_stationary,
-                        init_target,
-                        place_trajectory,
-                        simulate_stalkers,
-                        simulate_swarm,
-                        simulate_target,
-                        stationary_waypoints,
-                        step_escort,
-                        step_stalkers,
-                        step_swarm,
-                        step_target,
-                        uniform_ball,
-)
+# every public name of neighbors and swarm is re-exported: their __all__ is the one list
+from .neighbors import *  # noqa: F403
+from .neighbors import __all__ as _NEIGHBORS_ALL
+from .swarm import *  # noqa: F403
+from .swarm import __all__ as _SWARM_ALL
 from .trajectories import FORMATS, GAP_POLICIES, TIME_UNITS, Trajectory, load_trajectory
 
 __all__ = [
     "Trajectory", "load_trajectory", "FORMATS", "GAP_POLICIES", "TIME_UNITS",
-    "neighbors", "neighbor_lists", "neighbors_bruteforce", "take_neighbors", "density_box",
-    "mean_neighbors_uniform", "REFERENCE_DENSITY",
-    "TargetMotionParams", "TargetState", "init_target", "step_target", "simulate_target",
-    "RandomWaypointParams", "SwarmState", "init_swarm", "step_swarm",
-    "stationary_waypoints", "init_swarm_stationary", "simulate_swarm",
-    "EscortParams", "EscortState", "init_escort", "step_escort",
-    "StalkingParams", "StalkerState", "init_stalkers", "step_stalkers", "simulate_stalkers",
-    "TrajectoryTarget", "place_trajectory", "flight_windows", "heading_legs", "uniform_ball",
+    *_NEIGHBORS_ALL, *_SWARM_ALL,
 ]
