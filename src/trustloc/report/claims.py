@@ -780,10 +780,13 @@ def _th_table(s):
 
 # --------------------------------------------------------------------------------------
 # reputation-propagation: tab:performTP
-def _diff_verdict(a, b, se_a, se_b, what):
-    """``a < b`` by more than 2 standard errors: holds; within: partly; else: does not."""
-    se = math.hypot(se_a, se_b)
-    d = b - a
+def _diff_verdict(s, a: str, b: str, label_a: str, label_b: str):
+    """Row ``a`` of ``error_m`` below row ``b`` by more than 2 standard errors (rows of
+    ``error_se_m``): holds; within: partly; else: does not."""
+    e, e_se = get(s, "error_m"), get(s, "error_se_m")
+    what = f"{label_a} {e[a]:.2f} m vs {label_b} {e[b]:.2f} m"
+    se = math.hypot(e_se[a], e_se[b])
+    d = e[b] - e[a]
     if d > 2 * se:
         st = HOLDS
     elif d > -2 * se:
@@ -795,25 +798,18 @@ def _diff_verdict(a, b, se_a, se_b, what):
 
 @claim("reputation-propagation", "tab:performTP", "TAD cuts the stalking error")
 def _rp_tad(s):
-    e, se = get(s, "error_m"), get(s, "error_se_m")
-    return _diff_verdict(e["tad"], e["no_detection"], se["tad"], se["no_detection"],
-                         f"TAD {e['tad']:.2f} m vs no detection {e['no_detection']:.2f} m")
+    return _diff_verdict(s, "tad", "no_detection", "TAD", "no detection")
 
 
 @claim("reputation-propagation", "tab:performTP", "TAD + RP is better than TAD alone")
 def _rp_rp(s):
-    e, se = get(s, "error_m"), get(s, "error_se_m")
-    return _diff_verdict(e["tad_rp"], e["tad"], se["tad_rp"], se["tad"],
-                         f"TAD + RP {e['tad_rp']:.2f} m vs TAD {e['tad']:.2f} m")
+    return _diff_verdict(s, "tad_rp", "tad", "TAD + RP", "TAD")
 
 
 @claim("reputation-propagation", "tab:performTP", "RP resists falsified reputations")
 def _rp_false(s):
     """Resists: under falsified reputations TAD + RP is still not worse than TAD alone."""
-    e, se = get(s, "error_m"), get(s, "error_se_m")
-    k = "tad_rp_falsified_reputation"
-    return _diff_verdict(e[k], e["tad"], se[k], se["tad"],
-                         f"falsified {e[k]:.2f} m vs TAD {e['tad']:.2f} m")
+    return _diff_verdict(s, "tad_rp_falsified_reputation", "tad", "falsified", "TAD")
 
 
 @comparison_table("reputation-propagation")
