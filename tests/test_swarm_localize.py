@@ -84,18 +84,43 @@ def test_sparse_maps_fall_back_to_the_kdtree(rng):
 
 # -- localize_swarm against the plain padded implementation --------------------------------
 def _reference_step(pos, rng, solver, state=None):
-    """The straightforward step: k-d tree, links padded to the swarm's largest K."""
-    idx, mask, dist = neighbors(pos, pos, 50.0, exclude_self=True, method="kdtree")
+    """The straightforward step: k-d tree, links padded to the swarm's largest K.
+
+    The link draws follow the UAVs in grid-cell order (``_grid.cell_order``), as
+    ``localize_swarm`` documents; everything is returned in the swarm's own order.
+    """
     n = pos.shape[0]
+    perm = _grid.cell_order(pos, 50.0)
+    # the order is a permutation that sorts the points by their 50 m grid cell
+    assert np.array_equal(np.sort(perm), np.arange(n))
     sigma_p = DEFAULT_POSITION.sample_sigma((n,), rng)
     broadcast = DEFAULT_POSITION.perturb(pos, sigma_p, rng)
-    anchors = take_neighbors(broadcast, idx)
+    idx, mask, dist = neighbors(pos[perm], pos[perm], 50.0, exclude_self=True,
+                                method="kdtree")
+    anchors = take_neighbors(broadcast[perm], idx)
     ranges = np.zeros(mask.shape)
     ranges[mask] = measure_range(dist[mask], rng)
+    inv = np.argsort(perm)
     if solver == "gn":
-        return estimate(anchors, ranges, method="gn", mask=mask, threads=1), None
-    links = Links.create(anchors, ranges, take_neighbors(sigma_p, idx), mask, idx)
-    return magd_step(state if state is not None else magd_init(n), links, threads=1)
+        est = estimate(anchors, ranges, method="gn", mask=mask, threads=1)
+        return type(est)(position_m=est.position_m[inv], status=est.status[inv],
+                         iterations=est.iterations[inv], cost=est.cost[inv],
+                         method=est.method), None
+    links = Links.create(anchors, ranges, take_neighbors(sigma_p[perm], idx), mask, idx)
+    st = state if state is not None else magd_init(n)
+    st = type(st)(**{f: getattr(st, f)[perm] for f in st.__dataclass_fields__})
+    est, new = magd_step(st, links, threads=1)
+    return (type(est)(position_m=est.position_m[inv], status=est.status[inv],
+                      iterations=est.iterations[inv], cost=est.cost[inv], method=est.method),
+            type(new)(**{f: getattr(new, f)[inv] for f in new.__dataclass_fields__}))
+
+
+def test_cell_order_sorts_by_cell(rng):
+    p = rng.uniform(0, 300, (500, 3))
+    perm = _grid.cell_order(p, 50.0)
+    key = [tuple(np.floor((x - p.min(0)) / 50.0).astype(int)) for x in p[perm]]
+    assert key == sorted(key)
+    assert np.array_equal(np.sort(perm), np.arange(500))
 
 
 @pytest.mark.parametrize("solver", ["gn", "magd"])

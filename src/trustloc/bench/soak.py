@@ -110,10 +110,10 @@ def soak_run(n_uav: int = 1000, steps: int = 100_000, *, windows: int = 20,
                                              threads=threads)
         sigma_p = DEFAULT_POSITION.sample_sigma((n_uav,), rng)
         broadcast = DEFAULT_POSITION.perturb(pos, sigma_p, rng)
-        ranges = measure_range(dist, rng)
+        ranges = measure_range(dist, rng, threads=threads)
         feats = np.concatenate([broadcast, sigma_p[:, None]], axis=1)
-        idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, 0, n_uav, threads,
-                                             "soak")
+        idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, np.arange(n_uav),
+                                             threads, "soak")
         mask = idx >= 0
         est = loc.update(pts[..., :3], rng_c, np.where(mask, pts[..., 3], 1.0), mask=mask,
                          anchor_id=np.where(mask, idx, 0))

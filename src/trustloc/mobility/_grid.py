@@ -174,6 +174,23 @@ def grid_shape(q, a, qrun, arun, n_runs, radius):
     return lo, gx, gy, gz, n_runs * (gx + 1) * gy * gz
 
 
+def cell_order(p, radius: float):
+    """Points sorted by grid cell (side ``radius``; ties by index): a permutation.
+
+    Points numbered in this order are numbered by place: the neighbours of consecutive
+    points are close in memory too, which the neighbour search and every pass over the
+    links read at cache speed (a swarm numbered at random reads them at random).
+    """
+    p = np.ascontiguousarray(p, dtype=np.float64)
+    z = np.zeros(p.shape[0], np.int64)
+    lo, gx, gy, gz, n_cells = grid_shape(p, p, z, z, 1, float(radius))
+    if not grid_fits(p.shape[0], n_cells):
+        return np.arange(p.shape[0])
+    cell = np.empty(p.shape[0], np.int64)
+    _cells(p, z, lo, 1.0 / float(radius), gx, gy, gz, cell)
+    return _bucket(cell, n_cells)[1]
+
+
 def grid_fits(n_points: int, n_cells: int) -> bool:
     """Whether a dense grid of ``n_cells`` is worth it for ``n_points`` points."""
     return n_cells <= MAX_CELLS_PER_POINT * max(n_points, 1024)
@@ -294,13 +311,13 @@ def pad_rows(offsets, cols, dist, max_neighbors=None, threads=None, func="neighb
 
 
 @njit(cache=True, nogil=True)
-def _gather(lo_i, hi_i, row0, offsets, cols, link_vals, point_vals, idx, vals, pts):
-    """Rows ``row0 + lo_i .. row0 + hi_i - 1`` of CSR links into padded slot arrays."""
+def _gather(lo_i, hi_i, rows, offsets, cols, link_vals, point_vals, idx, vals, pts):
+    """CSR rows ``rows[lo_i:hi_i]`` of the links into slots ``lo_i..hi_i-1`` (padded)."""
     K = idx.shape[1]
     F = pts.shape[2]
     for r in range(lo_i, hi_i):
-        o = offsets[row0 + r]
-        k = offsets[row0 + r + 1] - o
+        o = offsets[rows[r]]
+        k = offsets[rows[r] + 1] - o
         for j in range(k):
             c = cols[o + j]
             idx[r, j] = c
@@ -314,21 +331,23 @@ def _gather(lo_i, hi_i, row0, offsets, cols, link_vals, point_vals, idx, vals, p
                 pts[r, j, f] = 0.0
 
 
-def gather_links(offsets, cols, link_vals, point_vals, lo: int, hi: int, threads=None,
+def gather_links(offsets, cols, link_vals, point_vals, rows, threads=None,
                  func: str = "localize_swarm"):
-    """Padded links of rows ``lo..hi-1``: ``idx (R, K)``, ``vals (R, K)``, ``pts (R, K, F)``.
+    """Padded links of the CSR rows ``rows``: ``idx (R, K)``, ``vals (R, K)``, ``pts (R, K, F)``.
 
-    ``K`` is the largest row length among those rows; ``vals`` takes ``link_vals`` (one per
+    Slot row ``r`` holds CSR row ``rows[r]``. ``K`` is the largest row length among those
+    rows (rows of similar length waste fewer slots); ``vals`` takes ``link_vals`` (one per
     CSR pair, 0 in unused slots), ``pts`` the rows of ``point_vals (M, F)`` of each pair's
     anchor (0 in unused slots), ``idx`` the anchor (-1 in unused slots).
     """
-    R = hi - lo
-    K = int(np.max(offsets[lo + 1:hi + 1] - offsets[lo:hi])) if R > 0 else 0
+    rows = np.ascontiguousarray(rows, np.int64)
+    R = rows.shape[0]
+    K = int(np.max(offsets[rows + 1] - offsets[rows])) if R > 0 else 0
     pv = np.ascontiguousarray(point_vals, dtype=np.float64)
     pv = pv.reshape(pv.shape[0], -1)
     idx = np.empty((R, K), np.int64)
     vals = np.empty((R, K))
     pts = np.empty((R, K, pv.shape[1]))
-    run_rows(_gather, (lo, offsets, cols, np.ascontiguousarray(link_vals, np.float64), pv,
+    run_rows(_gather, (rows, offsets, cols, np.ascontiguousarray(link_vals, np.float64), pv,
                        idx, vals, pts), R, threads, func, work_per_row=K + 1)
     return idx, vals, pts

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from .._threads import _run_parts, resolve_threads, split
 from .._validate import as_float_array
 from ..config import Config, param
 from ..errors import bad_param
@@ -183,7 +184,7 @@ def range_from_rssi(rssi, model: RangingModel = DEFAULT_RANGING):
 
 
 def measure_range(true_dist_m, rng: np.random.Generator, model: RangingModel = DEFAULT_RANGING,
-                  *, sigma_r_db=None):
+                  *, sigma_r_db=None, threads: int | None = None):
     """Measured RSSI range d° for true distances (path loss, noise, inversion).
 
     Equal to ``range_from_rssi(rssi_dbm(d))`` (tested), computed as ``d · exp(-κ X)`` so that
@@ -197,6 +198,10 @@ def measure_range(true_dist_m, rng: np.random.Generator, model: RangingModel = D
     model : RangingModel
     sigma_r_db : array_like, optional
         σ_r per link; drawn U(σ_r_min, σ_r_max) per link and call when omitted.
+    threads : int, optional
+        Threads of the arithmetic after the draws on a large input (default
+        ``TRUSTLOC_THREADS`` or every core). The draws come from ``rng`` in one sequence
+        (σ_r of every link, then its noise), so the result does not depend on it.
 
     Returns
     -------
@@ -206,14 +211,44 @@ def measure_range(true_dist_m, rng: np.random.Generator, model: RangingModel = D
     func = "measure_range"
     _check_model(model, func)
     d = as_float_array(true_dist_m, func, "true_dist_m", nonneg=True)
-    if sigma_r_db is None:
-        sigma_r_db = sample_sigma_r(d.shape, rng, model)
+    drawn = sigma_r_db is None
+    if drawn:
+        # σ_r = a + (b - a) u from the same doubles Generator.uniform(a, b) draws
+        sigma = np.empty(d.shape)
+        rng.random(out=sigma)
     else:
-        sigma_r_db = _sigma_r_to(as_float_array(sigma_r_db, func, "sigma_r_db", nonneg=True),
-                                 d.shape, func)
-    x_db = np.broadcast_to(sigma_r_db, d.shape) * rng.standard_normal(d.shape)
-    # eq:pathloss inverted: d° = d0 b^((P0 - P0 + 10 n_p log_b(d/d0) - X)/(10 n_p)) = d e^{-κX}
-    return d * np.exp(-model.kappa * x_db)
+        sigma = np.array(_sigma_r_to(as_float_array(sigma_r_db, func, "sigma_r_db",
+                                                    nonneg=True), d.shape, func), float)
+    out = np.empty(d.shape)
+    rng.standard_normal(out=out)
+    lo, width = model.sigma_r_min_db, model.sigma_r_max_db - model.sigma_r_min_db
+    neg_kappa = -model.kappa
+    dv, sv, ov = d.reshape(-1), sigma.reshape(-1), out.reshape(-1)
+
+    def blocks(a, b):
+        # in place, one cache-sized block at a time: X = σ_r z, then eq:pathloss inverted,
+        # d° = d0 b^((P0 - P0 + 10 n_p log_b(d/d0) - X)/(10 n_p)) = d e^{-κX}
+        for i in range(a * _BLOCK, min(b * _BLOCK, ov.size), _BLOCK):
+            j = min(i + _BLOCK, ov.size)
+            if drawn:
+                np.multiply(sv[i:j], width, out=sv[i:j])
+                np.add(sv[i:j], lo, out=sv[i:j])
+            np.multiply(sv[i:j], ov[i:j], out=ov[i:j])
+            np.multiply(ov[i:j], neg_kappa, out=ov[i:j])
+            np.exp(ov[i:j], out=ov[i:j])
+            np.multiply(dv[i:j], ov[i:j], out=ov[i:j])
+
+    n_blocks = -(-ov.size // _BLOCK)
+    parts = split(n_blocks, resolve_threads(threads, func), 1, 4)
+    if len(parts) == 1:
+        blocks(0, n_blocks)
+    else:
+        _run_parts(blocks, parts)
+    return out if out.ndim else out[()]
+
+
+#: elements per block of :func:`measure_range`'s in-place arithmetic (L2-sized)
+_BLOCK = 32_768
 
 
 def _mean_exp_c_sigma2(c, a, b):

@@ -83,8 +83,9 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
         Threads of the neighbour search, the link assembly and the solve (default
         ``TRUSTLOC_THREADS`` or every core). The result does not depend on it.
     chunk : int
-        UAVs per solve: the links are padded to the largest neighbourhood of a chunk, not
-        of the whole swarm, which bounds the memory. The result does not depend on it.
+        UAVs per solve (consecutive in cell order): the links are padded to the largest
+        neighbourhood of a chunk, not of the whole swarm, which bounds the memory. The
+        result does not depend on it.
     timings : dict, optional
         Filled with the seconds spent in ``neighbors`` (search), ``links`` (broadcast
         positions, ranges, padded link arrays) and ``solve``.
@@ -96,9 +97,13 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
 
     Notes
     -----
-    The random draws are, in order: σ_p of every UAV, its broadcast error, then the RSSI
-    noise of every link in (UAV, nearest-first) order — the same sequence whatever
-    ``threads`` and ``chunk`` are, so a seeded step is reproducible bit for bit.
+    The random draws are, in order: σ_p of every UAV, its broadcast error (both in the
+    swarm's own order), then the RSSI noise of every link, UAV by UAV in grid-cell order
+    (:func:`~trustloc.mobility._grid.cell_order`: cells of side ``radius_m``, ties by
+    index) and nearest neighbour first — the same sequence whatever ``threads`` and
+    ``chunk`` are, so a seeded step is reproducible bit for bit. The swarm is solved in that
+    cell order (neighbours near in space are then near in memory: the search and the link
+    assembly read at cache speed) and the results are returned in the swarm's own order.
     Neighbours come from :func:`~trustloc.mobility.neighbors.neighbor_lists` (a compiled
     cell grid; a k-d tree for very sparse maps).
     """
@@ -114,52 +119,54 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     t = timings if timings is not None else {}
     n = pos.shape[0]
     t0 = time.perf_counter()
-    offsets, cols, dist = neighbor_lists(pos, pos, radius_m, exclude_self=True,
+    # the swarm renumbered by grid cell: neighbours near in space are near in memory
+    perm = _grid.cell_order(pos, radius_m)
+    pos_c = pos[perm]
+    offsets, cols, dist = neighbor_lists(pos_c, pos_c, radius_m, exclude_self=True,
                                          threads=threads)
     t1 = time.perf_counter()
     sigma_p = position_model.sample_sigma((n,), rng)
     broadcast = position_model.perturb(pos, sigma_p, rng)       # each UAV's own p°
-    # RSSI ranges on the real links only, in CSR order
-    ranges = measure_range(dist, rng, ranging_model)
+    # RSSI ranges on the real links only, in CSR order (cell-ordered UAVs, nearest first)
+    ranges = measure_range(dist, rng, ranging_model, threads=threads)
     del dist
     if solver == "magd":
-        feats = np.concatenate([broadcast, sigma_p[:, None]], axis=1)   # p° and σ_p
+        feats = np.concatenate([broadcast, sigma_p[:, None]], axis=1)[perm]  # p°, σ_p
         if state is None:
             state = magd_init(n)
+        new_state = _empty_like(state, n)
     else:
-        feats = broadcast
+        feats = broadcast[perm]
     t_links = time.perf_counter() - t1
     t_solve = 0.0
     pos_out = np.empty((n, 3))
     status = np.empty(n, np.int8)
     iters = np.empty(n, np.int64)
     cost = np.empty(n)
-    parts = []
     for lo in range(0, n, int(chunk)):
         hi = min(lo + int(chunk), n)
+        rows = perm[lo:hi]                  # the UAVs of cell-order rows lo..hi-1
         ta = time.perf_counter()
-        idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, lo, hi, threads,
-                                             func)
+        idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, np.arange(lo, hi),
+                                             threads, func)
         mask = idx >= 0
         tb = time.perf_counter()
         if solver == "gn":
             est = estimate(pts, rng_c, method="gn", mask=mask, threads=threads)
         else:
-            links = Links.create(pts[..., :3], rng_c, pts[..., 3], mask, idx)
-            est, new = magd_step(_rows(state, lo, hi), links, threads=threads)
-            parts.append(new)
+            ids = np.where(mask, perm[np.maximum(idx, 0)], -1)     # the UAVs' own numbers
+            links = Links.create(pts[..., :3], rng_c, pts[..., 3], mask, ids)
+            est, new = magd_step(_take(state, rows), links, threads=threads)
+            _put(new_state, rows, new)
         tc = time.perf_counter()
         t_links += tb - ta
         t_solve += tc - tb
-        pos_out[lo:hi] = est.position_m
-        status[lo:hi] = est.status
-        iters[lo:hi] = est.iterations
-        cost[lo:hi] = est.cost
-    t3 = time.perf_counter()
-    new_state = None
-    if solver == "magd":
-        new_state = parts[0] if len(parts) == 1 else _concat(parts) if parts else magd_init(0)
-        t_solve += time.perf_counter() - t3
+        pos_out[rows] = est.position_m
+        status[rows] = est.status
+        iters[rows] = est.iterations
+        cost[rows] = est.cost
+    if solver != "magd":
+        new_state = None
     t["neighbors"] = t1 - t0
     t["links"] = t_links
     t["solve"] = t_solve
@@ -168,15 +175,19 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     return SwarmFix(out, new_state, int(offsets[-1]))
 
 
-def _rows(state, lo: int, hi: int):
-    """Rows ``lo..hi-1`` of a batched state (views)."""
-    if lo == 0 and hi == state.position_m.shape[0]:
-        return state
-    return type(state)(**{f.name: getattr(state, f.name)[lo:hi] for f in fields(state)})
+def _take(state, rows):
+    """The rows ``rows`` of a batched state (copies)."""
+    return type(state)(**{f.name: getattr(state, f.name)[rows] for f in fields(state)})
 
 
-def _concat(states):
-    """States of consecutive row ranges joined into one."""
-    first = states[0]
-    return type(first)(**{f.name: np.concatenate([getattr(s, f.name) for s in states])
-                          for f in fields(first)})
+def _empty_like(state, n: int):
+    """A batched state of ``n`` rows shaped like ``state``'s, contents unset."""
+    return type(state)(**{f.name: np.empty((n,) + getattr(state, f.name).shape[1:],
+                                           getattr(state, f.name).dtype)
+                          for f in fields(state)})
+
+
+def _put(state, rows, part) -> None:
+    """Write ``part``'s rows into rows ``rows`` of ``state`` (in place)."""
+    for f in fields(state):
+        getattr(state, f.name)[rows] = getattr(part, f.name)
