@@ -121,6 +121,11 @@ def test_cell_order_sorts_by_cell(rng):
     key = [tuple(np.floor((x - p.min(0)) / 50.0).astype(int)) for x in p[perm]]
     assert key == sorted(key)
     assert np.array_equal(np.sort(perm), np.arange(500))
+    # points numbered in cell order take the search's no-copy path: same rows as the tree
+    q = p[perm]
+    for threads in (1, 3):
+        _same(neighbor_lists(q, q, 50.0, exclude_self=True, method="grid", threads=threads),
+              neighbor_lists(q, q, 50.0, exclude_self=True, method="kdtree"))
 
 
 @pytest.mark.parametrize("solver", ["gn", "magd"])

@@ -157,15 +157,16 @@ def grid_shape(q, a, qrun, arun, n_runs, radius):
     """Per-run lower corners and the cell counts ``(lo, gx, gy, gz, n_cells)``."""
     lo = np.full((n_runs, 3), np.inf)
     hi = np.full((n_runs, 3), -np.inf)
-    for p, run in ((q, qrun), (a, arun)):
+    for p, run in ((q, qrun), (a, arun)) if a is not q else ((q, qrun),):
         if not p.shape[0]:
             continue
         if n_runs > 1:
             np.minimum.at(lo, run, p)
             np.maximum.at(hi, run, p)
         else:
-            np.minimum(lo, p.min(0), out=lo)
-            np.maximum(hi, p.max(0), out=hi)
+            for k in range(3):      # a column at a time: ~7x faster than min(axis=0) on (n, 3)
+                lo[0, k] = min(lo[0, k], p[:, k].min())
+                hi[0, k] = max(hi[0, k], p[:, k].max())
     lo = np.where(np.isfinite(lo), lo, 0.0)
     hi = np.where(np.isfinite(hi), hi, 0.0)
     ext = np.max(hi - lo, axis=0)
@@ -275,6 +276,9 @@ def grid_pairs(q, a, radius: float, *, exclude_self: bool, qrun=None, arun=None,
     buf_dist = bufs[0][1] if len(parts) == 1 else np.concatenate([b[1] for b in bufs])
     offsets = np.zeros(Q + 1, np.int64)
     np.cumsum(counts, out=offsets[1:])
+    if np.array_equal(rowpos, offsets[:-1]):
+        # queries numbered in cell order (cell_order): the buffer already is the CSR
+        return offsets, buf_cols, buf_dist
     nnz = int(offsets[-1])
     cols = np.empty(nnz, np.int64)
     dist = np.empty(nnz)

@@ -121,7 +121,7 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     t0 = time.perf_counter()
     # the swarm renumbered by grid cell: neighbours near in space are near in memory
     perm = _grid.cell_order(pos, radius_m)
-    pos_c = pos[perm]
+    pos_c = np.take(pos, perm, axis=0)
     offsets, cols, dist = neighbor_lists(pos_c, pos_c, radius_m, exclude_self=True,
                                          threads=threads)
     t1 = time.perf_counter()
@@ -131,12 +131,14 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     ranges = measure_range(dist, rng, ranging_model, threads=threads)
     del dist
     if solver == "magd":
-        feats = np.concatenate([broadcast, sigma_p[:, None]], axis=1)[perm]  # p°, σ_p
+        feats = np.empty((n, 4))                          # p° and σ_p, in cell order
+        np.take(broadcast, perm, axis=0, out=feats[:, :3])
+        np.take(sigma_p, perm, out=feats[:, 3])
         if state is None:
             state = magd_init(n)
         new_state = _empty_like(state, n)
     else:
-        feats = broadcast[perm]
+        feats = np.take(broadcast, perm, axis=0)
     t_links = time.perf_counter() - t1
     t_solve = 0.0
     pos_out = np.empty((n, 3))
