@@ -45,12 +45,13 @@ def _solve3_sym(s00, s01, s02, s11, s12, s22, b0, b1, b2):
 
 
 @njit(cache=True, inline="always")
-def _ls_start(a, d, w, i):
-    """Weighted LS of Sec. V-A in the weighted-centroid frame (two passes over anchors).
+def _ls_sums(a, d, w, weighted, i):
+    """Centroid, scatter matrix and right-hand side of the LS of Sec. V-A (two passes).
 
-    # Sec. V-A: u = (Aᵀ W A)⁻¹ Aᵀ W b with rows [−2 q_n, 1], b_n = d°_n² − ‖q_n‖²;
-    # with Σ w_n q_n = 0 the position part decouples: r = −½ S⁻¹ Σ w_n q_n b_n.
-    Returns the centroid c, the position p = c + r and the weight sum.
+    Sec. V-A: u = (Aᵀ W A)⁻¹ Aᵀ W b with rows [−2 q_n, 1], b_n = d°_n² − ‖q_n‖²; in the
+    (weighted) centroid frame, Σ w_n q_n = 0, the position part decouples:
+    r = −½ S⁻¹ Σ w_n q_n b_n with S = Σ w_n q_n q_nᵀ. ``weighted`` False: all weights 1,
+    ``w`` not read. Returns c, the six entries of S, the three of Σ w_n q_n b_n and Σ w_n.
     """
     N = d.shape[1]
     ws = 0.0
@@ -58,7 +59,7 @@ def _ls_start(a, d, w, i):
     cy = 0.0
     cz = 0.0
     for n in range(N):
-        wn = w[i, n]
+        wn = w[i, n] if weighted else 1.0
         ws += wn
         cx += wn * a[i, n, 0]
         cy += wn * a[i, n, 1]
@@ -76,7 +77,7 @@ def _ls_start(a, d, w, i):
     g1 = 0.0
     g2 = 0.0
     for n in range(N):
-        wn = w[i, n]
+        wn = w[i, n] if weighted else 1.0
         qx = a[i, n, 0] - cx
         qy = a[i, n, 1] - cy
         qz = a[i, n, 2] - cz
@@ -90,6 +91,14 @@ def _ls_start(a, d, w, i):
         g0 += qx * bn
         g1 += qy * bn
         g2 += qz * bn
+    return cx, cy, cz, s00, s01, s02, s11, s12, s22, g0, g1, g2, ws
+
+
+@njit(cache=True, inline="always")
+def _ls_start(a, d, w, weighted, i):
+    """The LS position p = c + r of :func:`_ls_sums`: returns c, p and the weight sum."""
+    cx, cy, cz, s00, s01, s02, s11, s12, s22, g0, g1, g2, ws = _ls_sums(a, d, w, weighted,
+                                                                         i)
     x0, x1, x2 = _solve3_sym(s00, s01, s02, s11, s12, s22, g0, g1, g2)
     return cx, cy, cz, cx - 0.5 * x0, cy - 0.5 * x1, cz - 0.5 * x2, ws
 
@@ -101,7 +110,7 @@ def _ls_start(a, d, w, i):
 def ls_fused(a, d, w, pos):
     """Closed-form weighted LS (Sec. V-A) for every trial; ``w`` (B, N) link weights."""
     for i in range(d.shape[0]):
-        _, _, _, px, py, pz, _ = _ls_start(a, d, w, i)
+        _, _, _, px, py, pz, _ = _ls_start(a, d, w, True, i)
         pos[i, 0] = px
         pos[i, 1] = py
         pos[i, 2] = pz
@@ -149,7 +158,7 @@ def gn_fused_parallel(a, d, w, n_iter, pos):
 def _gn_trial(a, d, w, n_iter, pos, i):
     """One trial of :func:`gn_fused` (inlined into the serial and the parallel loop)."""
     N = d.shape[1]
-    _, _, _, px, py, pz, _ = _ls_start1(a, d, i)
+    _, _, _, px, py, pz, _ = _ls_start(a, d, w, False, i)   # unweighted LS start
     for _k in range(n_iter):
         h00 = 0.0
         h01 = 0.0
@@ -186,47 +195,6 @@ def _gn_trial(a, d, w, n_iter, pos, i):
     pos[i, 2] = pz
 
 
-@njit(cache=True, inline="always")
-def _ls_start1(a, d, i):
-    """Unweighted LS start (all weights 1) without touching a weight array."""
-    N = d.shape[1]
-    cx = 0.0
-    cy = 0.0
-    cz = 0.0
-    for n in range(N):
-        cx += a[i, n, 0]
-        cy += a[i, n, 1]
-        cz += a[i, n, 2]
-    cx /= N
-    cy /= N
-    cz /= N
-    s00 = 0.0
-    s01 = 0.0
-    s02 = 0.0
-    s11 = 0.0
-    s12 = 0.0
-    s22 = 0.0
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    for n in range(N):
-        qx = a[i, n, 0] - cx
-        qy = a[i, n, 1] - cy
-        qz = a[i, n, 2] - cz
-        bn = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
-        s00 += qx * qx
-        s01 += qx * qy
-        s02 += qx * qz
-        s11 += qy * qy
-        s12 += qy * qz
-        s22 += qz * qz
-        g0 += qx * bn
-        g1 += qy * bn
-        g2 += qz * bn
-    x0, x1, x2 = _solve3_sym(s00, s01, s02, s11, s12, s22, g0, g1, g2)
-    return cx, cy, cz, cx - 0.5 * x0, cy - 0.5 * x1, cz - 0.5 * x2, float(N)
-
-
 def gn_numpy(a, d, w, n_iter):
     """NumPy reference of :func:`gn_fused` (``np.linalg.solve`` on H δ = g)."""
     p = ls_numpy(a, d, np.ones_like(d))
@@ -257,25 +225,7 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
     yv = np.empty(N)
     thr = 1.0 / rho
     for i in range(B):
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        for n in range(N):
-            cx += a[i, n, 0]
-            cy += a[i, n, 1]
-            cz += a[i, n, 2]
-        cx /= N
-        cy /= N
-        cz /= N
-        s00 = 0.0
-        s01 = 0.0
-        s02 = 0.0
-        s11 = 0.0
-        s12 = 0.0
-        s22 = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
+        cx, cy, cz, s00, s01, s02, s11, s12, s22, g0, g1, g2, _ = _ls_sums(a, d, d, False, i)
         sv = 0.0
         b2 = 0.0
         for n in range(N):
@@ -287,15 +237,6 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
             wv[n] = 0.0
             yv[n] = 0.0
             b2 += bn * bn
-            s00 += qx * qx
-            s01 += qx * qy
-            s02 += qx * qz
-            s11 += qy * qy
-            s12 += qy * qz
-            s22 += qz * qz
-            g0 += qx * bn
-            g1 += qy * bn
-            g2 += qz * bn
             sv += bn
         rx = 0.0
         ry = 0.0
