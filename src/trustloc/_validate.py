@@ -101,3 +101,26 @@ def check_choice(value, choices, func: str, name: str, cls: type = InputError):
     if value not in choices:
         raise bad_param(func, name, f"one of {sorted(choices)}", value, cls)
     return value
+
+
+def check_type(value, cls, func: str, name: str, what: str | None = None):
+    """Check ``value`` is an instance of ``cls`` (a class or a tuple of classes).
+
+    The error names the parameter, ``what`` was expected (default "a <class name>") and the
+    type that came.
+    """
+    if not isinstance(value, cls):
+        if what is None:
+            what = " or ".join(_class_name(c) for c in (cls if isinstance(cls, tuple)
+                                                        else (cls,)))
+        raise bad_param(func, name, what, type(value).__name__)
+    return value
+
+
+def _class_name(cls) -> str:
+    """"a Name" for a trustloc or builtin class, "a pkg.mod.Name" (public path) otherwise."""
+    # the public module path: numpy.random._generator -> numpy.random
+    mod = ".".join(m for m in getattr(cls, "__module__", "").split(".")
+                   if not m.startswith("_"))
+    own = mod.startswith("trustloc") or mod in ("builtins", "")
+    return f"a {cls.__qualname__}" if own else f"a {mod}.{cls.__qualname__}"

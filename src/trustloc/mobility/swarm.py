@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import as_float_array, check_choice, check_positive
+from .._validate import as_float_array, check_choice, check_positive, check_type
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from .trajectories import Trajectory
@@ -45,9 +45,7 @@ __all__ = [
 
 
 def _check_rng(rng, func: str) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise bad_param(func, "rng", "a numpy.random.Generator", type(rng).__name__)
-    return rng
+    return check_type(rng, np.random.Generator, func, "rng")
 
 
 def _check_dt(dt_s, func: str) -> float:
@@ -912,8 +910,7 @@ def place_trajectory(traj: Trajectory, box_m=(300.0, 300.0, 10.0), *,
         Starting at ``t_s = 0``.
     """
     func = "place_trajectory"
-    if not isinstance(traj, Trajectory):
-        raise bad_param(func, "traj", "a Trajectory", type(traj).__name__)
+    check_type(traj, Trajectory, func, "traj")
     box = as_float_array(box_m, func, "box_m", last=3).reshape(3)
     at = 0.5 * box if at_m is None else as_float_array(at_m, func, "at_m", last=3).reshape(3)
     tr = traj.transformed(yaw_rad=yaw_rad, rotate_about="centre").centered(at, start_time_s=0.0)
@@ -1001,8 +998,7 @@ class TrajectoryTarget:
         TrajectoryTarget
         """
         func = "TrajectoryTarget.create"
-        if not isinstance(traj, Trajectory):
-            raise bad_param(func, "traj", "a Trajectory", type(traj).__name__)
+        check_type(traj, Trajectory, func, "traj")
         B = _check_batch(batch, func)
         if (random_yaw or random_position or random_start):
             _check_rng(rng, func)
