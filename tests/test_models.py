@@ -60,6 +60,25 @@ def test_measure_range_equals_rssi_then_inversion():
     assert rm.measure_range(0.0, np.random.default_rng(0)) == 0.0
 
 
+@pytest.mark.parametrize("shape", [(), (7,), (3, 50_000)])
+def test_measure_range_blocks_on_threads_equal_the_plain_expression(shape):
+    """In-place, blocked, threaded arithmetic: the plain draws and formula, bit for bit."""
+    m = rm.RangingModel()
+    d = np.random.default_rng(1).uniform(0.0, 80.0, shape)
+    rng = np.random.default_rng(5)
+    sig = rng.uniform(m.sigma_r_min_db, m.sigma_r_max_db, size=shape)
+    plain = d * np.exp(-m.kappa * (sig * rng.standard_normal(shape)))
+    for threads in (1, 3):
+        got = rm.measure_range(d, np.random.default_rng(5), m, threads=threads)
+        np.testing.assert_array_equal(got, plain)
+        assert np.shape(got) == shape
+    # σ_r given (broadcast): the same noise draws, no σ_r draw
+    rng = np.random.default_rng(6)
+    plain = d * np.exp(-m.kappa * (1.25 * rng.standard_normal(shape)))
+    got = rm.measure_range(d, np.random.default_rng(6), m, sigma_r_db=1.25, threads=2)
+    np.testing.assert_array_equal(got, plain)
+
+
 def test_sigma_r_redrawn_per_link(rng):
     s = rm.sample_sigma_r((20000,), rng)
     assert s.min() >= 0.5 and s.max() <= 2.0
