@@ -11,6 +11,24 @@ from ..detectors.robust import HuberDetector, RAIMDetector, RANSACDetector
 from ..detectors.rp import RPParams
 from ..detectors.tad import TADParams
 from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
+from ..models.position import PositionErrorModel
+from ..models.ranging import RangingModel
+
+
+@dataclass(frozen=True)
+class RangingConfig(Config):
+    """An experiment's RSSI ranging model (``eq:pathloss``, ``tab:pathpara``)."""
+
+    ranging: RangingModel = param(default_factory=RangingModel,
+                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
+
+
+@dataclass(frozen=True)
+class LinkModelsConfig(RangingConfig):
+    """The error models of a link: RSSI ranging and the broadcast position error."""
+
+    position: PositionErrorModel = param(default_factory=PositionErrorModel,
+                                         doc="broadcast position error (tab:setup1)")
 
 
 @dataclass(frozen=True)

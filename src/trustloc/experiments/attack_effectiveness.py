@@ -35,7 +35,7 @@ from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
 from ..sim.security import SecurityScenario
 from ._configs import DetectorsConfig
-from .base import Experiment, Row
+from .base import Row, SecurityStudy, run_blocks
 from .registry import register
 
 #: run-time budget readings shared by the attack-analysis experiments
@@ -227,23 +227,16 @@ def curve_summary(rows, mode, detector):
 
 
 @register
-class AttackEffectiveness(Experiment):
+class AttackEffectiveness(SecurityStudy, id="attack-effectiveness",
+                          paper_label="fig:attkeffi (fig:biaspara, fig:mani_para)",
+                          title="Attack effectiveness E and E_d against the attack parameter, "
+                                "with/without TAD",
+                          config_class=EffectivenessConfig,
+                          grid=("bias_grid_m", "manipulation_grid_m2"), quick={"n_runs": 16}):
     """E (no detection) and E_d (TAD) against the attack parameter, bias and manipulation."""
 
-    id = "attack-effectiveness"
-    paper_label = "fig:attkeffi (fig:biaspara, fig:mani_para)"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "Attack effectiveness E and E_d against the attack parameter, with/without TAD"
-
-    config_class = EffectivenessConfig
-    grid = ("bias_grid_m", "manipulation_grid_m2")
-    quick = {"n_runs": 16}
-
     def cells(self, config) -> list[dict]:
-        c = config
-        n = c.n_runs
-        blocks = [min(c.block_runs, n - s) for s in range(0, n, c.block_runs)]
+        blocks = run_blocks(config.n_runs, config.block_runs)
         return [{"mode": mode, "block": b, "n_runs": nb}
                 for mode in ("bias", "manipulation") for b, nb in enumerate(blocks)]
 

@@ -22,6 +22,10 @@ Rules for implementers
   (cell, rng, config).
 * ``summarize(rows, config)`` returns the JSON-serialisable key numbers (``summary.json``).
 * ``plot`` writes figures into ``out_dir`` and returns their paths (Agg backend).
+
+The class attributes (``id``, ``paper_label``, ``title``, ``config_class``, ``grid``,
+``quick``, ``data_needs``, ``hidden``) may be set in the class body or, once, as class
+keywords: ``class MyStudy(Experiment, id="my-study", title=..., config_class=MyConfig)``.
 """
 
 from __future__ import annotations
@@ -34,6 +38,30 @@ from ..config.tree import in_files
 from ..errors import ConfigError
 
 Row = dict[str, Any]
+
+#: the class attributes an experiment may also declare as class keywords
+METADATA = ("id", "paper_label", "title", "config_class", "grid", "quick", "data_needs",
+            "hidden")
+#: ``data_needs`` of the studies driven by a recorded flight: the EuRoC flight when found
+#: (:mod:`trustloc.data`), else synthetic target motion
+EUROC_FLIGHT = ("euroc_flight",)
+
+
+def run_blocks(n: int, per_block: int) -> list[int]:
+    """Sizes of the consecutive blocks of at most ``per_block`` that make up ``n`` runs."""
+    return [min(per_block, n - s) for s in range(0, n, per_block)]
+
+
+def block_cells(n_blocks: int, **axes) -> list[dict]:
+    """One cell per combination of the ``axes`` values (the first axis slowest) and block.
+
+    ``block_cells(2, p_a=(0.1, 0.2))`` is ``[{"p_a": 0.1, "block": 0}, {"p_a": 0.1,
+    "block": 1}, {"p_a": 0.2, "block": 0}, {"p_a": 0.2, "block": 1}]``.
+    """
+    cells = [{}]
+    for name, values in axes.items():
+        cells = [{**c, name: v} for c in cells for v in values]
+    return [{**c, "block": b} for c in cells for b in range(n_blocks)]
 
 
 class Experiment:
@@ -60,6 +88,15 @@ class Experiment:
     #: scenario): left out of ``trustloc list``, ``reproduce`` and the report, but
     #: ``trustloc run ID`` / ``config show ID`` and :func:`~trustloc.experiments.get` find it
     hidden: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **metadata):
+        super().__init_subclass__()
+        unknown = sorted(set(metadata) - set(METADATA))
+        if unknown:
+            raise TypeError(f"{cls.__name__}: unknown experiment class keywords {unknown}; "
+                            f"they must be among {list(METADATA)}.")
+        for name, value in metadata.items():
+            setattr(cls, name, value)
 
     def default_config(self) -> Config:
         """The experiment's base configuration (the paper's settings)."""
@@ -111,3 +148,10 @@ class Experiment:
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
         """Write the figure(s) as PNG into ``out_dir``; return their paths."""
         return []
+
+
+class SecurityStudy(Experiment):
+    """Base class of the studies of the security simulation (:mod:`trustloc.sim.security`),
+    whose target follows the recorded EuRoC flight when it is found."""
+
+    data_needs = EUROC_FLIGHT

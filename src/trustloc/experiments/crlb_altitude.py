@@ -53,16 +53,13 @@ class CrlbAltitudeConfig(Config):
 
 
 @register
-class CrlbAltitude(Experiment):
+class CrlbAltitude(Experiment, id="crlb-altitude",
+                   paper_label="fig:CRLB2subfigures (fig:crlbnoscale, fig:crlbscale)",
+                   title="CRLB in non-uniform altitude spread: unscaled and scaled vs "
+                         "spherical benchmark",
+                   config_class=CrlbAltitudeConfig, grid=("r_z_m", "n_anchors"),
+                   quick={"n_rep": 20}):
     """CRLB vs R_z and N, unscaled and scaled, against the spherical benchmark."""
-
-    id = "crlb-altitude"
-    paper_label = "fig:CRLB2subfigures (fig:crlbnoscale, fig:crlbscale)"
-    title = "CRLB in non-uniform altitude spread: unscaled and scaled vs spherical benchmark"
-
-    config_class = CrlbAltitudeConfig
-    grid = ("r_z_m", "n_anchors")
-    quick = {"n_rep": 20}
 
     def cells(self, config) -> list[dict]:
         cells = [{"kind": "cap", "r_z_m": float(rz)} for rz in config.r_z_m]

@@ -40,7 +40,7 @@ from ..attacks import SEC_VI_C, AttackConfig
 from ..config import Config, param
 from ..sim.security import SecurityScenario
 from .attack_effectiveness import DEFAULT_DURATION_S, attack_config, malicious_count
-from .base import Experiment, Row
+from .base import Row, SecurityStudy, run_blocks
 from .registry import register
 
 MODES = ("jamming", "bias", "manipulation")
@@ -166,25 +166,18 @@ def _sim_geometry_bounds(cfg, world, scn, p_a, steps):
 
 
 @register
-class CrlbAttacks(Experiment):
+class CrlbAttacks(SecurityStudy, id="crlb-attacks",
+                  paper_label="fig:CRLB4mode (fig:crlb_eva, fig:bias_eva, fig:mani_eva, "
+                              "fig:jam_eva)",
+                  title="CRLB under attack (CRLB-1, CRLB-2) and simulated attack effectiveness",
+                  config_class=CrlbAttackConfig, grid=("p_a_bound", "p_a_sim"),
+                  quick={"n_geometries": 400, "n_runs": 3}):
     """CRLB-1/2 of the three attack modes and the simulated effectiveness of two strategies."""
 
-    id = "crlb-attacks"
-    paper_label = "fig:CRLB4mode (fig:crlb_eva, fig:bias_eva, fig:mani_eva, fig:jam_eva)"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "CRLB under attack (CRLB-1, CRLB-2) and simulated attack effectiveness"
-
-    config_class = CrlbAttackConfig
-    grid = ("p_a_bound", "p_a_sim")
-    quick = {"n_geometries": 400, "n_runs": 3}
-
     def cells(self, config) -> list[dict]:
-        c = config
-        cells = [{"kind": "bound", "n_geometries": c.n_geometries}]
-        n = c.n_runs
-        blocks = [min(c.block_runs, n - s) for s in range(0, n, c.block_runs)]
-        cells += [{"kind": "sim", "block": b, "n_runs": nb} for b, nb in enumerate(blocks)]
+        cells = [{"kind": "bound", "n_geometries": config.n_geometries}]
+        cells += [{"kind": "sim", "block": b, "n_runs": nb}
+                  for b, nb in enumerate(run_blocks(config.n_runs, config.block_runs))]
         return cells
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:

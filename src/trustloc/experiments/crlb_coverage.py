@@ -16,11 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from ..bounds import crlb, crlb_paper_closed_form, crlb_tight
-from ..config import Config, param
+from ..config import param
 from ..geometry import sample_sphere
 from ..models.combined import link_stats, sigma_m_vs_coverage
-from ..models.position import PositionErrorModel
-from ..models.ranging import RangingModel
+from ._configs import LinkModelsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -29,13 +28,9 @@ N_ANCHORS = np.arange(5, 41)
 
 
 @dataclass(frozen=True)
-class CrlbCoverageConfig(Config):
+class CrlbCoverageConfig(LinkModelsConfig):
     """Settings of ``crlb-coverage``."""
 
-    ranging: RangingModel = param(default_factory=RangingModel,
-                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
-    position: PositionErrorModel = param(default_factory=PositionErrorModel,
-                                         doc="broadcast position error (tab:setup1)")
     coverages_m: tuple[float, ...] = param(tuple(float(c) for c in COVERAGES_M), gt=0.0,
                                            unit="m", doc="coverages R of fig:CRLB3d")
     n_anchors: tuple[int, ...] = param(tuple(int(n) for n in N_ANCHORS), ge=4,
@@ -44,16 +39,12 @@ class CrlbCoverageConfig(Config):
 
 
 @register
-class CrlbCoverage(Experiment):
+class CrlbCoverage(Experiment, id="crlb-coverage", paper_label="fig:CRLB3d",
+                   title="CRLB against coverage and number of anchor UAVs, with 6σ²/N and "
+                         "9σ²/N",
+                   config_class=CrlbCoverageConfig, grid=("coverages_m", "n_anchors"),
+                   quick={"n_rep": 20}):
     """CRLB over (coverage, N); one cell per coverage holding all N and repetitions."""
-
-    id = "crlb-coverage"
-    paper_label = "fig:CRLB3d"
-    title = "CRLB against coverage and number of anchor UAVs, with 6σ²/N and 9σ²/N"
-
-    config_class = CrlbCoverageConfig
-    grid = ("coverages_m", "n_anchors")
-    quick = {"n_rep": 20}
 
     def cells(self, config) -> list[dict]:
         return [{"coverage_m": float(c)} for c in config.coverages_m]

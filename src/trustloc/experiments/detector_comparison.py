@@ -28,7 +28,7 @@ from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..sim.security import NOISE_SCENARIOS, PERFORM_AD_ROWS, SecurityScenario
 from ._configs import DetectorsConfig
-from .base import Experiment, Row
+from .base import Row, SecurityStudy
 from .registry import register
 
 #: the paper's columns (tab:performAD), then the robust baselines
@@ -76,21 +76,19 @@ class DetectorComparisonConfig(Config):
 
 
 @register
-class DetectorComparison(Experiment):
-    """tab:performAD / fig:taddemo: mean error of each detector under each attack."""
+class DetectorComparison(SecurityStudy, id="detector-comparison",
+                         paper_label="tab:performAD, fig:taddemo",
+                         title="Anomaly detectors against coordinated/random manipulation and "
+                               "bias attacks",
+                         config_class=DetectorComparisonConfig,
+                         grid=("attack_rows", "detectors", "noise_scenarios"),
+                         quick={"runs": 2, "blocks": 1, "detectors": PAPER_DETECTORS,
+                                "noise_scenarios": ("paper",)}):
+    """tab:performAD / fig:taddemo: mean error of each detector under each attack.
 
-    id = "detector-comparison"
-    paper_label = "tab:performAD, fig:taddemo"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "Anomaly detectors against coordinated/random manipulation and bias attacks"
-
-    #: full: 4 blocks x 16 runs = 64 runs (the DOC baselines dominate the cost); the
-    #: quick run keeps the paper's columns (the robust ones are slower)
-    config_class = DetectorComparisonConfig
-    grid = ("attack_rows", "detectors", "noise_scenarios")
-    quick = {"runs": 2, "blocks": 1, "detectors": PAPER_DETECTORS,
-             "noise_scenarios": ("paper",)}
+    Full: 4 blocks x 16 runs = 64 runs (the DOC baselines dominate the cost); the quick run
+    keeps the paper's columns (the robust ones are slower).
+    """
 
     def cells(self, config) -> list[dict]:
         from ..detectors.registry import available_detectors, detector_names

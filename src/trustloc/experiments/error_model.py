@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, param
+from ..config import param
 from ..models.combined import (
     fit_uniform_sigma_binned,
     fit_uniform_sigma_moments,
@@ -32,8 +32,7 @@ from ..models.combined import (
     uniform_sigma_bin_probabilities,
     uniform_sigma_gaussian_pdf,
 )
-from ..models.position import PositionErrorModel
-from ..models.ranging import RangingModel
+from ._configs import LinkModelsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -43,13 +42,9 @@ EDGES_M = np.linspace(-25.0, 25.0, 101)
 
 
 @dataclass(frozen=True)
-class ErrorModelConfig(Config):
+class ErrorModelConfig(LinkModelsConfig):
     """Settings of ``error-model``."""
 
-    ranging: RangingModel = param(default_factory=RangingModel,
-                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
-    position: PositionErrorModel = param(default_factory=PositionErrorModel,
-                                         doc="broadcast position error (tab:setup1)")
     distance_law: str = param("ball", choices=("ball", "uniform"),
                               doc="law of link distances within the coverage")
     d_max_m: float = param(D_MAX_M, gt=0.0, unit="m",
@@ -76,16 +71,12 @@ def _central_moments(s1, s2, s3, s4, n):
 
 
 @register
-class ErrorModel(Experiment):
+class ErrorModel(Experiment, id="error-model",
+                 paper_label="fig:errconvert (fig:FittedERRC, fig:FittedG, fig:coverteddist)",
+                 title="Error modelling: ranging-error PDF, ε^M PDF and σ_M over coverage",
+                 config_class=ErrorModelConfig, grid=("coverages_m",),
+                 quick={"pdf_blocks": 2, "pdf_samples": 20_000, "coverage_samples": 8_000}):
     """Pooled error PDFs at d_max = 50 m and σ_M against coverage."""
-
-    id = "error-model"
-    paper_label = "fig:errconvert (fig:FittedERRC, fig:FittedG, fig:coverteddist)"
-    title = "Error modelling: ranging-error PDF, ε^M PDF and σ_M over coverage"
-
-    config_class = ErrorModelConfig
-    grid = ("coverages_m",)
-    quick = {"pdf_blocks": 2, "pdf_samples": 20_000, "coverage_samples": 8_000}
 
     def cells(self, config) -> list[dict]:
         n = config.pdf_samples

@@ -107,19 +107,15 @@ def _methods(config: MAGDStepSizeConfig):
 
 
 @register
-class MAGDStepSize(Experiment):
-    """Fixed step sizes α0 = 0.1…2.9 against MAGD, synthetic and real target motion."""
+class MAGDStepSize(Experiment, id="magd-step-size", paper_label="tab:simuMAGD, fig:MAGDaccuracy",
+                   title="MAGD against fixed step sizes (tab:setup1 tracking scenario)",
+                   config_class=MAGDStepSizeConfig, grid=("drivers", "n_anchors", "alphas"),
+                   quick={"runs": 2, "blocks": 1}, data_needs=("uzhfpv_flight",)):
+    """Fixed step sizes α0 = 0.1…2.9 against MAGD, synthetic and real target motion.
 
-    id = "magd-step-size"
-    paper_label = "tab:simuMAGD, fig:MAGDaccuracy"
-    #: recorded data it uses when found (trustloc.data), else the synthetic driver only
-    data_needs = ("uzhfpv_flight",)
-    title = "MAGD against fixed step sizes (tab:setup1 tracking scenario)"
-
-    #: full: 4 blocks x 25 runs = 100 runs per n_a
-    config_class = MAGDStepSizeConfig
-    grid = ("drivers", "n_anchors", "alphas")
-    quick = {"runs": 2, "blocks": 1}
+    Full: 4 blocks x 25 runs = 100 runs per n_a. The recorded UZH-FPV flight drives the
+    ``real`` driver when it is found; else the synthetic driver runs alone.
+    """
 
     def cells(self, config) -> list[dict]:
         from ..sim.tracking import find_flight

@@ -44,7 +44,7 @@ from .attack_effectiveness import (
     attack_config,
     scenario_for,
 )
-from .base import Experiment, Row
+from .base import Row, SecurityStudy
 from .registry import register
 
 
@@ -246,18 +246,14 @@ def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
 
 
 @register
-class OptimalAttack(Experiment):
+class OptimalAttack(SecurityStudy, id="optimal-attack",
+                    paper_label="Sec. VI-D / VII (beyond the paper: optimal A_t under TAD; "
+                                "attack on RP)",
+                    title="Optimal attack parameter under TAD, and colluders lying to "
+                          "reputation propagation",
+                    config_class=OptimalAttackConfig, grid=("p_a_values", "rp_lying_uploaders"),
+                    quick={"n_runs": 4, "rp_runs": 1, "rp_steps": 25}):
     """Search of the attacker's optimal A_t under TAD; falsified reputations against RP."""
-
-    id = "optimal-attack"
-    paper_label = "Sec. VI-D / VII (beyond the paper: optimal A_t under TAD; attack on RP)"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "Optimal attack parameter under TAD, and colluders lying to reputation propagation"
-
-    config_class = OptimalAttackConfig
-    grid = ("p_a_values", "rp_lying_uploaders")
-    quick = {"n_runs": 4, "rp_runs": 1, "rp_steps": 25}
 
     def cells(self, config) -> list[dict]:
         c = config

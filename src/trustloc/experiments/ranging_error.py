@@ -14,24 +14,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, param
+from ..config import param
 from ..models.ranging import (
-    RangingModel,
     mean_rssi_dbm,
     range_error_moments,
     range_from_rssi,
     rssi_dbm,
 )
+from ._configs import RangingConfig
 from .base import Experiment, Row
 from .registry import register
 
 
 @dataclass(frozen=True)
-class RangingErrorConfig(Config):
+class RangingErrorConfig(RangingConfig):
     """Settings of ``ranging-error``."""
 
-    ranging: RangingModel = param(default_factory=RangingModel,
-                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
     distances_m: tuple[float, ...] = param(tuple(float(d) for d in range(1, 101)), gt=0.0,
                                            unit="m", doc="distances of the grid")
     n_rep: int = param(1000, ge=2, doc="draws per distance (the paper gives no count)")
@@ -39,15 +37,10 @@ class RangingErrorConfig(Config):
 
 
 @register
-class RangingError(Experiment):
+class RangingError(Experiment, id="ranging-error", paper_label="fig:RSSImean2, fig:RSSI100",
+                   title="Simulated RSSI and RSSI-range error over distance",
+                   config_class=RangingErrorConfig, grid=("distances_m",), quick={"n_rep": 200}):
     """RSSI and range error over distance; cells are blocks of the distance grid."""
-
-    id = "ranging-error"
-    paper_label = "fig:RSSImean2, fig:RSSI100"
-    title = "Simulated RSSI and RSSI-range error over distance"
-    config_class = RangingErrorConfig
-    grid = ("distances_m",)
-    quick = {"n_rep": 200}
 
     def cells(self, config) -> list[dict]:
         idx = np.array_split(np.arange(len(config.distances_m)), config.n_blocks)

@@ -63,16 +63,15 @@ class ReputationPropagationConfig(Config):
 
 
 @register
-class ReputationPropagation(Experiment):
+class ReputationPropagation(Experiment, id="reputation-propagation",
+                            paper_label="tab:performTP, fig:ERRinTP",
+                            title="Stalking attack: TAD, TAD + reputation propagation, "
+                                  "falsified reputations",
+                            config_class=ReputationPropagationConfig,
+                            grid=("shares", "noise_scenarios"),
+                            quick={"runs": 3, "blocks": 1, "shares": (PAPER_SHARE,),
+                                   "noise_scenarios": ("paper",)}):
     """tab:performTP / fig:ERRinTP: stalking bias attack, TAD with and without RP."""
-
-    id = "reputation-propagation"
-    paper_label = "tab:performTP, fig:ERRinTP"
-    title = "Stalking attack: TAD, TAD + reputation propagation, falsified reputations"
-
-    config_class = ReputationPropagationConfig
-    grid = ("shares", "noise_scenarios")
-    quick = {"runs": 3, "blocks": 1, "shares": (PAPER_SHARE,), "noise_scenarios": ("paper",)}
 
     def cells(self, config) -> list[dict]:
         cells = []

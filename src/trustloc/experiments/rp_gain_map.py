@@ -61,17 +61,15 @@ class RpGainMapConfig(Config):
 
 
 @register
-class RpGainMap(Experiment):
+class RpGainMap(Experiment, id="rp-gain-map",
+                paper_label="tab:performTP (beyond the paper: where RP helps)",
+                title="Gain of reputation propagation over TAD alone: a map over the open "
+                      "choices",
+                config_class=RpGainMapConfig,
+                grid=("malicious_shares", "cloud_delays", "exponents"),
+                quick={"runs": 2, "stalking.n_steps": 15, "malicious_shares": (0.3,),
+                       "cloud_delays": (1,), "exponents": (2.0,)}):
     """RP's gain over TAD across malicious share, reputation lie, cloud delay and F_p."""
-
-    id = "rp-gain-map"
-    paper_label = "tab:performTP (beyond the paper: where RP helps)"
-    title = "Gain of reputation propagation over TAD alone: a map over the open choices"
-
-    config_class = RpGainMapConfig
-    grid = ("malicious_shares", "cloud_delays", "exponents")
-    quick = {"runs": 2, "stalking.n_steps": 15, "malicious_shares": (0.3,),
-             "cloud_delays": (1,), "exponents": (2.0,)}
 
     def cells(self, config) -> list[dict]:
         return [{"malicious_share": float(s), "cloud_delay_steps": int(d),

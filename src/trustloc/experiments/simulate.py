@@ -44,10 +44,10 @@ from ..config import Config, param
 from ..config.tree import flatten
 from ..detectors.metrics import COUNT_FIELDS, ConfusionCounts
 from ..errors import ConfigError
-from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
+from ..estimators import GNParams
 from ..estimators.magd import GDTrackerParams
 from ..sim.security import SecurityScenario, StalkingScenario
-from ._configs import DetectorsConfig
+from ._configs import DetectorsConfig, EstimatorsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -176,16 +176,13 @@ TRACKER_TABLES = ("gd_fixed", "ls", "wls", "l1", "gd", "gn")
 
 
 @dataclass(frozen=True)
-class TrackerParamsConfig(Config):
-    """Parameters of the localisers other than MAGD (whose table is the world's ``magd``)."""
+class TrackerParamsConfig(EstimatorsConfig):
+    """Parameters of the localisers other than MAGD (whose table is the world's ``magd``):
+    the static estimators' tables and the fixed-step GD tracker's."""
 
+    gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton maximum likelihood")
     gd_fixed: GDTrackerParams = param(default_factory=GDTrackerParams,
                                       doc="fixed-step GD tracker (Sec. V-B)")
-    ls: LSParams = param(default_factory=LSParams, doc="linear least squares (Sec. V-A)")
-    wls: WLSParams = param(default_factory=WLSParams, doc="weighted least squares (Sec. V-A)")
-    l1: ADMMParams = param(default_factory=ADMMParams, doc="LN-1 by ADMM (Sec. V-A)")
-    gd: GDParams = param(default_factory=GDParams, doc="gradient descent (Sec. V-B)")
-    gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton maximum likelihood")
 
 
 @dataclass(frozen=True)

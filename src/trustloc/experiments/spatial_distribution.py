@@ -27,12 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Config, param, to_dict
+from ..config import param, to_dict
 from ..geometry import R_Z_READINGS
 from ..models.position import PositionErrorModel
-from ..models.ranging import RangingModel
 from ..types import Status
-from ._configs import EstimatorsConfig
+from ._configs import EstimatorsConfig, LinkModelsConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -41,7 +40,7 @@ LABELS = {"ls": "LS", "wls": "WLS", "l1": "LN-1 (ADMM)", "gd": "GD", "gn": "GN (
 
 
 @dataclass(frozen=True)
-class SpatialDistributionConfig(Config):
+class SpatialDistributionConfig(LinkModelsConfig):
     """Setting of Sec. V-B (fig:errorsp).
 
     Attributes
@@ -68,8 +67,6 @@ class SpatialDistributionConfig(Config):
                              doc="meaning of R_z in the spherical cap (trustloc.geometry)")
     methods: tuple[str, ...] = param(METHODS, item_choices=METHODS,
                                      doc="estimators compared")
-    ranging: RangingModel = param(default_factory=RangingModel,
-                                  doc="RSSI path-loss model (eq:pathloss, tab:pathpara)")
     position: PositionErrorModel = param(default_factory=PositionErrorModel,
                                          doc="broadcast position error")
     estimators: EstimatorsConfig = param(default_factory=EstimatorsConfig,
@@ -129,16 +126,13 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
 
 
 @register
-class SpatialDistribution(Experiment):
+class SpatialDistribution(Experiment, id="spatial-distribution", paper_label="fig:errorsp",
+                          title="Localization error over spatial distribution (altitude "
+                                "range R_z)",
+                          config_class=SpatialDistributionConfig,
+                          grid=("r_z_min_m", "r_z_max_m", "r_z_step_m"),
+                          quick={"repetitions": 25}):
     """fig:errorsp — LS, WLS, LN-1, GD (and GN) error against R_z, with (scaled) CRLB."""
-
-    id = "spatial-distribution"
-    paper_label = "fig:errorsp"
-    title = "Localization error over spatial distribution (altitude range R_z)"
-
-    config_class = SpatialDistributionConfig
-    grid = ("r_z_min_m", "r_z_max_m", "r_z_step_m")
-    quick = {"repetitions": 25}
 
     def cells(self, config) -> list[dict]:
         return [{"r_z_m": rz} for rz in config.r_z_values()]

@@ -24,11 +24,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..attacks import TAB_SETUP2, AttackConfig
-from ..config import Config, param
-from ..detectors.tad import TADParams
-from ..sim.security import SecurityScenario
-from .base import Experiment, Row
+from ..config import param
+from .base import Row, SecurityStudy, block_cells
 from .registry import register
+from .threshold_sweep import TadSweepConfig, tad_sweep_rows
 
 THRESHOLDS = tuple(round(0.80 + 0.02 * i, 2) for i in range(10))
 P_AS = (0.14, 0.28)
@@ -65,61 +64,39 @@ def sensitivity_attack_tags(attack_params=ATTACK_PARAMS) -> dict:
 
 
 @dataclass(frozen=True)
-class TADSensitivityConfig(Config):
+class TADSensitivityConfig(TadSweepConfig):
     """Settings of ``tad-sensitivity`` (``fig:sensi_test``)."""
 
-    scenario: SecurityScenario = param(default_factory=SecurityScenario,
-                                       doc="security scenario (tab:setup2; n_malicious set "
-                                           "from p_a)")
-    attack: AttackConfig = param(TAB_SETUP2, doc="attack parameters (tab:setup2)")
     p_a: tuple[float, ...] = param(P_AS, gt=0.0, le=1.0, doc="falsified-link rates p_a")
     attack_params: tuple[float, ...] = param(ATTACK_PARAMS, gt=0.0,
                                              doc="attack parameters A_t")
     bias_per_at: float = param(BIAS_PER_AT, gt=0.0, unit="m", reading=True,
                                doc="bias B̃ per axis per unit of A_t (A_t = 200, 800 "
                                    "cannot be metres in a 300 m map)")
-    tad: TADParams = param(default_factory=TADParams, doc="TAD (ε^t swept by 'thresholds')")
     thresholds: tuple[float, ...] = param(THRESHOLDS, ge=0.0, le=1.0,
                                           doc="thresholds ε^t swept")
-    runs: int = param(20, ge=1, doc="runs per block")
     blocks: int = param(2, ge=1, doc="blocks (cells) per p_a")
 
 
 @register
-class TADSensitivity(Experiment):
-    """fig:sensi_test: P_d and P_f of TAD vs ε^t for two p_a and two A_t."""
-
-    id = "tad-sensitivity"
-    paper_label = "fig:sensi_test"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "TAD detection and false-alarm rates against the confidence threshold"
-
-    config_class = TADSensitivityConfig
-    grid = ("p_a", "attack_params", "thresholds")
-    #: quick: the same curves, coarser
-    quick = {"runs": 1, "blocks": 1, "thresholds": THRESHOLDS[::2]}
+class TADSensitivity(SecurityStudy, id="tad-sensitivity", paper_label="fig:sensi_test",
+                     title="TAD detection and false-alarm rates against the confidence "
+                           "threshold",
+                     config_class=TADSensitivityConfig,
+                     grid=("p_a", "attack_params", "thresholds"),
+                     quick={"runs": 1, "blocks": 1, "thresholds": THRESHOLDS[::2]}):
+    """fig:sensi_test: P_d and P_f of TAD vs ε^t for two p_a and two A_t (quick: the same
+    curves, coarser)."""
 
     def cells(self, config) -> list[dict]:
-        return [{"p_a": p, "block": b} for p in config.p_a for b in range(config.blocks)]
+        return block_cells(config.blocks, p_a=config.p_a)
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..sim.security import security_rows, simulate_security
-        from .attack_effectiveness import malicious_count
-        from .threshold_sweep import tad_column_tags, tad_columns
-
-        rate = config.attack.rate
-        scn = replace(config.scenario, n_malicious=malicious_count(
-            float(cell["p_a"]), rate, config.scenario.n_anchors))
-        cols = tad_columns(config.thresholds, config.tad)
-        cols.pop("none")
-        attacks = sensitivity_attacks(rate, attack_params=config.attack_params,
+        attacks = sensitivity_attacks(config.attack.rate, attack_params=config.attack_params,
                                       bias_per_at=config.bias_per_at, base=config.attack)
-        res = simulate_security(scn, attacks, cols, int(config.runs), rng)
-        return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]),
-                             p_a=float(cell["p_a"]),
-                             attack_tags=sensitivity_attack_tags(config.attack_params),
-                             detector_tags=tad_column_tags(config.thresholds))
+        return tad_sweep_rows(config, cell["p_a"], attacks, cell["block"], rng,
+                              no_detection=False, p_a=float(cell["p_a"]),
+                              attack_tags=sensitivity_attack_tags(config.attack_params))
 
     def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means

@@ -22,7 +22,7 @@ from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.tad import TADParams
 from ..sim.security import SecurityScenario
-from .base import Experiment, Row
+from .base import Row, SecurityStudy, block_cells
 from .registry import register
 
 #: thresholds ε^t swept (the paper's figure spans about 0.8 … 0.99)
@@ -69,54 +69,70 @@ def tad_column_tags(thresholds=THRESHOLDS) -> dict:
 
 
 @dataclass(frozen=True)
-class ThresholdSweepConfig(Config):
-    """Settings of ``threshold-sweep`` (``fig:ERRinopt_ep``)."""
+class TadSweepConfig(Config):
+    """The settings the TAD threshold studies share (``threshold-sweep``,
+    ``tad-sensitivity``): the security world and attacks, TAD swept over ε^t, blocks of runs.
+    """
 
     scenario: SecurityScenario = param(default_factory=SecurityScenario,
                                        doc="security scenario (tab:setup2; n_malicious set "
                                            "from p_a)")
     attack: AttackConfig = param(TAB_SETUP2, doc="attack parameters (tab:setup2)")
-    p_a: float = param(P_A, gt=0.0, le=1.0, doc="falsified-link rate p_a")
-    manipulation_at: float = param(MANIPULATION_AT, gt=0.0, unit="m²",
-                                   doc="manipulation A_t = σ̃²_M")
-    bias_at: float = param(BIAS_AT, gt=0.0, unit="m", doc="bias A_t = B̃ per axis")
     tad: TADParams = param(default_factory=TADParams, doc="TAD (ε^t swept by 'thresholds')")
     thresholds: tuple[float, ...] = param(THRESHOLDS, ge=0.0, le=1.0,
                                           doc="thresholds ε^t swept")
     runs: int = param(20, ge=1, doc="runs per block")
     blocks: int = param(4, ge=1, doc="blocks (cells)")
 
-
-@register
-class ThresholdSweep(Experiment):
-    """fig:ERRinopt_ep: mean error vs ε^t under manipulation and bias, p_a = 0.14."""
-
-    id = "threshold-sweep"
-    paper_label = "fig:ERRinopt_ep"
-    #: recorded data it uses when found (trustloc.data), else synthetic target motion
-    data_needs = ("euroc_flight",)
-    title = "Localization error against TAD's confidence threshold"
-
-    config_class = ThresholdSweepConfig
-    grid = ("thresholds",)
-    #: quick: the same curve, coarser
-    quick = {"runs": 2, "blocks": 1, "thresholds": THRESHOLDS[::2]}
-
-    def cells(self, config) -> list[dict]:
-        return [{"block": b} for b in range(config.blocks)]
-
-    def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..sim.security import security_rows, simulate_security
+    def scenario_at(self, p_a: float) -> SecurityScenario:
+        """The scenario with the malicious count giving the falsified-link rate ``p_a``."""
         from .attack_effectiveness import malicious_count
 
-        rate = config.attack.rate
-        scn = replace(config.scenario, n_malicious=malicious_count(
-            config.p_a, rate, config.scenario.n_anchors))
-        attacks = sweep_attacks(rate, config.manipulation_at, config.bias_at, config.attack)
-        res = simulate_security(scn, attacks, tad_columns(config.thresholds, config.tad),
-                                int(config.runs), rng)
-        return security_rows(res, scn.dt_s, curves=False, block=int(cell["block"]),
-                             detector_tags=tad_column_tags(config.thresholds))
+        return replace(self.scenario, n_malicious=malicious_count(
+            float(p_a), self.attack.rate, self.scenario.n_anchors))
+
+
+def tad_sweep_rows(config: TadSweepConfig, p_a: float, attacks: dict, block: int, rng, /, *,
+                   no_detection: bool = True, **tags) -> list[Row]:
+    """Mean rows of ``attacks`` x TAD at every ε^t of ``config`` (and, with
+    ``no_detection``, no detector) on the scenario of ``p_a``, all on one world; ``tags``
+    are columns of every row (and :func:`~trustloc.sim.security.security_rows`' options)."""
+    from ..sim.security import security_rows, simulate_security
+
+    scn = config.scenario_at(p_a)
+    cols = tad_columns(config.thresholds, config.tad)
+    if not no_detection:
+        cols.pop("none")
+    res = simulate_security(scn, attacks, cols, int(config.runs), rng)
+    return security_rows(res, scn.dt_s, curves=False, block=int(block), **tags,
+                         detector_tags=tad_column_tags(config.thresholds))
+
+
+@dataclass(frozen=True)
+class ThresholdSweepConfig(TadSweepConfig):
+    """Settings of ``threshold-sweep`` (``fig:ERRinopt_ep``)."""
+
+    p_a: float = param(P_A, gt=0.0, le=1.0, doc="falsified-link rate p_a")
+    manipulation_at: float = param(MANIPULATION_AT, gt=0.0, unit="m²",
+                                   doc="manipulation A_t = σ̃²_M")
+    bias_at: float = param(BIAS_AT, gt=0.0, unit="m", doc="bias A_t = B̃ per axis")
+
+
+@register
+class ThresholdSweep(SecurityStudy, id="threshold-sweep", paper_label="fig:ERRinopt_ep",
+                     title="Localization error against TAD's confidence threshold",
+                     config_class=ThresholdSweepConfig, grid=("thresholds",),
+                     quick={"runs": 2, "blocks": 1, "thresholds": THRESHOLDS[::2]}):
+    """fig:ERRinopt_ep: mean error vs ε^t under manipulation and bias, p_a = 0.14 (quick:
+    the same curve, coarser)."""
+
+    def cells(self, config) -> list[dict]:
+        return block_cells(config.blocks)
+
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
+        attacks = sweep_attacks(config.attack.rate, config.manipulation_at, config.bias_at,
+                                config.attack)
+        return tad_sweep_rows(config, config.p_a, attacks, cell["block"], rng)
 
     def summarize(self, rows: list[Row], config) -> dict:
         from ..sim.security import reduce_means
