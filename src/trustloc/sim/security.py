@@ -50,7 +50,6 @@ from ..attacks import (
     parse_mode_strategy,
 )
 from ..config import Config, param
-from ..data import find
 from ..detectors.base import Detector
 from ..detectors.metrics import ConfusionCounts, detection_counts
 from ..detectors.rp import ReputationCloud, RPParams, TadRpDetector
@@ -70,10 +69,10 @@ from ..mobility.trajectories import load_trajectory
 from ..models.combined import default_table
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel, sample_sigma_r
+from .tracking import _data_file
 
 TARGET_MOTIONS = ("trajectory", "synthetic")
 TRAJECTORY_ENV = "TRUSTLOC_TRAJECTORY"
-_TRAJ_NAME = "euroc_V1_02_medium_gt_200hz.csv"
 
 
 @dataclass(frozen=True)
@@ -281,8 +280,7 @@ def default_trajectory_path() -> Path | None:
 
     ``$TRUSTLOC_TRAJECTORY`` (a file) is a deprecated alias, honoured with a warning.
     """
-    p = find("euroc_flight")
-    return p if p is not None and p.is_file() else None
+    return _data_file("euroc_flight")
 
 
 @lru_cache(maxsize=4)

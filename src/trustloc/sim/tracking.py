@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import check_type
 from ..config import Config, param
 from ..data import find
 from ..errors import ConfigError, InputError, bad_param
@@ -185,7 +186,13 @@ def find_flight() -> Path | None:
 
     ``$TRUSTLOC_FLIGHT`` (a file) is a deprecated alias, honoured with a warning.
     """
-    p = find("uzhfpv_flight")
+    return _data_file("uzhfpv_flight")
+
+
+def _data_file(name: str) -> Path | None:
+    """The file of the data set ``name`` found by the data search (:mod:`trustloc.data`),
+    or None (also where the search finds something that is not a file)."""
+    p = find(name)
     return p if p is not None and p.is_file() else None
 
 
@@ -232,10 +239,8 @@ def make_frames(scenario: TrackingScenario, n_anchors, rng: np.random.Generator,
     TrackingFrames
     """
     func = "make_frames"
-    if not isinstance(scenario, TrackingScenario):
-        raise bad_param(func, "scenario", "a TrackingScenario", type(scenario).__name__)
-    if not isinstance(rng, np.random.Generator):
-        raise bad_param(func, "rng", "a numpy.random.Generator", type(rng).__name__)
+    check_type(scenario, TrackingScenario, func, "scenario")
+    check_type(rng, np.random.Generator, func, "rng")
     n_a = _n_anchor_array(n_anchors, func)
     B, N, T, dt = n_a.size, int(n_a.max()), scenario.n_steps, scenario.dt_s
     t_s = dt * np.arange(T)
@@ -280,8 +285,7 @@ def run_tracking(frames: TrackingFrames, localizer) -> TrackingResult:
     -------
     TrackingResult
     """
-    if not isinstance(frames, TrackingFrames):
-        raise bad_param("run_tracking", "frames", "a TrackingFrames", type(frames).__name__)
+    check_type(frames, TrackingFrames, "run_tracking", "frames")
     if not hasattr(localizer, "update"):
         raise bad_param("run_tracking", "localizer", "a Localizer", type(localizer).__name__)
     localizer.reset()
