@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import as_float_array, as_mask, check_choice, check_positive
+from ._validate import as_float_array, as_mask, check_choice, check_positive, check_type
 from .attacks import MODES, SEC_VI_C, AttackConfig
 from .errors import InputError, bad_param
 
@@ -369,9 +369,7 @@ def falsified_sigma_m(mode: str, sigma_m, params: AttackConfig = SEC_VI_C, *,
 
 
 def _check_attack_params(func, params):
-    if not isinstance(params, AttackConfig):
-        raise bad_param(func, "params", "an AttackConfig (trustloc.attacks)",
-                        type(params).__name__)
+    check_type(params, AttackConfig, func, "params", "an AttackConfig (trustloc.attacks)")
 
 
 def _p_a(func, p_a, batch=None):

@@ -51,6 +51,7 @@ from typing import ClassVar
 import numpy as np
 from scipy import special, stats
 
+from .._validate import check_type
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..estimators.fit import BACKTRACK as _BACKTRACK
@@ -96,8 +97,7 @@ def prepare_links(links: Links, ctx: DetectionContext, func: str, sigma_floor_m:
     sigma_m : (B, N) per-link spread ``max(σ^f, sigma_floor_m)`` (1 in empty slots)
     mask : (B, N) bool
     """
-    if not isinstance(links, Links):
-        raise bad_param(func, "links", "a trustloc.types.Links", type(links).__name__)
+    check_type(links, Links, func, "links", "a trustloc.types.Links")
     mask = np.asarray(links.mask, dtype=bool)
     shape = mask.shape
     arrs = []

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._validate import check_type
 from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..models.ranging import RangingModel
@@ -210,11 +211,9 @@ def screen_log(log, receivers: dict, ranging: RangingModel | None = None, *,
 
     func = "screen_log"
     ranging = demo_ranging() if ranging is None else ranging
-    if not isinstance(ranging, RangingModel):
-        raise bad_param(func, "ranging", "a RangingModel", type(ranging).__name__)
+    check_type(ranging, RangingModel, func, "ranging")
     tad = TADParams() if tad is None else tad
-    if not isinstance(tad, TADParams):
-        raise bad_param(func, "tad", "a TADParams", type(tad).__name__)
+    check_type(tad, TADParams, func, "tad")
     params = ScreenParams() if params is None else params
     table = default_table(ranging) if error_table is None else error_table
     if len(log) == 0:
