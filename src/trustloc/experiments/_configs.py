@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.doc import TWDOCDetector, WDOCDetector
 from ..detectors.recursive import RecursiveDetector
@@ -88,3 +89,27 @@ class DetectorsConfig(Config):
     def factory(self, name: str):
         """A zero-argument factory of :meth:`make` (what the simulations take)."""
         return lambda: self.make(name)
+
+
+@dataclass(frozen=True)
+class AttackStudyConfig(Config):
+    """What the attack-parameter studies share (``attack-effectiveness``,
+    ``optimal-attack``): the strategy, the other attack parameters and the detectors."""
+
+    strategy: str = param("random", choices=("random", "coordinated", "stalking"),
+                          doc="attack strategy")
+    attack: AttackConfig = param(TAB_SETUP2, doc="other attack parameters (tab:setup2)")
+    detectors: DetectorsConfig = param(default_factory=DetectorsConfig,
+                                       doc="detector parameters")
+
+
+#: the stalking bias attack of ``tab:performTP`` with the ``tab:setup2`` parameters
+STALKING_BIAS = replace(TAB_SETUP2, mode="bias", strategy="stalking")
+
+
+@dataclass(frozen=True)
+class StalkingAttackConfig(Config):
+    """The attack of the stalking studies (``reputation-propagation``, ``rp-gain-map``)."""
+
+    attack: AttackConfig = param(STALKING_BIAS,
+                                 doc="the stalking bias attack (tab:setup2 parameters)")

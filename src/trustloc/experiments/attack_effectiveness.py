@@ -29,12 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..attacks import TAB_SETUP2, AttackConfig
-from ..config import Config, param
+from ..config import param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
 from ..sim.security import SecurityScenario
-from ._configs import DetectorsConfig
+from ._configs import AttackStudyConfig
 from .base import Row, SecurityStudy, run_blocks
 from .registry import register
 
@@ -119,7 +118,7 @@ def pooled_mean_se(rows, key_sum, key_sq, key_n="n_runs"):
 
 
 @dataclass(frozen=True)
-class EffectivenessConfig(Config):
+class EffectivenessConfig(AttackStudyConfig):
     """Parameters of ``attack-effectiveness`` (``fig:attkeffi``; values not in the paper
     are marked).
 
@@ -142,8 +141,6 @@ class EffectivenessConfig(Config):
 
     p_a: float = param(0.14, ge=0.0, le=1.0, doc="falsified-link rate p_a")
     rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a (tab:setup2)")
-    strategy: str = param("random", choices=("random", "coordinated", "stalking"),
-                          doc="attack strategy")
     bias_grid_m: tuple[float, ...] = param((2.0, 4.0, 8.0, 16.0, 32.0, 64.0), gt=0.0,
                                            unit="m", doc="B̃ per axis, doubling grid (not given)")
     manipulation_grid_m2: tuple[float, ...] = param(
@@ -153,12 +150,9 @@ class EffectivenessConfig(Config):
     block_runs: int = param(250, ge=1, doc="runs per cell")
     duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s",
                               doc="run length (tab:setup2's T is 15 s)")
-    attack: AttackConfig = param(TAB_SETUP2, doc="other attack parameters (tab:setup2)")
     scenario: SecurityScenario = param(default_factory=SecurityScenario,
                                        doc="the world (tab:setup2; duration and n_malicious "
                                            "set from duration_s and p_a)")
-    detectors: DetectorsConfig = param(default_factory=DetectorsConfig,
-                                       doc="detector parameters")
 
 
 def scenario_for(p_a: float, rate: float, duration_s: float, *, base=None, **kw):

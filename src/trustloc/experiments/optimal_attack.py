@@ -34,11 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..attacks import TAB_SETUP2, AttackConfig
-from ..config import Config, param
+from ..config import param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..sim.security import SecurityScenario, StalkingScenario
-from ._configs import DetectorsConfig
+from ._configs import AttackStudyConfig
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
     attack_config,
@@ -49,7 +48,7 @@ from .registry import register
 
 
 @dataclass(frozen=True)
-class OptimalAttackConfig(Config):
+class OptimalAttackConfig(AttackStudyConfig):
     """Parameters of ``optimal-attack`` (none are given by the paper).
 
     Attributes
@@ -76,8 +75,6 @@ class OptimalAttackConfig(Config):
     p_a_values: tuple[float, ...] = param((0.14, 0.28), ge=0.0, le=1.0,
                                           doc="falsified-link rates p_a")
     rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a")
-    strategy: str = param("random", choices=("random", "coordinated", "stalking"),
-                          doc="attack strategy")
     bias_domain_m: tuple[float, ...] = param((0.5, 64.0), gt=0.0, length=2, unit="m",
                                              doc="(low, high) of the searched bias B̃")
     manipulation_domain_m2: tuple[float, ...] = param(
@@ -91,13 +88,10 @@ class OptimalAttackConfig(Config):
                                                 doc="numbers of falsifying uploaders (of 10)")
     rp_runs: int = param(50, ge=1, doc="stalking runs per number of liars")
     rp_steps: int = param(100, ge=1, doc="stalking time steps (tab:performTP)")
-    attack: AttackConfig = param(TAB_SETUP2, doc="other attack parameters (tab:setup2)")
     scenario: SecurityScenario = param(default_factory=SecurityScenario,
                                        doc="the world of the search (tab:setup2)")
     stalking: StalkingScenario = param(default_factory=StalkingScenario,
                                        doc="the stalking scenario of the attack on RP")
-    detectors: DetectorsConfig = param(default_factory=DetectorsConfig,
-                                       doc="detector parameters")
 
 
 def refine_grid(coarse, best: int, n_fine: int):

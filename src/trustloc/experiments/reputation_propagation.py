@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..attacks import REPUTATION_LIES, TAB_SETUP2, AttackConfig
-from ..config import Config, param
+from ..attacks import REPUTATION_LIES
+from ..config import param
 from ..detectors.rp import RPParams
 from ..sim.security import NOISE_SCENARIOS, StalkingScenario
+from ._configs import StalkingAttackConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -40,14 +41,12 @@ PAPER_SHARE = 0.3
 
 
 @dataclass(frozen=True)
-class ReputationPropagationConfig(Config):
+class ReputationPropagationConfig(StalkingAttackConfig):
     """Settings of ``reputation-propagation`` (``tab:performTP``)."""
 
     stalking: StalkingScenario = param(default_factory=StalkingScenario,
                                        doc="the stalking scenario (malicious_share is set "
                                            "from 'shares')")
-    attack: AttackConfig = param(replace(TAB_SETUP2, mode="bias", strategy="stalking"),
-                                 doc="the stalking bias attack (tab:setup2 parameters)")
     shares: tuple[float, ...] = param(SHARES, gt=0.0, lt=1.0,
                                       doc="malicious shares; the first is the paper's (30 %)")
     extra_lies: tuple[str, ...] = param(EXTRA_LIES, item_choices=REPUTATION_LIES,

@@ -27,10 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..attacks import REPUTATION_LIES, TAB_SETUP2, AttackConfig
-from ..config import Config, param
+from ..attacks import REPUTATION_LIES
+from ..config import param
 from ..detectors.rp import RPParams
 from ..sim.security import StalkingScenario
+from ._configs import StalkingAttackConfig
 from .base import Experiment, Row
 from .registry import register
 
@@ -39,14 +40,12 @@ HONEST = "honest"
 
 
 @dataclass(frozen=True)
-class RpGainMapConfig(Config):
+class RpGainMapConfig(StalkingAttackConfig):
     """Settings of ``rp-gain-map`` (none of the crossed values is given by the paper)."""
 
     stalking: StalkingScenario = param(
         default_factory=lambda: StalkingScenario(n_steps=60),
         doc="stalking scenario (malicious_share and cloud_delay_steps are crossed)")
-    attack: AttackConfig = param(replace(TAB_SETUP2, mode="bias", strategy="stalking"),
-                                 doc="the stalking bias attack (tab:setup2 parameters)")
     rp: RPParams = param(default_factory=RPParams,
                          doc="reputation propagation (exponent is crossed) and its TAD")
     malicious_shares: tuple[float, ...] = param((0.1, 0.2, 0.3), gt=0.0, lt=1.0,
