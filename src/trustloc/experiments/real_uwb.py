@@ -131,18 +131,18 @@ def _score(res, truth, case) -> dict:
 
 
 @register
-class RealUWB(Experiment):
-    """Real UWB: methods vs the dataset authors' LS/ESKF, attack replay, RSSI ranging."""
+class RealUWB(Experiment, id="real-uwb", paper_label="Sec. VI-B (real data)",
+              title="Real outdoor UWB (Hanyang): methods, TAD under replayed attacks, RSSI "
+                    "ranging",
+              config_class=RealUWBConfig,
+              grid=("cases", "attack_methods", "attack_modes", "attack_strategies"),
+              quick={"seeds": 1, "cases": CASES[:1], "methods": ("gn", "gn-h", "ekf-h"),
+                     "tad_methods": ("gn-h",), "attack_methods": ("gn-h",),
+                     "attack_strategies": ("random",), "rssi_methods": ("gn-h",)}):
+    """Real UWB: methods vs the dataset authors' LS/ESKF, attack replay, RSSI ranging.
 
-    id = "real-uwb"
-    paper_label = "Sec. VI-B (real data)"
-    title = "Real outdoor UWB (Hanyang): methods, TAD under replayed attacks, RSSI ranging"
-    config_class = RealUWBConfig
-    grid = ("cases", "attack_methods", "attack_modes", "attack_strategies")
-    #: quick: the LOS case and the random strategy only (each real log is minutes long)
-    quick = {"seeds": 1, "cases": CASES[:1], "methods": ("gn", "gn-h", "ekf-h"),
-             "tad_methods": ("gn-h",), "attack_methods": ("gn-h",),
-             "attack_strategies": ("random",), "rssi_methods": ("gn-h",)}
+    Quick: the LOS case and the random strategy only (each real log is minutes long).
+    """
 
     def cells(self, config) -> list[dict]:
         # the grid needs no data; run_cell says in one line when the data are missing

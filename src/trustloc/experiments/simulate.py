@@ -457,17 +457,14 @@ def _sweep_columns(sets: dict) -> dict:
 
 
 @register
-class Simulate(Experiment):
-    """A user's scenario of the configuration schema, with an optional sweep."""
+class Simulate(Experiment, id="simulate",
+               paper_label="user scenario (tab:setup2 / tab:performTP schema)",
+               title="User scenario", hidden=True, config_class=SimulationConfig,
+               grid=("sweep", "blocks"), quick={}):
+    """A user's scenario of the configuration schema, with an optional sweep.
 
-    id = "simulate"
-    paper_label = "user scenario (tab:setup2 / tab:performTP schema)"
-    title = "User scenario"
-    hidden = True
-    config_class = SimulationConfig
-    grid = ("sweep", "blocks")
-    #: --quick caps runs and blocks (in the sweep too) at QUICK_CAP; see :meth:`config`
-    quick = {}
+    ``--quick`` caps runs and blocks (in the sweep too) at ``QUICK_CAP``; see :meth:`config`.
+    """
 
     def config(self, *, quick: bool = False, files=(), sets=None) -> SimulationConfig:
         """The effective configuration: defaults, TOML ``files``, ``--quick``, then ``sets``.
