@@ -54,10 +54,7 @@ def _ls_sums(a, d, w, weighted, i):
     ``w`` not read. Returns c, the six entries of S, the three of Σ w_n q_n b_n and Σ w_n.
     """
     N = d.shape[1]
-    ws = 0.0
-    cx = 0.0
-    cy = 0.0
-    cz = 0.0
+    ws = cx = cy = cz = 0.0
     for n in range(N):
         wn = w[i, n] if weighted else 1.0
         ws += wn
@@ -67,15 +64,7 @@ def _ls_sums(a, d, w, weighted, i):
     cx /= ws
     cy /= ws
     cz /= ws
-    s00 = 0.0
-    s01 = 0.0
-    s02 = 0.0
-    s11 = 0.0
-    s12 = 0.0
-    s22 = 0.0
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
+    s00 = s01 = s02 = s11 = s12 = s22 = g0 = g1 = g2 = 0.0
     for n in range(N):
         wn = w[i, n] if weighted else 1.0
         qx = a[i, n, 0] - cx
@@ -160,15 +149,7 @@ def _gn_trial(a, d, w, n_iter, pos, i):
     N = d.shape[1]
     _, _, _, px, py, pz, _ = _ls_start(a, d, w, False, i)   # unweighted LS start
     for _k in range(n_iter):
-        h00 = 0.0
-        h01 = 0.0
-        h02 = 0.0
-        h11 = 0.0
-        h12 = 0.0
-        h22 = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
+        h00 = h01 = h02 = h11 = h12 = h22 = g0 = g1 = g2 = 0.0
         for n in range(N):
             dx = px - a[i, n, 0]
             dy = py - a[i, n, 1]
@@ -238,9 +219,7 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
             yv[n] = 0.0
             b2 += bn * bn
             sv += bn
-        rx = 0.0
-        ry = 0.0
-        rz = 0.0
+        rx = ry = rz = 0.0
         k = 0
         while k < max_iter:
             k += 1
@@ -249,14 +228,7 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
             ry = -0.5 * x1
             rz = -0.5 * x2
             t = sv / N
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            sv = 0.0
-            au2 = 0.0
-            w2 = 0.0
-            pr2 = 0.0
-            dw2 = 0.0
+            g0 = g1 = g2 = sv = au2 = w2 = pr2 = dw2 = 0.0
             for n in range(N):
                 qx = a[i, n, 0] - cx
                 qy = a[i, n, 1] - cy
@@ -327,10 +299,7 @@ def admm_numpy(a, d, rho, max_iter, tol):
 def _l1_fg(a, d, i, px, py, pz):
     """f(p) = Σ |‖p − p°_n‖ − d°_n| (eq:optimize) and its sub-gradient, one pass."""
     N = d.shape[1]
-    f = 0.0
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
+    f = gx = gy = gz = 0.0
     for n in range(N):
         dx = px - a[i, n, 0]
         dy = py - a[i, n, 1]
@@ -355,9 +324,7 @@ def gd_fused(a, d, alpha0, beta, max_iter, tol, pos, iters):
     """
     B, N = d.shape
     for i in range(B):
-        px = 0.0
-        py = 0.0
-        pz = 0.0
+        px = py = pz = 0.0
         for n in range(N):
             px += a[i, n, 0]
             py += a[i, n, 1]
@@ -460,17 +427,12 @@ def magd_step_fused(a, d, mu, sig, pos, alpha, lsum, lcnt, vsum, vcnt, win, wcnt
         pz = pos[b, 2]
         a_t = alpha[b]
         ah = a_t
-        vx = 0.0
-        vy = 0.0
-        vz = 0.0
+        vx = vy = vz = 0.0
         d_prev = np.inf
         it = 0
         dk = 0.0
         for k in range(K + 1):
-            dk = 0.0
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
+            dk = gx = gy = gz = 0.0
             for j in range(N):
                 dx = px - a[b, j, 0]
                 dy = py - a[b, j, 1]
