@@ -152,12 +152,3 @@ def _mse(pos, truth) -> float:
     return float(np.mean(np.sum((pos - truth) ** 2, axis=-1)))
 
 
-def _estimate_api():
-    """``trustloc.estimators.estimate`` or None (with the reason) while it does not exist."""
-    try:
-        from ..estimators import estimate
-    except Exception as exc:  # the estimators are written by another engineer
-        return None, f"trustloc.estimators.estimate not available ({type(exc).__name__}: {exc})"
-    return estimate, None
-
-

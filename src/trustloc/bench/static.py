@@ -9,8 +9,9 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from ..estimators import estimate
 from . import _fused
-from ._common import BenchConfig, _estimate_api, _mse, _problems, _row, _time_pair, _unavailable
+from ._common import BenchConfig, _mse, _problems, _row, _time_pair
 
 
 # ------------------------------------------------------------------------------------------
@@ -104,9 +105,6 @@ def bench_gn(cfg: BenchConfig) -> dict:
     """(a) ``estimate(method="gn")`` vs the fused GN kernel and vs looped scipy."""
     title = (f"Static batched ML solve, {cfg.n_trials} trials x {cfg.n_anchors} anchors: "
              f"estimate(method='gn')")
-    estimate, why = _estimate_api()
-    if estimate is None:
-        return _unavailable("gn", title, why)
 
     rng = np.random.default_rng(cfg.seed)
     truth, a, d, sig = _problems(cfg, cfg.n_trials, rng)
@@ -237,9 +235,6 @@ def bench_estimators(cfg: BenchConfig) -> dict:
     """(b) ls, wls, l1, gd and one MAGD step (K = 30) vs fused kernels, one thread each."""
     title = (f"Estimators vs fused kernels doing the same arithmetic, {cfg.n_trials} trials x "
              f"{cfg.n_anchors} anchors")
-    estimate, why = _estimate_api()
-    if estimate is None:
-        return _unavailable("estimators", title, why)
 
     rng = np.random.default_rng(cfg.seed + 1)
     truth, a, d, sig = _problems(cfg, cfg.n_trials, rng)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from ..sim.swarm import localize_swarm as swarm_step
-from ._common import BenchConfig, _row, _unavailable
+from ._common import BenchConfig, _row
 
 
 # ------------------------------------------------------------------------------------------
@@ -113,19 +113,6 @@ def bench_swarm(cfg: BenchConfig) -> dict:
     """(c) one localisation step of a whole swarm at 1k ... 1M UAVs."""
     title = ("Swarm scale: every UAV localises itself from its neighbours within 50 m in one "
              "time step")
-    missing = []
-    for mod, attr in (("trustloc.estimators", "estimate"),
-                      ("trustloc.mobility.neighbors", "neighbors"),
-                      ("trustloc.models.ranging", "measure_range"),
-                      ("trustloc.models.position", "DEFAULT_POSITION"),
-                      ("trustloc.estimators.magd", "magd_step")):
-        try:
-            m = __import__(mod, fromlist=[attr])
-            getattr(m, attr)
-        except Exception as exc:
-            missing.append(f"{mod}.{attr} ({type(exc).__name__})")
-    if missing:
-        return _unavailable("swarm", title, "not available: " + ", ".join(missing))
     sizes = sorted(cfg.swarm_sizes)
     if cfg.swarm_fresh_process:
         per = [_run_swarm_child([n], cfg)[0] for n in sizes]
