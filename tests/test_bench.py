@@ -124,15 +124,20 @@ def test_table_prints_a_line_per_benchmark(capsys):
     assert "== reproduce" in out and "not available" in out
 
 
-def test_missing_estimators_are_reported_not_available(monkeypatch, capsys):
-    monkeypatch.setattr(bench.static, "_estimate_api",
-                        lambda: (None, "trustloc.estimators.estimate not available (test)"))
-    report = bench.run(quick=True, only=["gn", "estimators"])
+def test_a_failing_benchmark_is_reported_and_the_others_run(monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise RuntimeError("estimator exploded (test)")
+
+    monkeypatch.setattr(bench.static, "estimate", broken)
+    report = bench.run(quick=True, only=["gn", "estimators", "reproduce"])
     for name in ("gn", "estimators"):
-        assert report["benchmarks"][name]["available"] is False
-        assert "not available" in report["benchmarks"][name]["reason"]
+        res = report["benchmarks"][name]
+        assert res["available"] is False
+        assert "failed: RuntimeError: estimator exploded (test)" in res["reason"]
+        assert "RuntimeError" in res["traceback"]
+    assert "reproduce" in report["benchmarks"]
     print(bench.format_table(report))
-    assert capsys.readouterr().out.count("   not available: ") == 2
+    assert capsys.readouterr().out.count("   not available: ") >= 2
 
 
 def test_unknown_benchmark_name_is_a_config_error(capsys):
