@@ -105,16 +105,20 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
     return err, rmse, counts, res.falsified_share
 
 
-def pooled_mean_se(rows, key_sum, key_sq, key_n="n_runs"):
-    """Mean and standard error from per-block sums ``Σx``, ``Σx²`` and counts."""
-    n = sum(r[key_n] for r in rows)
-    s = sum(r[key_sum] for r in rows)
-    s2 = sum(r[key_sq] for r in rows)
+def mean_se(n, s, s2):
+    """Mean and standard error of the mean of ``n`` values from their sum ``s`` and sum of
+    squares ``s2`` (sample variance with n − 1; NaN for n = 0)."""
     if n == 0:
         return float("nan"), float("nan")
     m = s / n
     var = max(s2 / n - m * m, 0.0) * n / max(n - 1, 1)
     return float(m), float(np.sqrt(var / n))
+
+
+def pooled_mean_se(rows, key_sum, key_sq, key_n="n_runs"):
+    """Mean and standard error from per-block sums ``Σx``, ``Σx²`` and counts."""
+    return mean_se(sum(r[key_n] for r in rows), sum(r[key_sum] for r in rows),
+                   sum(r[key_sq] for r in rows))
 
 
 @dataclass(frozen=True)

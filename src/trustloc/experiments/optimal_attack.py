@@ -41,6 +41,7 @@ from ._configs import AttackStudyConfig
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
     attack_config,
+    mean_se,
     scenario_for,
 )
 from .base import Row, SecurityStudy
@@ -295,15 +296,9 @@ class OptimalAttack(SecurityStudy, id="optimal-attack",
         for k in ("no_attack", "no_detection", "tad", "tad_rp", "tad_rp_falsified_reputation"):
             rpo[f"{k}_m"] = [r[f"{k}_m"] for r in rp]
         for name in ("loss_vs_honest", "gain_over_tad"):
-            m_, se_ = [], []
-            for r in rp:
-                n = r["n_runs"]
-                m = r[f"{name}_sum"] / n
-                var = max(r[f"{name}_sq_sum"] / n - m * m, 0.0) * n / max(n - 1, 1)
-                m_.append(float(m))
-                se_.append(float(np.sqrt(var / n)))
-            rpo[f"rp_{name}_m"] = m_
-            rpo[f"rp_{name}_se_m"] = se_
+            ms = [mean_se(r["n_runs"], r[f"{name}_sum"], r[f"{name}_sq_sum"]) for r in rp]
+            rpo[f"rp_{name}_m"] = [m for m, _ in ms]
+            rpo[f"rp_{name}_se_m"] = [se for _, se in ms]
         out["rp_attack"] = rpo
         return out
 

@@ -32,6 +32,7 @@ from ..config import param
 from ..detectors.rp import RPParams
 from ..sim.security import StalkingScenario
 from ._configs import StalkingAttackConfig
+from .attack_effectiveness import mean_se
 from .base import Experiment, Row
 from .registry import register
 
@@ -110,15 +111,13 @@ class RpGainMap(Experiment, id="rp-gain-map",
         variants = [HONEST] + list(config.lies)
         table = []
         for r in rows:
-            n = r["runs"]
-            m = r["gain_sum"] / n
-            var = max(r["gain_sq_sum"] / n - m * m, 0.0) * n / max(n - 1, 1)
+            m, se = mean_se(r["runs"], r["gain_sum"], r["gain_sq_sum"])
             table.append({"malicious_share": r["malicious_share"],
                           "cloud_delay_steps": r["cloud_delay_steps"],
                           "exponent": r["exponent"], "uploads": r["uploads"],
-                          "gain_m": float(m), "gain_se_m": float(np.sqrt(var / n)),
+                          "gain_m": m, "gain_se_m": se,
                           "tad_error_m": r["tad_error_m"], "rp_error_m": r["rp_error_m"],
-                          "runs": n})
+                          "runs": r["runs"]})
         table.sort(key=lambda t: (t["uploads"] != HONEST, t["uploads"], t["malicious_share"],
                                   t["cloud_delay_steps"], t["exponent"]))
         helps = [t for t in table if t["gain_m"] > 2 * t["gain_se_m"]]

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import param
+from .attack_effectiveness import attack_config
 from .base import Row, SecurityStudy, block_cells
 from .registry import register
 from .threshold_sweep import TadSweepConfig, tad_sweep_rows
@@ -44,10 +45,10 @@ def sensitivity_attacks(rate: float = RATE, *, attack_params=ATTACK_PARAMS,
     base = TAB_SETUP2 if base is None else base
     out = {"no_attack": replace(base, mode="none")}
     for a in attack_params:
-        out[_attack_name("manipulation", a)] = replace(base, mode="manipulation",
-                                                       strategy="random", rate=rate, sigma_m2=a)
-        out[_attack_name("bias", a)] = replace(base, mode="bias", strategy="random",
-                                               rate=rate, bias_m=a * bias_per_at)
+        out[_attack_name("manipulation", a)] = attack_config("manipulation", a, rate=rate,
+                                                             base=base)
+        out[_attack_name("bias", a)] = attack_config("bias", a * bias_per_at, rate=rate,
+                                                     base=base)
     return out
 
 

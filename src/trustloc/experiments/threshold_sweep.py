@@ -22,6 +22,7 @@ from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.tad import TADParams
 from ..sim.security import SecurityScenario
+from .attack_effectiveness import attack_config, malicious_count
 from .base import Row, SecurityStudy, block_cells
 from .registry import register
 
@@ -39,10 +40,8 @@ def sweep_attacks(rate: float = RATE, sigma_m2: float = MANIPULATION_AT,
     """The attack rows: ``base``'s (``tab:setup2``'s) parameters with this sweep's A_t."""
     base = TAB_SETUP2 if base is None else base
     return {"no_attack": replace(base, mode="none"),
-            "manipulation": replace(base, mode="manipulation", strategy="random",
-                                    rate=rate, sigma_m2=sigma_m2),
-            "bias": replace(base, mode="bias", strategy="random", rate=rate,
-                            bias_m=bias_m)}
+            "manipulation": attack_config("manipulation", sigma_m2, rate=rate, base=base),
+            "bias": attack_config("bias", bias_m, rate=rate, base=base)}
 
 
 def _tad_name(threshold: float) -> str:
@@ -86,8 +85,6 @@ class TadSweepConfig(Config):
 
     def scenario_at(self, p_a: float) -> SecurityScenario:
         """The scenario with the malicious count giving the falsified-link rate ``p_a``."""
-        from .attack_effectiveness import malicious_count
-
         return replace(self.scenario, n_malicious=malicious_count(
             float(p_a), self.attack.rate, self.scenario.n_anchors))
 
