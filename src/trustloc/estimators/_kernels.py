@@ -1,7 +1,10 @@
 """Compiled (numba) kernels of the static estimators.
 
 Small helpers are inlined at numba-IR level (``inline="always"``): measured, a helper called
-across a function boundary (tuple return) made the LS kernel 2x slower.
+across a function boundary (tuple return) made the LS kernel 2x slower. Each piece the
+kernels share (validated centroid, the LS sums, w v vᵀ, the rank test, Cholesky factor and
+solve, the failure statuses) is written once as such a helper; only a successful result is
+written in each kernel's own loop body (see :func:`_fail` for why).
 
 Every kernel loops over trials inside the compiled code (``parallel=False``), makes one pass
 over the anchors per iteration, allocates nothing per trial (per call: two scratch vectors
@@ -50,11 +53,61 @@ INVALID_BASE = 100   # status = INVALID_BASE - code
 
 
 # ------------------------------------------------------------------------------------------
-# small helpers (inlined at numba-IR level)
+# small helpers (inlined at numba-IR level); each piece of the kernels is written once here
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _centroid(a, d, m, w, has_w, i):
-    """Count, weight sum and weighted centroid of trial ``i`` (one pass).
+def _row3(x, i):
+    """Row ``i`` of a (B, 3) array as three numbers (a start point ``x0``)."""
+    return x[i, 0], x[i, 1], x[i, 2]
+
+
+@njit(cache=True, inline="always")
+def _weight(w, has_w, i, n):
+    """w_n of link ``n`` of trial ``i``: 1 without weights (``w`` then not read)."""
+    return w[i, n] if has_w else 1.0
+
+
+@njit(cache=True, inline="always")
+def _centred(a, i, n, cx, cy, cz):
+    """q_n = p°_n − c: anchor ``n`` of trial ``i`` in the frame centred at c."""
+    return a[i, n, 0] - cx, a[i, n, 1] - cy, a[i, n, 2] - cz
+
+
+@njit(cache=True, inline="always")
+def _rhs(d, i, n, qx, qy, qz):
+    """b'_n = d°_n² − ‖q_n‖², the right-hand side of the centred linear system."""
+    return d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
+
+
+@njit(cache=True, inline="always")
+def _offset(a, i, n, px, py, pz):
+    """p − p°_n and its length ρ_n = ‖p − p°_n‖."""
+    dx = px - a[i, n, 0]
+    dy = py - a[i, n, 1]
+    dz = pz - a[i, n, 2]
+    return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def _add_outer(s, wn, x, y, z):
+    """s + w v vᵀ for the upper triangle s = (xx, xy, xz, yy, yz, zz), v = (x, y, z)."""
+    wx = wn * x
+    wy = wn * y
+    return (s[0] + wx * x, s[1] + wx * y, s[2] + wx * z, s[3] + wy * y, s[4] + wy * z,
+            s[5] + wn * z * z)
+
+
+@njit(cache=True, inline="always")
+def _finite3(x, y, z):
+    return math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+
+
+@njit(cache=True, inline="always")
+def _centroid(a, d, m, w, has_w, weighted, i):
+    """Count, weight sum Σ w and centroid of trial ``i`` (one pass).
+
+    The centroid is weighted by w (``weighted``; with ``has_w`` False every weight is 1) or
+    plain (``weighted`` False, for the Gauss–Newton kernel, which still needs Σ w).
 
     The pass also validates the used links without branching: the sum of all values is
     finite only if every value is (or it overflowed), and the minimum weight must be > 0
@@ -65,15 +118,11 @@ def _centroid(a, d, m, w, has_w, i):
     """
     N = a.shape[1]
     cnt = 0
-    ws = 0.0
-    cx = 0.0
-    cy = 0.0
-    cz = 0.0
-    chk = 0.0
+    ws = cx = cy = cz = chk = 0.0
     wmin = 1.0
     for n in range(N):
         if m[i, n]:
-            wn = w[i, n] if has_w else 1.0
+            wn = _weight(w, has_w, i, n)
             a0 = a[i, n, 0]
             a1 = a[i, n, 1]
             a2 = a[i, n, 2]
@@ -82,41 +131,51 @@ def _centroid(a, d, m, w, has_w, i):
             wmin = wn if wn < wmin else wmin  # noqa: FURB136
             cnt += 1
             ws += wn
-            cx += wn * a0
-            cy += wn * a1
-            cz += wn * a2
+            vn = wn if weighted else 1.0
+            cx += vn * a0
+            cy += vn * a1
+            cz += vn * a2
     if not (math.isfinite(chk) and wmin > 0.0):
         return INVALID, 0.0, 0.0, 0.0, 0.0
-    if cnt == 0 or not (ws > 0.0):
+    den = ws if weighted else float(cnt)
+    if cnt == 0 or not (den > 0.0):
         return cnt, ws, 0.0, 0.0, 0.0
-    return cnt, ws, cx / ws, cy / ws, cz / ws
+    return cnt, ws, cx / den, cy / den, cz / den
+
+
+@njit(cache=True, inline="always")
+def _ls_sums(a, d, m, w, has_w, i, cx, cy, cz):
+    """One pass in the frame centred at c: the sums of the (weighted) LS of Sec. V-A.
+
+    Returns S = Σ w q qᵀ (upper triangle: xx, xy, xz, yy, yz, zz), g = Σ w q b', Σ w b' and
+    Σ w b'² with b' = d°² − ‖q‖² (:func:`_rhs`). A caller that needs only some of them gets
+    the rest removed as dead code by LLVM.
+    """
+    N = d.shape[1]
+    S = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g0 = g1 = g2 = sb = sbb = 0.0
+    for n in range(N):
+        if m[i, n]:
+            wn = _weight(w, has_w, i, n)
+            qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+            S = _add_outer(S, wn, qx, qy, qz)
+            bn = _rhs(d, i, n, qx, qy, qz)
+            g0 += wn * qx * bn
+            g1 += wn * qy * bn
+            g2 += wn * qz * bn
+            wb = wn * bn
+            sb += wb
+            sbb += wb * bn
+    return S[0], S[1], S[2], S[3], S[4], S[5], g0, g1, g2, sb, sbb
 
 
 @njit(cache=True, inline="always")
 def _frame(a, d, m, w, has_w, i):
     """Centroid (validated, see :func:`_centroid`) and weighted scatter matrix (two passes)."""
-    N = a.shape[1]
-    cnt, ws, cx, cy, cz = _centroid(a, d, m, w, has_w, i)
+    cnt, ws, cx, cy, cz = _centroid(a, d, m, w, has_w, True, i)
     if cnt < 4:
         return cnt, ws, cx, cy, cz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    sxx = 0.0
-    sxy = 0.0
-    sxz = 0.0
-    syy = 0.0
-    syz = 0.0
-    szz = 0.0
-    for n in range(N):
-        if m[i, n]:
-            wn = w[i, n] if has_w else 1.0
-            qx = a[i, n, 0] - cx
-            qy = a[i, n, 1] - cy
-            qz = a[i, n, 2] - cz
-            sxx += wn * qx * qx
-            sxy += wn * qx * qy
-            sxz += wn * qx * qz
-            syy += wn * qy * qy
-            syz += wn * qy * qz
-            szz += wn * qz * qz
+    sxx, sxy, sxz, syy, syz, szz, _, _, _, _, _ = _ls_sums(a, d, m, w, has_w, i, cx, cy, cz)
     return cnt, ws, cx, cy, cz, sxx, sxy, sxz, syy, syz, szz
 
 
@@ -186,57 +245,66 @@ def _chol3_solve(i00, l10, i11, l20, l21, i22, b0, b1, b2):
 
 
 @njit(cache=True, inline="always")
+def _ls_step(l00, l10, l11, l20, l21, l22, g0, g1, g2):
+    """r = p − c = −½ S⁻¹ g, the first three unknowns of the centred LS (Sec. V-A)."""
+    x0, x1, x2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
+    return -0.5 * x0, -0.5 * x1, -0.5 * x2
+
+
+@njit(cache=True, inline="always")
 def _fail(pos, status, iters, cost, i, code):
-    pos[i, 0] = np.nan
-    pos[i, 1] = np.nan
-    pos[i, 2] = np.nan
-    status[i] = code
-    iters[i] = 0
-    cost[i] = np.nan
+    """Trial ``i`` failed with status ``code``: NaN position and cost, no iterations.
+
+    The kernels write a successful result in their own loop body (two lines of tuple
+    assignments): a helper that writes the outputs on the success path, inlined or not, made
+    numba keep reference-count calls on the output arrays in the trial loop (measured: +4 to
+    +11 NRT_incref calls per kernel, the LS kernel about 8 % slower); on the failure path,
+    followed by ``continue``, they are pruned.
+    """
+    pos[i, 0], pos[i, 1], pos[i, 2] = np.nan, np.nan, np.nan
+    status[i], iters[i], cost[i] = code, 0, np.nan
+
+
+@njit(cache=True, inline="always")
+def _enough(pos, status, iters, cost, i, cnt):
+    """False (status written) for invalid values (cnt < 0) or fewer than 4 anchors."""
+    if cnt < 0:
+        _fail(pos, status, iters, cost, i, INVALID_BASE - cnt)
+        return False
+    if cnt < 4:
+        _fail(pos, status, iters, cost, i, TOO_FEW)
+        return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
+    """:func:`_rank_ok`; False (status DEGENERATE written) for collinear/coplanar anchors."""
+    if _rank_ok(sxx, sxy, sxz, syy, syz, szz, rtol):
+        return True
+    _fail(pos, status, iters, cost, i, DEGENERATE)
+    return False
+
+
+@njit(cache=True, inline="always")
+def _factor(pos, status, iters, cost, i, sxx, sxy, sxz, syy, syz, szz):
+    """:func:`_chol3` of S; status DEGENERATE written when it is not positive definite."""
+    fac = _chol3(sxx, sxy, sxz, syy, syz, szz)
+    if not fac[0]:
+        _fail(pos, status, iters, cost, i, DEGENERATE)
+    return fac
 
 
 @njit(cache=True, inline="always")
 def _prepare(a, d, m, w, has_w, rtol, pos, status, iters, cost, i):
     """Frame + geometry checks; on failure writes the status and returns ok=False."""
     fr = _frame(a, d, m, w, has_w, i)
-    cnt = fr[0]
-    if cnt < 0:
-        _fail(pos, status, iters, cost, i, INVALID_BASE - cnt)
+    if not _enough(pos, status, iters, cost, i, fr[0]):
         return False, fr
-    if cnt < 4:
-        _fail(pos, status, iters, cost, i, TOO_FEW)
-        return False, fr
-    if not _rank_ok(fr[5], fr[6], fr[7], fr[8], fr[9], fr[10], rtol):
-        _fail(pos, status, iters, cost, i, DEGENERATE)
+    if not _full_rank(pos, status, iters, cost, i, rtol, fr[5], fr[6], fr[7], fr[8], fr[9],
+                      fr[10]):
         return False, fr
     return True, fr
-
-
-@njit(cache=True, inline="always")
-def _ls_centred(a, d, m, w, has_w, i, cx, cy, cz, ws, l00, l10, l11, l20, l21, l22):
-    """Weighted LS of the paper's linear system in the centred frame.
-
-    # Sec. V-A: [x, y, z, ‖p‖²] = (Aᵀ W A)⁻¹ Aᵀ W b, rows [−2 q_n, 1], b_n = d°_n² − ‖q_n‖²
-    Returns r = p − c (3 numbers) and t (the fitted ‖r‖², 4th unknown).
-    """
-    N = a.shape[1]
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    sb = 0.0
-    for n in range(N):
-        if m[i, n]:
-            wn = w[i, n] if has_w else 1.0
-            qx = a[i, n, 0] - cx
-            qy = a[i, n, 1] - cy
-            qz = a[i, n, 2] - cz
-            bn = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
-            g0 += wn * qx * bn
-            g1 += wn * qy * bn
-            g2 += wn * qz * bn
-            sb += wn * bn
-    x0, x1, x2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
-    return -0.5 * x0, -0.5 * x1, -0.5 * x2, sb / ws
 
 
 # ------------------------------------------------------------------------------------------
@@ -274,7 +342,7 @@ def ls_kernel(a, d, m, w, has_w, rtol, pos, status, iters, cost):
 @njit(cache=True, inline="always")
 def _ls_loop(a, d, m, w, has_w, rtol, pos, status, iters, cost):
     """Trial loop of :func:`ls_kernel` (inlined there with a constant ``has_w``)."""
-    B, N = d.shape
+    B = d.shape[0]
     sc = np.empty((LS_BLOCK, 16))   # per trial: ok flag, Σw, c, S (6), g (3), Σwb, Σwb²
     for i0 in range(0, B, LS_BLOCK):
         i1 = min(i0 + LS_BLOCK, B)
@@ -282,108 +350,52 @@ def _ls_loop(a, d, m, w, has_w, rtol, pos, status, iters, cost):
         for i in range(i0, i1):
             j = i - i0
             sc[j, 0] = 0.0
-            cnt, ws, cx, cy, cz = _centroid(a, d, m, w, has_w, i)
-            if cnt < 0:
-                _fail(pos, status, iters, cost, i, INVALID_BASE - cnt)
+            cnt, ws, cx, cy, cz = _centroid(a, d, m, w, has_w, True, i)
+            if not _enough(pos, status, iters, cost, i, cnt):
                 continue
-            if cnt < 4:
-                _fail(pos, status, iters, cost, i, TOO_FEW)
-                continue
-            sxx = 0.0
-            sxy = 0.0
-            sxz = 0.0
-            syy = 0.0
-            syz = 0.0
-            szz = 0.0
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            sb = 0.0
-            sbb = 0.0
-            for n in range(N):
-                if m[i, n]:
-                    wn = w[i, n] if has_w else 1.0
-                    qx = a[i, n, 0] - cx
-                    qy = a[i, n, 1] - cy
-                    qz = a[i, n, 2] - cz
-                    wx = wn * qx
-                    wy = wn * qy
-                    wz = wn * qz
-                    sxx += wx * qx
-                    sxy += wx * qy
-                    sxz += wx * qz
-                    syy += wy * qy
-                    syz += wy * qz
-                    szz += wz * qz
-                    bn = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
-                    g0 += wx * bn
-                    g1 += wy * bn
-                    g2 += wz * bn
-                    wb = wn * bn
-                    sb += wb
-                    sbb += wb * bn
+            sums = _ls_sums(a, d, m, w, has_w, i, cx, cy, cz)
             sc[j, 0] = 1.0
             sc[j, 1] = ws
             sc[j, 2] = cx
             sc[j, 3] = cy
             sc[j, 4] = cz
-            sc[j, 5] = sxx
-            sc[j, 6] = sxy
-            sc[j, 7] = sxz
-            sc[j, 8] = syy
-            sc[j, 9] = syz
-            sc[j, 10] = szz
-            sc[j, 11] = g0
-            sc[j, 12] = g1
-            sc[j, 13] = g2
-            sc[j, 14] = sb
-            sc[j, 15] = sbb
+            sc[j, 5], sc[j, 6], sc[j, 7], sc[j, 8], sc[j, 9], sc[j, 10] = sums[:6]
+            sc[j, 11], sc[j, 12], sc[j, 13], sc[j, 14], sc[j, 15] = sums[6:]
         # (2) rank test, solve and cost of each trial that passed (1)
         for i in range(i0, i1):
             j = i - i0
             if sc[j, 0] == 0.0:
                 continue
-            ws = sc[j, 1]
-            sxx = sc[j, 5]
-            sxy = sc[j, 6]
-            sxz = sc[j, 7]
-            syy = sc[j, 8]
-            syz = sc[j, 9]
-            szz = sc[j, 10]
-            g0 = sc[j, 11]
-            g1 = sc[j, 12]
-            g2 = sc[j, 13]
-            sb = sc[j, 14]
-            sbb = sc[j, 15]
-            if not _rank_ok(sxx, sxy, sxz, syy, syz, szz, rtol):
-                _fail(pos, status, iters, cost, i, DEGENERATE)
+            sxx, sxy, sxz, syy, syz, szz = sc[j, 5], sc[j, 6], sc[j, 7], sc[j, 8], sc[j, 9], \
+                sc[j, 10]
+            g0, g1, g2, sb, sbb = sc[j, 11], sc[j, 12], sc[j, 13], sc[j, 14], sc[j, 15]
+            if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
                 continue
-            okc, l00, l10, l11, l20, l21, l22 = _chol3(sxx, sxy, sxz, syy, syz, szz)
+            okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
+                                                        sxz, syy, syz, szz)
             if not okc:
-                _fail(pos, status, iters, cost, i, DEGENERATE)
                 continue
-            x0, x1, x2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
-            rx = -0.5 * x0
-            ry = -0.5 * x1
-            rz = -0.5 * x2
-            c = sbb - sb * sb / ws + 2.0 * (rx * g0 + ry * g1 + rz * g2)
+            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, g0, g1, g2)
+            c = sbb - sb * sb / sc[j, 1] + 2.0 * (rx * g0 + ry * g1 + rz * g2)
             px = sc[j, 2] + rx
             py = sc[j, 3] + ry
             pz = sc[j, 4] + rz
-            if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            if not _finite3(px, py, pz):
                 _fail(pos, status, iters, cost, i, NON_FINITE)
                 continue
-            pos[i, 0] = px
-            pos[i, 1] = py
-            pos[i, 2] = pz
-            status[i] = OK
-            iters[i] = 0
-            cost[i] = c if c > 0.0 else 0.0  # noqa: FURB136
+            pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+            status[i], iters[i], cost[i] = OK, 0, c if c > 0.0 else 0.0  # noqa: FURB136
 
 
 # ------------------------------------------------------------------------------------------
 # LN-1 by ADMM
 # ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _fit(qx, qy, qz, rx, ry, rz, t):
+    """(A u)_n = −2 q_n·r + t in the centred frame (r = p − c, t the 4th unknown)."""
+    return -2.0 * (qx * rx + qy * ry + qz * rz) + t
+
+
 @njit(cache=True, nogil=True)
 def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, status, iters,
                 cost):
@@ -407,70 +419,40 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, stat
         if not ok:
             continue
         ws, cx, cy, cz = fr[1], fr[2], fr[3], fr[4]
-        okc, l00, l10, l11, l20, l21, l22 = _chol3(fr[5], fr[6], fr[7], fr[8], fr[9], fr[10])
+        okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, fr[5], fr[6],
+                                                    fr[7], fr[8], fr[9], fr[10])
         if not okc:
-            _fail(pos, status, iters, cost, i, DEGENERATE)
             continue
-        bnorm2 = 0.0
+        # b, ‖b‖², and the first u-update with w = y = 0 (the LS solution): g = Σ q b, Σ b
+        bnorm2 = g0 = g1 = g2 = sv = 0.0
         for n in range(N):
             wv[n] = 0.0
             yv[n] = 0.0
+            bv[n] = 0.0
             if m[i, n]:
-                qx = a[i, n, 0] - cx
-                qy = a[i, n, 1] - cy
-                qz = a[i, n, 2] - cz
-                bv[n] = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
-                bnorm2 += bv[n] * bv[n]
-            else:
-                bv[n] = 0.0
-        # first u-update with w = y = 0 is the LS solution: g = Σ q b, mean b
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        sv = 0.0
-        for n in range(N):
-            if m[i, n]:
-                g0 += (a[i, n, 0] - cx) * bv[n]
-                g1 += (a[i, n, 1] - cy) * bv[n]
-                g2 += (a[i, n, 2] - cz) * bv[n]
-                sv += bv[n]
+                qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+                bn = _rhs(d, i, n, qx, qy, qz)
+                bv[n] = bn
+                bnorm2 += bn * bn
+                g0 += qx * bn
+                g1 += qy * bn
+                g2 += qz * bn
+                sv += bn
         st = MAX_ITER
         k = 0
-        rx = 0.0
-        ry = 0.0
-        rz = 0.0
-        t = 0.0
+        rx = ry = rz = t = 0.0
         while k < max_iter:
             k += 1
-            x0, x1, x2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
-            rx = -0.5 * x0
-            ry = -0.5 * x1
-            rz = -0.5 * x2
+            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, g0, g1, g2)
             t = sv / ws
             # one pass: w-, y-updates, residual norms, and the sums of the next u-update
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            sv = 0.0
-            au2 = 0.0
-            w2 = 0.0
-            pr2 = 0.0
-            dw2 = 0.0
-            sx = 0.0
-            sy = 0.0
-            sz = 0.0
-            ss = 0.0
-            yx = 0.0
-            yy = 0.0
-            yz = 0.0
-            ys = 0.0
+            g0 = g1 = g2 = sv = au2 = w2 = pr2 = dw2 = 0.0
+            sx = sy = sz = ss = yx = yy = yz = ys = 0.0
             nu = 0
             for n in range(N):
                 if m[i, n]:
-                    qx = a[i, n, 0] - cx
-                    qy = a[i, n, 1] - cy
-                    qz = a[i, n, 2] - cz
-                    au = -2.0 * (qx * rx + qy * ry + qz * rz) + t
+                    qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+                    au = _fit(qx, qy, qz, rx, ry, rz, t)
                     v = au - bv[n] + yv[n]
                     wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
                     dw = wn - wv[n]
@@ -512,22 +494,16 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, stat
         c = 0.0
         for n in range(N):
             if m[i, n]:
-                qx = a[i, n, 0] - cx
-                qy = a[i, n, 1] - cy
-                qz = a[i, n, 2] - cz
-                c += abs(-2.0 * (qx * rx + qy * ry + qz * rz) + t - bv[n])
+                qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+                c += abs(_fit(qx, qy, qz, rx, ry, rz, t) - bv[n])
         px = cx + rx
         py = cy + ry
         pz = cz + rz
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+        if not _finite3(px, py, pz):
             _fail(pos, status, iters, cost, i, NON_FINITE)
             continue
-        pos[i, 0] = px
-        pos[i, 1] = py
-        pos[i, 2] = pz
-        status[i] = st
-        iters[i] = k
-        cost[i] = c
+        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+        status[i], iters[i], cost[i] = st, k, c
 
 
 # ------------------------------------------------------------------------------------------
@@ -537,16 +513,10 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, stat
 def _l1_cost_grad(a, d, m, i, px, py, pz):
     """f(p) = Σ |‖p − p°_n‖ − d°_n| (eq:optimize) and its (sub)gradient, one pass."""
     N = d.shape[1]
-    f = 0.0
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
+    f = gx = gy = gz = 0.0
     for n in range(N):
         if m[i, n]:
-            dx = px - a[i, n, 0]
-            dy = py - a[i, n, 1]
-            dz = pz - a[i, n, 2]
-            rr = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
             res = rr - d[i, n]
             f += abs(res)
             if rr > 0.0 and res != 0.0:
@@ -572,13 +542,9 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
         if not ok:
             continue
         if has_x0:
-            px = x0[i, 0]
-            py = x0[i, 1]
-            pz = x0[i, 2]
+            px, py, pz = _row3(x0, i)
         else:
-            px = fr[2]
-            py = fr[3]
-            pz = fr[4]
+            px, py, pz = fr[2], fr[3], fr[4]
         f, gx, gy, gz = _l1_cost_grad(a, d, m, i, px, py, pz)
         alpha = alpha0
         st = MAX_ITER
@@ -607,16 +573,11 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
                 if alpha < tol:
                     st = OK
                     break
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
-                and math.isfinite(f)):
+        if not (_finite3(px, py, pz) and math.isfinite(f)):
             _fail(pos, status, iters, cost, i, NON_FINITE)
             continue
-        pos[i, 0] = px
-        pos[i, 1] = py
-        pos[i, 2] = pz
-        status[i] = st
-        iters[i] = k
-        cost[i] = f
+        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+        status[i], iters[i], cost[i] = st, k, f
 
 
 # ------------------------------------------------------------------------------------------
@@ -631,24 +592,12 @@ def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
     M = Σ w (1 − κ) u uᵀ + c I with c = Σ w κ (returned separately).
     """
     N = d.shape[1]
-    f = 0.0
-    h00 = 0.0
-    h01 = 0.0
-    h02 = 0.0
-    h11 = 0.0
-    h12 = 0.0
-    h22 = 0.0
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    c = 0.0
+    H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    f = g0 = g1 = g2 = c = 0.0
     for n in range(N):
         if m[i, n]:
-            wn = w[i, n] if has_w else 1.0
-            dx = px - a[i, n, 0]
-            dy = py - a[i, n, 1]
-            dz = pz - a[i, n, 2]
-            rr = math.sqrt(dx * dx + dy * dy + dz * dz)
+            wn = _weight(w, has_w, i, n)
+            dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
             res = rr - d[i, n]
             wr = wn * res
             f += wr * res
@@ -662,16 +611,8 @@ def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
             g2 += wr * uz
             k = wr * inv if second_order else 0.0
             c += k
-            wm = wn - k
-            wx = wm * ux
-            wy = wm * uy
-            h00 += wx * ux
-            h01 += wx * uy
-            h02 += wx * uz
-            h11 += wy * uy
-            h12 += wy * uz
-            h22 += wm * uz * uz
-    return f, h00 + c, h01, h02, h11 + c, h12, h22 + c, g0, g1, g2
+            H = _add_outer(H, wn - k, ux, uy, uz)
+    return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
 
 
 @njit(cache=True, inline="always")
@@ -681,13 +622,16 @@ def _l2_cost(a, d, m, w, has_w, i, px, py, pz):
     f = 0.0
     for n in range(N):
         if m[i, n]:
-            wn = w[i, n] if has_w else 1.0
-            dx = px - a[i, n, 0]
-            dy = py - a[i, n, 1]
-            dz = pz - a[i, n, 2]
-            res = math.sqrt(dx * dx + dy * dy + dz * dz) - d[i, n]
+            wn = _weight(w, has_w, i, n)
+            res = _offset(a, i, n, px, py, pz)[3] - d[i, n]
             f += wn * res * res
     return f
+
+
+@njit(cache=True, inline="always")
+def _damp_up(lam, lambda_up):
+    """λ after a rejected step (or a matrix that is not positive definite)."""
+    return lam * lambda_up if lam > 0.0 else 1e-12
 
 
 @njit(cache=True)
@@ -710,7 +654,7 @@ def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, la
         okc, l00, l10, l11, l20, l21, l22 = _chol3(h00 + mu, h01, h02, h11 + mu, h12,
                                                    h22 + mu)
         if not okc:
-            lam = lam * lambda_up if lam > 0.0 else 1e-12
+            lam = _damp_up(lam, lambda_up)
             if lam > 1e30:
                 break
             continue
@@ -733,7 +677,7 @@ def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, la
             f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = nsys
             lam /= lambda_down
         else:
-            lam = lam * lambda_up if lam > 0.0 else 1e-12
+            lam = _damp_up(lam, lambda_up)
     return px, py, pz, f, st, k
 
 
@@ -752,88 +696,33 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
     iteration ends at ``max_iter``, a second run from the anchor centroid, keeping the run
     with the lower F.
     """
-    B, N = d.shape
+    B = d.shape[0]
     for i in range(B):
-        # pass 1: validation (as in _centroid), plain centroid and Σ w (damping scale)
-        cnt = 0
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        damp = 0.0
-        chk = 0.0
-        wmin = 1.0
-        for n in range(N):
-            if m[i, n]:
-                wn = w[i, n] if has_w else 1.0
-                a0 = a[i, n, 0]
-                a1 = a[i, n, 1]
-                a2 = a[i, n, 2]
-                dn = d[i, n]
-                chk += (a0 + a1) + (a2 + dn) + wn
-                wmin = wn if wn < wmin else wmin  # noqa: FURB136
-                damp += wn
-                cnt += 1
-                cx += a0
-                cy += a1
-                cz += a2
-        if not (math.isfinite(chk) and wmin > 0.0):
-            cnt = INVALID
-        if cnt < 0:
-            _fail(pos, status, iters, cost, i, INVALID_BASE - cnt)
-            continue
-        if cnt < 4:
-            _fail(pos, status, iters, cost, i, TOO_FEW)
+        # pass 1: validation (weights included), plain centroid and Σ w (damping scale)
+        cnt, wsum, cx, cy, cz = _centroid(a, d, m, w, has_w, False, i)
+        if not _enough(pos, status, iters, cost, i, cnt):
             continue
         ws = float(cnt)
-        cx /= ws
-        cy /= ws
-        cz /= ws
-        damp = (damp if has_w else ws) / 3.0
-        sxx = 0.0
-        sxy = 0.0
-        sxz = 0.0
-        syy = 0.0
-        syz = 0.0
-        szz = 0.0
-        b0 = 0.0
-        b1 = 0.0
-        b2 = 0.0
-        for n in range(N):
-            if m[i, n]:
-                qx = a[i, n, 0] - cx
-                qy = a[i, n, 1] - cy
-                qz = a[i, n, 2] - cz
-                sxx += qx * qx
-                sxy += qx * qy
-                sxz += qx * qz
-                syy += qy * qy
-                syz += qy * qz
-                szz += qz * qz
-                bn = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
-                b0 += qx * bn
-                b1 += qy * bn
-                b2 += qz * bn
-        if not _rank_ok(sxx, sxy, sxz, syy, syz, szz, rtol):
-            _fail(pos, status, iters, cost, i, DEGENERATE)
+        damp = wsum / 3.0
+        # pass 2: unweighted scatter matrix and LS right-hand side (the LS start)
+        sxx, sxy, sxz, syy, syz, szz, b0, b1, b2, _, _ = _ls_sums(a, d, m, w, False, i,
+                                                                 cx, cy, cz)
+        if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
             continue
-        okc, l00, l10, l11, l20, l21, l22 = _chol3(sxx, sxy, sxz, syy, syz, szz)
+        okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
+                                                    sxz, syy, syz, szz)
         if not okc:
-            _fail(pos, status, iters, cost, i, DEGENERATE)
             continue
         thr = tol * math.sqrt((sxx + syy + szz) / ws)
         if has_x0:
-            px = x0[i, 0]
-            py = x0[i, 1]
-            pz = x0[i, 2]
+            px, py, pz = _row3(x0, i)
         else:
-            x0_, x1_, x2_ = _chol3_solve(l00, l10, l11, l20, l21, l22, b0, b1, b2)
-            px = cx - 0.5 * x0_
-            py = cy - 0.5 * x1_
-            pz = cz - 0.5 * x2_
-            if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
-                px = cx
-                py = cy
-                pz = cz
+            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, b0, b1, b2)
+            px = cx + rx
+            py = cy + ry
+            pz = cz + rz
+            if not _finite3(px, py, pz):
+                px, py, pz = cx, cy, cz
         px, py, pz, f, st, k = _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
                                    lambda0, lambda_up, lambda_down, second_order)
         if st != OK and not has_x0:
@@ -843,13 +732,8 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
             k += k2
             if f2 < f or not math.isfinite(f):
                 px, py, pz, f, st = qx, qy, qz, f2, st2
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
-                and math.isfinite(f)):
+        if not (_finite3(px, py, pz) and math.isfinite(f)):
             _fail(pos, status, iters, cost, i, NON_FINITE)
             continue
-        pos[i, 0] = px
-        pos[i, 1] = py
-        pos[i, 2] = pz
-        status[i] = st
-        iters[i] = k
-        cost[i] = f
+        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+        status[i], iters[i], cost[i] = st, k, f
