@@ -45,6 +45,15 @@ def _solve3_sym(s00, s01, s02, s11, s12, s22, b0, b1, b2):
 
 
 @njit(cache=True, inline="always")
+def _offset(a, i, n, px, py, pz):
+    """δ = p − p°_n of trial ``i``, anchor ``n``, and its length ‖δ‖."""
+    dx = px - a[i, n, 0]
+    dy = py - a[i, n, 1]
+    dz = pz - a[i, n, 2]
+    return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
 def _ls_sums(a, d, w, weighted, i):
     """Centroid, scatter matrix and right-hand side of the LS of Sec. V-A (two passes).
 
@@ -151,10 +160,7 @@ def _gn_trial(a, d, w, n_iter, pos, i):
     for _k in range(n_iter):
         h00 = h01 = h02 = h11 = h12 = h22 = g0 = g1 = g2 = 0.0
         for n in range(N):
-            dx = px - a[i, n, 0]
-            dy = py - a[i, n, 1]
-            dz = pz - a[i, n, 2]
-            rr = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
             inv = 1.0 / rr
             s = w[i, n] * inv * inv          # w u uᵀ = (w/r²) δ δᵀ
             h00 += s * dx * dx
@@ -301,10 +307,7 @@ def _l1_fg(a, d, i, px, py, pz):
     N = d.shape[1]
     f = gx = gy = gz = 0.0
     for n in range(N):
-        dx = px - a[i, n, 0]
-        dy = py - a[i, n, 1]
-        dz = pz - a[i, n, 2]
-        rr = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
         res = rr - d[i, n]
         f += abs(res)
         if rr > 0.0 and res != 0.0:   # a branch is cheaper than sign(res)/rr here
@@ -434,10 +437,7 @@ def magd_step_fused(a, d, mu, sig, pos, alpha, lsum, lcnt, vsum, vcnt, win, wcnt
         for k in range(K + 1):
             dk = gx = gy = gz = 0.0
             for j in range(N):
-                dx = px - a[b, j, 0]
-                dy = py - a[b, j, 1]
-                dz = pz - a[b, j, 2]
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dx, dy, dz, dist = _offset(a, b, j, px, py, pz)
                 e = dist - d[b, j] + mu[b, j]
                 dk += c[j] * abs(e)
                 f = c[j] * e / dist
