@@ -20,6 +20,7 @@ import numpy as np
 
 from ._validate import as_float_array, as_mask
 from .errors import InputError, bad_param
+from .estimators._common import broadcast
 from .estimators.magd import (
     GDTrackerParams,
     MAGDParams,
@@ -53,6 +54,15 @@ def _plugin_method(method, func: str):
                              for n in registry(k).names()]
     raise InputError(f"The 'method' parameter of {func} must be one of {known}. Got "
                      f"{method!r} instead.{failed_note()}")
+
+
+def _method_params(func: str, method: str, params, cls):
+    """``params`` of a tracker (default ``cls()``); a parameter error if not a ``cls``."""
+    params = cls() if params is None else params
+    if not isinstance(params, cls):
+        raise bad_param(func, "params", f"a {cls.__name__} for method {method!r}",
+                        type(params).__name__)
+    return params
 
 
 class Localizer:
@@ -134,18 +144,12 @@ class Localizer:
             if params is None and entry.options.get("params") is not None:
                 params = entry.options["params"]()
         elif method == "magd":
-            params = MAGDParams() if params is None else params
-            if not isinstance(params, MAGDParams):
-                raise bad_param(func, "params", "a MAGDParams for method 'magd'",
-                                type(params).__name__)
+            params = _method_params(func, method, params, MAGDParams)
             if alpha is not None:
                 raise bad_param(func, "alpha", "None for method 'magd' (only 'gd_fixed' "
                                 "takes a fixed step)", alpha)
         elif method == "gd_fixed":
-            params = GDTrackerParams() if params is None else params
-            if not isinstance(params, GDTrackerParams):
-                raise bad_param(func, "params", "a GDTrackerParams for method 'gd_fixed'",
-                                type(params).__name__)
+            params = _method_params(func, method, params, GDTrackerParams)
             if alpha is not None:
                 params = GDTrackerParams(**{**params.__dict__, "alpha0": alpha})
         elif alpha is not None:
@@ -218,12 +222,8 @@ class Localizer:
         if sigma_p_m is None:
             raise bad_param(func, "sigma_p_m", "an array of broadcast position-error levels",
                             None)
-        s = as_float_array(sigma_p_m, func, "sigma_p_m", nonneg=True)
-        try:
-            s = np.broadcast_to(s, shape)
-        except ValueError:
-            raise bad_param(func, "sigma_p_m", f"an array broadcastable to {shape}",
-                            f"an array of shape {s.shape}") from None
+        s = broadcast(as_float_array(sigma_p_m, func, "sigma_p_m", nonneg=True), shape, func,
+                      "sigma_p_m", f"an array broadcastable to {shape}", "an array of shape {}")
         if mask is None:
             m = np.ones(shape, dtype=bool)
         else:

@@ -27,13 +27,61 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import as_float_array, as_mask, check_in_range, check_positive
+from .._docfill import docfiller
+from .._threads import run_sliced
+from .._validate import as_float_array, as_mask, check_choice, check_in_range, check_positive
+from ..config import param
 from ..errors import GeometryError, InputError, bad_param
 from ..types import Estimate, Status
-from . import _kernels
+from . import _kernels, _reference
 
 #: default relative tolerance on σ_min/σ_max of the centred anchor matrix
 GEOMETRY_RTOL = 1e-6
+
+#: the implementations of every static estimator: compiled kernel or plain-NumPy reference
+BACKENDS = ("numba", "numpy")
+
+#: numpydoc text of the parameters, results and errors the estimators share
+#: (``%(name)s`` lines in their docstrings, see :mod:`trustloc._docfill`)
+DOCS = {
+    "anchor_pos_m": """
+        anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
+            Broadcast anchor positions p°_n, metres.""",
+    "range_m": """
+        range_m : array_like, shape (N,) or (..., N)
+            Measured ranges d°_n, metres (leading axes broadcast with ``anchor_pos_m``).""",
+    "mask": """
+        mask : array_like of bool, shape (..., N), optional
+            True for the links to use (default all).""",
+    "max_iter_tol": """
+        max_iter, tol : optional
+            Override ``params.max_iter`` / ``params.tol``.""",
+    "backend_threads": """
+        backend : {"numba", "numpy"}
+            Compiled kernel (default) or the plain-NumPy reference.
+        threads : int, optional
+            Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
+            batches use one). Results do not depend on it (:mod:`trustloc._threads`).""",
+    "raises": """
+        InputError
+            Bad shapes or NaN/inf values where ``mask`` is True.
+        GeometryError
+            Single problem with fewer than 4 anchors or collinear/coplanar anchors (a batch
+            reports ``Status.TOO_FEW_ANCHORS`` / ``DEGENERATE_GEOMETRY`` per trial instead).""",
+    "geometry_rtol": """
+        geometry_rtol : float
+            Relative tolerance on σ_min/σ_max of the centred anchor matrix below which the
+            anchors count as collinear/coplanar (see :mod:`trustloc.estimators._common`).""",
+}
+
+#: decorator filling the ``%(name)s`` lines of an estimator's docstring from :data:`DOCS`
+fill_doc = docfiller(DOCS)
+
+
+def geometry_rtol_param():
+    """The ``geometry_rtol`` field of every estimator's parameters (default 1e-6)."""
+    return param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
+                 doc="relative σ_min/σ_max below which anchors are degenerate")
 
 
 @dataclass(frozen=True)
@@ -137,40 +185,73 @@ def prepare(func: str, anchor_pos_m, range_m, sigma_m=None, mask=None, x0=None, 
     r2 = np.ascontiguousarray(rb).reshape(B, N)
     m2 = np.ascontiguousarray(m).reshape(B, N)
     s2 = None
-    if sigma_m is not None and not check_values:
-        # values are checked by the kernels through the weights 1/σ^k (see weights())
+    if sigma_m is not None:
         s = as_float_array(sigma_m, func, "sigma_m", finite=False)
-        try:
-            sb = np.broadcast_to(s, shape)
-        except ValueError:
-            raise bad_param(func, "sigma_m", f"a scalar or an array broadcastable to {shape}",
-                            f"shape {s.shape}") from None
-        s2 = sb.reshape(B, N) if sb.flags.c_contiguous else np.ascontiguousarray(sb).reshape(B, N)
-    elif sigma_m is not None:
-        s = as_float_array(sigma_m, func, "sigma_m", finite=False)
-        try:
-            sb = np.broadcast_to(s, shape)
-        except ValueError:
-            raise bad_param(func, "sigma_m", f"a scalar or an array broadcastable to {shape}",
-                            f"shape {s.shape}") from None
-        _check_sigma(func, sb, m)
+        sb = broadcast(s, shape, func, "sigma_m",
+                       f"a scalar or an array broadcastable to {shape}")
+        # without check_values the kernels check σ through the weights 1/σ^k (see weights())
+        if check_values:
+            _check_sigma(func, sb, m)
         s2 = np.ascontiguousarray(sb).reshape(B, N)
     x2 = None
     if x0 is not None:
         xa = as_float_array(x0, func, "x0", ndim_min=1, last=3)
-        try:
-            xb = np.broadcast_to(xa, batch + (3,))
-        except ValueError:
-            raise bad_param(func, "x0", f"an array broadcastable to {batch + (3,)}",
-                            f"shape {xa.shape}") from None
+        xb = broadcast(xa, batch + (3,), func, "x0", f"an array broadcastable to {batch + (3,)}")
         x2 = np.ascontiguousarray(xb).reshape(B, 3)
     return Problem(a3, r2, m2, s2, x2, tuple(batch))
+
+
+def broadcast(x: np.ndarray, shape: tuple, func: str, name: str, expected: str,
+              got: str = "shape {}") -> np.ndarray:
+    """``np.broadcast_to(x, shape)``; a parameter error (``expected``, ``got``) if it fails."""
+    try:
+        return np.broadcast_to(x, shape)
+    except ValueError:
+        raise bad_param(func, name, expected, got.format(x.shape)) from None
 
 
 def outputs(B: int):
     """Allocate the kernel outputs (pos, status, iterations, cost)."""
     return (np.empty((B, 3)), np.empty(B, dtype=np.int8), np.zeros(B, dtype=np.int64),
             np.empty(B))
+
+
+def configure(func: str, backend: str, params, cls, max_iter=None, tol=None):
+    """Check ``backend`` and return the parameters (:func:`resolve_params`)."""
+    check_choice(backend, BACKENDS, func, "backend")
+    return resolve_params(func, params, cls, max_iter, tol)
+
+
+def setup(func: str, backend: str, params, cls, anchor_pos_m, range_m, *, sigma_m=None,
+          mask=None, x0=None, max_iter=None, tol=None):
+    """:func:`configure` and :func:`prepare` of an estimator call: ``(params, problem)``.
+
+    The values are checked in NumPy for the ``"numpy"`` backend and by the compiled kernels
+    otherwise (see :func:`prepare`).
+    """
+    p = configure(func, backend, params, cls, max_iter, tol)
+    return p, prepare(func, anchor_pos_m, range_m, sigma_m, mask, x0,
+                      check_values=backend == "numpy")
+
+
+def optional(x, ncols: int):
+    """``(x, True)``, or for ``x=None`` a (1, ncols) placeholder the kernels never read."""
+    return (x, True) if x is not None else (np.empty((1, ncols)), False)
+
+
+def solve(func: str, method: str, kernel: str, prob: Problem, args: tuple, rtol: float,
+          backend: str, threads=None) -> Estimate:
+    """Run ``_kernels.<kernel>_kernel`` (or ``_reference.<kernel>_reference`` for the
+    ``"numpy"`` backend) on ``prob`` with ``args`` between the inputs ``(a, d, m)`` and the
+    outputs, over ``threads`` slices of the batch; return the :class:`Estimate`
+    (:func:`finish`)."""
+    B, N = prob.range_m.shape
+    pos, st, it, cost = outputs(B)
+    impl = (getattr(_kernels, kernel + "_kernel") if backend == "numba"
+            else getattr(_reference, kernel + "_reference"))
+    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, *args, pos, st, it, cost),
+               B, threads, func, work_per_row=N, parallel=backend == "numba")
+    return finish(func, prob, pos, st, it, cost, method, rtol)
 
 
 def finish(func: str, prob: Problem, pos, status, iters, cost, method: str,

@@ -19,16 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._threads import run_sliced
-from .._validate import check_choice
 from ..config import Config, param
-from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
-from .ls import BACKENDS
+from ._common import fill_doc, geometry_rtol_param, optional, setup, solve
+from .ls import _run_linear
 
 INITS = ("centroid", "ls")
 
 
+@fill_doc
 @dataclass(frozen=True)
 class GDParams(Config):
     """Parameters of :func:`gd` (Sec. V-B: K_max = 50, [α₀, β] = [1.5, 0.8], θ_GD = 1e-5).
@@ -47,8 +45,7 @@ class GDParams(Config):
         Starting point when no ``x0`` is given (not stated in the paper).
     reject_increase : bool
         Undo a step that increased f (True) or keep it and only shrink α (False).
-    geometry_rtol : float
-        See :class:`~trustloc.estimators.ls.LSParams`.
+    %(geometry_rtol)s
     """
 
     max_iter: int = param(50, gt=0, doc="K_max, maximum iterations")
@@ -58,10 +55,10 @@ class GDParams(Config):
     init: str = param("centroid", choices=INITS, reading=True,
                       doc="starting point when no x0 is given (not stated in the paper)")
     reject_increase: bool = param(True, doc="undo a step that increased f (else only shrink α)")
-    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                                 doc="relative σ_min/σ_max below which anchors are degenerate")
+    geometry_rtol: float = geometry_rtol_param()
 
 
+@fill_doc
 def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = None,
        max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
        threads: int | None = None):
@@ -69,46 +66,34 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
 
     Parameters
     ----------
-    anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
-        Anchor positions, metres.
-    range_m : array_like, shape (N,) or (..., N)
-        Measured ranges, metres.
-    mask : array_like of bool, shape (..., N), optional
+    %(anchor_pos_m)s
+    %(range_m)s
+    %(mask)s
     x0 : array_like, shape (3,) or (..., 3), optional
         Starting point, metres (default per ``params.init``).
     params : GDParams, optional
-    max_iter, tol : optional
-        Override ``params.max_iter`` / ``params.tol``.
-    backend : {"numba", "numpy"}
-    threads : int, optional
-        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
-        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
+    %(max_iter_tol)s
+    %(backend_threads)s
 
     Returns
     -------
     Estimate
         ``cost`` = f(p̂) in metres.
+
+    Raises
+    ------
+    %(raises)s
     """
     func = "gd"
-    check_choice(backend, BACKENDS, func, "backend")
-    p = resolve_params(func, params, GDParams, max_iter, tol)
-    prob = prepare(func, anchor_pos_m, range_m, None, mask, x0,
-                   check_values=backend == "numpy")
-    B = prob.range_m.shape[0]
+    p, prob = setup(func, backend, params, GDParams, anchor_pos_m, range_m, mask=mask, x0=x0,
+                    max_iter=max_iter, tol=tol)
     x = prob.x0_m
     if x is None and p.init == "ls":
-        from .ls import _run_linear
-
         start = _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)
         x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
-                                          0.0).reshape(B, 3))
-    has_x0 = x is not None
-    xa = x if has_x0 else np.empty((1, 3))
-    pos, st, it, cost = outputs(B)
-    impl = _kernels.gd_kernel if backend == "numba" else _reference.gd_reference
-    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0, p.geometry_rtol,
-                      float(p.alpha0), float(p.beta), int(p.max_iter), float(p.tol),
-                      bool(p.reject_increase), pos, st, it, cost),
-               B, threads, func, work_per_row=prob.range_m.shape[1],
-               parallel=backend == "numba")
-    return finish(func, prob, pos, st, it, cost, "gd", p.geometry_rtol)
+                                          0.0).reshape(-1, 3))
+    xa, has_x0 = optional(x, 3)
+    return solve(func, "gd", "gd", prob,
+                 (xa, has_x0, p.geometry_rtol, float(p.alpha0), float(p.beta),
+                  int(p.max_iter), float(p.tol), bool(p.reject_increase)),
+                 p.geometry_rtol, backend, threads)

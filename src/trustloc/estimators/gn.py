@@ -31,16 +31,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from .._threads import run_sliced
-from .._validate import check_choice
 from ..config import Config, param
-from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params, weights
-from .ls import BACKENDS
+from ._common import fill_doc, geometry_rtol_param, optional, setup, solve, weights
 
 
+@fill_doc
 @dataclass(frozen=True)
 class GNParams(Config):
     """Parameters of :func:`gn` (not in the paper; chosen for full convergence).
@@ -56,8 +51,7 @@ class GNParams(Config):
     second_order : bool
         Use the exact Hessian where positive definite (Newton–LM) instead of the
         Gauss–Newton matrix.
-    geometry_rtol : float
-        See :class:`~trustloc.estimators.ls.LSParams`.
+    %(geometry_rtol)s
     """
 
     max_iter: int = param(50, gt=0, doc="maximum Levenberg–Marquardt iterations")
@@ -66,10 +60,10 @@ class GNParams(Config):
     lambda_up: float = param(10.0, gt=1.0, doc="factor increasing the LM damping")
     lambda_down: float = param(10.0, gt=1.0, doc="factor decreasing the LM damping")
     second_order: bool = param(True, doc="exact Hessian where positive definite (Newton–LM)")
-    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                                 doc="relative σ_min/σ_max below which anchors are degenerate")
+    geometry_rtol: float = geometry_rtol_param()
 
 
+@fill_doc
 def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
        params: GNParams | None = None, max_iter: int | None = None, tol: float | None = None,
        backend: str = "numba", threads: int | None = None):
@@ -77,44 +71,33 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
 
     Parameters
     ----------
-    anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
-        Anchor positions, metres.
-    range_m : array_like, shape (N,) or (..., N)
-        Measured ranges, metres.
+    %(anchor_pos_m)s
+    %(range_m)s
     sigma_m : float or array_like broadcastable to (..., N), optional
         Per-link range-error std σ_n (metres, > 0); weights 1/σ_n². Default equal weights.
-    mask : array_like of bool, shape (..., N), optional
+    %(mask)s
     x0 : array_like, shape (3,) or (..., 3), optional
         Starting point, metres (default LS, with the centroid fallback described above).
     params : GNParams, optional
-    max_iter, tol : optional
-        Override ``params.max_iter`` / ``params.tol``.
-    backend : {"numba", "numpy"}
-    threads : int, optional
-        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
-        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
+    %(max_iter_tol)s
+    %(backend_threads)s
 
     Returns
     -------
     Estimate
         ``cost`` = F(p̂) (dimensionless with ``sigma_m``, m² without).
+
+    Raises
+    ------
+    %(raises)s
     """
     func = "gn"
-    check_choice(backend, BACKENDS, func, "backend")
-    p = resolve_params(func, params, GNParams, max_iter, tol)
-    prob = prepare(func, anchor_pos_m, range_m, sigma_m, mask, x0,
-                   check_values=backend == "numpy")
-    B = prob.range_m.shape[0]
-    has_w = prob.sigma_m is not None
-    w = weights(prob.sigma_m, 2.0) if has_w else np.empty((1, 1))
-    has_x0 = prob.x0_m is not None
-    xa = prob.x0_m if has_x0 else np.empty((1, 3))
-    pos, st, it, cost = outputs(B)
-    impl = _kernels.gn_kernel if backend == "numba" else _reference.gn_reference
-    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, xa, has_x0,
-                      p.geometry_rtol, int(p.max_iter), float(p.tol), float(p.lambda0),
-                      float(p.lambda_up), float(p.lambda_down), bool(p.second_order), pos,
-                      st, it, cost),
-               B, threads, func, work_per_row=prob.range_m.shape[1],
-               parallel=backend == "numba")
-    return finish(func, prob, pos, st, it, cost, "gn", p.geometry_rtol)
+    p, prob = setup(func, backend, params, GNParams, anchor_pos_m, range_m, sigma_m=sigma_m,
+                    mask=mask, x0=x0, max_iter=max_iter, tol=tol)
+    w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
+    xa, has_x0 = optional(prob.x0_m, 3)
+    return solve(func, "gn", "gn", prob,
+                 (w, has_w, xa, has_x0, p.geometry_rtol, int(p.max_iter), float(p.tol),
+                  float(p.lambda0), float(p.lambda_up), float(p.lambda_down),
+                  bool(p.second_order)),
+                 p.geometry_rtol, backend, threads)

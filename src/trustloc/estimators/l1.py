@@ -29,17 +29,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._threads import run_sliced
-from .._validate import check_choice
 from ..config import Config, param
-from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
-from .ls import BACKENDS
+from ._common import fill_doc, geometry_rtol_param, setup, solve
 
 #: stopping rules of the ADMM iteration (index = the kernels' stop_code)
 STOPPING_RULES = ("residuals", "slack_change")
 
 
+@fill_doc
 @dataclass(frozen=True)
 class ADMMParams(Config):
     """Parameters of :func:`l1` (Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3).
@@ -61,8 +58,7 @@ class ADMMParams(Config):
         ``"slack_change"``: the former rule ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…), which at
         the paper's K_max = 300, ρ = 0.3, θ_LN = 1e-3 stops after about 50 iterations with
         an ℓ1 cost 0.3–1.3 % above the optimum.
-    geometry_rtol : float
-        See :class:`~trustloc.estimators.ls.LSParams`.
+    %(geometry_rtol)s
     """
 
     max_iter: int = param(300, gt=0, doc="K_max, maximum ADMM iterations")
@@ -73,10 +69,10 @@ class ADMMParams(Config):
     stopping: str = param("residuals", choices=STOPPING_RULES,
                           doc="Boyd et al.'s primal/dual residuals with absolute and relative "
                               "tolerances, or the former slack-change rule")
-    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                                 doc="relative σ_min/σ_max below which anchors are degenerate")
+    geometry_rtol: float = geometry_rtol_param()
 
 
+@fill_doc
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
        max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
        threads: int | None = None):
@@ -84,36 +80,27 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
 
     Parameters
     ----------
-    anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
-        Anchor positions, metres.
-    range_m : array_like, shape (N,) or (..., N)
-        Measured ranges, metres.
-    mask : array_like of bool, shape (..., N), optional
+    %(anchor_pos_m)s
+    %(range_m)s
+    %(mask)s
     params : ADMMParams, optional
-    max_iter, tol : optional
-        Override ``params.max_iter`` / ``params.tol``.
-    backend : {"numba", "numpy"}
-    threads : int, optional
-        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
-        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
+    %(max_iter_tol)s
+    %(backend_threads)s
 
     Returns
     -------
     Estimate
         ``cost`` = ‖A u − b‖₁ (m²); ``status`` OK when the residual criteria hold,
         MAX_ITER otherwise (the last iterate is returned).
+
+    Raises
+    ------
+    %(raises)s
     """
     func = "l1"
-    check_choice(backend, BACKENDS, func, "backend")
-    p = resolve_params(func, params, ADMMParams, max_iter, tol)
-    prob = prepare(func, anchor_pos_m, range_m, None, mask, None,
-                   check_values=backend == "numpy")
-    B = prob.range_m.shape[0]
-    pos, st, it, cost = outputs(B)
-    impl = _kernels.admm_kernel if backend == "numba" else _reference.admm_reference
-    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, p.geometry_rtol,
-                      float(p.rho), int(p.max_iter), float(p.tol), float(p.tol_abs),
-                      STOPPING_RULES.index(p.stopping), pos, st, it, cost),
-               B, threads, func, work_per_row=prob.range_m.shape[1],
-               parallel=backend == "numba")
-    return finish(func, prob, pos, st, it, cost, "l1", p.geometry_rtol)
+    p, prob = setup(func, backend, params, ADMMParams, anchor_pos_m, range_m, mask=mask,
+                    max_iter=max_iter, tol=tol)
+    return solve(func, "l1", "admm", prob,
+                 (p.geometry_rtol, float(p.rho), int(p.max_iter), float(p.tol),
+                  float(p.tol_abs), STOPPING_RULES.index(p.stopping)),
+                 p.geometry_rtol, backend, threads)

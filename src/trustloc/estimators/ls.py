@@ -18,75 +18,52 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from .._threads import run_sliced
-from .._validate import check_choice
-from ..config import Config, param
-from . import _kernels, _reference
-from ._common import GEOMETRY_RTOL, finish, outputs, prepare, resolve_params
-
-BACKENDS = ("numba", "numpy")
+from ..config import Config
+from ._common import BACKENDS as BACKENDS
+from ._common import fill_doc, geometry_rtol_param, optional, setup, solve
 
 
+@fill_doc
 @dataclass(frozen=True)
 class LSParams(Config):
     """Parameters of :func:`ls` (Sec. V-A; no tunable constants in the paper).
 
     Attributes
     ----------
-    geometry_rtol : float
-        Relative tolerance on σ_min/σ_max of the centred anchor matrix below which the
-        anchors count as collinear/coplanar (see :mod:`trustloc.estimators._common`).
+    %(geometry_rtol)s
     """
 
-    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                                 doc="relative σ_min/σ_max below which anchors are degenerate")
+    geometry_rtol: float = geometry_rtol_param()
 
 
 def _run_linear(func, prob, weights, rtol, method, backend, threads=None):
-    B = prob.range_m.shape[0]
-    pos, st, it, cost = outputs(B)
-    has_w = weights is not None
-    w = weights if has_w else np.empty((1, 1))
-    impl = _kernels.ls_kernel if backend == "numba" else _reference.ls_reference
-    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, w, has_w, rtol, pos, st, it,
-                      cost), B, threads, func, work_per_row=prob.range_m.shape[1],
-               parallel=backend == "numba")
-    return finish(func, prob, pos, st, it, cost, method, rtol)
+    """The closed-form (weighted) LS of ``prob``; ``weights`` None for plain LS."""
+    w, has_w = optional(weights, 1)
+    return solve(func, method, "ls", prob, (w, has_w, rtol), rtol, backend, threads)
 
 
+@fill_doc
 def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
        backend: str = "numba", threads: int | None = None):
     """Least-squares position from anchor positions and ranges (Sec. V-A).
 
     Parameters
     ----------
-    anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
-        Broadcast anchor positions p°_n, metres.
-    range_m : array_like, shape (N,) or (..., N)
-        Measured ranges d°_n, metres (leading axes broadcast with ``anchor_pos_m``).
-    mask : array_like of bool, shape (..., N), optional
-        True for the links to use (default all).
+    %(anchor_pos_m)s
+    %(range_m)s
+    %(mask)s
     params : LSParams, optional
-    backend : {"numba", "numpy"}
-        Compiled kernel (default) or the plain-NumPy reference.
-    threads : int, optional
-        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
-        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
+    %(backend_threads)s
 
     Returns
     -------
     Estimate
-        ``position_m (..., 3)``; ``cost`` = ‖A u − b‖² (m⁴); ``iterations`` 0.
+        ``position_m (..., 3)``; ``cost`` = ‖A u − b‖² (m⁴); ``iterations`` 0. Negative
+        ranges are accepted and act as their absolute value (only d°_n² enters).
 
     Raises
     ------
-    InputError
-        Bad shapes or NaN/inf (negative ranges are accepted and act as their absolute value).
-    GeometryError
-        Single problem with fewer than 4 anchors or collinear/coplanar anchors (a batch
-        reports ``Status.TOO_FEW_ANCHORS`` / ``DEGENERATE_GEOMETRY`` per trial instead).
+    %(raises)s
 
     Examples
     --------
@@ -98,8 +75,5 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     array([2., 3., 4.])
     """
     func = "ls"
-    check_choice(backend, BACKENDS, func, "backend")
-    params = resolve_params(func, params, LSParams)
-    prob = prepare(func, anchor_pos_m, range_m, None, mask, None,
-                   check_values=backend == "numpy")
-    return _run_linear(func, prob, None, params.geometry_rtol, "ls", backend, threads)
+    p, prob = setup(func, backend, params, LSParams, anchor_pos_m, range_m, mask=mask)
+    return _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._validate import check_choice
 from ..config import Config, param
 from ..errors import bad_param
-from ._common import GEOMETRY_RTOL, prepare, resolve_params, weights
-from .ls import BACKENDS, _run_linear
+from ._common import configure, fill_doc, geometry_rtol_param, prepare, weights
+from .ls import _run_linear
 
 
+@fill_doc
 @dataclass(frozen=True)
 class WLSParams(Config):
     """Parameters of :func:`wls` (Sec. V-A).
@@ -30,35 +30,30 @@ class WLSParams(Config):
     weight_power : float
         W_nn = σ_M,n^(−weight_power). 1 is the paper's printed W = diag(1/σ_M,n);
         2 gives inverse-variance weights.
-    geometry_rtol : float
-        See :class:`~trustloc.estimators.ls.LSParams`.
+    %(geometry_rtol)s
     """
 
     weight_power: float = param(1.0, ge=0.0, reading=True,
                                 doc="W = diag(σ_M^-weight_power): 1 as printed, 2 inverse variance")
-    geometry_rtol: float = param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                                 doc="relative σ_min/σ_max below which anchors are degenerate")
+    geometry_rtol: float = geometry_rtol_param()
 
 
+@fill_doc
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
         backend: str = "numba", threads: int | None = None):
     """Weighted least-squares position (Sec. V-A).
 
     Parameters
     ----------
-    anchor_pos_m : array_like, shape (N, 3) or (..., N, 3)
-        Broadcast anchor positions, metres.
-    range_m : array_like, shape (N,) or (..., N)
-        Measured ranges, metres.
+    %(anchor_pos_m)s
+    %(range_m)s
     sigma_m : float or array_like, broadcastable to (..., N)
         Per-link modelled distance-error std σ_M,n (metres, > 0), e.g. from
-        ``trustloc.models.combined.default_table().lookup``.
-    mask : array_like of bool, shape (..., N), optional
+        ``trustloc.models.combined.default_table().lookup``; missing or ≤ 0 raises
+        InputError.
+    %(mask)s
     params : WLSParams, optional
-    backend : {"numba", "numpy"}
-    threads : int, optional
-        Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
-        batches use one). Results do not depend on it (:mod:`trustloc._threads`).
+    %(backend_threads)s
 
     Returns
     -------
@@ -67,12 +62,10 @@ def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None =
 
     Raises
     ------
-    InputError, GeometryError
-        As :func:`trustloc.estimators.ls.ls`; also when ``sigma_m`` is missing or ≤ 0.
+    %(raises)s
     """
     func = "wls"
-    check_choice(backend, BACKENDS, func, "backend")
-    params = resolve_params(func, params, WLSParams)
+    params = configure(func, backend, params, WLSParams)
     if sigma_m is None:
         raise bad_param(func, "sigma_m", "a positive scalar or per-link array (WLS weights "
                         "are 1/sigma_M)", None)
