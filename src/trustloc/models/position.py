@@ -16,6 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .._docfill import fill_common
 from .._validate import as_float_array, check_positive
 from ..config import Config, param
 from ..errors import InputError
@@ -64,13 +65,13 @@ class PositionErrorModel(Config):
         """Largest σ_p (m) the law can produce."""
         return float(np.sqrt(self.high) if self.sigma_p_reading == "variance" else self.high)
 
+    @fill_common
     def sample_sigma(self, shape, rng: np.random.Generator) -> np.ndarray:
         """Draw σ_p (a standard deviation, m) for each anchor.
 
         Parameters
         ----------
-        shape : tuple of int
-        rng : numpy.random.Generator
+        %(shape_rng)s
 
         Returns
         -------

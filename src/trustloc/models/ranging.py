@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from .._docfill import fill_common
 from .._threads import _run_parts, resolve_threads, split
 from .._validate import as_float_array
 from ..config import Config, param
@@ -104,13 +105,13 @@ def _check_model(model, func):
     return model
 
 
+@fill_common
 def sample_sigma_r(shape, rng: np.random.Generator, model: RangingModel = DEFAULT_RANGING):
     """Draw σ_r ~ U(σ_r_min, σ_r_max) in dB, one per link and call.
 
     Parameters
     ----------
-    shape : tuple of int
-    rng : numpy.random.Generator
+    %(shape_rng)s
 
     Returns
     -------
