@@ -43,7 +43,8 @@ def test_security_studies_need_the_euroc_flight():
             "tad-sensitivity", "threshold-sweep"} <= studies
     assert all(exps[n].data_needs == EUROC_FLIGHT for n in studies)
     for c in exps.values():
-        assert c.id and c.title and c.config_class is not None
+        if c.__module__.startswith("trustloc.experiments."):   # the built-ins (not tests')
+            assert c.id and c.title and c.config_class is not None
     assert {"id", "title", "config_class", "quick", "grid"} <= set(METADATA)
 
 
