@@ -241,10 +241,12 @@ def optional(x, ncols: int):
 
 def solve(func: str, method: str, kernel: str, prob: Problem, args: tuple, rtol: float,
           backend: str, threads=None) -> Estimate:
-    """Run ``_kernels.<kernel>_kernel`` (or ``_reference.<kernel>_reference`` for the
-    ``"numpy"`` backend) on ``prob`` with ``args`` between the inputs ``(a, d, m)`` and the
-    outputs, over ``threads`` slices of the batch; return the :class:`Estimate`
-    (:func:`finish`)."""
+    """Run one estimator's kernel on ``prob`` and return the :class:`Estimate` (:func:`finish`).
+
+    ``_kernels.<kernel>_kernel`` (``_reference.<kernel>_reference`` for the ``"numpy"``
+    backend) is called with ``args`` between the inputs ``(a, d, m)`` and the outputs, on
+    ``threads`` slices of the batch (:func:`trustloc._threads.run_sliced`).
+    """
     B, N = prob.range_m.shape
     pos, st, it, cost = outputs(B)
     impl = (getattr(_kernels, kernel + "_kernel") if backend == "numba"
