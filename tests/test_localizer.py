@@ -333,3 +333,55 @@ def test_a_failed_update_leaves_the_localizer_unchanged(rng):
     np.testing.assert_array_equal(loc.state.position_m, before.position_m)
     np.testing.assert_array_equal(loc.position_m, pos)
     assert loc.detector_state == {"n": 2}
+
+
+# -- lost-track re-acquisition ------------------------------------------------------------
+def _jump_run(reacquire, method="magd"):
+    """A target tracked for 12 s jumps 100 m while only 3 links arrive, then 8 again."""
+    from trustloc.detectors.tad import TADDetector
+
+    rng = np.random.default_rng(0)
+    loc = Localizer(method, detector=TADDetector(), reacquire=reacquire)
+    off = rng.uniform(-30, 30, (8, 3))
+    errs, status, usable = [], [], []
+    for t in range(40):
+        target = np.array([1.0 * t, 0.0, 10.0]) if t < 12 else np.array([100.0 + t, 0.0, 10.0])
+        anchors = target + off
+        ranges = np.linalg.norm(anchors - target, axis=1) + rng.normal(0, 0.3, 8)
+        mask = np.ones(8, bool)
+        if t == 12:
+            mask[3:] = False                     # too few links: the estimate is lost
+        est = loc.update(anchors, ranges, np.full(8, 0.5), mask=mask,
+                         anchor_id=np.arange(8) + (0 if t < 12 else 8))
+        status.append(int(est.status))
+        usable.append(bool(est.usable))
+        errs.append(float(np.linalg.norm(est.position_m - target)))
+    return np.array(errs), np.array(status), np.array(usable), loc
+
+
+def test_without_reacquire_a_lost_track_stays_lost_under_tad():
+    # TAD (order "before") judges the fresh links against the 100 m-old estimate: every
+    # link is flagged, reputations fall to 0 and MAGD never gets four links again
+    errs, status, usable, loc = _jump_run(None)
+    assert status[12] == Status.TOO_FEW_ANCHORS
+    assert usable[:12].all()
+    assert np.all(status[14:] == Status.TOO_FEW_ANCHORS)
+    assert loc.reacquired == 0
+
+
+@pytest.mark.parametrize("seed_method", ["gn", "l1"])
+@pytest.mark.parametrize("method", ["magd", "gd_fixed", "gn"])
+def test_reacquire_reseeds_a_lost_track(seed_method, method):
+    errs, status, usable, loc = _jump_run(seed_method, method)
+    assert status[12] == Status.TOO_FEW_ANCHORS
+    assert usable[:12].all() and usable[13:].all()
+    assert np.max(errs[13:]) < 2.0                # back on the target from the next step
+    assert loc.reacquired == 1                     # one target-step re-seeded
+    # before the loss the policy changes nothing
+    ref_errs, _, _, _ = _jump_run(None, method)
+    np.testing.assert_array_equal(errs[:13], ref_errs[:13])
+
+
+def test_reacquire_must_name_a_static_method():
+    with pytest.raises(InputError, match="'reacquire' parameter of Localizer"):
+        Localizer("magd", reacquire="magd")

@@ -92,6 +92,19 @@ class Localizer:
         and go. Without a detector the ids are not used.
     alpha : float, optional
         Fixed initial step α0 (m) of ``"gd_fixed"`` (overrides ``params.alpha0``).
+    reacquire : {None, "ls", "wls", "l1", "gd", "gn"}
+        Lost-track policy (beyond the paper). None (default): a target whose update gave
+        no usable estimate keeps its last one, and the detector keeps judging its links
+        against it — the paper's loop. With a detector that judges before localising
+        (TAD's ``order="before"``) that is an absorbing state on a long run: the held
+        estimate ages, every link is flagged, every reputation falls to 0 and the tracker
+        never again gets the links it needs (``docs/performance.md``, the soak). A method
+        name: before the update, each target whose last update was not usable is re-seeded
+        from a static fix of all its links in range, unweighted
+        (``estimate(method=reacquire)``); where that fix is usable, it becomes the
+        target's reference position for the detector and its tracker restarts from it
+        (a fresh state, first step from that point). ``"l1"`` is the more robust seed
+        when falsified links are expected.
 
     Attributes
     ----------
@@ -106,6 +119,8 @@ class Localizer:
         detector, 0 for empty slots).
     position_m : ndarray, (3,) or (B, 3)
         Last estimate (NaN where none yet).
+    reacquired : int
+        Target-steps re-seeded by the ``reacquire`` policy since the last :meth:`reset`.
 
     Examples
     --------
@@ -131,8 +146,13 @@ class Localizer:
     """
 
     def __init__(self, method: str = "magd", *, detector=None, params=None, error_table=None,
-                 n_ids: int | None = None, alpha: float | None = None):
+                 n_ids: int | None = None, alpha: float | None = None,
+                 reacquire: str | None = None):
         func = "Localizer"
+        if reacquire is not None and reacquire not in STATIC_METHODS:
+            raise bad_param(func, "reacquire", f"None or one of {list(STATIC_METHODS)}",
+                            reacquire)
+        self.reacquire = reacquire
         self._plugin = None
         if method not in METHODS:
             method, self._plugin = _plugin_method(method, func)
@@ -185,6 +205,8 @@ class Localizer:
         self._position = None
         self._flags = None
         self._reputation = None
+        self._lost = None
+        self.reacquired = 0
 
     def _out(self, a):
         if a is None:
@@ -392,6 +414,8 @@ class Localizer:
         if self.detector is not None and self.detector_state is None:
             self.detector_state = self.detector.init_state(B, self._n_ids)
 
+        if self.reacquire is not None and self._lost is not None and self._lost.any():
+            self._reacquire(links)
         state_now = self.state
 
         def estimate_with(weights):
@@ -423,6 +447,7 @@ class Localizer:
                                  f"shape {(B, N)} (the links' slots). Got shape "
                                  f"{flags.shape} instead.")
         ok = est.usable
+        self._lost = ~ok
         self._position = np.where(ok[:, None], est.position_m, self._position)
         self._flags = flags
         self._reputation = np.where(links.mask, 1.0, 0.0) if w is None else w
@@ -431,6 +456,32 @@ class Localizer:
                             iterations=np.asarray(est.iterations)[0],
                             cost=np.asarray(est.cost)[0], method=est.method)
         return est
+
+    def _reacquire(self, links: Links) -> None:
+        """Re-seed the targets lost at the last update from an unweighted static fix."""
+        from dataclasses import fields
+
+        from .estimators import estimate
+
+        rows = np.flatnonzero(self._lost)
+        fix = estimate(links.anchor_pos_m[rows], links.range_m[rows], method=self.reacquire,
+                       mask=links.mask[rows])
+        rows = rows[fix.usable]
+        if not rows.size:
+            return
+        p = fix.position_m[fix.usable]
+        self._position = self._position.copy()
+        self._position[rows] = p
+        self.reacquired += int(rows.size)
+        if self.state is not None and self._plugin is None and self.method in TRACKERS:
+            fresh = magd_init(rows.size, p, params=self.params if self.method == "magd"
+                              else None)
+            new = {}
+            for f in fields(self.state):
+                v = np.array(getattr(self.state, f.name), copy=True)
+                v[rows] = getattr(fresh, f.name)
+                new[f.name] = v
+            self.state = type(self.state)(**new)
 
     def _det_name(self) -> str:
         return type(self.detector).__name__
