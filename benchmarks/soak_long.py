@@ -25,6 +25,8 @@ def main() -> None:
     ap.add_argument("--windows", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--reacquire", default=None,
+                    help="the Localizer's lost-track policy (e.g. gn; default none)")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/soak_long.jsonl"))
     a = ap.parse_args()
     a.out.parent.mkdir(parents=True, exist_ok=True)
@@ -36,14 +38,14 @@ def main() -> None:
 
         line({"start_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0)),
               "steps": a.steps, "n_uav": a.uav, "windows": a.windows, "seed": a.seed,
-              "threads": a.threads, "loadavg": os.getloadavg()})
+              "threads": a.threads, "reacquire": a.reacquire, "loadavg": os.getloadavg()})
 
         def progress(i, w):
             line({"window": i, "elapsed_s": round(time.time() - t0, 1),
                   "loadavg": os.getloadavg(), **w})
 
         soak_run(a.uav, a.steps, windows=a.windows, seed=a.seed, threads=a.threads,
-                 progress=progress)
+                 progress=progress, reacquire=a.reacquire)
         line({"done_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
               "elapsed_s": round(time.time() - t0, 1)})
 

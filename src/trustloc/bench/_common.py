@@ -56,6 +56,9 @@ class BenchConfig:
     soak_steps, soak_uav, soak_windows : int
         Soak benchmark: measured time steps, swarm size and number of windows the run is
         cut into (``--steps`` sets ``soak_steps``; quick: 2,000 steps of 300 UAVs).
+    soak_reacquire : str or None
+        The soak Localizer's lost-track policy (``Localizer(reacquire=)``); None: the
+        paper's loop.
     """
 
     n_trials: int = 20_000
@@ -76,6 +79,7 @@ class BenchConfig:
     soak_steps: int = 100_000
     soak_uav: int = 1_000
     soak_windows: int = 20
+    soak_reacquire: str | None = None
 
     @classmethod
     def quick(cls) -> BenchConfig:

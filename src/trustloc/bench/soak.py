@@ -52,7 +52,7 @@ def _nbytes(tree) -> int:
 
 def soak_run(n_uav: int = 1000, steps: int = 100_000, *, windows: int = 20,
              warmup_steps: int = 50, seed: int = 2026, mean_neighbors: float = 15.0,
-             threads=None, progress=None) -> dict:
+             threads=None, progress=None, reacquire: str | None = None) -> dict:
     """Run the soak and return its per-window figures.
 
     Parameters
@@ -72,6 +72,9 @@ def soak_run(n_uav: int = 1000, steps: int = 100_000, *, windows: int = 20,
         Threads of the neighbour search and the link assembly.
     progress : callable, optional
         Called as ``progress(window_index, window_dict)`` after each window.
+    reacquire : str, optional
+        The Localizer's lost-track policy (:class:`~trustloc.localizer.Localizer`); None
+        (default): the paper's loop, whose lost tracks stay lost under TAD on a long run.
 
     Returns
     -------
@@ -95,9 +98,9 @@ def soak_run(n_uav: int = 1000, steps: int = 100_000, *, windows: int = 20,
     # the stationary random-waypoint law: the density (and the cost per step) does not
     # drift as it does from a uniform start (UAVs gather in the middle of the map)
     swarm = init_swarm_stationary(1, rng, params)
-    loc = Localizer("magd", detector=TADDetector(), n_ids=n_uav)
+    loc = Localizer("magd", detector=TADDetector(), n_ids=n_uav, reacquire=reacquire)
     per_window = max(1, steps // max(1, windows))
-    out = {"n_uav": n_uav, "steps": steps, "warmup_steps": warmup_steps,
+    out = {"n_uav": n_uav, "steps": steps, "warmup_steps": warmup_steps, "reacquire": reacquire,
            "box_m": list(box), "windows": []}
     times: list = []
     links = 0
@@ -145,7 +148,8 @@ def bench_soak(cfg: BenchConfig) -> dict:
     title = (f"Soak: Localizer (MAGD + TAD) over {steps} time steps of a {cfg.soak_uav}-UAV "
              f"swarm, every UAV localising itself each step")
     res = soak_run(cfg.soak_uav, steps, windows=cfg.soak_windows, seed=cfg.seed,
-                   mean_neighbors=cfg.swarm_neighbors, threads=cfg.threads)
+                   mean_neighbors=cfg.swarm_neighbors, threads=cfg.threads,
+                   reacquire=cfg.soak_reacquire)
     w = res["windows"]
     first, last = w[0], w[-1]
     r_t = last["median_step_s"] / first["median_step_s"]
