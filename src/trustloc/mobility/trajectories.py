@@ -47,11 +47,20 @@ from typing import Any
 
 import numpy as np
 
+from .._docfill import docfiller
 from .._validate import as_float_array, check_choice, check_positive
 from ..errors import InputError, TrajectoryFormatError, bad_param
 
 __all__ = ["Trajectory", "load_trajectory", "find_shared_trajectory", "FORMATS", "TIME_UNITS",
            "GAP_POLICIES"]
+
+#: docstring text shared by :meth:`Trajectory.gaps` and :meth:`Trajectory.segments`
+_DOCS = {
+    "max_gap_s": """
+        max_gap_s : float, optional
+            Gap threshold (s); default 5 median sample periods.""",
+}
+_fill_doc = docfiller(_DOCS)
 
 #: Layouts understood by :func:`load_trajectory`.
 FORMATS = ("auto", "tum", "euroc", "rostopic", "csv")
@@ -160,13 +169,13 @@ class Trajectory:
         check_positive(max_gap_s, func, "max_gap_s")
         return float(max_gap_s)
 
+    @_fill_doc
     def gaps(self, max_gap_s: float | None = None) -> np.ndarray:
         """Indices ``i`` such that ``t_s[i+1] - t_s[i] > max_gap_s``.
 
         Parameters
         ----------
-        max_gap_s : float, optional
-            Gap threshold (s); default 5 median sample periods.
+        %(max_gap_s)s
 
         Returns
         -------
@@ -277,13 +286,13 @@ class Trajectory:
         return out.reshape(q.shape + (3,))
 
     # ------------------------------------------------------------------ gaps and resampling
+    @_fill_doc
     def segments(self, max_gap_s: float | None = None) -> list[Trajectory]:
         """Split at gaps longer than ``max_gap_s`` (no resampling).
 
         Parameters
         ----------
-        max_gap_s : float, optional
-            Gap threshold (s); default 5 median sample periods.
+        %(max_gap_s)s
 
         Returns
         -------
