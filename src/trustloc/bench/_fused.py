@@ -16,6 +16,12 @@ anchor positions p°_n (m), ``d`` (B, N) ranges d°_n (m), ``pos`` (B, 3) output
 Every kernel has a plain-NumPy reference (``*_numpy``, vectorised over trials, looping over
 iterations only) written independently of the loop structure; ``tests/test_bench.py`` checks
 each kernel against it.
+
+The kernels inline the library's smallest arithmetic helpers (from
+:mod:`trustloc.estimators._kernels`: the anchor offset, the centred anchor, the right-hand side
+b'_n, the outer-product update and the link weight) where the arithmetic is the same: the
+yardstick measures what the library's generality costs, not a second implementation of the
+same few flops. The NumPy references stay independent.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ import math
 
 import numpy as np
 from numba import njit, prange
+
+from ..estimators._kernels import _add_outer, _centred, _offset, _rhs, _weight
 
 
 # ------------------------------------------------------------------------------------------
@@ -45,15 +53,6 @@ def _solve3_sym(s00, s01, s02, s11, s12, s22, b0, b1, b2):
 
 
 @njit(cache=True, inline="always")
-def _offset(a, i, n, px, py, pz):
-    """δ = p − p°_n of trial ``i``, anchor ``n``, and its length ‖δ‖."""
-    dx = px - a[i, n, 0]
-    dy = py - a[i, n, 1]
-    dz = pz - a[i, n, 2]
-    return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
-
-
-@njit(cache=True, inline="always")
 def _ls_sums(a, d, w, weighted, i):
     """Centroid, scatter matrix and right-hand side of the LS of Sec. V-A (two passes).
 
@@ -65,7 +64,7 @@ def _ls_sums(a, d, w, weighted, i):
     N = d.shape[1]
     ws = cx = cy = cz = 0.0
     for n in range(N):
-        wn = w[i, n] if weighted else 1.0
+        wn = _weight(w, weighted, i, n)
         ws += wn
         cx += wn * a[i, n, 0]
         cy += wn * a[i, n, 1]
@@ -73,23 +72,17 @@ def _ls_sums(a, d, w, weighted, i):
     cx /= ws
     cy /= ws
     cz /= ws
-    s00 = s01 = s02 = s11 = s12 = s22 = g0 = g1 = g2 = 0.0
+    S = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g0 = g1 = g2 = 0.0
     for n in range(N):
-        wn = w[i, n] if weighted else 1.0
-        qx = a[i, n, 0] - cx
-        qy = a[i, n, 1] - cy
-        qz = a[i, n, 2] - cz
-        bn = wn * (d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz))
-        s00 += wn * qx * qx
-        s01 += wn * qx * qy
-        s02 += wn * qx * qz
-        s11 += wn * qy * qy
-        s12 += wn * qy * qz
-        s22 += wn * qz * qz
+        wn = _weight(w, weighted, i, n)
+        qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+        bn = wn * _rhs(d, i, n, qx, qy, qz)
+        S = _add_outer(S, wn, qx, qy, qz)
         g0 += qx * bn
         g1 += qy * bn
         g2 += qz * bn
-    return cx, cy, cz, s00, s01, s02, s11, s12, s22, g0, g1, g2, ws
+    return cx, cy, cz, S[0], S[1], S[2], S[3], S[4], S[5], g0, g1, g2, ws
 
 
 @njit(cache=True, inline="always")
@@ -216,10 +209,8 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
         sv = 0.0
         b2 = 0.0
         for n in range(N):
-            qx = a[i, n, 0] - cx
-            qy = a[i, n, 1] - cy
-            qz = a[i, n, 2] - cz
-            bn = d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
+            qx, qy, qz = _centred(a, i, n, cx, cy, cz)
+            bn = _rhs(d, i, n, qx, qy, qz)
             bv[n] = bn
             wv[n] = 0.0
             yv[n] = 0.0
@@ -236,9 +227,7 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
             t = sv / N
             g0 = g1 = g2 = sv = au2 = w2 = pr2 = dw2 = 0.0
             for n in range(N):
-                qx = a[i, n, 0] - cx
-                qy = a[i, n, 1] - cy
-                qz = a[i, n, 2] - cz
+                qx, qy, qz = _centred(a, i, n, cx, cy, cz)
                 au = -2.0 * (qx * rx + qy * ry + qz * rz) + t
                 v = au - bv[n] + yv[n]
                 wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
