@@ -19,9 +19,9 @@ each kernel against it.
 
 The kernels inline the library's smallest arithmetic helpers (from
 :mod:`trustloc.estimators._kernels`: the anchor offset, the centred anchor, the right-hand side
-b'_n, the outer-product update and the link weight) where the arithmetic is the same: the
-yardstick measures what the library's generality costs, not a second implementation of the
-same few flops. The NumPy references stay independent.
+b'_n, the outer-product update, the link weight, ADMM's (A u)_n and its w-/y-update of a link)
+where the arithmetic is the same: the yardstick measures what the library's generality costs,
+not a second implementation of the same few flops. The NumPy references stay independent.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..estimators._kernels import _add_outer, _centred, _offset, _rhs, _weight
+from ..estimators._kernels import _add_outer, _admm_link, _centred, _fit, _offset, _rhs, _weight
 
 
 # ------------------------------------------------------------------------------------------
@@ -228,18 +228,9 @@ def admm_fused(a, d, rho, max_iter, tol, pos, iters):
             g0 = g1 = g2 = sv = au2 = w2 = pr2 = dw2 = 0.0
             for n in range(N):
                 qx, qy, qz = _centred(a, i, n, cx, cy, cz)
-                au = -2.0 * (qx * rx + qy * ry + qz * rz) + t
-                v = au - bv[n] + yv[n]
-                wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
-                dw = wn - wv[n]
-                wv[n] = wn
-                pres = au - wn - bv[n]
-                yn = yv[n] + pres
-                yv[n] = yn
-                au2 += au * au
-                w2 += wn * wn
-                pr2 += pres * pres
-                dw2 += dw * dw
+                au = _fit(qx, qy, qz, rx, ry, rz, t)
+                wn, dw, yn, au2, w2, pr2, dw2 = _admm_link(bv, wv, yv, n, au, thr, au2, w2, pr2,
+                                                           dw2)
                 vn = bv[n] + wn - yn
                 g0 += qx * vn
                 g1 += qy * vn

@@ -396,6 +396,25 @@ def _fit(qx, qy, qz, rx, ry, rz, t):
     return -2.0 * (qx * rx + qy * ry + qz * rz) + t
 
 
+@njit(cache=True, inline="always")
+def _admm_link(bv, wv, yv, n, au, thr, au2, w2, pr2, dw2):
+    """The w- and y-updates of link ``n`` given (A u)_n, in place, and the residual sums.
+
+    w_n ← S_{1/ρ}((A u)_n − b_n + y_n) (soft threshold at ``thr`` = 1/ρ), Δw_n, the primal
+    residual r_n = (A u)_n − w_n − b_n and y_n ← y_n + r_n. Returns the new w_n, Δw_n, y_n and
+    the sums ‖A u‖², ‖w‖², ‖r‖², ‖Δw‖² with link ``n`` added. (Also inlined by the ADMM
+    yardstick of :mod:`trustloc.bench._fused`.)
+    """
+    v = au - bv[n] + yv[n]
+    wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
+    dw = wn - wv[n]
+    wv[n] = wn
+    pres = au - wn - bv[n]
+    yn = yv[n] + pres
+    yv[n] = yn
+    return (wn, dw, yn, au2 + au * au, w2 + wn * wn, pr2 + pres * pres, dw2 + dw * dw)
+
+
 @njit(cache=True, nogil=True)
 def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, status, iters,
                 cost):
@@ -453,17 +472,8 @@ def admm_kernel(a, d, m, rtol, rho, max_iter, tol, tol_abs, stop_code, pos, stat
                 if m[i, n]:
                     qx, qy, qz = _centred(a, i, n, cx, cy, cz)
                     au = _fit(qx, qy, qz, rx, ry, rz, t)
-                    v = au - bv[n] + yv[n]
-                    wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
-                    dw = wn - wv[n]
-                    wv[n] = wn
-                    pres = au - wn - bv[n]
-                    yn = yv[n] + pres
-                    yv[n] = yn
-                    au2 += au * au
-                    w2 += wn * wn
-                    pr2 += pres * pres
-                    dw2 += dw * dw
+                    wn, dw, yn, au2, w2, pr2, dw2 = _admm_link(bv, wv, yv, n, au, thr, au2, w2,
+                                                               pr2, dw2)
                     sx += qx * dw
                     sy += qy * dw
                     sz += qz * dw
