@@ -13,12 +13,12 @@ import dataclasses
 import difflib
 import hashlib
 import json
-import math
 import tomllib
 import typing
 from pathlib import Path
 from typing import Any
 
+from .._text import plain_scalar
 from ..errors import ConfigError
 from .schema import FieldSpec, _is_optional, check_value, field_spec
 
@@ -397,15 +397,10 @@ def load_toml(path) -> TomlTable:
 
 
 def _toml_scalar(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
+    s = plain_scalar(v, "true", "false")
+    if s is not None:
+        return s
     if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
         return repr(v)
     if isinstance(v, str):
         return json.dumps(v, ensure_ascii=False)

@@ -24,6 +24,7 @@ import os
 import platform
 from pathlib import Path
 
+from .._text import plain_scalar
 from ..runner.store import atomic_write_text
 from . import claims as _claims
 
@@ -81,13 +82,10 @@ def _e(x) -> str:
 
 
 def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
+    s = plain_scalar(v, "yes", "no")
+    if s is not None:
+        return s
     if isinstance(v, float):
-        if not math.isfinite(v):
-            return str(v)
         a = abs(v)
         if a == 0:
             return "0"
