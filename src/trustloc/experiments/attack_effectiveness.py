@@ -226,11 +226,7 @@ def curve_summary(rows, mode, detector):
 
 @register
 class AttackEffectiveness(SecurityStudy, id="attack-effectiveness",
-                          paper_label="fig:attkeffi (fig:biaspara, fig:mani_para)",
-                          title="Attack effectiveness E and E_d against the attack parameter, "
-                                "with/without TAD",
-                          config_class=EffectivenessConfig,
-                          grid=("bias_grid_m", "manipulation_grid_m2"), quick={"n_runs": 16}):
+                          config_class=EffectivenessConfig):
     """E (no detection) and E_d (TAD) against the attack parameter, bias and manipulation."""
 
     def cells(self, config) -> list[dict]:

@@ -26,10 +26,17 @@ Rules for implementers
 The class attributes (``id``, ``paper_label``, ``title``, ``config_class``, ``grid``,
 ``quick``, ``data_needs``, ``hidden``) may be set in the class body or, once, as class
 keywords: ``class MyStudy(Experiment, id="my-study", title=..., config_class=MyConfig)``.
+The built-in experiments take ``paper_label``, ``title``, ``grid``, ``quick`` and
+``data_needs`` from the catalogue ``catalog.toml`` of this package (one table per id:
+:func:`catalog`), so that every figure/table of the paper and its quick settings read as
+one table; what a class sets itself (body or keyword) wins over its catalogue entry.
 """
 
 from __future__ import annotations
 
+import functools
+import tomllib
+from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -45,6 +52,34 @@ METADATA = ("id", "paper_label", "title", "config_class", "grid", "quick", "data
 #: ``data_needs`` of the studies driven by a recorded flight: the EuRoC flight when found
 #: (:mod:`trustloc.data`), else synthetic target motion
 EUROC_FLIGHT = ("euroc_flight",)
+#: the metadata an entry of the catalogue (``catalog.toml``) may give
+CATALOG_KEYS = ("paper_label", "title", "grid", "quick", "data_needs", "hidden")
+
+
+def _tuples(value):
+    """TOML arrays as tuples (as the classes declared them), inside tables too."""
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _tuples(v) for k, v in value.items()}
+    return value
+
+
+@functools.cache
+def catalog() -> dict[str, dict[str, Any]]:
+    """The catalogue of the built-in experiments, ``{id: {metadata name: value}}``.
+
+    Read once from ``catalog.toml`` (package data of :mod:`trustloc.experiments`); arrays
+    are tuples. An entry names only keys of :data:`CATALOG_KEYS`.
+    """
+    text = resources.files(__package__).joinpath("catalog.toml").read_text(encoding="utf-8")
+    entries = {eid: _tuples(entry) for eid, entry in tomllib.loads(text).items()}
+    for eid, entry in entries.items():
+        unknown = sorted(set(entry) - set(CATALOG_KEYS))
+        if unknown:
+            raise TypeError(f"catalog.toml [{eid}]: unknown keys {unknown}; they must be "
+                            f"among {list(CATALOG_KEYS)}.")
+    return entries
 
 
 def run_blocks(n: int, per_block: int) -> list[int]:
@@ -97,6 +132,11 @@ class Experiment:
                             f"they must be among {list(METADATA)}.")
         for name, value in metadata.items():
             setattr(cls, name, value)
+        # a built-in experiment's catalogue entry, for what the class does not set itself
+        if "id" in cls.__dict__ and cls.__module__.startswith(f"{__package__}."):
+            for name, value in catalog().get(cls.id, {}).items():
+                if name not in cls.__dict__:
+                    setattr(cls, name, value)
 
     def default_config(self) -> Config:
         """The experiment's base configuration (the paper's settings)."""

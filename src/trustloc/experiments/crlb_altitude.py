@@ -53,12 +53,7 @@ class CrlbAltitudeConfig(Config):
 
 
 @register
-class CrlbAltitude(Experiment, id="crlb-altitude",
-                   paper_label="fig:CRLB2subfigures (fig:crlbnoscale, fig:crlbscale)",
-                   title="CRLB in non-uniform altitude spread: unscaled and scaled vs "
-                         "spherical benchmark",
-                   config_class=CrlbAltitudeConfig, grid=("r_z_m", "n_anchors"),
-                   quick={"n_rep": 20}):
+class CrlbAltitude(Experiment, id="crlb-altitude", config_class=CrlbAltitudeConfig):
     """CRLB vs R_z and N, unscaled and scaled, against the spherical benchmark."""
 
     def cells(self, config) -> list[dict]:

@@ -166,12 +166,7 @@ def _sim_geometry_bounds(cfg, world, scn, p_a, steps):
 
 
 @register
-class CrlbAttacks(SecurityStudy, id="crlb-attacks",
-                  paper_label="fig:CRLB4mode (fig:crlb_eva, fig:bias_eva, fig:mani_eva, "
-                              "fig:jam_eva)",
-                  title="CRLB under attack (CRLB-1, CRLB-2) and simulated attack effectiveness",
-                  config_class=CrlbAttackConfig, grid=("p_a_bound", "p_a_sim"),
-                  quick={"n_geometries": 400, "n_runs": 3}):
+class CrlbAttacks(SecurityStudy, id="crlb-attacks", config_class=CrlbAttackConfig):
     """CRLB-1/2 of the three attack modes and the simulated effectiveness of two strategies."""
 
     def cells(self, config) -> list[dict]:

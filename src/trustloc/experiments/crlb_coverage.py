@@ -39,11 +39,7 @@ class CrlbCoverageConfig(LinkModelsConfig):
 
 
 @register
-class CrlbCoverage(Experiment, id="crlb-coverage", paper_label="fig:CRLB3d",
-                   title="CRLB against coverage and number of anchor UAVs, with 6σ²/N and "
-                         "9σ²/N",
-                   config_class=CrlbCoverageConfig, grid=("coverages_m", "n_anchors"),
-                   quick={"n_rep": 20}):
+class CrlbCoverage(Experiment, id="crlb-coverage", config_class=CrlbCoverageConfig):
     """CRLB over (coverage, N); one cell per coverage holding all N and repetitions."""
 
     def cells(self, config) -> list[dict]:

@@ -77,13 +77,7 @@ class DetectorComparisonConfig(Config):
 
 @register
 class DetectorComparison(SecurityStudy, id="detector-comparison",
-                         paper_label="tab:performAD, fig:taddemo",
-                         title="Anomaly detectors against coordinated/random manipulation and "
-                               "bias attacks",
-                         config_class=DetectorComparisonConfig,
-                         grid=("attack_rows", "detectors", "noise_scenarios"),
-                         quick={"runs": 2, "blocks": 1, "detectors": PAPER_DETECTORS,
-                                "noise_scenarios": ("paper",)}):
+                         config_class=DetectorComparisonConfig):
     """tab:performAD / fig:taddemo: mean error of each detector under each attack.
 
     Full: 4 blocks x 16 runs = 64 runs (the DOC baselines dominate the cost); the quick run

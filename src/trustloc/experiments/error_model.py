@@ -71,11 +71,7 @@ def _central_moments(s1, s2, s3, s4, n):
 
 
 @register
-class ErrorModel(Experiment, id="error-model",
-                 paper_label="fig:errconvert (fig:FittedERRC, fig:FittedG, fig:coverteddist)",
-                 title="Error modelling: ranging-error PDF, ε^M PDF and σ_M over coverage",
-                 config_class=ErrorModelConfig, grid=("coverages_m",),
-                 quick={"pdf_blocks": 2, "pdf_samples": 20_000, "coverage_samples": 8_000}):
+class ErrorModel(Experiment, id="error-model", config_class=ErrorModelConfig):
     """Pooled error PDFs at d_max = 50 m and σ_M against coverage."""
 
     def cells(self, config) -> list[dict]:

@@ -107,10 +107,7 @@ def _methods(config: MAGDStepSizeConfig):
 
 
 @register
-class MAGDStepSize(Experiment, id="magd-step-size", paper_label="tab:simuMAGD, fig:MAGDaccuracy",
-                   title="MAGD against fixed step sizes (tab:setup1 tracking scenario)",
-                   config_class=MAGDStepSizeConfig, grid=("drivers", "n_anchors", "alphas"),
-                   quick={"runs": 2, "blocks": 1}, data_needs=("uzhfpv_flight",)):
+class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeConfig):
     """Fixed step sizes α0 = 0.1…2.9 against MAGD, synthetic and real target motion.
 
     Full: 4 blocks x 25 runs = 100 runs per n_a. The recorded UZH-FPV flight drives the

@@ -241,13 +241,7 @@ def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
 
 
 @register
-class OptimalAttack(SecurityStudy, id="optimal-attack",
-                    paper_label="Sec. VI-D / VII (beyond the paper: optimal A_t under TAD; "
-                                "attack on RP)",
-                    title="Optimal attack parameter under TAD, and colluders lying to "
-                          "reputation propagation",
-                    config_class=OptimalAttackConfig, grid=("p_a_values", "rp_lying_uploaders"),
-                    quick={"n_runs": 4, "rp_runs": 1, "rp_steps": 25}):
+class OptimalAttack(SecurityStudy, id="optimal-attack", config_class=OptimalAttackConfig):
     """Search of the attacker's optimal A_t under TAD; falsified reputations against RP."""
 
     def cells(self, config) -> list[dict]:

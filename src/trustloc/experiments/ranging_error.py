@@ -37,9 +37,7 @@ class RangingErrorConfig(RangingConfig):
 
 
 @register
-class RangingError(Experiment, id="ranging-error", paper_label="fig:RSSImean2, fig:RSSI100",
-                   title="Simulated RSSI and RSSI-range error over distance",
-                   config_class=RangingErrorConfig, grid=("distances_m",), quick={"n_rep": 200}):
+class RangingError(Experiment, id="ranging-error", config_class=RangingErrorConfig):
     """RSSI and range error over distance; cells are blocks of the distance grid."""
 
     def cells(self, config) -> list[dict]:

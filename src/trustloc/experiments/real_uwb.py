@@ -131,14 +131,7 @@ def _score(res, truth, case) -> dict:
 
 
 @register
-class RealUWB(Experiment, id="real-uwb", paper_label="Sec. VI-B (real data)",
-              title="Real outdoor UWB (Hanyang): methods, TAD under replayed attacks, RSSI "
-                    "ranging",
-              config_class=RealUWBConfig,
-              grid=("cases", "attack_methods", "attack_modes", "attack_strategies"),
-              quick={"seeds": 1, "cases": CASES[:1], "methods": ("gn", "gn-h", "ekf-h"),
-                     "tad_methods": ("gn-h",), "attack_methods": ("gn-h",),
-                     "attack_strategies": ("random",), "rssi_methods": ("gn-h",)}):
+class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
     """Real UWB: methods vs the dataset authors' LS/ESKF, attack replay, RSSI ranging.
 
     Quick: the LOS case and the random strategy only (each real log is minutes long).

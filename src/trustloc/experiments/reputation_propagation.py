@@ -63,13 +63,7 @@ class ReputationPropagationConfig(StalkingAttackConfig):
 
 @register
 class ReputationPropagation(Experiment, id="reputation-propagation",
-                            paper_label="tab:performTP, fig:ERRinTP",
-                            title="Stalking attack: TAD, TAD + reputation propagation, "
-                                  "falsified reputations",
-                            config_class=ReputationPropagationConfig,
-                            grid=("shares", "noise_scenarios"),
-                            quick={"runs": 3, "blocks": 1, "shares": (PAPER_SHARE,),
-                                   "noise_scenarios": ("paper",)}):
+                            config_class=ReputationPropagationConfig):
     """tab:performTP / fig:ERRinTP: stalking bias attack, TAD with and without RP."""
 
     def cells(self, config) -> list[dict]:

@@ -61,14 +61,7 @@ class RpGainMapConfig(StalkingAttackConfig):
 
 
 @register
-class RpGainMap(Experiment, id="rp-gain-map",
-                paper_label="tab:performTP (beyond the paper: where RP helps)",
-                title="Gain of reputation propagation over TAD alone: a map over the open "
-                      "choices",
-                config_class=RpGainMapConfig,
-                grid=("malicious_shares", "cloud_delays", "exponents"),
-                quick={"runs": 2, "stalking.n_steps": 15, "malicious_shares": (0.3,),
-                       "cloud_delays": (1,), "exponents": (2.0,)}):
+class RpGainMap(Experiment, id="rp-gain-map", config_class=RpGainMapConfig):
     """RP's gain over TAD across malicious share, reputation lie, cloud delay and F_p."""
 
     def cells(self, config) -> list[dict]:

@@ -126,12 +126,8 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
 
 
 @register
-class SpatialDistribution(Experiment, id="spatial-distribution", paper_label="fig:errorsp",
-                          title="Localization error over spatial distribution (altitude "
-                                "range R_z)",
-                          config_class=SpatialDistributionConfig,
-                          grid=("r_z_min_m", "r_z_max_m", "r_z_step_m"),
-                          quick={"repetitions": 25}):
+class SpatialDistribution(Experiment, id="spatial-distribution",
+                          config_class=SpatialDistributionConfig):
     """fig:errorsp — LS, WLS, LN-1, GD (and GN) error against R_z, with (scaled) CRLB."""
 
     def cells(self, config) -> list[dict]:

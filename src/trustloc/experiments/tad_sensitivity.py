@@ -80,12 +80,7 @@ class TADSensitivityConfig(TadSweepConfig):
 
 
 @register
-class TADSensitivity(SecurityStudy, id="tad-sensitivity", paper_label="fig:sensi_test",
-                     title="TAD detection and false-alarm rates against the confidence "
-                           "threshold",
-                     config_class=TADSensitivityConfig,
-                     grid=("p_a", "attack_params", "thresholds"),
-                     quick={"runs": 1, "blocks": 1, "thresholds": THRESHOLDS[::2]}):
+class TADSensitivity(SecurityStudy, id="tad-sensitivity", config_class=TADSensitivityConfig):
     """fig:sensi_test: P_d and P_f of TAD vs ε^t for two p_a and two A_t (quick: the same
     curves, coarser)."""
 

@@ -116,10 +116,7 @@ class ThresholdSweepConfig(TadSweepConfig):
 
 
 @register
-class ThresholdSweep(SecurityStudy, id="threshold-sweep", paper_label="fig:ERRinopt_ep",
-                     title="Localization error against TAD's confidence threshold",
-                     config_class=ThresholdSweepConfig, grid=("thresholds",),
-                     quick={"runs": 2, "blocks": 1, "thresholds": THRESHOLDS[::2]}):
+class ThresholdSweep(SecurityStudy, id="threshold-sweep", config_class=ThresholdSweepConfig):
     """fig:ERRinopt_ep: mean error vs ε^t under manipulation and bias, p_a = 0.14 (quick:
     the same curve, coarser)."""
 
