@@ -39,6 +39,7 @@ import numpy as np
 from ..attacks import SEC_VI_C, AttackConfig
 from ..config import Config, param
 from ..sim.security import SecurityScenario
+from ._plot import finish_axes, save_figure
 from .attack_effectiveness import DEFAULT_DURATION_S, attack_config, malicious_count
 from .base import Row, SecurityStudy, run_blocks
 from .registry import register
@@ -343,10 +344,8 @@ class CrlbAttacks(SecurityStudy, id="crlb-attacks", config_class=CrlbAttackConfi
         style.draw_crlb(ax, p, summary["bounds_rmse_m"]["bias"]["crlb1"], label="√CRLB-1")
         knee = paper.value("fig:crlb_eva.manipulation_knee_p_a").value
         style.mark_paper(ax, knee, axis="x", label=f"paper: steep rise beyond p_a = {knee:g}")
-        ax.set_xlabel("falsified-link rate p_a (share)")
-        ax.set_ylabel("RMSE bound (m)")
-        ax.set_title("fig:crlb_eva (ball, ~20 anchors)")
-        ax.legend(fontsize=7)
+        finish_axes(ax, "falsified-link rate p_a (share)", "RMSE bound (m)",
+                    "fig:crlb_eva (ball, ~20 anchors)")
         ps = summary["p_a_sim"]
         for ax, mode in zip((axes[0, 1], axes[1, 0], axes[1, 1]),
                             ("bias", "manipulation", "jamming")):
@@ -359,9 +358,6 @@ class CrlbAttacks(SecurityStudy, id="crlb-attacks", config_class=CrlbAttackConfi
             style.draw_crlb(ax, ps[:len(sm["crlb1_sim_geometry_rmse_m"])],
                             sm["crlb1_sim_geometry_rmse_m"], label="√CRLB-1 (sim geometry)",
                             ls="--", lw=1.2)
-            ax.set_xlabel("falsified-link rate p_a (share)")
-            ax.set_ylabel("RMSE (m)")
-            ax.set_title(f"{mode} (MAGD, no detection)")
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "crlb_attacks")]
+            finish_axes(ax, "falsified-link rate p_a (share)", "RMSE (m)",
+                        f"{mode} (MAGD, no detection)")
+        return save_figure(fig, out_dir, "crlb_attacks")

@@ -33,6 +33,7 @@ from ..models.combined import (
     uniform_sigma_gaussian_pdf,
 )
 from ._configs import LinkModelsConfig
+from ._plot import finish_axes, save_figure
 from .base import Experiment, Row
 from .registry import register
 
@@ -199,19 +200,14 @@ class ErrorModel(Experiment, id="error-model", config_class=ErrorModelConfig):
         gauss = np.exp(-0.5 * ((x - summary["mean_error_at_50m"]) / s) ** 2) / (
             s * np.sqrt(2 * np.pi))
         ax.plot(x, gauss, "k-", lw=1.2, label=f"Gaussian fit, σ_M = {s:.2f} m")
-        ax.set_title("fig:FittedG — modelled distance error ε^M")
-        ax.set_xlabel("distance error ε^M (m)")
-        ax.set_ylabel("probability density (1/m)")
-        ax.legend(fontsize=8)
+        finish_axes(ax, "distance error ε^M (m)", "probability density (1/m)",
+                    "fig:FittedG — modelled distance error ε^M", legend=8)
         ax = axs[2]
         ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage"], label="quadrature",
                 **{**style.series(0), "marker": "none"})
         ax.plot(summary["coverage_m"], summary["sigma_m_vs_coverage_mc"], ls="none", ms=4,
                 marker=style.series(1)["marker"], color=style.series(1)["color"],
                 label="Monte Carlo")
-        ax.set_title("fig:coverteddist — σ_M over coverage")
-        ax.set_xlabel("coverage (maximum anchor distance) (m)")
-        ax.set_ylabel("σ_M (m)")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "error_model")]
+        finish_axes(ax, "coverage (maximum anchor distance) (m)", "σ_M (m)",
+                    "fig:coverteddist — σ_M over coverage", legend=8)
+        return save_figure(fig, out_dir, "error_model")

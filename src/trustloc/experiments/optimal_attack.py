@@ -38,6 +38,7 @@ from ..config import param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..sim.security import SecurityScenario, StalkingScenario
 from ._configs import AttackStudyConfig
+from ._plot import finish_axes, save_figure
 from .attack_effectiveness import (
     DEFAULT_DURATION_S,
     attack_config,
@@ -316,12 +317,11 @@ class OptimalAttack(SecurityStudy, id="optimal-attack", config_class=OptimalAtta
             ax2.set_yticks([0, 0.5, 1])
             ax2.set_ylabel("TAD detection rate P_d (share)")
             ax.set_xscale("log")
-            ax.set_xlabel("B̃ per axis (m)" if mode == "bias" else "σ̃²_M (m²)")
-            ax.set_ylabel("E_d under TAD (m)")
-            ax.set_title(f"{mode}: E_d(A_t) under TAD; dotted: our optimum")
             h1, l1 = ax.get_legend_handles_labels()
             h2, l2 = ax2.get_legend_handles_labels()
-            ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
+            finish_axes(ax, "B̃ per axis (m)" if mode == "bias" else "σ̃²_M (m²)",
+                        "E_d under TAD (m)", f"{mode}: E_d(A_t) under TAD; dotted: our optimum",
+                        handles=h1 + h2, labels=l1 + l2, loc="upper left")
         ax = axes[2]
         rp = summary["rp_attack"]
         k = rp["n_lying_uploaders"]
@@ -331,9 +331,6 @@ class OptimalAttack(SecurityStudy, id="optimal-attack", config_class=OptimalAtta
                                          "TAD + RP (k lying uploads)"),
                                         ("no_attack_m", "no attack"))):
             ax.plot(k, rp[key], label=lab, **style.series(i + 1))
-        ax.set_xlabel("malicious uploaders lying (of 10)")
-        ax.set_ylabel("victim mean error (m)")
-        ax.set_title("attack on RP (stalking, bias)")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "optimal_attack")]
+        finish_axes(ax, "malicious uploaders lying (of 10)", "victim mean error (m)",
+                    "attack on RP (stalking, bias)")
+        return save_figure(fig, out_dir, "optimal_attack")

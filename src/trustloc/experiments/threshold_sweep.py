@@ -22,6 +22,7 @@ from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..detectors.tad import TADParams
 from ..sim.security import SecurityScenario
+from ._plot import finish_axes, save_figure
 from .attack_effectiveness import attack_config, malicious_count
 from .base import Row, SecurityStudy, block_cells
 from .registry import register
@@ -186,9 +187,7 @@ class ThresholdSweep(SecurityStudy, id="threshold-sweep", config_class=Threshold
                        label=f"our optimum ε^t = {opt:.2f}")
             ax.axvspan(lo, hi, facecolor="none", edgecolor="0.45", hatch="///", lw=0.8,
                        label=f"paper's optimum range [{lo:g}, {hi:g}] (fig:ERRinopt_ep)")
-            ax.set_xlabel("confidence threshold ε^t (probability)")
-            ax.set_ylabel("mean localization error (m)")
-            ax.set_title(f"{mode}, {at}, p_a = {summary.get('p_a', P_A)}")
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "threshold_sweep")]
+            finish_axes(ax, "confidence threshold ε^t (probability)",
+                        "mean localization error (m)",
+                        f"{mode}, {at}, p_a = {summary.get('p_a', P_A)}")
+        return save_figure(fig, out_dir, "threshold_sweep")
