@@ -43,30 +43,42 @@ class EstimatorsConfig(Config):
     gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton / LM maximum likelihood")
 
 
+#: the detectors with a parameter table in :class:`DetectorsConfig`, in its order:
+#: name -> (parameter class, whose default instance is the table's default; doc)
+DETECTOR_TABLES = {
+    "tad": (TADParams, "TAD (alg:TDAD, tab:setup2)"),
+    "tad_rp": (RPParams, "TAD + reputation propagation"),
+    "recursive": (RecursiveDetector, "the recursive approach (Han & Schotten)"),
+    "wdoc": (WDOCDetector, "WDOC (degree of consistency weighting)"),
+    "twdoc": (TWDOCDetector, "TWDOC (thresholded WDOC)"),
+    "raim": (RAIMDetector, "RAIM fault detection and exclusion (beyond the paper)"),
+    "huber": (HuberDetector, "Huber IRLS (beyond the paper)"),
+    "ransac": (RANSACDetector, "RANSAC (beyond the paper)"),
+}
+
+
+def _detector_tables(cls):
+    """Declare one field per entry of :data:`DETECTOR_TABLES` on ``cls`` (before
+    ``@dataclass``): ``name: Class = param(default_factory=Class, doc=doc)``."""
+    annotations = dict(cls.__dict__.get("__annotations__", {}))
+    for name, (ptype, doc) in DETECTOR_TABLES.items():
+        annotations[name] = ptype.__name__      # as `from __future__ import annotations`
+        setattr(cls, name, param(default_factory=ptype, doc=doc))
+    cls.__annotations__ = annotations
+    return cls
+
+
 @dataclass(frozen=True)
+@_detector_tables
 class DetectorsConfig(Config):
-    """The parameters of every detector an experiment can run, one table per detector.
+    """The parameters of every detector an experiment can run, one table per detector
+    (fields: :data:`DETECTOR_TABLES`).
 
     The baselines are themselves parameter dataclasses (their fields are their
     parameters); TAD and TAD + RP take :class:`~trustloc.detectors.tad.TADParams` and
     :class:`~trustloc.detectors.rp.RPParams`. A detector registered by a plug-in runs with
     its own defaults.
     """
-
-    tad: TADParams = param(default_factory=TADParams, doc="TAD (alg:TDAD, tab:setup2)")
-    tad_rp: RPParams = param(default_factory=RPParams, doc="TAD + reputation propagation")
-    recursive: RecursiveDetector = param(default_factory=RecursiveDetector,
-                                         doc="the recursive approach (Han & Schotten)")
-    wdoc: WDOCDetector = param(default_factory=WDOCDetector,
-                               doc="WDOC (degree of consistency weighting)")
-    twdoc: TWDOCDetector = param(default_factory=TWDOCDetector,
-                                 doc="TWDOC (thresholded WDOC)")
-    raim: RAIMDetector = param(default_factory=RAIMDetector,
-                               doc="RAIM fault detection and exclusion (beyond the paper)")
-    huber: HuberDetector = param(default_factory=HuberDetector,
-                                 doc="Huber IRLS (beyond the paper)")
-    ransac: RANSACDetector = param(default_factory=RANSACDetector,
-                                   doc="RANSAC (beyond the paper)")
 
     def make(self, name: str):
         """A fresh detector ``name`` with this configuration's parameters."""
