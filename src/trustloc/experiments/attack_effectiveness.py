@@ -34,6 +34,7 @@ from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
 from ..sim.security import SecurityScenario
 from ._configs import AttackStudyConfig
+from ._plot import save_figure
 from .base import Row, SecurityStudy, run_blocks
 from .registry import register
 
@@ -328,5 +329,4 @@ class AttackEffectiveness(SecurityStudy, id="attack-effectiveness",
             h1, l1 = ax.get_legend_handles_labels()
             h2, l2 = ax2.get_legend_handles_labels()
             ax.legend(h1 + h2, l1 + l2, loc="upper left")
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "attack_effectiveness")]
+        return save_figure(fig, out_dir, "attack_effectiveness")

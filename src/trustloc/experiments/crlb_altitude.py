@@ -22,6 +22,7 @@ from ..geometry import R_Z_READINGS, sample_sphere, sample_spherical_cap
 from ..models.combined import sigma_m_vs_coverage
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
+from ._plot import save_figure
 from .base import Experiment, Row
 from .registry import register
 
@@ -160,5 +161,4 @@ class CrlbAltitude(Experiment, id="crlb-altitude", config_class=CrlbAltitudeConf
         fig.suptitle(f"d_max = 50 m, σ_M = {summary['sigma_m']:.2f} m, R_z reading "
                      f"'{summary['r_z_reading']}'; dash-dot: spherical benchmark per N",
                      fontsize=9)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "crlb_altitude")]
+        return save_figure(fig, out_dir, "crlb_altitude")

@@ -20,6 +20,7 @@ from ..config import param
 from ..geometry import sample_sphere
 from ..models.combined import link_stats, sigma_m_vs_coverage
 from ._configs import LinkModelsConfig
+from ._plot import save_figure
 from .base import Experiment, Row
 from .registry import register
 
@@ -136,5 +137,4 @@ class CrlbCoverage(Experiment, id="crlb-coverage", config_class=CrlbCoverageConf
         ax.set_title("CRLB vs closed forms")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7, ncol=1)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "crlb_coverage")]
+        return save_figure(fig, out_dir, "crlb_coverage")

@@ -28,6 +28,7 @@ from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
 from ..sim.security import NOISE_SCENARIOS, PERFORM_AD_ROWS, SecurityScenario
 from ._configs import DetectorsConfig
+from ._plot import save_figure
 from .base import Row, SecurityStudy
 from .registry import register
 
@@ -231,5 +232,4 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
             ax.set_xlabel("time (s)")
         fig.suptitle(f"Error development under attack (tab:setup2, {summary['runs']} runs, "
                      f"{summary['mean_links']:.1f} anchors in range)")
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "detector_comparison")]
+        return save_figure(fig, out_dir, "detector_comparison")

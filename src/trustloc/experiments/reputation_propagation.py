@@ -30,6 +30,7 @@ from ..config import param
 from ..detectors.rp import RPParams
 from ..sim.security import NOISE_SCENARIOS, StalkingScenario
 from ._configs import StalkingAttackConfig
+from ._plot import save_figure
 from .base import Experiment, Row
 from .registry import register
 
@@ -189,5 +190,4 @@ class ReputationPropagation(Experiment, id="reputation-propagation",
             ax.set_title(f"stalking bias attack, {int(round(100 * s))} % malicious"
                          + (" (paper's setting)" if s == PAPER_SHARE else ""))
             ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "reputation_propagation")]
+        return save_figure(fig, out_dir, "reputation_propagation")

@@ -32,6 +32,7 @@ from ..geometry import R_Z_READINGS
 from ..models.position import PositionErrorModel
 from ..types import Status
 from ._configs import EstimatorsConfig, LinkModelsConfig
+from ._plot import save_figure
 from .base import Experiment, Row
 from .registry import register
 
@@ -240,5 +241,4 @@ class SpatialDistribution(Experiment, id="spatial-distribution",
         axes[1].set_title("RMSE against √CRLB (as in fig:errorsp)")
         axes[0].legend(fontsize=7)
         axes[1].legend(fontsize=7)
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "spatial_distribution")]
+        return save_figure(fig, out_dir, "spatial_distribution")

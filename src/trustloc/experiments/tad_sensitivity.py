@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import param
+from ._plot import save_figure
 from .attack_effectiveness import attack_config
 from .base import Row, SecurityStudy, block_cells
 from .registry import register
@@ -153,5 +154,4 @@ class TADSensitivity(SecurityStudy, id="tad-sensitivity", config_class=TADSensit
             ax.legend(fontsize=7)
         for ax in axes[1]:
             ax.set_xlabel("confidence threshold ε^t (probability)")
-        fig.tight_layout()
-        return [style.save(fig, out_dir, "tad_sensitivity")]
+        return save_figure(fig, out_dir, "tad_sensitivity")
