@@ -336,22 +336,32 @@ def _gather(lo_i, hi_i, rows, offsets, cols, link_vals, point_vals, idx, vals, p
 
 
 def gather_links(offsets, cols, link_vals, point_vals, rows, threads=None,
-                 func: str = "localize_swarm"):
+                 func: str = "localize_swarm", buffers=None):
     """Padded links of the CSR rows ``rows``: ``idx (R, K)``, ``vals (R, K)``, ``pts (R, K, F)``.
 
     Slot row ``r`` holds CSR row ``rows[r]``. ``K`` is the largest row length among those
     rows (rows of similar length waste fewer slots); ``vals`` takes ``link_vals`` (one per
     CSR pair, 0 in unused slots), ``pts`` the rows of ``point_vals (M, F)`` of each pair's
     anchor (0 in unused slots), ``idx`` the anchor (-1 in unused slots).
+
+    ``buffers``: optional flat ``(int64, float64, float64)`` arrays of at least ``R K``,
+    ``R K`` and ``R K F`` elements that the outputs are views of (a caller gathering chunk
+    after chunk reuses them instead of faulting in fresh pages for every chunk).
     """
     rows = np.ascontiguousarray(rows, np.int64)
     R = rows.shape[0]
     K = int(np.max(offsets[rows + 1] - offsets[rows])) if R > 0 else 0
     pv = np.ascontiguousarray(point_vals, dtype=np.float64)
     pv = pv.reshape(pv.shape[0], -1)
-    idx = np.empty((R, K), np.int64)
-    vals = np.empty((R, K))
-    pts = np.empty((R, K, pv.shape[1]))
+    F = pv.shape[1]
+    if buffers is None:
+        idx = np.empty((R, K), np.int64)
+        vals = np.empty((R, K))
+        pts = np.empty((R, K, F))
+    else:
+        idx = buffers[0][:R * K].reshape(R, K)
+        vals = buffers[1][:R * K].reshape(R, K)
+        pts = buffers[2][:R * K * F].reshape(R, K, F)
     run_rows(_gather, (rows, offsets, cols, np.ascontiguousarray(link_vals, np.float64), pv,
                        idx, vals, pts), R, threads, func, work_per_row=K + 1)
     return idx, vals, pts

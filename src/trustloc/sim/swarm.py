@@ -145,12 +145,15 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
     status = np.empty(n, np.int8)
     iters = np.empty(n, np.int64)
     cost = np.empty(n)
+    # one set of slot buffers for every chunk (fresh ones would fault in new pages each time)
+    slots = min(int(chunk), n) * (int(np.max(np.diff(offsets))) if n else 0)
+    bufs = (np.empty(slots, np.int64), np.empty(slots), np.empty(slots * feats.shape[1]))
     for lo in range(0, n, int(chunk)):
         hi = min(lo + int(chunk), n)
         rows = perm[lo:hi]                  # the UAVs of cell-order rows lo..hi-1
         ta = time.perf_counter()
         idx, rng_c, pts = _grid.gather_links(offsets, cols, ranges, feats, np.arange(lo, hi),
-                                             threads, func)
+                                             threads, func, bufs)
         mask = idx >= 0
         tb = time.perf_counter()
         if solver == "gn":
