@@ -1,7 +1,7 @@
 """The long soak: ``trustloc.bench.soak.soak_run`` with every window written as it ends.
 
 ``python benchmarks/soak_long.py [--steps 100000] [--uav 1000] [--windows 50]
-[--out benchmarks/results/soak_long.jsonl]`` — one JSON line per window (plus a first line
+[--out benchmarks/records/soak_long.jsonl]`` — one JSON line per window (plus a first line
 with the run's settings and the machine's load average), appended and flushed as each
 window ends, so an interrupted run keeps every finished window. ``trustloc bench --only
 soak`` gives the same figures as a table at the end of the run.
@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--reacquire", default=None,
                     help="the Localizer's lost-track policy (e.g. gn; default none)")
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/soak_long.jsonl"))
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/records/soak_long.jsonl"))
     a = ap.parse_args()
     a.out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
