@@ -24,8 +24,7 @@ import statistics
 import numpy as np
 from numba import njit
 
-from trustloc.bench import _fused
-from trustloc.bench import BenchConfig, _problems, _time_inside, _time_pair
+from trustloc.bench import BenchConfig, _fused, _problems, _time_inside, _time_pair
 
 
 @njit(cache=True)
