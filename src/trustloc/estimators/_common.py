@@ -78,6 +78,12 @@ DOCS = {
 fill_doc = docfiller(DOCS)
 
 
+def params_class(cls):
+    """Declare an estimator's parameter class: a frozen dataclass (a :class:`Config`) whose
+    docstring's ``%(name)s`` lines are filled from :data:`DOCS`."""
+    return fill_doc(dataclass(frozen=True)(cls))
+
+
 def geometry_rtol_param():
     """The ``geometry_rtol`` field of every estimator's parameters (default 1e-6)."""
     return param(GEOMETRY_RTOL, gt=0.0, lt=1.0,

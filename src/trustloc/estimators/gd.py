@@ -15,19 +15,16 @@ centroid, ``init="ls"`` at the LS solution; an explicit ``x0`` overrides both.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, optional, setup, solve
+from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 from .ls import _run_linear
 
 INITS = ("centroid", "ls")
 
 
-@fill_doc
-@dataclass(frozen=True)
+@params_class
 class GDParams(Config):
     """Parameters of :func:`gd` (Sec. V-B: K_max = 50, [α₀, β] = [1.5, 0.8], θ_GD = 1e-5).
 

@@ -29,14 +29,11 @@ reported; ``iterations`` counts both runs).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, optional, setup, solve, weights
+from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
 
 
-@fill_doc
-@dataclass(frozen=True)
+@params_class
 class GNParams(Config):
     """Parameters of :func:`gn` (not in the paper; chosen for full convergence).
 

@@ -27,17 +27,14 @@ reuses one Cholesky factor of the 3x3 centred scatter matrix per trial.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, setup, solve
+from ._common import fill_doc, geometry_rtol_param, params_class, setup, solve
 
 #: stopping rules of the ADMM iteration (index = the kernels' stop_code)
 STOPPING_RULES = ("residuals", "slack_change")
 
 
-@fill_doc
-@dataclass(frozen=True)
+@params_class
 class ADMMParams(Config):
     """Parameters of :func:`l1` (Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3).
 

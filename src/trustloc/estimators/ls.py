@@ -16,15 +16,12 @@ no longer cancel).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from ..config import Config
 from ._common import BACKENDS as BACKENDS
-from ._common import fill_doc, geometry_rtol_param, optional, setup, solve
+from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 
 
-@fill_doc
-@dataclass(frozen=True)
+@params_class
 class LSParams(Config):
     """Parameters of :func:`ls` (Sec. V-A; no tunable constants in the paper).
 

@@ -12,16 +12,13 @@ in :mod:`trustloc.estimators.ls`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from ..config import Config, param
 from ..errors import bad_param
-from ._common import configure, fill_doc, geometry_rtol_param, prepare, weights
+from ._common import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
 from .ls import _run_linear
 
 
-@fill_doc
-@dataclass(frozen=True)
+@params_class
 class WLSParams(Config):
     """Parameters of :func:`wls` (Sec. V-A).
 
