@@ -9,7 +9,9 @@ import pickle
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from _fuzz import FUZZ, mutated
+from _fuzz import write as _write
+from hypothesis import given
 from hypothesis import strategies as st
 
 from trustloc.cli import main
@@ -17,16 +19,7 @@ from trustloc.config import load_toml
 from trustloc.errors import ConfigError, TrajectoryFormatError
 from trustloc.mobility.trajectories import Trajectory, load_trajectory
 
-FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.function_scoped_fixture])
-
 _GOOD = "timestamp,tx,ty,tz\n" + "".join(f"{i * 0.1:.1f},{i},0,1\n" for i in range(20))
-
-
-def _write(tmp_path, name, content) -> str:
-    p = tmp_path / name
-    p.write_bytes(content if isinstance(content, bytes) else content.encode())
-    return str(p)
 
 
 # (name, file content, the problem the message must state, line it must name or None)
@@ -117,19 +110,7 @@ def test_fuzzed_trajectory_bytes(tmp_path, data):
 @given(st.data())
 def test_fuzzed_mutations_of_a_valid_file(tmp_path, data):
     """One byte changed, inserted or dropped, or the file cut anywhere."""
-    raw = bytearray(_GOOD.encode())
-    op = data.draw(st.sampled_from(["replace", "insert", "delete", "truncate"]))
-    i = data.draw(st.integers(0, len(raw) - 1))
-    b = data.draw(st.integers(0, 255))
-    if op == "replace":
-        raw[i] = b
-    elif op == "insert":
-        raw.insert(i, b)
-    elif op == "delete":
-        del raw[i]
-    else:
-        raw = raw[:i]
-    path = _write(tmp_path, "mut.csv", bytes(raw))
+    path = _write(tmp_path, "mut.csv", mutated(data, _GOOD))
     try:
         tr = load_trajectory(path)
     except TrajectoryFormatError as exc:

@@ -8,24 +8,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from _fuzz import FUZZ, mutated
+from _fuzz import write as _write
+from hypothesis import given
 from hypothesis import strategies as st
 
 from trustloc.errors import InputError, MeasurementFormatError
-
-FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 HEADER = "t_s,target_id,anchor_id,anchor_x_m,anchor_y_m,anchor_z_m,range_m,rssi_dbm"
 _ROWS = [f"{0.1 * i:.1f},tag,A{i % 4},{i % 4 * 10.0},{(i % 3) * 5.0},2.0,{5 + i * 0.5},-60"
          for i in range(12)]
 GOOD = HEADER + "\n" + "\n".join(_ROWS) + "\n"
-
-
-def _write(tmp_path, name, content) -> str:
-    p = tmp_path / name
-    p.write_bytes(content if isinstance(content, bytes) else content.encode())
-    return str(p)
 
 
 def _read(path):
@@ -115,19 +108,7 @@ def test_fuzzed_log_bytes(tmp_path, data):
 @FUZZ
 @given(st.data())
 def test_fuzzed_mutations_of_a_valid_log(tmp_path, data):
-    raw = bytearray(GOOD.encode())
-    op = data.draw(st.sampled_from(["replace", "insert", "delete", "truncate"]))
-    i = data.draw(st.integers(0, len(raw) - 1))
-    b = data.draw(st.integers(0, 255))
-    if op == "replace":
-        raw[i] = b
-    elif op == "insert":
-        raw.insert(i, b)
-    elif op == "delete":
-        del raw[i]
-    else:
-        raw = raw[:i]
-    path = _write(tmp_path, "mut.csv", bytes(raw))
+    path = _write(tmp_path, "mut.csv", mutated(data, GOOD))
     try:
         log = _read(path)
     except MeasurementFormatError as exc:
