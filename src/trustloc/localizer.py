@@ -16,6 +16,8 @@ experiments measured.
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from ._validate import as_float_array, as_mask
@@ -459,8 +461,6 @@ class Localizer:
 
     def _reacquire(self, links: Links) -> None:
         """Re-seed the targets lost at the last update from an unweighted static fix."""
-        from dataclasses import fields
-
         from .estimators import estimate
 
         rows = np.flatnonzero(self._lost)
