@@ -30,7 +30,7 @@ import numpy as np
 from scipy import special
 
 from .._docfill import fill_common
-from .._threads import _run_parts, resolve_threads, split
+from .._threads import run_rows
 from .._validate import as_float_array
 from ..config import Config, param
 from ..errors import bad_param
@@ -239,12 +239,7 @@ def measure_range(true_dist_m, rng: np.random.Generator, model: RangingModel = D
             np.exp(ov[i:j], out=ov[i:j])
             np.multiply(dv[i:j], ov[i:j], out=ov[i:j])
 
-    n_blocks = -(-ov.size // _BLOCK)
-    parts = split(n_blocks, resolve_threads(threads, func), 1, 4)
-    if len(parts) == 1:
-        blocks(0, n_blocks)
-    else:
-        _run_parts(blocks, parts)
+    run_rows(blocks, (), -(-ov.size // _BLOCK), threads, func, min_work=4)
     return out if out.ndim else out[()]
 
 
