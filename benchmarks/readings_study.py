@@ -188,7 +188,7 @@ def assess(exp_id: str, summary: dict) -> dict:
 # paper tables
 # ------------------------------------------------------------------------------------------
 def _paper():
-    from trustloc.report import paper
+    from trustloc import paper
     return paper
 
 

@@ -76,7 +76,7 @@ class TrimmedLS(Experiment):
         return {"median_error_m": out}
 
     def plot(self, rows, summary, out_dir):
-        from trustloc.report import style
+        from trustloc import style
 
         fig, ax = style.subplots(figsize=(5, 3.5))
         for i, (method, by_bias) in enumerate(summary["median_error_m"].items()):

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from trustloc.report import claims, paper, write_output_page, write_report
+from trustloc import paper
+from trustloc.report import claims, write_output_page, write_report
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -121,7 +122,7 @@ def test_every_registered_claim_names_a_registered_experiment():
 
 # --- the HTML page ------------------------------------------------------------------------
 def _run_folder(tmp_path: Path, quick: bool) -> Path:
-    from trustloc.report import style
+    from trustloc import style
 
     fig, ax = style.subplots(figsize=(3, 2))
     ax.plot([0, 1], [1, 2], **style.series(0))
@@ -204,8 +205,8 @@ def test_summary_lines_show_the_paper_value():
 def test_style_saves_png_and_svg_and_restores_rc(tmp_path):
     import matplotlib
 
+    from trustloc import style
     from trustloc.errors import InputError
-    from trustloc.report import style
 
     before = matplotlib.rcParams["axes.prop_cycle"]
     fig, ax = style.subplots()

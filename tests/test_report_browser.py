@@ -47,8 +47,8 @@ def _need_browser():
 
 def _fixture_run(tmp_path: Path) -> tuple[Path, dict]:
     """A folder shaped like `trustloc reproduce --quick` output, for every experiment."""
+    from trustloc import style
     from trustloc.experiments import all_experiments
-    from trustloc.report import style
 
     fig, ax = style.subplots(figsize=(4, 2.5))
     x = np.linspace(0, 1, 20)

@@ -8,8 +8,16 @@ reproduced.
 
 from __future__ import annotations
 
-__version__ = "0.2.0"
+import os as _os
 
+# compiled kernels are cached once per machine, not once per checkout: numba reads
+# NUMBA_CACHE_DIR when it is first imported, which trustloc does only after this line
+# (set NUMBA_CACHE_DIR yourself to choose another folder)
+_os.environ.setdefault("NUMBA_CACHE_DIR", _os.path.join(
+    _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache"),
+    "trustloc", "numba"))
+
+from ._version import __version__  # noqa: F401
 from .errors import (
     ConfigError,
     GeometryError,

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="trustloc",
         description="Trustworthy cooperative localization of UAV swarms: reproduce the paper, "
                     "run experiments, benchmark, inspect trajectories.")
-    from . import __version__
+    from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"trustloc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

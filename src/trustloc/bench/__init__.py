@@ -102,7 +102,7 @@ def machine_info() -> dict:
         load = list(os.getloadavg())
     except OSError:
         load = None
-    from .. import __version__
+    from .._version import __version__
 
     return {"trustloc": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,

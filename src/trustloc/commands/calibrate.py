@@ -66,7 +66,7 @@ def _handler(args) -> int:
             "ranging.toml' reads it too.\n\n[scenario.ranging]\n")
     (out / "ranging.toml").write_text(head + to_toml(model))
     if not args.no_plot:
-        from ..report import style
+        from .. import style
 
         lf = np.log(10.0) if fit.log_base == "10" else 1.0
         ok = np.isfinite(s.values[args.rssi_column])

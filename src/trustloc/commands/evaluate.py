@@ -62,7 +62,7 @@ def _handler(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "metrics.json", m)
     if not args.no_plot:
-        from ..report import style
+        from .. import style
 
         ts = t * 1e-9 if args.protocol == "hanyang" else t
         fig, ax = style.subplots(1, 2, figsize=(10, 3.6))

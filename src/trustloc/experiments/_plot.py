@@ -1,4 +1,4 @@
-"""Figure endings shared by the experiments' ``plot`` methods (:mod:`trustloc.report.style`)."""
+"""Figure endings shared by the experiments' ``plot`` methods (:mod:`trustloc.style`)."""
 
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ def finish_axes(ax, xlabel: str, ylabel: str, title: str | None = None, *,
 
 
 def save_figure(fig, out_dir, stem: str) -> list[Path]:
-    """Lay ``fig`` out tightly and write it (:func:`trustloc.report.style.save`); the one-item
+    """Lay ``fig`` out tightly and write it (:func:`trustloc.style.save`); the one-item
     list of paths that ``plot`` returns."""
-    from ..report import style
+    from .. import style
 
     fig.tight_layout()
     return [style.save(fig, out_dir, stem)]

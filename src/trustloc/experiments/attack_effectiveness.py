@@ -299,7 +299,7 @@ class AttackEffectiveness(SecurityStudy, id="attack-effectiveness",
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         fig, axes = style.subplots(1, 2, figsize=(10, 4))
         labels = {"bias": "bias B̃ per axis (m)", "manipulation": "manipulation index σ̃²_M (m²)"}

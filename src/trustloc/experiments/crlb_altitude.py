@@ -135,7 +135,7 @@ class CrlbAltitude(Experiment, id="crlb-altitude", config_class=CrlbAltitudeConf
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         rzs = summary["r_z_m"]
         fig, axs = style.subplots(1, 2, figsize=(11, 4.3), sharey=True)

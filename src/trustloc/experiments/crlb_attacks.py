@@ -332,7 +332,7 @@ class CrlbAttacks(SecurityStudy, id="crlb-attacks", config_class=CrlbAttackConfi
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import paper, style
+        from .. import paper, style
 
         fig, axes = style.subplots(2, 2, figsize=(10, 8))
         ax = axes[0, 0]

@@ -105,7 +105,7 @@ class CrlbCoverage(Experiment, id="crlb-coverage", config_class=CrlbCoverageConf
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         ns = summary["n_anchors"]
         covs = summary["coverage_m"]

@@ -193,7 +193,7 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import paper, style
+        from .. import paper, style
         from ..sim.security import PERFORM_AD_ROWS, reduce_curves
 
         cur = reduce_curves(rows)

@@ -172,7 +172,7 @@ class ErrorModel(Experiment, id="error-model", config_class=ErrorModelConfig):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         edges = np.asarray(summary.get("hist_edges_m", EDGES_M))
         width = np.diff(edges)

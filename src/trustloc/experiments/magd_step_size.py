@@ -226,7 +226,7 @@ class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeCon
 
     # ------------------------------------------------------------------ figures
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import paper, style
+        from .. import paper, style
 
         out_dir = Path(out_dir)
         paths = []

@@ -298,7 +298,7 @@ class OptimalAttack(SecurityStudy, id="optimal-attack", config_class=OptimalAtta
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         fig, axes = style.subplots(1, 3, figsize=(15, 4.2))
         for ax, mode in zip(axes[:2], ("bias", "manipulation")):

@@ -91,7 +91,7 @@ class RangingError(Experiment, id="ranging-error", config_class=RangingErrorConf
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         rows = sorted(rows, key=lambda r: r["distance_m"])
         d = np.array([r["distance_m"] for r in rows])

@@ -308,7 +308,7 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         cases = list(summary.get("methods", {}))
         if not cases:

@@ -149,7 +149,7 @@ class ReputationPropagation(Experiment, id="reputation-propagation",
                 "paper_share": PAPER_SHARE}
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import paper, style
+        from .. import paper, style
 
         curves: dict = {}
         for r in rows:

@@ -136,7 +136,7 @@ class RpGainMap(Experiment, id="rp-gain-map", config_class=RpGainMapConfig):
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         variants = summary["variants"]
         tab = summary["table"]

@@ -593,7 +593,7 @@ class Simulate(Experiment, id="simulate",
         """``error_over_time``: the error averaged over runs per step; ``error_cdf``: the
         empirical CDF of the per-step errors. One line per (sweep point, detector); with
         several points and several detectors, one panel per detector."""
-        from ..report import style
+        from .. import style
 
         series: dict = {}
         for r in rows:

@@ -219,7 +219,7 @@ class SpatialDistribution(Experiment, id="spatial-distribution",
         }
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         r_z = summary["r_z_m"]
         fig, axes = style.subplots(1, 2, figsize=(11, 4.2))

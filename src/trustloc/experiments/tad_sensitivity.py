@@ -126,7 +126,7 @@ class TADSensitivity(SecurityStudy, id="tad-sensitivity", config_class=TADSensit
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import style
+        from .. import style
 
         fig, axes = style.subplots(2, 2, figsize=(11, 7.5), sharex=True)
         panels = (("P_d", "bias", "(a) detection rate, bias"),

@@ -167,7 +167,7 @@ class ThresholdSweep(SecurityStudy, id="threshold-sweep", config_class=Threshold
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
-        from ..report import paper, style
+        from .. import paper, style
 
         lo, hi = paper.value("fig:ERRinopt_ep.optimal_threshold").value
         fig, axes = style.subplots(1, 2, figsize=(11, 4.2))

@@ -42,7 +42,7 @@ def write_json(path, data: dict) -> None:
 def plot_track_figures(out_dir, track_xy, truth_xy, t_err_s, err3_m, *, anchors_xy=None,
                        label: str = "trustloc") -> list[Path]:
     """Track over truth (x–y), error over time, error CDF; PNG+SVG via report.style."""
-    from ..report import style
+    from .. import style
 
     out = []
     fig, ax = style.subplots(figsize=(6.4, 5.2))

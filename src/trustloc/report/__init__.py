@@ -4,9 +4,9 @@
   reproduction (:mod:`trustloc.report.html`).
 * :func:`write_output_page` — the same kind of page for any output folder with a
   ``summary.json`` and figures (``trustloc simulate``, ``trustloc localize``).
-* :mod:`trustloc.report.paper` — the values the paper prints, with their LaTeX labels.
+* :mod:`trustloc.paper` — the values the paper prints, with their LaTeX labels.
 * :mod:`trustloc.report.claims` — the paper's claims, each checked on the numbers.
-* :mod:`trustloc.report.style` — the one figure style every experiment's ``plot`` uses.
+* :mod:`trustloc.style` — the one figure style every experiment's ``plot`` uses.
 * :func:`write_index` — the older Markdown index (``DIR/index.md``).
 """
 

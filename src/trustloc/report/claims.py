@@ -5,7 +5,7 @@ A claim is a small function of one experiment's summary that returns a :class:`V
 (never a stored verdict). Where the summary lacks a number the claim needs, the verdict is
 ``not evaluated`` and the reason names the missing key. Each experiment also has a
 paper-vs-ours table (:func:`comparisons`): the values the paper prints
-(:mod:`trustloc.report.paper`) beside ours, with the deviation.
+(:mod:`trustloc.paper`) beside ours, with the deviation.
 
 Register a claim for a new experiment with the :func:`claim` decorator::
 
@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from . import paper
+from .. import paper
 
 HOLDS = "holds"
 PARTLY = "partly"

@@ -239,7 +239,7 @@ def run_environment() -> dict:
         env["cores_available"] = default_workers()
     except Exception:  # noqa: BLE001 - best effort only
         pass
-    from .. import __version__
+    from .._version import __version__
 
     env["trustloc"] = __version__
     import importlib.metadata as md

@@ -396,7 +396,7 @@ def plan_cells(exp, config, *, seed: int, quick: bool,
     of the recorded data the experiment found) joins the fingerprint, so that cells computed
     on the synthetic fall back are not reused once the data are there, and vice versa.
     """
-    from .. import __version__
+    from .._version import __version__
     from ..config import fingerprint
 
     if config is None:   # legacy protocol
@@ -467,7 +467,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     order or the number of interruptions (``tests/test_dask_backend.py``,
     ``tests/test_resume.py``).
     """
-    from .. import __version__
+    from .._version import __version__
     from ..experiments import get
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
