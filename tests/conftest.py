@@ -1,10 +1,10 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-import trustloc  # noqa: E402,F401  (sets the shared NUMBA_CACHE_DIR before numba loads)
-
 import numpy as np
 import pytest
+
+import trustloc  # noqa: E402,F401  (sets the shared NUMBA_CACHE_DIR before numba loads)
 
 
 @pytest.fixture
