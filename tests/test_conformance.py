@@ -12,7 +12,9 @@ import warnings
 import pytest
 
 from trustloc.detectors import available_detectors
-from trustloc.estimators import METHODS
+from trustloc.plugins import registry
+
+METHODS = tuple(registry("estimator").names(builtin=True))
 from trustloc.experiments import all_experiments
 from trustloc.testing import check_detector, check_estimator, check_experiment
 

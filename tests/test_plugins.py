@@ -118,7 +118,7 @@ def test_plugins_command_lists_registrations_and_failures(clean_plugins, capsys)
 
 def test_unknown_detector_lists_registered_ones(clean_plugins):
     plugins.register_detector("halve")(Halve)
-    with pytest.raises(ConfigError, match="'halve'.*Got 'halvee'"):
+    with pytest.raises(ConfigError, match="halve.*Got 'halvee'"):
         make_detector("halvee")
 
 

@@ -21,9 +21,12 @@ from trustloc import Status, bounds
 from trustloc.detectors import available_detectors, make_detector
 from trustloc.detectors.base import Detector
 from trustloc.errors import GeometryError, InputError
-from trustloc.estimators import METHODS, LSParams, anchor_conditioning, estimate
-from trustloc.localizer import METHODS as LOC_METHODS
+from trustloc.estimators import LSParams, anchor_conditioning, estimate
 from trustloc.localizer import Localizer
+from trustloc.plugins import registry
+
+METHODS = tuple(registry("estimator").names(builtin=True))
+LOC_METHODS = tuple(registry("tracker").names(builtin=True)) + METHODS
 
 PROPS = settings(max_examples=25, deadline=None, derandomize=True,
                  suppress_health_check=[HealthCheck.too_slow])

@@ -9,7 +9,7 @@ from trustloc.detectors.registry import make_detector
 from trustloc.detectors.rp import (
     ReputationCloud,
     RPParams,
-    TadRpDetector,
+    TADRPDetector,
     propagate,
     propagation_function,
 )
@@ -78,7 +78,7 @@ def test_falsified_uploads_weighted_down():
 def test_detector_reads_cloud_and_falls_back_to_tad():
     cloud = ReputationCloud()
     det = make_detector("tad_rp", cloud=cloud, exponent=2.0, threshold=0.95)
-    assert isinstance(det, TadRpDetector)
+    assert isinstance(det, TADRPDetector)
     st = det.init_state(1, 4)
     links = Links.create(np.array([[[10.0, 0, 0], [0, 10.0, 0]]]), np.full((1, 2), 10.0),
                          None, None, np.array([[2, 3]]))
@@ -100,14 +100,19 @@ def test_bad_shapes():
                   np.ones((1, 2, 4), bool))
 
 
-def test_registry_missing_module_is_a_config_error(monkeypatch):
+def test_builtin_detectors_are_registered_where_they_are_defined():
     from trustloc.detectors import registry
     from trustloc.errors import ConfigError
+    from trustloc.plugins import registry as reg
 
-    monkeypatch.setitem(registry.DETECTOR_MODULES, "ghost", "no_such_module")
-    with pytest.raises(ConfigError, match="no_such_module"):
+    for e in reg("detector").entries(builtin=True):
+        assert e.obj.__module__ == f"trustloc.detectors.{e.origin.rsplit('.', 1)[-1]}"
+        det = registry.make_detector(e.name)          # each built from its defaults
+        assert type(det) is e.obj and det.name == e.name
+    with pytest.raises(ConfigError, match="ghost"):
         registry.make_detector("ghost")
-    assert "ghost" not in registry.available_detectors()
+    with pytest.raises(ConfigError, match="has no parameter"):
+        registry.make_detector("tad", no_such_field=1)
 
 
 def test_unmet_uploader_reading():

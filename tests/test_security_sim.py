@@ -207,7 +207,7 @@ def test_stalking_cloud_latency_reads_the_right_step(monkeypatch, delay):
 
     published, read = [], []
     real_pub = rpmod.ReputationCloud.publish
-    real_merge = rpmod.TadRpDetector.merged_reputation
+    real_merge = rpmod.TADRPDetector.merged_reputation
 
     def pub(self, uploads, uploader_id, valid, target_id=None):
         published.append((id(self), np.array(uploads), np.array(valid), np.array(uploader_id)))
@@ -218,7 +218,7 @@ def test_stalking_cloud_latency_reads_the_right_step(monkeypatch, delay):
         return real_merge(self, state)
 
     monkeypatch.setattr(rpmod.ReputationCloud, "publish", pub)
-    monkeypatch.setattr(rpmod.TadRpDetector, "merged_reputation", merge)
+    monkeypatch.setattr(rpmod.TADRPDetector, "merged_reputation", merge)
     st = StalkingScenario(base=SecurityScenario(n_anchors=40), n_steps=5,
                           cloud_delay_steps=delay)
     res = simulate_stalking(st, AttackConfig(mode="bias", strategy="stalking"), 2,

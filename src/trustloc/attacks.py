@@ -36,16 +36,64 @@ import numpy as np
 from ._validate import as_float_array, check_choice, check_in_range, check_positive
 from .config import Config, param
 from .errors import ConfigError, InputError, bad_param
-from .plugins import NameChoices, registry
+from .plugins import NameChoices, builtin, registry
 from .types import Links
 
-MODES = ("none", "jamming", "bias", "manipulation")
 STRATEGIES = ("random", "coordinated", "stalking")
 BIAS_READINGS = ("per_axis", "norm")
 MANIPULATION_READINGS = ("zero_mean", "zero_mean_printed_width", "printed")
 MANIPULATION_HOLDS = ("per_step", "per_frame")
 JAMMING_READINGS = ("printed", "zero_mean")
 REPUTATION_LIES = ("invert", "all_zero", "all_one")
+
+
+# the built-in modes of Sec. VI-A, each registered where it is defined; ``falsify`` gets
+# copies it may return, ``falsify_ranges`` (jamming only) the ranges each receiver measures
+@builtin("attack", "none")
+class _NoAttack:
+    """No falsification (``mode="none"``)."""
+
+    def falsify(self, config, pos, range_m, sig, act, rng, *, offsets_m=None):
+        return pos, range_m, sig
+
+
+@builtin("attack", "jamming")
+class _Jamming:
+    """Jamming: p° + p̃, p̃ ~ N(0, σ̃_J²/3 I3); d° + d̃ clipped at 0; σ_p + σ̃_J."""
+
+    def falsify(self, config, pos, range_m, sig, act, rng, *, offsets_m=None):
+        p_t = rng.normal(0.0, math.sqrt(config.sigma_j2 / 3.0), size=pos.shape)
+        pos = np.where(act[..., None], pos + p_t, pos)
+        if range_m is None:
+            # the range offsets are drawn (and dropped) all the same: the random stream
+            # does not depend on whether the ranges are falsified here or per receiver
+            jamming_range_offsets(config, act.shape, rng)
+        else:
+            range_m = self.falsify_ranges(config, range_m, act, rng)
+        return pos, range_m, np.where(act, sig + math.sqrt(config.sigma_j2), sig)
+
+    def falsify_ranges(self, config, range_m, active, rng):
+        d_t = jamming_range_offsets(config, np.shape(range_m), rng)
+        return np.where(active, np.maximum(range_m + d_t, 0.0), range_m)
+
+
+@builtin("attack", "bias")
+class _Bias:
+    """Bias: p° + b (``bias_vector_m``)."""
+
+    def falsify(self, config, pos, range_m, sig, act, rng, *, offsets_m=None):
+        return np.where(act[..., None], pos + config.bias_vector_m, pos), range_m, sig
+
+
+@builtin("attack", "manipulation")
+class _Manipulation:
+    """Manipulation: p° + p̃ (``manipulation_reading``), claiming ``claimed_sigma_m``."""
+
+    def falsify(self, config, pos, range_m, sig, act, rng, *, offsets_m=None):
+        off = (manipulation_offsets(config, pos.shape, rng) if offsets_m is None
+               else np.broadcast_to(np.asarray(offsets_m, dtype=float), pos.shape))
+        return (np.where(act[..., None], pos + off, pos), range_m,
+                np.where(act, config.claimed_sigma_m, sig))
 
 
 @dataclass(frozen=True)
@@ -99,7 +147,7 @@ class AttackConfig(Config):
         ``"zero_mean"``: U(−σ̃_J²/2, σ̃_J²/2), the same variance σ̃_J⁴/12 with zero mean.
     """
 
-    mode: str = param("bias", choices=NameChoices(MODES, "attack"),
+    mode: str = param("bias", choices=NameChoices("attack"),
                       doc="attack mode (a plug-in's registered mode too)")
     strategy: str = param("random", choices=STRATEGIES, doc="attack strategy")
     rate: float = param(0.7, ge=0.0, le=1.0,
@@ -236,32 +284,14 @@ def falsify(config: AttackConfig, anchor_pos_m, range_m, sigma_p_m, active,
     pos = pos.copy()
     sig = sig.copy()
     rng_ = None if rng_ is None else rng_.copy()
-    a3 = act[..., None]
-    if config.mode == "jamming":
-        p_t = rng.normal(0.0, math.sqrt(config.sigma_j2 / 3.0), size=pos.shape)
-        pos = np.where(a3, pos + p_t, pos)
-        if rng_ is None:
-            # the range offsets are drawn (and dropped) all the same: the random stream
-            # does not depend on whether the ranges are falsified here or per receiver
-            jamming_range_offsets(config, shape, rng)
-        else:
-            rng_ = jam_ranges(config, rng_, act, rng)
-        sig = np.where(act, sig + math.sqrt(config.sigma_j2), sig)
-    elif config.mode == "bias":
-        pos = np.where(a3, pos + config.bias_vector_m, pos)
-    elif config.mode == "manipulation":
-        off = (manipulation_offsets(config, pos.shape, rng) if offsets_m is None
-               else np.broadcast_to(np.asarray(offsets_m, dtype=float), pos.shape))
-        pos = np.where(a3, pos + off, pos)
-        sig = np.where(act, config.claimed_sigma_m, sig)
-    elif config.mode != "none":
-        return _plugin_falsify(config, pos, rng_, sig, act, rng)
-    return pos, rng_, sig
-
-
-def _plugin_falsify(config, pos, range_m, sig, act, rng):
-    """A plug-in mode's ``falsify`` (:func:`trustloc.plugins.register_attack`), checked."""
     mode = registry("attack").entry(config.mode)
+    if not mode.builtin:
+        return _plugin_falsify(mode, config, pos, rng_, sig, act, rng)
+    return mode.obj.falsify(config, pos, rng_, sig, act, rng, offsets_m=offsets_m)
+
+
+def _plugin_falsify(mode, config, pos, range_m, sig, act, rng):
+    """A plug-in mode's ``falsify`` (:func:`trustloc.plugins.register_attack`), checked."""
     out = mode.obj.falsify(config, pos, range_m, sig, act, rng)
     try:
         p2, r2, s2 = out
@@ -312,15 +342,11 @@ def jam_ranges(config: AttackConfig, range_m, active, rng: np.random.Generator) 
     -------
     (...) float, a new array (``range_m`` itself for the other modes).
     """
-    if config.mode not in MODES:       # a plug-in's mode: its per-receiver range lie, if any
-        hook = getattr(registry("attack").get(config.mode), "falsify_ranges", None)
-        return range_m if hook is None else np.asarray(
-            hook(config, np.asarray(range_m, dtype=float), np.asarray(active, dtype=bool), rng),
-            dtype=float)
-    if config.mode != "jamming":
+    hook = getattr(registry("attack").get(config.mode), "falsify_ranges", None)
+    if hook is None:
         return range_m
-    d_t = jamming_range_offsets(config, np.shape(range_m), rng)
-    return np.where(active, np.maximum(range_m + d_t, 0.0), range_m)
+    return np.asarray(hook(config, np.asarray(range_m, dtype=float),
+                           np.asarray(active, dtype=bool), rng), dtype=float)
 
 
 def manipulation_offsets(config: AttackConfig, shape, rng: np.random.Generator) -> np.ndarray:
@@ -434,8 +460,9 @@ def parse_mode_strategy(name: str) -> tuple[str, str]:
         return "none", "random"
     for s in STRATEGIES:
         pre = s + "_"
-        if name.startswith(pre) and name[len(pre):] in NameChoices(MODES, "attack"):
+        if name.startswith(pre) and name[len(pre):] in NameChoices("attack"):
             return name[len(pre):], s
+    modes = [m for m in registry("attack").names() if m != "none"]
     raise ConfigError(f"The 'attack' name must be 'no_attack' or '<strategy>_<mode>' with "
-                      f"strategy in {list(STRATEGIES)} and mode in {list(MODES[1:])}. "
+                      f"strategy in {list(STRATEGIES)} and mode in {modes}. "
                       f"Got {name!r} instead.")

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_float_array, as_mask, check_choice, check_positive, check_type
-from .attacks import MODES, SEC_VI_C, AttackConfig
+from .attacks import SEC_VI_C, AttackConfig
 from .errors import InputError, bad_param
 
 __all__ = [
@@ -50,7 +50,8 @@ __all__ = [
     "SCALED_READINGS",
 ]
 
-ATTACK_MODES = MODES[1:]     # ("jamming", "bias", "manipulation")
+#: the attack modes of Sec. VI-A whose Fisher information the paper derives (eq:FIMattack)
+ATTACK_MODES = ("jamming", "bias", "manipulation")
 
 
 def _geometry(func, anchor_pos_m, target_m, mask):

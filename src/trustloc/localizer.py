@@ -23,39 +23,42 @@ import numpy as np
 from ._validate import as_float_array, as_mask
 from .errors import InputError, bad_param
 from .estimators._common import broadcast
-from .estimators.magd import (
-    GDTrackerParams,
-    MAGDParams,
-    MAGDState,
-    gd_tracker_step,
-    magd_init,
-    magd_step,
-)
+from .estimators.magd import MAGDState  # (registers the built-in trackers)
+from .plugins import failed_note, registry
 from .types import Estimate, Links
 
-__all__ = ["Localizer", "TRACKERS", "STATIC_METHODS", "METHODS"]
-
-#: methods that keep a learning-rate state between steps
-TRACKERS = ("magd", "gd_fixed")
-#: static estimators of :func:`trustloc.estimators.estimate` (warm-started where they take x0)
-STATIC_METHODS = ("ls", "wls", "l1", "gd", "gn")
-METHODS = TRACKERS + STATIC_METHODS
-_TAKES_X0 = ("gd", "gn")
+__all__ = ["Localizer", "localizer_methods"]
 
 
-def _plugin_method(method, func: str):
-    """``(method, (kind, Entry))`` of a plug-in tracker or estimator named ``method``."""
-    from .plugins import failed_note, registry
+def localizer_methods() -> list[str]:
+    """Every ``Localizer`` method: the trackers (built-ins, then plug-ins), then the static
+    estimators of :func:`trustloc.estimators.estimate` (built-ins, then plug-ins)."""
+    return registry("tracker").names() + registry("estimator").names()
 
+
+def __getattr__(name):
+    # hand-kept name lists before 0.3; the registry is the one list now
+    lists = {"TRACKERS": ("tracker",), "STATIC_METHODS": ("estimator",),
+             "METHODS": ("tracker", "estimator")}
+    if name in lists:
+        import warnings
+
+        warnings.warn(f"trustloc.localizer.{name} is deprecated: use "
+                      f"trustloc.plugins.registry(...).names(builtin=True)",
+                      DeprecationWarning, stacklevel=2)
+        return tuple(n for k in lists[name] for n in registry(k).names(builtin=True))
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _method_entry(method, func: str):
+    """``(kind, Entry)`` of the tracker or estimator named ``method``."""
     if isinstance(method, str):
         for kind in ("tracker", "estimator"):
             entry = registry(kind).entry(method)
             if entry is not None:
-                return method, (kind, entry)
-    known = list(METHODS) + [n for k in ("tracker", "estimator")
-                             for n in registry(k).names()]
-    raise InputError(f"The 'method' parameter of {func} must be one of {known}. Got "
-                     f"{method!r} instead.{failed_note()}")
+                return kind, entry
+    raise InputError(f"The 'method' parameter of {func} must be one of "
+                     f"{localizer_methods()}. Got {method!r} instead.{failed_note()}")
 
 
 def _method_params(func: str, method: str, params, cls):
@@ -151,31 +154,25 @@ class Localizer:
                  n_ids: int | None = None, alpha: float | None = None,
                  reacquire: str | None = None):
         func = "Localizer"
-        if reacquire is not None and reacquire not in STATIC_METHODS:
-            raise bad_param(func, "reacquire", f"None or one of {list(STATIC_METHODS)}",
-                            reacquire)
+        if reacquire is not None and reacquire not in registry("estimator").names(
+                builtin=True):
+            raise bad_param(func, "reacquire", "None or one of "
+                            f"{registry('estimator').names(builtin=True)}", reacquire)
         self.reacquire = reacquire
-        self._plugin = None
-        if method not in METHODS:
-            method, self._plugin = _plugin_method(method, func)
+        self._kind, self._entry = _method_entry(method, func)
+        self._plugin = None if self._entry.builtin else (self._kind, self._entry)
         self.method = method
+        pclass = self._entry.options.get("params")
+        if alpha is not None and not self._entry.options.get("fixed_step"):
+            raise bad_param(func, "alpha", f"None for method {method!r} (only 'gd_fixed' "
+                            "takes a fixed step)", alpha)
         if self._plugin is not None:
-            kind, entry = self._plugin
+            if params is None and pclass is not None:
+                params = pclass()
+        elif pclass is not None and (self._kind == "tracker" or params is not None):
+            params = _method_params(func, method, params, pclass)
             if alpha is not None:
-                raise bad_param(func, "alpha", f"None for the plug-in {kind} {method!r}", alpha)
-            if params is None and entry.options.get("params") is not None:
-                params = entry.options["params"]()
-        elif method == "magd":
-            params = _method_params(func, method, params, MAGDParams)
-            if alpha is not None:
-                raise bad_param(func, "alpha", "None for method 'magd' (only 'gd_fixed' "
-                                "takes a fixed step)", alpha)
-        elif method == "gd_fixed":
-            params = _method_params(func, method, params, GDTrackerParams)
-            if alpha is not None:
-                params = GDTrackerParams(**{**params.__dict__, "alpha0": alpha})
-        elif alpha is not None:
-            raise bad_param(func, "alpha", f"None for method {method!r}", alpha)
+                params = type(params)(**{**params.__dict__, "alpha0": alpha})
         self.params = params
         if detector is not None and not all(hasattr(detector, a) for a in
                                             ("init_state", "weights", "update")):
@@ -287,22 +284,16 @@ class Localizer:
                             "(call reset() to start over)", got)
 
     def _tracker(self, state, links, w, mu, sig) -> tuple[Estimate, MAGDState]:
-        if self._plugin is not None:
-            return self._plugin[1].obj.step(state, links, self.params, reputation=w,
-                                            mu_f_m=mu, sigma_f_m=sig)
-        if self.method == "magd":
-            return magd_step(state, links, self.params, reputation=w, mu_f_m=mu,
-                             sigma_f_m=sig)
-        return gd_tracker_step(state, links, self.params, reputation=w, mu_f_m=mu,
-                               sigma_f_m=sig)
+        return self._entry.obj.step(state, links, self.params, reputation=w, mu_f_m=mu,
+                                    sigma_f_m=sig)
 
     def _static(self, links, w, sig) -> Estimate:
         from .estimators import estimate
 
         used = links.mask if w is None else links.mask & (w > 0)
         kw = {}
-        opts = self._plugin[1].options if self._plugin is not None else {}
-        if self.method in _TAKES_X0 or opts.get("takes_x0"):
+        opts = self._entry.options
+        if opts.get("takes_x0"):
             prev = self._position
             if np.all(np.isfinite(prev)):
                 kw["x0"] = prev
@@ -311,7 +302,7 @@ class Localizer:
                 cnt = np.maximum(used.sum(axis=1), 1)[:, None]
                 cen = np.einsum("bn,bni->bi", used.astype(float), links.anchor_pos_m) / cnt
                 kw["x0"] = np.where(np.isfinite(prev), prev, cen)
-        if self.method in ("wls", "gn") or opts.get("takes_sigma"):
+        if opts.get("takes_sigma"):
             kw["sigma_m"] = sig
         return estimate(links.anchor_pos_m, links.range_m, method=self.method, mask=used,
                         params=self.params, **kw)
@@ -404,13 +395,9 @@ class Localizer:
             mu[links.mask], sig[links.mask] = self.error_table.lookup(
                 links.range_m[links.mask], links.sigma_p_m[links.mask])
 
-        tracker = self.method in TRACKERS or (self._plugin is not None
-                                              and self._plugin[0] == "tracker")
+        tracker = self._kind == "tracker"
         if tracker and self.state is None:
-            if self._plugin is not None:
-                self.state = self._plugin[1].obj.init(B, self.params)
-            else:
-                self.state = magd_init(B, params=self.params if self.method == "magd" else None)
+            self.state = self._entry.obj.init(B, self.params)
         if self._position is None:
             self._position = np.full((B, 3), np.nan)
         if self.detector is not None and self.detector_state is None:
@@ -473,9 +460,8 @@ class Localizer:
         self._position = self._position.copy()
         self._position[rows] = p
         self.reacquired += int(rows.size)
-        if self.state is not None and self._plugin is None and self.method in TRACKERS:
-            fresh = magd_init(rows.size, p, params=self.params if self.method == "magd"
-                              else None)
+        if self.state is not None and self._plugin is None and self._kind == "tracker":
+            fresh = self._entry.obj.init(rows.size, self.params, x0_m=p)
             new = {}
             for f in fields(self.state):
                 v = np.array(getattr(self.state, f.name), copy=True)

@@ -71,6 +71,7 @@ __all__ = [
     "register_experiment",
     "register_tracker",
     "registry",
+    "builtin",
 ]
 
 #: the entry-point group scanned for installed plug-ins
@@ -85,33 +86,65 @@ class PluginWarning(UserWarning):
 
 @dataclass(frozen=True)
 class Entry:
-    """One registration: the object, the keyword options it was registered with and where
-    it came from (the entry point's name, else the defining module)."""
+    """One registration: the object, the keyword options it was registered with, where it
+    came from (the entry point's name, else the defining module) and whether it is one of
+    trustloc's own components (``builtin``)."""
 
     name: str
     obj: Any
     origin: str
     options: dict
+    builtin: bool = False
 
 
 class Registry:
-    """Names of one kind of component (``detector``, ``estimator``, ...).
+    """Names of one kind of component (``detector``, ``estimator``, ...), built-ins included.
 
-    Lookups (:meth:`get`, :meth:`names`, ``in``) first load the installed plug-ins
-    (:func:`load_plugins`, once per process). ``reserved`` returns the built-in names of the
-    kind, which a registration may not take.
+    trustloc's own components register here where they are defined, exactly as plug-ins do
+    (with ``builtin=True``); this module imports none of them. The first lookup of a kind
+    (:meth:`get`, :meth:`entry`, :meth:`names`, ``in``) imports the kind's home module,
+    whose import registers the built-ins, then loads the installed plug-ins
+    (:func:`load_plugins`, once per process) — the built-ins are the entry points trustloc
+    declares for itself.
+
+    Parameters
+    ----------
+    kind : str
+    home : str, optional
+        The module whose import registers the built-ins of this kind (``"module:function"``:
+        and then the call of that function of it).
+    namespace : str, optional
+        Another kind that shares this kind's names (an estimator and a tracker are both a
+        ``Localizer`` method, so neither may take the other's name).
     """
 
-    def __init__(self, kind: str, reserved: Callable[[], Any] | None = None):
+    def __init__(self, kind: str, home: str | None = None, namespace: str | None = None):
         self.kind = kind
+        self.home = home
+        self.namespace = namespace
         self._entries: dict[str, Entry] = {}
-        self._reserved = reserved
+        self._home_loaded = home is None
+
+    def _load_home(self) -> None:
+        if not self._home_loaded:
+            self._home_loaded = True
+            module, _, func = self.home.partition(":")
+            mod = importlib.import_module(module)
+            if func:
+                getattr(mod, func)()
 
     def reserved(self) -> tuple[str, ...]:
-        """The built-in names of this kind (not registrations; never replaced)."""
-        return tuple(self._reserved()) if self._reserved is not None else ()
+        """The names a plug-in registration may not take: this kind's built-ins and every
+        name of the kind that shares its namespace."""
+        self._load_home()
+        names = [n for n, e in self._entries.items() if e.builtin]
+        if self.namespace is not None:
+            other = _REGISTRIES[self.namespace]
+            other._load_home()
+            names += [n for n in other._entries if n not in names]
+        return tuple(names)
 
-    def add(self, name: str, obj: Any, **options) -> Any:
+    def add(self, name: str, obj: Any, *, builtin: bool = False, **options) -> Any:
         """Register ``obj`` under ``name``; return ``obj``.
 
         Raises
@@ -124,44 +157,66 @@ class Registry:
             raise ConfigError(f"The 'name' of a {self.kind} registration must be a non-empty "
                               f"string. Got {name!r} instead.")
         origin = _CURRENT.origin or getattr(obj, "__module__", None) or "?"
-        if name in self.reserved():
+        old = self._entries.get(name)
+        if old is not None and _same(old.obj, obj):
+            return obj
+        if not builtin and name in self.reserved():
             raise ConfigError(f"{self.kind} name {name!r} (registered by {origin}) is taken "
                               f"by a built-in trustloc component or another kind's "
                               f"registration; choose another name")
-        old = self._entries.get(name)
-        if old is not None and not _same(old.obj, obj):
+        if old is not None:
             raise ConfigError(f"{self.kind} name {name!r} is registered twice: by "
                               f"{old.origin} and by {origin}")
-        self._entries[name] = Entry(name, obj, origin, dict(options))
+        self._entries[name] = Entry(name, obj, origin, dict(options), builtin)
         return obj
 
     def remove(self, name: str) -> None:
-        """Forget the registration ``name`` (tests; unknown names are ignored)."""
-        self._entries.pop(name, None)
+        """Forget the plug-in registration ``name`` (tests; unknown names and built-ins are
+        ignored)."""
+        e = self._entries.get(name)
+        if e is not None and not e.builtin:
+            del self._entries[name]
 
     def entry(self, name: str) -> Entry | None:
-        """The :class:`Entry` registered under ``name`` (plug-ins loaded first), or None."""
-        load_plugins()
-        return self._entries.get(name)
+        """The :class:`Entry` registered under ``name`` (built-ins and plug-ins loaded
+        first), or None."""
+        self._load_home()
+        e = self._entries.get(name) if isinstance(name, str) else None
+        if e is None or not e.builtin:
+            load_plugins()
+            e = self._entries.get(name) if isinstance(name, str) else None
+        return e
 
     def get(self, name: str, default: Any = None) -> Any:
         """The object registered under ``name`` (plug-ins loaded first), or ``default``."""
         e = self.entry(name)
         return default if e is None else e.obj
 
-    def names(self) -> list[str]:
-        """Registered names (not the built-ins), in registration order."""
-        load_plugins()
-        return list(self._entries)
+    def names(self, *, builtin: bool | None = None) -> list[str]:
+        """Registered names: all of them, only the built-ins (``builtin=True``) or only the
+        plug-ins' (``builtin=False``). The built-ins come first, the paper's components
+        before those beyond it (registered with ``paper=False``), each group in
+        registration order; then the plug-ins in registration order."""
+        self._load_home()
+        if builtin is not True:
+            load_plugins()
+        es = self._entries.values()
+        # the built-ins of the paper first, then those beyond it (``paper=False``)
+        own = sorted((e for e in es if e.builtin), key=lambda e: not e.options.get("paper", True))
+        return ([e.name for e in own] if builtin is not False else []) + \
+            ([e.name for e in es if not e.builtin] if builtin is not True else [])
+
+    def entries(self, *, builtin: bool | None = None) -> list[Entry]:
+        """The :class:`Entry` of every name of :meth:`names` (same filter and order)."""
+        return [self._entries[n] for n in self.names(builtin=builtin)]
 
     def registered(self, name: str) -> Any:
-        """The object under ``name`` *without* loading plug-ins (None when absent)."""
+        """The object under ``name`` *without* loading anything (None when absent)."""
         e = self._entries.get(name)
         return None if e is None else e.obj
 
     def __contains__(self, name) -> bool:
         return self.entry(name) is not None
-
 
 
 def _same(a, b) -> bool:
@@ -175,36 +230,12 @@ def _same(a, b) -> bool:
             and getattr(b, "__module__", None) in ("__main__", "__mp_main__"))
 
 
-def _reserved_detectors():
-    from .detectors.registry import DETECTOR_MODULES
-
-    return DETECTOR_MODULES
-
-
-def _reserved_methods(other: str):
-    """Names a ``Localizer`` method may not take: the built-in estimators and trackers,
-    and the registrations of the ``other`` kind (one namespace for both)."""
-    def names():
-        from .estimators import METHODS
-        from .localizer import TRACKERS
-
-        return tuple(METHODS) + tuple(TRACKERS) + tuple(_REGISTRIES[other]._entries)
-
-    return names
-
-
-def _reserved_attacks():
-    from .attacks import MODES
-
-    return MODES
-
-
 _REGISTRIES: dict[str, Registry] = {
-    "detector": Registry("detector", _reserved_detectors),
-    "estimator": Registry("estimator", _reserved_methods("tracker")),
-    "tracker": Registry("tracker", _reserved_methods("estimator")),
-    "attack": Registry("attack", _reserved_attacks),
-    "experiment": Registry("experiment"),
+    "detector": Registry("detector", "trustloc.detectors"),
+    "estimator": Registry("estimator", "trustloc.estimators", namespace="tracker"),
+    "tracker": Registry("tracker", "trustloc.estimators.magd", namespace="estimator"),
+    "attack": Registry("attack", "trustloc.attacks"),
+    "experiment": Registry("experiment", "trustloc.experiments.registry:load_builtins"),
 }
 
 
@@ -218,7 +249,8 @@ def registry(kind: str) -> Registry:
 
 
 # ---------------------------------------------------------------------------- decorators
-def _decorator(kind: str, name, options: dict, default_name: Callable[[Any], str] | None):
+def _decorator(kind: str, name, options: dict, default_name: Callable[[Any], str] | None,
+               builtin: bool = False):
     reg = registry(kind)
 
     def deco(obj):
@@ -227,7 +259,7 @@ def _decorator(kind: str, name, options: dict, default_name: Callable[[Any], str
             n = default_name(obj)
         if n is None:
             raise ConfigError(f"register_{kind}: give a name (register_{kind}('my_name'))")
-        reg.add(n, obj, **options)
+        reg.add(n, obj, builtin=builtin, **options)
         return obj
 
     return deco
@@ -265,6 +297,25 @@ def register_detector(name: str | None = None):
     if callable(name) and not isinstance(name, str):   # used bare: @register_detector
         return _decorator("detector", None, {}, _attr_name("name"))(name)
     return _decorator("detector", name, {}, _attr_name("name"))
+
+
+def builtin(kind: str, name: str | None = None, **options):
+    """Decorator for trustloc's own components: register ``obj`` as a built-in of ``kind``
+    (a name no plug-in may take) with ``options``.
+
+    The options the lookups read: ``params`` (the parameter class; a detector's is the
+    table of :class:`trustloc.experiments.DetectorsConfig` when ``doc`` is given too),
+    ``doc``, and an estimator's ``takes_x0``, ``takes_sigma``, ``iterative``.
+    """
+    if kind in ("attack", "tracker"):     # registered as an instance, like plug-ins'
+        def deco(obj):
+            registry(kind).add(name, obj() if inspect.isclass(obj) else obj, builtin=True,
+                               **options)
+            return obj
+
+        return deco
+    default = _attr_name("name") if kind == "detector" else None
+    return _decorator(kind, name, options, default, builtin=True)
 
 
 def register_estimator(name: str, *, params: type | None = None, takes_x0: bool = True,
@@ -341,7 +392,8 @@ def register_experiment(cls):
     """
     if not getattr(cls, "id", ""):
         raise ConfigError(f"experiment class {cls.__name__} has no id")
-    registry("experiment").add(cls.id, cls)
+    registry("experiment").add(cls.id, cls, builtin=cls.__module__.startswith(
+        "trustloc.experiments."))
     return cls
 
 
@@ -368,22 +420,20 @@ def _is_main_process() -> bool:
 
 
 def _load_one(ep) -> None:
-    from .detectors.base import Detector
-
     obj = ep.load()
     if inspect.ismodule(obj):
         return                                   # importing it registered its components
-    if inspect.isclass(obj):
-        from .experiments.base import Experiment
-
-        if issubclass(obj, Detector):
-            name = _attr_name("name")(obj) or ep.name
-            if registry("detector").registered(name) is not obj:
-                register_detector(name)(obj)
-            return
-        if issubclass(obj, Experiment):
-            register_experiment(obj)
-            return
+    # a class is recognised by the kind its trustloc base class declares
+    # (``Detector.plugin_kind = "detector"``, ``Experiment.plugin_kind = "experiment"``)
+    kind = getattr(obj, "plugin_kind", None) if inspect.isclass(obj) else None
+    if kind == "detector":
+        name = _attr_name("name")(obj) or ep.name
+        if registry("detector").registered(name) is not obj:
+            register_detector(name)(obj)
+        return
+    if kind == "experiment":
+        register_experiment(obj)
+        return
     if callable(obj):
         obj()
         return
@@ -469,23 +519,21 @@ def failed_note() -> str:
 
 
 class NameChoices:
-    """The allowed values of a name field: built-ins plus a kind's registrations.
+    """The allowed values of a name field: every name of a kind, built-ins and plug-ins.
 
     A read-only sequence for :func:`trustloc.config.param` ``choices=``: membership, length
-    and iteration see the plug-ins registered at the time of the check, so
+    and iteration see the registrations at the time of the check, so
     ``AttackConfig(mode="my_mode")`` validates once a plug-in registered ``my_mode``.
     """
 
-    def __init__(self, builtins: tuple, kind: str):
-        self.builtins = tuple(builtins)
+    def __init__(self, kind: str):
         self.kind = kind
 
     def _all(self) -> tuple:
-        return self.builtins + tuple(n for n in registry(self.kind).names()
-                                     if n not in self.builtins)
+        return tuple(registry(self.kind).names())
 
     def __contains__(self, v) -> bool:
-        return v in self.builtins or (isinstance(v, str) and v in registry(self.kind))
+        return isinstance(v, str) and v in registry(self.kind)
 
     def __iter__(self):
         return iter(self._all())
@@ -501,7 +549,7 @@ class NameChoices:
             else NotImplemented
 
     def __hash__(self) -> int:
-        return hash((self.builtins, self.kind))
+        return hash(self.kind)
 
     def __repr__(self) -> str:
         return repr(self._all())

@@ -22,31 +22,12 @@ def listing() -> dict:
     """``{"kinds": {kind: {"builtin": [...], "registered": {name: origin}}}, "loaded":
     {entry point: value}, "failed": {entry point: error}}``."""
     from .. import plugins
-    from ..experiments import all_experiments
 
-    try:
-        exps = all_experiments(include_hidden=True)
-    except TypeError:     # a registry without hidden experiments
-        exps = all_experiments()
     kinds = {}
     for kind in plugins.KINDS:
         reg = plugins.registry(kind)
-        registered = {n: reg.entry(n).origin for n in reg.names()}
-        if kind == "experiment":
-            builtin = sorted(n for n in exps
-                             if exps[n].__module__.startswith("trustloc.experiments"))
-            registered = {n: o for n, o in registered.items() if n not in builtin}
-        elif kind == "estimator":
-            from ..estimators import METHODS
-
-            builtin = list(METHODS)
-        elif kind == "tracker":
-            from ..localizer import TRACKERS
-
-            builtin = list(TRACKERS)
-        else:
-            builtin = list(reg.reserved())
-        kinds[kind] = {"builtin": builtin, "registered": registered}
+        kinds[kind] = {"builtin": reg.names(builtin=True),
+                       "registered": {e.name: e.origin for e in reg.entries(builtin=False)}}
     return {"kinds": kinds, "loaded": plugins.loaded_plugins(),
             "failed": plugins.failed_plugins()}
 

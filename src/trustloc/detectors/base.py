@@ -19,11 +19,14 @@ their tables by ``links.anchor_id`` (global anchor ids in ``range(n_ids)``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import plugins
+from ..errors import ConfigError
 from ..types import Links
 
 
@@ -46,9 +49,55 @@ class DetectionContext:
 
 
 class Detector:
-    """Base class: no detection (all weights 1, no flags)."""
+    """Base class: no detection (all weights 1, no flags).
+
+    A built-in detector is built from its parameter dataclass by :meth:`from_params` (and
+    from that dataclass's fields by :meth:`from_kwargs`); a subclass whose parameters live
+    in another class sets :attr:`params_class` and overrides :meth:`from_params`.
+    """
 
     name = "none"
+    #: the kind of :mod:`trustloc.plugins` a subclass given as an entry point registers as
+    plugin_kind = "detector"
+    #: the parameter dataclass (None: no parameters; a Config baseline is its own)
+    params_class = None
+
+    @classmethod
+    def parameters(cls):
+        """The parameter dataclass: :attr:`params_class`, else the class itself when it is a
+        dataclass (a baseline is its own parameter table), else None (no parameters)."""
+        if cls.params_class is not None:
+            return cls.params_class
+        return cls if dataclasses.is_dataclass(cls) else None
+
+    @classmethod
+    def from_params(cls, params=None):
+        """A fresh detector with ``params`` (an instance of :meth:`parameters`; None: its
+        defaults). A baseline that is its own parameter dataclass returns a copy; a
+        subclass with a separate :attr:`params_class` overrides this."""
+        pc = cls.parameters()
+        if pc is None:
+            return cls()
+        if pc is cls:
+            return dataclasses.replace(params) if params is not None else cls()
+        raise NotImplementedError(f"{cls.__name__} must override from_params")
+
+    @classmethod
+    def from_kwargs(cls, **params):
+        """A fresh detector with its parameter dataclass built from ``params`` (its fields).
+
+        Raises
+        ------
+        ConfigError
+            A name that is not a field, or a detector without parameters given some.
+        """
+        pc = cls.parameters()
+        if pc is None:
+            if params:
+                raise ConfigError(f"Detector {cls.name!r} takes no parameters. Got "
+                                  f"{sorted(params)} instead.")
+            return cls()
+        return cls.from_params(build_params(pc, params, cls.name))
 
     def init_state(self, batch: int, n_ids: int) -> dict:
         """State for ``batch`` targets observing anchors with ids in ``range(n_ids)``."""
@@ -63,6 +112,17 @@ class Detector:
         return np.zeros(links.mask.shape, dtype=bool), state
 
 
+def build_params(dc, params: dict, name: str):
+    """``dc(**params)`` with the unknown names listed in one :class:`ConfigError`."""
+    known = {f.name for f in dataclasses.fields(dc)}
+    bad = sorted(set(params) - known)
+    if bad:
+        raise ConfigError(f"Detector {name!r} has no parameter(s) {bad}; known: "
+                          f"{sorted(known)}.")
+    return dc(**params)
+
+
+@plugins.builtin("detector")
 class NoDetector(Detector):
     """Explicit 'no anomaly detection' (the paper's "No AD" column)."""
 

@@ -43,6 +43,7 @@ from typing import ClassVar
 import numpy as np
 from scipy import special
 
+from .. import plugins
 from ..config import Config, param
 from ..estimators.fit import gauss_newton_fit
 from ..types import Links
@@ -122,6 +123,7 @@ def degree_of_consistency(anchor_pos_m, rho_m, sigma_m, active, x0_m, *,
     return np.where(ok, doc, 1.0), e
 
 
+@plugins.builtin("detector", doc="WDOC (degree of consistency weighting)", paper=True)
 @dataclass(frozen=True)
 class WDOCDetector(_MemorylessDetector, Config):
     """Weighting by degree of consistency (WDOC; Sec. VII, after Won & Bertino 2019).
@@ -174,6 +176,7 @@ class WDOCDetector(_MemorylessDetector, Config):
         return np.where(links.mask, doc, 0.0), new
 
 
+@plugins.builtin("detector", doc="TWDOC (thresholded WDOC)", paper=True)
 @dataclass(frozen=True)
 class TWDOCDetector(WDOCDetector):
     """Thresholded WDOC (TWDOC): exclude links with DOC below a threshold, weight the rest.

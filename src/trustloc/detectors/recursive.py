@@ -28,6 +28,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import plugins
 from ..config import Config, param
 from ..estimators.fit import gauss_newton_fit
 from ..types import Links
@@ -44,6 +45,7 @@ from .robust import (
 __all__ = ["RecursiveDetector"]
 
 
+@plugins.builtin("detector", doc="the recursive approach (Han & Schotten)", paper=True)
 @dataclass(frozen=True)
 class RecursiveDetector(_MemorylessDetector, Config):
     """Localise, detect anomalies with the first estimate, localise again (Han & Schotten).

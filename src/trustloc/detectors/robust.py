@@ -51,6 +51,7 @@ from typing import ClassVar
 import numpy as np
 from scipy import special, stats
 
+from .. import plugins
 from .._validate import check_type
 from ..config import Config, param
 from ..errors import InputError, bad_param
@@ -206,6 +207,8 @@ class _MemorylessDetector(Detector):
 # ---------------------------------------------------------------------------------------------
 # RAIM fault detection and exclusion
 # ---------------------------------------------------------------------------------------------
+@plugins.builtin("detector", doc="RAIM fault detection and exclusion (beyond the paper)",
+                 paper=False)
 @dataclass(frozen=True)
 class RAIMDetector(_MemorylessDetector, Config):
     """RAIM-style fault detection and exclusion (FDE) of lying anchors, as in GNSS receivers.
@@ -308,6 +311,7 @@ def m_weights(z, loss: str, c: float):
     return 1.0 / (1.0 + (az / c) ** 2)
 
 
+@plugins.builtin("detector", doc="Huber IRLS (beyond the paper)", paper=False)
 @dataclass(frozen=True)
 class HuberDetector(_MemorylessDetector, Config):
     """M-estimator (Huber or Cauchy loss) by iteratively re-weighted least squares.
@@ -679,6 +683,7 @@ def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragm
 
 _hypotheses_nb = njit(cache=True)(_hypotheses_py) if njit is not None else _hypotheses_py
 
+@plugins.builtin("detector", doc="RANSAC (beyond the paper)", paper=False)
 @dataclass(frozen=True)
 class RANSACDetector(_MemorylessDetector, Config):
     """RANSAC (MSAC) or least-trimmed-squares consensus over minimal 4-anchor subsets.

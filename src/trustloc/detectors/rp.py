@@ -16,23 +16,25 @@ F_p(0) = 0, F_p(1) = 1: an anchor every uploader trusts keeps full weight, a hal
 is pushed down to 1/4); ``"exp"`` (e^{κr} − 1)/(e^κ − 1) is a named alternative.
 
 The detector protocol (:mod:`trustloc.detectors.base`) has no channel for information from
-outside the target (the cloud's uploads). :class:`TadRpDetector` therefore reads a
+outside the target (the cloud's uploads). :class:`TADRPDetector` therefore reads a
 :class:`ReputationCloud` given at construction; the simulation publishes the uploaders'
 reputations into it. The detector's own state stays a plain dict.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import plugins
 from .._validate import as_float_array
 from ..config import Config, param
 from ..errors import InputError
 from ..types import Links
-from .base import DetectionContext
+from .base import DetectionContext, build_params
 from .tad import TADDetector, TADParams, gather
 
 PROPAGATIONS = ("power", "exp", "identity")
@@ -175,7 +177,7 @@ class ReputationCloud:
     """The cloud store of uploaded reputations (one entry per target run).
 
     The simulation calls :meth:`publish` with the uploaders' TAD state; a
-    :class:`TadRpDetector` reads :meth:`snapshot`. An empty cloud makes TAD+RP act as TAD.
+    :class:`TADRPDetector` reads :meth:`snapshot`. An empty cloud makes TAD+RP act as TAD.
     """
 
     def __init__(self):
@@ -199,7 +201,8 @@ class ReputationCloud:
         return self.uploads is None
 
 
-class TadRpDetector(TADDetector):
+@plugins.builtin("detector", doc="TAD + reputation propagation", paper=True)
+class TADRPDetector(TADDetector):
     """TAD whose weights are merged with the cloud's uploads by :func:`propagate`.
 
     Detection and the local reputation update are TAD's; only the weights used by the
@@ -207,11 +210,27 @@ class TadRpDetector(TADDetector):
     """
 
     name = "tad_rp"
+    params_class = RPParams
 
     def __init__(self, params: RPParams | None = None, cloud: ReputationCloud | None = None):
         self.rp_params = params if params is not None else RPParams()
         super().__init__(self.rp_params.tad)
         self.cloud = cloud if cloud is not None else ReputationCloud()
+
+    @classmethod
+    def from_params(cls, params: RPParams | None = None, cloud: ReputationCloud | None = None):
+        return cls(params, cloud=cloud)
+
+    @classmethod
+    def from_kwargs(cls, *, cloud: ReputationCloud | None = None, **params):
+        """RPParams fields, TADParams fields (applied to its ``tad``) and ``cloud``."""
+        tad_fields = {f.name for f in dataclasses.fields(TADParams)}
+        tad_kw = {k: params.pop(k) for k in list(params) if k in tad_fields}
+        rp = build_params(RPParams, dict(params, tad=build_params(TADParams, tad_kw,
+                                                                  cls.name)), cls.name)
+        return cls(rp, cloud=cloud)
+
+
 
     def merged_reputation(self, state: dict) -> np.ndarray:
         """(B, n_ids) reputation after propagation (the local one if the cloud is empty)."""
@@ -220,7 +239,7 @@ class TadRpDetector(TADDetector):
         if c.empty:
             return local
         if c.uploads.shape[0] != local.shape[0]:
-            raise InputError(f"The cloud of TadRpDetector holds uploads for "
+            raise InputError(f"The cloud of TADRPDetector holds uploads for "
                              f"{c.uploads.shape[0]} targets. Got a state for "
                              f"{local.shape[0]} targets instead.")
         merged, _ = propagate(local, c.uploads, c.uploader_id, c.valid, self.rp_params,
@@ -237,3 +256,13 @@ def uploads_from_states(reputation, seen, min_seen: int = 1):
     """Turn uploaders' TAD state arrays (..., n_ids) into (uploads, valid)."""
     rep = np.asarray(reputation, dtype=float)
     return rep, np.asarray(seen) >= min_seen
+
+
+def __getattr__(name):
+    if name == "TadRpDetector":   # the name before 0.3 (acronyms in capitals: TADDetector)
+        import warnings
+
+        warnings.warn("TadRpDetector is renamed TADRPDetector", DeprecationWarning,
+                      stacklevel=2)
+        return TADRPDetector
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
+from .. import plugins
 from ..config import Config, param
 from ..errors import InputError
 from ..types import Links
@@ -164,6 +165,7 @@ def _check_ids(links: Links, n_ids: int, func: str) -> None:
                          f"instead.")
 
 
+@plugins.builtin("detector", doc="TAD (alg:TDAD, tab:setup2)", paper=True)
 class TADDetector(Detector):
     """Time-based anomaly detection with per-(target, anchor) reputation (``alg:TDAD``).
 
@@ -172,9 +174,14 @@ class TADDetector(Detector):
     """
 
     name = "tad"
+    params_class = TADParams
 
     def __init__(self, params: TADParams | None = None):
         self.params = params if params is not None else TADParams()
+
+    @classmethod
+    def from_params(cls, params: TADParams | None = None):
+        return cls(params)
 
     def init_state(self, batch: int, n_ids: int) -> dict:
         return {"reputation": np.full((batch, n_ids), self.params.initial_reputation),

@@ -33,24 +33,19 @@ the built-ins and the plug-ins.
 
 from __future__ import annotations
 
-from .._validate import check_choice
-from ..errors import bad_param
+from ..errors import ConfigError, InputError, bad_param
+from ..plugins import failed_note, registry
 from ..types import Estimate
 from ._common import GEOMETRY_RTOL, anchor_conditioning
-from .gd import GDParams, gd
-from .gn import GNParams, gn
-from .l1 import ADMMParams, l1
+# imported in the paper's order (Sec. V-A), which is the registry's and every list's
 from .ls import LSParams, ls
 from .wls import WLSParams, wls
-
-METHODS = ("ls", "wls", "l1", "gd", "gn")
-PARAMS = {"ls": LSParams, "wls": WLSParams, "l1": ADMMParams, "gd": GDParams,
-          "gn": GNParams}
+from .l1 import ADMMParams, l1
+from .gd import GDParams, gd
+from .gn import GNParams, gn
 
 __all__ = [
     "GEOMETRY_RTOL",
-    "METHODS",
-    "PARAMS",
     "ADMMParams",
     "GDParams",
     "GNParams",
@@ -69,21 +64,26 @@ __all__ = [
 
 def available_estimators() -> list[str]:
     """The static methods of :func:`estimate`: the built-ins, then plug-ins' registrations."""
-    from ..plugins import registry
-
-    return list(METHODS) + [n for n in registry("estimator").names() if n not in METHODS]
+    return registry("estimator").names()
 
 
-def _plugin_estimate(method, anchor_pos_m, range_m, *, sigma_m, mask, x0, max_iter, tol,
-                     params) -> Estimate:
-    """Run the plug-in estimator ``method`` (see :func:`trustloc.plugins.register_estimator`)."""
-    from ..errors import ConfigError, InputError
-    from ..plugins import failed_note, registry
+def __getattr__(name):
+    # METHODS and PARAMS were hand-kept lists before 0.3; the registry is the one list now
+    if name in ("METHODS", "PARAMS"):
+        import warnings
 
-    entry = registry("estimator").entry(method) if isinstance(method, str) else None
-    if entry is None:
-        raise InputError(f"The 'method' parameter of estimate must be one of "
-                          f"{available_estimators()}. Got {method!r} instead.{failed_note()}")
+        warnings.warn(f"trustloc.estimators.{name} is deprecated: use "
+                      f"trustloc.plugins.registry('estimator')", DeprecationWarning,
+                      stacklevel=2)
+        es = registry("estimator").entries(builtin=True)
+        return (tuple(e.name for e in es) if name == "METHODS"
+                else {e.name: e.options["params"] for e in es})
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _run_plugin(entry, anchor_pos_m, range_m, *, sigma_m, mask, x0, max_iter, tol,
+                params) -> Estimate:
+    """Run a plug-in estimator (see :func:`trustloc.plugins.register_estimator`)."""
     if params is None and entry.options.get("params") is not None:
         params = entry.options["params"]()
     kw = {"mask": mask, "sigma_m": sigma_m, "x0": x0, "params": params}
@@ -93,8 +93,9 @@ def _plugin_estimate(method, anchor_pos_m, range_m, *, sigma_m, mask, x0, max_it
         kw["tol"] = tol
     est = entry.obj(anchor_pos_m, range_m, **kw)
     if not isinstance(est, Estimate):
-        raise ConfigError(f"Estimator {method!r} (registered by {entry.origin}) must return a "
-                          f"trustloc.types.Estimate. Got {type(est).__name__} instead.")
+        raise ConfigError(f"Estimator {entry.name!r} (registered by {entry.origin}) must "
+                          f"return a trustloc.types.Estimate. Got {type(est).__name__} "
+                          f"instead.")
     return est
 
 
@@ -162,25 +163,23 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
     array([1., 2., 3.])
     """
     func = "estimate"
-    if method not in METHODS:       # a plug-in's method, or an error listing every method
-        return _plugin_estimate(method, anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask,
-                                x0=x0, max_iter=max_iter, tol=tol, params=params)
-    check_choice(method, METHODS, func, "method")
-    if method in ("ls", "wls") and (max_iter is not None or tol is not None):
+    entry = registry("estimator").entry(method) if isinstance(method, str) else None
+    if entry is None:
+        raise InputError(f"The 'method' parameter of {func} must be one of "
+                         f"{available_estimators()}. Got {method!r} instead.{failed_note()}")
+    if not entry.builtin:
+        return _run_plugin(entry, anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask, x0=x0,
+                           max_iter=max_iter, tol=tol, params=params)
+    opts = entry.options
+    kw = {"mask": mask, "params": params, "backend": backend, "threads": threads}
+    if opts["iterative"]:
+        kw.update(max_iter=max_iter, tol=tol)
+    elif max_iter is not None or tol is not None:
         name = "max_iter" if max_iter is not None else "tol"
         raise bad_param(func, name, f"None for the closed-form method {method!r}",
                         max_iter if max_iter is not None else tol)
-    if method == "ls":
-        return ls(anchor_pos_m, range_m, mask=mask, params=params, backend=backend,
-                  threads=threads)
-    if method == "wls":
-        return wls(anchor_pos_m, range_m, sigma_m, mask=mask, params=params, backend=backend,
-                   threads=threads)
-    if method == "l1":
-        return l1(anchor_pos_m, range_m, mask=mask, params=params, max_iter=max_iter, tol=tol,
-                  backend=backend, threads=threads)
-    if method == "gd":
-        return gd(anchor_pos_m, range_m, mask=mask, x0=x0, params=params, max_iter=max_iter,
-                  tol=tol, backend=backend, threads=threads)
-    return gn(anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask, x0=x0, params=params,
-              max_iter=max_iter, tol=tol, backend=backend, threads=threads)
+    if opts["takes_sigma"]:
+        kw["sigma_m"] = sigma_m
+    if opts["takes_x0"]:
+        kw["x0"] = x0
+    return entry.obj(anchor_pos_m, range_m, **kw)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import plugins
 from ..config import Config, param
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 from .ls import _run_linear
@@ -56,6 +57,8 @@ class GDParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "gd", params=GDParams, takes_x0=True, takes_sigma=False,
+                 iterative=True)
 def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = None,
        max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
        threads: int | None = None):

@@ -29,6 +29,7 @@ reported; ``iterations`` counts both runs).
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config, param
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
 
@@ -61,6 +62,8 @@ class GNParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "gn", params=GNParams, takes_x0=True, takes_sigma=True,
+                 iterative=True, paper=False)
 def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
        params: GNParams | None = None, max_iter: int | None = None, tol: float | None = None,
        backend: str = "numba", threads: int | None = None):

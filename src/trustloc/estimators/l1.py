@@ -27,6 +27,7 @@ reuses one Cholesky factor of the 3x3 centred scatter matrix per trial.
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config, param
 from ._common import fill_doc, geometry_rtol_param, params_class, setup, solve
 
@@ -70,6 +71,8 @@ class ADMMParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "l1", params=ADMMParams, takes_x0=False, takes_sigma=False,
+                 iterative=True)
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
        max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
        threads: int | None = None):

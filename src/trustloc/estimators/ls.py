@@ -16,6 +16,7 @@ no longer cancel).
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config
 from ._common import BACKENDS as BACKENDS
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
@@ -40,6 +41,8 @@ def _run_linear(func, prob, weights, rtol, method, backend, threads=None):
 
 
 @fill_doc
+@plugins.builtin("estimator", "ls", params=LSParams, takes_x0=False, takes_sigma=False,
+                 iterative=False)
 def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
        backend: str = "numba", threads: int | None = None):
     """Least-squares position from anchor positions and ranges (Sec. V-A).

@@ -54,6 +54,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .. import plugins
 from .._threads import run_sliced
 from .._validate import as_float_array, check_choice, check_positive
 from ..config import Config, param
@@ -977,3 +978,32 @@ def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | No
     check_choice(backend, BACKENDS, "gd_tracker_step", "backend")
     return _finish(_run(arrays, _scalars(params, _MODE_FIXED), backend=backend),
                    method="gd_fixed")
+
+
+class BuiltinTracker:
+    """A tracker of this module as a registry entry: ``init`` and ``step`` (the protocol of
+    :func:`trustloc.plugins.register_tracker`), with the fresh-state start point
+    ``x0_m`` that the built-ins also take (the Localizer's ``reacquire`` policy)."""
+
+    def __init__(self, step, params_class):
+        self._step = step
+        self._params_class = params_class
+
+    def init(self, batch: int, params=None, x0_m=None) -> MAGDState:
+        """Fresh state (:func:`magd_init`; only MAGD's own params size the window)."""
+        return magd_init(batch, x0_m, params=params if isinstance(params, MAGDParams)
+                         else None)
+
+    def step(self, state, links, params, *, reputation=None, mu_f_m=None, sigma_f_m=None):
+        """One step of the tracker (:func:`magd_step` / :func:`gd_tracker_step`)."""
+        return self._step(state, links, params, reputation=reputation, mu_f_m=mu_f_m,
+                          sigma_f_m=sigma_f_m)
+
+    def __repr__(self) -> str:
+        return f"BuiltinTracker({self._step.__name__})"
+
+
+plugins.builtin("tracker", "magd", params=MAGDParams)(BuiltinTracker(magd_step, MAGDParams))
+#: the fixed-step GD tracker (baseline of tab:simuMAGD) takes ``Localizer(alpha=)``
+plugins.builtin("tracker", "gd_fixed", params=GDTrackerParams, fixed_step=True)(
+    BuiltinTracker(gd_tracker_step, GDTrackerParams))

@@ -12,6 +12,7 @@ in :mod:`trustloc.estimators.ls`.
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config, param
 from ..errors import bad_param
 from ._common import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
@@ -36,6 +37,8 @@ class WLSParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "wls", params=WLSParams, takes_x0=False, takes_sigma=True,
+                 iterative=False)
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
         backend: str = "numba", threads: int | None = None):
     """Weighted least-squares position (Sec. V-A).

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from .. import plugins
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
-from ..detectors.doc import TWDOCDetector, WDOCDetector
-from ..detectors.recursive import RecursiveDetector
-from ..detectors.robust import HuberDetector, RAIMDetector, RANSACDetector
-from ..detectors.rp import RPParams
-from ..detectors.tad import TADParams
+
+# the detector tables' classes, by name, for the resolution of DetectorsConfig's annotations
+from ..detectors.doc import TWDOCDetector, WDOCDetector  # noqa: F401
+from ..detectors.recursive import RecursiveDetector  # noqa: F401
+from ..detectors.registry import detector_tables, make_detector
+from ..detectors.robust import HuberDetector, RAIMDetector, RANSACDetector  # noqa: F401
+from ..detectors.rp import RPParams  # noqa: F401
+from ..detectors.tad import TADParams  # noqa: F401
 from ..estimators import ADMMParams, GDParams, GNParams, LSParams, WLSParams
 from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
@@ -43,25 +47,12 @@ class EstimatorsConfig(Config):
     gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton / LM maximum likelihood")
 
 
-#: the detectors with a parameter table in :class:`DetectorsConfig`, in its order:
-#: name -> (parameter class, whose default instance is the table's default; doc)
-DETECTOR_TABLES = {
-    "tad": (TADParams, "TAD (alg:TDAD, tab:setup2)"),
-    "tad_rp": (RPParams, "TAD + reputation propagation"),
-    "recursive": (RecursiveDetector, "the recursive approach (Han & Schotten)"),
-    "wdoc": (WDOCDetector, "WDOC (degree of consistency weighting)"),
-    "twdoc": (TWDOCDetector, "TWDOC (thresholded WDOC)"),
-    "raim": (RAIMDetector, "RAIM fault detection and exclusion (beyond the paper)"),
-    "huber": (HuberDetector, "Huber IRLS (beyond the paper)"),
-    "ransac": (RANSACDetector, "RANSAC (beyond the paper)"),
-}
-
-
 def _detector_tables(cls):
-    """Declare one field per entry of :data:`DETECTOR_TABLES` on ``cls`` (before
+    """Declare one field per built-in detector with a parameter table
+    (:func:`trustloc.detectors.registry.detector_tables`) on ``cls`` (before
     ``@dataclass``): ``name: Class = param(default_factory=Class, doc=doc)``."""
     annotations = dict(cls.__dict__.get("__annotations__", {}))
-    for name, (ptype, doc) in DETECTOR_TABLES.items():
+    for name, (ptype, doc) in detector_tables().items():
         annotations[name] = ptype.__name__      # as `from __future__ import annotations`
         setattr(cls, name, param(default_factory=ptype, doc=doc))
     cls.__annotations__ = annotations
@@ -72,7 +63,7 @@ def _detector_tables(cls):
 @_detector_tables
 class DetectorsConfig(Config):
     """The parameters of every detector an experiment can run, one table per detector
-    (fields: :data:`DETECTOR_TABLES`).
+    (one field per built-in detector with a parameter table).
 
     The baselines are themselves parameter dataclasses (their fields are their
     parameters); TAD and TAD + RP take :class:`~trustloc.detectors.tad.TADParams` and
@@ -81,21 +72,10 @@ class DetectorsConfig(Config):
     """
 
     def make(self, name: str):
-        """A fresh detector ``name`` with this configuration's parameters."""
-        from dataclasses import fields, replace
-
-        from ..detectors.registry import make_detector
-
-        if name == "tad":
-            from ..detectors.tad import TADDetector
-
-            return TADDetector(self.tad)
-        if name == "tad_rp":
-            from ..detectors.rp import TadRpDetector
-
-            return TadRpDetector(self.tad_rp)
-        if name in {f.name for f in fields(self)}:
-            return replace(getattr(self, name))      # a fresh copy: detectors hold no state
+        """A fresh detector ``name`` with this configuration's parameters (a plug-in's, or a
+        built-in without a table, with its defaults)."""
+        if name in self.__dataclass_fields__:
+            return plugins.registry("detector").get(name).from_params(getattr(self, name))
         return make_detector(name)
 
     def factory(self, name: str):

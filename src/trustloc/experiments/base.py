@@ -102,6 +102,8 @@ def block_cells(n_blocks: int, **axes) -> list[dict]:
 class Experiment:
     """Base class of every registered experiment."""
 
+    #: the kind of :mod:`trustloc.plugins` a subclass given as an entry point registers as
+    plugin_kind: ClassVar[str] = "experiment"
     #: stable identifier used by ``trustloc run ID``
     id: str = ""
     #: LaTeX label(s) of the paper figure/table reproduced, e.g. ``"fig:errorsp"``

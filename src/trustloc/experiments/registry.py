@@ -26,7 +26,8 @@ def register(cls: type[Experiment]) -> type[Experiment]:
     return plugins.register_experiment(cls)
 
 
-def _load_all() -> None:
+def load_builtins() -> None:
+    """Import every experiment module of this package once (each registers its class)."""
     global _LOADED
     if _LOADED:
         return
@@ -48,7 +49,7 @@ def all_experiments(*, include_hidden: bool = False) -> dict[str, type[Experimen
     """Return ``{id: class}`` for every registered experiment (plug-ins' included), in a
     stable order; those marked ``hidden`` (not the paper's: ``simulate``) only with
     ``include_hidden``."""
-    _load_all()
+    load_builtins()
     reg = plugins.registry("experiment")
     exps = {n: reg.registered(n) for n in sorted(reg.names())}   # names() loads plug-ins
     return {n: c for n, c in exps.items()

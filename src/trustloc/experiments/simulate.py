@@ -46,6 +46,7 @@ from ..detectors.metrics import COUNT_FIELDS, ConfusionCounts
 from ..errors import ConfigError
 from ..estimators import GNParams
 from ..estimators.magd import GDTrackerParams
+from ..localizer import localizer_methods
 from ..sim.security import SecurityScenario, StalkingScenario
 from ._configs import DetectorsConfig, EstimatorsConfig
 from .base import Experiment, Row
@@ -171,10 +172,6 @@ def _bad(key: str, expected: str, got) -> ConfigError:
 # ------------------------------------------------------------------------------------------
 # the configuration tree
 # ------------------------------------------------------------------------------------------
-#: the localiser methods of trustloc.localizer.Localizer with a parameter table here
-TRACKER_TABLES = ("gd_fixed", "ls", "wls", "l1", "gd", "gn")
-
-
 @dataclass(frozen=True)
 class TrackerParamsConfig(EstimatorsConfig):
     """Parameters of the localisers other than MAGD (whose table is the world's ``magd``):
@@ -254,11 +251,7 @@ class SimulationConfig(Config):
             raise _bad("detectors", "a list without repeats", list(self.detectors))
 
     def _check_tracker(self) -> None:
-        from .. import plugins
-        from ..localizer import METHODS
-
-        known = list(METHODS) + [n for k in ("tracker", "estimator")
-                                 for n in plugins.registry(k).names() if n not in METHODS]
+        known = localizer_methods()
         if self.tracker not in known:
             near = difflib.get_close_matches(str(self.tracker), known, n=1, cutoff=0.6)
             hint = f" (did you mean {near[0]!r}?)" if near else ""
@@ -270,7 +263,7 @@ class SimulationConfig(Config):
         None for MAGD with the world's ``magd`` table."""
         if self.tracker == "magd":
             return None
-        if self.tracker in TRACKER_TABLES:
+        if self.tracker in self.tracker_params.__dataclass_fields__:
             return self.tracker, getattr(self.tracker_params, self.tracker)
         return self.tracker, None        # a plug-in: its own default parameters
 

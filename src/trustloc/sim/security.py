@@ -52,7 +52,7 @@ from ..attacks import (
 from ..config import Config, param
 from ..detectors.base import Detector
 from ..detectors.metrics import ConfusionCounts, detection_counts
-from ..detectors.rp import ReputationCloud, RPParams, TadRpDetector
+from ..detectors.rp import ReputationCloud, RPParams, TADRPDetector
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..estimators.magd import MAGDParams
@@ -620,8 +620,8 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
         "no_attack": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), False),
         "no_detection": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), True),
         "tad": (_localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker), True),
-        "tad_rp": (_localizer(TadRpDetector(rp, cloud_h), n, scn.magd, scn.ranging, tracker), True),
-        "tad_rp_falsified_reputation": (_localizer(TadRpDetector(rp, cloud_f), n,
+        "tad_rp": (_localizer(TADRPDetector(rp, cloud_h), n, scn.magd, scn.ranging, tracker), True),
+        "tad_rp_falsified_reputation": (_localizer(TADRPDetector(rp, cloud_f), n,
                                                      scn.magd, scn.ranging, tracker), True),
     }
     lie_clouds = {st.reputation_lie: cloud_f}
@@ -629,7 +629,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
         if lie not in lie_clouds:
             lie_clouds[lie] = ReputationCloud()
             victims[f"tad_rp_falsified_reputation:{lie}"] = (
-                _localizer(TadRpDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging, tracker),
+                _localizer(TADRPDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging, tracker),
                 True)
     uploaders = _localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker)
     err = {k: np.full((B, T), np.nan) for k in victims}
