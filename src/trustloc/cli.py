@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from .commands._common import add_config_options, add_run_options  # noqa: F401
+
 
 class _Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors follow the package's rule: one line, status 1.
@@ -49,36 +51,6 @@ def _cli_words(message: str) -> str:
     for lib, opt in _OPTION_WORDS:
         message = message.replace(lib, opt)
     return message
-
-
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--quick", action="store_true",
-                   help="same curves with fewer Monte-Carlo repetitions (seconds)")
-    p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory (default: ./results)")
-    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all cores)")
-    p.add_argument("--backend", choices=["local", "dask"], default="local",
-                   help="execution backend (default local processes)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="Dask scheduler address (default: start a local cluster)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-plot", action="store_true", help="skip the figures")
-    add_config_options(p)
-    from .data import add_data_options
-
-    add_data_options(p)
-
-
-def add_config_options(p: argparse.ArgumentParser) -> None:
-    """``--config FILE.toml`` (repeatable, merged in order) and ``--set KEY=VALUE``."""
-    p.add_argument("--config", action="append", default=[], metavar="FILE.toml",
-                   dest="config_files",
-                   help="TOML configuration merged over the defaults (repeatable, in order)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
-                   help="override one configuration key, VALUE a TOML literal "
-                        "(e.g. --set scenario.ranging.log_base='\"10\"'); repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:

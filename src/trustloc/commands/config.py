@@ -130,7 +130,7 @@ def _cmd_show(args) -> int:
 
 
 def register(sub) -> None:
-    from ..cli import add_config_options
+    from ._common import add_config_options
 
     p = sub.add_parser("config", help="show an experiment's effective configuration")
     csub = p.add_subparsers(dest="ccommand", metavar="SUBCOMMAND")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from ..cli import add_run_options
+    from ._common import add_run_options
 
     p = sub.add_parser(
         "simulate", help="run a user scenario from a TOML file (with a [sweep] table)",

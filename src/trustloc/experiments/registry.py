@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from pathlib import Path
 
 from .. import plugins
 from ..errors import ConfigError
@@ -31,12 +32,11 @@ def load_builtins() -> None:
     global _LOADED
     if _LOADED:
         return
-    from .. import experiments as pkg
-
-    for mod in pkgutil.iter_modules(pkg.__path__):
+    here = str(Path(__file__).parent)
+    for mod in pkgutil.iter_modules([here]):
         if mod.name in _SKIP or mod.name.startswith("_"):
             continue
-        importlib.import_module(f"{pkg.__name__}.{mod.name}")
+        importlib.import_module(f"{__package__}.{mod.name}")
     _LOADED = True
 
 
