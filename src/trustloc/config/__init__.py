@@ -17,11 +17,12 @@ from .tree import (
     load_toml,
     merge_dicts,
     parse_set,
+    resolve,
     to_dict,
     to_toml,
     with_overrides,
 )
 
 __all__ = ["Config", "FieldSpec", "Leaf", "param", "fingerprint", "from_dict", "get_path",
-           "iter_leaves", "load_toml", "merge_dicts", "parse_set", "to_dict", "to_toml",
+           "iter_leaves", "load_toml", "merge_dicts", "parse_set", "resolve", "to_dict", "to_toml",
            "with_overrides"]

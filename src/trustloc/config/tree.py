@@ -111,6 +111,8 @@ def _coerce(value, spec: FieldSpec, path: str, owner: str, base):
     opt, tp = _is_optional(spec.type)
     if value is None:
         return None
+    if opt and tp is not str and isinstance(value, str) and value.lower() == "none":
+        return None        # TOML has no null: the word none switches an optional field off
     if _is_config_type(tp):
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
             return value
@@ -227,6 +229,54 @@ def with_overrides(cfg, overrides: dict | None = None, sets: dict[str, Any] | No
     for path, v in (sets or {}).items():
         data = merge_dicts(data, _nest(path, v))
     return from_dict(type(cfg), data, base=cfg) if data else cfg
+
+
+def resolve(base, *, quick: dict | None = None, files=(), sets=None,
+            section: str | None = None):
+    """The one configuration path of every command: ``base`` (the defaults), then ``quick``
+    (dotted-path overrides of a quick run), then the TOML ``files`` merged in order, then the
+    ``sets``.
+
+    Parameters
+    ----------
+    base : Config
+        The starting tree (an experiment's or a command's defaults).
+    quick : dict, optional
+        ``{"a.b": value}`` overrides applied first (an experiment's ``--quick``).
+    files : sequence of path or dict
+        TOML files (or parsed tables), merged in order; an error names the file and line
+        that set the key.
+    sets : dict or sequence of str, optional
+        Dotted-path overrides, ``{"a.b": value}`` or ``["a.b=VALUE", ...]`` (VALUE a TOML
+        literal; ``none`` switches an optional field off), applied last.
+    section : str, optional
+        A file whose top-level table ``section`` is a table is read from that table
+        (``[localize]`` in a file that configures several commands).
+
+    Returns
+    -------
+    Config
+        A tree of ``type(base)``.
+    """
+    cfg = base
+    if quick:
+        cfg = with_overrides(cfg, sets=dict(quick))
+    loaded = [f if isinstance(f, dict) else load_toml(f) for f in files or ()]
+    if section is not None:
+        loaded = [t[section] if isinstance(t.get(section), dict) else t for t in loaded]
+    table: dict = {}
+    for t in loaded:
+        table = merge_dicts(table, t)
+    if table:
+        try:
+            cfg = with_overrides(cfg, overrides=table)
+        except ConfigError as exc:      # name the file and line that set the key
+            raise in_files(exc, loaded) from None
+    if sets:
+        if not isinstance(sets, dict):
+            sets = dict(parse_set(s) for s in sets)
+        cfg = with_overrides(cfg, sets=sets)
+    return cfg
 
 
 def get_path(cfg, path: str):

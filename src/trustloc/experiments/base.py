@@ -40,9 +40,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar
 
-from ..config import Config, load_toml, merge_dicts, parse_set, with_overrides
-from ..config.tree import in_files
-from ..errors import ConfigError
+from ..config import Config, resolve
 
 Row = dict[str, Any]
 
@@ -157,23 +155,8 @@ class Experiment:
             Dotted-path overrides, as ``{"a.b": value}`` or ``["a.b=VALUE", ...]`` (VALUE a
             TOML literal).
         """
-        cfg = self.default_config()
-        if quick and self.quick:
-            cfg = with_overrides(cfg, sets=dict(self.quick))
-        table: dict = {}
-        loaded = [f if isinstance(f, dict) else load_toml(f) for f in files or ()]
-        for t in loaded:
-            table = merge_dicts(table, t)
-        if table:
-            try:
-                cfg = with_overrides(cfg, overrides=table)
-            except ConfigError as exc:   # name the file and line that set the key
-                raise in_files(exc, loaded) from None
-        if sets:
-            if not isinstance(sets, dict):
-                sets = dict(parse_set(s) for s in sets)
-            cfg = with_overrides(cfg, sets=sets)
-        return cfg
+        return resolve(self.default_config(), quick=self.quick if quick else None,
+                       files=files, sets=sets)
 
     def cells(self, config) -> list[dict]:
         """Return the grid of independent cells (grid point x repetition block)."""
