@@ -14,12 +14,21 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from trustloc.config import Config, param
 from trustloc.experiments.base import Experiment, Row
 from trustloc.experiments.registry import register
+
+
+@dataclass(frozen=True)
+class SelfTestConfig(Config):
+    """The self-test sweep's grid: repetition blocks per location."""
+
+    n_blocks: int = param(8, ge=1, integer=True, doc="repetition blocks per location")
 
 
 @register
@@ -34,17 +43,18 @@ class SelfTestSweep(Experiment):
     id = "selftest-sweep"
     paper_label = "(runner self-test)"
     title = "Runner self-test: random draws per cell"
+    config_class = SelfTestConfig
+    quick = {"n_blocks": 4}
 
     #: environment variable giving the per-cell sleep in seconds (default 0.01); it is read
     #: in ``run_cell`` and is not part of the cell, so it never changes results or cell keys
     sleep_env = "TRUSTLOC_SELFTEST_SLEEP_S"
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        n_blocks = 4 if quick else 8
+    def cells(self, config) -> list[dict]:
         return [{"loc": float(loc), "block": b, "n": 3}
-                for loc in (-1.0, 0.0, 2.5) for b in range(n_blocks)]
+                for loc in (-1.0, 0.0, 2.5) for b in range(config.n_blocks)]
 
-    def run_cell(self, cell: dict, rng) -> list[Row]:
+    def run_cell(self, cell: dict, rng, config) -> list[Row]:
         values = rng.normal(cell["loc"], 1.0, size=int(cell["n"]))
         tag = int(rng.integers(0, 2**62))
         sleep_s = float(os.environ.get(self.sleep_env, "0.01"))
@@ -53,7 +63,7 @@ class SelfTestSweep(Experiment):
         return [{"loc": cell["loc"], "block": cell["block"], "rep": i, "value": float(v),
                  "tag": tag, "ok": bool(v > cell["loc"])} for i, v in enumerate(values)]
 
-    def summarize(self, rows: list[Row], *, quick: bool) -> dict:
+    def summarize(self, rows: list[Row], config) -> dict:
         out: dict = {"n_rows": len(rows)}
         for loc in sorted({r["loc"] for r in rows}):
             vals = np.array([r["value"] for r in rows if r["loc"] == loc])
@@ -62,5 +72,5 @@ class SelfTestSweep(Experiment):
                                                             dtype=np.int64)))
         return out
 
-    def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
+    def plot(self, rows: list[Row], summary: dict, out_dir: Path, config=None) -> list[Path]:
         return []

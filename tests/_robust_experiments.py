@@ -7,11 +7,20 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
+from trustloc.config import Config, param
 from trustloc.experiments.base import Experiment
 from trustloc.experiments.registry import register
+
+
+@dataclass(frozen=True)
+class CountConfig(Config):
+    """The number of cells of a test experiment."""
+
+    n_cells: int = param(2, ge=1, integer=True, doc="number of cells")
 
 #: environment variables steering the fault experiment (read in run_cell only, so they never
 #: change results or cell keys)
@@ -33,17 +42,18 @@ class DataProbe(Experiment):
     paper_label = "(test)"
     title = "data search probe"
     data_needs = ("euroc_flight",)
+    config_class = CountConfig
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        return [{"i": i} for i in range(2)]
+    def cells(self, config) -> list[dict]:
+        return [{"i": i} for i in range(config.n_cells)]
 
-    def run_cell(self, cell, rng) -> list[dict]:
+    def run_cell(self, cell, rng, config) -> list[dict]:
         from trustloc.sim.security import default_trajectory_path
 
         p = default_trajectory_path()
         return [{"i": cell["i"], "found": p is not None, "x": float(rng.normal())}]
 
-    def summarize(self, rows, *, quick: bool) -> dict:
+    def summarize(self, rows, config) -> dict:
         return {"found": [r["found"] for r in rows]}
 
 
@@ -55,11 +65,15 @@ class FaultSweep(Experiment):
     hidden = True
     paper_label = "(test)"
     title = "fault-injection sweep"
+    config_class = CountConfig
 
-    def cells(self, *, quick: bool) -> list[dict]:
-        return [{"i": i} for i in range(8)]
+    def default_config(self):
+        return CountConfig(n_cells=8)
 
-    def run_cell(self, cell, rng) -> list[dict]:
+    def cells(self, config) -> list[dict]:
+        return [{"i": i} for i in range(config.n_cells)]
+
+    def run_cell(self, cell, rng, config) -> list[dict]:
         fault = os.environ.get(FAULT_ENV, "")
         once = os.environ.get(FAULT_ONCE_ENV)
         ctl = os.environ.get(CONTROL_ENV)
@@ -89,5 +103,5 @@ class FaultSweep(Experiment):
         v = rng.normal(size=3)
         return [{"i": cell["i"], "k": k, "v": float(v[k])} for k in range(3)]
 
-    def summarize(self, rows, *, quick: bool) -> dict:
+    def summarize(self, rows, config) -> dict:
         return {"n": len(rows), "sum": float(np.sum([r["v"] for r in rows]))}

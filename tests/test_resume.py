@@ -17,7 +17,7 @@ from trustloc.runner import run_experiment
 from trustloc.runner.store import CellStore
 
 EXP = "selftest-sweep"
-N_CELLS = len(selftest.SelfTestSweep().cells(quick=False))
+N_CELLS = len(selftest.SelfTestSweep().cells(selftest.SelfTestSweep().config()))
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="uses /proc and SIGKILL")
 

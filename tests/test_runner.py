@@ -145,11 +145,11 @@ def test_private_experiment_is_not_discovered_but_registered_on_import():
 
 
 def test_worker_task_imports_the_experiment_module():
-    idx, rows = _run_cell_task(EXP, 2, {"loc": 0.0, "block": 2, "n": 2}, 0,
-                               "_exp_fixture")
-    assert idx == 2 and len(rows) == 2
     exp = get(EXP)
-    expect = exp.run_cell({"loc": 0.0, "block": 2, "n": 2}, cell_rng(0, EXP, 2))
+    idx, rows = _run_cell_task(EXP, 2, {"loc": 0.0, "block": 2, "n": 2}, 0,
+                               "_exp_fixture", exp.config())
+    assert idx == 2 and len(rows) == 2
+    expect = exp.run_cell({"loc": 0.0, "block": 2, "n": 2}, cell_rng(0, EXP, 2), exp.config())
     assert rows == expect
 
 
@@ -158,7 +158,7 @@ def test_run_writes_layout_and_load_results_round_trips(tmp_path):
     res = run_experiment(EXP, out=tmp_path, quick=True, seed=3, workers=1, quiet=True)
     assert isinstance(res, RunResult)
     assert res.out_dir == tmp_path / EXP
-    n_cells = len(get(EXP).cells(quick=True))
+    n_cells = len(get(EXP).cells(get(EXP).config(quick=True)))
     assert res.n_cells == n_cells == len(list((res.out_dir / "cells").glob("*.json")))
     rows, summary = load_results(res.out_dir)
     assert len(rows) == len(res.rows) == summary["n_rows"]
@@ -215,11 +215,11 @@ def test_failing_cell_raises_and_keeps_finished_cells(tmp_path, monkeypatch):
     calls = {"n": 0}
     original = selftest.SelfTestSweep.run_cell
 
-    def flaky(self, cell, rng):
+    def flaky(self, cell, rng, config):
         calls["n"] += 1
         if calls["n"] == 5:
             raise RuntimeError("cell exploded")
-        return original(self, cell, rng)
+        return original(self, cell, rng, config)
 
     monkeypatch.setattr(selftest.SelfTestSweep, "run_cell", flaky)
     with pytest.raises(RuntimeError, match="cell exploded"):
@@ -234,7 +234,7 @@ def test_failing_cell_raises_and_keeps_finished_cells(tmp_path, monkeypatch):
 def test_progress_bar_shows_cells_and_quiet_hides_it(tmp_path, capsys):
     run_experiment(EXP, out=tmp_path / "a", quick=True, workers=1, quiet=False)
     err = capsys.readouterr().err
-    n = len(get(EXP).cells(quick=True))
+    n = len(get(EXP).cells(get(EXP).config(quick=True)))
     assert f"{n}/{n}" in err and "cell" in err
     run_experiment(EXP, out=tmp_path / "b", quick=True, workers=1, quiet=True)
     assert capsys.readouterr().err == ""
@@ -243,7 +243,7 @@ def test_progress_bar_shows_cells_and_quiet_hides_it(tmp_path, capsys):
 def test_progress_bar_counts_resumed_cells(tmp_path, capsys):
     run_experiment(EXP, out=tmp_path, quick=True, workers=1, quiet=True)
     run_experiment(EXP, out=tmp_path, quick=True, workers=1, quiet=False)
-    n = len(get(EXP).cells(quick=True))
+    n = len(get(EXP).cells(get(EXP).config(quick=True)))
     assert f"{n}/{n}" in capsys.readouterr().err
 
 
@@ -255,8 +255,9 @@ def test_worker_imports_only_the_experiment_module():
 
     code = ("from trustloc.runner.sweep import _run_cell_task; "
             "from trustloc.experiments import registry; "
+            "from _exp_fixture import SelfTestConfig; "
             "i, rows = _run_cell_task('selftest-sweep', 1, {'loc': 0.0, 'block': 1, 'n': 2}, "
-            "0, '_exp_fixture'); "
+            "0, '_exp_fixture', SelfTestConfig()); "
             "print(registry._LOADED, i, len(rows))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, selftest.SelfTestSweep.sleep_env: "0"})

@@ -116,12 +116,18 @@ class Registry:
     namespace : str, optional
         Another kind that shares this kind's names (an estimator and a tracker are both a
         ``Localizer`` method, so neither may take the other's name).
+    lazy_home : bool
+        A registration does not import the home (the experiments: a worker process imports
+        only the module of its experiment); a plug-in's name that a built-in takes later is
+        refused then, as registered twice.
     """
 
-    def __init__(self, kind: str, home: str | None = None, namespace: str | None = None):
+    def __init__(self, kind: str, home: str | None = None, namespace: str | None = None,
+                 lazy_home: bool = False):
         self.kind = kind
         self.home = home
         self.namespace = namespace
+        self.lazy_home = lazy_home
         self._entries: dict[str, Entry] = {}
         self._home_loaded = home is None
 
@@ -144,6 +150,9 @@ class Registry:
             names += [n for n in other._entries if n not in names]
         return tuple(names)
 
+    def _loaded_builtins(self) -> tuple[str, ...]:
+        return tuple(n for n, e in self._entries.items() if e.builtin)
+
     def add(self, name: str, obj: Any, *, builtin: bool = False, **options) -> Any:
         """Register ``obj`` under ``name``; return ``obj``.
 
@@ -160,7 +169,8 @@ class Registry:
         old = self._entries.get(name)
         if old is not None and _same(old.obj, obj):
             return obj
-        if not builtin and name in self.reserved():
+        if not builtin and name in (self._loaded_builtins() if self.lazy_home
+                                    else self.reserved()):
             raise ConfigError(f"{self.kind} name {name!r} (registered by {origin}) is taken "
                               f"by a built-in trustloc component or another kind's "
                               f"registration; choose another name")
@@ -235,7 +245,8 @@ _REGISTRIES: dict[str, Registry] = {
     "estimator": Registry("estimator", "trustloc.estimators", namespace="tracker"),
     "tracker": Registry("tracker", "trustloc.estimators.magd", namespace="estimator"),
     "attack": Registry("attack", "trustloc.attacks"),
-    "experiment": Registry("experiment", "trustloc.experiments.registry:load_builtins"),
+    "experiment": Registry("experiment", "trustloc.experiments.registry:load_builtins",
+                           lazy_home=True),
 }
 
 
@@ -392,6 +403,10 @@ def register_experiment(cls):
     """
     if not getattr(cls, "id", ""):
         raise ConfigError(f"experiment class {cls.__name__} has no id")
+    if not isinstance(getattr(cls, "config_class", None), type):
+        raise ConfigError(f"experiment class {cls.__name__} ({cls.id!r}) has no config_class: "
+                          f"an experiment declares its configuration tree (a Config "
+                          f"dataclass; docs/plugins.md)")
     registry("experiment").add(cls.id, cls, builtin=cls.__module__.startswith(
         "trustloc.experiments."))
     return cls

@@ -486,31 +486,23 @@ def check_experiment(exp, *, sets=None, quick: bool = True, seed: int = 0,
 
     e = _resolve_experiment(exp)
     who = f"experiment {getattr(e, 'id', type(e).__name__)!r}"
-    legacy = getattr(e, "config_class", None) is None
-    if legacy:
-        if sets:
-            _fail(who, "has no configuration tree (legacy protocol); --set cannot apply")
-        config = None
-        cells = e.cells(quick=quick)
-        cells2 = e.cells(quick=quick)
-    else:
-        if not (isinstance(e.config_class, type) and issubclass(e.config_class, Config)
-                and dataclasses.is_dataclass(e.config_class)):
-            _fail(who, "config_class must be a dataclass deriving from trustloc.config.Config")
-        if not e.config_class.__dataclass_params__.frozen:
-            _fail(who, "config_class must be a frozen dataclass")
-        config = e.config(quick=quick, sets=sets)
-        for key in tuple(e.grid) + tuple(e.quick):
-            try:
-                get_path(config, key)
-            except Exception as exc:
-                _fail(who, f"names key {key!r} in grid/quick, which its configuration lacks "
-                           f"({exc})")
-        fp = fingerprint(config)
-        cells = e.cells(config)
-        cells2 = e.cells(config)
-        if fingerprint(config) != fp:
-            _fail(who, "cells(config) changed the configuration")
+    if not (isinstance(getattr(e, "config_class", None), type)
+            and issubclass(e.config_class, Config) and dataclasses.is_dataclass(e.config_class)):
+        _fail(who, "config_class must be a dataclass deriving from trustloc.config.Config")
+    if not e.config_class.__dataclass_params__.frozen:
+        _fail(who, "config_class must be a frozen dataclass")
+    config = e.config(quick=quick, sets=sets)
+    for key in tuple(e.grid) + tuple(e.quick):
+        try:
+            get_path(config, key)
+        except Exception as exc:
+            _fail(who, f"names key {key!r} in grid/quick, which its configuration lacks "
+                       f"({exc})")
+    fp = fingerprint(config)
+    cells = e.cells(config)
+    cells2 = e.cells(config)
+    if fingerprint(config) != fp:
+        _fail(who, "cells(config) changed the configuration")
     if not isinstance(cells, list) or not cells:
         _fail(who, f"cells must return a non-empty list. Got {cells!r:.80}.")
     for c in cells:
@@ -530,7 +522,7 @@ def check_experiment(exp, *, sets=None, quick: bool = True, seed: int = 0,
         from .runner.seeds import cell_rng
 
         rng = cell_rng(s, e.id, i)
-        return e.run_cell(cell, rng) if legacy else e.run_cell(cell, rng, config)
+        return e.run_cell(cell, rng, config)
 
     n = min(len(cells), max(1, int(max_cells)))
     rows_all, first = [], None
@@ -557,8 +549,7 @@ def check_experiment(exp, *, sets=None, quick: bool = True, seed: int = 0,
                    f"difference at row {diff} of {len(first)}/{len(rows2)})")
     report["ran"] = n
     if n == len(cells):
-        summary = (e.summarize(rows_all, quick=quick) if legacy
-                   else e.summarize(rows_all, config))
+        summary = e.summarize(rows_all, config)
         if not isinstance(summary, dict):
             _fail(who, f"summarize must return a dict. Got {type(summary).__name__}.")
         try:

@@ -38,12 +38,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
 
         known = set(all_experiments(include_hidden=True))
         for eid, exp in exps.items():
-            if exp.config_class is None:
-                if tables or set_pairs:
-                    raise ConfigError(f"experiment {eid!r} has no configuration tree; "
-                                      f"--config/--set cannot apply")
-                configs[eid] = None
-                continue
             own = []
             for t in tables:
                 if not any(k in known for k in t):
@@ -57,9 +51,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
         return configs
     used: set[str] = set()
     for eid, exp in exps.items():
-        if exp.config_class is None:
-            configs[eid] = None
-            continue
         base = exp.config(quick=quick)
         merged: dict = {}
         for t in tables:

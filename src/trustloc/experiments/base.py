@@ -108,8 +108,9 @@ class Experiment:
     paper_label: str = ""
     #: one-line title
     title: str = ""
-    #: the configuration class (a frozen ``Config`` dataclass tree); ``None``: a legacy
-    #: experiment with the old ``cells(quick=)``/``run_cell(cell, rng)`` protocol
+    #: the configuration class (a frozen ``Config`` dataclass tree); every experiment has
+    #: one (the protocol ``cells(config)``, ``run_cell(cell, rng, config)``,
+    #: ``summarize(rows, config)``)
     config_class: ClassVar[type[Config] | None] = None
     #: dotted keys of the configuration whose values span the grid of cells
     grid: ClassVar[tuple[str, ...]] = ()

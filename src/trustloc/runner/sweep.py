@@ -28,16 +28,16 @@ BACKENDS = ("local", "dask")
 
 
 def _run_cell_task(exp_id: str, index: int, cell: dict, seed: int,
-                   module: str | None = None, config=None) -> tuple[int, list[dict]]:
+                   module: str | None, config) -> tuple[int, list[dict]]:
     """Executed in a worker: rebuild the experiment by id and run one cell.
 
     ``module`` is the module defining the experiment's class; importing it registers
     experiments the registry's discovery skips (private ``_`` modules, user plug-ins).
-    ``config`` is the effective configuration (``None`` for a legacy experiment).
+    ``config`` is the effective configuration.
     """
     exp = _worker_experiment(exp_id, module)
     rng = cell_rng(seed, exp_id, index)
-    rows = exp.run_cell(cell, rng) if config is None else exp.run_cell(cell, rng, config)
+    rows = exp.run_cell(cell, rng, config)
     return index, rows
 
 
@@ -399,14 +399,10 @@ def plan_cells(exp, config, *, seed: int, quick: bool,
     from .._version import __version__
     from ..config import fingerprint
 
-    if config is None:   # legacy protocol
-        cells = exp.cells(quick=quick)
-        fp = None
-    else:
-        cells = exp.cells(config)
-        fp = fingerprint(config)
+    cells = exp.cells(config)
+    fp = fingerprint(config)
     if data_fp is not None:
-        fp = data_fp if fp is None else f"{fp}+data:{data_fp}"
+        fp = f"{fp}+data:{data_fp}"
     keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp, version=__version__)
             for i, c in enumerate(cells)]
     return cells, keys
@@ -475,12 +471,8 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                           f"integer. Got {seed!r} instead.")
     exp = get(exp_id)
     module = type(exp).__module__
-    if exp.config_class is not None and config is None:
+    if config is None:
         config = exp.config(quick=quick, files=config_files, sets=sets)
-    elif exp.config_class is None and (config_files or sets):
-        raise ConfigError(f"The 'config_files' and 'sets' parameters of run_experiment need "
-                          f"an experiment with a configuration tree. Got experiment "
-                          f"{exp_id!r}, which has none, instead.")
     # recorded data: found, or the fall back reported (and refused by --require-data) before
     # anything is written
     from ..data import check_needs
