@@ -64,3 +64,5 @@ LOG_COLUMNS = ("t_s", "target_id", "anchor_id", "anchor_x_m", "anchor_y_m", "anc
                "range_m", "rssi_dbm", "anchor_sigma_m")
 GEODETIC_COLUMNS = ("lat_deg", "lon_deg", "alt_m")
 FORMAT_VERSION = 1
+#: seconds per unit of a time column (logs, truths, tracks, trajectories): the one table
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}

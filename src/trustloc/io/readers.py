@@ -21,6 +21,7 @@ import numpy as np
 
 from .._validate import check_choice
 from ..errors import ConfigError, MeasurementFormatError, bad_param
+from . import TIME_UNITS
 from ._deps import require
 from .log import MeasurementLog, _finish, _new_report, log_from_table, read_log, read_table
 
@@ -38,7 +39,6 @@ __all__ = [
 ]
 
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _HANYANG_COLS = {"anchor_id": "field.id", "anchor_x_m": "field.x", "anchor_y_m": "field.y",
                  "anchor_z_m": "field.z", "range_m": "field.distanceFromTag",
                  "rssi_dbm": "field.rssi"}

@@ -50,6 +50,7 @@ import numpy as np
 from .._docfill import docfiller
 from .._validate import as_float_array, check_choice, check_positive
 from ..errors import InputError, TrajectoryFormatError, bad_param
+from ..io import TIME_UNITS
 
 __all__ = ["Trajectory", "load_trajectory", "find_shared_trajectory", "FORMATS", "TIME_UNITS",
            "GAP_POLICIES"]
@@ -65,7 +66,6 @@ _fill_doc = docfiller(_DOCS)
 #: Layouts understood by :func:`load_trajectory`.
 FORMATS = ("auto", "tum", "euroc", "rostopic", "csv")
 #: Seconds per unit of the time column.
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: Policies of :meth:`Trajectory.resample` for gaps longer than ``max_gap_s``.
 GAP_POLICIES = ("split", "hold", "interpolate")
 #: Default gap threshold, in median sample periods.

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, InputError, MeasurementFormatError, bad_param
+from ..io import TIME_UNITS
 from ..io.log import _col, _parse_float, read_table
 
 __all__ = ["Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
@@ -41,7 +42,6 @@ __all__ = ["Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
            "PROTOCOLS", "write_track"]
 
 PROTOCOLS = ("plain", "hanyang")
-_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
 @dataclass
@@ -64,12 +64,12 @@ class Track:
 
     @property
     def t_s(self) -> np.ndarray:
-        return self.t_raw * _TIME_UNITS[self.unit]
+        return self.t_raw * TIME_UNITS[self.unit]
 
     @property
     def t_ns(self) -> np.ndarray:
         """Times in (floating-point) nanoseconds; exact for nanosecond files."""
-        return self.t_raw if self.unit == "ns" else self.t_raw * (_TIME_UNITS[self.unit] / 1e-9)
+        return self.t_raw if self.unit == "ns" else self.t_raw * (TIME_UNITS[self.unit] / 1e-9)
 
 
 _TIME_NAMES = ("t_s", "timestamp", "time", "t", "%time")
