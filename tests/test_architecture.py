@@ -103,3 +103,15 @@ def test_no_import_cycles_between_benchmark_scripts_and_src_never_imports_them()
         text = p.read_text(encoding="utf-8")
         assert "import benchmarks" not in text and "from benchmarks" not in text, p
     assert os.path.isdir(bench)
+
+
+def test_architecture_page_shows_the_layers_the_contract_declares():
+    import tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    layers = next(c["layers"] for c in cfg["tool"]["importlinter"]["contracts"]
+                  if c["type"] == "layers")
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    block = page.split("<!-- layers:", 1)[1].split("<!-- /layers -->", 1)[0]
+    shown = [ln.strip() for ln in block.split("```")[1].splitlines() if ln.strip()]
+    assert shown == layers
