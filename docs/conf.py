@@ -30,7 +30,8 @@ extensions = [
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "figures/*", "img/*", "README.md"]
+# configuration.md opens the generated reference/config.md (one page); plugins are one page
+exclude_patterns = ["_build", "figures/*", "img/*", "README.md", "configuration.md"]
 myst_heading_anchors = 3
 myst_enable_extensions = ["colon_fence"]
 # links to repository files outside docs/ (scripts, data, the README) are not pages of

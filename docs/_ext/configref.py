@@ -16,6 +16,8 @@ import typing
 from pathlib import Path
 
 OUT = Path(__file__).resolve().parents[1] / "reference" / "config.md"
+#: the prose that opens the page (the concepts), written by hand
+INTRO = Path(__file__).resolve().parents[1] / "configuration.md"
 
 
 def _type_name(tp) -> str:
@@ -71,8 +73,12 @@ def generate() -> str:
     from trustloc.experiments import all_experiments
 
     exps = all_experiments()
-    lines = [
-        "# Configuration reference",
+    # one page: the concepts (docs/configuration.md, not a page of its own) and, below them,
+    # the generated reference of every key
+    intro = INTRO.read_text(encoding="utf-8").splitlines()
+    lines = intro + [
+        "",
+        "## Every key",
         "",
         "Generated from the configuration schema (`trustloc.config`) when the documentation "
         "is built: every key of every experiment's configuration tree, its type, default, "

@@ -26,7 +26,7 @@ parent. An entry point whose import or call fails is left out with one
 name" error of a lookup lists the plug-ins that failed to load — a broken plug-in is never
 silently missing.
 
-Kinds and what a registered object must be (``docs/plugins.md``):
+Kinds and what a registered object must be (``docs/guide/plugins.md``):
 
 * ``detector`` — a :class:`~trustloc.detectors.base.Detector` subclass (or a factory
   returning one); ``make_detector(name, **params)`` calls it with ``params``.
@@ -406,7 +406,7 @@ def register_experiment(cls):
     if not isinstance(getattr(cls, "config_class", None), type):
         raise ConfigError(f"experiment class {cls.__name__} ({cls.id!r}) has no config_class: "
                           f"an experiment declares its configuration tree (a Config "
-                          f"dataclass; docs/plugins.md)")
+                          f"dataclass; docs/guide/plugins.md)")
     registry("experiment").add(cls.id, cls, builtin=cls.__module__.startswith(
         "trustloc.experiments."))
     return cls

@@ -1,7 +1,7 @@
 """Conformance checks for detectors, estimators and experiments (built-ins and plug-ins).
 
 Every built-in passes them (``tests/test_conformance.py``); a plug-in's own tests call them
-on its components (``docs/plugins.md``)::
+on its components (``docs/guide/plugins.md``)::
 
     from trustloc.testing import check_detector, check_estimator, check_experiment
 
