@@ -39,6 +39,7 @@ def quick_report():
     return json.loads(buf.getvalue())
 
 
+@pytest.mark.slow
 def test_quick_json_has_every_benchmark_and_the_machine(quick_report):
     r = quick_report
     assert r["quick"] is True

@@ -74,6 +74,7 @@ def test_info_missing_file(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and "nope.csv" in err
 
 
+@pytest.mark.slow
 def test_info_subprocess_no_traceback(tmp_path):
     p = tmp_path / "garbage.txt"
     p.write_text("# timestamp tx ty tz qx qy qz qw\n0 0 0 0 0 0 0 1\n1 0 0\n")

@@ -111,6 +111,7 @@ def test_cli_bad_workers_one_line(capsys):
     assert len(err) == 1 and "--workers" in err[0]
 
 
+@pytest.mark.slow
 def test_cli_subprocess_no_traceback(tmp_path):
     p = subprocess.run([sys.executable, "-m", "trustloc", "run", "nope", "--out",
                         str(tmp_path)], capture_output=True, text=True)

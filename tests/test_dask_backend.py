@@ -9,6 +9,9 @@ from trustloc.cli import main as cli_main
 from trustloc.errors import ConfigError
 from trustloc.runner import Executor, run_experiment
 
+#: subprocesses, clusters, browsers or whole experiments: the full suite only
+pytestmark = pytest.mark.slow
+
 distributed = pytest.importorskip("distributed")
 
 EXP = "selftest-sweep"

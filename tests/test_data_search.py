@@ -160,6 +160,7 @@ def test_trajectory_info_resolves_relative_names_in_data(clean_env, data_dir, ca
     assert info["source"] == str(data_dir / EUROC)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cmd", ["remoteid", "localize"])
 def test_commands_reading_files_take_data(clean_env, tmp_path, cmd, capsys):
     """A relative input that is not here is looked for in the --data folder."""

@@ -16,6 +16,9 @@ from pathlib import Path
 
 import pytest
 
+#: subprocesses, clusters, browsers or whole experiments: the full suite only
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = [ROOT / "README.md", *sorted((DOCS / "guide").glob("*.md"))]

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+#: subprocesses, clusters, browsers or whole experiments: the full suite only
+pytestmark = pytest.mark.slow
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 CASES = {

@@ -83,6 +83,7 @@ def _main(out: Path, *extra: str) -> int:
     return main(["run", EXP, "--out", str(out), "--quiet", "--no-plot", *extra])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["exit", "kill"])
 def test_worker_dying_mid_cell_is_reported_and_rerun_completes(tmp_path, reference, how,
                                                               monkeypatch, capsys):
@@ -183,6 +184,7 @@ def test_unwritable_output_folder(tmp_path, reference, monkeypatch, code):
 
 
 # ------------------------------------------------------------------ two runs, one folder
+@pytest.mark.slow
 def test_two_runs_into_one_folder(tmp_path, reference, capsys):
     gate = tmp_path / "gate"
     first = _cli(tmp_path, "--workers", "1", env={rx.GATE_ENV: str(gate)}, wait=False)
@@ -226,6 +228,7 @@ def dask_cluster(tmp_path_factory):
         mp.undo()
 
 
+@pytest.mark.slow
 def test_dask_worker_lost_mid_sweep_is_retried(tmp_path, reference, monkeypatch,
                                                dask_cluster, capsys):
     """A Dask worker SIGKILLed in the middle of a cell: the scheduler reruns the cell on
@@ -244,6 +247,7 @@ def test_dask_worker_lost_mid_sweep_is_retried(tmp_path, reference, monkeypatch,
     assert len(lines) == 1 and "were lost during the sweep" in lines[0]
 
 
+@pytest.mark.slow
 def test_dask_cell_that_kills_every_worker_is_reported(tmp_path, reference, monkeypatch,
                                                        dask_cluster):
     """A cell that takes down every worker it runs on (os._exit): after the scheduler's

@@ -424,6 +424,7 @@ def test_example_package_own_tests_pass_in_process(clean_plugins):
         sys.modules.pop("trustloc_three_sigma", None)
 
 
+@pytest.mark.slow
 def test_example_package_installs_and_is_found_through_its_entry_point(tmp_path):
     """pip-installs examples/plugin_detector into a temporary target, then, in a fresh
     process with that target on PYTHONPATH (and a spawned worker running the cell), finds

@@ -21,6 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+#: subprocesses, clusters, browsers or whole experiments: the full suite only
+pytestmark = pytest.mark.slow
+
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium"
                                         if Path("/usr/bin/chromium").exists() else None)
 DRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver"

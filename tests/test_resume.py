@@ -109,6 +109,7 @@ def _assert_same_outputs(a: Path, b: Path) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path, reference, no_sleep,
                                                             workers):

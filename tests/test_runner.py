@@ -22,6 +22,7 @@ def _no_sleep(monkeypatch):
 
 
 # -- seeds --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_experiment_key_is_stable_across_processes():
     """crc32, not Python's salted hash(): the same key under any PYTHONHASHSEED."""
     import os
@@ -247,6 +248,7 @@ def test_progress_bar_counts_resumed_cells(tmp_path, capsys):
     assert f"{n}/{n}" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_worker_imports_only_the_experiment_module():
     """A fresh worker runs a cell without the registry importing every experiment module."""
     import os

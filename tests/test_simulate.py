@@ -41,6 +41,7 @@ def _main(argv, capsys):
     return rc, out, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SMOKE))
 def test_example_runs(name, tmp_path, capsys):
     out = tmp_path / "out"

@@ -17,6 +17,7 @@ def soak():
     return soak_run(100, 400, windows=4, warmup_steps=20, seed=5)
 
 
+@pytest.mark.slow
 def test_state_and_objects_stay_flat(soak):
     w = soak["windows"]
     assert len(w) == 4 and w[-1]["step_end"] == 400
