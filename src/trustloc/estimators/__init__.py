@@ -101,7 +101,7 @@ def _run_plugin(entry, anchor_pos_m, range_m, *, sigma_m, mask, x0, max_iter, to
 
 def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=None,
              max_iter: int | None = None, tol: float | None = None, params=None,
-             backend: str = "numba", threads: int | None = None) -> Estimate:
+             backend: str | None = None, threads: int | None = None) -> Estimate:
     """Estimate target positions from anchor positions and ranges.
 
     Parameters
@@ -129,8 +129,9 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
         (not allowed for the closed forms "ls"/"wls").
     params : LSParams, WLSParams, ADMMParams, GDParams or GNParams, optional
         The method's parameters (paper defaults).
-    backend : {"numba", "numpy"}
-        Compiled kernels (default) or the plain-NumPy references.
+    backend : None
+        Deprecated and ignored (the plain-NumPy references are test oracles now; the
+        compiled kernel always runs).
     threads : int, optional
         Threads for one large batch: it is cut into contiguous slices solved at once, one
         per thread (default ``TRUSTLOC_THREADS``, else every core; a batch too small to gain
@@ -171,7 +172,9 @@ def estimate(anchor_pos_m, range_m, *, method: str, sigma_m=None, mask=None, x0=
         return _run_plugin(entry, anchor_pos_m, range_m, sigma_m=sigma_m, mask=mask, x0=x0,
                            max_iter=max_iter, tol=tol, params=params)
     opts = entry.options
-    kw = {"mask": mask, "params": params, "backend": backend, "threads": threads}
+    kw = {"mask": mask, "params": params, "threads": threads}
+    if backend is not None:
+        kw["backend"] = backend          # the method warns that it is deprecated
     if opts["iterative"]:
         kw.update(max_iter=max_iter, tol=tol)
     elif max_iter is not None or tol is not None:

@@ -462,9 +462,7 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
             else:
                 from ..estimators import estimate
 
-                # the NumPy reference: a one-off solve is not worth a JIT compile
-                e = estimate(A[None], (R - cfg.range_bias_m)[None], method="ls",
-                             backend="numpy")
+                e = estimate(A[None], (R - cfg.range_bias_m)[None], method="ls")
                 p = e.position_m[0] if e.usable[0] else None
                 if p is not None:
                     p = gn_height(A, R, p, sigma_m=cfg.range_sigma_m, height_m=None,
