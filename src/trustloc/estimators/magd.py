@@ -54,7 +54,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .._threads import run_sliced
+from .._threads import run_rows
 from .._validate import as_float_array, check_choice, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
@@ -349,236 +349,289 @@ def magd_init(batch: int, x0_m=None, *, params: MAGDParams | None = None) -> MAG
 # --------------------------------------------------------------------------------------
 # the fused kernel
 # --------------------------------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def _step_kernel(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init,
-                 anchors, ranges, valid, rep, mu, sig,
-                 mode, loss_code, grad_code, step_per_anchor, carry,
-                 eps_max, eps_min, beta_in, beta2, momentum, tol, max_iter,
-                 stable_ratio, rho_thr, alpha_max, v_floor, min_anchors, alpha_fixed,
-                 init_code, o_pos, o_prev, o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win,
-                 o_wcnt, o_tt, o_init, e_pos, e_status, e_iter, e_cost):
-    """One tracker time step for every target (MAGD if mode == 0, fixed-step GD if 1).
+class StepLinks(NamedTuple):
+    """This step's link arrays as the kernel reads them (``(B, N)``, anchors ``(B, N, 3)``;
+    ``valid`` = mask and reputation > 0, unused slots hold the defaults)."""
 
-    Writes the new state into the ``o_*`` arrays and the estimate into ``e_*``; the input
-    arrays are only read. Must stay operation-for-operation equal to _step_reference.
+    anchor_pos_m: np.ndarray
+    range_m: np.ndarray
+    valid: np.ndarray
+    reputation: np.ndarray
+    mu_f_m: np.ndarray
+    sigma_f_m: np.ndarray
+
+
+class StepEstimate(NamedTuple):
+    """The estimate's columns the kernel writes (``(B, 3)``, ``(B,)`` int8, int64, float)."""
+
+    position_m: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    cost: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _step_kernel(lo, hi, state, links, sc, out, est):
+    """One tracker time step for targets ``lo..hi-1`` (MAGD if ``sc.mode`` == 0, the
+    fixed-step GD tracker if 1).
+
+    ``state`` and ``out`` are :class:`StepArrays` (read / written), ``links`` a
+    :class:`StepLinks`, ``sc`` the :class:`KernelScalars`, ``est`` a :class:`StepEstimate`
+    (written); the input arrays are only read. Must stay operation-for-operation equal to
+    the NumPy oracle of ``tests/_oracles.py``.
     """
-    B, N = ranges.shape
-    phi = win.shape[1]
-    c = np.empty(N)
-    for b in range(B):
-        # copy the state through (rows that fail keep it unchanged)
-        for a in range(3):
-            o_pos[b, a] = pos[b, a]
-            o_prev[b, a] = prev[b, a]
-        o_alpha[b] = alpha[b]
-        o_lsum[b] = lsum[b]
-        o_lcnt[b] = lcnt[b]
-        o_vsum[b] = vsum[b]
-        o_vcnt[b] = vcnt[b]
-        o_lastl[b] = lastl[b]
-        for j in range(phi):
-            o_win[b, j] = win[b, j]
-        o_wcnt[b] = wcnt[b]
-        o_tt[b] = tt[b]
-        o_init[b] = init[b]
-        e_iter[b] = 0
-        e_cost[b] = np.nan
-        # usable links and weights w^f = max(σ^f)/σ^f (alg:MAGD line 3), times r (eq:MAGDref)
-        n = 0
-        smax = 0.0
-        for j in range(N):
-            if valid[b, j]:
-                n += 1
-                if sig[b, j] > smax:
-                    smax = sig[b, j]
-        if n < min_anchors:
-            for a in range(3):
-                e_pos[b, a] = np.nan
-            e_status[b] = _TOO_FEW
+    c = np.empty(links.range_m.shape[1])
+    for b in range(lo, hi):
+        _carry_state(state, out, est, b)
+        n, smax = _usable(links, b)
+        if n < sc.min_anchors:
+            est.position_m[b, 0] = est.position_m[b, 1] = est.position_m[b, 2] = np.nan
+            est.status[b] = _TOO_FEW
             continue
-        for j in range(N):
-            if valid[b, j]:
-                c[j] = smax / sig[b, j] * rep[b, j]
-            else:
-                c[j] = 0.0
+        _link_weights(links, b, smax, c)
         nf = float(n)
-        # start point and step
-        if init[b]:
-            px = pos[b, 0]
-            py = pos[b, 1]
-            pz = pos[b, 2]
-        elif math.isfinite(pos[b, 0]) and math.isfinite(pos[b, 1]) and math.isfinite(pos[b, 2]):
-            px = pos[b, 0]
-            py = pos[b, 1]
-            pz = pos[b, 2]
-        elif init_code == 0:
-            px = 0.0
-            py = 0.0
-            pz = 0.0
-            for j in range(N):
-                if valid[b, j]:
-                    px += anchors[b, j, 0]
-                    py += anchors[b, j, 1]
-                    pz += anchors[b, j, 2]
-            px = px / nf
-            py = py / nf
-            pz = pz / nf
-        else:
-            jb = -1
-            for j in range(N):
-                if valid[b, j]:
-                    if jb < 0 or (init_code == 2 and ranges[b, j] < ranges[b, jb]):
-                        jb = j
-            px = anchors[b, jb, 0]
-            py = anchors[b, jb, 1]
-            pz = anchors[b, jb, 2]
-        if mode == 1:
-            a_t = alpha_fixed
-        elif init[b]:
-            a_t = alpha[b]
-        else:
-            a_t = max(eps_max / nf, eps_min)  # Step 1
-        if step_per_anchor:
-            div = nf
-        else:
-            div = 1.0
-        # Step 2 / alg:MAGD: K normalised descent iterations, α̂ ← β α̂ on a rising loss
-        ah = a_t
-        vx = 0.0
-        vy = 0.0
-        vz = 0.0
-        d_prev = np.inf
-        conv = False
-        it = 0
-        dk = 0.0
-        for k in range(max_iter + 1):
-            dk = 0.0
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
-            for j in range(N):
-                cj = c[j]
-                if cj > 0.0:
-                    dx = px - anchors[b, j, 0]
-                    dy = py - anchors[b, j, 1]
-                    dz = pz - anchors[b, j, 2]
-                    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                    e = dist - ranges[b, j] + mu[b, j]
-                    if loss_code == 0:
-                        dk += cj * abs(e)
-                    elif loss_code == 1:
-                        dk += cj * e
-                    else:
-                        dk += cj * e * e
-                    if dist > 0.0:
-                        if grad_code == 0:
-                            f = cj * e / dist
-                        elif e > 0.0:
-                            f = cj / dist
-                        elif e < 0.0:
-                            f = -cj / dist
-                        else:
-                            f = 0.0
-                        gx += f * dx
-                        gy += f * dy
-                        gz += f * dz
-            dk = dk / nf
-            if dk > d_prev:
-                ah = ah * beta_in
-            if abs(dk - d_prev) < tol:
-                conv = True
-                break
-            if k == max_iter:
-                break
-            gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-            if not gn > 0.0:
-                conv = gn == 0.0
-                break
-            s = ah / div / gn
-            vx = -s * gx + momentum * vx
-            vy = -s * gy + momentum * vy
-            vz = -s * gz + momentum * vz
-            px = px + vx
-            py = py + vy
-            pz = pz + vz
-            d_prev = dk
-            it += 1
-        e_iter[b] = it
+        px, py, pz = _start_point(state, links, sc, b, nf)
+        a_t = _start_rate(state, sc, b, nf)
+        px, py, pz, dk, it, conv, ah = _descend(links, sc, b, c, nf, px, py, pz, a_t)
+        est.iterations[b] = it
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
                 and math.isfinite(dk)):
-            for a in range(3):
-                e_pos[b, a] = np.nan
-            e_status[b] = _NON_FINITE
+            est.position_m[b, 0] = est.position_m[b, 1] = est.position_m[b, 2] = np.nan
+            est.status[b] = _NON_FINITE
             continue
-        e_pos[b, 0] = px
-        e_pos[b, 1] = py
-        e_pos[b, 2] = pz
-        e_cost[b] = dk
-        if conv:
-            e_status[b] = _OK
+        est.position_m[b, 0] = px
+        est.position_m[b, 1] = py
+        est.position_m[b, 2] = pz
+        est.cost[b] = dk
+        est.status[b] = _OK if conv else _MAX_ITER
+        _commit(state, out, sc, b, nf, px, py, pz, dk, ah if sc.carry else a_t)
+
+
+@njit(cache=True, inline="always")
+def _carry_state(state, out, est, b):
+    """Copy the state of target ``b`` through (a target that fails keeps it unchanged)."""
+    for a in range(3):
+        out.position_m[b, a] = state.position_m[b, a]
+        out.prev_position_m[b, a] = state.prev_position_m[b, a]
+    out.alpha[b] = state.alpha[b]
+    out.loss_sum[b] = state.loss_sum[b]
+    out.loss_count[b] = state.loss_count[b]
+    out.speed_sum[b] = state.speed_sum[b]
+    out.speed_count[b] = state.speed_count[b]
+    out.last_loss[b] = state.last_loss[b]
+    for j in range(state.window.shape[1]):
+        out.window[b, j] = state.window[b, j]
+    out.window_count[b] = state.window_count[b]
+    out.t[b] = state.t[b]
+    out.initialised[b] = state.initialised[b]
+    est.iterations[b] = 0
+    est.cost[b] = np.nan
+
+
+@njit(cache=True, inline="always")
+def _usable(links, b):
+    """Number n of usable links of target ``b`` and their largest σ^f."""
+    n = 0
+    smax = 0.0
+    for j in range(links.range_m.shape[1]):
+        if links.valid[b, j]:
+            n += 1
+            if links.sigma_f_m[b, j] > smax:
+                smax = links.sigma_f_m[b, j]
+    return n, smax
+
+
+@njit(cache=True, inline="always")
+def _link_weights(links, b, smax, c):
+    """c_n = w^f_n r_n with w^f = max(σ^f)/σ^f (alg:MAGD line 3, eq:MAGDref); 0 if unused."""
+    for j in range(links.range_m.shape[1]):
+        if links.valid[b, j]:
+            c[j] = smax / links.sigma_f_m[b, j] * links.reputation[b, j]
         else:
-            e_status[b] = _MAX_ITER
-        # commit
-        if carry:
-            a_next = ah
-        else:
-            a_next = a_t
-        if mode == 0 and init[b]:
-            vdx = px - pos[b, 0]
-            vdy = py - pos[b, 1]
-            vdz = pz - pos[b, 2]
-            v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
-            ls = lsum[b] + dk
-            lc = lcnt[b] + 1
-            vs = vsum[b] + v_t
-            vc = vcnt[b] + 1
-            dmean = ls / lc
-            vmean = vs / vc
-            # Step 3: stable loss -> smaller rate, floored at ε_min/n
-            if loss_code == 1:
-                den = abs(dmean)
+            c[j] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _start_point(state, links, sc, b, nf):
+    """p̂ at the start of the step: the last estimate (or x0), else the ``init`` point."""
+    pos = state.position_m
+    if state.initialised[b]:
+        return pos[b, 0], pos[b, 1], pos[b, 2]
+    if math.isfinite(pos[b, 0]) and math.isfinite(pos[b, 1]) and math.isfinite(pos[b, 2]):
+        return pos[b, 0], pos[b, 1], pos[b, 2]
+    anchors, valid = links.anchor_pos_m, links.valid
+    if sc.init_code == 0:
+        px = 0.0
+        py = 0.0
+        pz = 0.0
+        for j in range(valid.shape[1]):
+            if valid[b, j]:
+                px += anchors[b, j, 0]
+                py += anchors[b, j, 1]
+                pz += anchors[b, j, 2]
+        return px / nf, py / nf, pz / nf
+    jb = -1
+    for j in range(valid.shape[1]):
+        if valid[b, j]:
+            if jb < 0 or (sc.init_code == 2 and links.range_m[b, j] < links.range_m[b, jb]):
+                jb = j
+    return anchors[b, jb, 0], anchors[b, jb, 1], anchors[b, jb, 2]
+
+
+@njit(cache=True, inline="always")
+def _start_rate(state, sc, b, nf):
+    """α at the start of the step: α0 (fixed tracker), α_t, or Step 1 at the first step."""
+    if sc.mode == 1:
+        return sc.alpha_fixed
+    if state.initialised[b]:
+        return state.alpha[b]
+    return max(sc.eps_max / nf, sc.eps_min)  # Step 1
+
+
+@njit(cache=True, inline="always")
+def _loss_grad(links, sc, b, c, px, py, pz):
+    """Σ c_n L(e_n) and the descent direction G of Step 2 at p̂, one pass over the links."""
+    dk = 0.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    anchors = links.anchor_pos_m
+    for j in range(c.shape[0]):
+        cj = c[j]
+        if cj > 0.0:
+            dx = px - anchors[b, j, 0]
+            dy = py - anchors[b, j, 1]
+            dz = pz - anchors[b, j, 2]
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            e = dist - links.range_m[b, j] + links.mu_f_m[b, j]
+            if sc.loss_code == 0:
+                dk += cj * abs(e)
+            elif sc.loss_code == 1:
+                dk += cj * e
             else:
-                den = dmean
-            if den > 0.0:
-                rel = abs(dk - dmean) / den
-                r_d = dk / dmean
-                if loss_code == 1:
-                    r_d = abs(r_d)
-            else:
-                rel = 0.0
-                r_d = 1.0
-            if rel <= stable_ratio:
-                a_next = max(a_next - beta2, eps_min / nf)
-            # Step 4: ρ over the window φ
-            term = math.sqrt(r_d * (vmean / max(v_t, v_floor)))
-            o_win[b, wcnt[b] % phi] = term
-            wc = wcnt[b] + 1
-            m = min(wc, phi)
-            rs = 0.0
-            for j in range(m):
-                rs += o_win[b, j]
-            rho = rs / m
-            if rho > rho_thr:
-                a_next = a_next * rho
-            if alpha_max > 0.0:
-                a_next = min(a_next, alpha_max)
-            else:
-                a_next = min(a_next, max(eps_max / nf, eps_min))
-            o_lsum[b] = ls
-            o_lcnt[b] = lc
-            o_vsum[b] = vs
-            o_vcnt[b] = vc
-            o_wcnt[b] = wc
-        o_alpha[b] = a_next
-        o_lastl[b] = dk
-        if init[b]:
-            for a in range(3):
-                o_prev[b, a] = pos[b, a]
-        o_pos[b, 0] = px
-        o_pos[b, 1] = py
-        o_pos[b, 2] = pz
-        o_tt[b] = tt[b] + 1
-        o_init[b] = True
+                dk += cj * e * e
+            if dist > 0.0:
+                if sc.grad_code == 0:
+                    f = cj * e / dist
+                elif e > 0.0:
+                    f = cj / dist
+                elif e < 0.0:
+                    f = -cj / dist
+                else:
+                    f = 0.0
+                gx += f * dx
+                gy += f * dy
+                gz += f * dz
+    return dk, gx, gy, gz
+
+
+@njit(cache=True, inline="always")
+def _descend(links, sc, b, c, nf, px, py, pz, a_t):
+    """Step 2 / alg:MAGD: K normalised descent iterations, α̂ ← β α̂ on a rising loss.
+
+    Returns p̂, D̄ at p̂, the iterations taken, whether the loss change fell below θ (or the
+    gradient vanished) and the final α̂.
+    """
+    div = nf if sc.step_per_anchor else 1.0
+    ah = a_t
+    vx = 0.0
+    vy = 0.0
+    vz = 0.0
+    d_prev = np.inf
+    conv = False
+    it = 0
+    dk = 0.0
+    for k in range(sc.max_iter + 1):
+        dk, gx, gy, gz = _loss_grad(links, sc, b, c, px, py, pz)
+        dk = dk / nf
+        if dk > d_prev:
+            ah = ah * sc.beta_in
+        if abs(dk - d_prev) < sc.tol:
+            conv = True
+            break
+        if k == sc.max_iter:
+            break
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if not gn > 0.0:
+            conv = gn == 0.0
+            break
+        s = ah / div / gn
+        vx = -s * gx + sc.momentum * vx
+        vy = -s * gy + sc.momentum * vy
+        vz = -s * gz + sc.momentum * vz
+        px = px + vx
+        py = py + vy
+        pz = pz + vz
+        d_prev = dk
+        it += 1
+    return px, py, pz, dk, it, conv, ah
+
+
+@njit(cache=True, inline="always")
+def _adapt_rate(state, out, sc, b, nf, px, py, pz, dk, a_next):
+    """Steps 3 and 4 of MAGD after a committed step: running means, window, new α."""
+    pos = state.position_m
+    vdx = px - pos[b, 0]
+    vdy = py - pos[b, 1]
+    vdz = pz - pos[b, 2]
+    v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
+    ls = state.loss_sum[b] + dk
+    lc = state.loss_count[b] + 1
+    vs = state.speed_sum[b] + v_t
+    vc = state.speed_count[b] + 1
+    dmean = ls / lc
+    vmean = vs / vc
+    # Step 3: stable loss -> smaller rate, floored at ε_min/n
+    den = abs(dmean) if sc.loss_code == 1 else dmean
+    if den > 0.0:
+        rel = abs(dk - dmean) / den
+        r_d = dk / dmean
+        if sc.loss_code == 1:
+            r_d = abs(r_d)
+    else:
+        rel = 0.0
+        r_d = 1.0
+    if rel <= sc.stable_ratio:
+        a_next = max(a_next - sc.beta2, sc.eps_min / nf)
+    # Step 4: ρ over the window φ
+    phi = state.window.shape[1]
+    term = math.sqrt(r_d * (vmean / max(v_t, sc.v_floor)))
+    out.window[b, state.window_count[b] % phi] = term
+    wc = state.window_count[b] + 1
+    m = min(wc, phi)
+    rs = 0.0
+    for j in range(m):
+        rs += out.window[b, j]
+    rho = rs / m
+    if rho > sc.rho_thr:
+        a_next = a_next * rho
+    if sc.alpha_max > 0.0:
+        a_next = min(a_next, sc.alpha_max)
+    else:
+        a_next = min(a_next, max(sc.eps_max / nf, sc.eps_min))
+    out.loss_sum[b] = ls
+    out.loss_count[b] = lc
+    out.speed_sum[b] = vs
+    out.speed_count[b] = vc
+    out.window_count[b] = wc
+    return a_next
+
+
+@njit(cache=True, inline="always")
+def _commit(state, out, sc, b, nf, px, py, pz, dk, a_next):
+    """Write the new state of target ``b`` (Steps 3/4 for MAGD after its first step)."""
+    if sc.mode == 0 and state.initialised[b]:
+        a_next = _adapt_rate(state, out, sc, b, nf, px, py, pz, dk, a_next)
+    out.alpha[b] = a_next
+    out.last_loss[b] = dk
+    if state.initialised[b]:
+        for a in range(3):
+            out.prev_position_m[b, a] = state.position_m[b, a]
+    out.position_m[b, 0] = px
+    out.position_m[b, 1] = py
+    out.position_m[b, 2] = pz
+    out.t[b] = state.t[b] + 1
+    out.initialised[b] = True
 
 
 def _step_reference(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init,
@@ -790,10 +843,11 @@ def _prepare(state: MAGDState, links: Links, params, reputation, mu_f_m, sigma_f
         if need.any():
             pos = pos.copy()
             pos[need] = _ls_start(links, valid)[need]
-    arrays = [pos] + [np.ascontiguousarray(getattr(state, f)) for f in StepArrays._fields[1:]]
-    arrays += [np.ascontiguousarray(links.anchor_pos_m, dtype=np.float64),
-               np.ascontiguousarray(links.range_m, dtype=np.float64), valid, rep, mu, sig]
-    return arrays
+    arrays = StepArrays(pos, *(np.ascontiguousarray(getattr(state, f))
+                               for f in StepArrays._fields[1:]))
+    return arrays, StepLinks(np.ascontiguousarray(links.anchor_pos_m, dtype=np.float64),
+                             np.ascontiguousarray(links.range_m, dtype=np.float64), valid,
+                             rep, mu, sig)
 
 
 class KernelScalars(NamedTuple):
@@ -866,22 +920,20 @@ def _scalars(params, mode: int) -> KernelScalars:
         init_code=_INIT_CODE[g.init])
 
 
-def _run(arrays, scalars: KernelScalars, *, backend: str = "numba", threads=None,
-         func: str = "magd_step") -> StepOutputs:
-    """One kernel call; ``arrays`` = the 12 state arrays then anchors, ranges, valid, rep,
-    mu, sig."""
-    B = arrays[0].shape[0]
-    state_in = StepArrays(*arrays[:12])
+def _run(state: StepArrays, links: StepLinks, scalars: KernelScalars, *,
+         backend: str = "numba", threads=None, func: str = "magd_step") -> StepOutputs:
+    """One kernel call on the state and link records (:func:`_prepare`)."""
+    B = state.position_m.shape[0]
     if backend == "numpy":
-        st, e_pos, e_status, e_iter, e_cost = _step_reference(*arrays, *scalars)
+        st, e_pos, e_status, e_iter, e_cost = _step_reference(*state, *links, *scalars)
         return StepOutputs(StepArrays(*st), e_pos, e_status, e_iter, e_cost)
-    out = StepArrays(*(np.empty(a.shape, dt) for a, dt in zip(state_in, _STATE_DTYPES)))
-    e_pos, e_status = np.empty((B, 3)), np.empty(B, np.int8)
-    e_iter, e_cost = np.empty(B, np.int64), np.empty(B)
-    # rows are independent: a large batch runs on slices, one thread each (bit-identical)
-    run_sliced(_step_kernel, (*arrays, *scalars, *out, e_pos, e_status, e_iter, e_cost), B,
-               threads, func, work_per_row=arrays[13].shape[1])
-    return StepOutputs(out, e_pos, e_status, e_iter, e_cost)
+    out = StepArrays(*(np.empty(a.shape, dt) for a, dt in zip(state, _STATE_DTYPES)))
+    est = StepEstimate(np.empty((B, 3)), np.empty(B, np.int8), np.empty(B, np.int64),
+                       np.empty(B))
+    # rows are independent: a large batch runs in row ranges, one thread each (bit-identical)
+    run_rows(_step_kernel, (state, links, scalars, out, est), B, threads, func,
+             work_per_row=links.range_m.shape[1])
+    return StepOutputs(out, *est)
 
 
 def _finish(res: StepOutputs, method) -> tuple[Estimate, MAGDState]:
@@ -946,10 +998,10 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
     params = MAGDParams() if params is None else params
     if not isinstance(params, MAGDParams):
         raise bad_param("magd_step", "params", "a MAGDParams", type(params).__name__)
-    arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "magd_step",
-                      params.window)
+    arrays, link_arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m,
+                                   "magd_step", params.window)
     check_choice(backend, BACKENDS, "magd_step", "backend")
-    return _finish(_run(arrays, _scalars(params, _MODE_MAGD), backend=backend,
+    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_MAGD), backend=backend,
                         threads=threads), method="magd")
 
 
@@ -972,8 +1024,8 @@ def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | No
     if params.gradient == "l1":
         mu_f_m = None
         sigma_f_m = None
-    arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m, "gd_tracker_step",
-                      None)
+    arrays, link_arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m,
+                                   "gd_tracker_step", None)
     check_choice(backend, BACKENDS, "gd_tracker_step", "backend")
-    return _finish(_run(arrays, _scalars(params, _MODE_FIXED), backend=backend),
-                   method="gd_fixed")
+    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_FIXED), backend=backend,
+                        func="gd_tracker_step"), method="gd_fixed")
