@@ -23,6 +23,7 @@ Degenerate input
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,13 +34,10 @@ from .._validate import as_float_array, as_mask, check_choice, check_in_range, c
 from ..config import param
 from ..errors import GeometryError, InputError, bad_param
 from ..types import Estimate, Status
-from . import _kernels, _reference
+from . import _kernels
 
 #: default relative tolerance on σ_min/σ_max of the centred anchor matrix
 GEOMETRY_RTOL = 1e-6
-
-#: the implementations of every static estimator: compiled kernel or plain-NumPy reference
-BACKENDS = ("numba", "numpy")
 
 #: numpydoc text of the parameters, results and errors the estimators share
 #: (``%(name)s`` lines in their docstrings, see :mod:`trustloc._docfill`)
@@ -57,8 +55,9 @@ DOCS = {
         max_iter, tol : optional
             Override ``params.max_iter`` / ``params.tol``.""",
     "backend_threads": """
-        backend : {"numba", "numpy"}
-            Compiled kernel (default) or the plain-NumPy reference.
+        backend : None
+            Deprecated and ignored: the compiled kernel runs (the plain-NumPy references
+            are test oracles now, ``tests/_oracles.py``); ``"numpy"`` warns.
         threads : int, optional
             Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core; small
             batches use one). Results do not depend on it (:mod:`trustloc._threads`).""",
@@ -222,22 +221,35 @@ def outputs(B: int):
             np.empty(B))
 
 
-def configure(func: str, backend: str, params, cls, max_iter=None, tol=None):
-    """Check ``backend`` and return the parameters (:func:`resolve_params`)."""
-    check_choice(backend, BACKENDS, func, "backend")
+def configure(func: str, backend, params, cls, max_iter=None, tol=None):
+    """Warn for a deprecated ``backend`` and return the parameters (:func:`resolve_params`)."""
+    deprecated_backend(backend, func)
     return resolve_params(func, params, cls, max_iter, tol)
 
 
-def setup(func: str, backend: str, params, cls, anchor_pos_m, range_m, *, sigma_m=None,
+def setup(func: str, backend, params, cls, anchor_pos_m, range_m, *, sigma_m=None,
           mask=None, x0=None, max_iter=None, tol=None):
     """:func:`configure` and :func:`prepare` of an estimator call: ``(params, problem)``.
 
-    The values are checked in NumPy for the ``"numpy"`` backend and by the compiled kernels
-    otherwise (see :func:`prepare`).
+    The values are checked by the compiled kernels (see :func:`prepare`).
     """
     p = configure(func, backend, params, cls, max_iter, tol)
     return p, prepare(func, anchor_pos_m, range_m, sigma_m, mask, x0,
-                      check_values=backend == "numpy")
+                      check_values=False)
+
+
+def deprecated_backend(backend, func: str) -> None:
+    """Warn for the deprecated ``backend=`` of a public function (one release).
+
+    The plain-NumPy references became test oracles (``tests/_oracles.py``); every call runs
+    the compiled kernel, whose results they match to rounding.
+    """
+    if backend is None or backend == "numba":
+        return
+    check_choice(backend, ("numba", "numpy"), func, "backend")
+    warnings.warn(f"{func}(backend={backend!r}) is deprecated and ignored: the NumPy "
+                  f"references are test oracles now, and the compiled kernel runs.",
+                  DeprecationWarning, stacklevel=3)
 
 
 def optional(x, ncols: int):
@@ -246,19 +258,17 @@ def optional(x, ncols: int):
 
 
 def solve(func: str, method: str, kernel: str, prob: Problem, args: tuple, rtol: float,
-          backend: str, threads=None) -> Estimate:
+          threads=None) -> Estimate:
     """Run one estimator's kernel on ``prob`` and return the :class:`Estimate` (:func:`finish`).
 
-    ``_kernels.<kernel>_kernel`` (``_reference.<kernel>_reference`` for the ``"numpy"``
-    backend) is called with ``args`` between the inputs ``(a, d, m)`` and the outputs, on
-    ``threads`` slices of the batch (:func:`trustloc._threads.run_sliced`).
+    ``_kernels.<kernel>_kernel`` is called with ``args`` between the inputs ``(a, d, m)`` and
+    the outputs, on ``threads`` slices of the batch (:func:`trustloc._threads.run_sliced`).
     """
     B, N = prob.range_m.shape
     pos, st, it, cost = outputs(B)
-    impl = (getattr(_kernels, kernel + "_kernel") if backend == "numba"
-            else getattr(_reference, kernel + "_reference"))
-    run_sliced(impl, (prob.anchor_pos_m, prob.range_m, prob.mask, *args, pos, st, it, cost),
-               B, threads, func, work_per_row=N, parallel=backend == "numba")
+    run_sliced(getattr(_kernels, kernel + "_kernel"),
+               (prob.anchor_pos_m, prob.range_m, prob.mask, *args, pos, st, it, cost),
+               B, threads, func, work_per_row=N)
     return finish(func, prob, pos, st, it, cost, method, rtol)
 
 

@@ -33,6 +33,7 @@ scatter matrix S = Σ w_n q_n q_nᵀ — the same matrix whose rank decides dege
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -591,15 +592,61 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
 
 
 # ------------------------------------------------------------------------------------------
-# Gauss-Newton / Levenberg-Marquardt maximum likelihood
+# Gauss-Newton / Levenberg-Marquardt: the one weighted core (estimator, detectors, real data)
 # ------------------------------------------------------------------------------------------
+class Damping(NamedTuple):
+    """How :func:`_solve` damps and accepts its steps (a record of compile-time-typed fields).
+
+    ``line_search`` False: Levenberg–Marquardt, δ = −(M + μ I)⁻¹ g with μ = λ·damp_scale,
+    λ ← λ/``lambda_down`` after a step that lowers F, λ ← λ·``lambda_up`` after one that does
+    not (undone). ``line_search`` True: a fixed tiny damping μ = 1e-9 tr M + 1e-12 and a
+    backtracking line search over the step fractions 1, ½, …, 1/16 (the first that does not
+    raise F is taken; none: the iteration stops). ``second_order``: M is the exact Hessian
+    of F/2 (else the Gauss–Newton matrix Σ w u uᵀ).
+    """
+
+    second_order: bool
+    lambda0: float
+    lambda_up: float
+    lambda_down: float
+    line_search: bool
+
+
+class Prior(NamedTuple):
+    """A Gaussian prior on the position: F gains Σ_k prec[i, k] (p_k − mean[i, k])².
+
+    ``mean`` and ``prec`` are (B, 3) (an axis with precision 0 has no prior and its mean is
+    not read); ``active`` False: no prior, the arrays are not read. A known height h with
+    std σ_h: mean (·, ·, h), prec (0, 0, 1/σ_h²); a previous fix p′ with std σ: mean p′,
+    prec 1/σ² on every axis.
+    """
+
+    mean: np.ndarray
+    prec: np.ndarray
+    active: bool
+
+
+#: the prior of a problem that has none (arrays never read)
+NO_PRIOR = Prior(np.zeros((1, 3)), np.zeros((1, 3)), False)
+
+
 @njit(cache=True, inline="always")
-def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
-    """One pass: F = Σ w r², g = Σ w r u and the curvature matrix M (upper triangle).
+def _prior_term(prior, i, k, p):
+    """prec_k (p_k − mean_k) and prec_k of axis ``k`` of trial ``i`` (0, 0 without a prior)."""
+    q = prior.prec[i, k]
+    if q > 0.0:
+        return q * (p - prior.mean[i, k]), q
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order, prior):
+    """One pass: F = Σ w r² (+ prior), g = Σ w r u (+ prior) and the curvature matrix M.
 
     r = ρ − d°_n, ρ = ‖p − p°_n‖, u = (p − p°_n)/ρ, κ = r/ρ. Gauss–Newton:
     M = Σ w u uᵀ. ``second_order``: the exact Hessian of F/2,
-    M = Σ w (1 − κ) u uᵀ + c I with c = Σ w κ (returned separately).
+    M = Σ w (1 − κ) u uᵀ + c I with c = Σ w κ (returned separately). A :class:`Prior` adds
+    its precision to the diagonal of M.
     """
     N = d.shape[1]
     H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -622,12 +669,21 @@ def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
             k = wr * inv if second_order else 0.0
             c += k
             H = _add_outer(H, wn - k, ux, uy, uz)
-    return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
+    if not prior.active:
+        return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
+    e0, q0 = _prior_term(prior, i, 0, px)
+    e1, q1 = _prior_term(prior, i, 1, py)
+    e2, q2 = _prior_term(prior, i, 2, pz)
+    f += e0 * (px - prior.mean[i, 0]) if q0 > 0.0 else 0.0
+    f += e1 * (py - prior.mean[i, 1]) if q1 > 0.0 else 0.0
+    f += e2 * (pz - prior.mean[i, 2]) if q2 > 0.0 else 0.0
+    return (f, H[0] + c + q0, H[1], H[2], H[3] + c + q1, H[4], H[5] + c + q2,
+            g0 + e0, g1 + e1, g2 + e2)
 
 
 @njit(cache=True, inline="always")
-def _l2_cost(a, d, m, w, has_w, i, px, py, pz):
-    """F = Σ w (‖p − p°_n‖ − d°_n)² only (one light pass)."""
+def _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior):
+    """F = Σ w (‖p − p°_n‖ − d°_n)² (+ prior) only (one light pass)."""
     N = d.shape[1]
     f = 0.0
     for n in range(N):
@@ -635,6 +691,13 @@ def _l2_cost(a, d, m, w, has_w, i, px, py, pz):
             wn = _weight(w, has_w, i, n)
             res = _offset(a, i, n, px, py, pz)[3] - d[i, n]
             f += wn * res * res
+    if prior.active:
+        e0, q0 = _prior_term(prior, i, 0, px)
+        e1, q1 = _prior_term(prior, i, 1, py)
+        e2, q2 = _prior_term(prior, i, 2, pz)
+        f += e0 * (px - prior.mean[i, 0]) if q0 > 0.0 else 0.0
+        f += e1 * (py - prior.mean[i, 1]) if q1 > 0.0 else 0.0
+        f += e2 * (pz - prior.mean[i, 2]) if q2 > 0.0 else 0.0
     return f
 
 
@@ -645,66 +708,100 @@ def _damp_up(lam, lambda_up):
 
 
 @njit(cache=True)
-def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, lambda_up,
-        lambda_down, second_order):
-    """Damped (Gauss-)Newton iterations from (px, py, pz); returns p, F, status, iterations.
+def _solve(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping, prior):
+    """The weighted Gauss–Newton / Levenberg–Marquardt core: iterations from (px, py, pz).
 
-    δ = −(M + μ I)⁻¹ g, μ = λ·damp_scale (damp_scale = tr(Σ w u uᵀ)/3 = Σ w/3); a matrix
-    that is not positive definite (possible for the exact Hessian far from the optimum) is
-    handled like a rejected step (λ ← λ·λ_up) until the damping makes it so.
+    Minimises F(p) = Σ w_n (‖p − p°_n‖ − d°_n)² (+ the :class:`Prior`) over the links of
+    trial ``i`` where ``m`` is True, damped and accepted as ``damping`` (a :class:`Damping`)
+    says; at most ``max_iter`` iterations. Stops (OK) after taking a step of length
+    ≤ ``thr`` (in LM mode without the cost test: at that scale the change of F is at
+    rounding level, so comparing costs would decide by rounding noise) or, in line-search
+    mode, when no step fraction lowers F. Returns p, F, status (OK / MAX_ITER) and the
+    iterations. In LM mode ``damp_scale`` = tr(Σ w u uᵀ)/3 = Σ w/3 makes the damping
+    rotation invariant; a matrix that is not positive definite (possible for the exact
+    Hessian far from the optimum) is handled like a rejected step (λ ← λ·λ_up) until the
+    damping makes it so.
     """
+    so = damping.second_order
     f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = _l2_system(a, d, m, w, has_w, i,
-                                                            px, py, pz, second_order)
-    lam = lambda0
+                                                            px, py, pz, so, prior)
+    lam = damping.lambda0
     st = MAX_ITER
     k = 0
     while k < max_iter:
         k += 1
-        mu = lam * damp_scale
+        if damping.line_search:
+            mu = 1e-9 * (h00 + h11 + h22) + 1e-12
+        else:
+            mu = lam * damp_scale
         okc, l00, l10, l11, l20, l21, l22 = _chol3(h00 + mu, h01, h02, h11 + mu, h12,
                                                    h22 + mu)
         if not okc:
-            lam = _damp_up(lam, lambda_up)
+            if damping.line_search:
+                st = OK
+                break
+            lam = _damp_up(lam, damping.lambda_up)
             if lam > 1e30:
                 break
             continue
         s0, s1, s2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
+        if damping.line_search:
+            t = 1.0
+            acc = False
+            qx = qy = qz = fc = 0.0
+            for _ in range(5):   # fractions 1, 1/2, 1/4, 1/8, 1/16
+                qx = px - t * s0
+                qy = py - t * s1
+                qz = pz - t * s2
+                fc = _l2_cost(a, d, m, w, has_w, i, qx, qy, qz, prior)
+                if fc <= f:
+                    acc = True
+                    break
+                t *= 0.5
+            if not acc:
+                st = OK
+                break
+            step = math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+            px, py, pz, f = qx, qy, qz, fc
+            if not step > thr:
+                st = OK
+                break
+            f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = _l2_system(a, d, m, w, has_w, i,
+                                                                    px, py, pz, so, prior)
+            continue
         step = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         qx = px - s0
         qy = py - s1
         qz = pz - s2
-        # a step below tol·L is taken unconditionally: at that scale the change of F is
-        # at rounding level, so comparing costs would decide by rounding noise; only F is
-        # needed at the final point (a lighter pass)
         if step <= thr:
             px, py, pz = qx, qy, qz
-            f = _l2_cost(a, d, m, w, has_w, i, px, py, pz)
+            f = _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior)
             st = OK
             break
-        nsys = _l2_system(a, d, m, w, has_w, i, qx, qy, qz, second_order)
+        nsys = _l2_system(a, d, m, w, has_w, i, qx, qy, qz, so, prior)
         if nsys[0] < f:
             px, py, pz = qx, qy, qz
             f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = nsys
-            lam /= lambda_down
+            lam /= damping.lambda_down
         else:
-            lam = _damp_up(lam, lambda_up)
+            lam = _damp_up(lam, damping.lambda_up)
     return px, py, pz, f, st, k
 
 
 @njit(cache=True, nogil=True)
-def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambda_up,
-              lambda_down, second_order, pos, status, iters, cost):
+def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior, pos,
+              status, iters, cost):
     """Damped Gauss–Newton / Newton on F(p) = Σ w_n (‖p − p°_n‖ − d°_n)², w_n = 1/σ_n².
 
-    δ = −(M + μ I)⁻¹ g with μ = λ Σw/3 (= λ tr(H)/3, rotation invariant damping) and M the
-    exact Hessian of F/2 (``second_order``) or the Gauss–Newton matrix H = Σ w u uᵀ (see
-    :func:`_l2_system`, :func:`_lm`). Accepted steps (F decreases) divide λ by ``lambda_down``,
-    rejected ones multiply it by ``lambda_up``. Stops (OK) after taking a step
-    ‖δ‖ ≤ tol·L (taken without the cost test), L the RMS anchor distance from the
-    centroid. Start: ``x0`` if given, else the unweighted LS solution (computed in the
-    pass that builds the scatter matrix); fallback: if that start is not finite or the
-    iteration ends at ``max_iter``, a second run from the anchor centroid, keeping the run
-    with the lower F.
+    The estimator :func:`~trustloc.estimators.gn`: the core :func:`_solve` in LM mode with
+    μ = λ Σw/3 (= λ tr(H)/3, rotation invariant damping) and M the exact Hessian of F/2
+    (``damping.second_order``) or the Gauss–Newton matrix H = Σ w u uᵀ. Stops (OK) after
+    taking a step ‖δ‖ ≤ tol·L, L the RMS anchor distance from the centroid. Start: ``x0``
+    if given, else the unweighted LS solution (computed in the pass that builds the scatter
+    matrix); fallback: if that start is not finite or the iteration ends at ``max_iter``, a
+    second run from the anchor centroid, keeping the run with the lower F. ``prior`` is
+    :data:`NO_PRIOR` (the estimator has none; a real one would not be sliced by the
+    threaded runner).
     """
     B = d.shape[0]
     for i in range(B):
@@ -733,12 +830,11 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
             pz = cz + rz
             if not _finite3(px, py, pz):
                 px, py, pz = cx, cy, cz
-        px, py, pz, f, st, k = _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
-                                   lambda0, lambda_up, lambda_down, second_order)
+        px, py, pz, f, st, k = _solve(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
+                                      damping, prior)
         if st != OK and not has_x0:
-            qx, qy, qz, f2, st2, k2 = _lm(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
-                                          damp, lambda0, lambda_up, lambda_down,
-                                          second_order)
+            qx, qy, qz, f2, st2, k2 = _solve(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
+                                             damp, damping, prior)
             k += k2
             if f2 < f or not math.isfinite(f):
                 px, py, pz, f, st = qx, qy, qz, f2, st2
@@ -747,3 +843,24 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
             continue
         pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
         status[i], iters[i], cost[i] = st, k, f
+
+
+@njit(cache=True, nogil=True)
+def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters):
+    """The core :func:`_solve` from ``x`` (B, 3), updated in place: the weighted fit of
+    :func:`trustloc.estimators.fit.gauss_newton_fit` (no geometry test, no restart; a row
+    whose start is not finite keeps it, with NaN cost and status NON_FINITE)."""
+    for i in range(d.shape[0]):
+        if not _finite3(x[i, 0], x[i, 1], x[i, 2]):
+            cost[i], status[i], iters[i] = np.nan, NON_FINITE, 0
+            continue
+        ws = 0.0
+        for n in range(d.shape[1]):
+            if m[i, n]:
+                ws += w[i, n]
+        if prior.active:
+            ws += prior.prec[i, 0] + prior.prec[i, 1] + prior.prec[i, 2]
+        px, py, pz, f, st, k = _solve(a, d, m, w, True, i, x[i, 0], x[i, 1], x[i, 2],
+                                      max_iter, thr, ws / 3.0, damping, prior)
+        x[i, 0], x[i, 1], x[i, 2] = px, py, pz
+        cost[i], status[i], iters[i] = f, st, k

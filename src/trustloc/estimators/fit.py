@@ -9,44 +9,45 @@ equation lives in one place:
   package's one degeneracy test (fewer than 4 links, or a centred anchor matrix whose
   σ_min/σ_max is below :data:`~trustloc.estimators.GEOMETRY_RTOL`). Used by the detectors'
   fits (:mod:`trustloc.detectors.robust`, ``doc``, ``recursive``) and by MAGD's cold start.
-* :func:`gauss_newton_fit` — batched weighted range-only Gauss–Newton with backtracking,
-  ``min_p Σ_n w_n (‖p − a_n‖ − ρ_n)²``: the core of the detectors' maximum-likelihood fits
-  and of their iteratively re-weighted least squares (IRLS: the caller changes ``w`` between
-  calls). A compiled loop kernel and a plain-NumPy reference give the same results to
-  rounding.
+* :func:`gauss_newton_fit` — batched weighted range-only Gauss–Newton,
+  ``min_p Σ_n w_n (‖p − a_n‖ − ρ_n)²`` plus an optional Gaussian prior on the position (a
+  known height, a previous fix), with a backtracking line search (default) or
+  Levenberg–Marquardt damping: the detectors' maximum-likelihood fits and their iteratively
+  re-weighted least squares (IRLS: the caller changes ``w`` between calls) and the real-data
+  solver :func:`trustloc.real.solvers.gn_height`.
 
-The static estimator :func:`~trustloc.estimators.gn` is the separate Levenberg–Marquardt
-solver of the estimator comparison (adaptive damping, optional exact Hessian, status codes);
-the backtracking core here is the cheaper fixed-budget fit the detectors run many times per
-step.
+Both run the one compiled Gauss–Newton / Levenberg–Marquardt core,
+:func:`trustloc.estimators._kernels._solve`, which the static estimator
+:func:`~trustloc.estimators.gn` (LM, exact Hessian, status codes, LS start with a centroid
+restart) runs too. Its plain-NumPy oracle lives with the tests (``tests/_oracles.py``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .._validate import as_float_array, check_choice, check_positive
+from ..errors import bad_param
 from ..types import Status
-from ._common import GEOMETRY_RTOL, prepare
+from ._common import GEOMETRY_RTOL, deprecated_backend, prepare
+from ._kernels import NO_PRIOR, Damping, Prior, fit_kernel
 from .ls import _run_linear
 
-try:  # numba is a dependency, but keep the module importable without a working JIT
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
-
-__all__ = ["DIST_EPS_M", "BACKTRACK", "damped_step", "gauss_newton_fit",
-           "gauss_newton_fit_numpy", "ls_start"]
+__all__ = ["DIST_EPS_M", "DAMPINGS", "gauss_newton_fit", "ls_start"]
 
 #: numerical floor for distances in Jacobians (m)
 DIST_EPS_M = 1e-9
-#: step fractions tried by the Gauss-Newton backtracking
-BACKTRACK = (1.0, 0.5, 0.25, 0.125, 0.0625)
-_DIST_EPS_M = DIST_EPS_M
-_BACKTRACK = BACKTRACK
+#: the step rules of :func:`gauss_newton_fit`
+DAMPINGS = ("line_search", "lm")
+#: Levenberg–Marquardt damping of :func:`gauss_newton_fit` (``damping="lm"``): the defaults
+#: of :class:`~trustloc.estimators.GNParams` (exact Hessian, λ0 = 1e-3, λ x/÷ 10)
+_LM = Damping(True, 1e-3, 10.0, 10.0, False)
+#: the backtracking line search (``damping="line_search"``: Gauss–Newton matrix)
+_LINE_SEARCH = Damping(False, 0.0, 1.0, 1.0, True)
 
 
 def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOMETRY_RTOL,
-             backend: str = "numba"):
+             backend: str | None = None):
     """Weighted linear least-squares positions of a batch (Sec. V-A), NaN where degenerate.
 
     Parameters
@@ -59,7 +60,8 @@ def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOME
         Non-negative link weights W_nn (0 excludes a link); default 1 for every link.
     geometry_rtol : float
         The degeneracy tolerance (default the package's :data:`GEOMETRY_RTOL`).
-    backend : {"numba", "numpy"}
+    backend : None
+        Deprecated and ignored (the compiled kernel runs).
 
     Returns
     -------
@@ -68,6 +70,7 @@ def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOME
     ok : (...) bool
         False with fewer than 4 weighted links or collinear/coplanar anchors.
     """
+    deprecated_backend(backend, "ls_start")
     a = np.asarray(anchor_pos_m, dtype=np.float64)
     d = np.asarray(range_m, dtype=np.float64)
     if weight is None:
@@ -81,11 +84,11 @@ def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOME
         a, d = a[None], d[None]
         mask = None if mask is None else mask[None]
         w = None if w is None else w[None]
-    prob = prepare("ls_start", a, d, None, mask, None, check_values=backend == "numpy")
+    prob = prepare("ls_start", a, d, None, mask, None, check_values=False)
     n = prob.mask.shape[-1]
     wk = None if w is None else np.ascontiguousarray(
         np.broadcast_to(np.where(mask, w, 0.0), (batch or (1,)) + (n,)).reshape(-1, n))
-    est = _run_linear("ls_start", prob, wk, geometry_rtol, "ls", backend)
+    est = _run_linear("ls_start", prob, wk, geometry_rtol, "ls", "numba")
     ok = est.status == Status.OK
     pos = np.where(ok[..., None], est.position_m, np.nan)
     if not batch:
@@ -93,23 +96,10 @@ def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOME
     return pos, ok
 
 
-def _normal_equations(w, jac, r):
-    """``(JᵀWJ, JᵀWr)`` for batched ``w (..., N)``, ``jac (..., N, 3)``, ``r (..., N)``."""
-    wj = jac * w[..., None]
-    hess = np.matmul(np.swapaxes(wj, -1, -2), jac)
-    grad = np.matmul(np.swapaxes(wj, -1, -2), r[..., None])[..., 0]
-    return hess, grad
-
-
-def _cost(p, anchor_pos_m, rho_m, w):
-    diff = p[..., None, :] - anchor_pos_m
-    r = np.sqrt(np.sum(diff * diff, -1)) - rho_m
-    return np.sum(w * r * r, -1)
-
-
-def _flat_problem(anchor_pos_m, rho_m, weight, x0_m):
-    """The batch shape and C-contiguous float64 ``(P, N, 3)``, ``(P, N)``, ``(P, N)`` arrays
-    and a fresh ``(P, 3)`` start (P rows of the broadcast batch)."""
+def _flat_problem(anchor_pos_m, rho_m, weight, x0_m, mask):
+    """The batch shape and C-contiguous float64 ``(P, N, 3)``, ``(P, N)``, ``(P, N)`` arrays,
+    the ``(P, N)`` link mask (weight ≠ 0 and ``mask``) and a fresh ``(P, 3)`` start (P rows
+    of the broadcast batch)."""
     x0 = np.asarray(x0_m, dtype=np.float64)
     shape = np.broadcast_shapes(x0.shape[:-1], np.shape(rho_m)[:-1])
     N = np.shape(rho_m)[-1]
@@ -119,178 +109,99 @@ def _flat_problem(anchor_pos_m, rho_m, weight, x0_m):
                                dtype=np.float64)
     w = np.ascontiguousarray(np.broadcast_to(np.asarray(weight, dtype=np.float64),
                                              shape + (N,)).reshape(-1, N))
+    m = w != 0.0
+    if mask is not None:
+        m &= np.broadcast_to(np.asarray(mask, dtype=bool), shape + (N,)).reshape(-1, N)
     x = np.broadcast_to(x0, shape + (3,)).reshape(-1, 3).copy()
-    return shape, a, rho, w, x
+    return shape, a, rho, w, np.ascontiguousarray(m), x
+
+
+def _prior(func, prior_m, prior_sigma_m, shape):
+    """The :class:`Prior` record of ``prior_m`` / ``prior_sigma_m`` for the flat batch."""
+    if prior_m is None and prior_sigma_m is None:
+        return NO_PRIOR
+    if prior_m is None or prior_sigma_m is None:
+        missing = "prior_m" if prior_m is None else "prior_sigma_m"
+        raise bad_param(func, missing, "an array (prior_m and prior_sigma_m go together)",
+                        None)
+    sig = as_float_array(prior_sigma_m, func, "prior_sigma_m", finite=False)
+    if np.any(np.isnan(sig)) or np.any(sig <= 0):
+        raise bad_param(func, "prior_sigma_m", "standard deviations > 0 (inf: no prior on "
+                        "that axis)", f"values in [{np.nanmin(sig)}, {np.nanmax(sig)}]")
+    with np.errstate(divide="ignore"):
+        prec = np.broadcast_to(1.0 / sig ** 2, shape + (3,)).reshape(-1, 3)
+    mean = as_float_array(prior_m, func, "prior_m", finite=False)
+    mean = np.broadcast_to(mean, shape + (3,)).reshape(-1, 3)
+    if not np.all(np.isfinite(mean[prec > 0])):
+        raise bad_param(func, "prior_m", "finite values on the axes that have a prior",
+                        "NaN/inf")
+    return Prior(np.ascontiguousarray(np.where(prec > 0, mean, 0.0)),
+                 np.ascontiguousarray(prec), True)
 
 
 def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
-                     tol_m: float = 1e-7, backend: str = "numba"):
-    """Batched weighted range-only Gauss-Newton with backtracking.
+                     tol_m: float = 1e-7, mask=None, prior_m=None, prior_sigma_m=None,
+                     damping: str = "line_search", info: bool = False,
+                     backend: str | None = None):
+    """Batched weighted range-only Gauss–Newton / Levenberg–Marquardt fit.
 
-    Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)²`` independently for every leading index. Each row
-    stops once its step is below ``tol_m`` (so batched and per-row calls agree). A step that
-    increases the cost is halved up to 4 times, otherwise the row keeps its iterate and stops.
-    Damping ``1e-9 tr(H) + 1e-12`` keeps the normal equations solvable.
+    Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)² + Σ_k (p_k − m_k)² / s_k²`` (the second sum only
+    with a prior) independently for every leading index, from ``x0_m``, with the package's
+    one Gauss–Newton core (:func:`trustloc.estimators._kernels._solve`). Each row stops once
+    its step is at most ``tol_m`` (so batched and per-row calls agree) or after ``n_iter``
+    iterations.
 
     Parameters
     ----------
     anchor_pos_m : (..., N, 3)
     rho_m : (..., N)
-    weight : (..., N) non-negative weights
-    x0_m : (..., 3) starting points (rows with NaN stay NaN)
+        Ranges (m), e.g. bias-corrected ones.
+    weight : (..., N)
+        Link weights (e.g. 1/σ²); 0 drops a link.
+    x0_m : (..., 3)
+        Starting points (rows with NaN stay NaN, with NaN cost).
     n_iter : int
+        Maximum iterations.
     tol_m : float
-    backend : {"numba", "numpy"}
-        Compiled loop kernel or the plain-NumPy reference
-        (:func:`gauss_newton_fit_numpy`); both give the same result to rounding.
+        Step length (m) at or below which a row stops.
+    mask : (..., N) bool, optional
+        Links to use (default: every link with a non-zero weight); masked slots are not read.
+    prior_m, prior_sigma_m : (..., 3), optional
+        A Gaussian prior on the position: mean (m) and per-axis std (m, > 0; ``inf``: no
+        prior on that axis, whose mean is then not read). A known height h:
+        ``prior_m=(0, 0, h)``, ``prior_sigma_m=(inf, inf, σ_h)``; a previous fix p′ with
+        std σ: ``prior_m=p′``, ``prior_sigma_m=σ``. Fewer than 3 links suffice where the
+        prior makes the problem well posed.
+    damping : {"line_search", "lm"}
+        ``"line_search"`` (default): Gauss–Newton steps with a tiny fixed damping
+        ``1e-9 tr(H) + 1e-12`` and backtracking over the step fractions 1, ½ … 1/16 (a row
+        stops when none lowers the cost). ``"lm"``: Levenberg–Marquardt with the exact
+        Hessian and the adaptive damping of :class:`~trustloc.estimators.GNParams`.
+    info : bool
+        Also return the iterations and the status of every row.
+    backend : None
+        Deprecated and ignored (the NumPy reference is a test oracle now).
 
     Returns
     -------
     position_m : (..., 3)
-    cost : (...) weighted residual sum of squares at ``position_m`` (m² x weight)
+    cost : (...)
+        The objective at ``position_m`` (weighted residual sum of squares, plus the prior).
+    iterations, status : (...), only with ``info=True``
+        Iterations taken; :class:`trustloc.types.Status` (OK: converged or no descent step
+        left, MAX_ITER, NON_FINITE: the start was not finite).
     """
-    if backend == "numpy" or _gn_nb is None:
-        return gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, n_iter=n_iter,
-                                      tol_m=tol_m)
-    shape, a, rho, w, x = _flat_problem(anchor_pos_m, rho_m, weight, x0_m)
-    cost = _gn_nb(a, rho, w, x, int(n_iter), float(tol_m))
-    return x.reshape(shape + (3,)), cost.reshape(shape)
-
-
-def _damped_step_py(m00, m01, m02, m11, m12, m22, g0, g1, g2):
-    """Gauss-Newton step s = -(M + δI)⁻¹ g of the symmetric 3x3 normal matrix M (upper
-    triangle given), δ = 1e-9 tr M + 1e-12, solved by the adjugate."""
-    damp = 1e-9 * (m00 + m11 + m22) + 1e-12
-    m00 += damp
-    m11 += damp
-    m22 += damp
-    A = m11 * m22 - m12 * m12
-    Bc = -(m01 * m22 - m12 * m02)
-    C = m01 * m12 - m11 * m02
-    E = m00 * m22 - m02 * m02
-    F = -(m00 * m12 - m01 * m02)
-    I_ = m00 * m11 - m01 * m01
-    det = m00 * A + m01 * Bc + m02 * C
-    return (-(A * g0 + Bc * g1 + C * g2) / det, -(Bc * g0 + E * g1 + F * g2) / det,
-            -(C * g0 + F * g1 + I_ * g2) / det)
-
-
-damped_step = (njit(cache=True, inline="always")(_damped_step_py) if njit is not None
-               else _damped_step_py)
-_damped_step = damped_step
-
-
-def _gn_py(a, rho, w, x, n_iter, tol_m):  # pragma: no cover - compiled by numba
-    """Loop kernel of :func:`gauss_newton_fit`; updates ``x (P, 3)`` in place, returns cost."""
-    P, N = rho.shape
-    cost = np.full(P, np.nan)
-    for p in range(P):
-        if not (np.isfinite(x[p, 0]) and np.isfinite(x[p, 1]) and np.isfinite(x[p, 2])):
-            continue
-        c_old = 0.0
-        for n in range(N):
-            d0 = x[p, 0] - a[p, n, 0]
-            d1 = x[p, 1] - a[p, n, 1]
-            d2 = x[p, 2] - a[p, n, 2]
-            r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - rho[p, n]
-            c_old += w[p, n] * r * r
-        for _ in range(n_iter):
-            m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-            g0 = g1 = g2 = 0.0
-            for n in range(N):
-                wn = w[p, n]
-                if wn == 0.0:
-                    continue
-                d0 = x[p, 0] - a[p, n, 0]
-                d1 = x[p, 1] - a[p, n, 1]
-                d2 = x[p, 2] - a[p, n, 2]
-                dist = max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), _DIST_EPS_M)
-                r = dist - rho[p, n]
-                j0 = d0 / dist
-                j1 = d1 / dist
-                j2 = d2 / dist
-                m00 += wn * j0 * j0
-                m01 += wn * j0 * j1
-                m02 += wn * j0 * j2
-                m11 += wn * j1 * j1
-                m12 += wn * j1 * j2
-                m22 += wn * j2 * j2
-                g0 += wn * j0 * r
-                g1 += wn * j1 * r
-                g2 += wn * j2 * r
-            s0, s1, s2 = _damped_step(m00, m01, m02, m11, m12, m22, g0, g1, g2)
-            accepted = False
-            c0 = x[p, 0]
-            c1 = x[p, 1]
-            c2 = x[p, 2]
-            for t in _BACKTRACK:
-                c0 = x[p, 0] + t * s0
-                c1 = x[p, 1] + t * s1
-                c2 = x[p, 2] + t * s2
-                cc = 0.0
-                for n in range(N):
-                    e0 = c0 - a[p, n, 0]
-                    e1 = c1 - a[p, n, 1]
-                    e2 = c2 - a[p, n, 2]
-                    r = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - rho[p, n]
-                    cc += w[p, n] * r * r
-                if cc <= c_old:
-                    accepted = True
-                    c_old = cc
-                    break
-            if not accepted:
-                break
-            step = np.sqrt((c0 - x[p, 0]) ** 2 + (c1 - x[p, 1]) ** 2 + (c2 - x[p, 2]) ** 2)
-            x[p, 0] = c0
-            x[p, 1] = c1
-            x[p, 2] = c2
-            if not step > tol_m:
-                break
-        cost[p] = c_old
-    return cost
-
-
-def gauss_newton_fit_numpy(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
-                           tol_m: float = 1e-7):
-    """Plain-NumPy reference of :func:`gauss_newton_fit`: the same arguments (less
-    ``backend``), the same iteration and results to rounding, vectorised over the rows that
-    are still moving."""
-    shape, a, rho, w, x = _flat_problem(anchor_pos_m, rho_m, weight, x0_m)
-    cost = np.full(x.shape[0], np.nan)
-    act = np.flatnonzero(np.all(np.isfinite(x), -1))
-    if act.size:
-        cost[act] = _cost(x[act], a[act], rho[act], w[act])
-    eye = np.eye(3)
-    for _ in range(n_iter):
-        if act.size == 0:
-            break
-        xa, aa, ra, wa = x[act], a[act], rho[act], w[act]
-        diff = xa[:, None, :] - aa
-        dist = np.maximum(np.sqrt(np.sum(diff * diff, -1)), _DIST_EPS_M)
-        jac = diff / dist[..., None]
-        hess, grad = _normal_equations(wa, jac, dist - ra)
-        damp = 1e-9 * np.trace(hess, axis1=-2, axis2=-1) + 1e-12
-        step = -np.linalg.solve(hess + damp[:, None, None] * eye, grad[..., None])[..., 0]
-        c_old = cost[act]
-        new_x = xa.copy()
-        new_c = c_old.copy()
-        pending = np.ones(act.size, dtype=bool)
-        for t in _BACKTRACK:
-            rows = np.flatnonzero(pending)
-            if rows.size == 0:
-                break
-            cand = xa[rows] + t * step[rows]
-            cc = _cost(cand, aa[rows], ra[rows], wa[rows])
-            take = cc <= c_old[rows]
-            new_x[rows[take]] = cand[take]
-            new_c[rows[take]] = cc[take]
-            pending[rows[take]] = False
-        moved = ~pending
-        step_len = np.where(moved, np.linalg.norm(new_x - xa, axis=-1), 0.0)
-        x[act] = new_x
-        cost[act] = new_c
-        act = act[moved & (step_len > tol_m)]
-    return x.reshape(shape + (3,)), cost.reshape(shape)
-
-
-_gn_nb = njit(cache=True)(_gn_py) if njit is not None else None
+    func = "gauss_newton_fit"
+    deprecated_backend(backend, func)
+    check_choice(damping, DAMPINGS, func, "damping")
+    check_positive(n_iter, func, "n_iter", integer=True, strict=False)
+    shape, a, rho, w, m, x = _flat_problem(anchor_pos_m, rho_m, weight, x0_m, mask)
+    prior = _prior(func, prior_m, prior_sigma_m, shape)
+    P = x.shape[0]
+    cost, status, iters = np.empty(P), np.empty(P, np.int8), np.empty(P, np.int64)
+    fit_kernel(a, rho, m, w, x, int(n_iter), float(tol_m),
+               _LM if damping == "lm" else _LINE_SEARCH, prior, cost, status, iters)
+    pos, cost = x.reshape(shape + (3,)), cost.reshape(shape)
+    if info:
+        return pos, cost, iters.reshape(shape), status.reshape(shape)
+    return pos, cost

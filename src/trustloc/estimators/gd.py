@@ -57,7 +57,7 @@ class GDParams(Config):
 
 @fill_doc
 def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = None,
-       max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
+       max_iter: int | None = None, tol: float | None = None, backend: str | None = None,
        threads: int | None = None):
     """Normalised gradient descent on Σ |‖p°_n − p‖ − d°_n| (Sec. V-A).
 
@@ -86,11 +86,11 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
                     max_iter=max_iter, tol=tol)
     x = prob.x0_m
     if x is None and p.init == "ls":
-        start = _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)
+        start = _run_linear(func, prob, None, p.geometry_rtol, "ls", threads)
         x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
                                           0.0).reshape(-1, 3))
     xa, has_x0 = optional(x, 3)
     return solve(func, "gd", "gd", prob,
                  (xa, has_x0, p.geometry_rtol, float(p.alpha0), float(p.beta),
                   int(p.max_iter), float(p.tol), bool(p.reject_increase)),
-                 p.geometry_rtol, backend, threads)
+                 p.geometry_rtol, threads)

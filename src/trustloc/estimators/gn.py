@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from ..config import Config, param
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
+from ._kernels import NO_PRIOR, Damping
 
 
 @params_class
@@ -63,7 +64,7 @@ class GNParams(Config):
 @fill_doc
 def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
        params: GNParams | None = None, max_iter: int | None = None, tol: float | None = None,
-       backend: str = "numba", threads: int | None = None):
+       backend: str | None = None, threads: int | None = None):
     """Maximum-likelihood position by Levenberg–Marquardt.
 
     Parameters
@@ -93,8 +94,9 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
                     mask=mask, x0=x0, max_iter=max_iter, tol=tol)
     w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
     xa, has_x0 = optional(prob.x0_m, 3)
+    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
+                      float(p.lambda_down), False)
     return solve(func, "gn", "gn", prob,
-                 (w, has_w, xa, has_x0, p.geometry_rtol, int(p.max_iter), float(p.tol),
-                  float(p.lambda0), float(p.lambda_up), float(p.lambda_down),
-                  bool(p.second_order)),
-                 p.geometry_rtol, backend, threads)
+                 (w, has_w, xa, has_x0, p.geometry_rtol, int(p.max_iter), float(p.tol), damping,
+                  NO_PRIOR),
+                 p.geometry_rtol, threads)

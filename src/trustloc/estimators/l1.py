@@ -71,7 +71,7 @@ class ADMMParams(Config):
 
 @fill_doc
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
-       max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
+       max_iter: int | None = None, tol: float | None = None, backend: str | None = None,
        threads: int | None = None):
     """LN-1 position by ADMM (Sec. V-A).
 
@@ -100,4 +100,4 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
     return solve(func, "l1", "admm", prob,
                  (p.geometry_rtol, float(p.rho), int(p.max_iter), float(p.tol),
                   float(p.tol_abs), STOPPING_RULES.index(p.stopping)),
-                 p.geometry_rtol, backend, threads)
+                 p.geometry_rtol, threads)

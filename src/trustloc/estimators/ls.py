@@ -17,7 +17,6 @@ no longer cancel).
 from __future__ import annotations
 
 from ..config import Config
-from ._common import BACKENDS as BACKENDS
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 
 
@@ -33,15 +32,15 @@ class LSParams(Config):
     geometry_rtol: float = geometry_rtol_param()
 
 
-def _run_linear(func, prob, weights, rtol, method, backend, threads=None):
+def _run_linear(func, prob, weights, rtol, method, threads=None):
     """The closed-form (weighted) LS of ``prob``; ``weights`` None for plain LS."""
     w, has_w = optional(weights, 1)
-    return solve(func, method, "ls", prob, (w, has_w, rtol), rtol, backend, threads)
+    return solve(func, method, "ls", prob, (w, has_w, rtol), rtol, threads)
 
 
 @fill_doc
 def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
-       backend: str = "numba", threads: int | None = None):
+       backend: str | None = None, threads: int | None = None):
     """Least-squares position from anchor positions and ranges (Sec. V-A).
 
     Parameters
@@ -73,4 +72,4 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     """
     func = "ls"
     p, prob = setup(func, backend, params, LSParams, anchor_pos_m, range_m, mask=mask)
-    return _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)
+    return _run_linear(func, prob, None, p.geometry_rtol, "ls", threads)

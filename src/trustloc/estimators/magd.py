@@ -31,8 +31,9 @@ Readings of the doubtful passages are parameters of :class:`MAGDParams` (``loss`
 choices and the measured effect of each are in ``docs/repro/magd.md``.
 
 The inner loop (K iterations over the anchors) and the whole per-target bookkeeping run in
-one fused numba kernel over the batch (:func:`_step_kernel`); :func:`_step_reference` is the
-plain-NumPy reference the tests compare it with.
+one fused numba kernel over the batch (:func:`_step_kernel`, its arguments the named records
+:class:`StepArrays`, :class:`StepLinks`, :class:`KernelScalars` and :class:`StepEstimate`);
+its plain-NumPy oracle lives with the tests (``tests/_oracles.py``).
 
 The fixed-step GD tracker (:func:`gd_tracker_step`, the baseline of ``tab:simuMAGD``) is the
 same loop with a fixed initial step α0 at every time step, reduced by β on overshoot
@@ -55,16 +56,16 @@ import numpy as np
 from numba import njit
 
 from .._threads import run_rows
-from .._validate import as_float_array, check_choice, check_positive
+from .._validate import as_float_array, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..types import Estimate, Links
+from ._common import deprecated_backend
 from ._kernels import MAX_ITER as _MAX_ITER
 from ._kernels import NON_FINITE as _NON_FINITE
 from ._kernels import OK as _OK
 from ._kernels import TOO_FEW as _TOO_FEW
 from .fit import ls_start
-from .ls import BACKENDS
 
 __all__ = ["MAGDParams", "GDTrackerParams", "MAGDState", "magd_init", "magd_step",
            "gd_tracker_step", "LOSS_READINGS", "INIT_READINGS", "GRADIENT_READINGS"]
@@ -634,154 +635,6 @@ def _commit(state, out, sc, b, nf, px, py, pz, dk, a_next):
     out.initialised[b] = True
 
 
-def _step_reference(pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init,
-                    anchors, ranges, valid, rep, mu, sig,
-                    mode, loss_code, grad_code, step_per_anchor, carry,
-                    eps_max, eps_min, beta_in, beta2, momentum, tol, max_iter,
-                    stable_ratio, rho_thr, alpha_max, v_floor, min_anchors, alpha_fixed,
-                    init_code):
-    """Plain-NumPy reference of :func:`_step_kernel` (vectorised over the batch).
-
-    Returns ``(state_arrays (12-tuple), e_pos, e_status, e_iter, e_cost)``.
-    """
-    B, N = ranges.shape
-    phi = win.shape[1]
-    n = valid.sum(axis=1)
-    nf = n.astype(float)
-    ok = n >= min_anchors
-    sig_v = np.where(valid, sig, 0.0)
-    smax = sig_v.max(axis=1) if N else np.zeros(B)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.where(valid, smax[:, None] / np.where(valid, sig, 1.0) * rep, 0.0)
-    nsafe = np.where(ok, nf, 1.0)
-    # start point
-    finite0 = np.all(np.isfinite(pos), axis=1)
-    cen = np.zeros((B, 3))
-    for j in range(N):
-        cen = cen + np.where(valid[:, j, None], anchors[:, j, :], 0.0)
-    cen = cen / nsafe[:, None]
-    if init_code != 0:
-        key = np.where(valid, ranges if init_code == 2 else 0.0, np.inf)
-        jb = np.argmin(key, axis=1) if N else np.zeros(B, dtype=np.int64)
-        cen = anchors[np.arange(B), jb]
-    p = np.where((init | finite0)[:, None], pos, cen)
-    if mode == 1:
-        a_t = np.full(B, float(alpha_fixed))
-    else:
-        a_t = np.where(init, alpha, np.maximum(eps_max / nsafe, eps_min))
-    div = nsafe if step_per_anchor else np.ones(B)
-    ah = a_t.copy()
-    v = np.zeros((B, 3))
-    d_prev = np.full(B, np.inf)
-    conv = np.zeros(B, dtype=bool)
-    active = ok.copy()
-    it = np.zeros(B, dtype=np.int64)
-    dk_final = np.zeros(B)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k in range(max_iter + 1):
-            dk = np.zeros(B)
-            g = np.zeros((B, 3))
-            for j in range(N):
-                cj = c[:, j]
-                use = cj > 0.0
-                d = p - anchors[:, j, :]
-                dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-                e = dist - ranges[:, j] + mu[:, j]
-                if loss_code == 0:
-                    term = cj * np.abs(e)
-                elif loss_code == 1:
-                    term = cj * e
-                else:
-                    term = cj * e * e
-                dk = np.where(use, dk + term, dk)
-                if grad_code == 0:
-                    f = cj * e / dist
-                else:
-                    f = np.where(e > 0.0, cj / dist, np.where(e < 0.0, -cj / dist, 0.0))
-                gu = use & (dist > 0.0)
-                g = np.where(gu[:, None], g + f[:, None] * d, g)
-            dk = dk / nsafe
-            dk_final = np.where(active, dk, dk_final)
-            ah = np.where(active & (dk > d_prev), ah * beta_in, ah)
-            c_tol = active & (np.abs(dk - d_prev) < tol)
-            conv |= c_tol
-            active &= ~c_tol
-            if k == max_iter:
-                break
-            gn = np.sqrt(g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2])
-            bad_g = active & ~(gn > 0.0)
-            conv |= bad_g & (gn == 0.0)
-            active &= ~bad_g
-            s = ah / div / gn
-            v_new = -s[:, None] * g + momentum * v
-            v = np.where(active[:, None], v_new, v)
-            p = np.where(active[:, None], p + v, p)
-            d_prev = np.where(active, dk, d_prev)
-            it = it + active
-            if not active.any():
-                break
-    finite = np.all(np.isfinite(p), axis=1) & np.isfinite(dk_final)
-    commit = ok & finite
-    e_pos = np.where(commit[:, None], p, np.nan)
-    e_status = np.where(~ok, _TOO_FEW, np.where(~finite, _NON_FINITE, np.where(
-        conv, _OK, _MAX_ITER))).astype(np.int8)
-    e_iter = np.where(ok, it, 0)
-    e_cost = np.where(commit, dk_final, np.nan)
-    # commit
-    a_next = ah if carry else a_t
-    o_lsum, o_lcnt, o_vsum, o_vcnt = lsum.copy(), lcnt.copy(), vsum.copy(), vcnt.copy()
-    o_win, o_wcnt = win.copy(), wcnt.copy()
-    if mode == 0:
-        upd = commit & init
-        vd = p - pos
-        v_t = np.sqrt(vd[:, 0] * vd[:, 0] + vd[:, 1] * vd[:, 1] + vd[:, 2] * vd[:, 2])
-        ls = lsum + dk_final
-        lc = lcnt + 1
-        vs = vsum + v_t
-        vc = vcnt + 1
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dmean = ls / lc
-            vmean = vs / vc
-            den = np.abs(dmean) if loss_code == 1 else dmean
-            pos_den = den > 0.0
-            rel = np.where(pos_den, np.abs(dk_final - dmean) / den, 0.0)
-            r_d = dk_final / dmean
-            if loss_code == 1:
-                r_d = np.abs(r_d)
-            r_d = np.where(pos_den, r_d, 1.0)
-            a3 = np.where(rel <= stable_ratio, np.maximum(a_next - beta2, eps_min / nsafe),
-                          a_next)
-            term = np.sqrt(r_d * (vmean / np.maximum(v_t, v_floor)))
-        slot = wcnt % phi
-        w_new = win.copy()
-        w_new[np.arange(B), slot] = term
-        wc = wcnt + 1
-        m = np.minimum(wc, phi)
-        rs = np.zeros(B)
-        for j in range(phi):
-            rs = np.where(j < m, rs + w_new[:, j], rs)
-        rho = rs / m
-        a4 = np.where(rho > rho_thr, a3 * rho, a3)
-        cap = alpha_max if alpha_max > 0.0 else np.maximum(eps_max / nsafe, eps_min)
-        a4 = np.minimum(a4, cap)
-        a_next = np.where(upd, a4, a_next)
-        o_lsum = np.where(upd, ls, lsum)
-        o_lcnt = np.where(upd, lc, lcnt)
-        o_vsum = np.where(upd, vs, vsum)
-        o_vcnt = np.where(upd, vc, vcnt)
-        o_win = np.where(upd[:, None], w_new, win)
-        o_wcnt = np.where(upd, wc, wcnt)
-    o_alpha = np.where(commit, a_next, alpha)
-    o_lastl = np.where(commit, dk_final, lastl)
-    o_prev = np.where((commit & init)[:, None], pos, prev)
-    o_pos = np.where(commit[:, None], p, pos)
-    o_tt = np.where(commit, tt + 1, tt)
-    o_init = init | commit
-    state = (o_pos, o_prev, o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win, o_wcnt,
-             o_tt, o_init)
-    return state, e_pos, e_status, e_iter, e_cost
-
-
 # --------------------------------------------------------------------------------------
 # public step functions
 # --------------------------------------------------------------------------------------
@@ -920,13 +773,10 @@ def _scalars(params, mode: int) -> KernelScalars:
         init_code=_INIT_CODE[g.init])
 
 
-def _run(state: StepArrays, links: StepLinks, scalars: KernelScalars, *,
-         backend: str = "numba", threads=None, func: str = "magd_step") -> StepOutputs:
+def _run(state: StepArrays, links: StepLinks, scalars: KernelScalars, *, threads=None,
+         func: str = "magd_step") -> StepOutputs:
     """One kernel call on the state and link records (:func:`_prepare`)."""
     B = state.position_m.shape[0]
-    if backend == "numpy":
-        st, e_pos, e_status, e_iter, e_cost = _step_reference(*state, *links, *scalars)
-        return StepOutputs(StepArrays(*st), e_pos, e_status, e_iter, e_cost)
     out = StepArrays(*(np.empty(a.shape, dt) for a, dt in zip(state, _STATE_DTYPES)))
     est = StepEstimate(np.empty((B, 3)), np.empty(B, np.int8), np.empty(B, np.int64),
                        np.empty(B))
@@ -944,7 +794,7 @@ def _finish(res: StepOutputs, method) -> tuple[Estimate, MAGDState]:
 
 
 def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, *,
-              reputation=None, mu_f_m=None, sigma_f_m=None, backend: str = "numba",
+              reputation=None, mu_f_m=None, sigma_f_m=None, backend: str | None = None,
               threads: int | None = None) -> tuple[Estimate, MAGDState]:
     """One MAGD time step (``alg:MAGD``, Steps 1–4) for a batch of targets.
 
@@ -963,9 +813,9 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         Fitted per-link error mean μ^f and spread σ^f (m) from the error-model table; the
         residual is d̂ − d° + μ^f and the weight max(σ^f)/σ^f. Defaults: 0 and 1 (no bias
         correction, equal weights).
-    backend : {"numba", "numpy"}
-        The compiled kernel (default) or the plain-NumPy reference (tests), as for every
-        estimator.
+    backend : None
+        Deprecated and ignored, as for every estimator: the compiled kernel runs (its
+        plain-NumPy oracle lives with the tests, ``tests/_oracles.py``).
     threads : int, optional
         Threads for a large batch (default ``TRUSTLOC_THREADS`` or every core); the
         results are bit-identical whatever the number (:mod:`trustloc._threads`).
@@ -1000,14 +850,14 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
         raise bad_param("magd_step", "params", "a MAGDParams", type(params).__name__)
     arrays, link_arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m,
                                    "magd_step", params.window)
-    check_choice(backend, BACKENDS, "magd_step", "backend")
-    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_MAGD), backend=backend,
-                        threads=threads), method="magd")
+    deprecated_backend(backend, "magd_step")
+    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_MAGD), threads=threads),
+                   method="magd")
 
 
 def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | None = None,
-                    *, reputation=None, mu_f_m=None, sigma_f_m=None, backend: str = "numba"
-                    ) -> tuple[Estimate, MAGDState]:
+                    *, reputation=None, mu_f_m=None, sigma_f_m=None,
+                    backend: str | None = None) -> tuple[Estimate, MAGDState]:
     """One time step of the fixed-step GD tracker (baseline of ``tab:simuMAGD``).
 
     Starts from the previous estimate (the anchor centroid, LS point or x0 at the first
@@ -1026,6 +876,6 @@ def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | No
         sigma_f_m = None
     arrays, link_arrays = _prepare(state, links, params, reputation, mu_f_m, sigma_f_m,
                                    "gd_tracker_step", None)
-    check_choice(backend, BACKENDS, "gd_tracker_step", "backend")
-    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_FIXED), backend=backend,
+    deprecated_backend(backend, "gd_tracker_step")
+    return _finish(_run(arrays, link_arrays, _scalars(params, _MODE_FIXED),
                         func="gd_tracker_step"), method="gd_fixed")

@@ -37,7 +37,7 @@ class WLSParams(Config):
 
 @fill_doc
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
-        backend: str = "numba", threads: int | None = None):
+        backend: str | None = None, threads: int | None = None):
     """Weighted least-squares position (Sec. V-A).
 
     Parameters
@@ -69,6 +69,6 @@ def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None =
     power = float(params.weight_power)
     # kernels validate σ through the weights, which only works when σ ↦ σ^-p is monotone
     prob = prepare(func, anchor_pos_m, range_m, sigma_m, mask, None,
-                   check_values=backend == "numpy" or power == 0.0)
+                   check_values=power == 0.0)
     w = weights(prob.sigma_m, power)
-    return _run_linear(func, prob, w, params.geometry_rtol, "wls", backend, threads)
+    return _run_linear(func, prob, w, params.geometry_rtol, "wls", threads)
