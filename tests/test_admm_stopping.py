@@ -1,6 +1,7 @@
 """LN-1's ADMM stopping rule (Sec. V-B) against an exact LP solve."""
 
 import numpy as np
+from _oracles import oracle_kernels
 
 from trustloc.geometry import sample_spherical_cap
 
@@ -39,6 +40,8 @@ def test_admm_residual_stopping_reaches_the_lp_optimum_at_the_paper_defaults(rng
     assert np.median(old.iterations) < np.median(new.iterations)
     for stopping in ("residuals", "slack_change"):   # kernel == NumPy reference
         p = ADMMParams(stopping=stopping, max_iter=80)
-        k, r = l1(a, d, params=p), l1(a, d, params=p, backend="numpy")
+        k = l1(a, d, params=p)
+        with oracle_kernels():
+            r = l1(a, d, params=p)
         np.testing.assert_array_equal(k.iterations, r.iterations)
         np.testing.assert_allclose(k.position_m, r.position_m, rtol=0, atol=1e-6)

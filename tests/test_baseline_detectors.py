@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _oracles import gauss_newton_fit_oracle, hypotheses_oracle, oracle_kernels
 
 from trustloc.detectors.base import DetectionContext
 from trustloc.detectors.doc import TWDOCDetector, WDOCDetector, degree_of_consistency
@@ -18,13 +19,13 @@ from trustloc.detectors.robust import (
     RAIMDetector,
     RANSACDetector,
     _hypotheses_nb,
-    hypotheses_numpy,
     minimal_subsets,
     prepare_links,
 )
 from trustloc.errors import ConfigError, InputError
 from trustloc.estimators import GEOMETRY_RTOL, ls
-from trustloc.estimators.fit import gauss_newton_fit, gauss_newton_fit_numpy, ls_start
+from trustloc.estimators._kernels import NO_PRIOR
+from trustloc.estimators.fit import LINE_SEARCH, gauss_newton_fit, ls_start
 from trustloc.types import Links
 
 OUTLIER_SLOT = 5
@@ -208,15 +209,11 @@ def test_ransac_kernel_matches_numpy_reference():
     a, rho, sig, mask = prepare_links(links, ctx, "test")
     idx, _ = minimal_subsets(mask, 24, np.random.default_rng(0))
     for mode in (0, 1):
-        x_ref, s_ref = hypotheses_numpy(a, rho, sig, mask, idx, 3.0, 2, mode)
-        x_nb, s_nb = _hypotheses_nb(a, rho, sig, mask, idx.astype(np.int64), 3.0, 2, mode)
+        x_ref, s_ref = hypotheses_oracle(a, rho, sig, mask, idx, 3.0, 2, mode)
+        x_nb, s_nb = _hypotheses_nb(a, rho, sig, mask, idx.astype(np.int64), 3.0, 2, mode,
+                                    LINE_SEARCH, NO_PRIOR)
         np.testing.assert_allclose(s_nb, s_ref, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(x_nb, x_ref, rtol=0, atol=1e-8)
-    det = RANSACDetector(n_subsets=24)
-    i1, p1, _ = det.consensus(links, ctx, 0, backend="numba")
-    i2, p2, _ = det.consensus(links, ctx, 0, backend="numpy")
-    np.testing.assert_array_equal(i1, i2)
-    np.testing.assert_allclose(p1, p2, rtol=0, atol=1e-6)   # GN stops at 1e-7 m steps
 
 
 def test_minimal_subsets_use_only_valid_distinct_slots():
@@ -261,7 +258,8 @@ def test_ls_start_is_the_estimators_ls_with_one_degeneracy_test(rng):
     assert not ok[:10].any() and ok[10:].sum() > 20
     x_m, _ = ls_start(a, d, (w > 0).astype(float))
     np.testing.assert_allclose(x_m[ok], ref.position_m[ok], rtol=0, atol=1e-9)
-    x_np, ok_np = ls_start(a, d, w, backend="numpy")
+    with oracle_kernels():
+        x_np, ok_np = ls_start(a, d, w)
     np.testing.assert_allclose(x_np[ok & ok_np], x[ok & ok_np], rtol=0, atol=1e-7)
     assert GEOMETRY_RTOL == 1e-6
 
@@ -273,7 +271,7 @@ def test_gauss_newton_fit_backends_agree(rng):
     w = rng.uniform(0.5, 2.0, (30, 9))
     x0 = p + rng.normal(0, 2.0, (30, 3))
     x1, c1 = gauss_newton_fit(a, rho, w, x0, n_iter=15)
-    x2, c2 = gauss_newton_fit_numpy(a, rho, w, x0, n_iter=15)
+    x2, c2 = gauss_newton_fit_oracle(a, rho, w, x0, n_iter=15)
     # both stop once a step is below tol_m = 1e-7 m: they agree to that scale
     np.testing.assert_allclose(x1, x2, rtol=0, atol=1e-6)
     np.testing.assert_allclose(c1, c2, rtol=1e-9)

@@ -1,6 +1,7 @@
 """Compiled kernels (estimators._kernels) against their plain-NumPy references.
 
-The references (estimators._reference, ``backend="numpy"``) are vectorised over trials and
+The references (the NumPy oracles of tests/_oracles.py, run in place of the kernels by
+``oracle_kernels()``) are vectorised over trials and
 written independently of the kernels' loop structure (4x4 normal equations for LS, exact
 eigenvalues for the rank test). Both make the same discrete decisions, so statuses and
 iteration counts must agree exactly; positions to 1e-9 m (summation order only).
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _oracles import oracle_kernels
 
 from trustloc import Status
 from trustloc.errors import InputError
@@ -62,8 +64,9 @@ def test_kernel_matches_reference(batch, method, extra):
         kw["x0"] = target + 3.0
     if method in ("wls", "gn"):
         kw["sigma_m"] = sigma
-    fast = estimate(anchors, d, method=method, mask=mask, backend="numba", **kw)
-    ref = estimate(anchors, d, method=method, mask=mask, backend="numpy", **kw)
+    fast = estimate(anchors, d, method=method, mask=mask, **kw)
+    with oracle_kernels():
+        ref = estimate(anchors, d, method=method, mask=mask, **kw)
     # plain Gauss-Newton converges linearly (rate → 1 for large residuals), so a stop at
     # ‖δ‖ ≤ tol·L may leave ‖δ‖/(1 − rate) ≫ tol·L and the two backends can stop one step
     # apart, or one at max_iter (then both positions are still usable and close)
@@ -96,8 +99,7 @@ def test_kernel_matches_reference(batch, method, extra):
 
 
 @pytest.mark.parametrize("method", ["ls", "wls", "l1", "gd", "gn"])
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
-def test_invalid_values_in_batch_raise(batch, method, backend):
+def test_invalid_values_in_batch_raise(batch, method):
     """The kernels validate while they read; a bad value anywhere in a batch raises."""
     anchors, d, mask, sigma, _ = batch
     kw = {"sigma_m": sigma} if method in ("wls", "gn") else {}
@@ -106,13 +108,13 @@ def test_invalid_values_in_batch_raise(batch, method, backend):
     m = mask.copy()
     m[57, 4] = True
     with pytest.raises(InputError, match="'anchor_pos_m' parameter of"):
-        estimate(a, d, method=method, mask=m, backend=backend, **kw)
+        estimate(a, d, method=method, mask=m, **kw)
     r = d.copy()
     r[99, 0] = -1.0
     m = mask.copy()
     m[99, 0] = True
     # a negative range is accepted by the kernels as a measurement (issue 14)
-    est = estimate(anchors, r, method=method, mask=m, backend=backend, **kw)
+    est = estimate(anchors, r, method=method, mask=m, **kw)
     assert np.isfinite(est.position_m[99]).all()
     if method in ("wls", "gn"):
         sg = sigma.copy()
@@ -120,13 +122,13 @@ def test_invalid_values_in_batch_raise(batch, method, backend):
         m = mask.copy()
         m[12, 5] = True
         with pytest.raises(InputError, match="'sigma_m' parameter of .* finite"):
-            estimate(anchors, d, method=method, mask=m, backend=backend, sigma_m=sg)
+            estimate(anchors, d, method=method, mask=m, sigma_m=sg)
         sg[12, 5] = 0.0
         with pytest.raises(InputError, match="'sigma_m' parameter of .* > 0"):
-            estimate(anchors, d, method=method, mask=m, backend=backend, sigma_m=sg)
+            estimate(anchors, d, method=method, mask=m, sigma_m=sg)
     # the same bad values in masked-out slots are ignored
     m[99, 0] = False
-    est = estimate(anchors, r, method=method, mask=m, backend=backend, **kw)
+    est = estimate(anchors, r, method=method, mask=m, **kw)
     assert est.status[99] in (Status.OK, Status.MAX_ITER)
 
 
@@ -134,23 +136,22 @@ def test_invalid_values_in_batch_raise(batch, method, backend):
                                            ("wls", WLSParams(weight_power=2.0)),
                                            ("wls", WLSParams(weight_power=4.0)),
                                            ("gn", GNParams())])
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
-def test_negative_sigma_raises_for_every_weight_power(batch, method, params, backend):
-    """A negative σ must raise on both backends, also where σ^-2 (even powers) is > 0."""
+def test_negative_sigma_raises_for_every_weight_power(batch, method, params):
+    """A negative σ must raise, also where σ^-2 (even powers) is > 0."""
     anchors, d, mask, sigma, _ = batch
     sg = sigma.copy()
     sg[40, 2] = -0.7
     m = mask.copy()
     m[40, 2] = True
     with pytest.raises(InputError, match="'sigma_m' parameter of .* > 0 .* Got minimum -0.7"):
-        estimate(anchors, d, method=method, mask=m, backend=backend, sigma_m=sg,
+        estimate(anchors, d, method=method, mask=m, sigma_m=sg,
                  params=params)
     with pytest.raises(InputError, match="'sigma_m' parameter of .* > 0"):
-        estimate(anchors[40], d[40], method=method, mask=m[40], backend=backend,
+        estimate(anchors[40], d[40], method=method, mask=m[40],
                  sigma_m=-np.abs(sg[40]), params=params)
     # masked out, the same value is never read
     m[40, 2] = False
-    est = estimate(anchors, d, method=method, mask=m, backend=backend, sigma_m=sg,
+    est = estimate(anchors, d, method=method, mask=m, sigma_m=sg,
                    params=params)
     assert est.usable[3:].all()
 
@@ -163,3 +164,17 @@ def test_overflowing_weights_name_sigma(method):
     params = WLSParams(weight_power=2.0) if method == "wls" else None
     with pytest.raises(InputError, match="'sigma_m' parameters of .* overflows"):
         estimate(a, d, method=method, sigma_m=[1e-160, 1, 1, 1, 1], params=params)
+
+
+@pytest.mark.parametrize("fn", ["ls", "wls", "l1", "gd", "gn"])
+def test_backend_numpy_is_deprecated_and_runs_the_kernel(batch, fn):
+    """``backend="numpy"`` (named in docs/repro/estimators.md) warns for one release and
+    gives the compiled kernel's result; any other value is an InputError."""
+    anchors, d, mask, sigma, _ = batch
+    kw = {"sigma_m": sigma} if fn in ("wls", "gn") else {}
+    ref = estimate(anchors, d, method=fn, mask=mask, **kw)
+    with pytest.warns(DeprecationWarning, match="backend='numpy'.* deprecated"):
+        est = estimate(anchors, d, method=fn, mask=mask, backend="numpy", **kw)
+    np.testing.assert_array_equal(est.position_m, ref.position_m)
+    with pytest.raises(InputError, match="'backend' parameter"):
+        estimate(anchors, d, method=fn, mask=mask, backend="cuda", **kw)

@@ -4,6 +4,7 @@ from dataclasses import fields
 
 import numpy as np
 import pytest
+from _oracles import oracle_kernels
 
 from trustloc.errors import ConfigError, InputError
 from trustloc.estimators.magd import (
@@ -120,8 +121,8 @@ def test_kernel_equals_numpy_reference(rng, kw):
         mu = rng.normal(0, 0.2, (B, N))
         sig = rng.uniform(0.5, 3.0, (B, N))
         e_k, s_k = magd_step(s_k, links, p, reputation=rep, mu_f_m=mu, sigma_f_m=sig)
-        e_r, s_r = magd_step(s_r, links, p, reputation=rep, mu_f_m=mu, sigma_f_m=sig,
-                             backend="numpy")
+        with oracle_kernels():
+            e_r, s_r = magd_step(s_r, links, p, reputation=rep, mu_f_m=mu, sigma_f_m=sig)
         np.testing.assert_allclose(e_k.position_m, e_r.position_m, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(e_k.cost, e_r.cost, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(e_k.status, e_r.status)
@@ -140,7 +141,8 @@ def test_fixed_tracker_kernel_equals_reference(rng, gradient):
         links, _ = _links(rng, B, N, noise=1.0, mask_p=0.2)
         sig = rng.uniform(0.5, 3.0, (B, N))
         e_k, s_k = gd_tracker_step(s_k, links, p, sigma_f_m=sig)
-        e_r, s_r = gd_tracker_step(s_r, links, p, sigma_f_m=sig, backend="numpy")
+        with oracle_kernels():
+            e_r, s_r = gd_tracker_step(s_r, links, p, sigma_f_m=sig)
         np.testing.assert_allclose(e_k.position_m, e_r.position_m, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(e_k.iterations, e_r.iterations)
         _state_equal(s_k, s_r, exact=False)

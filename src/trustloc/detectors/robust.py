@@ -49,22 +49,17 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from numba import njit
 from scipy import special, stats
 
 from .._validate import check_type
 from ..config import Config, param
 from ..errors import InputError, bad_param
-from ..estimators.fit import BACKTRACK as _BACKTRACK
+from ..estimators._kernels import NO_PRIOR, gn_core
 from ..estimators.fit import DIST_EPS_M as _DIST_EPS_M
-from ..estimators.fit import damped_step as _damped_step
-from ..estimators.fit import gauss_newton_fit, ls_start
+from ..estimators.fit import LINE_SEARCH, gauss_newton_fit, ls_start
 from ..types import Links
 from .base import DetectionContext, Detector
-
-try:  # numba is a dependency, but keep the module importable without a working JIT
-    from numba import njit
-except ImportError:  # pragma: no cover
-    njit = None
 
 __all__ = [
     "HuberDetector",
@@ -406,123 +401,20 @@ def minimal_subsets(mask, n_subsets: int, rng: np.random.Generator, size: int = 
 _PIVOT_RTOL = 1e-9
 
 
-def _solve3(m, v):
-    """Batched 3x3 solve by the adjugate (the same arithmetic as the numba kernel)."""
-    a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    d, e, f = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    g, h, i = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    A, B_, C = e * i - f * h, -(d * i - f * g), d * h - e * g
-    D, E, F = -(b * i - c * h), a * i - c * g, -(a * h - b * g)
-    G, H, I_ = b * f - c * e, -(a * f - c * d), a * e - b * d
-    det = a * A + b * B_ + c * C
-    x0 = (A * v[..., 0] + D * v[..., 1] + G * v[..., 2]) / det
-    x1 = (B_ * v[..., 0] + E * v[..., 1] + H * v[..., 2]) / det
-    x2 = (C * v[..., 0] + F * v[..., 1] + I_ * v[..., 2]) / det
-    return np.stack([x0, x1, x2], -1)
+@njit(cache=True)
+def _hypotheses_nb(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode, damping, prior):
+    """The RANSAC hypotheses: for every target ``b`` and subset ``k``, solve the 4 lifted
+    range equations of ``idx[b, k]`` exactly (Gaussian elimination with partial pivoting on
+    anchors centred on their mean; degenerate if a pivot is below ``1e-9`` times the largest
+    entry), refine by ``n_hyp_iter`` weighted Gauss–Newton steps on the 4 links (the core
+    :func:`trustloc.estimators._kernels.gn_core` with ``damping``, the line search, and no
+    ``prior``), and score the hypothesis on every used link: ``mode=0`` MSAC
+    ``Σ min(z², t²)``, ``mode=1`` LTS (sum of the ``⌈(N_used+4)/2⌉`` smallest ``z²``).
 
-
-def hypotheses_numpy(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):
-    """Plain-NumPy reference of the RANSAC hypothesis kernel.
-
-    For every target ``b`` and subset ``k``: solve the 4 lifted range equations of
-    ``idx[b, k]`` exactly (Gaussian elimination with partial pivoting on anchors centred on
-    their mean; degenerate if a pivot is below ``1e-9`` times the largest entry), refine by
-    ``n_hyp_iter`` weighted Gauss-Newton steps on the 4 links (halving a step up to 4 times
-    until the cost does not increase), and score the hypothesis on every used link:
-    ``mode=0`` MSAC ``Σ min(z², t²)``, ``mode=1`` LTS (sum of the ``⌈(N_used+4)/2⌉``
-    smallest ``z²``). Returns the best hypothesis per target.
-
-    Parameters
-    ----------
-    a : (B, N, 3), rho : (B, N), sig : (B, N), mask : (B, N) bool
-    idx : (B, K, 4) int slot indices
-    inlier_z : float, n_hyp_iter : int, mode : int
-
-    Returns
-    -------
-    best_x : (B, 3) (NaN where no hypothesis was valid)
-    best_score : (B,) (+inf where no hypothesis was valid)
+    ``a`` (B, N, 3), ``rho``, ``sig`` (B, N), ``mask`` (B, N) bool, ``idx`` (B, K, 4) slot
+    indices. Returns ``best_x (B, 3)`` (NaN where no hypothesis was valid) and
+    ``best_score (B,)`` (+inf there). Its NumPy oracle is in ``tests/_oracles.py``.
     """
-    B = mask.shape[0]
-    bi = np.arange(B)[:, None, None]
-    a_s = a[bi, idx]                      # (B, K, 4, 3)
-    rho_s = rho[bi, idx]
-    w_s = 1.0 / sig[bi, idx] ** 2
-    c = a_s.mean(-2)
-    ac = a_s - c[..., None, :]
-    h = np.concatenate([-2.0 * ac, np.ones(ac.shape[:-1] + (1,)),
-                        (rho_s ** 2 - np.sum(ac * ac, -1))[..., None]], -1)  # (B,K,4,5)
-    tol = _PIVOT_RTOL * np.max(np.abs(h[..., :4]), axis=(-2, -1))
-    good = np.ones(h.shape[:2], dtype=bool)
-    kk = np.arange(h.shape[1])[None, :]
-    bb = np.arange(B)[:, None]
-    for col in range(4):
-        piv = col + np.argmax(np.abs(h[..., col:, col]), axis=-1)       # (B, K)
-        row_c = h[bb, kk, col].copy()
-        row_p = h[bb, kk, piv].copy()
-        h[bb, kk, col] = row_p
-        h[bb, kk, piv] = row_c
-        pv = h[..., col, col]
-        good &= np.abs(pv) > tol
-        pv_safe = np.where(good, pv, 1.0)
-        for r in range(col + 1, 4):
-            fac = h[..., r, col] / pv_safe
-            h[..., r, :] -= fac[..., None] * h[..., col, :]
-    sol = np.zeros(h.shape[:2] + (4,))
-    for r in range(3, -1, -1):
-        acc = h[..., r, 4].copy()
-        for j in range(r + 1, 4):
-            acc -= h[..., r, j] * sol[..., j]
-        sol[..., r] = acc / np.where(good, h[..., r, r], 1.0)
-    x = sol[..., :3] + c
-
-    def cost4(p):
-        r = np.sqrt(np.sum((p[..., None, :] - a_s) ** 2, -1)) - rho_s
-        return np.sum(w_s * r * r, -1)
-
-    live = good.copy()
-    for _ in range(n_hyp_iter):
-        diff = x[..., None, :] - a_s
-        dist = np.maximum(np.sqrt(np.sum(diff * diff, -1)), _DIST_EPS_M)
-        r = dist - rho_s
-        jac = diff / dist[..., None]
-        hm = np.einsum("...n,...ni,...nj->...ij", w_s, jac, jac)
-        g = np.einsum("...n,...ni,...n->...i", w_s, jac, r)
-        damp = 1e-9 * (hm[..., 0, 0] + hm[..., 1, 1] + hm[..., 2, 2]) + 1e-12
-        hm = hm + damp[..., None, None] * np.eye(3)
-        step = -_solve3(hm, g)
-        c0 = cost4(x)
-        acc = np.zeros(live.shape, dtype=bool)
-        newx = x.copy()
-        for t in _BACKTRACK:
-            cand = x + t * step
-            take = live & ~acc & (cost4(cand) <= c0)
-            newx = np.where(take[..., None], cand, newx)
-            acc |= take
-        x = newx
-        live &= acc
-    good &= np.all(np.isfinite(x), -1)
-    z = (np.sqrt(np.sum((np.nan_to_num(x)[..., None, :] - a[:, None]) ** 2, -1))
-         - rho[:, None]) / sig[:, None]
-    z2 = z * z
-    m3 = mask[:, None, :]
-    if mode == 0:
-        sc = np.sum(np.where(m3, np.minimum(z2, inlier_z ** 2), 0.0), -1)
-    else:
-        n_used = mask.sum(-1)
-        hh = np.clip(np.ceil((n_used + 4) / 2).astype(np.int64), 1, np.maximum(n_used, 1))
-        srt = np.sort(np.where(m3, z2, np.inf), axis=-1)
-        cs = np.cumsum(np.where(np.isfinite(srt), srt, 0.0), axis=-1)
-        sc = np.take_along_axis(cs, (hh - 1)[:, None, None], axis=-1)[..., 0]
-    sc = np.where(good, sc, np.inf)
-    kb = np.argmin(sc, axis=-1)
-    best = sc[np.arange(B), kb]
-    bx = np.where(np.isfinite(best)[:, None], x[np.arange(B), kb], np.nan)
-    return bx, best
-
-
-def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragma: no cover
-    """Loop form of :func:`hypotheses_numpy`, compiled by numba (see there for the spec)."""
     B, N = mask.shape
     K = idx.shape[1]
     best_x = np.full((B, 3), np.nan)
@@ -533,7 +425,10 @@ def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragm
     ws = np.zeros(4)
     z2 = np.zeros(N)
     x = np.zeros(3)
-    cand = np.zeros(3)
+    sa = np.zeros((1, 4, 3))
+    sd = np.zeros((1, 4))
+    sw = np.zeros((1, 4))
+    sm = np.ones((1, 4), dtype=np.bool_)
     for b in range(B):
         n_used = 0
         for n in range(N):
@@ -601,54 +496,17 @@ def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragm
             x[0] = sol[0] + c0
             x[1] = sol[1] + c1
             x[2] = sol[2] + c2
-            for _ in range(n_hyp_iter):
-                m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-                g0 = g1 = g2 = 0.0
-                cost0 = 0.0
-                for j in range(4):
-                    n = idx[b, k, j]
-                    d0 = x[0] - a[b, n, 0]
-                    d1 = x[1] - a[b, n, 1]
-                    d2 = x[2] - a[b, n, 2]
-                    dist = max(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), _DIST_EPS_M)
-                    r = dist - rs[j]
-                    j0 = d0 / dist
-                    j1 = d1 / dist
-                    j2 = d2 / dist
-                    w = ws[j]
-                    m00 += w * j0 * j0
-                    m01 += w * j0 * j1
-                    m02 += w * j0 * j2
-                    m11 += w * j1 * j1
-                    m12 += w * j1 * j2
-                    m22 += w * j2 * j2
-                    g0 += w * j0 * r
-                    g1 += w * j1 * r
-                    g2 += w * j2 * r
-                    r0 = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - rs[j]
-                    cost0 += w * r0 * r0
-                s0, s1, s2 = _damped_step(m00, m01, m02, m11, m12, m22, g0, g1, g2)
-                accepted = False
-                for t in _BACKTRACK:
-                    cand[0] = x[0] + t * s0
-                    cand[1] = x[1] + t * s1
-                    cand[2] = x[2] + t * s2
-                    cc = 0.0
-                    for j in range(4):
-                        n = idx[b, k, j]
-                        e0 = cand[0] - a[b, n, 0]
-                        e1 = cand[1] - a[b, n, 1]
-                        e2 = cand[2] - a[b, n, 2]
-                        r = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - rs[j]
-                        cc += ws[j] * r * r
-                    if cc <= cost0:
-                        accepted = True
-                        break
-                if not accepted:
-                    break
-                x[0] = cand[0]
-                x[1] = cand[1]
-                x[2] = cand[2]
+            # n_hyp_iter steps of the package's Gauss–Newton core on the 4 links (line search,
+            # no step tolerance)
+            for j in range(4):
+                n = idx[b, k, j]
+                sa[0, j, 0] = a[b, n, 0]
+                sa[0, j, 1] = a[b, n, 1]
+                sa[0, j, 2] = a[b, n, 2]
+                sd[0, j] = rs[j]
+                sw[0, j] = ws[j]
+            x[0], x[1], x[2], _, _, _ = gn_core(sa, sd, sm, sw, True, 0, x[0], x[1], x[2],
+                                               n_hyp_iter, -1.0, 0.0, damping, prior)
             if not (np.isfinite(x[0]) and np.isfinite(x[1]) and np.isfinite(x[2])):
                 continue
             m = 0
@@ -677,7 +535,6 @@ def _hypotheses_py(a, rho, sig, mask, idx, inlier_z, n_hyp_iter, mode):  # pragm
     return best_x, best_s
 
 
-_hypotheses_nb = njit(cache=True)(_hypotheses_py) if njit is not None else _hypotheses_py
 
 @dataclass(frozen=True)
 class RANSACDetector(_MemorylessDetector, Config):
@@ -728,25 +585,17 @@ class RANSACDetector(_MemorylessDetector, Config):
     def init_state(self, batch: int, n_ids: int) -> dict:
         return {"step": 0}
 
-    def consensus(self, links: Links, ctx: DetectionContext, step: int = 0, *,
-                  backend: str = "numba"):
-        """Return ``(inlier (B, N) bool, position (B, 3), ok (B,))``.
-
-        ``backend="numpy"`` runs the plain-NumPy reference of the hypothesis kernel.
-        """
+    def consensus(self, links: Links, ctx: DetectionContext, step: int = 0):
+        """Return ``(inlier (B, N) bool, position (B, 3), ok (B,))``."""
         a, rho, sig, mask = prepare_links(links, ctx, "RANSACDetector.weights",
                                           self.sigma_floor_m)
         rng = np.random.default_rng([self.seed, int(step)])
         idx, ok = minimal_subsets(mask, self.n_subsets, rng)
         ok &= mask.sum(-1) >= 5
         mode = 0 if self.score == "msac" else 1
-        if backend == "numba":
-            best_x, best_score = _hypotheses_nb(a, rho, sig, mask, idx.astype(np.int64),
-                                                float(self.inlier_z), int(self.n_hyp_iter),
-                                                mode)
-        else:
-            best_x, best_score = hypotheses_numpy(a, rho, sig, mask, idx, self.inlier_z,
-                                                  self.n_hyp_iter, mode)
+        best_x, best_score = _hypotheses_nb(a, rho, sig, mask, idx.astype(np.int64),
+                                            float(self.inlier_z), int(self.n_hyp_iter), mode,
+                                            LINE_SEARCH, NO_PRIOR)
         ok &= np.isfinite(best_score)
         pos = best_x
         inl = mask & ok[:, None]

@@ -595,7 +595,7 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
 # Gauss-Newton / Levenberg-Marquardt: the one weighted core (estimator, detectors, real data)
 # ------------------------------------------------------------------------------------------
 class Damping(NamedTuple):
-    """How :func:`_solve` damps and accepts its steps (a record of compile-time-typed fields).
+    """How :func:`gn_core` damps and accepts its steps (a record of compile-time-typed fields).
 
     ``line_search`` False: Levenberg–Marquardt, δ = −(M + μ I)⁻¹ g with μ = λ·damp_scale,
     λ ← λ/``lambda_down`` after a step that lowers F, λ ← λ·``lambda_up`` after one that does
@@ -708,7 +708,7 @@ def _damp_up(lam, lambda_up):
 
 
 @njit(cache=True)
-def _solve(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping, prior):
+def gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping, prior):
     """The weighted Gauss–Newton / Levenberg–Marquardt core: iterations from (px, py, pz).
 
     Minimises F(p) = Σ w_n (‖p − p°_n‖ − d°_n)² (+ the :class:`Prior`) over the links of
@@ -793,7 +793,7 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior
               status, iters, cost):
     """Damped Gauss–Newton / Newton on F(p) = Σ w_n (‖p − p°_n‖ − d°_n)², w_n = 1/σ_n².
 
-    The estimator :func:`~trustloc.estimators.gn`: the core :func:`_solve` in LM mode with
+    The estimator :func:`~trustloc.estimators.gn`: the core :func:`gn_core` in LM mode with
     μ = λ Σw/3 (= λ tr(H)/3, rotation invariant damping) and M the exact Hessian of F/2
     (``damping.second_order``) or the Gauss–Newton matrix H = Σ w u uᵀ. Stops (OK) after
     taking a step ‖δ‖ ≤ tol·L, L the RMS anchor distance from the centroid. Start: ``x0``
@@ -830,10 +830,10 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior
             pz = cz + rz
             if not _finite3(px, py, pz):
                 px, py, pz = cx, cy, cz
-        px, py, pz, f, st, k = _solve(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
+        px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
                                       damping, prior)
         if st != OK and not has_x0:
-            qx, qy, qz, f2, st2, k2 = _solve(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
+            qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
                                              damp, damping, prior)
             k += k2
             if f2 < f or not math.isfinite(f):
@@ -847,7 +847,7 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior
 
 @njit(cache=True, nogil=True)
 def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters):
-    """The core :func:`_solve` from ``x`` (B, 3), updated in place: the weighted fit of
+    """The core :func:`gn_core` from ``x`` (B, 3), updated in place: the weighted fit of
     :func:`trustloc.estimators.fit.gauss_newton_fit` (no geometry test, no restart; a row
     whose start is not finite keeps it, with NaN cost and status NON_FINITE)."""
     for i in range(d.shape[0]):
@@ -860,7 +860,7 @@ def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters
                 ws += w[i, n]
         if prior.active:
             ws += prior.prec[i, 0] + prior.prec[i, 1] + prior.prec[i, 2]
-        px, py, pz, f, st, k = _solve(a, d, m, w, True, i, x[i, 0], x[i, 1], x[i, 2],
+        px, py, pz, f, st, k = gn_core(a, d, m, w, True, i, x[i, 0], x[i, 1], x[i, 2],
                                       max_iter, thr, ws / 3.0, damping, prior)
         x[i, 0], x[i, 1], x[i, 2] = px, py, pz
         cost[i], status[i], iters[i] = f, st, k

@@ -17,7 +17,7 @@ equation lives in one place:
   solver :func:`trustloc.real.solvers.gn_height`.
 
 Both run the one compiled Gauss–Newton / Levenberg–Marquardt core,
-:func:`trustloc.estimators._kernels._solve`, which the static estimator
+:func:`trustloc.estimators._kernels.gn_core`, which the static estimator
 :func:`~trustloc.estimators.gn` (LM, exact Hessian, status codes, LS start with a centroid
 restart) runs too. Its plain-NumPy oracle lives with the tests (``tests/_oracles.py``).
 """
@@ -41,9 +41,9 @@ DIST_EPS_M = 1e-9
 DAMPINGS = ("line_search", "lm")
 #: Levenberg–Marquardt damping of :func:`gauss_newton_fit` (``damping="lm"``): the defaults
 #: of :class:`~trustloc.estimators.GNParams` (exact Hessian, λ0 = 1e-3, λ x/÷ 10)
-_LM = Damping(True, 1e-3, 10.0, 10.0, False)
+LM_DAMPING = Damping(True, 1e-3, 10.0, 10.0, False)
 #: the backtracking line search (``damping="line_search"``: Gauss–Newton matrix)
-_LINE_SEARCH = Damping(False, 0.0, 1.0, 1.0, True)
+LINE_SEARCH = Damping(False, 0.0, 1.0, 1.0, True)
 
 
 def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOMETRY_RTOL,
@@ -147,7 +147,7 @@ def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
 
     Minimises ``Σ_n w_n (‖p − a_n‖ − ρ_n)² + Σ_k (p_k − m_k)² / s_k²`` (the second sum only
     with a prior) independently for every leading index, from ``x0_m``, with the package's
-    one Gauss–Newton core (:func:`trustloc.estimators._kernels._solve`). Each row stops once
+    one Gauss–Newton core (:func:`trustloc.estimators._kernels.gn_core`). Each row stops once
     its step is at most ``tol_m`` (so batched and per-row calls agree) or after ``n_iter``
     iterations.
 
@@ -200,7 +200,7 @@ def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
     P = x.shape[0]
     cost, status, iters = np.empty(P), np.empty(P, np.int8), np.empty(P, np.int64)
     fit_kernel(a, rho, m, w, x, int(n_iter), float(tol_m),
-               _LM if damping == "lm" else _LINE_SEARCH, prior, cost, status, iters)
+               LM_DAMPING if damping == "lm" else LINE_SEARCH, prior, cost, status, iters)
     pos, cost = x.reshape(shape + (3,)), cost.reshape(shape)
     if info:
         return pos, cost, iters.reshape(shape), status.reshape(shape)
