@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from trustloc import bench
-from trustloc.bench import _fused as F
+from trustloc.bench._common import BenchConfig, yardsticks, yardsticks_path
 from trustloc.cli import main as cli_main
 from trustloc.errors import ConfigError
+
+F = yardsticks()   # benchmarks/yardsticks.py of this checkout
 
 ROW_KEYS = {"figure", "value", "unit", "baseline", "baseline_value", "ratio", "target",
             "meets_target"}
@@ -255,3 +257,28 @@ def test_magd_step_fused_matches_reference_and_leaves_no_trace_in_reference_inpu
     # the step moves the estimates towards the truth
     assert np.mean(np.linalg.norm(out[0] - truth, axis=1)) < np.mean(
         np.linalg.norm(state["pos"] - truth, axis=1))
+
+
+def test_yardsticks_live_with_the_benchmarks_and_import_nothing_of_the_library():
+    path = yardsticks_path()
+    assert path.parts[-2:] == ("benchmarks", "yardsticks.py")
+    src = path.read_text()
+    assert "trustloc" not in "".join(line for line in src.splitlines()
+                                     if line.startswith(("import", "from")))
+    assert "from ." not in src
+
+
+def test_without_the_yardsticks_their_benchmarks_are_reported_unavailable(monkeypatch,
+                                                                          tmp_path):
+    """An installed package without a checkout: the yardstick rows are absent, the bench
+    says why and goes on with the others."""
+    import sys
+
+    monkeypatch.setenv("TRUSTLOC_BENCHMARKS", str(tmp_path))
+    monkeypatch.delitem(sys.modules, "trustloc_yardsticks", raising=False)
+    cfg = BenchConfig.quick()
+    rep = bench.run(only=["gn", "reproduce"], config=cfg)
+    gn = rep["benchmarks"]["gn"]
+    assert gn["available"] is False and "yardsticks" in gn["reason"]
+    assert str(tmp_path) in gn["reason"]
+    assert "time_reproduce.sh" in rep["benchmarks"]["reproduce"]["reason"]   # still ran

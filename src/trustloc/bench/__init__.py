@@ -5,7 +5,7 @@ Benchmarks (names for ``--only``)
 ``gn``
     Static batched maximum-likelihood solve, 20,000 trials x 20 anchors:
     ``estimate(method="gn")`` time per trial against the hand-fused numba Gauss–Newton
-    kernel of :mod:`trustloc.bench._fused` (target: at most 1.5x the fused time), once on
+    kernel of ``benchmarks/yardsticks.py`` (target: at most 1.5x the fused time), once on
     one thread against the serial kernel and once on every core (``threads=``) against the
     kernel's numba ``prange`` twin, and against ``scipy.optimize.least_squares`` looped
     over a subset of trials in one process (target: at least 300x faster per trial), at

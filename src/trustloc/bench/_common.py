@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
 import statistics
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -156,3 +160,42 @@ def _mse(pos, truth) -> float:
     return float(np.mean(np.sum((pos - truth) ** 2, axis=-1)))
 
 
+
+
+#: the environment variable naming the folder that holds ``yardsticks.py``
+YARDSTICKS_ENV = "TRUSTLOC_BENCHMARKS"
+
+
+def yardsticks_path() -> Path:
+    """Where the fused yardsticks are looked for: ``$TRUSTLOC_BENCHMARKS/yardsticks.py``,
+    else ``benchmarks/yardsticks.py`` of the checkout this package runs from (src layout)."""
+    folder = os.environ.get(YARDSTICKS_ENV)
+    if folder:
+        return Path(folder) / "yardsticks.py"
+    return Path(__file__).resolve().parents[3] / "benchmarks" / "yardsticks.py"
+
+
+def yardsticks():
+    """The hand-fused yardstick kernels (``benchmarks/yardsticks.py``), loaded once.
+
+    They are not part of the library (they import nothing from it and live with the
+    benchmarks); an installed package without a checkout has none, and the benchmarks that
+    need them report themselves unavailable (the ImportError raised here).
+    """
+    mod = sys.modules.get("trustloc_yardsticks")
+    if mod is not None:
+        return mod
+    path = yardsticks_path()
+    if not path.is_file():
+        raise ImportError(f"the fused yardsticks are not installed with the package: "
+                          f"{path} not found (run from a checkout, or set {YARDSTICKS_ENV} "
+                          f"to the folder holding yardsticks.py)")
+    spec = importlib.util.spec_from_file_location("trustloc_yardsticks", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["trustloc_yardsticks"] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules["trustloc_yardsticks"]
+        raise
+    return mod

@@ -10,8 +10,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from ..estimators import estimate
-from . import _fused
-from ._common import BenchConfig, _mse, _problems, _row, _time_pair
+from ._common import BenchConfig, _mse, _problems, _row, _time_pair, yardsticks
 
 
 # ------------------------------------------------------------------------------------------
@@ -105,6 +104,7 @@ def bench_gn(cfg: BenchConfig) -> dict:
     """(a) ``estimate(method="gn")`` vs the fused GN kernel and vs looped scipy."""
     title = (f"Static batched ML solve, {cfg.n_trials} trials x {cfg.n_anchors} anchors: "
              f"estimate(method='gn')")
+    _fused = yardsticks()   # ImportError (reported as unavailable) outside a checkout
 
     rng = np.random.default_rng(cfg.seed)
     truth, a, d, sig = _problems(cfg, cfg.n_trials, rng)
@@ -235,6 +235,7 @@ def bench_estimators(cfg: BenchConfig) -> dict:
     """(b) ls, wls, l1, gd and one MAGD step (K = 30) vs fused kernels, one thread each."""
     title = (f"Estimators vs fused kernels doing the same arithmetic, {cfg.n_trials} trials x "
              f"{cfg.n_anchors} anchors")
+    _fused = yardsticks()   # ImportError (reported as unavailable) outside a checkout
 
     rng = np.random.default_rng(cfg.seed + 1)
     truth, a, d, sig = _problems(cfg, cfg.n_trials, rng)
@@ -311,6 +312,7 @@ def _params(method: str) -> dict:
 
 
 def _bench_magd(cfg, a, d, sig, truth, rng, timings):
+    _fused = yardsticks()
     try:
         from ..estimators.magd import MAGDParams, magd_init, magd_step
         from ..types import Links

@@ -404,7 +404,7 @@ def _admm_link(bv, wv, yv, n, au, thr, au2, w2, pr2, dw2):
     w_n ← S_{1/ρ}((A u)_n − b_n + y_n) (soft threshold at ``thr`` = 1/ρ), Δw_n, the primal
     residual r_n = (A u)_n − w_n − b_n and y_n ← y_n + r_n. Returns the new w_n, Δw_n, y_n and
     the sums ‖A u‖², ‖w‖², ‖r‖², ‖Δw‖² with link ``n`` added. (Also inlined by the ADMM
-    yardstick of :mod:`trustloc.bench._fused`.)
+    yardstick of ``benchmarks/yardsticks.py``.)
     """
     v = au - bv[n] + yv[n]
     wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)

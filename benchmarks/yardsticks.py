@@ -1,5 +1,10 @@
 """Hand-fused reference kernels: the "machine limit" yardsticks of ``trustloc bench``.
 
+They live with the benchmarks, not in the library, and import nothing from it: ``trustloc
+bench`` loads this file from the checkout's ``benchmarks/`` folder (or the folder named by
+``TRUSTLOC_BENCHMARKS``; see :func:`trustloc.bench._common.yardsticks`) and reports the
+yardstick rows as unavailable where it is absent (an installed package without a checkout).
+
 Each kernel does the arithmetic of one estimator in a single compiled loop over trials and
 anchors, with nothing else: no input checks, no masks (every one of the ``N`` anchor slots
 is used), no status codes, no geometry test, no cost evaluation that the algorithm does not
@@ -17,11 +22,10 @@ Every kernel has a plain-NumPy reference (``*_numpy``, vectorised over trials, l
 iterations only) written independently of the loop structure; ``tests/test_bench.py`` checks
 each kernel against it.
 
-The kernels inline the library's smallest arithmetic helpers (from
-:mod:`trustloc.estimators._kernels`: the anchor offset, the centred anchor, the right-hand side
-b'_n, the outer-product update, the link weight, ADMM's (A u)_n and its w-/y-update of a link)
-where the arithmetic is the same: the yardstick measures what the library's generality costs,
-not a second implementation of the same few flops. The NumPy references stay independent.
+The few arithmetic helpers below (the anchor offset, the centred anchor, the right-hand side
+b'_n, the outer-product update, the link weight, ADMM's (A u)_n and its w-/y-update of a
+link) are written as the library writes them, flop for flop, so that a ratio measures what
+the library's generality costs and not a different order of the same few operations.
 """
 
 from __future__ import annotations
@@ -31,7 +35,63 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..estimators._kernels import _add_outer, _admm_link, _centred, _fit, _offset, _rhs, _weight
+
+# ------------------------------------------------------------------------------------------
+# the smallest arithmetic pieces (the library's flops, written here independently)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _weight(w, has_w, i, n):
+    """w_n of link ``n`` of trial ``i``: 1 without weights (``w`` then not read)."""
+    return w[i, n] if has_w else 1.0
+
+
+@njit(cache=True, inline="always")
+def _centred(a, i, n, cx, cy, cz):
+    """q_n = p°_n − c."""
+    return a[i, n, 0] - cx, a[i, n, 1] - cy, a[i, n, 2] - cz
+
+
+@njit(cache=True, inline="always")
+def _rhs(d, i, n, qx, qy, qz):
+    """b'_n = d°_n² − ‖q_n‖²."""
+    return d[i, n] * d[i, n] - (qx * qx + qy * qy + qz * qz)
+
+
+@njit(cache=True, inline="always")
+def _offset(a, i, n, px, py, pz):
+    """p − p°_n and its length."""
+    dx = px - a[i, n, 0]
+    dy = py - a[i, n, 1]
+    dz = pz - a[i, n, 2]
+    return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def _add_outer(s, wn, x, y, z):
+    """s + w v vᵀ for the upper triangle s = (xx, xy, xz, yy, yz, zz)."""
+    wx = wn * x
+    wy = wn * y
+    return (s[0] + wx * x, s[1] + wx * y, s[2] + wx * z, s[3] + wy * y, s[4] + wy * z,
+            s[5] + wn * z * z)
+
+
+@njit(cache=True, inline="always")
+def _fit(qx, qy, qz, rx, ry, rz, t):
+    """(A u)_n = −2 q_n·r + t in the centred frame."""
+    return -2.0 * (qx * rx + qy * ry + qz * rz) + t
+
+
+@njit(cache=True, inline="always")
+def _admm_link(bv, wv, yv, n, au, thr, au2, w2, pr2, dw2):
+    """ADMM's w- and y-updates of link ``n`` given (A u)_n, in place, and the residual sums."""
+    v = au - bv[n] + yv[n]
+    wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
+    dw = wn - wv[n]
+    wv[n] = wn
+    pres = au - wn - bv[n]
+    yn = yv[n] + pres
+    yv[n] = yn
+    return (wn, dw, yn, au2 + au * au, w2 + wn * wn, pr2 + pres * pres, dw2 + dw * dw)
 
 
 # ------------------------------------------------------------------------------------------
