@@ -6,7 +6,7 @@ Times, on the ``trustloc bench`` static problem (20,000 trials x 20 anchors, ``-
 
 * ``library``: ``estimate(method="gn", sigma_m=...)``; ``library kernel``: the part spent
   inside ``trustloc.estimators._kernels.gn_kernel`` (timer wrapped around it);
-* ``fused GN k``: :func:`trustloc.bench._fused.gn_fused` with k fixed iterations;
+* ``fused GN k``: ``yardsticks.gn_fused`` (this folder) with k fixed iterations;
 * ``fused Newton+mask k``: the same loop with the exact Hessian of the weighted range
   residuals (the library's ``second_order=True``) and the per-link mask test, i.e. the
   library's per-pass arithmetic without its extra passes and damping bookkeeping.
@@ -22,9 +22,11 @@ import math
 import statistics
 
 import numpy as np
+import yardsticks as _fused  # benchmarks/yardsticks.py, beside this script
 from numba import njit
 
-from trustloc.bench import BenchConfig, _fused, _problems, _time_inside, _time_pair
+from trustloc.bench._common import BenchConfig, _problems, _time_pair
+from trustloc.bench.static import _time_inside
 
 
 @njit(cache=True)
@@ -32,7 +34,7 @@ def newton_mask_fused(a, d, w, m, n_iter, pos):
     """Fused exact-Hessian Newton with the mask test, from the LS start (no damping)."""
     B, N = d.shape
     for i in range(B):
-        _, _, _, px, py, pz, _ = _fused._ls_start1(a, d, i)
+        _, _, _, px, py, pz, _ = _fused._ls_start(a, d, d, False, i)
         for _k in range(n_iter):
             h00 = h01 = h02 = h11 = h12 = h22 = 0.0
             g0 = g1 = g2 = 0.0

@@ -9,9 +9,15 @@ written in each kernel's own loop body (see :func:`_fail` for why).
 Every kernel loops over trials inside the compiled code (``parallel=False``), makes one pass
 over the anchors per iteration, allocates nothing per trial (per call: two scratch vectors
 of length ``N`` for ADMM, one (32, 16) block for LS) and solves its fixed 3x3 systems by a
-hand-written Cholesky factorisation. Plain-NumPy references of each kernel live in
-:mod:`trustloc.estimators._reference` and are checked against these in
-``tests/test_estimators_kernels.py``.
+hand-written Cholesky factorisation. Plain-NumPy oracles of each kernel live with the tests
+(``tests/_oracles.py``) and are checked against these in ``tests/test_estimators_kernels.py``.
+
+Weighted Gauss–Newton / Levenberg–Marquardt has one home, :func:`gn_core` (damping rule and
+step acceptance in a :class:`Damping` record, an optional Gaussian :class:`Prior` on the
+position: a known height, a previous fix): the estimator :func:`gn_kernel`, the detectors'
+and real-data fits (:func:`fit_kernel`, through
+:func:`trustloc.estimators.fit.gauss_newton_fit`) and the RANSAC hypotheses of
+:mod:`trustloc.detectors.robust` all run it.
 
 All cores: the kernels are compiled with ``nogil=True`` and treat trials independently, so
 :func:`trustloc._threads.run_sliced` runs one kernel per thread on contiguous slices of a
@@ -626,6 +632,9 @@ class Prior(NamedTuple):
     active: bool
 
 
+#: floor on the anchor distance in the line-search rule's Jacobian (m)
+DIST_EPS_M = 1e-9
+
 #: the prior of a problem that has none (arrays never read)
 NO_PRIOR = Prior(np.zeros((1, 3)), np.zeros((1, 3)), False)
 
@@ -637,6 +646,17 @@ def _prior_term(prior, i, k, p):
     if q > 0.0:
         return q * (p - prior.mean[i, k]), q
     return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _prior_cost(prior, i, px, py, pz):
+    """Σ_k prec_k (p_k − mean_k)² of trial ``i``."""
+    f = 0.0
+    for k, p in ((0, px), (1, py), (2, pz)):
+        e, q = _prior_term(prior, i, k, p)
+        if q > 0.0:
+            f += e * (p - prior.mean[i, k])
+    return f
 
 
 @njit(cache=True, inline="always")
@@ -671,14 +691,10 @@ def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order, prior):
             H = _add_outer(H, wn - k, ux, uy, uz)
     if not prior.active:
         return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
-    e0, q0 = _prior_term(prior, i, 0, px)
-    e1, q1 = _prior_term(prior, i, 1, py)
-    e2, q2 = _prior_term(prior, i, 2, pz)
-    f += e0 * (px - prior.mean[i, 0]) if q0 > 0.0 else 0.0
-    f += e1 * (py - prior.mean[i, 1]) if q1 > 0.0 else 0.0
-    f += e2 * (pz - prior.mean[i, 2]) if q2 > 0.0 else 0.0
-    return (f, H[0] + c + q0, H[1], H[2], H[3] + c + q1, H[4], H[5] + c + q2,
-            g0 + e0, g1 + e1, g2 + e2)
+    f += _prior_cost(prior, i, px, py, pz)
+    h00, h11, h22, g0, g1, g2 = _prior_system(prior, i, px, py, pz, H[0] + c, H[3] + c,
+                                              H[5] + c, g0, g1, g2)
+    return f, h00, H[1], H[2], h11, H[4], h22, g0, g1, g2
 
 
 @njit(cache=True, inline="always")
@@ -692,12 +708,7 @@ def _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior):
             res = _offset(a, i, n, px, py, pz)[3] - d[i, n]
             f += wn * res * res
     if prior.active:
-        e0, q0 = _prior_term(prior, i, 0, px)
-        e1, q1 = _prior_term(prior, i, 1, py)
-        e2, q2 = _prior_term(prior, i, 2, pz)
-        f += e0 * (px - prior.mean[i, 0]) if q0 > 0.0 else 0.0
-        f += e1 * (py - prior.mean[i, 1]) if q1 > 0.0 else 0.0
-        f += e2 * (pz - prior.mean[i, 2]) if q2 > 0.0 else 0.0
+        f += _prior_cost(prior, i, px, py, pz)
     return f
 
 
@@ -707,21 +718,122 @@ def _damp_up(lam, lambda_up):
     return lam * lambda_up if lam > 0.0 else 1e-12
 
 
+@njit(cache=True, inline="always")
+def _prior_system(prior, i, px, py, pz, h00, h11, h22, g0, g1, g2):
+    """The :class:`Prior`'s precision added to the diagonal of M, its gradient to g."""
+    e0, q0 = _prior_term(prior, i, 0, px)
+    e1, q1 = _prior_term(prior, i, 1, py)
+    e2, q2 = _prior_term(prior, i, 2, pz)
+    return h00 + q0, h11 + q1, h22 + q2, g0 + e0, g1 + e1, g2 + e2
+
+
+@njit(cache=True, inline="always")
+def _gn_system(a, d, m, w, has_w, i, px, py, pz, prior):
+    """The line-search rule's linearisation: H = Σ w j jᵀ and g = Σ w r j (+ prior), with
+    the distance floored at :data:`DIST_EPS_M` (ρ = max(‖p − p°_n‖, floor), r = ρ − d°_n,
+    j = (p − p°_n)/ρ): the arithmetic of the detectors' fit, kept operation for operation."""
+    N = d.shape[1]
+    H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g0 = g1 = g2 = 0.0
+    for n in range(N):
+        if m[i, n]:
+            wn = _weight(w, has_w, i, n)
+            dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
+            dist = max(rr, DIST_EPS_M)
+            r = dist - d[i, n]
+            jx = dx / dist
+            jy = dy / dist
+            jz = dz / dist
+            H = _add_outer(H, wn, jx, jy, jz)
+            g0 += wn * jx * r
+            g1 += wn * jy * r
+            g2 += wn * jz * r
+    if not prior.active:
+        return H[0], H[1], H[2], H[3], H[4], H[5], g0, g1, g2
+    h00, h11, h22, g0, g1, g2 = _prior_system(prior, i, px, py, pz, H[0], H[3], H[5],
+                                              g0, g1, g2)
+    return h00, H[1], H[2], h11, H[4], h22, g0, g1, g2
+
+
+@njit(cache=True, inline="always")
+def _adjugate_step(m00, m01, m02, m11, m12, m22, g0, g1, g2):
+    """s = −(M + δI)⁻¹ g of the symmetric 3x3 M (upper triangle), δ = 1e-9 tr M + 1e-12,
+    solved by the adjugate (the line-search rule's solve)."""
+    damp = 1e-9 * (m00 + m11 + m22) + 1e-12
+    m00 += damp
+    m11 += damp
+    m22 += damp
+    A = m11 * m22 - m12 * m12
+    Bc = -(m01 * m22 - m12 * m02)
+    C = m01 * m12 - m11 * m02
+    E = m00 * m22 - m02 * m02
+    F = -(m00 * m12 - m01 * m02)
+    I_ = m00 * m11 - m01 * m01
+    det = m00 * A + m01 * Bc + m02 * C
+    return (-(A * g0 + Bc * g1 + C * g2) / det, -(Bc * g0 + E * g1 + F * g2) / det,
+            -(C * g0 + F * g1 + I_ * g2) / det)
+
+
+@njit(cache=True, inline="always")
+def _line_search(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, prior):
+    """Gauss–Newton with a backtracking line search (``Damping.line_search``).
+
+    Each iteration: s = −(H + δI)⁻¹ g (:func:`_gn_system`, :func:`_adjugate_step`), then the
+    first of p + s, p + s/2, …, p + s/16 whose F does not exceed the current F; none: stop
+    (OK). Stops (OK) after a step of length ≤ ``thr``.
+    """
+    f = _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior)
+    st = MAX_ITER
+    k = 0
+    while k < max_iter:
+        k += 1
+        h00, h01, h02, h11, h12, h22, g0, g1, g2 = _gn_system(a, d, m, w, has_w, i, px, py,
+                                                              pz, prior)
+        s0, s1, s2 = _adjugate_step(h00, h01, h02, h11, h12, h22, g0, g1, g2)
+        acc = False
+        qx, qy, qz = px, py, pz
+        t = 1.0
+        for _ in range(5):   # fractions 1, 1/2, 1/4, 1/8, 1/16
+            qx = px + t * s0
+            qy = py + t * s1
+            qz = pz + t * s2
+            fc = _l2_cost(a, d, m, w, has_w, i, qx, qy, qz, prior)
+            if fc <= f:
+                acc = True
+                f = fc
+                break
+            t *= 0.5
+        if not acc:
+            st = OK
+            break
+        step = math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+        px, py, pz = qx, qy, qz
+        if not step > thr:
+            st = OK
+            break
+    return px, py, pz, f, st, k
+
+
 @njit(cache=True)
 def gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping, prior):
     """The weighted Gauss–Newton / Levenberg–Marquardt core: iterations from (px, py, pz).
 
     Minimises F(p) = Σ w_n (‖p − p°_n‖ − d°_n)² (+ the :class:`Prior`) over the links of
-    trial ``i`` where ``m`` is True, damped and accepted as ``damping`` (a :class:`Damping`)
-    says; at most ``max_iter`` iterations. Stops (OK) after taking a step of length
-    ≤ ``thr`` (in LM mode without the cost test: at that scale the change of F is at
-    rounding level, so comparing costs would decide by rounding noise) or, in line-search
-    mode, when no step fraction lowers F. Returns p, F, status (OK / MAX_ITER) and the
-    iterations. In LM mode ``damp_scale`` = tr(Σ w u uᵀ)/3 = Σ w/3 makes the damping
-    rotation invariant; a matrix that is not positive definite (possible for the exact
-    Hessian far from the optimum) is handled like a rejected step (λ ← λ·λ_up) until the
-    damping makes it so.
+    trial ``i`` where ``m`` is True, with the step rule of ``damping`` (a :class:`Damping`);
+    at most ``max_iter`` iterations. Returns p, F, status (OK / MAX_ITER) and the
+    iterations.
+
+    * Levenberg–Marquardt (``line_search`` False): δ = −(M + μ I)⁻¹ g by Cholesky,
+      μ = λ·``damp_scale`` (tr(Σ w u uᵀ)/3 = Σ w/3 makes it rotation invariant), M the exact
+      Hessian of F/2 (``second_order``) or Σ w u uᵀ (:func:`_l2_system`). Stops (OK) after
+      taking a step ≤ ``thr``, without the cost test (at that scale the change of F is at
+      rounding level, so comparing costs would decide by rounding noise). A matrix that is
+      not positive definite (possible for the exact Hessian far from the optimum) is handled
+      like a rejected step (λ ← λ·λ_up) until the damping makes it so.
+    * Line search (``line_search`` True): :func:`_line_search` (``damp_scale`` unused).
     """
+    if damping.line_search:
+        return _line_search(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, prior)
     so = damping.second_order
     f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = _l2_system(a, d, m, w, has_w, i,
                                                             px, py, pz, so, prior)
@@ -730,45 +842,15 @@ def gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping
     k = 0
     while k < max_iter:
         k += 1
-        if damping.line_search:
-            mu = 1e-9 * (h00 + h11 + h22) + 1e-12
-        else:
-            mu = lam * damp_scale
+        mu = lam * damp_scale
         okc, l00, l10, l11, l20, l21, l22 = _chol3(h00 + mu, h01, h02, h11 + mu, h12,
                                                    h22 + mu)
         if not okc:
-            if damping.line_search:
-                st = OK
-                break
             lam = _damp_up(lam, damping.lambda_up)
             if lam > 1e30:
                 break
             continue
         s0, s1, s2 = _chol3_solve(l00, l10, l11, l20, l21, l22, g0, g1, g2)
-        if damping.line_search:
-            t = 1.0
-            acc = False
-            qx = qy = qz = fc = 0.0
-            for _ in range(5):   # fractions 1, 1/2, 1/4, 1/8, 1/16
-                qx = px - t * s0
-                qy = py - t * s1
-                qz = pz - t * s2
-                fc = _l2_cost(a, d, m, w, has_w, i, qx, qy, qz, prior)
-                if fc <= f:
-                    acc = True
-                    break
-                t *= 0.5
-            if not acc:
-                st = OK
-                break
-            step = math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
-            px, py, pz, f = qx, qy, qz, fc
-            if not step > thr:
-                st = OK
-                break
-            f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = _l2_system(a, d, m, w, has_w, i,
-                                                                    px, py, pz, so, prior)
-            continue
         step = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         qx = px - s0
         qy = py - s1

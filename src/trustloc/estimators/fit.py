@@ -30,13 +30,11 @@ from .._validate import as_float_array, check_choice, check_positive
 from ..errors import bad_param
 from ..types import Status
 from ._common import GEOMETRY_RTOL, deprecated_backend, prepare
-from ._kernels import NO_PRIOR, Damping, Prior, fit_kernel
+from ._kernels import DIST_EPS_M, NO_PRIOR, Damping, Prior, fit_kernel
 from .ls import _run_linear
 
 __all__ = ["DIST_EPS_M", "DAMPINGS", "gauss_newton_fit", "ls_start"]
 
-#: numerical floor for distances in Jacobians (m)
-DIST_EPS_M = 1e-9
 #: the step rules of :func:`gauss_newton_fit`
 DAMPINGS = ("line_search", "lm")
 #: Levenberg–Marquardt damping of :func:`gauss_newton_fit` (``damping="lm"``): the defaults
@@ -88,7 +86,7 @@ def ls_start(anchor_pos_m, range_m, weight=None, *, geometry_rtol: float = GEOME
     n = prob.mask.shape[-1]
     wk = None if w is None else np.ascontiguousarray(
         np.broadcast_to(np.where(mask, w, 0.0), (batch or (1,)) + (n,)).reshape(-1, n))
-    est = _run_linear("ls_start", prob, wk, geometry_rtol, "ls", "numba")
+    est = _run_linear("ls_start", prob, wk, geometry_rtol, "ls")
     ok = est.status == Status.OK
     pos = np.where(ok[..., None], est.position_m, np.nan)
     if not batch:
@@ -174,8 +172,9 @@ def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
         prior makes the problem well posed.
     damping : {"line_search", "lm"}
         ``"line_search"`` (default): Gauss–Newton steps with a tiny fixed damping
-        ``1e-9 tr(H) + 1e-12`` and backtracking over the step fractions 1, ½ … 1/16 (a row
-        stops when none lowers the cost). ``"lm"``: Levenberg–Marquardt with the exact
+        ``1e-9 tr(H) + 1e-12`` (distances floored at :data:`DIST_EPS_M` in the Jacobian)
+        and backtracking over the step fractions 1, ½ … 1/16 (a row stops when none lowers
+        the cost). ``"lm"``: Levenberg–Marquardt with the exact
         Hessian and the adaptive damping of :class:`~trustloc.estimators.GNParams`.
     info : bool
         Also return the iterations and the status of every row.
