@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from .. import plugins
 from ..config import Config
-from ._common import BACKENDS as BACKENDS
 from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 
 
@@ -34,17 +33,17 @@ class LSParams(Config):
     geometry_rtol: float = geometry_rtol_param()
 
 
-def _run_linear(func, prob, weights, rtol, method, backend, threads=None):
+def _run_linear(func, prob, weights, rtol, method, threads=None):
     """The closed-form (weighted) LS of ``prob``; ``weights`` None for plain LS."""
     w, has_w = optional(weights, 1)
-    return solve(func, method, "ls", prob, (w, has_w, rtol), rtol, backend, threads)
+    return solve(func, method, "ls", prob, (w, has_w, rtol), rtol, threads)
 
 
 @fill_doc
 @plugins.builtin("estimator", "ls", params=LSParams, takes_x0=False, takes_sigma=False,
                  iterative=False)
 def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
-       backend: str = "numba", threads: int | None = None):
+       backend: str | None = None, threads: int | None = None):
     """Least-squares position from anchor positions and ranges (Sec. V-A).
 
     Parameters
@@ -76,4 +75,4 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
     """
     func = "ls"
     p, prob = setup(func, backend, params, LSParams, anchor_pos_m, range_m, mask=mask)
-    return _run_linear(func, prob, None, p.geometry_rtol, "ls", backend, threads)
+    return _run_linear(func, prob, None, p.geometry_rtol, "ls", threads)
