@@ -21,6 +21,7 @@ Constraints between fields are data as well: ``__relations__ = (("sigma_max", ">
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import types
 import typing
@@ -280,6 +281,65 @@ def check_value(value, spec: FieldSpec, owner: str, name: str | None = None) -> 
     # other annotations (Any, callables, arrays): not checked here
 
 
+def _declared_params(cls) -> list[tuple[str, Any, dict, Any]]:
+    """``(name, annotation, trustloc metadata, default)`` of every :func:`param` of ``cls``:
+    the inherited dataclass fields first, then its own (in the order a dataclass takes)."""
+    out: dict[str, tuple] = {}
+    for base in reversed(cls.__mro__[1:]):
+        for f in getattr(base, "__dataclass_fields__", {}).values():
+            if "trustloc" in f.metadata:
+                out[f.name] = (f.name, f.type, f.metadata["trustloc"], f)
+    own = cls.__dict__.get("__annotations__", {})
+    for name, ann in own.items():
+        f = cls.__dict__.get(name)
+        if isinstance(f, dataclasses.Field) and "trustloc" in f.metadata:
+            out.pop(name, None)
+            out[name] = (name, ann, f.metadata["trustloc"], f)
+    return list(out.values())
+
+
+def _default_words(f: dataclasses.Field) -> str:
+    if f.default is not MISSING:
+        v = f.default
+        if dataclasses.is_dataclass(v):
+            return f"a {type(v).__name__}"
+        return f"``{v!r}``"
+    if f.default_factory is not MISSING:
+        fac = f.default_factory
+        return f"a {getattr(fac, '__name__', 'new value')}()"
+    return "required"
+
+
+def document_fields(cls) -> None:
+    """Give ``cls`` a numpydoc ``Attributes`` section generated from its :func:`param`
+    declarations (their ``doc``, unit, default and reading flag), unless its docstring has
+    one written by hand. Every field is documented once, where it is declared."""
+    doc = cls.__dict__.get("__doc__")
+    if doc is None:
+        return
+    if "\nAttributes\n" in inspect.cleandoc(doc) or inspect.cleandoc(doc).startswith(
+            "Attributes\n"):
+        return
+    params = _declared_params(cls)
+    if not params:
+        return
+    lines = ["", "Attributes", "----------"]
+    for name, ann, meta, f in params:
+        tp = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
+        lines.append(f"{name} : {tp}")
+        text = meta.get("doc") or ""
+        extra = []
+        if meta.get("unit"):
+            extra.append(f"in {meta['unit']}")
+        extra.append(f"default {_default_words(f)}")
+        if meta.get("reading"):
+            extra.append("a reading of an ambiguous passage of the paper")
+        tail = "; ".join(extra)
+        body = (text.rstrip(".") + ". " if text else "") + tail[:1].upper() + tail[1:] + "."
+        lines.append(f"    {body}")
+    cls.__doc__ = inspect.cleandoc(doc) + "\n" + "\n".join(lines) + "\n"
+
+
 class Config:
     """Base class of trustloc's configuration dataclasses (validated on construction).
 
@@ -290,6 +350,10 @@ class Config:
     """
 
     __relations__: ClassVar[tuple] = ()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        document_fields(cls)
 
     def __post_init__(self):
         cls = type(self)

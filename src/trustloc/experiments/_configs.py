@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 from .. import plugins
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
+from ..config.schema import document_fields
 
 # the detector tables' classes, by name, for the resolution of DetectorsConfig's annotations
 from ..detectors.doc import TWDOCDetector, WDOCDetector  # noqa: F401
@@ -56,6 +57,7 @@ def _detector_tables(cls):
         annotations[name] = ptype.__name__      # as `from __future__ import annotations`
         setattr(cls, name, param(default_factory=ptype, doc=doc))
     cls.__annotations__ = annotations
+    document_fields(cls)
     return cls
 
 
