@@ -25,7 +25,7 @@ import numpy as np
 import yardsticks as _fused  # benchmarks/yardsticks.py, beside this script
 from numba import njit
 
-from trustloc.bench._common import BenchConfig, _problems, _time_pair
+from trustloc.bench._timing import BenchConfig, _problems, _time_pair
 from trustloc.bench.static import _time_inside
 
 

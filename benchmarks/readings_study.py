@@ -260,7 +260,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from trustloc.config import fingerprint
-    from trustloc.experiments.registry import all_experiments, get
+    from trustloc.experiments.catalog import all_experiments, get
 
     exps = [e for e, cls in all_experiments().items() if cls.config_class is not None
             and e not in EXCLUDED]
@@ -335,7 +335,7 @@ STRENGTH_READINGS = (("zero_mean", "per_step"), ("zero_mean", "per_frame"))
 
 def strength_study(store, out, args, save):
     from trustloc.config import fingerprint
-    from trustloc.experiments.registry import get
+    from trustloc.experiments.catalog import get
 
     exp = get("detector-comparison")
     st = store.setdefault("strength", {})

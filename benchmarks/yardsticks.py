@@ -2,7 +2,7 @@
 
 They live with the benchmarks, not in the library, and import nothing from it: ``trustloc
 bench`` loads this file from the checkout's ``benchmarks/`` folder (or the folder named by
-``TRUSTLOC_BENCHMARKS``; see :func:`trustloc.bench._common.yardsticks`) and reports the
+``TRUSTLOC_BENCHMARKS``; see :func:`trustloc.bench._timing.yardsticks`) and reports the
 yardstick rows as unavailable where it is absent (an installed package without a checkout).
 
 Each kernel does the arithmetic of one estimator in a single compiled loop over trials and

@@ -21,7 +21,7 @@ import numpy as np
 
 from trustloc.config import Config, param
 from trustloc.experiments.base import Experiment, Row
-from trustloc.experiments.registry import register
+from trustloc.experiments.catalog import register
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from trustloc import bench
-from trustloc.bench._common import BenchConfig, yardsticks, yardsticks_path
+from trustloc.bench._timing import BenchConfig, yardsticks, yardsticks_path
 from trustloc.cli import main as cli_main
 from trustloc.errors import ConfigError
 

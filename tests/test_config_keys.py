@@ -44,7 +44,7 @@ def _numbers(v: float, spec, integer: bool):
 
 def _registered_names() -> list[str]:
     """Names a free string key may hold: registered detectors, estimators and trackers."""
-    from trustloc.detectors.registry import detector_names
+    from trustloc.detectors.factory import detector_names
     from trustloc.estimators import available_estimators
 
     return list(dict.fromkeys([*detector_names(), *available_estimators(), "magd",

@@ -36,10 +36,10 @@ CLASSES = [
     ("trustloc.detectors.robust", "HuberDetector"),
     ("trustloc.detectors.robust", "RANSACDetector"),
     ("trustloc.attacks", "AttackConfig"),
-    ("trustloc.mobility.swarm", "TargetMotionParams"),
-    ("trustloc.mobility.swarm", "RandomWaypointParams"),
-    ("trustloc.mobility.swarm", "EscortParams"),
-    ("trustloc.mobility.swarm", "StalkingParams"),
+    ("trustloc.mobility.motion", "TargetMotionParams"),
+    ("trustloc.mobility.motion", "RandomWaypointParams"),
+    ("trustloc.mobility.motion", "EscortParams"),
+    ("trustloc.mobility.motion", "StalkingParams"),
     ("trustloc.sim.security", "SecurityScenario"),
     ("trustloc.sim.security", "StalkingScenario"),
     ("trustloc.sim.tracking", "TrackingScenario"),
@@ -107,11 +107,11 @@ BAD = [
     ("trustloc.detectors.robust", "RAIMDetector", "min_links", 4),
     ("trustloc.attacks", "AttackConfig", "rate", 1.5),
     ("trustloc.attacks", "AttackConfig", "frame_steps", 0),
-    ("trustloc.mobility.swarm", "TargetMotionParams", "pitch_max_rad", 1.6),
-    ("trustloc.mobility.swarm", "TargetMotionParams", "box_m", (1.0, 2.0)),
-    ("trustloc.mobility.swarm", "RandomWaypointParams", "speed_min_mps", 0.0),
-    ("trustloc.mobility.swarm", "RandomWaypointParams", "box_m", (300.0, -1.0, 10.0)),
-    ("trustloc.mobility.swarm", "StalkingParams", "speed_max_mps", 0.0),
+    ("trustloc.mobility.motion", "TargetMotionParams", "pitch_max_rad", 1.6),
+    ("trustloc.mobility.motion", "TargetMotionParams", "box_m", (1.0, 2.0)),
+    ("trustloc.mobility.motion", "RandomWaypointParams", "speed_min_mps", 0.0),
+    ("trustloc.mobility.motion", "RandomWaypointParams", "box_m", (300.0, -1.0, 10.0)),
+    ("trustloc.mobility.motion", "StalkingParams", "speed_max_mps", 0.0),
     ("trustloc.sim.security", "SecurityScenario", "n_anchors", 0),
     ("trustloc.sim.security", "SecurityScenario", "map_m", (300.0, 300.0)),
     ("trustloc.sim.security", "StalkingScenario", "cloud_delay_steps", 2),
@@ -164,7 +164,7 @@ def test_nested_table_round_trip_and_key_path():
 
 
 def test_tuple_fields_round_trip_and_lists_become_tuples():
-    from trustloc.mobility.swarm import EscortParams, RandomWaypointParams, TargetMotionParams
+    from trustloc.mobility.motion import EscortParams, RandomWaypointParams, TargetMotionParams
 
     p = RandomWaypointParams(box_m=[100, 50, 10])
     assert p.box_m == (100.0, 50.0, 10.0) and isinstance(p.box_m, tuple)

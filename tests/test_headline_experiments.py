@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trustloc.experiments.registry import get
+from trustloc.experiments.catalog import get
 
 DATA = Path(__file__).parent / "data"
 

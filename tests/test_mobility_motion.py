@@ -1,10 +1,10 @@
-"""Motion functions the simulations share (trustloc.mobility.swarm): flight windows, heading
+"""Motion functions the simulations share (trustloc.mobility.motion): flight windows, heading
 legs, whole-run swarm and stalker roll-outs."""
 
 import numpy as np
 import pytest
 
-from trustloc.mobility.swarm import (
+from trustloc.mobility.motion import (
     RandomWaypointParams,
     StalkingParams,
     flight_windows,

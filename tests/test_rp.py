@@ -5,7 +5,7 @@ import pytest
 
 from trustloc.attacks import falsify_reputations
 from trustloc.detectors.base import DetectionContext
-from trustloc.detectors.registry import make_detector
+from trustloc.detectors.factory import make_detector
 from trustloc.detectors.rp import (
     ReputationCloud,
     RPParams,

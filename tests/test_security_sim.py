@@ -9,7 +9,7 @@ from trustloc.attacks import AttackConfig
 from trustloc.detectors.base import NoDetector
 from trustloc.detectors.tad import TADDetector
 from trustloc.errors import ConfigError
-from trustloc.mobility.swarm import stationary_waypoints
+from trustloc.mobility.motion import stationary_waypoints
 from trustloc.sim.security import (
     SecurityScenario,
     StalkingScenario,

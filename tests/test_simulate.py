@@ -19,7 +19,7 @@ import pytest
 from trustloc import cli
 from trustloc.config import from_dict, to_toml, with_overrides
 from trustloc.experiments import all_experiments, get
-from trustloc.experiments.simulate import SimulationConfig, point_statistics
+from trustloc.experiments.scenario import SimulationConfig, point_statistics
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: (example, --set overrides that keep its smoke run small)

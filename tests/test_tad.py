@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import norm
 
 from trustloc.detectors.base import DetectionContext
-from trustloc.detectors.registry import make_detector
+from trustloc.detectors.factory import make_detector
 from trustloc.detectors.tad import TADDetector, TADParams, reputation_step, residual_cdf
 from trustloc.errors import ConfigError, InputError
 from trustloc.types import Links

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from .commands._common import add_config_options, add_run_options  # noqa: F401
+from .commands._options import add_config_options, add_run_options  # noqa: F401
 
 
 class _Parser(argparse.ArgumentParser):

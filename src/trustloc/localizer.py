@@ -22,7 +22,7 @@ import numpy as np
 
 from ._validate import as_float_array, as_mask
 from .errors import InputError, bad_param
-from .estimators._common import broadcast
+from .estimators._frontend import broadcast
 from .estimators.magd import MAGDState  # (registers the built-in trackers)
 from .plugins import failed_note, registry
 from .types import Estimate, Links

@@ -245,7 +245,7 @@ _REGISTRIES: dict[str, Registry] = {
     "estimator": Registry("estimator", "trustloc.estimators", namespace="tracker"),
     "tracker": Registry("tracker", "trustloc.estimators.magd", namespace="estimator"),
     "attack": Registry("attack", "trustloc.attacks"),
-    "experiment": Registry("experiment", "trustloc.experiments.registry:load_builtins",
+    "experiment": Registry("experiment", "trustloc.experiments.catalog:load_builtins",
                            lazy_home=True),
 }
 

@@ -239,7 +239,7 @@ def check_detector(detector, *, seed: int = 0, batch: int = 3, n_slots: int = 12
     AssertionError
         Naming the detector and the first property that fails.
     """
-    from .detectors.registry import make_detector
+    from .detectors.factory import make_detector
 
     if isinstance(detector, str):
         det = make_detector(detector)

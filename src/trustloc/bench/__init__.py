@@ -50,15 +50,15 @@ import numpy as np
 
 from .._threads import available_cores
 from ..errors import ConfigError
-from ._common import BenchConfig, _unavailable
-from ._common import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
-from ._common import _time_pair as _time_pair  # noqa: F401
+from ._timing import BenchConfig, _unavailable
+from ._timing import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
+from ._timing import _time_pair as _time_pair  # noqa: F401
+from .scale import _slope as _slope  # noqa: F401  (tests)
+from .scale import _swarm_box as _swarm_box  # noqa: F401
+from .scale import bench_swarm, swarm_step
 from .soak import bench_soak
 from .static import _time_inside as _time_inside  # noqa: F401
 from .static import bench_estimators, bench_gn
-from .swarm import _slope as _slope  # noqa: F401  (tests)
-from .swarm import _swarm_box as _swarm_box  # noqa: F401
-from .swarm import bench_swarm, swarm_step
 
 __all__ = ["NAMES", "BENCHES", "BenchConfig", "run", "main", "format_table", "machine_info",
            "bench_gn", "bench_estimators", "bench_swarm", "bench_reproduce", "bench_soak",

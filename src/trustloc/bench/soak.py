@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from ._common import BenchConfig, _row
+from ._timing import BenchConfig, _row
 
 
 def _rss_mb() -> float:
@@ -86,11 +86,11 @@ def soak_run(n_uav: int = 1000, steps: int = 100_000, *, windows: int = 20,
     from ..detectors.tad import TADDetector
     from ..localizer import Localizer
     from ..mobility import _grid
+    from ..mobility.motion import RandomWaypointParams, init_swarm_stationary, step_swarm
     from ..mobility.neighbors import neighbor_lists
-    from ..mobility.swarm import RandomWaypointParams, init_swarm_stationary, step_swarm
     from ..models.position import DEFAULT_POSITION
     from ..models.ranging import measure_range
-    from .swarm import _swarm_box
+    from .scale import _swarm_box
 
     rng = np.random.default_rng(seed)
     box = _swarm_box(n_uav, mean_neighbors)

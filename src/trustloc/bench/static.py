@@ -10,7 +10,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from ..estimators import estimate
-from ._common import BenchConfig, _mse, _problems, _row, _time_pair, yardsticks
+from ._timing import BenchConfig, _mse, _problems, _row, _time_pair, yardsticks
 
 
 # ------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    from ._common import add_output_options
+    from ._options import add_output_options
 
     p = sub.add_parser("calibrate", help="fit the path-loss model to RSSI at known distances",
                        description="OLS fit of P_r(d) = P_r(d0) - 10 n_p log(d/d0) + "

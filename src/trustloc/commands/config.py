@@ -121,7 +121,7 @@ def _cmd_show(args) -> int:
 
 
 def register(sub) -> None:
-    from ._common import add_config_options
+    from ._options import add_config_options
 
     p = sub.add_parser("config", help="show an experiment's effective configuration")
     csub = p.add_subparsers(dest="ccommand", metavar="SUBCOMMAND")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    from ._common import add_output_options
+    from ._options import add_output_options
 
     p = sub.add_parser("evaluate", help="score a track against ground truth",
                        description="Score a track against ground truth (RMSE 3-D/2-D, median, "

@@ -14,7 +14,7 @@ FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
 
 
 def register(sub) -> None:
-    from ._common import add_output_options
+    from ._options import add_output_options
 
     p = sub.add_parser("localize", help="localise a target from a real measurement log",
                        description="Localise a target from recorded ranges (UWB/RSSI) to "

@@ -17,7 +17,7 @@ from ..errors import ConfigError
 
 
 def register(sub) -> None:
-    from ._common import add_out_data_options, add_plot_quiet_options
+    from ._options import add_out_data_options, add_plot_quiet_options
 
     p = sub.add_parser(
         "remoteid", help="decode Remote ID (ASTM F3411 / Open Drone ID) captures; screen claims",

@@ -1,6 +1,6 @@
 """``trustloc simulate --config FILE.toml [--out DIR]``: a user's scenario as data.
 
-The file follows the schema of :class:`trustloc.experiments.simulate.SimulationConfig`
+The file follows the schema of :class:`trustloc.experiments.scenario.SimulationConfig`
 (``trustloc config show simulate`` prints it, every key with its default and meaning),
 including a ``[sweep]`` table. The run goes through :func:`trustloc.runner.run_experiment`
 (the experiment ``simulate``): progress bar, resumable cell store, local workers or Dask.
@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from ._common import add_run_options
+    from ._options import add_run_options
 
     p = sub.add_parser(
         "simulate", help="run a user scenario from a TOML file (with a [sweep] table)",

@@ -7,7 +7,7 @@ any object with its three methods.
 """
 
 from .base import DetectionContext, Detector, NoDetector
-from .registry import available_detectors, detector_names, make_detector
+from .factory import available_detectors, detector_names, make_detector
 
 __all__ = ["DetectionContext", "Detector", "NoDetector", "available_detectors",
            "detector_names", "make_detector"]

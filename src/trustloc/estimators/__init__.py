@@ -36,7 +36,7 @@ from __future__ import annotations
 from ..errors import ConfigError, InputError, bad_param
 from ..plugins import failed_note, registry
 from ..types import Estimate
-from ._common import GEOMETRY_RTOL, anchor_conditioning
+from ._frontend import GEOMETRY_RTOL, anchor_conditioning
 # imported in the paper's order (Sec. V-A), which is the registry's and every list's
 from .ls import LSParams, ls
 from .wls import WLSParams, wls

@@ -29,7 +29,7 @@ import numpy as np
 from .._validate import as_float_array, check_choice, check_positive
 from ..errors import bad_param
 from ..types import Status
-from ._common import GEOMETRY_RTOL, deprecated_backend, prepare
+from ._frontend import GEOMETRY_RTOL, deprecated_backend, prepare
 from ._kernels import DIST_EPS_M, NO_PRIOR, Damping, Prior, fit_kernel
 from .ls import _run_linear
 

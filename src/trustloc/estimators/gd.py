@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import plugins
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
+from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 from .ls import _run_linear
 
 INITS = ("centroid", "ls")

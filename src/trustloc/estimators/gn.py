@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from .. import plugins
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
+from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
 from ._kernels import NO_PRIOR, Damping
 
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from .. import plugins
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, params_class, setup, solve
+from ._frontend import fill_doc, geometry_rtol_param, params_class, setup, solve
 
 #: stopping rules of the ADMM iteration (index = the kernels' stop_code)
 STOPPING_RULES = ("residuals", "slack_change")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from .. import plugins
 from ..config import Config
-from ._common import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
+from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
 
 
 @params_class

@@ -61,7 +61,7 @@ from .._validate import as_float_array, check_positive
 from ..config import Config, param
 from ..errors import InputError, bad_param
 from ..types import Estimate, Links
-from ._common import deprecated_backend
+from ._frontend import deprecated_backend
 from ._kernels import MAX_ITER as _MAX_ITER
 from ._kernels import NON_FINITE as _NON_FINITE
 from ._kernels import OK as _OK

@@ -15,7 +15,7 @@ from __future__ import annotations
 from .. import plugins
 from ..config import Config, param
 from ..errors import bad_param
-from ._common import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
+from ._frontend import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
 from .ls import _run_linear
 
 

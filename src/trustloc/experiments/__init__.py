@@ -1,6 +1,6 @@
 """Experiments reproducing the paper's figures and tables, one module each."""
 
 from .base import Experiment
-from .registry import all_experiments, get, register
+from .catalog import all_experiments, get, register
 
 __all__ = ["Experiment", "all_experiments", "get", "register"]

@@ -11,8 +11,8 @@ from ..config.schema import document_fields
 
 # the detector tables' classes, by name, for the resolution of DetectorsConfig's annotations
 from ..detectors.doc import TWDOCDetector, WDOCDetector  # noqa: F401
+from ..detectors.factory import detector_tables, make_detector
 from ..detectors.recursive import RecursiveDetector  # noqa: F401
-from ..detectors.registry import detector_tables, make_detector
 from ..detectors.robust import HuberDetector, RAIMDetector, RANSACDetector  # noqa: F401
 from ..detectors.rp import RPParams  # noqa: F401
 from ..detectors.tad import TADParams  # noqa: F401
@@ -50,7 +50,7 @@ class EstimatorsConfig(Config):
 
 def _detector_tables(cls):
     """Declare one field per built-in detector with a parameter table
-    (:func:`trustloc.detectors.registry.detector_tables`) on ``cls`` (before
+    (:func:`trustloc.detectors.factory.detector_tables`) on ``cls`` (before
     ``@dataclass``): ``name: Class = param(default_factory=Class, doc=doc)``."""
     annotations = dict(cls.__dict__.get("__annotations__", {}))
     for name, (ptype, doc) in detector_tables().items():

@@ -36,7 +36,7 @@ from ..sim.security import SecurityScenario
 from ._configs import AttackStudyConfig
 from ._plot import save_figure
 from .base import Row, SecurityStudy, run_blocks
-from .registry import register
+from .catalog import register
 
 #: run-time budget readings shared by the attack-analysis experiments
 DEFAULT_DURATION_S = 5.0
@@ -71,7 +71,7 @@ def attack_config(mode: str, a_t: float, *, strategy: str = "random", rate: floa
 
 def detector_factory(name: str):
     """A zero-argument factory building a fresh detector ``name`` (the registry's names)."""
-    from ..detectors.registry import make_detector
+    from ..detectors.factory import make_detector
 
     return lambda: make_detector(name)
 

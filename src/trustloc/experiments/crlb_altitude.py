@@ -24,7 +24,7 @@ from ..models.position import PositionErrorModel
 from ..models.ranging import RangingModel
 from ._plot import save_figure
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 D_MAX_M = 50.0
 R_Z_M = np.arange(3.0, 30.0, 2.0)

@@ -42,7 +42,7 @@ from ..sim.security import SecurityScenario
 from ._plot import finish_axes, save_figure
 from .attack_effectiveness import DEFAULT_DURATION_S, attack_config, malicious_count
 from .base import Row, SecurityStudy, run_blocks
-from .registry import register
+from .catalog import register
 
 MODES = ("jamming", "bias", "manipulation")
 STRATEGIES = ("random", "coordinated")

@@ -22,7 +22,7 @@ from ..models.combined import link_stats, sigma_m_vs_coverage
 from ._configs import LinkModelsConfig
 from ._plot import save_figure
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 COVERAGES_M = np.arange(5.0, 101.0, 5.0)
 N_ANCHORS = np.arange(5, 41)

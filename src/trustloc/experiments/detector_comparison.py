@@ -5,7 +5,7 @@ The ``tab:setup2`` scenario (:mod:`trustloc.sim.security`): 100 anchors in a
 driving the target, MAGD per ``tab:setup1``. Rows: no attack, coordinated / random
 manipulation, coordinated / random bias. Columns: no detection, the recursive approach, TAD,
 WDOC, TWDOC (the paper's) and RAIM, Huber, RANSAC (robust baselines, included when their
-module imports; :func:`trustloc.detectors.registry.available_detectors`).
+module imports; :func:`trustloc.detectors.factory.available_detectors`).
 
 Cells are blocks of runs; inside a cell every (row, column) sees the same world — swarm,
 noise and attack draws (common random numbers) — so the differences are the detectors'.
@@ -30,7 +30,7 @@ from ..sim.security import NOISE_SCENARIOS, PERFORM_AD_ROWS, SecurityScenario
 from ._configs import DetectorsConfig
 from ._plot import save_figure
 from .base import Row, SecurityStudy
-from .registry import register
+from .catalog import register
 
 #: the paper's columns (tab:performAD), then the robust baselines
 PAPER_DETECTORS = ("none", "recursive", "tad", "wdoc", "twdoc")
@@ -41,7 +41,7 @@ LOW_NOISE_DETECTORS = ("none", "recursive", "tad")
 
 def detector_columns() -> list[str]:
     """The paper's columns plus the robust baselines whose module imports."""
-    from ..detectors.registry import available_detectors
+    from ..detectors.factory import available_detectors
 
     avail = set(available_detectors())
     return [d for d in PAPER_DETECTORS + EXTRA_DETECTORS if d in avail]
@@ -86,7 +86,7 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
     """
 
     def cells(self, config) -> list[dict]:
-        from ..detectors.registry import available_detectors, detector_names
+        from ..detectors.factory import available_detectors, detector_names
         from ..errors import ConfigError
         from ..plugins import failed_note
 

@@ -35,7 +35,7 @@ from ..models.combined import (
 from ._configs import LinkModelsConfig
 from ._plot import finish_axes, save_figure
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 D_MAX_M = 50.0
 COVERAGES_M = np.arange(5.0, 101.0, 5.0)

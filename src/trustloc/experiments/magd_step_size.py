@@ -28,7 +28,7 @@ from ..config import Config, param
 from ..estimators.magd import GDTrackerParams, MAGDParams
 from ..sim.tracking import TrackingScenario
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 #: fixed initial step sizes α0 of tab:simuMAGD (m)
 ALPHAS = tuple(round(0.1 * i, 1) for i in range(1, 30))

@@ -46,7 +46,7 @@ from .attack_effectiveness import (
     scenario_for,
 )
 from .base import Row, SecurityStudy
-from .registry import register
+from .catalog import register
 
 
 @dataclass(frozen=True)

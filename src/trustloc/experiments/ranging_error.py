@@ -23,7 +23,7 @@ from ..models.ranging import (
 )
 from ._configs import RangingConfig
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 
 @dataclass(frozen=True)

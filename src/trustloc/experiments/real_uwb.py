@@ -35,7 +35,7 @@ from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..real.pipeline import METHODS, LocalizeConfig
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
 

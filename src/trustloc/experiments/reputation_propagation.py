@@ -8,7 +8,7 @@ detection, TAD, TAD + RP, TAD + RP under falsified reputations. Paper: 1.60, 9.4
 1.82, 1.78 m.
 
 Our scenario (:class:`trustloc.sim.security.StalkingScenario`): 30 of the 100 anchors
-follow the victim (the stalker model of :mod:`trustloc.mobility.swarm`: stand-off points 20 m
+follow the victim (the stalker model of :mod:`trustloc.mobility.motion`: stand-off points 20 m
 away, aimed at its true position ± 1 m) and falsify their broadcast with probability
 r_a = 0.7 per step; the ten uploaders (seven honest
 followers and three of the malicious ones) run MAGD + TAD themselves on the same broadcasts
@@ -32,7 +32,7 @@ from ..sim.security import NOISE_SCENARIOS, StalkingScenario
 from ._configs import StalkingAttackConfig
 from ._plot import save_figure
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 CONFIGS = ("no_attack", "no_detection", "tad", "tad_rp", "tad_rp_falsified_reputation")
 SHARES = (0.3, 0.1)

@@ -34,7 +34,7 @@ from ..sim.security import StalkingScenario
 from ._configs import StalkingAttackConfig
 from .attack_effectiveness import mean_se
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 #: upload variants of a cell: honest uploads, then one per lie
 HONEST = "honest"

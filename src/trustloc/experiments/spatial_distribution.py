@@ -34,7 +34,7 @@ from ..types import Status
 from ._configs import EstimatorsConfig, LinkModelsConfig
 from ._plot import save_figure
 from .base import Experiment, Row
-from .registry import register
+from .catalog import register
 
 METHODS = ("ls", "wls", "l1", "gd", "gn")
 LABELS = {"ls": "LS", "wls": "WLS", "l1": "LN-1 (ADMM)", "gd": "GD", "gn": "GN (ML)"}

@@ -28,7 +28,7 @@ from ..config import param
 from ._plot import save_figure
 from .attack_effectiveness import attack_config
 from .base import Row, SecurityStudy, block_cells
-from .registry import register
+from .catalog import register
 from .threshold_sweep import TadSweepConfig, tad_sweep_rows
 
 THRESHOLDS = tuple(round(0.80 + 0.02 * i, 2) for i in range(10))

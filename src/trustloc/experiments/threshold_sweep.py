@@ -25,7 +25,7 @@ from ..sim.security import SecurityScenario
 from ._plot import finish_axes, save_figure
 from .attack_effectiveness import attack_config, malicious_count
 from .base import Row, SecurityStudy, block_cells
-from .registry import register
+from .catalog import register
 
 #: thresholds ε^t swept (the paper's figure spans about 0.8 … 0.99)
 THRESHOLDS = tuple(round(0.80 + 0.01 * i, 2) for i in range(20))

@@ -2,7 +2,7 @@
 
 * :mod:`~trustloc.mobility.trajectories` — :class:`Trajectory`, :func:`load_trajectory`
   (TUM, EuRoC, rostopic CSV, generic delimited files), resampling with gap policies.
-* :mod:`~trustloc.mobility.swarm` — the moving target of ``tab:setup1``, the random-waypoint
+* :mod:`~trustloc.mobility.motion` — the moving target of ``tab:setup1``, the random-waypoint
   anchor swarm of ``tab:setup2`` (uniform or stationary start), escorts (anchors in a sphere
   around the target), stalkers, :class:`TrajectoryTarget` (a real flight placed in the map),
   random flight windows and synthetic heading legs. The simulations (:mod:`trustloc.sim`)
@@ -14,11 +14,12 @@
 
 from __future__ import annotations
 
+from .motion import *  # noqa: F403
+from .motion import __all__ as _SWARM_ALL
+
 # every public name of neighbors and swarm is re-exported: their __all__ is the one list
 from .neighbors import *  # noqa: F403
 from .neighbors import __all__ as _NEIGHBORS_ALL
-from .swarm import *  # noqa: F403
-from .swarm import __all__ as _SWARM_ALL
 from .trajectories import FORMATS, GAP_POLICIES, TIME_UNITS, Trajectory, load_trajectory
 
 __all__ = [

@@ -52,7 +52,7 @@ def _worker_experiment(exp_id: str, module: str | None):
     if module:
         import importlib
 
-        from ..experiments import registry
+        from ..experiments import catalog as registry
 
         importlib.import_module(module)
         cls = registry.registered(exp_id)

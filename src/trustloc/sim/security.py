@@ -57,7 +57,7 @@ from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..estimators.magd import MAGDParams
 from ..localizer import Localizer
-from ..mobility.swarm import (
+from ..mobility.motion import (
     RandomWaypointParams,
     StalkingParams,
     flight_windows,
@@ -155,9 +155,9 @@ class StalkingScenario(Config):
     n_uploaders : int, 10 UAVs upload reputations
     n_lying_uploaders : int, 3 of them are malicious and upload falsified reputations
     n_steps : int, 100 time steps
-    follow : trustloc.mobility.swarm.StalkingParams
+    follow : trustloc.mobility.motion.StalkingParams
         How the followers (the malicious UAVs and, with ``uploader_placement="followers"``,
-        the honest uploaders) fly: :func:`~trustloc.mobility.swarm.step_stalkers`, a
+        the honest uploaders) fly: :func:`~trustloc.mobility.motion.step_stalkers`, a
         stand-off point 20 m from the victim in a random horizontal direction, aimed at the
         victim's true position plus N(0, 1 m² I3) — the attacker's "ambiguity" — at up to
         5 m/s.
@@ -262,7 +262,7 @@ def _localizer(detector: Detector | None, n_ids: int, magd: MAGDParams,
 def random_waypoint(n_runs: int, n_uav: int, n_steps: int, dt_s: float, box_m,
                     speed_range_mps, rng: np.random.Generator, *, stationary: bool = True
                     ) -> np.ndarray:
-    """The scenario's anchor motion: :func:`trustloc.mobility.swarm.simulate_swarm` with the
+    """The scenario's anchor motion: :func:`trustloc.mobility.motion.simulate_swarm` with the
     random-waypoint parameters of ``tab:setup2`` (stationary start by default).
 
     Returns

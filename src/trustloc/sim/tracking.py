@@ -3,13 +3,13 @@
 Scenario (one run = one target; B runs are simulated at once)
 ------------------------------------------------------------
 * The target u_k flies with speed ``V ~ U(0.6, 3.4)`` m/s redrawn every 10 s
-  (:class:`trustloc.mobility.swarm.TargetMotionParams`; heading a smooth random walk), or
-  follows a recorded flight (:class:`trustloc.mobility.swarm.TrajectoryTarget`: random yaw
+  (:class:`trustloc.mobility.motion.TargetMotionParams`; heading a smooth random walk), or
+  follows a recorded flight (:class:`trustloc.mobility.motion.TrajectoryTarget`: random yaw
   and random start in the flight, linear interpolation to the time step Δt).
 * ``n_a`` anchors are drawn uniformly in the shell 1 m ≤ ‖offset‖ ≤ 50 m around the target
   (the 3GPP cooperative range, the d_max of Sec. IV-V) and move with it, each offset doing
   a random walk of 0.5 m/s per axis reflected back into the shell
-  (:class:`trustloc.mobility.swarm.EscortParams`), so all n_a anchors stay in range.
+  (:class:`trustloc.mobility.motion.EscortParams`), so all n_a anchors stay in range.
 * Every anchor has one position-error level σ_p,n for the run (``σ²_p ~ U(0.1, 3)`` m²,
   :class:`trustloc.models.position.PositionErrorModel`) and broadcasts a fresh noisy
   position ``p° = p + e`` each step; ranges come from the RSSI model
@@ -33,7 +33,7 @@ from ..config import Config, param
 from ..data import find
 from ..errors import ConfigError, InputError, bad_param
 from ..localizer import Localizer
-from ..mobility.swarm import (
+from ..mobility.motion import (
     EscortParams,
     TargetMotionParams,
     TrajectoryTarget,

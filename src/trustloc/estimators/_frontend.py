@@ -70,7 +70,7 @@ DOCS = {
     "geometry_rtol": """
         geometry_rtol : float
             Relative tolerance on σ_min/σ_max of the centred anchor matrix below which the
-            anchors count as collinear/coplanar (see :mod:`trustloc.estimators._common`).""",
+            anchors count as collinear/coplanar (see :mod:`trustloc.estimators._frontend`).""",
 }
 
 #: decorator filling the ``%(name)s`` lines of an estimator's docstring from :data:`DOCS`

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from ..sim.swarm import localize_swarm as swarm_step
-from ._common import BenchConfig, _row
+from ._timing import BenchConfig, _row
 
 
 # ------------------------------------------------------------------------------------------
@@ -94,7 +94,7 @@ def _child_args(n: int, cfg: BenchConfig) -> tuple:
 def _run_swarm_child(sizes: list, cfg: BenchConfig) -> list:
     """Run :func:`_swarm_child` for ``sizes`` (ascending) in one fresh interpreter."""
     args = [_child_args(n, cfg) for n in sizes]
-    code = ("import json, sys; from trustloc.bench.swarm import _swarm_child; "
+    code = ("import json, sys; from trustloc.bench.scale import _swarm_child; "
             f"print(json.dumps([_swarm_child(*a) for a in {args!r}]))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=3600, check=False)
