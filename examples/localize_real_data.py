@@ -1,4 +1,4 @@
-"""Localise a target from a measurement log and build the page of the output folder.
+"""Localize a target from a measurement log and build the page of the output folder.
 
 Writes a small log (a target circling among six UWB anchors, 0.1 m range noise) and its
 ground truth in the trustloc log format, runs ``trustloc localize`` on it, and writes

@@ -155,7 +155,7 @@ def test_growth_exponent_of_a_power_law():
     assert bench._slope(x, 3e-6 * x ** 1.1) == pytest.approx(1.1, abs=1e-12)
 
 
-def test_swarm_step_localises_every_uav():
+def test_swarm_step_localizes_every_uav():
     rng = np.random.default_rng(3)
     n = 400
     pos = rng.uniform(0, 1, (n, 3)) * np.array(bench._swarm_box(n, 15.0))

@@ -109,7 +109,7 @@ def test_full_los_fit_matches_dataset_description():
     assert 0.6 < fit.n_p < 0.9 and 2.0 < fit.sigma_db < 3.0
 
 
-def test_rssi_ranges_localise_exactly_without_noise():
+def test_rssi_ranges_localize_exactly_without_noise():
     model = RangingModel(n_p=2.0, p0_dbm=-40.0, sigma_r_min_db=1.0, sigma_r_max_db=1.0,
                          log_base="10")
     anchors = np.array([[2.5775, 0.87, 1.97], [2.5775, -0.87, 1.97], [2.5775, -0.87, 0.5],

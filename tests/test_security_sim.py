@@ -107,7 +107,7 @@ def test_stalking_world_followers_stay_close():
     assert w.malicious[:, :n_mal].all() and not w.malicious[:, n_mal:].any()
     assert lies.sum(axis=1).tolist() == [3, 3, 3]
     assert np.all(w.malicious[np.arange(3)[:, None], up_id] == lies)
-    # the uploaders localise themselves: their query positions are their own positions
+    # the uploaders localize themselves: their query positions are their own positions
     np.testing.assert_allclose(w.target_m[:, :, 1:], np.take_along_axis(
         w.anchor_true_m, up_id[None, :, :, None].repeat(10, 0), axis=2))
 

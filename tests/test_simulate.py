@@ -291,7 +291,7 @@ def test_plugin_detector_runs_as_a_column():
 
 
 def test_tracker_key_selects_the_localizer():
-    """``tracker`` reaches the simulation: another localiser, other errors on the same
+    """``tracker`` reaches the simulation: another localizer, other errors on the same
     world; its parameter table is read (a changed Gauss–Newton iteration cap changes them)."""
     exp = get("simulate")
 

@@ -1,4 +1,4 @@
-"""Whole-swarm self-localisation and the cell-grid neighbour search behind it."""
+"""Whole-swarm self-localization and the cell-grid neighbour search behind it."""
 
 from __future__ import annotations
 

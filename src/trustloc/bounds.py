@@ -1,4 +1,4 @@
-"""Fisher information and Cramér–Rao lower bounds of 3-D range-based localisation (Sec. IV, VI).
+"""Fisher information and Cramér–Rao lower bounds of 3-D range-based localization (Sec. IV, VI).
 
 With ranges ``d°_n ~ N(‖p_k − p_n‖, σ_n²)`` the Fisher information matrix of the target
 position is (``eq:fim3D``, generalised to a per-link σ_n)

@@ -100,7 +100,7 @@ class Localizer:
     reacquire : {None, "ls", "wls", "l1", "gd", "gn"}
         Lost-track policy (beyond the paper). None (default): a target whose update gave
         no usable estimate keeps its last one, and the detector keeps judging its links
-        against it — the paper's loop. With a detector that judges before localising
+        against it — the paper's loop. With a detector that judges before localizing
         (TAD's ``order="before"``) that is an absorbing state on a long run: the held
         estimate ages, every link is flagged, every reputation falls to 0 and the tracker
         never again gets the links it needs (``docs/performance.md``, the soak). A method

@@ -16,7 +16,7 @@ Benchmarks (names for ``--only``)
     kernel doing the same arithmetic (target: within 2x); the agreement of the positions
     and of the iteration counts is reported, so "same arithmetic" is checked, not assumed.
 ``swarm``
-    Every UAV of a swarm localises itself from its neighbours within 50 m in one time step
+    Every UAV of a swarm localizes itself from its neighbours within 50 m in one time step
     (:func:`trustloc.sim.swarm.localize_swarm`: cell-grid neighbour search, broadcast
     positions and RSSI ranges, then a GN or MAGD solve) for 1k, 10k, 100k and 1M UAVs,
     each size in a fresh subprocess: time per step on every core and on one (GN), cost

@@ -1,4 +1,4 @@
-"""Swarm scale: one self-localisation step of a whole swarm at growing sizes."""
+"""Swarm scale: one self-localization step of a whole swarm at growing sizes."""
 
 from __future__ import annotations
 
@@ -110,8 +110,8 @@ def _slope(x, y) -> float:
 
 
 def bench_swarm(cfg: BenchConfig) -> dict:
-    """(c) one localisation step of a whole swarm at 1k ... 1M UAVs."""
-    title = ("Swarm scale: every UAV localises itself from its neighbours within 50 m in one "
+    """(c) one localization step of a whole swarm at 1k ... 1M UAVs."""
+    title = ("Swarm scale: every UAV localizes itself from its neighbours within 50 m in one "
              "time step")
     sizes = sorted(cfg.swarm_sizes)
     if cfg.swarm_fresh_process:

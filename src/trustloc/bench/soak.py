@@ -1,7 +1,7 @@
 """Soak: a long ``Localizer`` run keeps flat memory and a flat cost per time step.
 
 A swarm of ``n_uav`` UAVs flies random waypoints (``tab:setup2``'s speeds, the density of
-the swarm benchmark); at every time step every UAV localises itself from the UAVs within
+the swarm benchmark); at every time step every UAV localizes itself from the UAVs within
 50 m through one :class:`~trustloc.localizer.Localizer` (MAGD with the TAD detector,
 ``B = n_uav`` targets, global anchor ids = UAV ids). The neighbourhoods change from step
 to step (UAVs come and go), which is what a week-long run does to caches, id tables and
@@ -146,7 +146,7 @@ def bench_soak(cfg: BenchConfig) -> dict:
     """(e) a long Localizer run: memory and cost per step, first window vs last."""
     steps = int(cfg.soak_steps)
     title = (f"Soak: Localizer (MAGD + TAD) over {steps} time steps of a {cfg.soak_uav}-UAV "
-             f"swarm, every UAV localising itself each step")
+             f"swarm, every UAV localizing itself each step")
     res = soak_run(cfg.soak_uav, steps, windows=cfg.soak_windows, seed=cfg.seed,
                    mean_neighbors=cfg.swarm_neighbors, threads=cfg.threads,
                    reacquire=cfg.soak_reacquire)

@@ -1,6 +1,6 @@
 """``trustloc localize INPUT --format F [--truth FILE] [--method M] [--detector D] --out DIR``.
 
-Reads a measurement log (or a real layout), localises its target with the pipeline of
+Reads a measurement log (or a real layout), localizes its target with the pipeline of
 :mod:`trustloc.real.pipeline` and writes ``DIR/track.csv``, ``DIR/track.tum``,
 ``DIR/meta.json`` (configuration, reader counts, throughput), ``DIR/reputations.csv`` with a
 detector, and with truth ``DIR/metrics.json`` and the figures.
@@ -16,8 +16,8 @@ FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
 def register(sub) -> None:
     from ._options import add_output_options
 
-    p = sub.add_parser("localize", help="localise a target from a real measurement log",
-                       description="Localise a target from recorded ranges (UWB/RSSI) to "
+    p = sub.add_parser("localize", help="localize a target from a real measurement log",
+                       description="Localize a target from recorded ranges (UWB/RSSI) to "
                                    "anchors that broadcast their positions.")
     p.add_argument("input", metavar="INPUT", help="log file, case folder or bag")
     p.add_argument("--format", default="log", choices=FORMATS,

@@ -10,7 +10,7 @@ simulations, which call it) runs, per time step::
 
 ``ctx`` is a :class:`DetectionContext`: the per-link fitted error mean/spread (μ^f, σ^f) from
 the error-model table and a callable ``estimate_with(weights)`` that runs the tracker's step
-from the *current* state without committing it (the recursive approach localises twice).
+from the *current* state without committing it (the recursive approach localizes twice).
 
 State is a plain dict of arrays passed in and returned, never hidden in the object, so one
 detector instance serves any number of independent runs. Reputation-keeping detectors index

@@ -8,7 +8,7 @@ an iterative exclusion process for anomalies" (L140). Nothing else is given, so 
 builds the following, documented reading (each choice is a parameter):
 
 Degree of consistency
-    For each link ``n`` of a target, localise from all *other* links (leave-one-out weighted
+    For each link ``n`` of a target, localize from all *other* links (leave-one-out weighted
     Gauss-Newton fit ``p̂_(−n)``, weights ``1/σ^f²``, warm-started at the all-links fit) and
     measure how consistent anchor ``n``'s report is with what the others say: the predicted
     residual ``e_n = (‖p̂_(−n) − p°_n‖ − d°_n + μ^f_n) / s_n`` with

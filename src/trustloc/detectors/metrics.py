@@ -2,8 +2,8 @@
 
 * detection rate P_d: flagged links among the falsified ones;
 * false-alarm rate P_f: flagged links among the honest ones;
-* localisation error ‖p̂ − p‖;
-* attack effectiveness E: the increase of the mean localisation error over the no-attack run
+* localization error ‖p̂ − p‖;
+* attack effectiveness E: the increase of the mean localization error over the no-attack run
   with the same seed (common random numbers), E_d the same with a detector in place, and the
   paper's model E_d = E (1 − P_d) (``eq:atkeffectivesness1``).
 

@@ -4,17 +4,17 @@ The paper describes it in one sentence (L832): "The recursive approach relies on
 localization for anomaly detection … it requires running the localization algorithm twice".
 The reading implemented here:
 
-1. *First localisation*: run the tracker's own step with all links at full weight, from the
+1. *First localization*: run the tracker's own step with all links at full weight, from the
    current tracker state, without committing it (``ctx.estimate_with(mask)``). Where the
    context has no ``estimate_with`` (a static batch), an internal weighted Gauss-Newton fit
    from the previous estimate / lifted LS solution stands in.
 2. *Detection with that estimate*: the normalised residual ``z_n = (‖p̂₁ − p°_n‖ − d°_n +
    μ^f_n)/σ^f_n`` of every link is tested two-sided at ``confidence`` (0.95 — the paper's
    ε^t — gives ``|z| > 1.96``); failing links are flagged.
-3. *Second localisation*: the weights returned to the tracker are ``flagged_weight``
-   (0: localise *without* them; in (0, 1): down-weighted) for flagged links and 1 otherwise,
-   so the tracker's committed step is the second localisation. ``n_rounds > 1`` repeats
-   steps 1–2 with the current weights before the final localisation.
+3. *Second localization*: the weights returned to the tracker are ``flagged_weight``
+   (0: localize *without* them; in (0, 1): down-weighted) for flagged links and 1 otherwise,
+   so the tracker's committed step is the second localization. ``n_rounds > 1`` repeats
+   steps 1–2 with the current weights before the final localization.
 
 As the paper notes, the first estimate is itself pulled by the attackers, so a strong,
 persistent attack can "penetrate step by step": once the tracker has drifted, honest links
@@ -48,7 +48,7 @@ __all__ = ["RecursiveDetector"]
 @plugins.builtin("detector", doc="the recursive approach (Han & Schotten)", paper=True)
 @dataclass(frozen=True)
 class RecursiveDetector(_MemorylessDetector, Config):
-    """Localise, detect anomalies with the first estimate, localise again (Han & Schotten).
+    """Localize, detect anomalies with the first estimate, localize again (Han & Schotten).
 
     Parameters
     ----------
@@ -56,9 +56,9 @@ class RecursiveDetector(_MemorylessDetector, Config):
         Two-sided confidence of the residual test, in (0, 1): a link is flagged when
         ``P(|Z| ≤ |z_n|) > confidence`` (0.95: ``|z| > 1.96``, 5 % of honest Gaussian links).
     flagged_weight : float
-        Weight of flagged links in the second localisation, in [0, 1) (0 excludes them).
+        Weight of flagged links in the second localization, in [0, 1) (0 excludes them).
     n_rounds : int
-        Detection rounds before the final localisation.
+        Detection rounds before the final localization.
     n_iter : int
         Gauss-Newton iterations of the internal stand-in fit (no ``ctx.estimate_with``).
     sigma_floor_m : float
@@ -68,8 +68,8 @@ class RecursiveDetector(_MemorylessDetector, Config):
     confidence: float = param(0.95, gt=0.0, lt=1.0,
                               doc="two-sided confidence of the residual test")
     flagged_weight: float = param(0.0, ge=0.0, lt=1.0,
-                                  doc="weight of flagged links in the second localisation")
-    n_rounds: int = param(1, ge=1, doc="detection rounds before the final localisation")
+                                  doc="weight of flagged links in the second localization")
+    n_rounds: int = param(1, ge=1, doc="detection rounds before the final localization")
     n_iter: int = param(10, ge=1, doc="Gauss-Newton iterations of the internal fit")
     sigma_floor_m: float = sigma_floor_param()
 

@@ -91,7 +91,7 @@ def geometry_rtol_param():
 
 @dataclass(frozen=True)
 class Problem:
-    """A validated, flattened batch of localisation problems.
+    """A validated, flattened batch of localization problems.
 
     Attributes
     ----------

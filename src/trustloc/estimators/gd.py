@@ -1,4 +1,4 @@
-"""Gradient-descent (GD) localisation on the l1 range residual, Sec. V-A/V-B.
+"""Gradient-descent (GD) localization on the l1 range residual, Sec. V-A/V-B.
 
     f(p) = Σ_n | ‖p°_n − p‖ − d°_n |                       (eq:optimize)
     g^i = −∇f(p^{i−1}),   p^i = p^{i−1} + α^i g^i/‖g^i‖

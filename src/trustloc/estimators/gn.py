@@ -1,4 +1,4 @@
-"""Gauss–Newton / Levenberg–Marquardt maximum-likelihood localisation (beyond the paper).
+"""Gauss–Newton / Levenberg–Marquardt maximum-likelihood localization (beyond the paper).
 
 Under the paper's model d°_n ~ N(‖p − p°_n‖, σ_n²) (Sec. IV-A) the maximum-likelihood
 estimate minimises

@@ -1,4 +1,4 @@
-"""LN-1 (l1 plane fitting) localisation solved by ADMM, Sec. V-A/V-B.
+"""LN-1 (l1 plane fitting) localization solved by ADMM, Sec. V-A/V-B.
 
     min_{u, w} ‖w‖₁  subject to  A u − w = b        (A, b, u as in :mod:`.ls`)
 

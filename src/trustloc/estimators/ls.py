@@ -1,4 +1,4 @@
-"""Least squares (LS) localisation, Sec. V-A of Fang, Han & Schotten (2025).
+"""Least squares (LS) localization, Sec. V-A of Fang, Han & Schotten (2025).
 
 The squared-range equations ‖p − p°_n‖² = d°_n² are linear in u = [x, y, z, ‖p‖²]:
 

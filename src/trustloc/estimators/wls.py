@@ -1,4 +1,4 @@
-"""Weighted least squares (WLS) localisation, Sec. V-A.
+"""Weighted least squares (WLS) localization, Sec. V-A.
 
     u = (Aᵀ W A)⁻¹ Aᵀ W b,   W = diag(1/σ_M,n^weight_power)
 

@@ -13,7 +13,7 @@ What is simulated: the ``tab:setup2`` security scenario (:mod:`trustloc.sim.secu
 by default instead of T = 15 s, to fit 2000 runs into the run-time budget; the parameter
 restores 15 s). Every A_t row of one run shares the same world (common random numbers), so
 E(A_t) = mean over runs of [mean error of the run under A_t − mean error of the same run
-without attack, same localiser] (``effectiveness_reference="same_localizer"``; the other
+without attack, same localizer] (``effectiveness_reference="same_localizer"``; the other
 reading, the no-attack error without detection for both curves, is reported as
 ``error_m`` — absolute errors — too), with standard errors from the paired per-run
 differences. TAD's detection rate P_d and false-alarm rate P_f at each A_t come from the

@@ -9,7 +9,7 @@ around the best coarse point (local refinement), all on one world (common random
 every A_t sees the same swarm, noise and target flight), so the curve is smooth and the
 differences between A_t values are precise. E_d(A_t) is the mean over runs of the paired
 per-run difference of the run's mean error under attack and without attack (same TAD
-localiser), with its standard error; the location of the maximum gets a bootstrap standard
+localizer), with its standard error; the location of the maximum gets a bootstrap standard
 error (runs resampled). Reported beside it: TAD's P_d at the optimum (the paper's claim:
 1/2), the A_t where P_d crosses 1/2 and E_d there, and whether the maximum lies at the edge
 of the searched domain (then E_d still grows: no interior optimum within the domain).

@@ -57,7 +57,7 @@ class ReputationPropagationConfig(StalkingAttackConfig):
                                              doc="'paper' and the log10 noise-sensitivity "
                                                  "scenario (at the first share)")
     rp: RPParams = param(default_factory=RPParams,
-                         doc="reputation propagation and the TAD of every localiser")
+                         doc="reputation propagation and the TAD of every localizer")
     runs: int = param(25, ge=1, doc="runs per block (paper: 100 runs)")
     blocks: int = param(4, ge=1, doc="blocks (cells) per share")
 

@@ -16,7 +16,7 @@ Cells are the repetition blocks. A cell draws one seed from its generator and ru
 sweep point from it, so all points of a block see the same random draws where their
 settings let them (common random numbers: a sweep over the attack rate or the detector
 compares configurations on the same worlds). Points that differ only in ``detectors`` share
-one simulation. The localiser (``tracker``) is MAGD (``alg:MAGD``) with the world's ``magd``
+one simulation. The localizer (``tracker``) is MAGD (``alg:MAGD``) with the world's ``magd``
 parameters by default; the fixed-step GD tracker, the static estimators of Sec. V-A/B and
 plug-ins' trackers or estimators run through the same :class:`~trustloc.localizer.Localizer`.
 
@@ -174,7 +174,7 @@ def _bad(key: str, expected: str, got) -> ConfigError:
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TrackerParamsConfig(EstimatorsConfig):
-    """Parameters of the localisers other than MAGD (whose table is the world's ``magd``):
+    """Parameters of the localizers other than MAGD (whose table is the world's ``magd``):
     the static estimators' tables and the fixed-step GD tracker's."""
 
     gn: GNParams = param(default_factory=GNParams, doc="Gauss–Newton maximum likelihood")
@@ -208,11 +208,11 @@ class SimulationConfig(Config):
                        "tad_rp_falsified_reputation")
     detector_params: DetectorsConfig = param(default_factory=DetectorsConfig,
                                              doc="parameters of each detector")
-    tracker: str = param("magd", doc="the localiser of every UAV: 'magd' (alg:MAGD, its "
+    tracker: str = param("magd", doc="the localizer of every UAV: 'magd' (alg:MAGD, its "
                                      "parameters in the world's magd table), 'gd_fixed', a "
                                      "static estimator ls/wls/l1/gd/gn, or a plug-in's name")
     tracker_params: TrackerParamsConfig = param(
-        default_factory=TrackerParamsConfig, doc="parameters of the localisers other than MAGD")
+        default_factory=TrackerParamsConfig, doc="parameters of the localizers other than MAGD")
     runs: int = param(8, ge=1, doc="Monte-Carlo runs per block")
     blocks: int = param(2, ge=1, doc="blocks (cells of the run store, run in parallel)")
     sweep: Any = param(default_factory=SweepTable,

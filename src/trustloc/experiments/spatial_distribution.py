@@ -1,4 +1,4 @@
-"""``spatial-distribution``: localisation error against the altitude range R_z (fig:errorsp).
+"""``spatial-distribution``: localization error against the altitude range R_z (fig:errorsp).
 
 Sec. V-B of the paper: a target at the origin, N = 30 anchors in a spherical cap of altitude
 range R_z and maximum distance d_max = 50 m (fig:altitudedemo), R_z = 3 … 29 m, RSSI ranges

@@ -1,4 +1,4 @@
-"""``threshold-sweep``: localisation error against TAD's threshold ε^t (``fig:ERRinopt_ep``).
+"""``threshold-sweep``: localization error against TAD's threshold ε^t (``fig:ERRinopt_ep``).
 
 Sec. VII: "E_d initially decreases due to the reduction in false positive rate P_f, then
 subsequently increases due to the decreased detection rate P_d. An optimal perturbation

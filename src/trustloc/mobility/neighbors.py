@@ -1,7 +1,7 @@
 """Who hears whom: fixed-radius neighbour search for swarms of any size.
 
 3GPP Rel-17 lets a UAV broadcast its position within at least 50 m (Sec. I of the paper), so
-a target localises itself from the anchors within ``radius_m = 50``. The default search is
+a target localizes itself from the anchors within ``radius_m = 50``. The default search is
 a compiled cell grid (:mod:`trustloc.mobility._grid`, O(n) for n UAVs at a fixed density,
 on every core); for very sparse maps, a k-d tree (:class:`scipy.spatial.cKDTree`, O(n log n))
 whose pairs are packed into padded ``(Q, K)`` arrays without a Python loop over queries
@@ -100,7 +100,7 @@ def neighbors(query_pos_m, anchor_pos_m, radius_m: float = 50.0, *,
         Keep only the ``max_neighbors`` nearest ones.
     exclude_self : bool
         The queries are the anchors themselves (``Q == M``, query ``i`` is anchor ``i``):
-        drop anchor ``i`` from query ``i``'s list ("every UAV localises itself from the
+        drop anchor ``i`` from query ``i``'s list ("every UAV localizes itself from the
         others"). Other anchors at distance 0 are kept.
     method : {"auto", "grid", "kdtree"}
         ``"grid"``: the compiled cell grid of :mod:`trustloc.mobility._grid` (O(n), on

@@ -1,4 +1,4 @@
-"""Real-data pipeline: localise recorded logs, score tracks, calibrate path loss, replay attacks.
+"""Real-data pipeline: localize recorded logs, score tracks, calibrate path loss, replay attacks.
 
 * :mod:`trustloc.real.pipeline` — :func:`localize_log` with :class:`LocalizeConfig`
   (epoch association policy, methods, height prior, range-jump gate);

@@ -1,4 +1,4 @@
-"""Localise a target from a real measurement log: association, solvers, detectors.
+"""Localize a target from a real measurement log: association, solvers, detectors.
 
 Real radios deliver one range at a time, a few per second per anchor, while the target
 moves. Two ways to use them (``LocalizeConfig``):
@@ -247,7 +247,7 @@ def _epochs_sweep(t, aidx, n_anchors):
 
 def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ranging=None,
                  target_id: str | None = None) -> LocalizeResult:
-    """Localise one target of a :class:`~trustloc.io.log.MeasurementLog`.
+    """Localize one target of a :class:`~trustloc.io.log.MeasurementLog`.
 
     Parameters
     ----------

@@ -4,7 +4,7 @@ One call simulates a batch of independent runs. In each run 100 anchor UAVs fly 
 destinations in a [300, 300, 10] m map, a target UAV follows a real (or synthetic) flight
 placed in the map, anchors within 50 m broadcast their noisy positions and σ_p, the target
 measures RSSI ranges, malicious anchors falsify what they send (:mod:`trustloc.attacks`), and
-the target localises itself once per time step with MAGD and a detector.
+the target localizes itself once per time step with MAGD and a detector.
 
 Common random numbers. The world (anchor motion, σ_p, malicious set, position noise, range
 noise, target flight) is drawn from one child stream of the generator and the attacks from
@@ -22,7 +22,7 @@ average of 15").
 
 The stalking scenario (``tab:performTP``) adds followers: the malicious anchors and ten
 uploaders fly in formation around the victim (the attacker knows the victim's true position
-up to an ambiguity), the uploaders localise themselves with MAGD + TAD and upload their
+up to an ambiguity), the uploaders localize themselves with MAGD + TAD and upload their
 reputations to a :class:`~trustloc.detectors.rp.ReputationCloud`, and three of them are
 malicious and upload falsified reputations.
 """
@@ -87,7 +87,7 @@ class SecurityScenario(Config):
     speed_range_mps : (2,) anchor speed V ~ U(0.3, 1.7) m/s, drawn per leg
     duration_s : float, T = 15 s
     dt_s : float, time step Δt (not given; 0.1 s)
-    radius_m : float, cooperative localisation range 50 m
+    radius_m : float, cooperative localization range 50 m
     position : PositionErrorModel, σ²_p ~ U(0.1, 3) (variance reading)
     ranging : RangingModel, ``tab:pathpara``
     target_motion : {"trajectory", "synthetic"}
@@ -119,7 +119,7 @@ class SecurityScenario(Config):
                                                doc="anchor speed V ~ U(lo, hi), drawn per leg")
     duration_s: float = param(15.0, gt=0.0, unit="s", doc="simulated time T")
     dt_s: float = param(0.1, gt=0.0, unit="s", reading=True, doc="time step Δt (not given)")
-    radius_m: float = param(50.0, gt=0.0, unit="m", doc="cooperative localisation range")
+    radius_m: float = param(50.0, gt=0.0, unit="m", doc="cooperative localization range")
     position: PositionErrorModel = param(default_factory=PositionErrorModel,
                                          doc="law of the anchors' position-error level σ_p")
     ranging: RangingModel = param(default_factory=RangingModel,
@@ -174,7 +174,7 @@ class StalkingScenario(Config):
         stalkers than around the victim). Unused otherwise.
     cloud_delay_steps : {0, 1}
         Cloud latency. 1 (default): the victim at step t reads the uploads of step t−1
-        (the uploaders localise after the victim); 0: it reads those of step t (the
+        (the uploaders localize after the victim); 0: it reads those of step t (the
         uploaders evaluate the same step's broadcasts first). Not given in the paper.
     """
 
@@ -321,7 +321,7 @@ class World:
     anchor_bcast_m: np.ndarray    # (T, B, n, 3) honest broadcast positions p°
     sigma_p_m: np.ndarray         # (B, n)
     malicious: np.ndarray         # (B, n) bool
-    target_m: np.ndarray          # (T, B, Q, 3) true positions of the localising UAVs
+    target_m: np.ndarray          # (T, B, Q, 3) true positions of the localizing UAVs
     range_noise: np.ndarray       # (T, B, Q, n) standard-normal draws of the RSSI noise
     sigma_r_db: np.ndarray        # (T, B, Q, n)
     self_id: np.ndarray           # (B, Q) anchor id of each query (-1 if not an anchor)
@@ -387,7 +387,7 @@ class SecurityResult:
     Attributes
     ----------
     attacks : list of attack names (rows), detectors : list of detector names (columns)
-    error_m : dict detector -> (n_attacks, B, T) localisation errors (m)
+    error_m : dict detector -> (n_attacks, B, T) localization errors (m)
     counts : dict detector -> ConfusionCounts of (n_attacks, T) int arrays, summed over runs
         and links: the detector's flags against the falsification ground truth
     n_links : (B, T) anchors in range of the target
@@ -590,7 +590,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     """Victim errors for no attack, no detection, TAD, TAD+RP, TAD+RP under lies.
 
     ``rp``: a :class:`~trustloc.detectors.rp.RPParams` (its ``tad`` is the TAD of every
-    localiser); overrides ``tad`` and ``rp_kw``. ``tracker``: ``(method, params)`` of the
+    localizer); overrides ``tad`` and ``rp_kw``. ``tracker``: ``(method, params)`` of the
     victims' and uploaders' :class:`~trustloc.localizer.Localizer` (default MAGD).
 
     ``extra_lies``: further :func:`~trustloc.attacks.falsify_reputations` lies, each run as

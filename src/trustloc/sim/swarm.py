@@ -1,4 +1,4 @@
-"""Whole-swarm self-localisation: every UAV localises itself from its neighbours.
+"""Whole-swarm self-localization: every UAV localizes itself from its neighbours.
 
 One time step of a swarm in which every UAV is both a target and an anchor (Sec. I: a UAV
 hears the position broadcasts of the UAVs within 50 m, 3GPP Rel-17): find each UAV's
@@ -60,7 +60,7 @@ def localize_swarm(pos_m, rng: np.random.Generator, *, solver: str = "gn", state
                    radius_m: float = 50.0, position_model: PositionErrorModel = DEFAULT_POSITION,
                    ranging_model: RangingModel = DEFAULT_RANGING, threads: int | None = None,
                    chunk: int = CHUNK, timings: dict | None = None) -> SwarmFix:
-    """One swarm time step: every UAV localises itself from its neighbours.
+    """One swarm time step: every UAV localizes itself from its neighbours.
 
     Parameters
     ----------
