@@ -289,6 +289,12 @@ def _declared_params(cls) -> list[tuple[str, Any, dict, Any]]:
         for f in getattr(base, "__dataclass_fields__", {}).values():
             if "trustloc" in f.metadata:
                 out[f.name] = (f.name, f.type, f.metadata["trustloc"], f)
+    if "__dataclass_fields__" in cls.__dict__:          # already a dataclass: its fields
+        for f in cls.__dataclass_fields__.values():
+            if "trustloc" in f.metadata:
+                out.pop(f.name, None)
+                out[f.name] = (f.name, f.type, f.metadata["trustloc"], f)
+        return list(out.values())
     own = cls.__dict__.get("__annotations__", {})
     for name, ann in own.items():
         f = cls.__dict__.get(name)
