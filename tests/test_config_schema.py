@@ -221,3 +221,35 @@ def test_readings_listed_in_the_reproduction_table_are_marked():
                 ("StalkingScenario", "reputation_lie"), ("SecurityScenario", "dt_s"),
                 ("SecurityScenario", "stationary_start")]:
         assert key in names, key
+
+
+def test_attributes_section_is_generated_from_the_param_declarations():
+    from dataclasses import dataclass
+
+    from trustloc.config import Config, param
+
+    @dataclass(frozen=True)
+    class Probe(Config):
+        """A probe."""
+
+        rate_hz: float = param(5.0, gt=0.0, unit="Hz", doc="ranging rate")
+        mode: str = param("a", choices=("a", "b"), reading=True, doc="which reading")
+
+    doc = Probe.__doc__
+    assert doc.startswith("A probe.") and "\nAttributes\n----------\n" in doc
+    assert "rate_hz : float\n    ranging rate. In Hz; default ``5.0``." in doc
+    assert "mode : str\n    which reading. Default ``'a'``; a reading" in doc
+
+    @dataclass(frozen=True)
+    class Written(Config):
+        """By hand.
+
+        Attributes
+        ----------
+        x : int
+            Written by hand.
+        """
+
+        x: int = param(1, doc="x")
+
+    assert Written.__doc__.count("Attributes") == 1 and "Written by hand." in Written.__doc__
