@@ -9,7 +9,9 @@ from pathlib import Path
 import pytest
 
 from trustloc import paper
-from trustloc.report import claims, write_output_page, write_report
+from trustloc.experiments import _claims as claims
+from trustloc.report import write_output_page, write_report
+from trustloc.report.text import summary_lines
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -34,7 +36,7 @@ def test_paper_values_match_golden_files():
         paper.value("tab:simuMAGD.magd_eror_m")
 
 
-# --- claims: verdicts follow the numbers --------------------------------------------------
+# --- the summary of a magd-step-size run (the claims' own tests: tests/test_claims.py) ----
 def _magd(magd, best, alpha01=10.0, spread=0.05):
     return {"magd_error_m": magd, "best_fixed_step": {"alpha": 1.5, "error_m": best},
             "alpha_0.1_over_best": alpha01,
@@ -42,82 +44,6 @@ def _magd(magd, best, alpha01=10.0, spread=0.05):
             "fixed_step_error_m": {"0.1": 16.0, "1.5": best},
             "magd_error_by_n_anchors_m": {"5": 2.0, "10": 1.0},
             "best_fixed_error_by_n_anchors_m": {"5": 2.5, "10": 0.9}}
-
-
-def _verdicts(exp_id, s):
-    return {c.text: v.status for c, v in claims.assess(exp_id, s).results}
-
-
-def test_magd_claims_follow_the_numbers():
-    v = _verdicts("magd-step-size", _magd(1.47, 1.63))
-    assert v["MAGD is more accurate than the best fixed step"] == claims.HOLDS
-    assert v["MAGD is better at every number of anchors"] == claims.PARTLY  # 1 of 2
-    assert v["MAGD's absolute error matches the paper's 1.47 m"] == claims.HOLDS
-    v = _verdicts("magd-step-size", _magd(2.0, 1.63, alpha01=1.5, spread=0.5))
-    assert v["MAGD is more accurate than the best fixed step"] == claims.NOT_HOLD
-    assert v["a small fixed step (α0 = 0.1) is far worse"] == claims.NOT_HOLD
-    assert v["fixed steps are reliable (flat) over α0 ∈ [1.4, 3]"] == claims.NOT_HOLD
-    assert v["MAGD's absolute error matches the paper's 1.47 m"] == claims.PARTLY  # +36 %
-    # the real-flight claim needs numbers this summary does not have
-    a = claims.assess("magd-step-size", _magd(1.5, 1.6))
-    real = [v for c, v in a.results if "real flight" in c.text][0]
-    assert real.status == claims.NOT_EVALUATED and "real_trajectory" in real.reason
-
-
-def test_threshold_claim_and_range_deviation():
-    s = {"optimal_threshold": {"bias": 0.92, "manipulation": 0.99},
-         "error_m": {"bias": {"0.90": 2.0, "0.99": 2.1}, "manipulation": {"0.90": 3.0}},
-         "baseline_error_m": {"no_attack": 1.0, "no_tad_bias": 3.0, "no_tad_manipulation": 2.0}}
-    a = claims.assess("threshold-sweep", s)
-    v = {c.text: v for c, v in a.results}
-    assert v["the optimal ε^t lies in [0.89, 0.95]"].status == claims.PARTLY
-    assert "manipulation" in v["the optimal ε^t lies in [0.89, 0.95]"].reason
-    assert v["TAD at its optimum beats no TAD"].status == claims.PARTLY  # 3.0 > 2.0
-    dev = {c.quantity: c.deviation for c in a.comparisons}
-    assert dev["optimal ε^t, bias"] == "inside"
-    assert dev["optimal ε^t, manipulation"].startswith("outside by +0.04")
-    assert a.overall.status == claims.PARTLY
-
-
-def test_detector_ranking_counts_pairs():
-    rows = ("coordinated_manipulation", "random_manipulation", "coordinated_bias", "random_bias")
-    good = {r: {"none": 5.0, "tad": 1.0, "recursive": 2.0, "wdoc": 3.0, "twdoc": 4.0}
-            for r in rows}
-    good["no_attack"] = {"none": 1.99}
-    v = _verdicts("detector-comparison", {"error_m": good})
-    assert set(v.values()) == {claims.HOLDS}
-    bad = {r: {"none": 0.5, "tad": 4.0, "recursive": 3.0, "wdoc": 2.0, "twdoc": 1.0}
-           for r in rows}
-    bad["no_attack"] = {"none": 9.0}
-    v = _verdicts("detector-comparison", {"error_m": bad})
-    assert set(v.values()) == {claims.NOT_HOLD}
-
-
-def test_reputation_claims_use_standard_errors():
-    e = {"no_attack": 1.6, "no_detection": 9.4, "tad": 2.1, "tad_rp": 1.8,
-         "tad_rp_falsified_reputation": 1.78}
-    tight = {k: 0.01 for k in e}
-    loose = {k: 1.0 for k in e}
-    assert set(_verdicts("reputation-propagation",
-                         {"error_m": e, "error_se_m": tight,
-                          "no_detection_over_no_attack": 5.9}).values()) == {claims.HOLDS}
-    v = _verdicts("reputation-propagation", {"error_m": e, "error_se_m": loose})
-    assert v["TAD + RP is better than TAD alone"] == claims.PARTLY  # 0.3 m < 2 SE
-
-
-def test_comparison_deviation_and_verdict_status():
-    assert claims.Comparison("x", "tab:x", 2.0, 2.5, "m").deviation == "+25 %"
-    assert claims.Comparison("x", "tab:x", 0.0, 0.5, "m").deviation == "+0.5 m"
-    assert claims.Comparison("x", "tab:x", "curve only", 0.5).deviation == "–"
-    with pytest.raises(ValueError, match="status"):
-        claims.Verdict("maybe", "")
-    assert claims.assess("no-such-experiment", {}).overall.status == claims.NOT_EVALUATED
-
-
-def test_every_registered_claim_names_a_registered_experiment():
-    from trustloc.experiments import all_experiments
-
-    assert set(claims.CLAIMS) <= set(all_experiments())
 
 
 # --- the HTML page ------------------------------------------------------------------------
@@ -195,10 +121,11 @@ def test_report_command(tmp_path, capsys):
 
 
 def test_summary_lines_show_the_paper_value():
-    lines = claims.summary_lines("magd-step-size", _magd(1.5, 1.6))
+    lines = summary_lines("magd-step-size", _magd(1.5, 1.6))
     assert lines[0].startswith("MAGD mean error: paper 1.47, ours 1.50 m")
-    assert lines[-1].startswith("verdict: ")
-    assert claims.summary_lines("unknown", {"a": 1.0, "b": "x"}) == ["a: 1.00"]
+    # without per-run rows no claim of magd-step-size can be decided
+    assert any(line.startswith("verdict: not evaluated") for line in lines)
+    assert summary_lines("unknown", {"a": 1.0, "b": "x"}) == ["a: 1.00"]
 
 
 # --- the figure style ---------------------------------------------------------------------
@@ -239,16 +166,19 @@ def test_fmt_numbers():
     assert _fmt(math.nan) == "nan" and _fmt(True) == "yes" and _fmt((0.89, 0.95)) == "[0.89, 0.95]"
 
 
+def _entries(exp_id, summary):
+    return {c["id"]: c for c in claims.evaluate_claims(exp_id, summary)}
+
+
 def test_real_uwb_claim_counts_replayed_attacks():
     att = {"caseA": {"ekf:bias:random:none": {"rmse_attack_m": 3.0},
                      "ekf:bias:random:tad": {"rmse_attack_m": 1.0},
                      "ekf:manipulation:random:none": {"rmse_attack_m": 2.0},
                      "ekf:manipulation:random:tad": {"rmse_attack_m": 2.5}}}
     methods = {"caseA": {"ekf": {"rmse_3d_m": 0.4}, "authors-LS": {"rmse_3d_m": 0.5}}}
-    a = claims.assess("real-uwb", {"attack": att, "methods": methods})
-    (c, v), = a.results
-    assert v.status == claims.PARTLY and "1 of 2" in v.reason
-    row, = a.comparisons
+    v = _entries("real-uwb", {"attack": att, "methods": methods})["tad-lowers-error-real-uwb"]
+    assert v["verdict"] == claims.PARTLY and "1 of 2" in v["reason"]
+    row, = claims.comparisons("real-uwb", {"attack": att, "methods": methods})
     assert row.ours == 0.4 and "authors-LS 0.50 m" in row.quantity and row.deviation == "–"
 
 
@@ -256,5 +186,5 @@ def test_real_uwb_claim_reads_tad_numbers_beside_the_attack():
     att = {"c": {"gn-h:bias:random": {"rmse_attack_m": 9.0, "rmse_attack_tad_m": 3.0,
                                       "rmse_attack_tad_range_m": [3.0, 3.0]},
                  "gn-h:manipulation:random": {"rmse_attack_m": 9.0, "rmse_attack_tad_m": 3.0}}}
-    (c, v), = claims.assess("real-uwb", {"attack": att, "methods": {}}).results
-    assert v.status == claims.HOLDS and "2 of 2" in v.reason
+    v = _entries("real-uwb", {"attack": att, "methods": {}})["tad-lowers-error-real-uwb"]
+    assert v["verdict"] == claims.HOLDS and "2 of 2" in v["reason"]

@@ -151,12 +151,12 @@ def _cmd_list(args) -> int:
 
 
 def _print_summary(res) -> None:
-    """A few key numbers beside the paper's and the verdict (trustloc.report.claims)."""
-    from .report.claims import summary_lines
+    """A few key numbers beside the paper's and the verdicts (the run's claims.json)."""
+    from .report.text import summary_lines
 
     print(f"[{res.exp_id}] {res.n_cells} cells ({res.n_resumed} resumed) in {res.wall_s:.1f} s "
           f"-> {res.out_dir}")
-    for line in summary_lines(res.exp_id, res.summary):
+    for line in summary_lines(res.exp_id, res.summary, res.out_dir):
         print(f"  {line}")
 
 

@@ -169,12 +169,15 @@ def scenario_for(p_a: float, rate: float, duration_s: float, *, base=None, **kw)
 
 def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, rng,
                        detectors=("none", "tad"), extra=None, *, scenario=None,
-                       base_attack=None, factories=None):
+                       base_attack=None, factories=None, run_offset=0):
     """Rows of E / E_d for one mode over ``grid`` (the A_t = 0 row is added) on one world.
 
     Each row: mode, a_t, detector, n_runs (runs kept), n_dropped_runs (runs without any
     finite estimate, dropped from every row), err_sum, err_sq_sum (per-run mean errors),
-    diff_sum, diff_sq_sum (paired per-run differences to A_t = 0), tp, fn, fp, tn, share.
+    diff_sum, diff_sq_sum (paired per-run differences to A_t = 0), tp, fn, fp, tn, share;
+    ``kind`` is ``"mean"`` (the block's sums) or ``"run"`` (one kept run: the same columns
+    for it alone, without the confusion counts, and its index ``run`` = ``run_offset`` + its
+    place in the block, shared by every A_t and detector: common random numbers).
     """
     scn = scenario_for(cfg_p_a, rate, duration_s, base=scenario)
     values = [0.0] + [float(v) for v in grid]
@@ -190,7 +193,8 @@ def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, 
         e = err[d][:, valid]
         diff = effectiveness_per_run(e, e[0])
         for i, v in enumerate(values):
-            row = {"mode": mode, "a_t": v, "detector": d, "n_runs": int(e.shape[1]),
+            row = {"kind": "mean", "mode": mode, "a_t": v, "detector": d,
+                   "n_runs": int(e.shape[1]),
                    "n_dropped_runs": int(np.count_nonzero(~valid)),
                    "err_sum": float(np.sum(e[i])), "err_sq_sum": float(np.sum(e[i] ** 2)),
                    "diff_sum": float(np.sum(diff[i])),
@@ -200,12 +204,22 @@ def effectiveness_rows(mode, grid, cfg_p_a, rate, strategy, duration_s, n_runs, 
             if extra:
                 row.update(extra)
             out.append(row)
+            # one row per kept run: the same index for every A_t and detector (one world);
+            # the confusion counts are kept per block only
+            offset = int(run_offset)
+            for jj, j in enumerate(np.flatnonzero(valid)):
+                run = {"kind": "run", "mode": mode, "a_t": v, "detector": d, "run": offset + int(j),
+                       "n_runs": 1, "n_dropped_runs": 0, "err_sum": float(e[i, jj]),
+                       "err_sq_sum": float(e[i, jj] ** 2), "diff_sum": float(diff[i, jj]),
+                       "diff_sq_sum": float(diff[i, jj] ** 2), "share": float(share[i])}
+                out.append({**run, **(extra or {})})
     return out
 
 
 def curve_summary(rows, mode, detector):
     """a_t list, mean error, E (paired) with SE, P_d, P_f for one mode and detector."""
-    sel = [r for r in rows if r["mode"] == mode and r["detector"] == detector]
+    sel = [r for r in rows if r["mode"] == mode and r["detector"] == detector
+           and r.get("kind", "mean") == "mean"]
     values = sorted({r["a_t"] for r in sel})
     out = {"a_t": values, "error_m": [], "effectiveness_m": [], "effectiveness_se_m": [],
            "p_d": [], "p_f": [], "p_d_evaluated": []}
@@ -242,10 +256,12 @@ class AttackEffectiveness(SecurityStudy, id="attack-effectiveness",
                                   c.duration_s, int(cell["n_runs"]), rng,
                                   extra={"block": cell["block"]}, scenario=c.scenario,
                                   base_attack=c.attack,
-                                  factories={"tad": c.detectors.factory("tad")})
+                                  factories={"tad": c.detectors.factory("tad")},
+                                  run_offset=int(cell["block"]) * int(c.block_runs))
 
     def summarize(self, rows: list[Row], config) -> dict:
         c = config
+        rows = [r for r in rows if r.get("kind", "mean") == "mean"]
         out: dict = {"p_a": c.p_a, "strategy": c.strategy, "duration_s": c.duration_s,
                      "n_runs": int(sum(r["n_runs"] for r in rows
                                        if r["mode"] == "bias" and r["detector"] == "none"

@@ -10,7 +10,9 @@ Cells: (driver, block). ``driver`` is ``"synthetic"`` (the ``tab:setup1`` target
 :mod:`trustloc.sim.tracking`) or ``"real"`` (a recorded UZH-FPV racing flight drives the
 target; random yaw and start per run). A block holds ``runs`` runs for every n_a in
 {5, 10, …, 40}; all methods of a cell track the same runs (common random numbers), each
-through :class:`trustloc.localizer.Localizer`, step by step.
+through :class:`trustloc.localizer.Localizer`, step by step. Rows: ``kind="mean"`` (per
+method, α0 and n_a of a cell), ``kind="run"`` (the same columns for one run, with its index
+``run``, shared by every method tracking that run) and ``kind="curve"`` (error over time).
 
 Besides the paper's baseline (the GD of Sec. V-B: unweighted l1 cost), the cell also runs
 the fixed-step tracker on MAGD's own weighted cost at a few α0 (``gradient="l2"``), which
@@ -151,6 +153,14 @@ class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeCon
                              "error_last10_m": float(np.nanmean(last[sel])),
                              "error_t0_m": float(np.nanmean(err[0, sel])),
                              "failed_steps": int(failed[:, sel].sum())})
+            # one row per run (world), the same index for every method of the cell
+            base_run = int(cell["block"]) * n_a.size
+            rows.extend({"kind": "run", "driver": cell["driver"], "block": cell["block"],
+                         "method": label, "alpha": -1.0 if alpha is None else alpha,
+                         "n_anchors": int(n_a[j]), "run": base_run + j, "runs": 1,
+                         "error_m": float(per_run[j]), "error_last10_m": float(last[j]),
+                         "error_t0_m": float(err[0, j]),
+                         "failed_steps": int(failed[:, j].sum())} for j in range(n_a.size))
             if label == "magd" or (label == "gd_fixed" and alpha in CURVE_ALPHAS):
                 with np.errstate(invalid="ignore"):
                     curve = np.nanmean(err, axis=1)

@@ -39,6 +39,9 @@ SHARES = (0.3, 0.1)
 #: further lies of the malicious uploaders run beside the default ("invert")
 EXTRA_LIES = ("all_zero", "all_one")
 PAPER_SHARE = 0.3
+#: the step after which fig:ERRinTP's text compares the curves ("after 40 time steps");
+#: ``error_late_m`` of a row is its mean error from this step on
+LATE_STEP = 40
 
 
 @dataclass(frozen=True)
@@ -93,12 +96,27 @@ class ReputationPropagation(Experiment, id="reputation-propagation",
             with np.errstate(invalid="ignore"):
                 run_mean = np.nanmean(e, axis=1)
                 curve = np.nanmean(e, axis=0)
+                # the error after LATE_STEP steps (fig:ERRinTP: "especially after 40 time
+                # steps"), per run
+                late = (np.nanmean(e[:, LATE_STEP:], axis=1) if e.shape[1] > LATE_STEP
+                        else np.full(e.shape[0], np.nan))
             rows.append(dict(tag, kind="mean", config=k, runs=int(e.shape[0]),
                              error_m=float(np.nanmean(run_mean)),
                              error_sq_m2=float(np.nanmean(run_mean ** 2)),
+                             error_late_m=(float(np.nanmean(late)) if np.isfinite(late).any()
+                                           else float("nan")),
                              failed_steps=int((~np.isfinite(e)).sum()),
                              mean_links=float(res.n_links.mean()),
                              falsified_share=res.falsified_share, motion=res.motion))
+            # one row per run: the same index for every configuration (the same world)
+            rows.extend(dict(tag, kind="run", config=k, run=int(cell["block"]) * e.shape[0] + j,
+                             runs=1, error_m=float(run_mean[j]),
+                             error_sq_m2=float(run_mean[j] ** 2),
+                             error_late_m=float(late[j]),
+                             failed_steps=int((~np.isfinite(e[j])).sum()),
+                             mean_links=float(res.n_links[j].mean()),
+                             falsified_share=res.falsified_share, motion=res.motion)
+                        for j in range(e.shape[0]))
             rows.extend(dict(tag, kind="curve", config=k, step=t, runs=int(e.shape[0]),
                              error_m=float(v)) for t, v in enumerate(curve))
         return rows

@@ -24,9 +24,9 @@ import os
 import platform
 from pathlib import Path
 
-from .._text import plain_scalar
+from ..experiments._claims import NOT_EVALUATED, STATUSES, overall
 from ..runner.store import atomic_write_text
-from . import claims as _claims
+from .text import estimate_text, fmt, key_numbers, run_claims
 
 __all__ = ["write_report", "write_output_page", "aggregate", "run_environment"]
 
@@ -82,28 +82,7 @@ def _e(x) -> str:
 
 
 def _fmt(v) -> str:
-    s = plain_scalar(v, "yes", "no")
-    if s is not None:
-        return s
-    if isinstance(v, float):
-        a = abs(v)
-        if a == 0:
-            return "0"
-        if 0.01 <= a < 1000:
-            return f"{v:.3f}".rstrip("0").rstrip(".") if a < 1 else f"{v:.2f}"
-        if 1000 <= a < 1e6:
-            return f"{v:.0f}"
-        return f"{v:.3g}"
-    if isinstance(v, tuple) and len(v) == 2:
-        return f"[{_fmt(v[0])}, {_fmt(v[1])}]"
-    if isinstance(v, list):
-        if len(v) > 6:
-            nums = [x for x in v if isinstance(x, (int, float)) and not isinstance(x, bool)]
-            if len(nums) == len(v):
-                return f"{len(v)} values, {_fmt(min(nums))} … {_fmt(max(nums))}"
-            return f"{len(v)} values"
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
+    return fmt(v)
 
 
 def _verdict_html(status: str) -> str:
@@ -320,10 +299,21 @@ def aggregate(out_dir, ids=None, *, timings: dict | None = None,
 
 # ---------------------------------------------------------------------------------------
 # the page
-def _comparison_html(rows) -> str:
+def _comparison_html(rows, beyond: bool = False) -> str:
+    """The paper-vs-ours table; an experiment beyond the paper (``beyond``) has no paper
+    column, only its own numbers."""
     if not rows:
         return ('<p class="missing">The paper prints no number for this experiment; the '
                 'verdicts below compare with the claims its text makes.</p>')
+    if beyond:
+        out = ["<p class='sub'>Beyond the paper: it prints no number for this study, so "
+               "there is no paper column.</p><table><tr><th>quantity</th><th>ours</th></tr>"]
+        for c in rows:
+            unit = f" {c.unit}" if c.unit and isinstance(c.ours, (int, float)) else ""
+            out.append(f"<tr><td>{_e(c.quantity)}</td>"
+                       f"<td class='num'>{_e(_fmt(c.ours))}{_e(unit)}</td></tr>")
+        out.append("</table>")
+        return "".join(out)
     out = ["<table><tr><th>quantity</th><th>paper label</th><th>paper</th><th>ours</th>"
            "<th>deviation</th></tr>"]
     for c in rows:
@@ -337,16 +327,31 @@ def _comparison_html(rows) -> str:
     return "".join(out)
 
 
-def _claims_html(a: _claims.Assessment) -> str:
-    if not a.results:
+def _claims_html(entries: list[dict]) -> str:
+    if not entries:
         return '<p class="missing">No claim of the paper is registered for this study.</p>'
-    out = ["<table><tr><th>the paper's claim</th><th>label</th><th>verdict</th>"
+    out = ["<table><tr><th>the paper's claim</th><th>label</th><th>statistic</th>"
+           "<th>ours (estimate ± SE [interval])</th><th>verdict</th><th>rule</th>"
            "<th>reason (from the numbers)</th></tr>"]
-    for c, v in a.results:
-        out.append(f"<tr><td>{_e(c.text)}</td><td class='mono'>{_e(c.label)}</td>"
-                   f"<td>{_verdict_html(v.status)}</td><td>{_e(v.reason)}</td></tr>")
+    for c in entries:
+        few = (" <span class='verdict v-partly'>too few runs</span>"
+               if c.get("few_runs") else "")
+        n = "" if c.get("n") is None else f" (n = {c['n']})"
+        out.append(f"<tr id='claim-{_e(c['id'])}'><td>{_e(c['text'])}<br>"
+                   f"<span class='mono'>{_e(c['id'])}</span></td>"
+                   f"<td class='mono'>{_e(c['label'])}</td><td class='mono'>"
+                   f"{_e(c['statistic'])}</td><td class='num'>{_e(estimate_text(c))}"
+                   f"{_e(n)}</td>"
+                   f"<td>{_verdict_html(c['verdict'])}{few}</td><td>{_e(c['rule'])}</td>"
+                   f"<td>{_e(c['reason'])}</td></tr>")
     out.append("</table>")
     return "".join(out)
+
+
+def beyond_paper(label: str) -> bool:
+    """Whether an experiment's paper label marks it as going beyond the paper (no paper
+    column in its table)."""
+    return "beyond the paper" in (label or "") or "real data" in (label or "")
 
 
 def _labels_of(paper_label: str) -> list[str]:
@@ -371,29 +376,34 @@ def _section(eid: str, cls, summary: dict | None, out_dir: Path) -> tuple[str, d
         body = (f"<p class='missing'>Not in this run: no <code>{_e(eid)}/summary.json</code> "
                 f"in this folder. Run <code>trustloc run {_e(eid)} --out {_e(out_dir)}</code>"
                 f" and then <code>trustloc report {_e(out_dir)}</code>.</p>")
-        return head + body + "</section>", {"status": _claims.NOT_EVALUATED,
+        return head + body + "</section>", {"status": NOT_EVALUATED,
                                             "reason": "not run", "label": label,
-                                            "title": title, "key": []}
-    a = _claims.assess(eid, summary)
-    ov = a.overall
+                                            "title": title, "key": [], "claims": []}
+    entries = run_claims(eid, summary, out_dir / eid)
+    status, reason = overall(entries)
     meta = summary.get("_meta", {})
     quick = (" <span class='verdict v-partly'>quick run</span>" if meta.get("quick") else "")
+    from ..experiments import comparisons
+
+    beyond = beyond_paper(label)
     parts = [head,
-             f"<p class='reason'><strong>Verdict:</strong> {_verdict_html(ov.status)}{quick} "
-             f"— {_e(ov.reason)}</p>",
+             f"<p class='reason'><strong>Verdict:</strong> {_verdict_html(status)}{quick} "
+             f"— {_e(reason)}</p>",
              _data_html(summary),
              _figures_html(out_dir / eid, eid),
-             "<h3>Paper beside ours</h3>", _comparison_html(a.comparisons),
-             "<h3>The paper's claims</h3>", _claims_html(a),
-             "<h3>Readings in force</h3>", _readings_html(readings_in_force(eid, summary))]
+             "<h3>" + ("Our numbers" if beyond else "Paper beside ours") + "</h3>",
+             _comparison_html(comparisons(eid, summary), beyond),
+             "<h3>The paper's claims</h3>", _claims_html(entries),
+             "<details><summary>readings in force</summary>"
+             + _readings_html(readings_in_force(eid, summary)) + "</details>"]
     numbers = [(k, v) for k, v in _flatten({k: v for k, v in summary.items()
                                             if k not in ("_meta", "effective_config")})]
     parts.append(f"<details><summary>all key numbers of summary.json ({len(numbers)})"
                  f"</summary>{_kv_table(numbers)}</details>")
     parts.append("</section>")
-    key = _claims.key_numbers(eid, summary)
-    return "\n".join(parts), {"status": ov.status, "reason": ov.reason, "label": label,
-                              "title": title, "key": key}
+    key = [] if beyond else key_numbers(eid, summary)
+    return "\n".join(parts), {"status": status, "reason": reason, "label": label,
+                              "title": title, "key": key, "claims": entries}
 
 
 def _data_html(summary: dict) -> str:
@@ -419,6 +429,15 @@ def _summary_table(rows: list[tuple[str, dict]]) -> str:
                    f"<td>{_verdict_html(r['status'])}</td><td>{keys or '–'}</td></tr>")
     out.append("</table>")
     return "".join(out)
+
+
+def _toc_html(rows: list[tuple[str, dict]]) -> str:
+    items = "".join(f"<li><a href='#{_e(eid)}'>{_e(eid)}</a> "
+                    f"<span class='mono'>({_e(r['label'] or 'beyond the paper')})</span> "
+                    f"{_verdict_html(r['status'])}</li>" for eid, r in rows)
+    return ("<nav id='toc'><h2>Contents</h2><ol><li><a href='#summary-heading'>Summary</a>"
+            f"</li>{items}<li><a href='#run'>The run: configuration, versions, timings</a>"
+            "</li></ol></nav>")
 
 
 def _run_html(agg: dict, out_dir: Path) -> str:
@@ -456,7 +475,7 @@ def _run_html(agg: dict, out_dir: Path) -> str:
         body = _kv_table(_flatten(cfg) + extra) if isinstance(cfg, dict) else (
             "<p class='missing'>No effective_config in summary.json (a legacy experiment); "
             "its run facts:</p>" + _kv_table(extra))
-        parts.append(f"<details open><summary>{_e(eid)}"
+        parts.append(f"<details><summary>{_e(eid)}"
                      f"{' — fingerprint ' + _e(meta['config_fingerprint']) if meta.get('config_fingerprint') else ''}"  # noqa: E501
                      f"</summary>{body}</details>")
     parts.append("</section>")
@@ -530,15 +549,21 @@ def write_report(out_dir, ids=None, *, timings: dict | None = None,
         sections.append(sec)
         rows.append((eid, row))
     n_quick = sum(bool(s.get("_meta", {}).get("quick")) for s in exps.values())
-    counts = {st: sum(r["status"] == st for _, r in rows) for st in _claims.STATUSES}
+    counts = {st: sum(r["status"] == st for _, r in rows) for st in STATUSES}
+    claim_counts = {st: sum(c["verdict"] == st for _, r in rows for c in r.get("claims", []))
+                    for st in STATUSES}
     head = ["<h1>trustloc — reproduction of Fang, Han &amp; Schotten (IEEE TVT 2025)</h1>",
             f"<p class='sub'>{len(exps)} of {len(order)} experiments in "
             f"<code>{_e(out_dir)}</code>. Verdicts: "
             + ", ".join(f"{_verdict_html(st)} {n}" for st, n in counts.items() if n)
-            + ". Each verdict is computed from the numbers in the experiment's summary.json "
-            "by <code>trustloc.report.claims</code>.</p>"]
+            + ". Claims: " + ", ".join(f"{_verdict_html(st)} {n}"
+                                        for st, n in claim_counts.items() if n)
+            + ". Each claim is a statistical statement declared beside its experiment "
+            "(<code>trustloc/experiments/*_claims.py</code>), decided by its stated rule on the "
+            "run's per-run rows and written to <code>&lt;id&gt;/claims.json</code>.</p>"]
     if n_quick:
         head.append(_quick_banner(n_quick, len(exps)))
+    head.append(_toc_html(rows))
     head.append("<h2 id='summary-heading'>Summary: paper beside ours</h2>")
     head.append(_summary_table(rows))
     body = "\n".join(head + sections + [_run_html(agg, out_dir)])

@@ -306,6 +306,22 @@ SCHEMA_NAME = "results.schema.json"
 COLUMN_TYPES = ("int", "float", "bool", "str")
 
 
+#: the file beside ``summary.json`` holding every claim's verdict (see claims_json)
+CLAIMS_NAME = "claims.json"
+
+
+def claims_json(exp_id: str, summary: dict, rows: list[dict], *, quick: bool = False) -> str:
+    """The text of ``claims.json``: the list of every claim of the paper registered for
+    ``exp_id`` (:func:`trustloc.experiments.evaluate_claims`) decided on this run's summary
+    and rows; a claim resting on too few runs (``quick``) says so in ``few_runs`` and its
+    reason."""
+    from ..experiments import evaluate_claims
+
+    del quick   # the entries tell by their own counts of runs
+    return json.dumps(evaluate_claims(exp_id, summary, rows), indent=2, ensure_ascii=False,
+                      allow_nan=False) + "\n"
+
+
 def _value_type(v) -> str | None:
     if v is None:
         return None
@@ -419,8 +435,10 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                    config=None, out_dir: str | os.PathLike | None = None) -> RunResult:
     """Run (or resume) one registered experiment and write its outputs.
 
-    Writes ``<out>/<id>/results.csv``, ``summary.json``, PNG figures and the per-cell store
-    ``cells/``. Finished cells found in the store are not run again.
+    Writes ``<out>/<id>/results.csv`` (the cells' rows: aggregates and, where the
+    experiment gives them, one ``kind = "run"`` row per Monte-Carlo run), ``summary.json``,
+    ``claims.json`` (every claim of the paper decided on this run), PNG figures and the
+    per-cell store ``cells/``. Finished cells found in the store are not run again.
 
     Parameters
     ----------
@@ -580,6 +598,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
         outputs["results.csv"] = _rows_to_csv(rows)
         outputs[SCHEMA_NAME] = _schema_json(rows)
         outputs["summary.json"] = json.dumps(json.loads(dumps(full)), indent=2)
+        outputs[CLAIMS_NAME] = claims_json(exp_id, summary, rows, quick=quick)
         try:
             atomic_write_texts(out_dir, outputs)
         except OSError as exc:

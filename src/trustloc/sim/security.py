@@ -702,13 +702,17 @@ def paper_attacks(base: AttackConfig | None = None, names=PERFORM_AD_ROWS
 
 
 def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
-                  attack_tags: dict | None = None, detector_tags: dict | None = None,
-                  **tags) -> list:
+                  runs_rows: bool = True, attack_tags: dict | None = None,
+                  detector_tags: dict | None = None, **tags) -> list:
     """Flat rows of a :class:`SecurityResult`.
 
     ``kind="mean"``: one per (attack, detector) with the run-mean error over all steps, the
-    confusion counts and the number of runs; ``kind="curve"``: one per (attack, detector,
-    step) with the error averaged over the runs (for the error-vs-time figures).
+    confusion counts and the number of runs; ``kind="run"`` (with ``runs_rows``): one per
+    (attack, detector, Monte-Carlo run) with the same columns for that run alone
+    (``runs = 1``) and its index ``run`` (``block`` x runs per block + the run's place in the
+    batch: the same index for every attack and detector evaluated on the same world, common
+    random numbers); ``kind="curve"``: one per (attack, detector, step) with the error
+    averaged over the runs (for the error-vs-time figures).
 
     The ``attack`` and ``detector`` columns hold the row and column names of the
     simulation, unless ``attack_tags`` / ``detector_tags`` map a name to the columns that
@@ -738,6 +742,8 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
                              **c_all.as_row(), tp_eval=c_eval.tp, fn_eval=c_eval.fn,
                              falsified_share=float(res.falsified_share[i]),
                              mean_links=float(res.n_links.mean())))
+            if runs_rows:
+                rows.extend(_run_rows(res, d, i, run_mean, dict(tags, **a_cols, **d_cols)))
             if curves:
                 with np.errstate(invalid="ignore"):
                     c = np.nanmean(e, axis=0)
@@ -746,6 +752,26 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
                                      t_s=round(t * dt_s, 6), runs=int(e.shape[0]),
                                      error_m=float(v)))
     return rows
+
+
+def _run_rows(res: SecurityResult, d: str, i: int, run_mean: np.ndarray, cols: dict) -> list:
+    """The ``kind="run"`` rows of attack row ``i`` and detector ``d`` (see security_rows)."""
+    e = res.error_m[d][i]                                     # (B, T)
+    n_runs = e.shape[0]
+    offset = int(cols.get("block", 0)) * n_runs
+    rc = res.run_counts.get(d)
+    links = res.n_links.mean(axis=-1) if np.ndim(res.n_links) == 2 else None
+    out = []
+    for j in range(n_runs):
+        counts = rc[i, j].as_row() if rc is not None else {}
+        out.append(dict(cols, kind="run", run=offset + j,
+                        runs=int(np.isfinite(run_mean[j])),
+                        error_m=float(run_mean[j]), error_sq_m2=float(run_mean[j] ** 2),
+                        failed_steps=int((~np.isfinite(e[j])).sum()), **counts,
+                        falsified_share=float(res.falsified_share[i]),
+                        mean_links=float(links[j]) if links is not None
+                        else float(np.mean(res.n_links))))
+    return out
 
 
 @dataclass

@@ -1,0 +1,467 @@
+"""The paper's claims as statistical statements, and the statistics that decide them.
+
+Each experiment module declares its claims beside its own code with :func:`claim` (and the
+values the paper prints beside ours with :func:`comparison_table`); this module holds the
+shared machinery: the verdicts, the statistics over the per-run rows (``kind = "run"`` of
+``results.csv``: one row per Monte-Carlo run, the index ``run`` shared by every method
+evaluated on the same world), the rules, and :func:`evaluate_claims`, which gives the list
+written to ``<out>/<id>/claims.json``.
+
+A claim declares
+
+* its ``statistic``: one of :data:`STATISTICS` (a paired difference over runs, a ratio, an
+  optimum's location, a slope, a rank count, a share of rows, or a qualitative check);
+* the ``rule`` that decides holds / partly / does not hold, in words;
+* a check ``fn(evidence) -> Verdict`` that computes the estimate, its standard error or
+  bootstrap interval and the number of runs ``n`` from the numbers, and applies the rule.
+
+The default rule of a paired difference (:func:`difference_verdict`): holds when the paired
+difference exceeds 2 SE in the paper's direction, does not hold when it exceeds 2 SE the
+other way, partly otherwise; a claim over several rows holds when every row holds, does not
+hold when every row does not, and is partly otherwise (:func:`combine`). A verdict resting on
+fewer than :data:`MIN_RUNS` runs says so (``few_runs``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import bad_param
+
+HOLDS = "holds"
+PARTLY = "partly"
+NOT_HOLD = "does not hold"
+NOT_EVALUATED = "not evaluated"
+STATUSES = (HOLDS, PARTLY, NOT_HOLD, NOT_EVALUATED)
+STATISTICS = ("paired_difference", "ratio", "optimum", "slope", "rank", "share",
+              "qualitative")
+#: below this many runs a verdict is flagged as resting on too few runs
+MIN_RUNS = 20
+#: the multiple of the standard error a difference must exceed to count
+Z = 2.0
+#: bootstrap resamples of the runs (intervals of optima and ranks)
+N_BOOT = 400
+#: the fields of one entry of ``claims.json``
+FIELDS = ("id", "label", "text", "statistic", "verdict", "estimate", "se", "interval", "n",
+          "unit", "rule", "reason", "few_runs")
+
+
+class MissingNumber(KeyError):
+    """A key a claim needs is absent from the summary."""
+
+
+class NoRuns(KeyError):
+    """The results hold no per-run rows (``kind = "run"``) a claim needs."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of one claim.
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`STATUSES`.
+    reason : str
+        Why, from the numbers.
+    estimate, se : float, optional
+        The statistic's estimate and its standard error (``None`` where it has none).
+    interval : tuple of float, optional
+        A bootstrap interval ``(low, high)`` (optima, ranks).
+    n : int, optional
+        The number of runs (or rows) the estimate rests on.
+    """
+
+    status: str
+    reason: str
+    estimate: float | None = None
+    se: float | None = None
+    interval: tuple[float, float] | None = None
+    n: int | None = None
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise bad_param("Verdict", "status", f"one of {list(STATUSES)}", self.status)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper about one experiment (see the module's docstring)."""
+
+    exp_id: str
+    id: str
+    label: str
+    text: str
+    statistic: str
+    rule: str
+    check: Callable = field(compare=False, repr=False)
+    unit: str = ""
+    #: the sentence of the paper the claim comes from (quoted)
+    quote: str = ""
+
+    def __post_init__(self):
+        if self.statistic not in STATISTICS:
+            raise bad_param("Claim", "statistic", f"one of {list(STATISTICS)}",
+                            self.statistic)
+
+    def evaluate(self, summary: dict, rows: list | None = None) -> Verdict:
+        """Run the check; a missing key, no per-run rows or unusable numbers give
+        ``not evaluated`` with the reason."""
+        try:
+            return self.check(Evidence(summary, rows))
+        except NoRuns as exc:
+            return Verdict(NOT_EVALUATED, f"results.csv has no per-run rows "
+                                          f"(kind = 'run') {exc.args[0]}")
+        except MissingNumber as exc:
+            return Verdict(NOT_EVALUATED, f"summary.json lacks {exc.args[0]!r}")
+        except KeyError as exc:    # a run configured without a row/column the claim needs
+            return Verdict(NOT_EVALUATED, f"this run has no {exc.args[0]!r} (configuration)")
+        except (TypeError, ValueError, ZeroDivisionError, IndexError) as exc:
+            return Verdict(NOT_EVALUATED, f"numbers unusable ({type(exc).__name__}: {exc})")
+
+    def entry(self, summary: dict, rows: list | None = None) -> dict:
+        """The ``claims.json`` entry of this claim (see :data:`FIELDS`)."""
+        v = self.evaluate(summary, rows)
+        few = v.n is not None and v.status != NOT_EVALUATED and v.n < MIN_RUNS
+        reason = v.reason
+        if few:
+            reason += (f" — too few runs for a firm verdict (n = {v.n} < {MIN_RUNS}; "
+                       f"a quick run)")
+        text = self.text + (f' (paper: "{self.quote}")' if self.quote else "")
+        return {"id": self.id, "label": self.label, "text": text,
+                "statistic": self.statistic, "verdict": v.status,
+                "estimate": _clean(v.estimate), "se": _clean(v.se),
+                "interval": None if v.interval is None else [_clean(x) for x in v.interval],
+                "n": v.n, "unit": self.unit, "rule": self.rule, "reason": reason,
+                "few_runs": few}
+
+
+def _clean(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One row of a paper-vs-ours table.
+
+    ``paper`` and ``ours`` are numbers, ``(low, high)`` ranges or text; :attr:`deviation`
+    is the relative deviation of ours from the paper where both are numbers, and the
+    distance outside the range where the paper prints a range.
+    """
+
+    quantity: str
+    label: str
+    paper: object
+    ours: object
+    unit: str = ""
+
+    @property
+    def deviation(self) -> str:
+        p, o = self.paper, self.ours
+        if is_num(p) and is_num(o):
+            if p == 0:
+                return f"{o - p:+.3g} {self.unit}".strip()
+            return f"{100.0 * (o - p) / abs(p):+.0f} %"
+        if isinstance(p, tuple) and len(p) == 2 and is_num(o):
+            lo, hi = p
+            if lo <= o <= hi:
+                return "inside"
+            d = o - hi if o > hi else o - lo
+            return f"outside by {d:+.3g} {self.unit}".strip()
+        return "–"
+
+
+CLAIMS: dict[str, list[Claim]] = {}
+_COMPARISONS: dict[str, Callable[[dict], list[Comparison]]] = {}
+
+
+def claim(exp_id: str, id: str, label: str, text: str, *, statistic: str, rule: str,
+          unit: str = "", quote: str = ""):
+    """Decorator registering ``check(evidence) -> Verdict`` as a claim about ``exp_id``.
+
+    ``id`` is a stable slug (``magd-beats-best-fixed-step``), ``quote`` the sentence of the
+    paper the claim comes from, ``rule`` the rule of the verdict in words.
+    """
+
+    def deco(fn):
+        c = Claim(exp_id, id, label, text, statistic, rule, fn, unit, quote)
+        lst = CLAIMS.setdefault(exp_id, [])
+        lst[:] = [x for x in lst if x.id != id] + [c]   # a re-import replaces, never doubles
+        return fn
+
+    return deco
+
+
+def comparison_table(exp_id: str):
+    """Decorator registering ``fn(summary) -> list[Comparison]`` for ``exp_id``."""
+
+    def deco(fn):
+        _COMPARISONS[exp_id] = fn
+        return fn
+
+    return deco
+
+
+def _load() -> None:
+    from .registry import all_experiments
+
+    all_experiments(include_hidden=True)
+
+
+def claims_of(exp_id: str) -> list[Claim]:
+    """The claims registered for ``exp_id`` (every experiment module imported first)."""
+    _load()
+    return list(CLAIMS.get(exp_id, []))
+
+
+def comparisons(exp_id: str, summary: dict) -> list[Comparison]:
+    """The paper-vs-ours rows of ``exp_id`` (empty where none are registered or computable)."""
+    _load()
+    fn = _COMPARISONS.get(exp_id)
+    if fn is None:
+        return []
+    try:
+        return fn(summary)
+    except (MissingNumber, TypeError, ValueError, KeyError, IndexError):
+        # the table shows what it can: nothing rather than a wrong number
+        return []
+
+
+def evaluate_claims(exp_id: str, summary: dict, rows: list | None = None) -> list[dict]:
+    """Every claim of ``exp_id`` on this run: the list written to ``claims.json``."""
+    return [c.entry(summary, rows) for c in claims_of(exp_id)]
+
+
+def overall(entries: list[dict]) -> tuple[str, str]:
+    """The verdict line of an experiment from its claims' entries: ``(status, text)``.
+
+    ``holds`` if every evaluated claim holds, ``does not hold`` if every one does not,
+    ``partly`` otherwise; ``not evaluated`` when none could be evaluated. The text counts
+    the claims of each verdict.
+    """
+    ev = [e for e in entries if e["verdict"] != NOT_EVALUATED]
+    if not ev:
+        return NOT_EVALUATED, ("no claim of the paper is registered for this experiment"
+                               if not entries else "no claim could be evaluated")
+    counts = {s: sum(e["verdict"] == s for e in ev) for s in (HOLDS, PARTLY, NOT_HOLD)}
+    if counts[HOLDS] == len(ev):
+        status = HOLDS
+    elif counts[NOT_HOLD] == len(ev):
+        status = NOT_HOLD
+    else:
+        status = PARTLY
+    parts = [f"{n} {s}" for s, n in counts.items() if n]
+    n_ne = len(entries) - len(ev)
+    text = f"of {len(ev)} claims: " + ", ".join(parts) + (
+        f"; {n_ne} not evaluated" if n_ne else "")
+    if any(e.get("few_runs") for e in ev):
+        text += "; too few runs for firm verdicts (a quick run)"
+    return status, text
+
+
+# --------------------------------------------------------------------------------------
+# reading the evidence
+def get(summary: dict, path: str):
+    """``summary["a"]["b"]`` for ``path="a.b"`` (dots inside keys: use ``|`` as separator).
+
+    Raises :class:`MissingNumber` naming the path when a key is absent.
+    """
+    if isinstance(summary, dict) and path in summary:
+        return summary[path]
+    parts = path.split("|") if "|" in path else path.split(".")
+    cur = summary
+    for p in parts:
+        if not isinstance(cur, dict) or p not in cur:
+            raise MissingNumber(path)
+        cur = cur[p]
+    return cur
+
+
+def is_num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclass
+class Evidence:
+    """What a claim is checked on: the run's summary and its rows (``results.csv``)."""
+
+    summary: dict
+    rows: list | None = None
+
+    def get(self, path: str):
+        return get(self.summary, path)
+
+    def runs(self, value="error_m", by: str | tuple = (), **where) -> dict:
+        """Per-run values of the rows ``kind = "run"`` matching ``where``.
+
+        ``value`` is a column name or a function of the row (``None``: skipped).
+
+        Returns ``{key: {run: value}}`` with ``key`` the values of the columns ``by`` (a
+        tuple of them, or the value itself for one column; ``None`` without ``by``), and
+        the runs identified by the row's ``run`` and the other columns that tell worlds
+        apart (``block``, ``cell``).
+
+        Raises :class:`NoRuns` when no such row exists.
+        """
+        single = isinstance(by, str)
+        cols = (by,) if single else tuple(by)
+        out: dict = {}
+        for r in self.rows or ():
+            if r.get("kind") != "run":
+                continue
+            if any(r.get(k) != v for k, v in where.items()):
+                continue
+            key = r.get(cols[0]) if single else (tuple(r.get(c) for c in cols) or None)
+            x = value(r) if callable(value) else r.get(value)
+            if x is None:
+                continue
+            out.setdefault(key, {})[(r.get("noise"), r.get("run"))] = float(x)
+        if not out:
+            what = ", ".join(f"{k} = {v!r}" for k, v in where.items())
+            raise NoRuns(f"for {what or 'this claim'}")
+        return out
+
+    def series(self, value: str = "error_m", **where) -> dict:
+        """``{run: value}`` of one selection (:meth:`runs` without ``by``)."""
+        return self.runs(value, **where)[None]
+
+
+# --------------------------------------------------------------------------------------
+# statistics
+def paired(a: dict, b: dict) -> tuple[float, float, int]:
+    """Mean and standard error of ``a[run] − b[run]`` over the runs both hold (finite)."""
+    keys = [k for k in a if k in b and math.isfinite(a[k]) and math.isfinite(b[k])]
+    n = len(keys)
+    if n == 0:
+        raise ValueError("no run is common to both sides of the difference")
+    d = np.array([a[k] - b[k] for k in keys])
+    se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    return float(d.mean()), se, n
+
+
+def mean_se(a: dict) -> tuple[float, float, int]:
+    """Mean and standard error of the finite values of ``{run: value}``."""
+    x = np.array([v for v in a.values() if math.isfinite(v)])
+    if x.size == 0:
+        raise ValueError("no finite run")
+    se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else float("nan")
+    return float(x.mean()), se, int(x.size)
+
+
+def difference_status(est: float, se: float, z: float = Z) -> str:
+    """Holds when ``est`` (signed so that the paper's direction is positive) exceeds
+    ``z`` SE, does not hold when it is below −``z`` SE, partly otherwise."""
+    if not (math.isfinite(est) and math.isfinite(se)):
+        return NOT_EVALUATED
+    if est > z * se:
+        return HOLDS
+    if est < -z * se:
+        return NOT_HOLD
+    return PARTLY
+
+
+def difference_verdict(a: dict, b: dict, what: str, unit: str = "m") -> Verdict:
+    """``a − b`` paired over runs, in the paper's direction (positive: the paper's claim),
+    decided by :func:`difference_status`."""
+    est, se, n = paired(a, b)
+    st = difference_status(est, se)
+    return Verdict(st, f"{what}: {est:+.3f} ± {se:.3f} {unit} (paired over {n} runs; "
+                       f"holds: > {Z:g} SE)", est, se, None, n)
+
+
+def combine(parts: list[tuple[str, Verdict]], what: str = "rows") -> Verdict:
+    """One verdict over several rows: holds when every row holds, does not hold when every
+    row does not, partly otherwise. The estimate is that of the row with the weakest case
+    (the smallest estimate / SE)."""
+    ev = [(k, v) for k, v in parts if v.status != NOT_EVALUATED]
+    if not ev:
+        return Verdict(NOT_EVALUATED, "; ".join(f"{k}: {v.reason}" for k, v in parts))
+    sts = [v.status for _, v in ev]
+    st = HOLDS if all(s == HOLDS for s in sts) else (
+        NOT_HOLD if all(s == NOT_HOLD for s in sts) else PARTLY)
+    k_hold = sum(s == HOLDS for s in sts)
+
+    def z(v):
+        if v.estimate is None or not v.se:
+            return math.inf
+        return v.estimate / v.se
+
+    weakest = min(ev, key=lambda kv: z(kv[1]))[1]
+    reason = (f"holds in {k_hold} of {len(ev)} {what}: "
+              + "; ".join(f"{k}: {v.reason}" for k, v in ev))
+    return Verdict(st, reason, weakest.estimate, weakest.se, weakest.interval,
+                   min(v.n for _, v in ev if v.n is not None) if any(
+                       v.n is not None for _, v in ev) else None)
+
+
+def share_status(k: int, n: int) -> str:
+    """All of ``n``: holds; none: does not hold; some: partly (``n = 0``: not evaluated)."""
+    if n == 0:
+        return NOT_EVALUATED
+    return HOLDS if k == n else (NOT_HOLD if k == 0 else PARTLY)
+
+
+def interval_status(lo: float, hi: float, target_lo: float, target_hi: float) -> str:
+    """An interval against the paper's range: holds when it lies inside, does not hold
+    when it lies wholly outside, partly when they overlap."""
+    if target_lo <= lo and hi <= target_hi:
+        return HOLDS
+    if hi < target_lo or lo > target_hi:
+        return NOT_HOLD
+    return PARTLY
+
+
+def bootstrap(matrix: np.ndarray, stat: Callable[[np.ndarray], float], *,
+              n_boot: int = N_BOOT, seed: int = 0, level: float = 0.95) -> tuple:
+    """A percentile bootstrap interval of ``stat(matrix)`` over its rows (the runs).
+
+    ``matrix`` is (runs, ...) — every run's values on each setting, resampled whole (the
+    pairing is kept). The resampling draws from its own fixed seed, so the interval is a
+    function of the data. Returns ``(estimate, low, high)``.
+    """
+    m = np.asarray(matrix, float)
+    rng = np.random.default_rng(seed)
+    est = float(stat(m))
+    idx = rng.integers(0, m.shape[0], size=(n_boot, m.shape[0]))
+    vals = np.array([stat(m[i]) for i in idx], float)
+    a = (1 - level) / 2
+    return est, float(np.quantile(vals, a)), float(np.quantile(vals, 1 - a))
+
+
+def run_matrix(series: dict) -> tuple[list, np.ndarray]:
+    """``{setting: {run: value}}`` as (settings, (runs, settings) array) over the runs every
+    setting holds."""
+    keys = list(series)
+    common = set.intersection(*(set(series[k]) for k in keys)) if keys else set()
+    runs = sorted(common, key=str)
+    if not runs:
+        raise ValueError("no run is common to every setting")
+    return keys, np.array([[series[k][r] for k in keys] for r in runs], float)
+
+
+def stratified_paired(a: dict, b: dict) -> tuple[float, float, int]:
+    """``a − b`` paired over runs within each stratum (``{stratum: {run: value}}``), the
+    estimate the unweighted mean of the strata's means (as a summary averaging over n_a
+    does) and its standard error ``sqrt(Σ se_s²) / S``."""
+    strata = [s for s in a if s in b]
+    if not strata:
+        raise ValueError("no stratum is common to both sides of the difference")
+    parts = [paired(a[s], b[s]) for s in strata]
+    est = float(np.mean([p[0] for p in parts]))
+    se = float(math.sqrt(sum(p[1] ** 2 for p in parts)) / len(parts))
+    return est, se, int(sum(p[2] for p in parts))
+
+
+def stratified_verdict(a: dict, b: dict, what: str, unit: str = "m") -> Verdict:
+    """:func:`stratified_paired` decided by :func:`difference_status`."""
+    est, se, n = stratified_paired(a, b)
+    return Verdict(difference_status(est, se),
+                   f"{what}: {est:+.3f} ± {se:.3f} {unit} (paired over {n} runs; "
+                   f"holds: > {Z:g} SE)", est, se, None, n)

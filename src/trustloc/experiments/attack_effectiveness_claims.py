@@ -1,0 +1,126 @@
+"""The paper's claims about ``attack-effectiveness`` (fig:attkeffi: fig:biaspara,
+fig:mani_para), decided on the per-run rows (see :mod:`trustloc.experiments._claims`)."""
+
+from __future__ import annotations
+
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    PARTLY,
+    Comparison,
+    Verdict,
+    claim,
+    combine,
+    comparison_table,
+    difference_verdict,
+    get,
+    is_num,
+    paired,
+    share_status,
+)
+
+EXP = "attack-effectiveness"
+MODES = ("bias", "manipulation")
+CONVERGE = ("The simulation results presented in Figs. biaspara--mani_para corroborate our "
+            "analytical previous findings, demonstrating that attack performance consistently "
+            "converges to a threshold under anomaly detection as the attack parameters "
+            "increase.")
+
+
+def _e(ev, mode, detector, a_t):
+    """``{run: E}``: the per-run effectiveness (error increase over A_t = 0, same localiser)."""
+    return ev.series("diff_sum", mode=mode, detector=detector, a_t=float(a_t))
+
+
+def _grid(ev, mode):
+    return [float(a) for a in get(ev.summary, f"{mode}.a_t")]
+
+
+@claim(EXP, "tad-lowers-attack-effectiveness", "fig:attkeffi",
+       "TAD lowers the attack effectiveness (E_d < E) at the largest attack parameter",
+       statistic="paired_difference", unit="m",
+       rule="per mode, at the largest A_t: holds when E − E_d exceeds 2 SE (paired over runs), "
+            "does not hold when it is below −2 SE, partly otherwise; holds when both modes "
+            "hold, does not hold when neither does, partly otherwise", quote=CONVERGE)
+def _ae_lower(ev):
+    parts = []
+    for mode in MODES:
+        a = _grid(ev, mode)[-1]
+        parts.append((mode, difference_verdict(_e(ev, mode, "none", a), _e(ev, mode, "tad", a),
+                                               f"E − E_d at A_t = {a:g}")))
+    return combine(parts, "modes")
+
+
+@claim(EXP, "e-grows-without-detection", "fig:attkeffi",
+       "without detection the attack effectiveness E grows with the attack parameter",
+       statistic="paired_difference", unit="m",
+       rule="per mode: holds when E(largest A_t) − E(smallest A_t > 0) exceeds 2 SE (paired "
+            "over runs), does not hold when it is below −2 SE, partly otherwise; holds when "
+            "both modes hold, does not hold when neither does, partly otherwise",
+       quote="It's important to note that no ideal anomaly detector achieves "
+             "lim P_d(A_t) = 1. This implies a breakthrough point exists where attack "
+             "effectiveness surpasses the threshold.")
+def _ae_grows(ev):
+    parts = []
+    for mode in MODES:
+        g = _grid(ev, mode)
+        parts.append((mode, difference_verdict(_e(ev, mode, "none", g[-1]),
+                                               _e(ev, mode, "none", g[1]),
+                                               f"E(A_t = {g[-1]:g}) − E(A_t = {g[1]:g})")))
+    return combine(parts, "modes")
+
+
+@claim(EXP, "e-d-converges-under-tad", "fig:biaspara",
+       "under TAD the attack effectiveness E_d converges as the attack parameter grows",
+       statistic="slope", unit="m",
+       rule="per mode: the growth of E_d over the last step of the A_t grid (paired over "
+            "runs) against 10 % of E_d at the step before: holds when growth + 2 SE is below "
+            "it, does not hold when growth − 2 SE is above it, partly otherwise; holds when "
+            "both modes hold, does not hold when neither does, partly otherwise",
+       quote=CONVERGE)
+def _ae_conv(ev):
+    parts = []
+    for mode in MODES:
+        g = _grid(ev, mode)
+        last, prev = _e(ev, mode, "tad", g[-1]), _e(ev, mode, "tad", g[-2])
+        est, se, n = paired(last, prev)
+        tol = 0.1 * abs(sum(prev.values()) / len(prev))
+        st = HOLDS if est + 2 * se < tol else (NOT_HOLD if est - 2 * se > tol else PARTLY)
+        parts.append((mode, Verdict(st, f"E_d grows by {est:+.3f} ± {se:.3f} m from A_t = "
+                                        f"{g[-2]:g} to {g[-1]:g} (converging: < {tol:.3f} m, "
+                                        f"10 % of E_d)", est, se, None, n)))
+    return combine(parts, "modes")
+
+
+@claim(EXP, "model-e-d-equals-e-times-miss-rate", "eq:atkeffectivesness1",
+       "E_d = E (1 − P_d) describes the simulated E_d", statistic="share",
+       rule="the model from the measured E (no detection) and TAD's P_d (evaluated steps) "
+            "against the simulated E_d, at every A_t > 0 of both modes: holds when within a "
+            "factor 2 at every A_t, partly at half of them or more, does not hold otherwise",
+       quote="eq:atkeffectivesness1: E_d = E (1 − P_d)")
+def _ae_model(ev):
+    k = n = 0
+    parts = []
+    for m in MODES:
+        sim = get(ev.summary, f"{m}.e_d_tad_m")[1:]
+        mod = get(ev.summary, f"{m}.e_d_model_m")[1:]
+        ok = [(a, b) for a, b in zip(sim, mod) if is_num(a) and is_num(b) and a > 0]
+        n += len(ok)
+        k += sum(0.5 <= b / a <= 2.0 for a, b in ok)
+        parts.append(f"{m}: model/simulated " + ", ".join(f"{b / a:.2f}" for a, b in ok))
+    st = share_status(k, n)
+    if st == NOT_HOLD or (st == PARTLY and k < n / 2):
+        st = NOT_HOLD
+    return Verdict(st, "; ".join(parts) + f" ({k} of {n} within 2×)", k / n if n else None,
+                   None, None, n)
+
+
+@comparison_table(EXP)
+def _ae_table(s):
+    rows = []
+    for m in MODES:
+        rows.append(Comparison(f"E_d under TAD, {m}, largest A_t", "fig:attkeffi",
+                               "converges", get(s, f"{m}.e_d_tad_m")[-1], "m"))
+        rows.append(Comparison(f"E without detection, {m}, largest A_t", "fig:attkeffi",
+                               "grows", get(s, f"{m}.e_no_detection_m")[-1], "m"))
+    return rows

@@ -1,0 +1,56 @@
+"""The paper's claims about ``crlb-altitude`` (fig:CRLB2subfigures: fig:crlbnoscale,
+fig:crlbscale)."""
+
+from __future__ import annotations
+
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    Comparison,
+    Verdict,
+    claim,
+    comparison_table,
+    get,
+    share_status,
+)
+
+EXP = "crlb-altitude"
+
+
+@claim(EXP, "unscaled-crlb-grows-as-r-z-shrinks", "fig:crlbnoscale",
+       "without scaling the CRLB grows as R_z shrinks", statistic="ratio",
+       rule="unscaled CRLB / benchmark at R_z = 3 m against R_z = 29 m (N = 30): holds when "
+            "the first exceeds 1.5 × the second, does not hold otherwise",
+       quote="The CRLB increases as R_z decreases, which contradicts the findings shown in "
+             "Fig. errorsp.")
+def _ca_unscaled(ev):
+    lo, hi = ev.get("unscaled_over_benchmark_rz3_n30"), ev.get("unscaled_over_benchmark_rz29_n30")
+    return Verdict(HOLDS if lo > 1.5 * hi else NOT_HOLD,
+                   f"unscaled / benchmark = {lo:.1f} at R_z = 3 m, {hi:.2f} at 29 m (N = 30)",
+                   lo / hi)
+
+
+@claim(EXP, "scaled-crlb-matches-benchmark", "fig:crlbscale",
+       "the scale matrix brings the CRLB to the benchmark", statistic="share",
+       rule="scaled / benchmark within [0.8, 1.25] at R_z = 3 m and 29 m (N = 30): holds at "
+            "both, partly at one, does not hold at none",
+       quote="To handle one feature with different dynamic ranges and given typically known "
+             "UAV distributions, a scale factor s can be applied to the FIM")
+def _ca_scaled(ev):
+    lo, hi = ev.get("scaled_over_benchmark_rz3_n30"), ev.get("scaled_over_benchmark_rz29_n30")
+    ok = [0.8 <= v <= 1.25 for v in (lo, hi)]
+    return Verdict(share_status(sum(ok), 2),
+                   f"scaled / benchmark = {lo:.2f} at R_z = 3 m, {hi:.2f} at 29 m "
+                   f"(tolerance 0.8–1.25)", lo, None, None, 2)
+
+
+@comparison_table(EXP)
+def _ca_table(s):
+    return [
+        Comparison("unscaled CRLB / benchmark, R_z = 3 m, N = 30", "fig:crlbnoscale",
+                   "> 1 (grows)", get(s, "unscaled_over_benchmark_rz3_n30")),
+        Comparison("scaled CRLB / benchmark, R_z = 3 m, N = 30", "fig:crlbscale", 1.0,
+                   get(s, "scaled_over_benchmark_rz3_n30")),
+        Comparison("scaled CRLB / benchmark, R_z = 29 m, N = 30", "fig:crlbscale", 1.0,
+                   get(s, "scaled_over_benchmark_rz29_n30")),
+    ]

@@ -1,0 +1,72 @@
+"""The paper's claims about ``crlb-coverage`` (fig:CRLB3d, theorem:crlb)."""
+
+from __future__ import annotations
+
+from .. import paper
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    PARTLY,
+    Comparison,
+    Verdict,
+    claim,
+    comparison_table,
+    get,
+    share_status,
+)
+
+EXP = "crlb-coverage"
+SENTENCE = ("Our numerical assessment verified the relation between CRLB and the number of "
+            "anchor UAVs, specifically as described in Eq. CRLBclosed41, namely "
+            "σ_p² ⩾ 6σ_M²/N")
+
+
+@claim(EXP, "crlb-bounded-below-by-6-sigma2-over-n", "theorem:crlb",
+       "the CRLB is bounded below by 6σ²/N", statistic="ratio",
+       rule="the smallest CRLB / (6σ²/N) over every geometry of the run: holds when ≥ 1, does "
+            "not hold otherwise (a bound: one geometry below it refutes it)", quote=SENTENCE)
+def _cc_bound(ev):
+    factor = paper.value("theorem:crlb.factor").value
+    m = ev.get("min_ratio_crlb_to_tight") * 9.0 / factor
+    return Verdict(HOLDS if m >= 1.0 else NOT_HOLD,
+                   f"smallest CRLB / (6σ²/N) over every geometry = {m:.3f} (must be ≥ 1)", m)
+
+
+@claim(EXP, "6-sigma2-over-n-approximates-mean-crlb", "eq:CRLBclosed41",
+       "6σ²/N approximates the mean CRLB", statistic="ratio",
+       rule="mean CRLB / (6σ²/N) at N = 40: holds within 1 ± 0.2, partly up to 2, does not "
+            "hold beyond", quote=SENTENCE)
+def _cc_tight(ev):
+    r = ev.get("ratio_mean_crlb_to_paper_n40")
+    rt = ev.get("ratio_mean_crlb_to_tight_n40")
+    status = HOLDS if abs(r - 1) <= 0.2 else (PARTLY if r <= 2 else NOT_HOLD)
+    return Verdict(status, f"mean CRLB / (6σ²/N) = {r:.2f} at N = 40 (tolerance 1 ± 0.2); "
+                           f"mean CRLB / (9σ²/N) = {rt:.2f}", r)
+
+
+@claim(EXP, "crlb-falls-with-anchors", "fig:CRLB3d",
+       "the CRLB falls as the number of anchors grows", statistic="share", unit="m²",
+       rule="the share of steps of N at which the mean CRLB (coverage 50 m) falls: holds at "
+            "every step, does not hold at none, partly otherwise",
+       quote="a clear log(1/N) curve is observable along the number and CRLB axes")
+def _cc_falls(ev):
+    v = ev.get("crlb_mean_at_50m_m2")
+    k = sum(b < a for a, b in zip(v, v[1:]))
+    return Verdict(share_status(k, len(v) - 1),
+                   f"falls at {k} of {len(v) - 1} steps of N (coverage 50 m), "
+                   f"{v[0]:.2f} → {v[-1]:.3f} m²", k / (len(v) - 1), None, None, len(v) - 1)
+
+
+@comparison_table(EXP)
+def _cc_table(s):
+    factor = paper.value("theorem:crlb.factor").value
+    return [
+        Comparison("N·CRLB/σ² at N = 40 (closed-form factor)", "theorem:crlb", factor,
+                   factor * get(s, "ratio_mean_crlb_to_paper_n40")),
+        Comparison("N·CRLB/σ² at N = 20", "theorem:crlb", factor,
+                   factor * get(s, "ratio_mean_crlb_to_paper_n20")),
+        Comparison("smallest CRLB / (9σ²/N)", "appendix (E cos²θ)", 1.0,
+                   get(s, "min_ratio_crlb_to_tight")),
+    ]
+
+

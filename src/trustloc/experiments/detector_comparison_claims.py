@@ -1,0 +1,157 @@
+"""The paper's claims about ``detector-comparison`` (tab:performAD, fig:taddemo), decided on
+the per-run rows (see :mod:`trustloc.experiments._claims`)."""
+
+from __future__ import annotations
+
+from .. import paper
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    PARTLY,
+    Comparison,
+    Verdict,
+    bootstrap,
+    claim,
+    combine,
+    comparison_table,
+    difference_verdict,
+    get,
+    run_matrix,
+)
+
+EXP = "detector-comparison"
+ATTACK_ROWS = ("coordinated_manipulation", "random_manipulation", "coordinated_bias",
+               "random_bias")
+RANK_SENTENCE = ("As shown in Fig. taddemo and Tab. performAD, the performance ranking is "
+                 "TAD > Recursive > WDOC > TWDOC.")
+
+
+def _runs(ev, attack, detector):
+    return ev.series("error_m", attack=attack, detector=detector, noise="paper")
+
+
+def _label(a):
+    return paper.ATTACK_ROW_LABELS.get(a, a.replace("_", " "))
+
+
+@claim(EXP, "tad-best-detector", "tab:performAD",
+       "TAD is the best of the paper's detectors under every attack",
+       statistic="paired_difference", unit="m",
+       rule="per attack row: the smallest paired difference (other detector − TAD) over "
+            "Recursive, WDOC and TWDOC; holds when it exceeds 2 SE, does not hold when it is "
+            "below −2 SE, partly otherwise; holds when every row holds, does not hold when "
+            "none does, partly otherwise", quote=RANK_SENTENCE)
+def _dc_best(ev):
+    parts = []
+    for a in ATTACK_ROWS:
+        tad = _runs(ev, a, "tad")
+        vs = [(d, difference_verdict(_runs(ev, a, d), tad, f"{paper.DETECTOR_LABELS[d]} − TAD"))
+              for d in paper.PERFORMAD_CLAIMED_RANKING if d != "tad"]
+        d, v = min(vs, key=lambda kv: kv[1].estimate / kv[1].se if kv[1].se else 0.0)
+        parts.append((_label(a), v))
+    return combine(parts, "attack rows")
+
+
+@claim(EXP, "ranking-tad-recursive-wdoc-twdoc", "tab:performAD",
+       "the ranking TAD > Recursive > WDOC > TWDOC holds", statistic="rank",
+       rule="the number of the 24 ordered pairs (4 attack rows × 6 pairs of detectors) in the "
+            "paper's order, with a 95 % bootstrap interval over runs: holds when the interval's "
+            "lower end is 24, does not hold when its upper end is 12 or less (no better than "
+            "chance), partly otherwise", quote=RANK_SENTENCE)
+def _dc_rank(ev):
+    rank = paper.PERFORMAD_CLAIMED_RANKING
+    series = {(a, d): _runs(ev, a, d) for a in ATTACK_ROWS for d in rank}
+    keys, m = run_matrix(series)
+    col = {k: i for i, k in enumerate(keys)}
+    pairs = [(col[(a, x)], col[(a, y)]) for a in ATTACK_ROWS
+             for i, x in enumerate(rank) for y in rank[i + 1:]]
+
+    def count(x):
+        mu = x.mean(axis=0)
+        return float(sum(mu[i] < mu[j] for i, j in pairs))
+
+    est, lo, hi = bootstrap(m, count)
+    n = len(pairs)
+    st = HOLDS if lo >= n else (NOT_HOLD if hi <= n / 2 else PARTLY)
+    return Verdict(st, f"{est:.0f} of {n} ordered pairs in the paper's order, 95 % interval "
+                       f"[{lo:.0f}, {hi:.0f}]", est, None, (lo, hi), m.shape[0])
+
+
+@claim(EXP, "tad-lowers-error-every-attack", "tab:performAD",
+       "TAD lowers the error under every attack", statistic="paired_difference", unit="m",
+       rule="per attack row: holds when no detection − TAD exceeds 2 SE (paired over runs), "
+            "does not hold when it is below −2 SE, partly otherwise; holds when every row "
+            "holds, does not hold when none does, partly otherwise",
+       quote="tab:performAD: TAD below No AD in every attack row")
+def _dc_helps(ev):
+    return combine([(_label(a), difference_verdict(_runs(ev, a, "none"), _runs(ev, a, "tad"),
+                                                   "no detection − TAD"))
+                    for a in ATTACK_ROWS], "attack rows")
+
+
+@claim(EXP, "doc-increases-error-under-bias", "tab:performAD",
+       "the DOC methods (WDOC, TWDOC) increase the error under bias attacks compared to no "
+       "detection", statistic="paired_difference", unit="m",
+       rule="per bias row and DOC method: holds when DOC − no detection exceeds 2 SE (paired "
+            "over runs), does not hold when it is below −2 SE, partly otherwise; holds when "
+            "every pair holds, does not hold when none does, partly otherwise",
+       quote="they perform poorly against subtle bias attacks, actually increasing errors "
+             "compared to no detection")
+def _dc_doc_bias(ev):
+    parts = []
+    for a in ("coordinated_bias", "random_bias"):
+        for d in ("wdoc", "twdoc"):
+            parts.append((f"{_label(a)}, {paper.DETECTOR_LABELS[d]}",
+                          difference_verdict(_runs(ev, a, d), _runs(ev, a, "none"),
+                                             f"{paper.DETECTOR_LABELS[d]} − no detection")))
+    return combine(parts, "bias rows × DOC methods")
+
+
+@claim(EXP, "twdoc-exclusion-counterproductive-under-manipulation", "tab:performAD",
+       "TWDOC's exclusion of anomalies is counterproductive under manipulation: TWDOC is worse "
+       "than WDOC, which weights them instead", statistic="paired_difference", unit="m",
+       rule="per manipulation row: holds when TWDOC − WDOC exceeds 2 SE (paired over runs), "
+            "does not hold when it is below −2 SE, partly otherwise; holds when both rows "
+            "hold, does not hold when neither does, partly otherwise",
+       quote="TWDOC's practice of excluding anomalies proves counterproductive against "
+             "manipulation attacks where unbiased errors naturally cancel out")
+def _dc_twdoc(ev):
+    parts = []
+    for a in ("coordinated_manipulation", "random_manipulation"):
+        e = get(ev.summary, "all_error_m")[a]
+        parts.append((_label(a), difference_verdict(
+            _runs(ev, a, "twdoc"), _runs(ev, a, "wdoc"),
+            f"TWDOC ({e['twdoc']:.2f} m) − WDOC ({e['wdoc']:.2f} m); no detection "
+            f"{e['none']:.2f} m")))
+    return combine(parts, "manipulation rows")
+
+
+@claim(EXP, "no-attack-error-level-matches-paper", "tab:performAD",
+       "the no-attack error matches the paper's 1.99 m", statistic="ratio", unit="m",
+       rule="ours / paper − 1 with its standard error: holds when within ±15 % by more than "
+            "2 SE, does not hold when outside ±50 % by more than 2 SE, partly otherwise",
+       quote="tab:performAD: no attack, no AD 1.99 m")
+def _dc_level(ev):
+    from ._claims import mean_se
+
+    p = paper.PERFORMAD_ERROR_M["no_attack"]["none"]
+    m, se, n = mean_se(_runs(ev, "no_attack", "none"))
+    d, s = abs(m / p - 1), se / p
+    st = HOLDS if d + 2 * s <= 0.15 else (NOT_HOLD if d - 2 * s > 0.5 else PARTLY)
+    return Verdict(st, f"ours {m:.2f} ± {se:.2f} m, paper {p:.2f} m ({100 * (m / p - 1):+.0f} "
+                       f"%; holds within 15 %)", m, se, None, n)
+
+
+@comparison_table(EXP)
+def _dc_table(s):
+    e = get(s, "error_m")
+    rows = []
+    for a, cols in paper.PERFORMAD_ERROR_M.items():
+        for d, p in cols.items():
+            if d in e.get(a, {}):
+                rows.append(Comparison(f"{paper.ATTACK_ROW_LABELS[a]}, "
+                                       f"{paper.DETECTOR_LABELS[d]}", "tab:performAD", p,
+                                       e[a][d], "m"))
+    # TAD rows first, so the terminal's few key numbers are the headline ones
+    rows.sort(key=lambda c: (not (c.quantity.endswith("TAD") or "no attack" in c.quantity)))
+    return rows

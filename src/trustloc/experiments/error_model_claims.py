@@ -1,0 +1,58 @@
+"""The paper's claims about ``error-model`` (fig:errconvert: fig:FittedERRC, fig:FittedG,
+fig:coverteddist)."""
+
+from __future__ import annotations
+
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    PARTLY,
+    Comparison,
+    Verdict,
+    claim,
+    comparison_table,
+    get,
+    share_status,
+)
+
+EXP = "error-model"
+
+
+@claim(EXP, "sigma-m-grows-with-coverage", "fig:coverteddist",
+       "σ_M grows with the coverage (5–100 m)", statistic="share", unit="m",
+       rule="the share of coverage steps at which σ_M rises: holds at every step, does not "
+            "hold at none, partly otherwise",
+       quote="Maintaining constant path loss model parameters and position error, we explore "
+             "variations in the maximum d_k,n, representing coverage from 5 m to 100 m. The "
+             "relationship between σ_M and coverage is shown in Fig. coverteddist.")
+def _em_grows(ev):
+    v = ev.get("sigma_m_vs_coverage")
+    k = sum(b > a for a, b in zip(v, v[1:]))
+    return Verdict(share_status(k, len(v) - 1),
+                   f"σ_M rises at {k} of {len(v) - 1} coverage steps, {v[0]:.2f} → {v[-1]:.2f} m",
+                   k / (len(v) - 1), None, None, len(v) - 1)
+
+
+@claim(EXP, "combined-error-close-to-gaussian", "fig:FittedG",
+       "the combined error ε^M is close to a Gaussian", statistic="qualitative",
+       rule="holds when the largest bin-probability gap to the Gaussian fit is below 0.02 and "
+            "the kurtosis within 3 ± 0.5; partly when only one of the two is met; does not "
+            "hold otherwise",
+       quote="The PDF of ε_k^M can be approximated with a zero mean Gaussian distribution")
+def _em_gauss(ev):
+    gap = ev.get("max_bin_prob_gap_combined_vs_gaussian")
+    kurt = ev.get("combined_error_kurtosis_at_50m_mc")
+    ok_gap, ok_k = gap < 0.02, abs(kurt - 3.0) <= 0.5
+    status = HOLDS if ok_gap and ok_k else (PARTLY if ok_gap or ok_k else NOT_HOLD)
+    return Verdict(status, f"largest bin-probability gap {gap:.3f} (tolerance 0.02), kurtosis "
+                           f"{kurt:.2f} (Gaussian 3; tolerance ±0.5)", kurt)
+
+
+@comparison_table(EXP)
+def _em_table(s):
+    cov, sig = get(s, "coverage_m"), get(s, "sigma_m_vs_coverage")
+    rows = [Comparison(f"σ_M at coverage {c:g} m", "fig:coverteddist", "curve only", v, "m")
+            for c, v in zip(cov, sig) if c in (5.0, 50.0, 100.0)]
+    rows.append(Comparison("kurtosis of ε^M at 50 m (Gaussian: 3)", "fig:FittedG", 3.0,
+                           get(s, "combined_error_kurtosis_at_50m_mc")))
+    return rows

@@ -1,0 +1,48 @@
+"""The paper's claims about ``ranging-error`` (fig:RSSImean2, fig:RSSI100)."""
+
+from __future__ import annotations
+
+from ._claims import HOLDS, NOT_HOLD, PARTLY, Comparison, Verdict, claim, comparison_table, get
+
+EXP = "ranging-error"
+SENTENCE = ("The inaccurate RSSI estimation leads to a distance estimation error ε(d), as shown "
+            "in Fig. RSSI100, which is zero-mean Gaussian distributed with ε(d) ~ N(0, σ_d²(d)), "
+            "while σ_d(d) fluctuates but increases over the distance.")
+
+
+@claim(EXP, "range-error-spread-grows-with-distance", "fig:RSSI100",
+       "the range error's spread grows with distance", statistic="slope", unit="m",
+       rule="holds when the standard deviation at 10 m < 50 m < 100 m, does not hold otherwise "
+            "(each from the run's samples; the growth is far beyond their sampling error)",
+       quote=SENTENCE)
+def _rng_std_grows(ev):
+    a, b, c = (ev.get(k) for k in ("error_std_at_10m", "error_std_at_50m", "error_std_at_100m"))
+    ok = a < b < c
+    return Verdict(HOLDS if ok else NOT_HOLD,
+                   f"std {a:.2f} / {b:.2f} / {c:.2f} m at 10 / 50 / 100 m", c - a)
+
+
+@claim(EXP, "range-error-zero-mean", "fig:RSSI100", "the range error is (nearly) zero-mean",
+       statistic="ratio",
+       rule="|mean| / std of the error per metre of distance: holds below 0.1, partly below "
+            "0.3, does not hold otherwise", quote=SENTENCE)
+def _rng_zero_mean(ev):
+    mean, std = ev.get("error_mean_per_m"), ev.get("error_std_per_m")
+    r = abs(mean) / std
+    status = HOLDS if r < 0.1 else (PARTLY if r < 0.3 else NOT_HOLD)
+    return Verdict(status, f"mean {100 * mean:+.2f} % of d against a std of {100 * std:.2f} % "
+                           f"of d (|mean|/std = {r:.2f}; tolerance 0.1)", r)
+
+
+@comparison_table(EXP)
+def _rng_table(s):
+    return [
+        Comparison("range-error std per metre (paper column: the log-normal closed form of "
+                   "eq:pathloss with tab:pathpara)", "eq:pathloss",
+                   get(s, "closed_form_std_per_m"), get(s, "error_std_per_m")),
+        Comparison("range-error mean per metre", "fig:RSSI100", 0.0, get(s, "error_mean_per_m")),
+        Comparison("mean RSSI at 50 m (dBm; eq:pathloss's log read as the natural log, the "
+                   "package default (ranging.log_base): the level is not a physical RSSI, "
+                   "only the range error it implies is used)",
+                   "tab:pathpara", "not printed", get(s, "rssi_mean_at_50m_dbm"), "dBm"),
+    ]

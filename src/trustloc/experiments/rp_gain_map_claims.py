@@ -1,0 +1,34 @@
+"""Claims about ``rp-gain-map`` (where RP helps over the settings tab:performTP leaves open;
+beyond the paper)."""
+
+from __future__ import annotations
+
+from ._claims import Comparison, Verdict, claim, comparison_table, get, is_num, share_status
+
+EXP = "rp-gain-map"
+
+
+@claim(EXP, "rp-improves-on-tad-over-open-settings", "tab:performTP",
+       "TAD + RP improves on TAD alone over the settings the paper leaves open",
+       statistic="share",
+       rule="per setting: RP helps when its gain over TAD exceeds 2 SE and hurts when it is "
+            "below −2 SE; holds when it helps in every setting, does not hold in none, "
+            "partly otherwise",
+       quote="Moreover, the incorporation of RP improved localization performance")
+def _rg_helps(ev):
+    k, h, n = ev.get("n_helps"), ev.get("n_hurts"), ev.get("n_entries")
+    return Verdict(share_status(k, n), f"RP helps (gain > 2 SE) in {k} of {n} settings and "
+                                       f"hurts (< −2 SE) in {h}", k / n if n else None,
+                   None, None, n)
+
+
+@comparison_table(EXP)
+def _rg_table(s):
+    rows = []
+    for v, g in get(s, "best_gain_m").items():
+        if is_num(g):
+            at = get(s, "best_gain_at").get(v, {})
+            where = ", ".join(f"{k} {x:g}" for k, x in at.items() if is_num(x))
+            rows.append(Comparison(f"largest RP gain over TAD, uploads {v} ({where})",
+                                   "beyond the paper", "not in the paper", g, "m"))
+    return rows

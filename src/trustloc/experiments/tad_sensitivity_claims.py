@@ -1,0 +1,183 @@
+"""The paper's claims about ``tad-sensitivity`` (fig:sensi_test), decided on the per-run rows
+(see :mod:`trustloc.experiments._claims`)."""
+
+from __future__ import annotations
+
+import math
+
+from ._claims import (
+    HOLDS,
+    NOT_HOLD,
+    PARTLY,
+    Comparison,
+    Verdict,
+    claim,
+    comparison_table,
+    difference_status,
+    get,
+    mean_se,
+    paired,
+    share_status,
+)
+
+EXP = "tad-sensitivity"
+MODES = ("bias", "manipulation")
+SENS = ("It is generally observed that as ε^e decreases, TAD becomes more sensitive to "
+        "attacks, though this comes at the cost of a drastically increased false alarm rate.")
+PD = ("The detection rate patterns across different attack scenarios support our previously "
+      "described characteristics of P_d, specifically that ∂P_d/∂p_a < 0 and ∂P_d/∂A_t > 0.")
+PF = ("Moreover, the false alarm rate P_f exhibits strong dependency on p_a while under bias "
+      "attacks but remaining independent of A_t.")
+
+
+def _rate(pos, neg):
+    def f(r):
+        a, b = r.get(pos), r.get(neg)
+        if a is None or b is None or a + b == 0:
+            return None
+        return a / (a + b)
+    return f
+
+
+P_D = _rate("tp", "fn")
+P_F = _rate("fp", "tn")
+
+
+def _series(ev, q, mode, p_a, a_t, th):
+    return ev.series(q, attack=mode, p_a=float(p_a), a_t=float(a_t), threshold=float(th),
+                     detector="tad")
+
+
+def _axes(ev):
+    s = get(ev.summary, "P_d.bias")
+    pas = sorted(float(k) for k in s)
+    ats = sorted(float(k) for k in s[next(iter(s))])
+    ths = sorted(float(k) for k in s[next(iter(s))][next(iter(s[next(iter(s))]))])
+    return pas, ats, ths
+
+
+def _count_verdict(parts, what, sign_text):
+    """Many (paired) differences: holds when every one holds by 2 SE, does not hold when
+    none is positive, partly otherwise."""
+    sts = [difference_status(e, s) for e, s, _ in parts]
+    k = sum(st == HOLDS for st in sts)
+    k_neg = sum(st == NOT_HOLD for st in sts)
+    n = len(parts)
+    st = HOLDS if k == n else (NOT_HOLD if k == 0 and k_neg > 0 else PARTLY)
+    z = min((e / s if s else math.inf) for e, s, _ in parts)
+    weakest = min(parts, key=lambda p: p[0] / p[1] if p[1] else math.inf)
+    return Verdict(st, f"{sign_text} by more than 2 SE at {k} of {n} {what}, the other way "
+                       f"at {k_neg} (weakest: {weakest[0]:+.3f} ± {weakest[1]:.3f}, "
+                       f"z = {z:.1f})", weakest[0], weakest[1], None,
+                   min(p[2] for p in parts))
+
+
+@claim(EXP, "p-d-rises-with-attack-parameter", "fig:sensi_test",
+       "P_d rises with the attack parameter A_t", statistic="paired_difference",
+       rule="at every (mode, p_a, ε^t): P_d(larger A_t) − P_d(smaller A_t), paired over runs "
+            "(one world); holds when every point exceeds 2 SE, does not hold when none does "
+            "and some are below −2 SE, partly otherwise", quote=PD)
+def _ts_at(ev):
+    pas, ats, ths = _axes(ev)
+    parts = [paired(_series(ev, P_D, m, p, ats[-1], t), _series(ev, P_D, m, p, ats[0], t))
+             for m in MODES for p in pas for t in ths]
+    return _count_verdict(parts, "points", "P_d higher at the larger A_t")
+
+
+@claim(EXP, "p-d-falls-with-p-a", "fig:sensi_test",
+       "P_d falls as the malicious rate p_a grows", statistic="paired_difference",
+       rule="at every (mode, A_t, ε^t): P_d(smaller p_a) − P_d(larger p_a), two independent "
+            "samples of runs (SE of the difference of the means); holds when every point "
+            "exceeds 2 SE, does not hold when none does and some are below −2 SE, partly "
+            "otherwise", quote=PD)
+def _ts_pa(ev):
+    pas, ats, ths = _axes(ev)
+    parts = [_unpaired(_series(ev, P_D, m, pas[0], a, t), _series(ev, P_D, m, pas[-1], a, t))
+             for m in MODES for a in ats for t in ths]
+    return _count_verdict(parts, "points", "P_d lower at the larger p_a")
+
+
+def _unpaired(a, b):
+    ma, sa, na = mean_se(a)
+    mb, sb, nb = mean_se(b)
+    return ma - mb, math.hypot(sa, sb), min(na, nb)
+
+
+@claim(EXP, "p-f-rises-as-threshold-falls", "fig:sensi_test",
+       "P_f rises as the threshold ε^t falls", statistic="paired_difference", rule=(
+           "on every curve (mode, p_a, A_t): P_f(smallest ε^t) − P_f(largest ε^t), paired "
+           "over runs; holds when every curve exceeds 2 SE, does not hold when none does and "
+           "some are below −2 SE, partly otherwise"), quote=SENS)
+def _ts_pf(ev):
+    pas, ats, ths = _axes(ev)
+    parts = [paired(_series(ev, P_F, m, p, a, ths[0]), _series(ev, P_F, m, p, a, ths[-1]))
+             for m in MODES for p in pas for a in ats]
+    return _count_verdict(parts, "curves", "P_f higher at the smallest ε^t")
+
+
+@claim(EXP, "p-f-depends-on-p-a-under-bias", "fig:sensi_test",
+       "under bias attacks P_f depends strongly on p_a", statistic="paired_difference",
+       rule="under bias, at every (A_t, ε^t): |P_f(larger p_a) − P_f(smaller p_a)| (two "
+            "independent samples of runs) against 2 SE; holds when every point differs by "
+            "more than 2 SE, does not hold when none does, partly otherwise", quote=PF)
+def _ts_pf_pa(ev):
+    pas, ats, ths = _axes(ev)
+    parts = []
+    for a in ats:
+        for t in ths:
+            d, se, n = _unpaired(_series(ev, P_F, "bias", pas[-1], a, t),
+                                 _series(ev, P_F, "bias", pas[0], a, t))
+            parts.append((abs(d), se, n))
+    k = sum(difference_status(d, s) == HOLDS for d, s, _ in parts)
+    d, se, n = min(parts, key=lambda p: p[0] / p[1] if p[1] else math.inf)
+    return Verdict(share_status(k, len(parts)),
+                   f"P_f differs between p_a = {pas[0]:g} and {pas[-1]:g} by more than 2 SE at "
+                   f"{k} of {len(parts)} points (weakest |difference| {d:.4f} ± {se:.4f})",
+                   d, se, None, n)
+
+
+@claim(EXP, "p-f-independent-of-attack-parameter", "fig:sensi_test",
+       "P_f does not depend on the attack parameter A_t", statistic="paired_difference",
+       rule="at every (mode, p_a, ε^t): P_f(larger A_t) − P_f(smaller A_t), paired over runs; "
+            "equivalence within 10 % of P_f: a point holds when the difference ± 2 SE lies "
+            "inside ±10 %, fails when the difference lies outside ±10 % by more than 2 SE; "
+            "holds when every point holds, does not hold when every point fails, partly "
+            "otherwise", quote=PF)
+def _ts_pf_at(ev):
+    pas, ats, ths = _axes(ev)
+    k_in = k_out = 0
+    parts = []
+    for m in MODES:
+        for p in pas:
+            for t in ths:
+                lo = _series(ev, P_F, m, p, ats[0], t)
+                d, se, n = paired(_series(ev, P_F, m, p, ats[-1], t), lo)
+                tol = 0.1 * abs(sum(lo.values()) / len(lo))
+                k_in += abs(d) + 2 * se <= tol
+                k_out += abs(d) - 2 * se > tol
+                parts.append((d, se, n, tol))
+    N = len(parts)
+    st = HOLDS if k_in == N else (NOT_HOLD if k_out == N else PARTLY)
+    d, se, n, tol = max(parts, key=lambda q: abs(q[0]) / q[3] if q[3] else math.inf)
+    return Verdict(st, f"equivalent within 10 % at {k_in} of {N} points, different by more "
+                       f"than 10 % at {k_out} (largest relative difference {d:+.4f} ± "
+                       f"{se:.4f} against a tolerance of {tol:.4f})", d, se, None, n)
+
+
+@comparison_table(EXP)
+def _ts_table(s):
+    rows = []
+    for mode in MODES:
+        d = get(s, f"P_d.{mode}")
+        pk = sorted(d, key=float)[-1]
+        ak = sorted(d[pk], key=float)[-1]
+        th = sorted(d[pk][ak], key=float)
+        mid = th[len(th) // 2]
+        rows.append(Comparison(f"P_d, {mode}, p_a = {pk}, A_t = {ak}, ε^t = {mid}",
+                               "fig:sensi_test", "curve only", d[pk][ak][mid]))
+        f = get(s, f"P_f.{mode}")[pk][ak]
+        rows.append(Comparison(f"P_f, {mode}, p_a = {pk}, A_t = {ak}, ε^t = {mid}",
+                               "fig:sensi_test", "curve only", f[mid]))
+    return rows
+
+

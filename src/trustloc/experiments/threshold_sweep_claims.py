@@ -1,0 +1,101 @@
+"""The paper's claims about ``threshold-sweep`` (fig:ERRinopt_ep), decided on the per-run
+rows (see :mod:`trustloc.experiments._claims`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import paper
+from ._claims import (
+    Comparison,
+    Verdict,
+    bootstrap,
+    claim,
+    combine,
+    comparison_table,
+    difference_verdict,
+    get,
+    interval_status,
+    run_matrix,
+)
+
+EXP = "threshold-sweep"
+MODES = ("bias", "manipulation")
+OPT_SENTENCE = ("An optimal perturbation threshold ε^t is found to exist within the range "
+                "[0.89, 0.95].")
+
+
+def _curve(ev, mode):
+    """({threshold: {run: error}}) of TAD under ``mode``."""
+    return ev.runs("error_m", by="threshold", attack=mode, detector="tad")
+
+
+@claim(EXP, "optimal-threshold-in-range", "fig:ERRinopt_ep",
+       "the optimal ε^t lies in [0.89, 0.95]", statistic="optimum",
+       rule="per attack mode: the ε^t of the smallest mean error, with a 95 % bootstrap "
+            "interval over runs; holds when the interval lies inside [0.89, 0.95], does not "
+            "hold when it lies wholly outside, partly when they overlap; holds when both "
+            "modes hold, does not hold when neither does, partly otherwise",
+       quote=OPT_SENTENCE)
+def _th_opt(ev):
+    lo_p, hi_p = paper.value("fig:ERRinopt_ep.optimal_threshold").value
+    parts = []
+    for mode in MODES:
+        ths, m = run_matrix(_curve(ev, mode))
+        th = np.asarray(ths, float)
+        est, lo, hi = bootstrap(m, lambda x, th=th: th[int(np.argmin(x.mean(axis=0)))])
+        edge = " (at the end of the swept grid)" if est in (th.min(), th.max()) else ""
+        parts.append((mode, Verdict(interval_status(lo, hi, lo_p, hi_p),
+                                    f"optimum ε^t = {est:.2f}, 95 % interval [{lo:.2f}, "
+                                    f"{hi:.2f}]{edge} (paper [{lo_p:g}, {hi_p:g}])",
+                                    est, None, (lo, hi), m.shape[0])))
+    return combine(parts, "attack modes")
+
+
+@claim(EXP, "error-first-falls-then-rises", "fig:ERRinopt_ep",
+       "E_d first falls then rises with ε^t (an interior optimum)",
+       statistic="paired_difference", unit="m",
+       rule="per attack mode and end of the grid: the paired difference error(end) − "
+            "error(optimum); holds when both ends exceed 2 SE, does not hold when neither "
+            "does, partly otherwise (per mode the weaker end counts); the optimum is picked "
+            "on the same runs",
+       quote="The results show that E_d initially decreases due to the reduction in false "
+             "positive rate P_f, then subsequently increases due to the decreased detection "
+             "rate P_d.")
+def _th_u(ev):
+    parts = []
+    for mode in MODES:
+        c = _curve(ev, mode)
+        ths = sorted(c)
+        opt = min(ths, key=lambda t: np.mean(list(c[t].values())))
+        ends = [difference_verdict(c[t], c[opt], f"error at ε^t = {t:.2f} − at the optimum "
+                                                 f"{opt:.2f}") for t in (ths[0], ths[-1])]
+        weak = min(ends, key=lambda v: v.estimate / v.se if v.se else 0.0)
+        parts.append((mode, weak))
+    return combine(parts, "attack modes")
+
+
+@claim(EXP, "tad-at-optimum-beats-no-tad", "fig:ERRinopt_ep",
+       "TAD at its optimal ε^t has a lower error than no TAD", statistic="paired_difference",
+       unit="m",
+       rule="per attack mode: holds when no TAD − TAD at the optimum exceeds 2 SE (paired over "
+            "runs), does not hold when it is below −2 SE, partly otherwise; holds when both "
+            "modes hold, does not hold when neither does, partly otherwise",
+       quote="compare E_d against two baselines: one without any attacks and another without "
+             "TAD")
+def _th_gain(ev):
+    parts = []
+    for mode in MODES:
+        c = _curve(ev, mode)
+        opt = min(c, key=lambda t: np.mean(list(c[t].values())))
+        none = ev.series("error_m", attack=mode, detector="none")
+        parts.append((mode, difference_verdict(none, c[opt], f"no TAD − TAD at ε^t = "
+                                                             f"{opt:.2f}")))
+    return combine(parts, "attack modes")
+
+
+@comparison_table(EXP)
+def _th_table(s):
+    rng = paper.value("fig:ERRinopt_ep.optimal_threshold").value
+    return [Comparison(f"optimal ε^t, {m}", "fig:ERRinopt_ep", rng, v)
+            for m, v in get(s, "optimal_threshold").items()]
