@@ -111,8 +111,11 @@ class Claim:
     def evaluate(self, summary: dict, rows: list | None = None) -> Verdict:
         """Run the check; a missing key, no per-run rows or unusable numbers give
         ``not evaluated`` with the reason."""
+        return self._evaluate(Evidence(summary, rows))
+
+    def _evaluate(self, ev: Evidence) -> Verdict:
         try:
-            return self.check(Evidence(summary, rows))
+            return self.check(ev)
         except NoRuns as exc:
             return Verdict(NOT_EVALUATED, f"results.csv has no per-run rows "
                                           f"(kind = 'run') {exc.args[0]}")
@@ -125,12 +128,15 @@ class Claim:
 
     def entry(self, summary: dict, rows: list | None = None) -> dict:
         """The ``claims.json`` entry of this claim (see :data:`FIELDS`)."""
-        v = self.evaluate(summary, rows)
-        few = v.n is not None and v.status != NOT_EVALUATED and v.n < MIN_RUNS
+        ev = Evidence(summary, rows)
+        v = self._evaluate(ev)
+        # n counts runs only where the check read the per-run rows
+        few = (ev.used_runs and v.n is not None and v.status != NOT_EVALUATED
+               and v.n < MIN_RUNS)
         reason = v.reason
         if few:
-            reason += (f" — too few runs for a firm verdict (n = {v.n} < {MIN_RUNS}; "
-                       f"a quick run)")
+            reason += (f" — too few runs for a firm verdict (n = {v.n} < {MIN_RUNS} runs, "
+                       f"as in a quick run)")
         text = self.text + (f' (paper: "{self.quote}")' if self.quote else "")
         return {"id": self.id, "label": self.label, "text": text,
                 "statistic": self.statistic, "verdict": v.status,
@@ -294,6 +300,8 @@ class Evidence:
 
     summary: dict
     rows: list | None = None
+    #: set once a check reads the per-run rows (then ``n`` of its verdict counts runs)
+    used_runs: bool = False
 
     def get(self, path: str):
         return get(self.summary, path)
@@ -310,6 +318,7 @@ class Evidence:
 
         Raises :class:`NoRuns` when no such row exists.
         """
+        self.used_runs = True
         single = isinstance(by, str)
         cols = (by,) if single else tuple(by)
         out: dict = {}
