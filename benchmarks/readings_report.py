@@ -25,20 +25,78 @@ def _f(x, nd=2):
 
 
 def _paper():
-    import sys
+    from trustloc import paper
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import readings_study as rs
+    return paper
 
-    return rs
+
+def performad_cells(summary: dict) -> dict:
+    """{"row|column": ours} for every cell the paper prints in tab:performAD."""
+    p = _paper().PERFORMAD_ERROR_M
+    e = summary.get("error_m", {})
+    return {f"{a}|{d}": e[a][d] for a, cols in p.items() for d in cols
+            if d in e.get(a, {})}
+
+
+def performtp_cells(summary: dict) -> dict:
+    p = _paper().PERFORMTP_ERROR_M
+    e = summary.get("error_m", {})
+    return {k: e[k] for k in p if k in e}
+
+
+def simumagd_cells(summary: dict) -> dict:
+    p = _paper().SIMUMAGD_FIXED_STEP_ERROR_M
+    ours = summary.get("fixed_step_error_m", {})
+    out = {f"alpha={k}": ours[k] for k in p if k in ours}
+    if "magd_error_m" in summary:
+        out["magd"] = summary["magd_error_m"]
+    return out
+
+
+def paper_values(table: str) -> dict:
+    p = _paper()
+    if table == "tab:performAD":
+        return {f"{a}|{d}": v for a, cols in p.PERFORMAD_ERROR_M.items()
+                for d, v in cols.items()}
+    if table == "tab:performTP":
+        return dict(p.PERFORMTP_ERROR_M)
+    out = {f"alpha={k}": v for k, v in p.SIMUMAGD_FIXED_STEP_ERROR_M.items()}
+    out["magd"] = p.value("tab:simuMAGD.magd_error_m").value
+    return out
+
+
+TABLES = {"tab:simuMAGD": ("magd-step-size", simumagd_cells),
+          "tab:performAD": ("detector-comparison", performad_cells),
+          "tab:performTP": ("reputation-propagation", performtp_cells)}
+
+
+def mad(ours: dict, paper: dict) -> float:
+    d = [abs(ours[k] - paper[k]) for k in paper if k in ours
+         and isinstance(ours[k], (int, float)) and math.isfinite(ours[k])]
+    return float(sum(d) / len(d)) if d else float("nan")
+
+
+class _Tables:
+    """The table helpers under the names the page code uses."""
+
+    TABLES = TABLES
+    paper_values = staticmethod(paper_values)
+    mad = staticmethod(mad)
+
+
+_UNAFFECTED: dict = {}
 
 
 def run_for(runs: dict, exp_id: str, reading: str):
-    """The run of ``exp_id`` under ``reading``, else the defaults' (unaffected), and a flag."""
+    """The run of ``exp_id`` under ``reading`` and whether it ran under it; where the
+    reading leaves the experiment's configuration unchanged (``unaffected``), the defaults'
+    run (the same configuration); otherwise none — never another reading's value."""
     r = runs.get(f"{exp_id}|{reading}")
     if r is not None:
         return r, True
-    return runs.get(f"{exp_id}|defaults"), False
+    if reading == "defaults" or exp_id in _UNAFFECTED.get(reading, ()):
+        return runs.get(f"{exp_id}|defaults"), False
+    return None, False
 
 
 def claim_counts(runs: dict, reading: str, exps) -> dict:
@@ -51,8 +109,10 @@ def claim_counts(runs: dict, reading: str, exps) -> dict:
 
 
 def write_docs(store: dict, readings, *, quick: bool = False) -> None:
-    rs = _paper()
+    rs = _Tables
     runs = store["runs"]
+    _UNAFFECTED.clear()
+    _UNAFFECTED.update(store.get("unaffected", {}))
     exps = sorted({k.split("|")[0] for k in runs})
     names = ["defaults"] + [r.name for r in readings
                             if any(k.endswith(f"|{r.name}") for k in runs)]
@@ -64,10 +124,12 @@ def write_docs(store: dict, readings, *, quick: bool = False) -> None:
                 "Monte-Carlo counts: each experiment's own (paper-scale) defaults except the "
                 "overrides listed under \"Runs\" at the end (fewer runs for the costliest "
                 "experiments and for the alternative readings)."),
-             "", "Each reading changes only the fields it names; an experiment whose "
-             "configuration it does not change (or whose simulation it does not touch) keeps "
-             "the defaults' result, so the claim counts of every column cover the same claims. "
-             "Verdicts come from the claims registry (`trustloc.report.claims`): ✓ holds, "
+             "", "Each reading changes only the fields it names and is run on every "
+             "experiment whose configuration it changes; an experiment whose configuration "
+             "it leaves as it is has the defaults' result (the same configuration), and a "
+             "cell no run measured is shown as –: no value is carried over from another "
+             "reading. Verdicts are each run's claims.json (the claims declared beside each "
+             "experiment, decided by their rules on the per-run rows): ✓ holds, "
              "½ partly, ✗ does not hold, – not evaluated.", ""]
     # --- readings -----------------------------------------------------------------------
     lines += ["## The readings", "", "| reading | what it changes |", "|---|---|",
@@ -339,7 +401,7 @@ def _cells(runs, key):
 
 def _items(runs, strength_best=None) -> list[str]:
     """One bullet per issue-10 item, its numbers read from the recorded runs."""
-    rs = _paper()
+    rs = _Tables
     out = []
     pv = {t: rs.paper_values(t) for t in rs.TABLES}
     # 1 gradient

@@ -5,8 +5,11 @@ For each reading (a set of field values of the parameter classes that declare it
 ``MAGDParams.gradient = "l2"``) the script finds, in every registered experiment's
 configuration tree, the fields of those classes and runs the experiment with the dotted-key
 overrides (``run_experiment(id, sets=...)``). An experiment none of whose fields the reading
-changes is not rerun: its defaults' summary stands for it. Every summary is judged by the
-claims registry (:mod:`trustloc.report.claims`) and the paper-vs-ours tables
+changes is not rerun: its configuration is the defaults', so the defaults' run is its
+result (recorded under ``unaffected``); every experiment whose configuration a reading
+changes is run under it — no value is carried over from another reading. Every run is
+judged by the claims declared beside each experiment (its ``claims.json``), and the
+paper-vs-ours tables
 (``tab:simuMAGD``, ``tab:performAD``, ``tab:performTP``) are built from the summaries, with the
 mean absolute deviation from the paper per reading.
 
@@ -29,11 +32,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
+import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readings_report import TABLES, write_docs  # noqa: E402  (sibling module, one way)
 
 #: per-experiment overrides that keep the study affordable (documented in the output)
 BASE_SETS = {
@@ -54,18 +59,6 @@ BASE_SETS.update({
     "threshold-sweep": {"runs": 10},
 })
 QUICK_SETS: dict = {}
-#: experiments each reading is run on (the others do not simulate what it changes, or the
-#: claim it bears on is elsewhere); None: every experiment whose configuration it changes
-RELEVANT = {
-    "gradient=l2": ("magd-step-size", "detector-comparison", "reputation-propagation",
-                    "threshold-sweep", "attack-effectiveness", "crlb-attacks"),
-    "cdf=one_sided": ("detector-comparison", "threshold-sweep", "reputation-propagation"),
-    "exclusion": ("detector-comparison", "attack-effectiveness", "reputation-propagation"),
-    "attack_start=1": ("detector-comparison",),
-    "exclusion+gradient=l2": ("detector-comparison", "reputation-propagation"),
-    "manipulation_hold=per_frame": ("detector-comparison", "crlb-attacks"),
-    "jamming=zero_mean": ("crlb-attacks",),
-}
 #: extra overrides of an experiment under the alternative readings (not the defaults): fewer
 #: runs, and only the columns a TAD-only reading can change (the others are shown as "–")
 _DC_HALF = {"blocks": 2}
@@ -173,69 +166,17 @@ def run_one(exp_id: str, sets: dict, out: Path, workers: int, quick: bool) -> tu
     return s, time.time() - t0
 
 
-def assess(exp_id: str, summary: dict) -> dict:
-    try:
-        from trustloc.report import claims
-    except ImportError:        # the registry is optional for the tables
-        return {}
-    a = claims.assess(exp_id, summary)
-    return {"claims": [{"label": c.label, "text": c.text, "status": v.status,
-                        "reason": v.reason} for c, v in a.results],
-            "overall": a.overall.status}
+def assess(exp_id: str, summary: dict, folder: Path | None = None) -> dict:
+    """The claims of one run: its ``claims.json`` (decided on its per-run rows), else
+    evaluated on the folder's results (:func:`trustloc.report.text.run_claims`)."""
+    from trustloc.experiments import overall
+    from trustloc.report.text import run_claims
 
-
-# ------------------------------------------------------------------------------------------
-# paper tables
-# ------------------------------------------------------------------------------------------
-def _paper():
-    from trustloc import paper
-    return paper
-
-
-def performad_cells(summary: dict) -> dict:
-    """{"row|column": ours} for every cell the paper prints in tab:performAD."""
-    p = _paper().PERFORMAD_ERROR_M
-    e = summary.get("error_m", {})
-    return {f"{a}|{d}": e[a][d] for a, cols in p.items() for d in cols
-            if d in e.get(a, {})}
-
-
-def performtp_cells(summary: dict) -> dict:
-    p = _paper().PERFORMTP_ERROR_M
-    e = summary.get("error_m", {})
-    return {k: e[k] for k in p if k in e}
-
-
-def simumagd_cells(summary: dict) -> dict:
-    p = _paper().SIMUMAGD_FIXED_STEP_ERROR_M
-    ours = summary.get("fixed_step_error_m", {})
-    out = {f"alpha={k}": ours[k] for k in p if k in ours}
-    if "magd_error_m" in summary:
-        out["magd"] = summary["magd_error_m"]
-    return out
-
-
-def paper_values(table: str) -> dict:
-    p = _paper()
-    if table == "tab:performAD":
-        return {f"{a}|{d}": v for a, cols in p.PERFORMAD_ERROR_M.items()
-                for d, v in cols.items()}
-    if table == "tab:performTP":
-        return dict(p.PERFORMTP_ERROR_M)
-    out = {f"alpha={k}": v for k, v in p.SIMUMAGD_FIXED_STEP_ERROR_M.items()}
-    out["magd"] = p.value("tab:simuMAGD.magd_error_m").value
-    return out
-
-
-TABLES = {"tab:simuMAGD": ("magd-step-size", simumagd_cells),
-          "tab:performAD": ("detector-comparison", performad_cells),
-          "tab:performTP": ("reputation-propagation", performtp_cells)}
-
-
-def mad(ours: dict, paper: dict) -> float:
-    d = [abs(ours[k] - paper[k]) for k in paper if k in ours
-         and isinstance(ours[k], (int, float)) and math.isfinite(ours[k])]
-    return float(sum(d) / len(d)) if d else float("nan")
+    entries = run_claims(exp_id, summary, folder)
+    return {"claims": [{"id": c["id"], "label": c["label"], "text": c["text"],
+                        "status": c["verdict"], "estimate": c["estimate"], "se": c["se"],
+                        "reason": c["reason"]} for c in entries],
+            "overall": overall(entries)[0]}
 
 
 # ------------------------------------------------------------------------------------------
@@ -288,9 +229,13 @@ def main(argv=None):
             if args.quick:
                 base.update(QUICK_SETS.get(exp_id, {}))
             rs = reading_sets(_exp_config(exp, base), reading) if reading else {}
-            if reading and (not rs or exp_id in DEFAULTS_ONLY
-                            or exp_id not in RELEVANT.get(name, (exp_id,))):
-                continue            # the reading changes nothing (relevant) here
+            if reading and (not rs or exp_id in DEFAULTS_ONLY):
+                # the reading leaves this experiment's configuration as it is: its result
+                # is the defaults' run itself (recorded as such, never another reading's)
+                store.setdefault("unaffected", {}).setdefault(name, [])
+                if exp_id not in store["unaffected"][name]:
+                    store["unaffected"][name].append(exp_id)
+                continue
             sets = {**base, **rs, **READING_SETS.get((exp_id, name), {})}
             rec_key = f"{exp_id}|{name}"
             if rec_key in store["runs"] and store["runs"][rec_key]["sets"] == \
@@ -309,7 +254,7 @@ def main(argv=None):
             else:
                 s, dt = run_one(exp_id, sets, out / exp_id / fp, args.workers, args.quick)
             rec = {"sets": sets, "seconds": round(dt, 1), "config_fp": fp,
-                   **assess(exp_id, s)}
+                   **assess(exp_id, s, out / exp_id / fp / exp_id)}
             for table, (tid, fn) in TABLES.items():
                 if tid == exp_id:
                     rec["table"] = {"id": table, "cells": fn(s)}
@@ -320,8 +265,6 @@ def main(argv=None):
     if args.strength:
         strength_study(store, out, args, save)
     if args.docs:
-        from readings_report import write_docs  # noqa: E402  (sibling module)
-
         refresh(store, out)
         save()
 
@@ -371,7 +314,7 @@ def refresh(store: dict, out: Path) -> None:
         if not path.is_file():
             continue
         s = json.loads(path.read_text())
-        rec.update(assess(exp_id, s))
+        rec.update(assess(exp_id, s, path.parent))
         for table, (tid, fn) in TABLES.items():
             if tid == exp_id:
                 rec["table"] = {"id": table, "cells": fn(s)}
@@ -398,7 +341,4 @@ def extract(exp_id: str, s: dict) -> dict:
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     main()
