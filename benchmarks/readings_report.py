@@ -438,7 +438,8 @@ def _items(runs, strength_best=None) -> list[str]:
         f"{_f(_cells(runs, 'reputation-propagation|defaults').get('tad'))} m under `l1` against "
         f"{_f(_cells(runs, 'reputation-propagation|gradient=l2').get('tad'))} m under `l2` — "
         "with the stalkers around the victim the L1 direction follows their majority and TAD "
-        "then distrusts the honest links, unless flagged links are excluded (item 3).")
+        "then distrusts the honest links; what decides `tab:performTP` is when the attacks "
+        "start (item 3).")
     # 2 CDF
     t1 = _get(runs, "threshold-sweep|defaults", "summary_keys", "optimal_threshold") or {}
     t2 = _get(runs, "threshold-sweep|cdf=one_sided", "summary_keys", "optimal_threshold") or {}
@@ -481,16 +482,16 @@ def _items(runs, strength_best=None) -> list[str]:
         f"{ed(e0, 'manipulation')} m against {ed(ex, 'manipulation')} m. TAD's P_d, bias: "
         f"{pde(e0, 'bias')} (the unevaluated first step caps the former). The paper's model "
         "E(1 − P_d) is reported beside the simulated curves (`e_d_model_m`). The same reading "
-        "reproduces `tab:performTP`'s detection rows: TAD / TAD + RP / TAD + RP under "
-        "falsified reputations "
-        + " / ".join(_f(_cells(runs, "reputation-propagation|exclusion").get(k)) for k in
+        "does not decide `tab:performTP`; when the attacks start does: TAD / TAD + RP / TAD "
+        "+ RP under falsified reputations "
+        + " / ".join(_f(_cells(runs, "reputation-propagation|attack_start=1").get(k)) for k in
                      ("tad", "tad_rp", "tad_rp_falsified_reputation"))
-        + " m (paper 2.12 / 1.82 / 1.78 m; defaults "
+        + " m with `attack_start_step = 1` alone, "
+        + " / ".join(_f(_cells(runs, "reputation-propagation|exclude_flagged").get(k)) for k in
+                     ("tad", "tad_rp", "tad_rp_falsified_reputation"))
+        + " m with the exclusion alone (paper 2.12 / 1.82 / 1.78 m; defaults "
         + " / ".join(_f(_cells(runs, "reputation-propagation|defaults").get(k)) for k in
                      ("tad", "tad_rp", "tad_rp_falsified_reputation"))
-        + " m; with MAGD's printed gradient "
-        + " / ".join(_f(_cells(runs, "reputation-propagation|exclusion+gradient=l2").get(k))
-                     for k in ("tad", "tad_rp", "tad_rp_falsified_reputation"))
         + " m). The default stays as `alg:TDAD` prints it: Sec. VII sets TAD apart from TWDOC "
         "precisely because TWDOC \"filters detected anomalies ... before applying them in "
         "localization\", and calls that practice counterproductive.")

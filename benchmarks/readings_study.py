@@ -113,6 +113,9 @@ def readings() -> list[Reading]:
                              ("MAGDParams", "gradient"): "l2"}, "3"),
         Reading("attack_start=1", "attacks start after the first estimate only",
                 {("SecurityScenario", "attack_start_step"): 1}, "3"),
+        Reading("exclude_flagged", "TAD excludes links flagged at their latest evaluation "
+                "only (attacks from the first step, as by default)",
+                {("TADParams", "exclude_flagged"): True}, "3"),
         Reading("manipulation_hold=per_frame", "each attacker's manipulation offset held for a "
                 "frame of 10 steps", {("AttackConfig", "manipulation_hold"): "per_frame"}, "4"),
         Reading("jamming=zero_mean", "jamming range offset zero-mean, same variance as the "

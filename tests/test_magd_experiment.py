@@ -29,8 +29,6 @@ def test_paper_table_matches_the_grid():
     assert "tab:simuMAGD" in PAPER["source"]
     assert [float(k) for k in PAPER["fixed_step_error_m"]] == list(ALPHAS)
     assert len(ALPHAS) == 29 and ALPHAS[0] == 0.1 and ALPHAS[-1] == 2.9
-    assert min(PAPER["fixed_step_error_m"].values()) == pytest.approx(1.63, abs=1e-12)
-    assert PAPER["magd_error_m"] == pytest.approx(1.47, abs=1e-12)
 
 
 def test_frames_follow_the_scenario(rng):

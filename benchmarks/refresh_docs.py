@@ -1,0 +1,114 @@
+"""Record a full run in the repository and refresh every generated part of the docs from it.
+
+One command::
+
+    python benchmarks/refresh_docs.py --from RUN_DIR [--figures] [--screenshots]
+
+* ``--from RUN_DIR`` (a folder written by ``trustloc reproduce --workers 2 --seed 0``):
+  copies each experiment's ``summary.json`` and ``claims.json`` into
+  ``docs/repro/full-run/<id>/`` (the recorded run), with the per-step curves of
+  ``reputation-propagation`` (``curves.json``, from its ``results.csv``), and writes
+  ``docs/repro/full-run/README.md`` (the run's command, seed and versions);
+* every generated block of ``README.md`` and ``docs/`` is then recomputed from the recorded
+  run (:mod:`trustloc.report.docblocks`); without ``--from`` only this step runs;
+* ``--figures`` copies the run's figures over those of ``docs/figures`` (same names);
+* ``--screenshots`` rebuilds ``RUN_DIR/report.html`` and the README's screenshots
+  (``docs/img/screenshots.py``: headless chromium + selenium, where installed).
+
+``tests/test_docblocks.py`` fails when a block differs from what the recorded run gives.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from trustloc.report import docblocks  # noqa: E402
+
+#: (experiment, share, noise) of the recorded per-step curves
+CURVES = {"reputation-propagation": {"malicious_share": 0.3, "noise": "paper"}}
+
+
+def curves(run_dir: Path, exp_id: str, where: dict) -> dict:
+    """``{config: [mean error per step]}`` of the ``kind = "curve"`` rows of a run."""
+    from trustloc.runner.sweep import load_results
+
+    rows, _ = load_results(run_dir / exp_id)
+    acc: dict = {}
+    for r in rows:
+        if r.get("kind") != "curve" or any(r.get(k) != v for k, v in where.items()):
+            continue
+        c = acc.setdefault(r["config"], {}).setdefault(int(r["step"]), [0.0, 0])
+        c[0] += r["error_m"] * r["runs"]
+        c[1] += r["runs"]
+    return {k: [round(d[t][0] / d[t][1], 6) for t in sorted(d)] for k, d in acc.items()
+            if ":" not in k}
+
+
+def record(run_dir: Path) -> list[str]:
+    dest = ROOT / docblocks.RECORDED
+    ids = sorted(p.parent.name for p in run_dir.glob("*/summary.json"))
+    missing = [i for i in ids if not (run_dir / i / "claims.json").is_file()]
+    if missing:
+        raise SystemExit(f"{run_dir}: no claims.json for {missing}; rerun them with this "
+                         f"version (trustloc run ID) first")
+    for i in ids:
+        (dest / i).mkdir(parents=True, exist_ok=True)
+        for name in ("summary.json", "claims.json"):
+            shutil.copyfile(run_dir / i / name, dest / i / name)
+        if i in CURVES and (run_dir / i / "results.csv").is_file():
+            (dest / i / "curves.json").write_text(
+                json.dumps(curves(run_dir, i, CURVES[i]), indent=1) + "\n")
+    metas = {i: json.loads((dest / i / "summary.json").read_text()).get("_meta", {})
+             for i in ids}
+    versions = sorted({m.get("trustloc_version", "?") for m in metas.values()})
+    seeds = sorted({str(m.get("seed")) for m in metas.values()})
+    quick = sorted({str(m.get("quick")) for m in metas.values()})
+    (dest / "README.md").write_text(
+        "# The recorded full run (generated)\n\n"
+        "Every number of the docs' generated blocks comes from these files: each "
+        "experiment's `summary.json` and `claims.json` of one full reproduction "
+        "(`trustloc reproduce --workers 2 --seed 0`), recorded by "
+        "`python benchmarks/refresh_docs.py --from RUN_DIR`.\n\n"
+        f"- experiments: {', '.join(ids)}\n- seeds: {', '.join(seeds)}\n"
+        f"- quick: {', '.join(quick)}\n- trustloc versions: {', '.join(versions)}\n")
+    return ids
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--from", dest="run_dir", help="a full run's folder to record first")
+    ap.add_argument("--figures", action="store_true", help="copy its figures to docs/figures")
+    ap.add_argument("--screenshots", action="store_true",
+                    help="rebuild its report.html and the README's screenshots")
+    args = ap.parse_args(argv)
+    run_dir = Path(args.run_dir) if args.run_dir else None
+    if run_dir is not None:
+        ids = record(run_dir)
+        print(f"recorded {len(ids)} experiments from {run_dir} in {docblocks.RECORDED}")
+        if args.figures:
+            for png in sorted((ROOT / "docs" / "figures").glob("*.png")):
+                found = list(run_dir.glob(f"*/{png.name}"))
+                if found:
+                    shutil.copyfile(found[0], png)
+                    print(f"figure {png.name} <- {found[0]}")
+        if args.screenshots:
+            from trustloc.report import write_report
+
+            write_report(run_dir)
+            subprocess.run([sys.executable, str(ROOT / "docs" / "img" / "screenshots.py"),
+                            str(run_dir)], check=False)
+    changed = docblocks.refresh(ROOT)
+    print("refreshed: " + (", ".join(changed) if changed else "nothing (all blocks current)"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,316 @@
+"""Generated blocks of the documentation, computed from a recorded full run.
+
+The numbers the docs state about our results are never typed by hand: each sits in a
+generated block whose text this module computes from the run recorded in the repository
+(``docs/repro/full-run/<id>/{summary.json,claims.json}``, :data:`RECORDED`).
+``benchmarks/refresh_docs.py`` rewrites every block in one command; ``tests/test_docblocks.py``
+fails when a block differs from what the recorded run gives (a number edited by hand, or a
+run recorded without refreshing the docs).
+
+Two kinds of block, both HTML comments (invisible in the rendered page):
+
+* a block of lines, for tables::
+
+      <!-- gen:NAME ARG ... -->
+      ...generated...
+      <!-- /gen:NAME -->
+
+  ``NAME`` is one of :data:`BLOCKS`: ``claims-table`` (every claim: paper's claim, ours
+  ± SE, rule, verdict), ``claims EXP`` (one experiment's claims), ``headline`` (the README's
+  table of key numbers beside the paper's), ``verdict-counts``, ``curve EXP CONFIG ...``
+  (a recorded per-step curve, ``curves.json``);
+* an inline value inside a sentence::
+
+      MAGD's mean error is <!-- v:magd-step-size:magd_error_m:.2f -->1.71<!-- /v --> m
+
+  ``v:EXP:PATH[:FORMAT]`` a number of the summary (``PATH`` dotted, ``|`` where a key holds a
+  dot; ``FORMAT`` a Python format spec, default ``.2f``); ``c:EXP:CLAIM:FIELD`` a field of a
+  claim (``verdict``, ``estimate``, ``se``, ``pm`` = estimate ± SE with the unit, ``interval``,
+  ``n``); ``p:KEY[:FORMAT]`` a value the paper prints (:func:`trustloc.paper.value`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+from .. import paper
+from ..errors import InputError
+from ..experiments._claims import STATUSES, get
+
+#: where the recorded full run lives, relative to the repository root
+RECORDED = Path("docs") / "repro" / "full-run"
+#: the pages whose blocks are generated (relative to the repository root)
+PAGES = ("README.md", "docs/*.md", "docs/repro/*.md", "docs/guide/*.md")
+
+_BLOCK = re.compile(r"(<!-- gen:(?P<name>[a-z-]+)(?P<args>[^>]*?) -->\n)(?P<body>.*?)"
+                    r"(<!-- /gen:(?P=name) -->)", re.S)
+_INLINE = re.compile(r"(<!-- (?P<kind>[vcp]):(?P<spec>[^>]*?) -->)(?P<body>.*?)(<!-- /v -->)")
+
+
+class Recorded:
+    """The recorded run: every experiment's summary, claims and curves, read once."""
+
+    def __init__(self, folder: str | Path):
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise InputError(f"The recorded run {str(self.folder)!r} must be a folder with "
+                             f"<id>/summary.json and <id>/claims.json. Got none.")
+        self._cache: dict = {}
+
+    def _load(self, exp_id: str, name: str):
+        key = (exp_id, name)
+        if key not in self._cache:
+            p = self.folder / exp_id / name
+            if not p.is_file():
+                raise InputError(f"The recorded run lacks {exp_id}/{name} ({p}).")
+            self._cache[key] = json.loads(p.read_text(encoding="utf-8"))
+        return self._cache[key]
+
+    def summary(self, exp_id: str) -> dict:
+        return self._load(exp_id, "summary.json")
+
+    def claims(self, exp_id: str) -> list[dict]:
+        return self._load(exp_id, "claims.json")
+
+    def curves(self, exp_id: str) -> dict:
+        return self._load(exp_id, "curves.json")
+
+    def experiments(self) -> list[str]:
+        return sorted(p.parent.name for p in self.folder.glob("*/claims.json"))
+
+
+# ------------------------------------------------------------------------------------------
+# formatting
+def _num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _fmt(x, spec: str = ".2f") -> str:
+    if _num(x):
+        return format(x, spec)
+    return "–" if x is None else str(x)
+
+
+def pm(c: dict) -> str:
+    """A claim's estimate: ``+0.012 ± 0.045 m``, ``3.1 [2.5, 3.8]``, or ``–``."""
+    est, se, iv, unit = c.get("estimate"), c.get("se"), c.get("interval"), c.get("unit")
+    if not _num(est):
+        return "–"
+    nd = 3 if abs(est) < 10 else 1
+    sign = "+" if c.get("statistic") == "paired_difference" else ""
+    out = f"{est:{sign}.{nd}f}"
+    if _num(se):
+        out += f" ± {se:.{nd}f}"
+    if iv and all(_num(v) for v in iv):
+        out += f" [{iv[0]:.{nd}f}, {iv[1]:.{nd}f}]"
+    return out + (f" {unit}" if unit else "")
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "/").replace("\n", " ")
+
+
+# ------------------------------------------------------------------------------------------
+# blocks
+def block_claims(rec: Recorded, exp_ids=None, *, reasons: bool = False) -> list[str]:
+    """A table of claims: experiment, claim, label, ours (estimate ± SE), rule, verdict."""
+    ids = list(exp_ids) if exp_ids else rec.experiments()
+    head = ["| experiment | claim (`id`) | label | ours | rule | verdict |"
+            + (" reason |" if reasons else ""),
+            "|---|---|---|---|---|---|" + ("---|" if reasons else "")]
+    rows = []
+    for e in ids:
+        for c in rec.claims(e):
+            claim = c["text"].split(' (paper: "')[0]
+            n = "" if c.get("n") is None else f" (n = {c['n']})"
+            rows.append(f"| {e} | {_cell(claim)} (`{c['id']}`) | `{_cell(c['label'])}` | "
+                        f"{_cell(pm(c))}{n} | {_cell(c['rule'])} | **{c['verdict']}** |"
+                        + (f" {_cell(c['reason'])} |" if reasons else ""))
+    return head + rows
+
+
+def block_verdict_counts(rec: Recorded) -> list[str]:
+    counts = {s: 0 for s in STATUSES}
+    for e in rec.experiments():
+        for c in rec.claims(e):
+            counts[c["verdict"]] += 1
+    total = sum(counts.values())
+    return [f"Of the {total} registered claims: "
+            + ", ".join(f"{n} {s}" for s, n in counts.items()) + "."]
+
+
+def _s(rec, exp, path, spec=".2f"):
+    return _fmt(get(rec.summary(exp), path), spec)
+
+
+def block_headline(rec: Recorded) -> list[str]:
+    """The README's table of headline numbers: the paper's beside the recorded run's."""
+    P = paper
+    ad, tp = P.PERFORMAD_ERROR_M, P.PERFORMTP_ERROR_M
+    mg = rec.summary("magd-step-size")
+    best = mg["best_fixed_step"]
+    dc = "detector-comparison"
+    rp = "reputation-propagation"
+    ts = rec.summary("threshold-sweep")["optimal_threshold"]
+    lo, hi = P.value("fig:ERRinopt_ep.optimal_threshold").value
+    cc = rec.summary("crlb-coverage")
+    verdict = {c["id"]: c for e in rec.experiments() for c in rec.claims(e)}
+
+    def v(cid):
+        c = verdict.get(cid)
+        return f"{c['verdict']} ({pm(c)})" if c else "–"
+
+    rows = [
+        ("MAGD mean error, `tab:simuMAGD`",
+         f"{P.value('tab:simuMAGD.magd_error_m').value:.2f} m", f"{mg['magd_error_m']:.2f} m"),
+        ("best fixed step size, `tab:simuMAGD`",
+         f"{P.value('tab:simuMAGD.best_fixed_error_m').value:.2f} m "
+         f"(α0 = {P.value('tab:simuMAGD.best_fixed_alpha').value:g})",
+         f"{best['error_m']:.2f} m (α0 = {best['alpha']:g})"),
+        ("MAGD beats the best fixed step (paired, best fixed − MAGD)",
+         "holds", v("magd-beats-best-fixed-step")),
+        ("no attack, `tab:performAD`", f"{ad['no_attack']['none']:.2f} m",
+         f"{_s(rec, dc, 'error_m.no_attack.none')} m"),
+        ("TAD under coordinated / random bias",
+         f"{ad['coordinated_bias']['tad']:.2f} / {ad['random_bias']['tad']:.2f} m",
+         f"{_s(rec, dc, 'error_m.coordinated_bias.tad')} / "
+         f"{_s(rec, dc, 'error_m.random_bias.tad')} m"),
+        ("TAD under coordinated / random manipulation",
+         f"{ad['coordinated_manipulation']['tad']:.2f} / "
+         f"{ad['random_manipulation']['tad']:.2f} m",
+         f"{_s(rec, dc, 'error_m.coordinated_manipulation.tad')} / "
+         f"{_s(rec, dc, 'error_m.random_manipulation.tad')} m"),
+        ("stalking: no detection / TAD / TAD + RP, `tab:performTP`",
+         f"{tp['no_detection']:.2f} / {tp['tad']:.2f} / {tp['tad_rp']:.2f} m",
+         f"{_s(rec, rp, 'error_m.no_detection')} / {_s(rec, rp, 'error_m.tad')} / "
+         f"{_s(rec, rp, 'error_m.tad_rp')} m"),
+        ("TAD cuts the stalking error (paired, no detection − TAD)", "holds",
+         v("tad-cuts-stalking-error")),
+        ("optimal TAD threshold ε^t (bias / manipulation)", f"in [{lo:g}, {hi:g}]",
+         f"{ts['bias']:.2f} / {ts['manipulation']:.2f}; "
+         + v("optimal-threshold-in-range")),
+        ("CRLB closed form: mean CRLB / (6σ²/N) at N = 40",
+         f"{P.value('theorem:crlb.factor').value:g}σ²/N",
+         f"{cc['ratio_mean_crlb_to_paper_n40']:.2f} (9σ²/N: "
+         f"{cc['ratio_mean_crlb_to_tight_n40']:.2f})"),
+    ]
+    return (["| result | paper | trustloc |", "|---|---|---|"]
+            + [f"| {a} | {b} | {_cell(c)} |" for a, b, c in rows])
+
+
+def block_curve(rec: Recorded, exp_id: str, *configs: str) -> list[str]:
+    """A recorded per-step curve (``curves.json``: ``{config: [error per step]}``), every
+    tenth step, as a table."""
+    cur = rec.curves(exp_id)
+    configs = configs or tuple(cur)
+    n = max(len(cur[c]) for c in configs)
+    steps = sorted(set(range(0, n, 10)) | {1, n - 1})
+    head = ["| step | " + " | ".join(f"`{c}` (m)" for c in configs) + " |",
+            "|---|" + "---|" * len(configs)]
+    return head + [f"| {t} | " + " | ".join(_fmt(cur[c][t] if t < len(cur[c]) else None)
+                                            for c in configs) + " |" for t in steps]
+
+
+def block_simumagd(rec: Recorded) -> list[str]:
+    """``tab:simuMAGD``: every α0, the paper beside ours (synthetic target, real flight)."""
+    s = rec.summary("magd-step-size")
+    r = s.get("real_trajectory") or {}
+    syn, real = s["fixed_step_error_m"], r.get("fixed_step_error_m", {})
+    out = ["| α0 | paper (m) | ours, `tab:setup1` target (m) | ours, real flight (m) |",
+           "|---:|---:|---:|---:|"]
+    for k, p in paper.SIMUMAGD_FIXED_STEP_ERROR_M.items():
+        out.append(f"| {k} | {p:.2f} | {_fmt(syn.get(k))} | {_fmt(real.get(k))} |")
+    out.append(f"| **MAGD** | **{paper.value('tab:simuMAGD.magd_error_m').value:.2f}** | "
+               f"**{_fmt(s['magd_error_m'])}** | **{_fmt(r.get('magd_error_m'))}** |")
+    out += ["", "| n_a | MAGD (m) | best fixed step (m) |", "|---:|---:|---:|"]
+    b = s["best_fixed_error_by_n_anchors_m"]
+    for n, v in s["magd_error_by_n_anchors_m"].items():
+        out.append(f"| {n} | {_fmt(v)} | {_fmt(b.get(n))} |")
+    return out
+
+
+BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
+          "simumagd": lambda rec, *a: block_simumagd(rec),
+          "claims": lambda rec, *a: block_claims(rec, a, reasons=True),
+          "headline": lambda rec, *a: block_headline(rec),
+          "verdict-counts": lambda rec, *a: block_verdict_counts(rec),
+          "curve": lambda rec, exp, *cfg: block_curve(rec, exp, *cfg)}
+
+
+def inline_value(rec: Recorded, kind: str, spec: str) -> str:
+    """The text of one inline value (``v:``, ``c:`` or ``p:``)."""
+    parts = spec.split(":")
+    if kind == "p":
+        v = paper.value(parts[0]).value
+        fmt = parts[1] if len(parts) > 1 else "g"
+        if isinstance(v, tuple):
+            return "[" + ", ".join(format(x, fmt) for x in v) + "]"
+        return format(v, fmt)
+    if kind == "v":
+        exp, path = parts[0], parts[1]
+        return _fmt(get(rec.summary(exp), path), parts[2] if len(parts) > 2 else ".2f")
+    exp, cid, field = parts[0], parts[1], parts[2]
+    (c,) = [c for c in rec.claims(exp) if c["id"] == cid] or [None]
+    if c is None:
+        raise InputError(f"The recorded run has no claim {cid!r} of {exp!r}.")
+    if field == "pm":
+        return pm(c)
+    if field == "interval":
+        iv = c.get("interval") or [None, None]
+        return f"[{_fmt(iv[0])}, {_fmt(iv[1])}]"
+    if field in ("estimate", "se"):
+        return _fmt(c.get(field), parts[3] if len(parts) > 3 else ".3f")
+    return str(c.get(field))
+
+
+def render(text: str, rec: Recorded) -> str:
+    """``text`` with every generated block and inline value recomputed from ``rec``."""
+    def block(m):
+        args = m.group("args").split()
+        fn = BLOCKS.get(m.group("name"))
+        if fn is None:
+            raise InputError(f"Unknown generated block {m.group('name')!r}; known: "
+                             f"{sorted(BLOCKS)}.")
+        return m.group(1) + "\n".join(fn(rec, *args)) + "\n" + m.group(5)
+
+    def inline(m):
+        return m.group(1) + inline_value(rec, m.group("kind"), m.group("spec")) + m.group(5)
+
+    return _INLINE.sub(inline, _BLOCK.sub(block, text))
+
+
+def pages(root: str | Path) -> list[Path]:
+    """Every page of :data:`PAGES` under the repository ``root``."""
+    root = Path(root)
+    out = []
+    for pat in PAGES:
+        out += sorted(root.glob(pat))
+    return out
+
+
+def stale(root: str | Path) -> dict[str, str]:
+    """``{page: its text as the recorded run gives it}`` for every page whose generated
+    blocks differ from the recorded run."""
+    root = Path(root)
+    rec = Recorded(root / RECORDED)
+    out = {}
+    for p in pages(root):
+        text = p.read_text(encoding="utf-8")
+        if "<!-- gen:" not in text and not _INLINE.search(text):
+            continue
+        new = render(text, rec)
+        if new != text:
+            out[str(p.relative_to(root))] = new
+    return out
+
+
+def refresh(root: str | Path) -> list[str]:
+    """Rewrite every stale page under ``root``; return the pages rewritten."""
+    root = Path(root)
+    changed = stale(root)
+    for rel, text in changed.items():
+        (root / rel).write_text(text, encoding="utf-8")
+    return sorted(changed)
