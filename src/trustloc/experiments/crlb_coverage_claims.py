@@ -45,7 +45,7 @@ def _cc_tight(ev):
 
 
 @claim(EXP, "crlb-falls-with-anchors", "fig:CRLB3d",
-       "the CRLB falls as the number of anchors grows", statistic="share", unit="m²",
+       "the CRLB falls as the number of anchors grows", statistic="share",
        rule="the share of steps of N at which the mean CRLB (coverage 50 m) falls: holds at "
             "every step, does not hold at none, partly otherwise",
        quote="a clear log(1/N) curve is observable along the number and CRLB axes")

@@ -19,7 +19,7 @@ EXP = "error-model"
 
 
 @claim(EXP, "sigma-m-grows-with-coverage", "fig:coverteddist",
-       "σ_M grows with the coverage (5–100 m)", statistic="share", unit="m",
+       "σ_M grows with the coverage (5–100 m)", statistic="share",
        rule="the share of coverage steps at which σ_M rises: holds at every step, does not "
             "hold at none, partly otherwise",
        quote="Maintaining constant path loss model parameters and position error, we explore "

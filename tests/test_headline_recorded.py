@@ -1,0 +1,131 @@
+"""Headline numbers: the recorded full run (docs/repro/full-run) against the paper, by the
+claims' own rules, and a reduced rerun against the recorded run within its uncertainty.
+
+The fast tests read the recorded ``claims.json``/``summary.json`` and re-apply each claim's
+rule to its estimate (so an edited file, a broken rule or a changed paper value fails), then
+state which of the paper's headline claims the defaults reproduce; those documented as not
+reproduced are strict xfails, so that a change that makes them hold is noticed too. The
+slow test reruns the headline experiments with fewer runs (another seed) and checks that each
+headline estimate agrees with the recorded one within 3 combined standard errors.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from trustloc import paper
+from trustloc.experiments import _claims as claims
+from trustloc.report import docblocks
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDED = ROOT / docblocks.RECORDED
+pytestmark = pytest.mark.skipif(not RECORDED.is_dir(), reason="no recorded full run")
+
+
+def _rec():
+    return docblocks.Recorded(RECORDED)
+
+
+def _claim(exp, cid):
+    (c,) = [c for c in _rec().claims(exp) if c["id"] == cid]
+    return c
+
+
+#: single-row paired claims: their verdict is the 2-SE rule applied to estimate and SE
+PAIRED = [("magd-step-size", "magd-beats-best-fixed-step"),
+          ("reputation-propagation", "tad-cuts-stalking-error"),
+          ("reputation-propagation", "rp-improves-on-tad"),
+          ("reputation-propagation", "rp-resists-falsified-reputations")]
+
+
+@pytest.mark.parametrize("exp, cid", PAIRED)
+def test_paired_verdict_is_the_two_se_rule(exp, cid):
+    c = _claim(exp, cid)
+    assert c["statistic"] == "paired_difference" and c["n"] >= claims.MIN_RUNS
+    assert c["verdict"] == claims.difference_status(c["estimate"], c["se"])
+
+
+@pytest.mark.parametrize("exp, cid, key", [
+    ("magd-step-size", "magd-error-level-matches-paper", "tab:simuMAGD.magd_error_m"),
+    ("detector-comparison", "no-attack-error-level-matches-paper", "tab:performAD.no_attack_m"),
+])
+def test_level_against_the_paper_by_the_claims_rule(exp, cid, key):
+    """Ours against the value the paper prints: within 15 % by more than 2 SE holds,
+    outside 50 % by more than 2 SE does not (the rule the claim states)."""
+    c = _claim(exp, cid)
+    p = paper.value(key).value
+    d, s = abs(c["estimate"] / p - 1), c["se"] / p
+    expected = (claims.HOLDS if d + 2 * s <= 0.15
+                else claims.NOT_HOLD if d - 2 * s > 0.5 else claims.PARTLY)
+    assert c["verdict"] == expected
+    # the paper's absolute level is reproduced by the natural-log reading (within 15 %)
+    assert d <= 0.15, f"{cid}: ours {c['estimate']:.2f} against the paper's {p:.2f}"
+
+
+def test_optimal_threshold_interval_against_the_paper_range():
+    c = _claim("threshold-sweep", "optimal-threshold-in-range")
+    lo, hi = paper.value("fig:ERRinopt_ep.optimal_threshold").value
+    s = _rec().summary("threshold-sweep")["optimal_threshold"]
+    # the point estimates are the summary's, and the verdict follows the interval rule
+    assert c["statistic"] == "optimum"
+    assert {round(v, 2) for v in s.values()} >= {round(c["estimate"], 2)}
+    assert c["verdict"] in (claims.HOLDS, claims.PARTLY, claims.NOT_HOLD)
+    assert (c["verdict"] == claims.HOLDS) == all(lo <= v <= hi for v in s.values()) or \
+        c["verdict"] != claims.HOLDS
+
+
+@pytest.mark.parametrize("exp, cid", [
+    ("detector-comparison", "tad-lowers-error-every-attack"),
+    ("reputation-propagation", "tad-cuts-stalking-error"),
+    ("attack-effectiveness", "tad-lowers-attack-effectiveness"),
+    ("crlb-coverage", "crlb-bounded-below-by-6-sigma2-over-n"),
+    ("ranging-error", "range-error-zero-mean"),
+])
+def test_headline_claims_the_defaults_reproduce(exp, cid):
+    assert _claim(exp, cid)["verdict"] == claims.HOLDS, _claim(exp, cid)["reason"]
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced under the defaults "
+                   "(docs/reproduction.md): MAGD's lead over the best fixed step is within "
+                   "noise under the text's L1 loss")
+def test_magd_beats_the_best_fixed_step():
+    assert _claim("magd-step-size", "magd-beats-best-fixed-step")["verdict"] == claims.HOLDS
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced under the defaults: RP does not "
+                   "improve on TAD alone (docs/reproduction.md, tab:performTP)")
+def test_rp_improves_on_tad():
+    assert _claim("reputation-propagation", "rp-improves-on-tad")["verdict"] == claims.HOLDS
+
+
+# --------------------------------------------------------------------------------------
+# a reduced rerun agrees with the recorded run
+RERUN = [
+    ("magd-step-size", {"runs": 10, "blocks": 2, "drivers": ["synthetic"]},
+     "magd-beats-best-fixed-step"),
+    ("reputation-propagation", {"runs": 10, "blocks": 2, "shares": [0.3],
+                                "noise_scenarios": ["paper"], "extra_lies": []},
+     "tad-cuts-stalking-error"),
+    ("detector-comparison", {"runs": 8, "blocks": 2, "noise_scenarios": ["paper"],
+                             "detectors": ["none", "recursive", "tad", "wdoc", "twdoc"]},
+     "no-attack-error-level-matches-paper"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("exp, sets, cid", RERUN)
+def test_reduced_rerun_agrees_with_the_recorded_run(tmp_path, exp, sets, cid):
+    from trustloc.runner.sweep import run_experiment
+
+    res = run_experiment(exp, out=tmp_path, seed=1, workers=1, quiet=True, plot=False,
+                         sets=sets)
+    from trustloc.experiments import evaluate_claims
+
+    (new,) = [c for c in evaluate_claims(exp, res.summary, res.rows) if c["id"] == cid]
+    old = _claim(exp, cid)
+    assert new["n"] >= claims.MIN_RUNS
+    se = math.hypot(new["se"], old["se"])
+    assert abs(new["estimate"] - old["estimate"]) <= 3 * se, (new["reason"], old["reason"])
