@@ -2,11 +2,13 @@
 
 One command::
 
-    python benchmarks/refresh_docs.py --from RUN_DIR [--figures] [--screenshots]
+    python benchmarks/refresh_docs.py --from RUN_DIR [--reading NAME=DIR ...] [--figures]
+                                      [--screenshots]
 
 * ``--from RUN_DIR`` (a folder written by ``trustloc reproduce --workers 2 --seed 0``):
-  copies each experiment's ``summary.json`` and ``claims.json`` into
-  ``docs/repro/full-run/<id>/`` (the recorded run), with the per-step curves of
+  copies each experiment's ``summary.json`` and ``claims.json`` (re-judged by this version
+  on the run's ``results.csv`` where it is there) into ``docs/repro/full-run/<id>/`` (the
+  recorded run), with the per-step curves of
   ``reputation-propagation`` (``curves.json``, from its ``results.csv``), and writes
   ``docs/repro/full-run/README.md`` (the run's command, seed and versions);
 * every generated block of ``README.md`` and ``docs/`` is then recomputed from the recorded
@@ -52,20 +54,32 @@ def curves(run_dir: Path, exp_id: str, where: dict) -> dict:
             if ":" not in k}
 
 
-def record(run_dir: Path) -> list[str]:
-    dest = ROOT / docblocks.RECORDED
+def record(run_dir: Path, dest: Path | None = None) -> list[str]:
+    """Copy a run folder's summaries and claims (and curves) into ``dest``."""
+    top = dest is None
+    dest = ROOT / docblocks.RECORDED if dest is None else dest
     ids = sorted(p.parent.name for p in run_dir.glob("*/summary.json"))
     missing = [i for i in ids if not (run_dir / i / "claims.json").is_file()]
     if missing:
         raise SystemExit(f"{run_dir}: no claims.json for {missing}; rerun them with this "
                          f"version (trustloc run ID) first")
+    from trustloc.runner.sweep import claims_json, load_results
+
     for i in ids:
         (dest / i).mkdir(parents=True, exist_ok=True)
-        for name in ("summary.json", "claims.json"):
-            shutil.copyfile(run_dir / i / name, dest / i / name)
+        shutil.copyfile(run_dir / i / "summary.json", dest / i / "summary.json")
+        if (run_dir / i / "results.csv").is_file():
+            # the claims re-judged by this version on the run's own rows (the same as the
+            # run's claims.json unless a claim's code changed since)
+            rows, summary = load_results(run_dir / i)
+            (dest / i / "claims.json").write_text(claims_json(i, summary, rows))
+        else:
+            shutil.copyfile(run_dir / i / "claims.json", dest / i / "claims.json")
         if i in CURVES and (run_dir / i / "results.csv").is_file():
             (dest / i / "curves.json").write_text(
                 json.dumps(curves(run_dir, i, CURVES[i]), indent=1) + "\n")
+    if not top:
+        return ids
     metas = {i: json.loads((dest / i / "summary.json").read_text()).get("_meta", {})
              for i in ids}
     versions = sorted({m.get("trustloc_version", "?") for m in metas.values()})
@@ -78,13 +92,19 @@ def record(run_dir: Path) -> list[str]:
         "(`trustloc reproduce --workers 2 --seed 0`), recorded by "
         "`python benchmarks/refresh_docs.py --from RUN_DIR`.\n\n"
         f"- experiments: {', '.join(ids)}\n- seeds: {', '.join(seeds)}\n"
-        f"- quick: {', '.join(quick)}\n- trustloc versions: {', '.join(versions)}\n")
+        f"- quick: {', '.join(quick)}\n- trustloc versions: {', '.join(versions)}\n\n"
+        "`readings/<name>/<id>/`: the same experiment run under one alternative reading "
+        "(`--reading NAME=DIR`), e.g. `readings/attack-start-1/reputation-propagation` from "
+        "`trustloc run reputation-propagation --set stalking.base.attack_start_step=1 "
+        "--workers 2 --seed 0`.\n")
     return ids
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from", dest="run_dir", help="a full run's folder to record first")
+    ap.add_argument("--reading", action="append", default=[], metavar="NAME=DIR",
+                    help="also record a run under a reading (docs/repro/full-run/readings/NAME)")
     ap.add_argument("--figures", action="store_true", help="copy its figures to docs/figures")
     ap.add_argument("--screenshots", action="store_true",
                     help="rebuild its report.html and the README's screenshots")
@@ -93,6 +113,10 @@ def main(argv=None) -> int:
     if run_dir is not None:
         ids = record(run_dir)
         print(f"recorded {len(ids)} experiments from {run_dir} in {docblocks.RECORDED}")
+        for spec in args.reading:
+            name, _, folder = spec.partition("=")
+            got = record(Path(folder), ROOT / docblocks.RECORDED / "readings" / name)
+            print(f"recorded reading {name}: {', '.join(got)}")
         if args.figures:
             for png in sorted((ROOT / "docs" / "figures").glob("*.png")):
                 found = list(run_dir.glob(f"*/{png.name}"))

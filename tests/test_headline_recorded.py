@@ -3,8 +3,8 @@ claims' own rules, and a reduced rerun against the recorded run within its uncer
 
 The fast tests read the recorded ``claims.json``/``summary.json`` and re-apply each claim's
 rule to its estimate (so an edited file, a broken rule or a changed paper value fails), then
-state which of the paper's headline claims the defaults reproduce; those documented as not
-reproduced are strict xfails, so that a change that makes them hold is noticed too. The
+state which of the paper's headline claims the defaults reproduce and which they do not (the
+deviations documented in docs/reproduction.md), so that a change either way is noticed. The
 slow test reruns the headline experiments with fewer runs (another seed) and checks that each
 headline estimate agrees with the recorded one within 3 combined standard errors.
 """
@@ -65,40 +65,39 @@ def test_level_against_the_paper_by_the_claims_rule(exp, cid, key):
     assert d <= 0.15, f"{cid}: ours {c['estimate']:.2f} against the paper's {p:.2f}"
 
 
-def test_optimal_threshold_interval_against_the_paper_range():
-    c = _claim("threshold-sweep", "optimal-threshold-in-range")
-    lo, hi = paper.value("fig:ERRinopt_ep.optimal_threshold").value
-    s = _rec().summary("threshold-sweep")["optimal_threshold"]
-    # the point estimates are the summary's, and the verdict follows the interval rule
-    assert c["statistic"] == "optimum"
-    assert {round(v, 2) for v in s.values()} >= {round(c["estimate"], 2)}
-    assert c["verdict"] in (claims.HOLDS, claims.PARTLY, claims.NOT_HOLD)
-    assert (c["verdict"] == claims.HOLDS) == all(lo <= v <= hi for v in s.values()) or \
-        c["verdict"] != claims.HOLDS
-
-
 @pytest.mark.parametrize("exp, cid", [
     ("detector-comparison", "tad-lowers-error-every-attack"),
-    ("reputation-propagation", "tad-cuts-stalking-error"),
+    ("detector-comparison", "tad-best-detector"),
     ("attack-effectiveness", "tad-lowers-attack-effectiveness"),
+    ("attack-effectiveness", "e-grows-without-detection"),
     ("crlb-coverage", "crlb-bounded-below-by-6-sigma2-over-n"),
     ("ranging-error", "range-error-zero-mean"),
+    ("magd-step-size", "small-fixed-step-far-worse"),
 ])
 def test_headline_claims_the_defaults_reproduce(exp, cid):
-    assert _claim(exp, cid)["verdict"] == claims.HOLDS, _claim(exp, cid)["reason"]
+    c = _claim(exp, cid)
+    assert c["verdict"] == claims.HOLDS, c["reason"]
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced under the defaults "
-                   "(docs/reproduction.md): MAGD's lead over the best fixed step is within "
-                   "noise under the text's L1 loss")
-def test_magd_beats_the_best_fixed_step():
-    assert _claim("magd-step-size", "magd-beats-best-fixed-step")["verdict"] == claims.HOLDS
+NOT_REPRODUCED = [
+    ("magd-step-size", "magd-beats-best-fixed-step",
+     "MAGD's lead over the best fixed step is within noise under the text's L1 loss"),
+    ("reputation-propagation", "tad-cuts-stalking-error",
+     "under the defaults the attacks start at step 0 and the first estimate is captured; "
+     "attack_start_step = 1 decides tab:performTP"),
+    ("reputation-propagation", "rp-resists-falsified-reputations",
+     "under the inverted lie TAD + RP is worse than TAD alone"),
+    ("threshold-sweep", "optimal-threshold-in-range",
+     "the error curves are flat within noise: the optimum's interval leaves [0.89, 0.95]"),
+]
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced under the defaults: RP does not "
-                   "improve on TAD alone (docs/reproduction.md, tab:performTP)")
-def test_rp_improves_on_tad():
-    assert _claim("reputation-propagation", "rp-improves-on-tad")["verdict"] == claims.HOLDS
+@pytest.mark.parametrize("exp, cid, why", NOT_REPRODUCED)
+def test_headline_claims_the_defaults_do_not_reproduce(exp, cid, why):
+    """Documented deviations (docs/reproduction.md): each must stay a deviation, and a
+    change that makes one hold shows up here (then move it to the list above)."""
+    c = _claim(exp, cid)
+    assert c["verdict"] in (claims.PARTLY, claims.NOT_HOLD), (why, c["reason"])
 
 
 # --------------------------------------------------------------------------------------

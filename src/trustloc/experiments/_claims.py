@@ -382,7 +382,7 @@ def difference_verdict(a: dict, b: dict, what: str, unit: str = "m") -> Verdict:
     est, se, n = paired(a, b)
     st = difference_status(est, se)
     return Verdict(st, f"{what}: {est:+.3f} ± {se:.3f} {unit} (paired over {n} runs; "
-                       f"holds: > {Z:g} SE)", est, se, None, n)
+                       f"{abs(est) / se if se else math.inf:.1f} SE)", est, se, None, n)
 
 
 def combine(parts: list[tuple[str, Verdict]], what: str = "rows") -> Verdict:
@@ -473,4 +473,4 @@ def stratified_verdict(a: dict, b: dict, what: str, unit: str = "m") -> Verdict:
     est, se, n = stratified_paired(a, b)
     return Verdict(difference_status(est, se),
                    f"{what}: {est:+.3f} ± {se:.3f} {unit} (paired over {n} runs; "
-                   f"holds: > {Z:g} SE)", est, se, None, n)
+                   f"{abs(est) / se if se else math.inf:.1f} SE)", est, se, None, n)

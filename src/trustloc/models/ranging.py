@@ -12,14 +12,14 @@ has a small positive mean ``d (E[exp(κ² σ_r² / 2)] - 1)`` (``fig:RSSI100``).
 
 Reading of the logarithm's base (``RangingModel.log_base``). ``eq:pathloss`` writes
 "log" without a base. The textbook dB path-loss model uses log10 (``log_base="10"``). The
-paper's reported errors are reproduced only with the natural logarithm (``log_base="e"``,
-the default): with it, and nothing else changed, the full ``magd-step-size`` run gives MAGD
-1.54 m and a best fixed step of 1.72 m (paper 1.47 and 1.63 m) and the ``tab:setup2``
-no-attack error is 2.14 m (paper 1.99 m), while log10 gives 2.91, 3.09 and 3.28 m (see
-docs/reproduction.md). Natural log is what a simulation written with ``numpy.log``
-computes; it is equivalent to log10 with σ_r divided by ln 10 (σ_r ~ U(0.22, 0.87) dB for
-``tab:pathpara``). Physically it is implausible for a real receiver (a mean RSSI of
--147 dBm at 50 m): model real radios with ``log_base="10"``.
+paper's reported error levels are reproduced only with the natural logarithm
+(``log_base="e"``, the default): with it, and nothing else changed, the ``magd-step-size``
+and ``tab:setup2`` no-attack errors come close to the paper's, while log10 gives errors well
+above them (the numbers of the recorded full run: docs/reproduction.md, generated).
+Natural log is what a simulation written with ``numpy.log`` computes; it is equivalent to
+log10 with σ_r divided by ln 10. Physically it is implausible for a real receiver (the mean
+RSSI it implies at tens of metres lies far below any receiver's sensitivity; the
+``ranging-error`` summary gives it at 50 m): model real radios with ``log_base="10"``.
 """
 
 from __future__ import annotations
