@@ -61,8 +61,6 @@ def test_level_against_the_paper_by_the_claims_rule(exp, cid, key):
     expected = (claims.HOLDS if d + 2 * s <= 0.15
                 else claims.NOT_HOLD if d - 2 * s > 0.5 else claims.PARTLY)
     assert c["verdict"] == expected
-    # the paper's absolute level is reproduced by the natural-log reading (within 15 %)
-    assert d <= 0.15, f"{cid}: ours {c['estimate']:.2f} against the paper's {p:.2f}"
 
 
 @pytest.mark.parametrize("exp, cid", [
@@ -73,6 +71,7 @@ def test_level_against_the_paper_by_the_claims_rule(exp, cid, key):
     ("crlb-coverage", "crlb-bounded-below-by-6-sigma2-over-n"),
     ("ranging-error", "range-error-zero-mean"),
     ("magd-step-size", "small-fixed-step-far-worse"),
+    ("detector-comparison", "no-attack-error-level-matches-paper"),
 ])
 def test_headline_claims_the_defaults_reproduce(exp, cid):
     c = _claim(exp, cid)
@@ -82,6 +81,8 @@ def test_headline_claims_the_defaults_reproduce(exp, cid):
 NOT_REPRODUCED = [
     ("magd-step-size", "magd-beats-best-fixed-step",
      "MAGD's lead over the best fixed step is within noise under the text's L1 loss"),
+    ("magd-step-size", "magd-error-level-matches-paper",
+     "MAGD's error is above the paper's by more than 15 % under the L1 loss"),
     ("reputation-propagation", "tad-cuts-stalking-error",
      "under the defaults the attacks start at step 0 and the first estimate is captured; "
      "attack_start_step = 1 decides tab:performTP"),

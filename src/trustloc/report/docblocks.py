@@ -189,6 +189,18 @@ def block_headline(rec: Recorded) -> list[str]:
          f"{_s(rec, rp, 'error_m.tad_rp')} m"),
         ("TAD cuts the stalking error (paired, no detection − TAD)", "holds",
          v("tad-cuts-stalking-error")),
+    ]
+    start = "readings/attack-start-1/reputation-propagation"
+    if (rec.folder / start / "summary.json").is_file():
+        c = {x["id"]: x for x in rec.claims(start)}
+        rows.append(("the same with the attacks starting after the first estimate "
+                     "(`attack_start_step = 1`, the reading that decides `tab:performTP`)",
+                     f"{tp['no_detection']:.2f} / {tp['tad']:.2f} / {tp['tad_rp']:.2f} m",
+                     f"{_s(rec, start, 'error_m.no_detection')} / "
+                     f"{_s(rec, start, 'error_m.tad')} / {_s(rec, start, 'error_m.tad_rp')} m;"
+                     f" TAD cuts it: {c['tad-cuts-stalking-error']['verdict']} "
+                     f"({pm(c['tad-cuts-stalking-error'])})"))
+    rows += [
         ("optimal TAD threshold ε^t (bias / manipulation)", f"in [{lo:g}, {hi:g}]",
          f"{ts['bias']:.2f} / {ts['manipulation']:.2f}; "
          + v("optimal-threshold-in-range")),
@@ -243,9 +255,12 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
 def inline_value(rec: Recorded, kind: str, spec: str) -> str:
     """The text of one inline value (``v:``, ``c:`` or ``p:``)."""
     parts = spec.split(":")
-    if kind == "p":
-        v = paper.value(parts[0]).value
-        fmt = parts[1] if len(parts) > 1 else "g"
+    if kind == "p":       # the key holds a colon itself (tab:simuMAGD.magd_error_m)
+        key, fmt = spec, "g"
+        head, _, last = spec.rpartition(":")
+        if head and re.fullmatch(r"\.?\d*[fgde%]", last):
+            key, fmt = head, last
+        v = paper.value(key).value
         if isinstance(v, tuple):
             return "[" + ", ".join(format(x, fmt) for x in v) + "]"
         return format(v, fmt)
