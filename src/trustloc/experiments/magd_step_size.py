@@ -267,7 +267,7 @@ class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeCon
                 pm = paper.value("tab:simuMAGD.magd_error_m").value
                 style.mark_paper(ax, pm, label=f"paper, MAGD {pm:.2f} m (tab:simuMAGD)")
                 ax.set_ylim(0, 1.15 * max(float(np.max(errs)), max(pts.values())))
-            ax.set_xlabel("fixed initial step size α0 (m)")
+            ax.set_xlabel("fixed initial step size α0 (as tab:simuMAGD: no unit)")
             ax.set_ylabel("mean localization error (m)")
             ax.set_title(f"Fixed step sizes vs MAGD — {label}")
             ax.legend(fontsize=7)
