@@ -1,8 +1,8 @@
 """Experiments reproducing the paper's figures and tables, one module each.
 
 Each experiment's claims of the paper are declared beside it (``<module>_claims.py``) with
-:func:`claim` (machinery: :mod:`trustloc.experiments._claims`); :func:`evaluate_claims` decides them on a run's
-summary and per-run rows (``claims.json``).
+:func:`claim` (machinery: :mod:`trustloc.experiments._claims`); :func:`evaluate_claims`
+decides them on a run's summary and per-run rows (``claims.json``).
 """
 
 from ._claims import (
