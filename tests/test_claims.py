@@ -149,3 +149,44 @@ def test_paired_holds_never_with_small_estimate():
         for e in evaluate_claims("magd-step-size", _magd_summary(), rows):
             if e["statistic"] == "paired_difference" and e["verdict"] == claims.HOLDS:
                 assert abs(e["estimate"]) >= 2 * e["se"]
+
+
+@pytest.mark.slow
+def test_a_run_writes_claims_json(tmp_path):
+    from trustloc.runner.sweep import load_results, run_experiment
+
+    res = run_experiment("ranging-error", quick=True, out=tmp_path, workers=1, quiet=True,
+                         plot=False)
+    data = json.loads((res.out_dir / "claims.json").read_text())
+    assert [c["id"] for c in data] == [c.id for c in claims_of("ranging-error")]
+    assert all(c["verdict"] in claims.STATUSES and c["rule"] for c in data)
+    rows, summary = load_results(res.out_dir)     # the CSV loads back
+    assert evaluate_claims("ranging-error", summary, rows) == data
+
+
+def test_security_rows_hold_one_row_per_run():
+    """kind = "run" rows: the same columns as the aggregate, one per run, the run index
+    shared by every detector and attack of the world; their mean is the aggregate's."""
+    from trustloc.experiments._configs import DetectorsConfig
+    from trustloc.experiments.detector_comparison import detector_factories
+    from trustloc.sim.security import (
+        SecurityScenario,
+        paper_attacks,
+        security_rows,
+        simulate_security,
+    )
+
+    scn = SecurityScenario(duration_s=0.5)
+    res = simulate_security(scn, paper_attacks(names=("no_attack", "random_bias")),
+                            detector_factories(["none", "tad"], DetectorsConfig()), 3,
+                            np.random.default_rng(0))
+    rows = security_rows(res, scn.dt_s, curves=False, block=2)
+    runs = [r for r in rows if r["kind"] == "run"]
+    means = [r for r in rows if r["kind"] == "mean"]
+    assert len(runs) == 3 * len(means)
+    assert {r["run"] for r in runs} == {6, 7, 8}
+    assert set(means[0]) <= set(runs[0]) | {"tp_eval", "fn_eval"}
+    for m in means:
+        mine = [r["error_m"] for r in runs if r["attack"] == m["attack"]
+                and r["detector"] == m["detector"]]
+        assert np.mean(mine) == pytest.approx(m["error_m"])
