@@ -73,6 +73,13 @@ READING_SETS = {
     ("detector-comparison", "exclusion+gradient=l2"): _DC_TAD,
     ("optimal-attack", "before"): {"n_runs": 50, "rp_runs": 10},
 }
+#: experiments whose configuration a reading changes in a field their simulation never
+#: reads, so the reading cannot move them (their result is the defaults'): jamming is
+#: simulated by crlb-attacks alone, manipulation by none of the stalking studies (bias mode)
+_NO_JAMMING = ("attack-effectiveness", "detector-comparison", "optimal-attack",
+               "reputation-propagation", "tad-sensitivity", "threshold-sweep", "rp-gain-map")
+CANNOT_MOVE = {"jamming=zero_mean": _NO_JAMMING,
+               "manipulation_hold=per_frame": ("reputation-propagation", "rp-gain-map")}
 #: experiments outside the study: they test no claim of the paper (real measurements)
 EXCLUDED = ("real-uwb",)
 #: experiments run under the defaults only
@@ -211,8 +218,9 @@ def main(argv=None):
     if args.experiments:
         exps = [e for e in exps if e in args.experiments.split(",")]
     rds = readings()
-    if args.readings:
-        rds = [r for r in rds if r.name in args.readings.split(",")]
+    if args.readings:            # in the order given (the first ones first)
+        by_name = {r.name: r for r in rds}
+        rds = [by_name[n] for n in args.readings.split(",") if n in by_name]
     out = Path(args.out) / ("quick" if args.quick else "full")
     jpath = Path(args.json)
     data = json.loads(jpath.read_text()) if jpath.is_file() else {}
@@ -232,7 +240,8 @@ def main(argv=None):
             if args.quick:
                 base.update(QUICK_SETS.get(exp_id, {}))
             rs = reading_sets(_exp_config(exp, base), reading) if reading else {}
-            if reading and (not rs or exp_id in DEFAULTS_ONLY):
+            if reading and (not rs or exp_id in DEFAULTS_ONLY
+                            or exp_id in CANNOT_MOVE.get(name, ())):
                 # the reading leaves this experiment's configuration as it is: its result
                 # is the defaults' run itself (recorded as such, never another reading's)
                 store.setdefault("unaffected", {}).setdefault(name, [])
