@@ -109,7 +109,7 @@ RERUN = [
     ("reputation-propagation", {"runs": 10, "blocks": 2, "shares": [0.3],
                                 "noise_scenarios": ["paper"], "extra_lies": []},
      "tad-cuts-stalking-error"),
-    ("detector-comparison", {"runs": 8, "blocks": 2, "noise_scenarios": ["paper"],
+    ("detector-comparison", {"runs": 10, "blocks": 2, "noise_scenarios": ["paper"],
                              "detectors": ["none", "recursive", "tad", "wdoc", "twdoc"]},
      "no-attack-error-level-matches-paper"),
 ]
