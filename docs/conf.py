@@ -30,7 +30,7 @@ extensions = [
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "figures/*", "img/*", "README.md"]
+exclude_patterns = ["_build", "figures/*", "img/*", "README.md", "repro/full-run/**"]
 myst_heading_anchors = 3
 myst_enable_extensions = ["colon_fence"]
 # links to repository files outside docs/ (scripts, data, the README) are not pages of
