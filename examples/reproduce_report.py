@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 from trustloc.report import write_report
-from trustloc.report.claims import summary_lines
+from trustloc.report.text import summary_lines
 from trustloc.runner import run_experiment
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="trustloc-"))
@@ -22,7 +22,7 @@ for exp_id in ("ranging-error", "crlb-coverage"):
     timings[exp_id] = {"wall_s": res.wall_s, "n_cells": res.n_cells,
                        "n_resumed": res.n_resumed}
     print(f"[{exp_id}]")
-    for line in summary_lines(exp_id, res.summary):
+    for line in summary_lines(exp_id, res.summary, res.out_dir):
         print("  " + line)
 page = write_report(out, ["ranging-error", "crlb-coverage"], timings=timings)
 print(f"report: {page}")

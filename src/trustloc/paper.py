@@ -1,7 +1,7 @@
 """The values Fang, Han & Schotten (IEEE TVT 2025) print, as data, each with its LaTeX label.
 
 These are transcribed from the paper's tables and text (not from any trustloc run); the
-report's paper-vs-ours tables, the verdicts of :mod:`trustloc.report.claims` and the
+report's paper-vs-ours tables, the claims beside each experiment (``*_claims.py``) and the
 figures' "paper" marks read them from here. ``tests/test_report.py`` checks them against the
 independent transcriptions in ``tests/data/paper_*.json``.
 
