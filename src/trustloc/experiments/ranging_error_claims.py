@@ -41,8 +41,7 @@ def _rng_table(s):
                    "eq:pathloss with tab:pathpara)", "eq:pathloss",
                    get(s, "closed_form_std_per_m"), get(s, "error_std_per_m")),
         Comparison("range-error mean per metre", "fig:RSSI100", 0.0, get(s, "error_mean_per_m")),
-        Comparison("mean RSSI at 50 m (dBm; eq:pathloss's log read as the natural log, the "
-                   "package default (ranging.log_base): the level is not a physical RSSI, "
-                   "only the range error it implies is used)",
+        Comparison("mean RSSI at 50 m (eq:pathloss's log read as ln, ranging.log_base: "
+                   "not a physical level; only the range error it implies is used)",
                    "tab:pathpara", "not printed", get(s, "rssi_mean_at_50m_dbm"), "dBm"),
     ]
