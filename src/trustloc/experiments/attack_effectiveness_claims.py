@@ -115,6 +115,40 @@ def _ae_model(ev):
                    None, None, n)
 
 
+def _r2(x, y):
+    import numpy as np
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    c = np.polyfit(x, y, 1)
+    res = y - np.polyval(c, x)
+    tot = y - y.mean()
+    return float(1 - (res @ res) / (tot @ tot)) if tot @ tot > 0 else float("nan")
+
+
+@claim(EXP, "bias-response-more-linear-than-manipulation", "fig:attkeffi",
+       "E_d responds more linearly to the attack parameter under bias than under "
+       "manipulation, which converges gradually", statistic="qualitative",
+       rule="R² of a straight line through E_d against log A_t (A_t > 0; each mode's grid "
+            "is geometric, and the figure's axis is logarithmic): holds when bias's R² "
+            "exceeds manipulation's, does not hold otherwise (the R² on a linear axis is "
+            "given in the reason)",
+       quote="The bias mode exhibits a more linear-like (compared to mani- mode) response to "
+             "changes in attack parameters. In contrast, the manipulation mode demonstrates a "
+             "gradual convergence trend as attack parameters increase.")
+def _ae_linear(ev):
+    import math
+
+    a = {m: get(ev.summary, f"{m}.a_t")[1:] for m in MODES}
+    e = {m: get(ev.summary, f"{m}.e_d_tad_m")[1:] for m in MODES}
+    r2 = {m: _r2([math.log(x) for x in a[m]], e[m]) for m in MODES}
+    lin = {m: _r2(a[m], e[m]) for m in MODES}
+    st = HOLDS if r2["bias"] > r2["manipulation"] else NOT_HOLD
+    return Verdict(st, f"R² of a line through E_d against log A_t: bias {r2['bias']:.2f}, "
+                       f"manipulation {r2['manipulation']:.2f} (against A_t: "
+                       f"{lin['bias']:.2f}, {lin['manipulation']:.2f})",
+                   r2["bias"] - r2["manipulation"])
+
+
 @comparison_table(EXP)
 def _ae_table(s):
     rows = []
