@@ -8,6 +8,7 @@ from pathlib import Path
 from .._text import plain_scalar
 from ..experiments import comparisons, evaluate_claims, overall
 from ..experiments._claims import NOT_EVALUATED, is_num
+from ..runner.sweep import load_results
 
 __all__ = ["fmt", "summary_lines", "run_claims", "key_numbers", "estimate_text"]
 
@@ -62,8 +63,6 @@ def run_claims(exp_id: str, summary: dict, folder: str | Path | None = None) -> 
             if isinstance(data, list):
                 return data
         if (Path(folder) / "results.csv").is_file():
-            from ..runner.sweep import load_results
-
             rows, _ = load_results(folder)
             return evaluate_claims(exp_id, summary, rows)
     return evaluate_claims(exp_id, summary)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, StoreError, WorkerLostError
+from ..experiments import evaluate_claims
 from .seeds import cell_rng
 from .store import CellStore, atomic_write_texts, cell_key, dumps
 
@@ -315,8 +316,6 @@ def claims_json(exp_id: str, summary: dict, rows: list[dict], *, quick: bool = F
     ``exp_id`` (:func:`trustloc.experiments.evaluate_claims`) decided on this run's summary
     and rows; a claim resting on too few runs (``quick``) says so in ``few_runs`` and its
     reason."""
-    from ..experiments import evaluate_claims
-
     del quick   # the entries tell by their own counts of runs
     return json.dumps(evaluate_claims(exp_id, summary, rows), indent=2, ensure_ascii=False,
                       allow_nan=False) + "\n"
