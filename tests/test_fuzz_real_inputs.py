@@ -41,9 +41,6 @@ _BAD_LOGS = [
     ("not-utf8", GOOD.encode().replace(b"A3", b"A\xe9"), "not a text file", 5),
     ("empty", "", "empty file", None),
     ("header-only", HEADER + "\n", "no data rows", None),
-    ("nan", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")), "non-finite", 4),
-    ("inf", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",inf,")), "non-finite", 5),
-    ("overflow", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",1e400,")), "non-finite", 5),
     ("text-number", GOOD.replace(_ROWS[5], _ROWS[5].replace(",-60", ",-60 dBm")),
      "not a number", 7),
     ("wrong-delimiter", GOOD.replace(",", ";"), "missing required column", None),
@@ -117,10 +114,45 @@ def test_fuzzed_mutations_of_a_valid_log(tmp_path, data):
     assert np.all(np.isfinite(log.anchor_pos_m)) and len(log) >= 1
 
 
+_LOST = [  # (name, content, the row count left, the drop counts)
+    ("nan-rssi", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")), 12,
+     {"non-finite rssi_dbm": 1}),
+    ("inf-z", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",inf,")), 11,
+     {"non-finite anchor_z_m": 1}),
+    ("overflow-z", GOOD.replace(_ROWS[3], _ROWS[3].replace(",2.0,", ",1e400,")), 11,
+     {"non-finite anchor_z_m": 1}),
+    ("sentinel-rssi", GOOD.replace(_ROWS[4], _ROWS[4].replace(",-60", ",-999")), 12,
+     {"implausible rssi_dbm": 1}),
+    ("impossible-range", GOOD.replace(_ROWS[5], _ROWS[5].replace(",7.5,", ",1e9,")), 12,
+     {"implausible range_m": 1}),
+    ("both-lost", GOOD.replace(_ROWS[6], _ROWS[6].replace(",8.0,-60", ",-inf,-inf")), 11,
+     {"non-finite range_m": 1, "non-finite rssi_dbm": 1}),
+]
+
+
+@pytest.mark.parametrize("name, content, rows, dropped", _LOST, ids=[c[0] for c in _LOST])
+def test_lost_values_dropped_per_value_and_counted(tmp_path, name, content, rows, dropped):
+    """Issue 19 item 1: a lost value is dropped, the row's other valid fields kept; a row
+    without time/position or without any measurement left is skipped; each drop counted."""
+    from trustloc.io.log import drops_summary
+
+    log = _read(_write(tmp_path, f"{name}.csv", content))
+    assert len(log) == rows
+    assert log.report["dropped"] == dropped
+    assert np.all(np.isfinite(log.anchor_pos_m)) and np.all(np.isfinite(log.t_s))
+    assert np.all(np.isfinite(log.range_m) | np.isfinite(log.rssi_dbm))
+    for k, v in dropped.items():
+        assert f"{v} {k}" in drops_summary(log.report)
+    if name == "nan-rssi":     # the row's range is kept
+        row = np.flatnonzero(np.isnan(log.rssi_dbm))
+        assert row.size == 1 and log.range_m[row[0]] == pytest.approx(6.0)
+
+
 def test_bad_log_cli_exit_1_no_outputs(tmp_path, capsys):
     from trustloc.cli import main
 
-    path = _write(tmp_path, "bad.csv", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60", ",nan")))
+    path = _write(tmp_path, "bad.csv", GOOD.replace(_ROWS[2], _ROWS[2].replace(",-60",
+                                                                               ",-60 dBm")))
     out = tmp_path / "out"
     assert main(["localize", path, "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()

@@ -313,7 +313,7 @@ def test_cli_errors_one_line(tmp_path, capsys):
                    "1,t,a,0,0,0,nan\n")
     assert main(["localize", str(bad), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "line 2" in err and "non-finite" in err
+    assert err.count("\n") == 0 and "no data rows" in err and "1 non-finite range_m" in err
     assert main(["localize", str(tmp_path / "missing.csv")]) == 1
     capsys.readouterr()
     good = tmp_path / "good.csv"

@@ -50,7 +50,7 @@ def _handler(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     data = fit.to_dict()
     data["input"] = str(args.input)
-    data["reader"] = {k: v for k, v in s.report.items() if k != "files"}
+    data["reader"] = dict(s.report)
     if args.range_column:
         rng = s.values[args.range_column]
         ok = np.isfinite(rng)
@@ -97,4 +97,9 @@ def _handler(args) -> int:
               f"σ_r = {fit.sigma_db:.2f} dB [{fit.sigma_ci[0]:.2f}, {fit.sigma_ci[1]:.2f}] "
               f"({c} % intervals, log{fit.log_base}, {fit.n_samples} samples, "
               f"{fit.n_skipped} skipped) -> {out}")
+        from ..io.log import drops_summary
+
+        if drops_summary(s.report):
+            print(f"  reader: {s.report['rows']} rows in {len(s.report['files'])} files; "
+                  f"{drops_summary(s.report)}")
     return 0

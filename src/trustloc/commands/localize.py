@@ -224,6 +224,9 @@ def _handler(args) -> int:
               f"{cfg.method} in {res.report['solve_s']:.2f} s "
               f"({meta['ranges_per_s']:.0f} ranges/s; the log's real time: "
               f"{meta['realtime_ranges_per_s']:.1f} ranges/s) -> {out}")
+        from ..io.log import reader_summary
+
+        print(f"  reader: {reader_summary(log.report)}")
         if "metrics" in meta:
             m = meta["metrics"]
             print(f"  {m['protocol']}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D "

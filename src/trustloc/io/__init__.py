@@ -42,10 +42,17 @@ Rules, each applied and counted in :attr:`MeasurementLog.report` (never silently
 * rows out of time order are sorted (stable; ``sorted_rows`` counts rows that moved);
   rows with the same ``(t_s, target_id, anchor_id)`` are merged into one (range and RSSI
   averaged; ``merged_duplicates``);
-* a literal NaN/inf in a numeric field, text that is not a number, a negative sigma, a
-  missing required column and an unreadable file raise
+* lost and invalid values (what real logs contain) are dropped per value and counted in
+  ``report["dropped"]`` as ``"<reason> <column>": n`` (per file too, for the readers of
+  several files): a NaN/±inf (``-inf`` dBm is a lost signal; ``1e400`` overflows) is
+  ``non-finite``; a value outside :data:`trustloc.io.log.VALUE_LIMITS` (an RSSI sentinel
+  such as -999 dBm, a range beyond 10 km or below -5 m, a negative sigma) is
+  ``implausible``. The row keeps its other valid fields; a row that loses its time or an
+  anchor coordinate, or has neither a range nor an RSSI left, is skipped
+  (``skipped_dropped``). ``localize`` prints the counts ("dropped 3 non-finite rssi_dbm");
+* text that is not a number, a missing required column and an unreadable file raise
   :class:`~trustloc.errors.MeasurementFormatError` with the file, the 1-based line and the
-  problem.
+  problem (the only hard errors).
 
 A CSV log may start with one metadata line ``#trustloc-log {JSON}`` (written by
 :func:`write_log`; it records ``format_version`` and the ENU ``origin``); Parquet keeps the

@@ -21,6 +21,11 @@ from ._deps import require
 
 __all__ = [
     "MeasurementLog",
+    "VALUE_LIMITS",
+    "value_problem",
+    "count_drop",
+    "drops_summary",
+    "reader_summary",
     "Table",
     "read_table",
     "log_from_table",
@@ -33,13 +38,48 @@ META_PREFIX = "#trustloc-log"
 _REQUIRED = ("t_s", "target_id", "anchor_id")
 _XYZ = ("anchor_x_m", "anchor_y_m", "anchor_z_m")
 _STRING = ("target_id", "anchor_id")
-# a range may be negative (additive noise, offset-corrected UWB; issue 14): only σ_p may not
-_NONNEG = ("anchor_sigma_m",)
 
 
 def _new_report() -> dict:
     return {"rows_read": 0, "rows": 0, "skipped_blank": 0, "skipped_short": 0,
-            "blank_lines": 0, "sorted_rows": 0, "merged_duplicates": 0, "extra_columns": []}
+            "blank_lines": 0, "sorted_rows": 0, "merged_duplicates": 0, "extra_columns": [],
+            "dropped": {}}
+
+
+#: plausible values of the measured quantities; a value outside is "implausible" and
+#: dropped (a lost-signal RSSI sentinel such as -999 dBm, a range of 1e9 m from a radio that
+#: reports "no range" that way). Negative ranges down to -5 m stay (offset-corrected UWB).
+VALUE_LIMITS = {"range_m": (-5.0, 1e4), "rssi_dbm": (-200.0, 30.0),
+                "anchor_sigma_m": (0.0, math.inf)}
+
+
+def value_problem(name: str, v: float) -> str | None:
+    """Why a parsed value of log column ``name`` is dropped (``"non-finite"``,
+    ``"implausible"``), or None when it is kept. Columns without limits only need to be
+    finite."""
+    if not math.isfinite(v):
+        return "non-finite"
+    lo, hi = VALUE_LIMITS.get(name, (-math.inf, math.inf))
+    if not lo <= v <= hi:
+        return "implausible"
+    return None
+
+
+def count_drop(report: dict, reason: str, column: str, n: int = 1) -> None:
+    """Count ``n`` dropped values of ``column`` for ``reason`` in ``report["dropped"]``
+    (keys ``"<reason> <column>"``, the words of the summary line)."""
+    d = report.setdefault("dropped", {})
+    key = f"{reason} {column}"
+    d[key] = int(d.get(key, 0)) + int(n)
+
+
+def drops_summary(report: dict) -> str:
+    """``"dropped 3 non-finite rssi_dbm, 1 implausible range_m"``, or ``""`` when nothing was
+    dropped (the reader counts of a summary line)."""
+    d = {k: v for k, v in (report.get("dropped") or {}).items() if v}
+    if not d:
+        return ""
+    return "dropped " + ", ".join(f"{v} {k}" for k, v in sorted(d.items()))
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,12 +272,39 @@ def read_table(path, delimiter: str | None = ",") -> Table:
     return Table(str(p), header, rows, nums, meta, report)
 
 
-def _parse_float(tok: str, path: str, line: int, name: str) -> float:
+def reader_summary(report: dict) -> str:
+    """One line of reader counts: ``"2460 rows read; skipped 2 short rows; merged 19
+    duplicates; dropped 3 non-finite rssi_dbm"`` (only the counts that are not zero)."""
+    parts = [f"{int(report.get('rows_read', report.get('rows', 0)))} rows read"]
+    skips = [(report.get("skipped_blank", 0), "with a blank required cell"),
+             (report.get("skipped_short", 0), "short rows"),
+             (report.get("skipped_dropped", 0), "rows left without a usable value"),
+             (report.get("nul_lines", 0), "NUL lines")]
+    sk = [f"{int(n)} {w}" for n, w in skips if n]
+    if sk:
+        parts.append("skipped " + ", ".join(sk))
+    if report.get("merged_duplicates"):
+        parts.append(f"merged {int(report['merged_duplicates'])} duplicates")
+    if report.get("sorted_rows"):
+        parts.append(f"sorted {int(report['sorted_rows'])} rows")
+    d = drops_summary(report)
+    if d:
+        parts.append(d)
+    return "; ".join(parts)
+
+
+def _parse_number(tok: str, path: str, line: int, name: str) -> float:
+    """A number as written (NaN and ±inf included); text that is not a number raises."""
     try:
-        v = float(tok)
+        return float(tok)
     except ValueError:
         raise MeasurementFormatError(f"{path}: line {line}, column {name!r}: {tok.strip()!r} "
                                      "is not a number") from None
+
+
+def _parse_float(tok: str, path: str, line: int, name: str) -> float:
+    """A finite number; anything else raises (for fields that have no lost-value policy)."""
+    v = _parse_number(tok, path, line, name)
     if not math.isfinite(v):
         raise MeasurementFormatError(f"{path}: line {line}, column {name!r}: non-finite value "
                                      f"{tok.strip()!r}")
@@ -311,24 +378,38 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                 opt_meas and all(not fields[idx[c]].strip() for c in opt_meas)):
             report["skipped_blank"] += 1
             continue
-        for c in req_str:
-            cols[c].append(fields[idx[c]].strip())
+        vals = {}
+        lost = None
         for c in numeric:
             tok = fields[idx[c]]
             if not tok.strip():
-                cols[c].append(math.nan)           # optional and blank: absent
+                vals[c] = math.nan                  # optional and blank: absent
                 continue
-            v = _parse_float(tok, p, line, table.header[idx[c]])
-            if c in _NONNEG and v < 0:
-                raise MeasurementFormatError(f"{p}: line {line}, column "
-                                             f"{table.header[idx[c]]!r}: negative value {v!r}")
-            cols[c].append(v)
+            v = _parse_number(tok, p, line, table.header[idx[c]])
+            why = value_problem(c, v)
+            if why is not None:
+                count_drop(report, why, c)
+                if c in req_num:                    # no time/position: the row is unusable
+                    lost = c
+                v = math.nan
+            vals[c] = v
+        if lost is None and opt_meas and all(not math.isfinite(vals[c]) for c in opt_meas):
+            lost = "measurement"
+        if lost is not None:
+            report["skipped_dropped"] = report.get("skipped_dropped", 0) + 1
+            continue
+        for c in req_str:
+            cols[c].append(fields[idx[c]].strip())
+        for c in numeric:
+            cols[c].append(vals[c])
         lines.append(line)
     n = len(lines)
     if n == 0:
+        dr = drops_summary(report)
         raise MeasurementFormatError(f"{p}: no data rows (after skipping "
                                      f"{report['skipped_blank']} with blank cells and "
-                                     f"{report['skipped_short']} short rows)")
+                                     f"{report['skipped_short']} short rows"
+                                     + (f"; {dr}" if dr else "") + ")")
 
     def num(c):
         if c in cols:

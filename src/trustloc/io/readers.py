@@ -22,7 +22,17 @@ import numpy as np
 from .._validate import check_choice
 from ..errors import ConfigError, MeasurementFormatError, bad_param
 from ._deps import require
-from .log import MeasurementLog, _finish, _new_report, log_from_table, read_log, read_table
+from .log import (
+    MeasurementLog,
+    _finish,
+    _new_report,
+    _parse_number,
+    count_drop,
+    log_from_table,
+    read_log,
+    read_table,
+    value_problem,
+)
 
 __all__ = [
     "FORMATS",
@@ -108,8 +118,10 @@ def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> 
         cols = dict(_HANYANG_COLS, t_s=_HANYANG_TIME[time])
         lg = log_from_table(tab, cols, time_scale=1e-9, constants={"target_id": target_id})
         parts.append(lg)
-        per_file[f.name] = {k: lg.report[k] for k in ("rows", "skipped_blank", "skipped_short",
-                                                       "sorted_rows", "merged_duplicates")}
+        per_file[f.name] = {k: lg.report.get(k, 0) for k in (
+            "rows", "skipped_blank", "skipped_short", "skipped_dropped", "sorted_rows",
+            "merged_duplicates")}
+        per_file[f.name]["dropped"] = dict(lg.report.get("dropped", {}))
     log = concat_logs(parts, source=str(folder))
     log.report["anchor_files"] = per_file
     log.report["extra_columns"] = sorted({c for p in parts for c in p.report["extra_columns"]})
@@ -121,9 +133,13 @@ def concat_logs(logs: list[MeasurementLog], source: str = "") -> MeasurementLog:
     if not logs:
         raise bad_param("concat_logs", "logs", "at least one log", logs)
     rep = _new_report()
+    rep["skipped_dropped"] = 0
     for lg in logs:
-        for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines"):
+        for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines",
+                  "skipped_dropped"):
             rep[k] += int(lg.report.get(k, 0))
+        for k, v in lg.report.get("dropped", {}).items():
+            rep["dropped"][k] = rep["dropped"].get(k, 0) + int(v)
     within = sum(int(lg.report.get("merged_duplicates", 0)) for lg in logs)
     cat = [np.concatenate([getattr(lg, a) for lg in logs]) for a in
            ("t_s", "target_id", "anchor_id", "anchor_pos_m", "range_m", "rssi_dbm",
@@ -270,6 +286,8 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                                              f"{', '.join(sorted(known))})")
             conns = [c for c in conns if c.topic in topics]
         n_msgs = 0
+        n_skipped = 0
+        dropped: dict = {}
         skipped_topics = set()
         for conn, stamp_ns, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
@@ -295,15 +313,27 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
             except AttributeError as exc:
                 raise MeasurementFormatError(f"{where} ({conn.msgtype}): no field "
                                              f"{exc.args[0]!r}") from None
-            checks = [("time", t), (position_fields[0], xyz[0]), (position_fields[1], xyz[1]),
-                      (position_fields[2], xyz[2])]
-            if range_field and _has(msg, range_field):
-                checks.append((range_field, r))
-            if rssi_field and _has(msg, rssi_field):
-                checks.append((rssi_field, s))
-            bad = [f"{name}={v!r}" for name, v in checks if not np.isfinite(v)]
-            if bad:
-                raise MeasurementFormatError(f"{where}: non-finite value {', '.join(bad)}")
+            rep_b = {"dropped": dropped}
+            if not np.isfinite(t) or not all(np.isfinite(xyz)):
+                for name, v in (("t_s", t), ("anchor_x_m", xyz[0]), ("anchor_y_m", xyz[1]),
+                                ("anchor_z_m", xyz[2])):
+                    if not np.isfinite(v):
+                        count_drop(rep_b, "non-finite", name)
+                n_skipped += 1
+                continue
+            has_r = bool(range_field) and _has(msg, range_field)
+            has_s = bool(rssi_field) and _has(msg, rssi_field)
+            why = value_problem("range_m", r) if has_r else None
+            if why is not None:
+                count_drop(rep_b, why, "range_m")
+                r = np.nan
+            why = value_problem("rssi_dbm", s) if has_s else None
+            if why is not None:
+                count_drop(rep_b, why, "rssi_dbm")
+                s = np.nan
+            if not (np.isfinite(r) or np.isfinite(s)):
+                n_skipped += 1
+                continue
             for k, v in zip(rows, (t, anc, *xyz, r, s)):
                 rows[k].append(v)
     finally:
@@ -314,7 +344,9 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                                      f"{', '.join(sorted(c.topic for c in conns)) or 'none'}")
     n = len(rows["t"])
     rep = _new_report()
-    rep["rows_read"] = n
+    rep["rows_read"] = n + n_skipped
+    rep["skipped_dropped"] = n_skipped
+    rep["dropped"] = dropped
     rep["skipped_topics"] = sorted(skipped_topics)
     return _finish(np.asarray(rows["t"], float), np.full(n, target_id).astype(str),
                    np.asarray(rows["anc"], dtype=str),
@@ -353,6 +385,16 @@ class StaticSamples:
         return int(self.distance_m.size)
 
 
+def _static_kind(column: str) -> str:
+    """The log quantity a static-set column holds, for its value limits."""
+    low = column.lower()
+    if "rssi" in low or "dbm" in low:
+        return "rssi_dbm"
+    if "dist" in low or "range" in low:
+        return "range_m"
+    return column
+
+
 _DIST_NAME = re.compile(r"^(\d+(?:\.\d+)?)m$")
 
 
@@ -386,7 +428,7 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
     dist, vals = [], {c: [] for c in columns}
     per_file = {}
     tot = {"rows": 0, "skipped_short": 0, "blank_cells": {c: 0 for c in columns},
-           "blank_lines": 0, "nul_lines": 0}
+           "blank_lines": 0, "nul_lines": 0, "dropped": {}}
     for dm, f in files:
         tab = read_table(f, ",")
         idx = {}
@@ -395,19 +437,25 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
                 raise MeasurementFormatError(f"{f}: no column {c!r} (header: "
                                              f"{', '.join(tab.header)})")
             idx[c] = tab.header.index(c)
-        from .log import _parse_float
-
+        frep: dict = {"dropped": {}}
         for fields, line in zip(tab.rows, tab.line_no):
             for c in columns:
                 tok = fields[idx[c]]
                 if tok.strip():
-                    vals[c].append(_parse_float(tok, str(f), line, c))
+                    v = _parse_number(tok, str(f), line, c)
+                    why = value_problem(_static_kind(c), v)
+                    if why is not None:      # a lost signal (-inf dBm): dropped, counted
+                        count_drop(frep, why, c)
+                        count_drop(tot, why, c)
+                        v = np.nan
+                    vals[c].append(v)
                 else:
                     vals[c].append(np.nan)
                     tot["blank_cells"][c] += 1
             dist.append(dm)
         per_file[f.name] = {"distance_m": dm, "rows": len(tab.rows),
-                            "skipped_short": tab.report["skipped_short"]}
+                            "skipped_short": tab.report["skipped_short"],
+                            "dropped": frep["dropped"]}
         tot["rows"] += len(tab.rows)
         tot["skipped_short"] += tab.report["skipped_short"]
         tot["blank_lines"] += tab.report["blank_lines"]

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, InputError, MeasurementFormatError, bad_param
-from ..io.log import _col, _parse_float, read_table
+from ..io.log import _col, _parse_float, _parse_number, count_drop, read_table
 
 __all__ = ["Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
            "hanyang_errors", "plain_errors", "metrics_from_errors", "evaluate_track",
@@ -115,17 +115,28 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
     pi = [_col(tab, c, "position") for c in pos_cols]
     si = tab.header.index("status") if "status" in tab.header else None
     t, xyz, fix = [], [], []
+    rep: dict = {"dropped": {}}
     for fields, line in zip(tab.rows, tab.line_no):
         tok = fields[ti]
         if not tok.strip():
             raise MeasurementFormatError(f"{p}: line {line}: blank time")
-        t.append(_parse_float(tok, str(p), line, tab.header[ti]))
+        tv = _parse_number(tok, str(p), line, tab.header[ti])
+        if not np.isfinite(tv):                   # no time: the row is dropped, counted
+            count_drop(rep, "non-finite", tab.header[ti])
+            continue
+        t.append(tv)
         cells = [fields[j] for j in pi]
         if all(not c.strip() for c in cells):
             xyz.append([np.nan] * 3)
             fix.append(False)
             continue
-        xyz.append([_parse_float(c, str(p), line, tab.header[j]) for c, j in zip(cells, pi)])
+        v = [_parse_number(c, str(p), line, tab.header[j]) for c, j in zip(cells, pi)]
+        if not np.all(np.isfinite(v)):            # a lost position: a row without a fix
+            count_drop(rep, "non-finite", "position")
+            xyz.append([np.nan] * 3)
+            fix.append(False)
+            continue
+        xyz.append(v)
         ok = True
         if si is not None:
             ok = fields[si].strip() in ("OK", "MAX_ITER")
@@ -144,9 +155,9 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
                                          "is not known; give --time-unit s|ms|us|ns")
     xyz = np.asarray(xyz, float)
     fix = np.asarray(fix, bool)
-    rep = {"rows": int(t.size), "rows_no_fix": int((~fix).sum()),
-           "skipped_short": tab.report["skipped_short"],
-           "duplicate_times": int(np.count_nonzero(np.diff(t) == 0))}
+    rep.update({"rows": int(t.size), "rows_no_fix": int((~fix).sum()),
+                "skipped_short": tab.report["skipped_short"],
+                "duplicate_times": int(np.count_nonzero(np.diff(t) == 0))})
     return Track(t, time_unit, xyz, fix, str(p), rep)
 
 
@@ -198,8 +209,9 @@ def read_hanyang_truth(path):
     """Raw truth rows of a Hanyang ``trajectory.csv``: (t_ns float, x, y, z), file order."""
     tab = read_table(path, ",")
     cols = [_col(tab, c, "truth") for c in ("timestamp", "x", "y", "z")]
-    arr = np.array([[_parse_float(f[c], str(path), ln, tab.header[c]) for c in cols]
-                    for f, ln in zip(tab.rows, tab.line_no)], dtype=float)
+    arr = np.array([[_parse_number(f[c], str(path), ln, tab.header[c]) for c in cols]
+                    for f, ln in zip(tab.rows, tab.line_no)], dtype=float).reshape(-1, 4)
+    arr = arr[np.all(np.isfinite(arr), axis=1)]   # a lost truth row is dropped
     if arr.shape[0] < 2:
         raise MeasurementFormatError(f"{path}: fewer than 2 truth rows")
     return arr[:, 0], arr[:, 1:]
