@@ -31,7 +31,7 @@ import numpy as np
 from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..types import Status
-from .solvers import ConstantErrorTable, RangeEKF, gn_height, ls_height
+from .solvers import ConstantErrorTable, gn_height, ls_height
 
 __all__ = ["LocalizeConfig", "LocalizeResult", "METHODS", "HEIGHT_METHODS", "localize_log",
            "ranges_of"]
@@ -79,6 +79,22 @@ class LocalizeConfig(Config):
     gate_chi2: float = param(16.0, gt=0.0, doc="EKF innovation gate (NIS)")
     gate_max_reject: int = param(5, ge=0, integer=True,
                                  doc="EKF: consecutive gated ranges of an anchor, then taken")
+    init_window_s: float | None = param(
+        None, gt=0.0, unit="s",
+        doc="EKF start window (None: twice the log's median per-anchor interval, at least "
+            "max_age_s)")
+    restart_share: float = param(0.75, gt=0.0, le=1.0,
+                                 doc="EKF restart: share of gated ranges among the last "
+                                     "3 per anchor that says the filter is lost")
+    bias: str = param("online", choices=("online", "fixed"),
+                      doc="EKF per-anchor range bias: estimated online (prior range_bias_m "
+                          "or the calibration) or fixed at the prior")
+    bias_sigma_m: float = param(0.3, gt=0.0, unit="m",
+                                doc="prior std of each anchor's range bias (bias 'online')")
+    lever_arm_m: tuple[float, ...] = param(
+        (0.0, 0.0, 0.0), length=3, unit="m",
+        doc="the tag's offset from the reported point, in the anchors' frame (the track is "
+            "the tag's estimate minus it)")
     anchor_sigma_m: float = param(0.0, ge=0.0, unit="m",
                                   doc="σ_p of anchors when the log has no anchor_sigma_m")
     detector_policy: str = param(
@@ -246,7 +262,7 @@ def _epochs_sweep(t, aidx, n_anchors):
 
 
 def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ranging=None,
-                 target_id: str | None = None) -> LocalizeResult:
+                 target_id: str | None = None, anchor_bias=None) -> LocalizeResult:
     """Localise one target of a :class:`~trustloc.io.log.MeasurementLog`.
 
     Parameters
@@ -261,6 +277,10 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
         Path-loss model for ``config.ranges == "rssi"``.
     target_id : str, optional
         Required when the log has several targets.
+    anchor_bias : dict, optional
+        Anchor id -> calibrated range bias (m): the per-range tracker's prior (``bias=
+        "online"``) or its fixed value (``bias="fixed"``); other anchors take
+        ``range_bias_m``.
 
     Returns
     -------
@@ -297,7 +317,7 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     table = ConstantErrorTable(cfg.range_bias_m, cfg.range_sigma_m)
     if cfg.method in ("ekf", "ekf-h"):
         res = _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1,
-                       anchor_ids)
+                       anchor_ids, anchor_bias)
     else:
         tk, aidx_k = t[rows], aidx[rows]
         if cfg.association == "latest":
@@ -306,6 +326,8 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
             grid, held = _epochs_sweep(tk, aidx_k, len(anchor_ids))
         held = np.where(held >= 0, rows[np.maximum(held, 0)], -1)   # back to log rows
         res = _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids)
+    if any(cfg.lever_arm_m):
+        res.position_m = res.position_m - np.asarray(cfg.lever_arm_m, float)
     res.report = {**report, **res.report}
     res.report["epochs"] = int(res.t_s.size)
     res.report["epochs_no_fix"] = int((~res.usable).sum())
@@ -419,10 +441,13 @@ def _log_reps(rr, t, slots, reputation, flags, held_row):
         rr["message"].append(int(held_row[n]))
 
 
-def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_ids):
-    """Per-range EKF; the track is the filter's state on the epoch grid."""
+def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_ids,
+             anchor_bias=None):
+    """Per-range tracker (:mod:`trustloc.real.tracker`); the track is its state on the epoch
+    grid, from its first start on."""
     from ..detectors.base import DetectionContext
     from ..types import Links
+    from .tracker import AsyncTracker, auto_settings
 
     N = len(anchor_ids)
     t = lg.t_s
@@ -431,61 +456,45 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
     status = np.full(grid.size, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
     h = cfg.height_m if cfg.method == "ekf-h" else None
     need = 3 if h is not None else 4
-    ekf = None
-    latest: dict = {}       # anchor -> log row, for the initial fix
+    auto = auto_settings(t[rows], aidx[rows], N, min_window_s=cfg.max_age_s)
+    window = cfg.init_window_s if cfg.init_window_s is not None else auto["window_s"]
+    bias0 = np.full(N, cfg.range_bias_m)
+    if anchor_bias:
+        for k, a in enumerate(anchor_ids):
+            if a in anchor_bias:
+                bias0[k] = float(anchor_bias[a])
+    trk = AsyncTracker(N, need=need, window_s=window, restart_n=auto["restart_n"],
+                       restart_share=cfg.restart_share, bias0=bias0,
+                       bias_sigma_m=cfg.bias_sigma_m, online=cfg.bias == "online",
+                       sigma_m=cfg.range_sigma_m, height_m=h,
+                       height_sigma_m=cfg.height_sigma_m, accel_sigma=cfg.accel_sigma,
+                       gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject)
     dstate = detector.init_state(1, N) if detector is not None else None
     rr = _rep_rows()
     g = 0
-    n_init_wait = 0
     last_w: dict = {}       # anchor -> its last detector weight (KeepFix policy)
     n_forced = 0
+    A_all = lg.anchor_pos_m
     for i in rows:
         ti = t[i]
-        while g < grid.size and grid[g] < ti:
-            if ekf is not None:
-                ekf.predict(grid[g])
-                pos[g], status[g] = ekf.position_m, int(Status.OK)
-            g += 1
+        if trk.started:
+            while g < grid.size and grid[g] < ti:
+                trk.predict(grid[g])
+                pos[g], status[g] = trk.position_m, int(Status.OK)
+                g += 1
+        else:
+            g = int(np.searchsorted(grid, ti, side="left"))
         a = aidx[i]
-        if ekf is None:
-            latest[a] = i
-            fresh = [j for j in latest.values() if ti - t[j] <= cfg.max_age_s]
-            if len(fresh) < need:
-                n_init_wait += 1
-                continue
-            A, R = lg.anchor_pos_m[fresh], r_all[fresh]
-            if h is not None:
-                x0 = ls_height(A, R - cfg.range_bias_m, h)
-                p = None if x0 is None else gn_height(
-                    A, R, x0, sigma_m=cfg.range_sigma_m, height_m=h,
-                    height_sigma_m=cfg.height_sigma_m, bias_m=cfg.range_bias_m)[0]
-            else:
-                from ..estimators import estimate
-
-                # the NumPy reference: a one-off solve is not worth a JIT compile
-                e = estimate(A[None], (R - cfg.range_bias_m)[None], method="ls",
-                             backend="numpy")
-                p = e.position_m[0] if e.usable[0] else None
-                if p is not None:
-                    p = gn_height(A, R, p, sigma_m=cfg.range_sigma_m, height_m=None,
-                                  bias_m=cfg.range_bias_m)[0]
-            if p is None:
-                n_init_wait += 1
-                continue
-            ekf = RangeEKF(p, ti, accel_sigma=cfg.accel_sigma, sigma_m=cfg.range_sigma_m,
-                           gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject,
-                           height_m=h, height_sigma_m=cfg.height_sigma_m,
-                           bias_m=cfg.range_bias_m)
-            continue
         w = 1.0
-        if detector is not None:
-            ekf.predict(ti)
-            links = Links(lg.anchor_pos_m[i][None, None], np.array([[r_all[i]]]),
+        links = ctx = None
+        if detector is not None and trk.started:
+            trk.predict(ti)
+            links = Links(A_all[i][None, None], np.array([[r_all[i]]]),
                           np.array([[sig_p[i]]]), np.ones((1, 1), bool),
                           np.array([[a]], dtype=np.int64))
             mu, sf = table.lookup(np.array([[r_all[i]]]), np.array([[sig_p[i]]]))
             ctx = DetectionContext(mu_f_m=mu, sigma_f_m=sf, estimate_with=None,
-                                   prev_position_m=ekf.position_m[None])
+                                   prev_position_m=trk.position_m[None])
             wv, dstate = detector.weights(dstate, links, ctx)
             w = float(np.asarray(wv)[0, 0])
             pend = dstate.get("pending_flags") if isinstance(dstate, dict) else None
@@ -495,22 +504,21 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
             if w <= 0 and sum(v > 0 for v in last_w.values()) < need:
                 w = 1.0                      # KeepFix's policy, per range
                 n_forced += 1
-        ekf.update_range(ti, lg.anchor_pos_m[i], r_all[i], key=a, sigma_p_m=sig_p[i],
-                         weight=w)
-        if detector is not None:
-            flags, dstate = detector.update(dstate, links, ekf.position_m[None], ctx)
+        trk.add(ti, A_all[i], r_all[i], int(a), sigma_p_m=sig_p[i], weight=w)
+        if links is not None:
+            flags, dstate = detector.update(dstate, links, trk.position_m[None], ctx)
             rr["t_s"].append(ti)
             rr["anchor"].append(int(a))
             rr["reputation"].append(w)
             rr["flagged"].append(bool(np.asarray(flags)[0, 0]))
             rr["message"].append(int(i))
-    while g < grid.size and ekf is not None:
-        ekf.predict(grid[g])
-        pos[g], status[g] = ekf.position_m, int(Status.OK)
+    while g < grid.size and trk.started:
+        trk.predict(grid[g])
+        pos[g], status[g] = trk.position_m, int(Status.OK)
         g += 1
-    rep = {"init_wait_ranges": n_init_wait,
-           "ekf_gated": 0 if ekf is None else ekf.n_gated,
-           "ekf_forced": 0 if ekf is None else ekf.n_forced}
+    rep = trk.report()
+    rep["auto"] = {"window_s": window, "restart_n": auto["restart_n"],
+                   "anchor_period_s": auto["anchor_period_s"]}
     if detector is not None:
         rep["forced_links"] = n_forced
     return LocalizeResult(grid, pos, status, anchor_ids,

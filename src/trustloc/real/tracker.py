@@ -1,0 +1,330 @@
+"""The per-range tracker for asynchronous ranging: window start, restart, online anchor biases.
+
+Real two-way-ranging radios measure one anchor at a time (round robin or at random, a few
+ranges per second in total), so an epoch with four fresh ranges may never happen. The
+tracker of ``method="ekf"``/``"ekf-h"`` therefore
+
+1. keeps the latest accepted range of every anchor and **starts** from a multilateration
+   over a sliding window (:func:`window_fix`) as soon as ``need`` distinct anchors (4, or
+   3 with a known height) have been heard within ``window_s``;
+2. runs a **constant-velocity EKF** (:class:`BiasRangeEKF`) updated by every range at its
+   own time stamp, with an innovation (NIS) gate against outliers (NLOS ranges are long);
+3. estimates a **range bias per anchor** online (one state per anchor, prior mean from a
+   calibration or ``range_bias_m``, prior std ``bias_sigma_m``, slow random walk), or
+   keeps the prior fixed;
+4. **restarts** when its innovations say it is lost: when at least ``restart_share`` of the
+   last ``restart_n`` ranges were gated, a new window fix replaces the state (the old
+   filter keeps reporting until the new start succeeds, so every epoch after the first
+   start has a fix).
+
+:func:`auto_settings` derives the window and the restart length from the log's own rate, so
+no option is needed (docs/real-data.md: the asynchronous study).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from .solvers import gn_height, ls_height
+
+__all__ = ["BiasRangeEKF", "auto_settings", "window_fix", "AsyncTracker"]
+
+
+def auto_settings(t_s, anchor_idx, n_anchors: int, *, min_window_s: float = 0.3) -> dict:
+    """The tracker's rate-dependent defaults from a log's time stamps.
+
+    ``window_s``: twice the median over anchors of each anchor's median interval between
+    ranges (so that a full round of the anchors fits in the window twice over), at least
+    ``min_window_s``; ``restart_n``: three ranges per anchor.
+    """
+    t = np.asarray(t_s, float)
+    a = np.asarray(anchor_idx)
+    per = []
+    for k in range(n_anchors):
+        tk = t[a == k]
+        if tk.size >= 2:
+            per.append(float(np.median(np.diff(tk))))
+    period = float(np.median(per)) if per else min_window_s
+    return {"window_s": max(min_window_s, 2.0 * period),
+            "restart_n": max(8, 3 * n_anchors), "anchor_period_s": period}
+
+
+def window_fix(anchors, ranges, *, need: int, sigma_m: float, height_m=None,
+               height_sigma_m: float = 0.05, bias_m=0.0, max_resid_m: float = 1.5):
+    """Multilateration of one window (latest range per anchor); None when it fails.
+
+    Linear least squares start (the package's ``ls``; with a known height
+    :func:`~trustloc.real.solvers.ls_height`), then Gauss–Newton on the ranges (the
+    library's fit core, :func:`trustloc.estimators.fit.gauss_newton_fit`; with a height,
+    :func:`~trustloc.real.solvers.gn_height`). A solution whose RMS residual exceeds
+    ``max_resid_m`` is refused, after trying to leave out the worst range while more than
+    ``need`` remain (one NLOS range in the window).
+    """
+    from ..estimators import estimate
+    from ..estimators.fit import gauss_newton_fit
+
+    A = np.asarray(anchors, float)
+    R = np.asarray(ranges, float) - np.asarray(bias_m, float)
+    use = np.ones(R.size, bool)
+    while use.sum() >= need:
+        a, r = A[use], R[use]
+        if height_m is not None:
+            x0 = ls_height(a, r, height_m)
+            p = None if x0 is None else gn_height(a, r, x0, sigma_m=sigma_m,
+                                                  height_m=height_m,
+                                                  height_sigma_m=height_sigma_m)[0]
+        else:
+            e = estimate(a[None], r[None], method="ls", backend="numpy")
+            p = None
+            if e.usable[0]:
+                p, _ = gauss_newton_fit(a, r, np.ones(r.size), e.position_m[0],
+                                        backend="numpy")
+                p = np.asarray(p, float)
+        if p is None or not np.all(np.isfinite(p)):
+            return None
+        res = np.linalg.norm(A - p, axis=1) - R
+        if math.sqrt(float(np.mean(res[use] ** 2))) <= max_resid_m:
+            return p
+        if use.sum() == need:
+            return None
+        worst = np.flatnonzero(use)[np.argmax(np.abs(res[use]))]
+        use[worst] = False
+    return None
+
+
+class BiasRangeEKF:
+    """Constant-velocity EKF with one range-bias state per anchor, one range per update.
+
+    State ``[x, y, z, vx, vy, vz, b_0 … b_{N-1}]``; white-noise acceleration ``accel_sigma``
+    (m/s² per axis); bias random walk ``bias_walk`` (m/√s); range noise ``sigma_m`` (plus
+    the anchor's claimed σ_p). A range of normalised innovation squared above ``gate_chi2``
+    is rejected unless its anchor was rejected ``gate_max_reject`` times in a row. With
+    ``height_m`` a pseudo-measurement z = h (std ``height_sigma_m``) follows every update.
+    ``online=False`` freezes the biases at their prior (no bias states are estimated).
+    """
+
+    def __init__(self, x0, t0: float, n_anchors: int, *, bias0, bias_sigma_m: float,
+                 online: bool = True, accel_sigma: float = 1.0, sigma_m: float = 0.1,
+                 gate_chi2: float = 16.0, gate_max_reject: int = 5, height_m=None,
+                 height_sigma_m: float = 0.05, init_pos_sigma_m: float = 1.0,
+                 init_vel_sigma: float = 1.0, bias_walk: float = 0.005):
+        nb = int(n_anchors) if online else 0
+        self.nb = nb
+        n = 6 + nb
+        self.x = np.zeros(n)
+        self.x[:3] = np.asarray(x0, float)
+        self.bias_fixed = np.asarray(bias0, float).reshape(-1).copy()
+        if nb:
+            self.x[6:] = self.bias_fixed
+        self.P = np.diag([init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3
+                         + [bias_sigma_m ** 2] * nb)
+        self.t = float(t0)
+        self.q = float(accel_sigma) ** 2
+        self.qb = float(bias_walk) ** 2
+        self.sigma_m = float(sigma_m)
+        self.gate = float(gate_chi2)
+        self.gate_max = int(gate_max_reject)
+        self.h = height_m
+        self.hs2 = float(height_sigma_m) ** 2
+        self.rejects: dict = {}
+        self.n_gated = 0
+        self.n_forced = 0
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.x[:3].copy()
+
+    @property
+    def bias_m(self) -> np.ndarray:
+        return self.x[6:].copy() if self.nb else self.bias_fixed.copy()
+
+    def predict(self, t: float) -> None:
+        """Propagate to time ``t`` (no-op for t <= the filter's time)."""
+        dt = float(t) - self.t
+        if dt <= 0:
+            return
+        x, P = self.x, self.P
+        x[:3] += dt * x[3:6]
+        # P <- F P F^T with F = [[I, dt I], [0, I]] on the kinematic block
+        P[:3, :] += dt * P[3:6, :]
+        P[:, :3] += dt * P[:, 3:6]
+        q = self.q
+        i3 = np.arange(3)
+        P[i3, i3] += q * dt ** 3 / 3
+        P[i3, i3 + 3] += q * dt ** 2 / 2
+        P[i3 + 3, i3] += q * dt ** 2 / 2
+        P[i3 + 3, i3 + 3] += q * dt
+        if self.nb:
+            ib = np.arange(6, 6 + self.nb)
+            P[ib, ib] += self.qb * dt
+        self.t = float(t)
+
+    def _update(self, H, nu, R) -> None:
+        PH = self.P @ H
+        S = float(H @ PH + R)
+        K = PH / S
+        self.x += K * nu
+        self.P -= np.outer(K, PH)
+        self.P = 0.5 * (self.P + self.P.T)
+
+    def innovation(self, anchor_m, range_m: float, k: int, sigma_p_m: float = 0.0):
+        """(H, ν, S without the weight) of one range at the current state."""
+        diff = self.x[:3] - np.asarray(anchor_m, float)
+        d = float(math.sqrt(diff @ diff))
+        H = np.zeros(self.x.size)
+        H[:3] = diff / max(d, 1e-9)
+        b = self.bias_fixed[k] if not self.nb else self.x[6 + k]
+        if self.nb:
+            H[6 + k] = 1.0
+        R = self.sigma_m ** 2 + float(sigma_p_m) ** 2
+        return H, float(range_m) - b - d, R
+
+    def update_range(self, t: float, anchor_m, range_m: float, k: int, *,
+                     sigma_p_m: float = 0.0, weight: float = 1.0):
+        """Predict to ``t`` and fuse one range of anchor ``k``.
+
+        Returns
+        -------
+        (accepted, nis) : bool, float
+            ``accepted`` False when gated out or weight 0; ``nis`` the normalised innovation
+            squared before the update.
+        """
+        self.predict(t)
+        H, nu, R = self.innovation(anchor_m, range_m, k, sigma_p_m)
+        S = float(H @ self.P @ H + R)
+        nis = nu * nu / S
+        if weight <= 0:
+            return False, nis
+        if nis > self.gate:
+            n = self.rejects.get(k, 0) + 1
+            if n <= self.gate_max:
+                self.rejects[k] = n
+                self.n_gated += 1
+                return False, nis
+            self.n_forced += 1
+        self.rejects[k] = 0
+        self._update(H, nu, R / weight)
+        if self.h is not None:
+            Hz = np.zeros(self.x.size)
+            Hz[2] = 1.0
+            self._update(Hz, self.h - self.x[2], self.hs2)
+        return True, nis
+
+
+class AsyncTracker:
+    """Window start + :class:`BiasRangeEKF` + restart, fed one range at a time.
+
+    Parameters
+    ----------
+    anchors_n : int  number of anchors (ranges carry their index ``k``)
+    need : int  distinct anchors for a window fix (4; 3 with ``height_m``)
+    window_s : float  the start window
+    restart_n : int ; restart_share : float  the lost test (share of gated ranges)
+    bias0 : (N,) prior (or fixed) per-anchor range bias ; bias_sigma_m : float ; online : bool
+    ekf : dict  the remaining :class:`BiasRangeEKF` keyword arguments
+    """
+
+    def __init__(self, anchors_n: int, *, need: int, window_s: float, restart_n: int,
+                 restart_share: float, bias0, bias_sigma_m: float, online: bool,
+                 sigma_m: float, height_m=None, height_sigma_m: float = 0.05,
+                 init_vel_sigma: float = 2.0, **ekf):
+        self.N = int(anchors_n)
+        self.need = int(need)
+        self.window_s = float(window_s)
+        self.restart_n = int(restart_n)
+        self.restart_share = float(restart_share)
+        self.bias0 = np.asarray(bias0, float)
+        self.bias_sigma_m = float(bias_sigma_m)
+        self.online = bool(online)
+        self.sigma_m = float(sigma_m)
+        self.h = height_m
+        self.hs = float(height_sigma_m)
+        self.init_vel_sigma = float(init_vel_sigma)
+        self.ekf_kw = ekf
+        self.latest_t = np.full(self.N, -np.inf)
+        self.latest_a = np.zeros((self.N, 3))
+        self.latest_r = np.zeros(self.N)
+        self.ekf: BiasRangeEKF | None = None
+        self.lost = False
+        self.recent: deque = deque(maxlen=self.restart_n)
+        self.n_starts = 0
+        self.n_restarts = 0
+        self.n_wait = 0
+        self.n_gated = 0
+        self.n_forced = 0
+
+    @property
+    def started(self) -> bool:
+        return self.ekf is not None
+
+    def _try_start(self, t: float) -> bool:
+        fresh = np.flatnonzero(t - self.latest_t <= self.window_s)
+        if fresh.size < self.need:
+            return False
+        bias = self.bias0[fresh] if not self.ekf or not self.online else \
+            self.ekf.bias_m[fresh]
+        p = window_fix(self.latest_a[fresh], self.latest_r[fresh], need=self.need,
+                       sigma_m=self.sigma_m, height_m=self.h, height_sigma_m=self.hs,
+                       bias_m=bias)
+        if p is None:
+            return False
+        old = self.ekf
+        if old is not None:
+            self.n_gated += old.n_gated
+            self.n_forced += old.n_forced
+        b0 = self.bias0 if old is None else old.bias_m
+        # the window spans motion: start uncertain by what a target moves in it
+        pos_sigma = max(0.5, 1.0 * self.window_s)
+        self.ekf = BiasRangeEKF(p, t, self.N, bias0=b0, bias_sigma_m=self.bias_sigma_m,
+                                online=self.online, sigma_m=self.sigma_m, height_m=self.h,
+                                height_sigma_m=self.hs, init_pos_sigma_m=pos_sigma,
+                                init_vel_sigma=self.init_vel_sigma, **self.ekf_kw)
+        if old is not None:
+            self.n_restarts += 1
+        self.n_starts += 1
+        self.lost = False
+        self.recent.clear()
+        return True
+
+    def predict(self, t: float) -> None:
+        if self.ekf is not None:
+            self.ekf.predict(t)
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.ekf.position_m
+
+    def add(self, t: float, anchor_m, range_m: float, k: int, *, sigma_p_m: float = 0.0,
+            weight: float = 1.0) -> bool:
+        """Feed one range (after the caller's detector weight); True when it was fused."""
+        accepted = False
+        if self.ekf is not None:
+            accepted, nis = self.ekf.update_range(t, anchor_m, range_m, k,
+                                                  sigma_p_m=sigma_p_m, weight=weight)
+            if weight > 0:
+                self.recent.append(not accepted)
+                if (len(self.recent) == self.restart_n
+                        and sum(self.recent) >= self.restart_share * self.restart_n):
+                    self.lost = True
+        if weight > 0 and (accepted or self.ekf is None or self.lost):
+            self.latest_t[k] = t
+            self.latest_a[k] = anchor_m
+            self.latest_r[k] = range_m
+        if self.ekf is None or self.lost:
+            if not self._try_start(t):
+                if self.ekf is None:
+                    self.n_wait += 1
+        return accepted
+
+    def report(self) -> dict:
+        g = self.n_gated + (self.ekf.n_gated if self.ekf else 0)
+        f = self.n_forced + (self.ekf.n_forced if self.ekf else 0)
+        out = {"init_wait_ranges": self.n_wait, "ekf_gated": g, "ekf_forced": f,
+               "starts": self.n_starts, "restarts": self.n_restarts,
+               "window_s": self.window_s}
+        if self.ekf is not None:
+            out["anchor_bias_m"] = self.ekf.bias_m.tolist()
+        return out
