@@ -68,6 +68,9 @@ class LocalizeConfig(Config):
                                       doc="range-jump outlier gate (None: off)")
     jump_gate_max: int = param(5, ge=0, integer=True,
                                doc="consecutive jumps after which a range is accepted")
+    jump_speed_mps: float = param(5.0, gt=0.0, unit="m/s",
+                                  doc="the jump gate grows to this speed times the time "
+                                      "since the anchor's previous range")
     height_m: float | None = param(None, unit="m",
                                    doc="known target height in the anchors' frame (prior)")
     height_sigma_m: float = param(0.05, gt=0.0, unit="m", doc="std of the height prior")
@@ -83,9 +86,15 @@ class LocalizeConfig(Config):
         None, gt=0.0, unit="s",
         doc="EKF start window (None: twice the log's median per-anchor interval, at least "
             "max_age_s)")
-    restart_share: float = param(0.75, gt=0.0, le=1.0,
-                                 doc="EKF restart: share of gated ranges among the last "
-                                     "3 per anchor that says the filter is lost")
+    restart_nis: float = param(9.0, gt=0.0,
+                               doc="EKF restart: median normalised innovation squared of the "
+                                   "last 3 ranges per anchor above which the filter is lost")
+    long_gate_chi2: float | None = param(
+        2.0, gt=0.0, doc="EKF gate for ranges longer than predicted (NLOS makes ranges "
+                          "long, never short; None: gate_chi2)")
+    clip_sigma: float | None = param(1.5, gt=0.0,
+                                     doc="EKF: innovations clipped at this many std (Huber; "
+                                         "None: off)")
     bias: str = param("online", choices=("online", "fixed"),
                       doc="EKF per-anchor range bias: estimated online (prior range_bias_m "
                           "or the calibration) or fixed at the prior")
@@ -208,22 +217,34 @@ def ranges_of(log, config: LocalizeConfig, ranging=None) -> np.ndarray:
     return r
 
 
-def _jump_gate(anchor_idx, r, cfg: LocalizeConfig):
-    """Boolean keep-mask of the range-jump gate (per anchor, in time order)."""
+def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
+    """Boolean keep-mask of the range-jump gate (per anchor, in time order).
+
+    The gate is ``max(jump_gate_m, jump_speed_mps * dt)`` for a range ``dt`` after its
+    anchor's previous accepted one: the authors' 0.5 m at their 10 Hz per anchor, and what
+    a target at ``jump_speed_mps`` can move between the sparse ranges of an asynchronous
+    log."""
     keep = np.isfinite(r)
     if cfg.jump_gate_m is None:
         return keep
     prev: dict = {}
+    prev_t: dict = {}
     run: dict = {}
+    speed = cfg.jump_speed_mps
     for i in np.flatnonzero(keep):
         a = anchor_idx[i]
-        if a in prev and abs(r[i] - prev[a]) > cfg.jump_gate_m:
-            run[a] = run.get(a, 0) + 1
-            if run[a] < cfg.jump_gate_max:
-                keep[i] = False
-                continue
+        if a in prev:
+            gate = cfg.jump_gate_m if t is None else max(cfg.jump_gate_m,
+                                                         speed * (t[i] - prev_t[a]))
+            if abs(r[i] - prev[a]) > gate:
+                run[a] = run.get(a, 0) + 1
+                if run[a] < cfg.jump_gate_max:
+                    keep[i] = False
+                    continue
         run[a] = 0
         prev[a] = r[i]
+        if t is not None:
+            prev_t[a] = t[i]
     return keep
 
 
@@ -304,7 +325,7 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     from ..detectors import base  # noqa: F401
 
     t_start = time.perf_counter()
-    keep = _jump_gate(aidx, r_all, cfg)
+    keep = _jump_gate(aidx, r_all, cfg, lg.t_s)
     report = {"target_id": target_id, "messages": len(lg),
               "with_range": int(np.isfinite(r_all).sum()),
               "jump_gated": int(np.isfinite(r_all).sum() - keep.sum()),
@@ -464,11 +485,12 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
             if a in anchor_bias:
                 bias0[k] = float(anchor_bias[a])
     trk = AsyncTracker(N, need=need, window_s=window, restart_n=auto["restart_n"],
-                       restart_share=cfg.restart_share, bias0=bias0,
+                       restart_nis=cfg.restart_nis, bias0=bias0,
                        bias_sigma_m=cfg.bias_sigma_m, online=cfg.bias == "online",
                        sigma_m=cfg.range_sigma_m, height_m=h,
                        height_sigma_m=cfg.height_sigma_m, accel_sigma=cfg.accel_sigma,
-                       gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject)
+                       gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject,
+                       clip_sigma=cfg.clip_sigma, long_gate_chi2=cfg.long_gate_chi2)
     dstate = detector.init_state(1, N) if detector is not None else None
     rr = _rep_rows()
     g = 0

@@ -12,10 +12,13 @@ tracker of ``method="ekf"``/``"ekf-h"`` therefore
 3. estimates a **range bias per anchor** online (one state per anchor, prior mean from a
    calibration or ``range_bias_m``, prior std ``bias_sigma_m``, slow random walk), or
    keeps the prior fixed;
-4. **restarts** when its innovations say it is lost: when at least ``restart_share`` of the
-   last ``restart_n`` ranges were gated, a new window fix replaces the state (the old
-   filter keeps reporting until the new start succeeds, so every epoch after the first
-   start has a fix).
+4. **restarts** when its innovations say it is lost: when the median normalised
+   innovation squared of the last ``restart_n`` ranges exceeds ``restart_nis`` (a healthy
+   filter's median is about 0.45, the median of χ²₁; outliers move a median little), a new
+   window fix replaces the state (the old filter keeps reporting until the new start
+   succeeds, so every epoch after the first start has a fix). An innovation that passes
+   the gate is clipped at ``clip_sigma`` standard deviations (Huber's ψ), so one long NLOS
+   range cannot kick the velocity.
 
 :func:`auto_settings` derives the window and the restart length from the log's own rate, so
 no option is needed (docs/real-data.md: the asynchronous study).
@@ -110,7 +113,8 @@ class BiasRangeEKF:
                  online: bool = True, accel_sigma: float = 1.0, sigma_m: float = 0.1,
                  gate_chi2: float = 16.0, gate_max_reject: int = 5, height_m=None,
                  height_sigma_m: float = 0.05, init_pos_sigma_m: float = 1.0,
-                 init_vel_sigma: float = 1.0, bias_walk: float = 0.005):
+                 init_vel_sigma: float = 1.0, bias_walk: float = 0.005,
+                 clip_sigma: float | None = 1.5, long_gate_chi2: float | None = None):
         nb = int(n_anchors) if online else 0
         self.nb = nb
         n = 6 + nb
@@ -129,6 +133,8 @@ class BiasRangeEKF:
         self.gate_max = int(gate_max_reject)
         self.h = height_m
         self.hs2 = float(height_sigma_m) ** 2
+        self.clip = clip_sigma
+        self.long_gate = self.gate if long_gate_chi2 is None else float(long_gate_chi2)
         self.rejects: dict = {}
         self.n_gated = 0
         self.n_forced = 0
@@ -198,7 +204,7 @@ class BiasRangeEKF:
         nis = nu * nu / S
         if weight <= 0:
             return False, nis
-        if nis > self.gate:
+        if nis > (self.long_gate if nu > 0 else self.gate):
             n = self.rejects.get(k, 0) + 1
             if n <= self.gate_max:
                 self.rejects[k] = n
@@ -206,7 +212,13 @@ class BiasRangeEKF:
                 return False, nis
             self.n_forced += 1
         self.rejects[k] = 0
-        self._update(H, nu, R / weight)
+        R = R / weight
+        if self.clip is not None:
+            # Huber's ψ on the innovation: one long (NLOS) range that passes the gate moves
+            # the state no more than a ``clip_sigma`` innovation would
+            lim = self.clip * math.sqrt(float(H @ self.P @ H + R))
+            nu = max(-lim, min(lim, nu))
+        self._update(H, nu, R)
         if self.h is not None:
             Hz = np.zeros(self.x.size)
             Hz[2] = 1.0
@@ -222,20 +234,20 @@ class AsyncTracker:
     anchors_n : int  number of anchors (ranges carry their index ``k``)
     need : int  distinct anchors for a window fix (4; 3 with ``height_m``)
     window_s : float  the start window
-    restart_n : int ; restart_share : float  the lost test (share of gated ranges)
+    restart_n : int ; restart_nis : float  the lost test (median NIS of the last ranges)
     bias0 : (N,) prior (or fixed) per-anchor range bias ; bias_sigma_m : float ; online : bool
     ekf : dict  the remaining :class:`BiasRangeEKF` keyword arguments
     """
 
     def __init__(self, anchors_n: int, *, need: int, window_s: float, restart_n: int,
-                 restart_share: float, bias0, bias_sigma_m: float, online: bool,
+                 restart_nis: float, bias0, bias_sigma_m: float, online: bool,
                  sigma_m: float, height_m=None, height_sigma_m: float = 0.05,
                  init_vel_sigma: float = 2.0, **ekf):
         self.N = int(anchors_n)
         self.need = int(need)
         self.window_s = float(window_s)
         self.restart_n = int(restart_n)
-        self.restart_share = float(restart_share)
+        self.restart_nis = float(restart_nis)
         self.bias0 = np.asarray(bias0, float)
         self.bias_sigma_m = float(bias_sigma_m)
         self.online = bool(online)
@@ -305,11 +317,11 @@ class AsyncTracker:
             accepted, nis = self.ekf.update_range(t, anchor_m, range_m, k,
                                                   sigma_p_m=sigma_p_m, weight=weight)
             if weight > 0:
-                self.recent.append(not accepted)
+                self.recent.append(nis)
                 if (len(self.recent) == self.restart_n
-                        and sum(self.recent) >= self.restart_share * self.restart_n):
+                        and float(np.median(self.recent)) > self.restart_nis):
                     self.lost = True
-        if weight > 0 and (accepted or self.ekf is None or self.lost):
+        if weight > 0:
             self.latest_t[k] = t
             self.latest_a[k] = anchor_m
             self.latest_r[k] = range_m
