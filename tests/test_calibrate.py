@@ -12,9 +12,9 @@ import pytest
 from scipy import stats
 
 from trustloc.cli import main
-from trustloc.commands.localize import load_ranging
 from trustloc.errors import InputError
 from trustloc.io.log import MeasurementLog
+from trustloc.io.models import load_ranging
 from trustloc.models.ranging import RangingModel, range_from_rssi
 from trustloc.real.calibrate import fit_path_loss
 from trustloc.real.pipeline import LocalizeConfig, localize_log

@@ -28,6 +28,9 @@ def register(sub) -> None:
     p.add_argument("--truth-format", default="auto", help="truth layout (plain protocol)")
     p.add_argument("--truth-time-unit", default=None, choices=["s", "ms", "us", "ns"],
                    help="unit of the truth's time column (plain protocol)")
+    p.add_argument("--align", default="none", choices=["none", "position", "se3"],
+                   help="alignment before APE/RPE: none (default), position (mean offset) "
+                        "or se3 (rotation and translation, Umeyama)")
     add_output_options(p, "evaluate")
     p.set_defaults(func=_handler)
 
@@ -35,47 +38,32 @@ def register(sub) -> None:
 def _handler(args) -> int:
     from pathlib import Path
 
-    import numpy as np
-
     from ..data import resolve_input
     from ..errors import ConfigError
-    from ..real.evaluate import evaluate_track, read_track
-    from ..real.outputs import write_json
+    from ..real.api import evaluate
 
-    track = read_track(args.track, time_unit=args.time_unit)
+    track = str(resolve_input(args.track, args.data))   # relative: also the data folder
     truth = None if args.truth is None else str(resolve_input(args.truth, args.data))
     if truth is None:
-        cand = Path(args.track).parent / "trajectory.csv"
+        cand = Path(track).parent / "trajectory.csv"
         if not cand.is_file():
             raise ConfigError("--truth FILE is required (no trajectory.csv beside the track)")
-        truth = cand
-    topt = {"format": args.truth_format}
-    if args.truth_time_unit:
-        topt["time_unit"] = args.truth_time_unit
-    m, t, e3, _ = evaluate_track(track, truth, protocol=args.protocol,
-                                 trajectory_type=args.trajectory_type,
-                                 height_offset_m=args.height_offset, truth_options=topt)
-    m["track"] = str(args.track)
-    m["truth"] = str(truth)
-    m["track_report"] = track.report
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "metrics.json", m)
-    if not args.no_plot:
-        from .. import style
-
-        ts = t * 1e-9 if args.protocol == "hanyang" else t
-        fig, ax = style.subplots(1, 2, figsize=(10, 3.6))
-        ax[0].plot(ts - ts[0], np.sqrt(e3), linewidth=0.8, color=style.COLORS[1])
-        ax[0].set_xlabel("time since first scored row (s)")
-        ax[0].set_ylabel("3-D error (m)")
-        e = np.sort(np.sqrt(e3))
-        ax[1].plot(e, np.arange(1, e.size + 1) / e.size, color=style.COLORS[1])
-        ax[1].set_xlabel("3-D error (m)")
-        ax[1].set_ylabel("CDF")
-        style.save(fig, out, "error")
+        truth = str(cand)
+    topt = {"format": args.truth_format, **({"time_unit": args.truth_time_unit}
+                                            if args.truth_time_unit else {})}
+    ev = evaluate(track, truth, protocol=args.protocol, align=args.align,
+                  time_unit=args.time_unit, trajectory_type=args.trajectory_type,
+                  height_offset_m=args.height_offset, truth_options=topt)
+    ev.save(args.out, plot=not args.no_plot)
+    m = ev.metrics
     if not args.quiet:
         print(f"{args.protocol}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D {m['rmse_2d_m']:.3f} m, "
               f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
-              f"{m['n_epochs']} rows -> {out / 'metrics.json'}")
+              f"{m['n_epochs']} rows; APE ({args.align}) {m['ape_rmse_m']:.3f} m, RPE "
+              f"{_f(m['rpe_rmse_m'])} m per {m['rpe_delta_s']:g} s -> "
+              f"{Path(args.out) / 'metrics.json'}")
     return 0
+
+
+def _f(v) -> str:
+    return "n/a" if v is None else f"{v:.3f}"

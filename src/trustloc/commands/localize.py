@@ -9,6 +9,7 @@ detector, and with truth ``DIR/metrics.json`` and the figures.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
 
@@ -66,170 +67,101 @@ def register(sub) -> None:
     g.add_argument("--position-fields", default="x,y,z", help="anchor position fields")
     g.add_argument("--range-field", default="distanceFromTag", help="range field ('' none)")
     g.add_argument("--rssi-field", default="rssi", help="RSSI field ('' none)")
+    g.add_argument("--ros-distro", default=None, metavar="DISTRO",
+                   help="type store for a bag without stored message definitions: humble, "
+                        "jazzy, iron, foxy, galactic, noetic... (default: the bag's metadata)")
+    g.add_argument("--msg", action="append", default=[], metavar="PATH",
+                   help="a custom message's .msg file, or a folder of them (repeatable)")
     add_output_options(p, "localize")
     p.set_defaults(func=_handler)
 
 
-def read_input(args: argparse.Namespace):
-    """The log of ``args.input`` in ``args.format`` (readers of :mod:`trustloc.io`)."""
+def reader_options(args: argparse.Namespace) -> dict:
+    """The reader options of ``args.format`` (readers of :mod:`trustloc.io`)."""
     from ..errors import ConfigError
-    from ..io.readers import read_measurements
 
     if args.format == "csv":
         cols = {}
-        if args.columns:
-            for item in args.columns.split(","):
-                if "=" not in item:
-                    raise ConfigError(f"--columns: expected LOG=SOURCE items, got {item!r}")
-                k, v = item.split("=", 1)
-                cols[k.strip()] = v.strip()
-        return read_measurements(args.input, "csv", columns=cols, time_unit=args.time_unit,
-                                 delimiter=args.delimiter, target_id=args.target_id,
-                                 anchor_id=args.anchor_id)
+        for item in (args.columns.split(",") if args.columns else []):
+            if "=" not in item:
+                raise ConfigError(f"--columns: expected LOG=SOURCE items, got {item!r}")
+            k, v = item.split("=", 1)
+            cols[k.strip()] = v.strip()
+        return {"columns": cols, "time_unit": args.time_unit, "delimiter": args.delimiter,
+                "target_id": args.target_id, "anchor_id": args.anchor_id}
     if args.format == "rosbag":
-        pf = tuple(s.strip() for s in args.position_fields.split(","))
-        return read_measurements(
-            args.input, "rosbag",
-            topics=[s.strip() for s in args.topics.split(",")] if args.topics else None,
-            time_field=args.time_field, id_field=args.id_field, position_fields=pf,
-            range_field=args.range_field or None, rssi_field=args.rssi_field or None,
-            time_unit=args.time_unit)
-    return read_measurements(args.input, args.format)
+        return {"topics": [s.strip() for s in args.topics.split(",")] if args.topics else None,
+                "time_field": args.time_field, "id_field": args.id_field,
+                "position_fields": tuple(s.strip() for s in args.position_fields.split(",")),
+                "range_field": args.range_field or None, "rssi_field": args.rssi_field or None,
+                "time_unit": args.time_unit, "ros_distro": args.ros_distro,
+                "msg_paths": args.msg}
+    return {}
 
 
-def load_ranging(path):
-    """A RangingModel from a TOML file: a ``[scenario.ranging]`` table (what ``calibrate``
-    writes, mergeable into a ``simulate`` scenario), a ``[ranging]`` table or top-level keys.
-    """
-    from ..config import from_dict, load_toml
-    from ..models.ranging import RangingModel
+def read_input(args: argparse.Namespace):
+    """The log of ``args.input`` in ``args.format``."""
+    from ..io.readers import read_measurements
 
-    data = load_toml(path)
-    if isinstance(data.get("scenario"), dict) and isinstance(data["scenario"].get("ranging"),
-                                                             dict):
-        data = data["scenario"]["ranging"]
-    elif isinstance(data.get("ranging"), dict):
-        data = data["ranging"]
-    return from_dict(RangingModel, data)
+    return read_measurements(args.input, args.format, **reader_options(args))
 
 
 def build_config(args, fmt: str):
-    """LocalizeConfig from the format's defaults, --config, --set and the direct options."""
-    from ..config import from_dict, load_toml, parse_set
-    from ..real.pipeline import HANYANG_DEFAULTS, LocalizeConfig
+    """LocalizeConfig from the format's defaults, --config, --set and the direct options
+    (:func:`trustloc.real.api.make_config`: contradictions refused)."""
+    from ..config import load_toml, parse_set
+    from ..real.api import make_config
 
-    data = dict(HANYANG_DEFAULTS) if fmt == "hanyang-uwb" else {}
+    data = {}
     if args.config:
         d = load_toml(args.config)
-        d = d.get("localize", d) if isinstance(d.get("localize"), dict) else d
-        data.update(d)
+        data.update(d.get("localize", d) if isinstance(d.get("localize"), dict) else d)
     for s in args.sets:
         k, v = parse_set(s)
         data[k] = None if isinstance(v, str) and v.lower() == "none" else v  # off switches
-    if args.method:
-        data["method"] = args.method
-    if args.height is not None:
-        data["height_m"] = args.height
-    if args.ranges:
-        data["ranges"] = args.ranges
-    return from_dict(LocalizeConfig, data)
+    for k, v in (("method", args.method), ("height_m", args.height), ("ranges", args.ranges)):
+        if v is not None:
+            data[k] = v
+    return make_config(fmt, data)
 
 
 def _handler(args) -> int:
-    import time
-    from pathlib import Path
-
     from ..data import resolve_input
+    from ..io.log import reader_summary
+    from ..io.models import load_ranging
+    from ..real.api import localize
 
-    # relative names that do not exist here are looked for in the data folder
-    args.input = str(resolve_input(args.input, args.data))
-    if args.truth is not None:
-        args.truth = str(resolve_input(args.truth, args.data))
-
-    import numpy as np
-
-    from ..errors import ConfigError
-    from ..io.readers import default_truth
-    from ..real.evaluate import Track, evaluate_track, write_track
-    from ..real.outputs import plot_track_figures, write_json, write_reputations
-    from ..real.pipeline import localize_log
-
-    t_read = time.perf_counter()
-    log = read_input(args)
-    t_read = time.perf_counter() - t_read
+    args.input = str(resolve_input(args.input, args.data))    # relative: also the data folder
+    truth = "auto" if args.truth is None else str(resolve_input(args.truth, args.data))
+    topt = {"format": args.truth_format, **({"time_unit": args.truth_time_unit}
+                                            if args.truth_time_unit else {})}
     cfg = build_config(args, args.format)
-    ranging = load_ranging(args.ranging) if args.ranging else None
-    if cfg.ranges == "rssi" and ranging is None:
-        raise ConfigError("--ranges rssi needs --ranging FILE (a RangingModel TOML, e.g. "
-                          "the ranging.toml of 'trustloc calibrate')")
-    detector = None
-    if args.detector:
-        from ..detectors import make_detector
-
-        detector = make_detector(args.detector)
-    res = localize_log(log, cfg, detector=detector, ranging=ranging, target_id=args.target)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_track(out / "track.csv", out / "track.tum", res.t_s, res.position_m, res.status)
-    if detector is not None:
-        write_reputations(out / "reputations.csv", res.rep_rows, res.anchor_ids)
-    n_used = res.report["with_range"] - res.report["jump_gated"]
-    meta = {"input": str(args.input), "format": args.format,
-            "config": cfg.__dict__, "detector": args.detector, "log": log.report,
-            "log_origin": log.origin, "pipeline": res.report,
-            "log_duration_s": log.duration_s, "read_s": t_read,
-            "ranges_per_s": n_used / max(res.report["solve_s"], 1e-12),
-            "realtime_ranges_per_s": n_used / max(log.duration_s, 1e-12)}
-    truth = args.truth
-    if truth is None and args.format == "hanyang-uwb" and not args.no_truth:
-        truth = default_truth(args.input)
-    if truth is not None and not args.no_truth:
-        protocol = args.protocol or ("hanyang" if args.format == "hanyang-uwb" else "plain")
-        topt = {"format": args.truth_format}
-        if args.truth_time_unit:
-            topt["time_unit"] = args.truth_time_unit
-        elif args.format == "hanyang-uwb":
-            topt["time_unit"] = "ns"
-        track = Track(res.t_s, "s", res.position_m, res.usable)
-        m, t_err, e3, _ = evaluate_track(track, truth, protocol=protocol,
-                                         trajectory_type=args.trajectory_type,
-                                         height_offset_m=args.height_offset,
-                                         truth_options=topt)
-        m["method"] = cfg.method
-        write_json(out / "metrics.json", m)
-        meta["metrics"] = m
-        if not args.no_plot:
-            from ..real.evaluate import read_hanyang_truth
-
-            if protocol == "hanyang":
-                _, txyz = read_hanyang_truth(truth)
-            else:
-                from ..mobility.trajectories import load_trajectory
-
-                txyz = load_trajectory(truth, **topt).pos_m
-            ok = res.usable
-            anchors = np.unique(log.anchor_pos_m[:, :2], axis=0)
-            plot_track_figures(out, res.position_m[ok], txyz, t_err * 1e-9
-                               if protocol == "hanyang" else t_err, np.sqrt(e3),
-                               anchors_xy=anchors, label=cfg.method)
-    write_json(out / "meta.json", meta)
+    run = localize(args.input, args.format, truth=None if args.no_truth else truth,
+                   protocol=args.protocol, trajectory_type=args.trajectory_type,
+                   height_offset_m=args.height_offset, truth_options=topt,
+                   detector=args.detector, target_id=args.target,
+                   ranging=load_ranging(args.ranging) if args.ranging else None,
+                   reader_options=reader_options(args), config=cfg.__dict__)
+    run.save(args.out, plot=not args.no_plot)
     if not args.no_plot:   # the output page: metrics, figures and the run's facts
         from ..report import write_output_page
 
-        write_output_page(out, title=f"trustloc localize: {Path(args.input).name}")
+        write_output_page(args.out, title=f"trustloc localize: {Path(args.input).name}")
+    r, meta = run.result, run.meta
     if not args.quiet:
-        n_fix = int(res.usable.sum())
-        print(f"{len(log)} messages from {len(res.anchor_ids)} anchors over "
-              f"{log.duration_s:.1f} s -> {res.t_s.size} epochs ({n_fix} with a fix) by "
-              f"{cfg.method} in {res.report['solve_s']:.2f} s "
-              f"({meta['ranges_per_s']:.0f} ranges/s; the log's real time: "
-              f"{meta['realtime_ranges_per_s']:.1f} ranges/s) -> {out}")
-        from ..io.log import reader_summary
+        print(f"{len(run.log)} messages from {len(r.anchor_ids)} anchors over "
+              f"{run.log.duration_s:.1f} s -> {r.t_s.size} epochs ({run.n_fix} with a fix) by "
+              f"{cfg.method} in {r.report['solve_s']:.2f} s ({meta['ranges_per_s']:.0f} "
+              f"ranges/s; the log's real time: {meta['realtime_ranges_per_s']:.1f} ranges/s)"
+              f" -> {args.out}\n  reader: {reader_summary(run.log.report)}")
+        if run.metrics:
+            print(_metrics_line(run.metrics) + "".join(
+                f"\n  same {m['n_epochs']} epochs: {k} {m['rmse_3d_m']:.3f} m"
+                for k, m in run.same_epochs.items() if m))
+    return 0 if run.n_fix else 1
 
-        print(f"  reader: {reader_summary(log.report)}")
-        if "metrics" in meta:
-            m = meta["metrics"]
-            print(f"  {m['protocol']}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D "
-                  f"{m['rmse_2d_m']:.3f} m, median {m['median_3d_m']:.3f} m, p95 "
-                  f"{m['p95_3d_m']:.3f} m over {m['n_epochs']} epochs")
-    return 0
+
+def _metrics_line(m) -> str:
+    return (f"  {m['protocol']}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D {m['rmse_2d_m']:.3f} m, "
+            f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
+            f"{m['n_epochs']} epochs")

@@ -69,13 +69,13 @@ def _handler(args: argparse.Namespace) -> int:
     # relative names that do not exist here are looked for in the data folder
     args.files = [str(resolve_input(f, args.data)) for f in args.files]
 
+    from ..io.models import load_ranging
     from ..remoteid import report
     from ..remoteid.decode import decode_captures, require_scapy
     from ..remoteid.screen import (
         DemoParams,
         ScreenParams,
         demo_ranging,
-        load_ranging,
         location_log,
         screen_log,
         synthetic_demo,

@@ -33,6 +33,7 @@ from .log import (
     read_table,
     value_problem,
 )
+from .timeunits import TIME_UNITS
 
 __all__ = [
     "FORMATS",
@@ -48,7 +49,6 @@ __all__ = [
 ]
 
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _HANYANG_COLS = {"anchor_id": "field.id", "anchor_x_m": "field.x", "anchor_y_m": "field.y",
                  "anchor_z_m": "field.z", "range_m": "field.distanceFromTag",
                  "rssi_dbm": "field.rssi"}

@@ -35,13 +35,14 @@ import numpy as np
 
 from ..errors import ConfigError, InputError, MeasurementFormatError, bad_param
 from ..io.log import _col, _parse_float, _parse_number, count_drop, read_table
+from ..io.timeunits import TIME_UNITS, guess_time_unit
 
-__all__ = ["Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
+__all__ = ["Truth", "read_truth", "score_track", "ape_rpe", "umeyama", "ALIGNMENTS",
+           "Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
            "hanyang_errors", "plain_errors", "metrics_from_errors", "evaluate_track",
            "PROTOCOLS", "write_track"]
 
 PROTOCOLS = ("plain", "hanyang")
-_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
 @dataclass
@@ -64,12 +65,12 @@ class Track:
 
     @property
     def t_s(self) -> np.ndarray:
-        return self.t_raw * _TIME_UNITS[self.unit]
+        return self.t_raw * TIME_UNITS[self.unit]
 
     @property
     def t_ns(self) -> np.ndarray:
         """Times in (floating-point) nanoseconds; exact for nanosecond files."""
-        return self.t_raw if self.unit == "ns" else self.t_raw * (_TIME_UNITS[self.unit] / 1e-9)
+        return self.t_raw if self.unit == "ns" else self.t_raw * (TIME_UNITS[self.unit] / 1e-9)
 
 
 _TIME_NAMES = ("t_s", "timestamp", "time", "t", "%time")
@@ -146,11 +147,8 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
     t = np.asarray(t, float)
     tname = tab.header[ti].lower()
     if time_unit is None:
-        if tname == "t_s":
-            time_unit = "s"
-        elif tname in ("timestamp", "%time") and t[0] > 1e15:
-            time_unit = "ns"
-        else:
+        time_unit = guess_time_unit(tname, float(t[0]))
+        if time_unit is None:
             raise MeasurementFormatError(f"{p}: the unit of time column {tab.header[ti]!r} "
                                          "is not known; give --time-unit s|ms|us|ns")
     xyz = np.asarray(xyz, float)
@@ -288,6 +286,7 @@ def hanyang_errors(track: Track, truth_t_ns, truth_xyz, trajectory_type: str, *,
     dz = truth[:, 2] + height_offset_m - p[:, 2]
     e2 = dx ** 2 + dy ** 2
     e3 = e2 + dz ** 2
+    info["_pairs"] = (p, truth + np.array([0.0, 0.0, height_offset_m]))
     return tt[sel], e3, e2, info
 
 
@@ -301,7 +300,8 @@ def plain_errors(track: Track, truth, *, height_offset_m: float = 0.0):
     d = track.position_m[sel] - ref
     e2 = d[:, 0] ** 2 + d[:, 1] ** 2
     info = {"rows_outside_truth": int((~inside).sum()),
-            "rows_no_fix": int((inside & ~track.fix).sum())}
+            "rows_no_fix": int((inside & ~track.fix).sum()),
+            "_pairs": (track.position_m[sel], ref)}
     return t[sel], e2 + d[:, 2] ** 2, e2, info
 
 
@@ -318,17 +318,43 @@ def metrics_from_errors(e3_sq, e2_sq) -> dict:
             "n_epochs": int(e3_sq.size)}
 
 
-def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
-                   trajectory_type: str | None = None, height_offset_m: float | None = None,
-                   truth_options: dict | None = None):
-    """Score ``track`` against the truth file; returns (metrics, times, e3_sq, e2_sq).
+@dataclass
+class Truth:
+    """A truth read and checked once, before any solve (:func:`read_truth`).
 
-    ``metrics`` has the five metrics of :func:`metrics_from_errors`, ``protocol`` and the
-    protocol's counts. ``trajectory_type`` (hanyang) defaults to the one in the truth's
-    folder name.
+    Attributes
+    ----------
+    protocol : "plain" or "hanyang" ; path : str
+    trajectory : Trajectory (plain) ; t_ns, xyz : raw rows (hanyang) ; kind : "A"/"B"
+    height_offset_m : float  added to the truth's z when scoring
+    """
+
+    protocol: str
+    path: str
+    height_offset_m: float
+    trajectory: object = None
+    t_ns: np.ndarray | None = None
+    xyz: np.ndarray | None = None
+    kind: str | None = None
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self.t_ns * 1e-9 if self.protocol == "hanyang" else self.trajectory.t_s
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return self.xyz if self.protocol == "hanyang" else self.trajectory.pos_m
+
+
+def read_truth(truth_path, *, protocol: str = "plain", trajectory_type: str | None = None,
+               height_offset_m: float | None = None, truth_options: dict | None = None
+               ) -> Truth:
+    """Read the truth of ``protocol`` (``hanyang``: the case's ``trajectory.csv`` with its
+    type A/B from the folder name unless given; ``plain``: any trajectory file of
+    :func:`trustloc.mobility.trajectories.load_trajectory`, ``truth_options`` its options).
     """
     if protocol not in PROTOCOLS:
-        raise bad_param("evaluate_track", "protocol", f"one of {list(PROTOCOLS)}", protocol,
+        raise bad_param("evaluate", "protocol", f"one of {list(PROTOCOLS)}", protocol,
                         ConfigError)
     if protocol == "hanyang":
         kind = trajectory_type or trajectory_type_of(Path(truth_path).parent)
@@ -336,20 +362,113 @@ def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
             raise ConfigError(f"cannot tell the trajectory type (A or B) from "
                               f"'{Path(truth_path).parent.name}'; give --trajectory-type")
         tt, tx = read_hanyang_truth(truth_path)
-        t, e3, e2, info = hanyang_errors(track, tt, tx, kind, height_offset_m=1.0
-                                         if height_offset_m is None else height_offset_m)
-        info["trajectory_type"] = kind
-    else:
-        from ..errors import TrajectoryFormatError
-        from ..mobility.trajectories import load_trajectory
+        _window(tt, tx, kind)                    # the window exists: checked before a solve
+        return Truth("hanyang", str(truth_path), 1.0 if height_offset_m is None
+                     else float(height_offset_m), t_ns=tt, xyz=tx, kind=kind)
+    from ..errors import TrajectoryFormatError
+    from ..mobility.trajectories import load_trajectory
 
-        try:
-            truth = load_trajectory(truth_path, **(truth_options or {}))
-        except TrajectoryFormatError as exc:
-            # the loader's hint names its own option; on these commands it is --truth-...
-            msg = str(exc).replace("(CLI: --time-unit)", "(CLI: --truth-time-unit)")
-            raise TrajectoryFormatError(msg) from None
-        t, e3, e2, info = plain_errors(track, truth, height_offset_m=height_offset_m or 0.0)
+    try:
+        traj = load_trajectory(truth_path, **(truth_options or {}))
+    except TrajectoryFormatError as exc:
+        # the loader's hint names its own option; on these commands it is --truth-...
+        msg = str(exc).replace("(CLI: --time-unit)", "(CLI: --truth-time-unit)")
+        raise TrajectoryFormatError(msg) from None
+    return Truth("plain", str(truth_path), float(height_offset_m or 0.0), trajectory=traj)
+
+
+def score_track(track: Track, truth: Truth, *, mask=None, with_pairs: bool = False):
+    """Score ``track`` (rows with a fix, and in ``mask`` when given) against ``truth``;
+    returns (metrics, times, e3_sq, e2_sq) and, ``with_pairs``, the (estimate, truth) pairs.
+    """
+    if mask is not None:
+        track = Track(track.t_raw, track.unit, track.position_m, track.fix & np.asarray(mask),
+                      track.source, track.report)
+    if truth.protocol == "hanyang":
+        t, e3, e2, info = hanyang_errors(track, truth.t_ns, truth.xyz, truth.kind,
+                                         height_offset_m=truth.height_offset_m)
+        info["trajectory_type"] = truth.kind
+    else:
+        t, e3, e2, info = plain_errors(track, truth.trajectory,
+                                       height_offset_m=truth.height_offset_m)
+    pairs = info.pop("_pairs")
     m = metrics_from_errors(e3, e2)
-    m.update(protocol=protocol, **info)
-    return m, t, e3, e2
+    m.update(protocol=truth.protocol, **info)
+    return (m, t, e3, e2, pairs) if with_pairs else (m, t, e3, e2)
+
+
+def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
+                   trajectory_type: str | None = None, height_offset_m: float | None = None,
+                   truth_options: dict | None = None):
+    """Score ``track`` against the truth file; returns (metrics, times, e3_sq, e2_sq).
+
+    ``metrics`` has the five metrics of :func:`metrics_from_errors`, ``protocol`` and the
+    protocol's counts. ``trajectory_type`` (hanyang) defaults to the one in the truth's
+    folder name. (:func:`read_truth` then :func:`score_track`.)
+    """
+    truth = read_truth(truth_path, protocol=protocol, trajectory_type=trajectory_type,
+                       height_offset_m=height_offset_m, truth_options=truth_options)
+    return score_track(track, truth)
+
+
+# --------------------------------------------------------------------------- APE / RPE
+ALIGNMENTS = ("none", "position", "se3")
+
+
+def umeyama(est, ref, *, rotation: bool = True):
+    """Least-squares rigid alignment ``ref ≈ R est + t`` (Umeyama 1991, no scale).
+
+    Returns (R (3, 3), t (3,)); ``rotation=False`` gives R = I (translation only)."""
+    x = np.asarray(est, float)
+    y = np.asarray(ref, float)
+    mx, my = x.mean(axis=0), y.mean(axis=0)
+    if not rotation:
+        return np.eye(3), my - mx
+    C = (y - my).T @ (x - mx) / x.shape[0]
+    U, _, Vt = np.linalg.svd(C)
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[2, 2] = -1.0
+    R = U @ S @ Vt
+    return R, my - R @ mx
+
+
+def ape_rpe(t_s, est, ref, *, align: str = "none", delta_s: float = 1.0,
+            delta_m: float = 1.0) -> dict:
+    """Absolute and relative position errors of paired rows (translation parts only).
+
+    ``align``: ``none``; ``position`` (the mean offset removed); ``se3`` (rotation and
+    translation, :func:`umeyama`). APE: the RMSE of ‖R est + t − ref‖. RPE per time: for each
+    row i, the first row j at least ``delta_s`` later, the error ‖(est_j − est_i) − (ref_j −
+    ref_i)‖ (after the rotation); RPE per distance: j the first row whose truth has travelled
+    ``delta_m`` along its path from row i.
+    """
+    from .._validate import check_choice
+
+    check_choice(align, ALIGNMENTS, "ape_rpe", "align")
+    t = np.asarray(t_s, float)
+    x = np.asarray(est, float)
+    y = np.asarray(ref, float)
+    R, tr = (np.eye(3), np.zeros(3)) if align == "none" or x.shape[0] < 3 else \
+        umeyama(x, y, rotation=align == "se3")
+    xa = x @ R.T + tr
+    e = np.linalg.norm(xa - y, axis=1)
+    out = {"alignment": align, "alignment_rotation": R.tolist(),
+           "alignment_translation_m": tr.tolist(),
+           "ape_rmse_m": float(np.sqrt(np.mean(e ** 2))) if e.size else None,
+           "ape_median_m": float(np.median(e)) if e.size else None}
+
+    def rel(j):
+        ok = j < t.size
+        i = np.flatnonzero(ok)
+        j = j[ok]
+        d = (xa[j] - xa[i]) - (y[j] - y[i])
+        return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if i.size else None, int(i.size)
+
+    out["rpe_rmse_m"], out["rpe_pairs"] = rel(np.searchsorted(t, t + delta_s, side="left"))
+    out["rpe_delta_s"] = float(delta_s)
+    path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(y, axis=0), axis=1))])
+    out["rpe_per_distance_rmse_m"], out["rpe_per_distance_pairs"] = rel(
+        np.searchsorted(path, path + delta_m, side="left"))
+    out["rpe_delta_m"] = float(delta_m)
+    return out

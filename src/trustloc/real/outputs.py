@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_reputations", "write_json", "plot_track_figures"]
+__all__ = ["write_reputations", "write_json", "plot_track_figures", "plot_evaluation"]
 
 
 def write_reputations(path, rep_rows: dict, anchor_ids) -> None:
@@ -71,4 +71,40 @@ def plot_track_figures(out_dir, track_xy, truth_xy, t_err_s, err3_m, *, anchors_
     ax.set_xlabel("3-D error (m)")
     ax.set_ylabel("CDF")
     out.append(style.save(fig, out_dir, "error_cdf"))
+    return out
+
+
+def plot_evaluation(out_dir, t_s, err3_m, est_m, ref_m) -> list[Path]:
+    """``evaluate``'s figures: error over time and its CDF (``error``), the track over the
+    truth in plan view and the height over time (``track_over_truth``)."""
+    from .. import style
+
+    t = np.asarray(t_s, float)
+    order = np.argsort(t, kind="stable")
+    t, e = t[order], np.asarray(err3_m)[order]
+    est, ref = np.asarray(est_m)[order], np.asarray(ref_m)[order]
+    out = []
+    fig, ax = style.subplots(1, 2, figsize=(10, 3.6))
+    t0 = t[0] if t.size else 0.0
+    ax[0].plot(t - t0, e, linewidth=0.8, color=style.COLORS[1])
+    ax[0].set_xlabel("time since first scored row (s)")
+    ax[0].set_ylabel("3-D error (m)")
+    es = np.sort(e)
+    ax[1].plot(es, np.arange(1, es.size + 1) / max(es.size, 1), color=style.COLORS[1])
+    ax[1].set_xlabel("3-D error (m)")
+    ax[1].set_ylabel("CDF")
+    out.append(style.save(fig, out_dir, "error"))
+    fig, ax = style.subplots(1, 2, figsize=(11, 4.2))
+    ax[0].plot(ref[:, 0], ref[:, 1], label="truth", color=style.COLORS[0], linewidth=1.2)
+    ax[0].plot(est[:, 0], est[:, 1], label="track", color=style.COLORS[1], linewidth=0.8)
+    ax[0].set_xlabel("x (m)")
+    ax[0].set_ylabel("y (m)")
+    ax[0].set_aspect("equal", adjustable="datalim")
+    ax[0].legend()
+    ax[1].plot(t - t0, ref[:, 2], label="truth", color=style.COLORS[0], linewidth=1.2)
+    ax[1].plot(t - t0, est[:, 2], label="track", color=style.COLORS[1], linewidth=0.8)
+    ax[1].set_xlabel("time since first scored row (s)")
+    ax[1].set_ylabel("z (m)")
+    ax[1].legend()
+    out.append(style.save(fig, out_dir, "track_over_truth"))
     return out

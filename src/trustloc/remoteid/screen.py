@@ -50,7 +50,7 @@ import numpy as np
 
 from .._validate import check_type
 from ..config import Config, param
-from ..errors import ConfigError, InputError, bad_param
+from ..errors import InputError, bad_param
 from ..models.ranging import RangingModel
 
 __all__ = ["ScreenParams", "Screening", "screen_log", "demo_ranging", "synthetic_demo",
@@ -390,17 +390,11 @@ def _finite(x) -> bool:
 
 
 def load_ranging(path) -> RangingModel:
-    """A :class:`RangingModel` from a TOML file (``calibrate``'s ``ranging.toml``): its keys
-    at the top level or under a ``[ranging]`` table."""
-    from ..config import from_dict, load_toml
+    """A :class:`RangingModel` from a TOML file: :func:`trustloc.io.models.load_ranging`
+    (the one loader; it reads ``calibrate``'s ``ranging.toml``)."""
+    from ..io.models import load_ranging as _load
 
-    table = load_toml(path)
-    if "ranging" in table and isinstance(table["ranging"], dict):
-        table = table["ranging"]
-    try:
-        return from_dict(RangingModel, table)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    return _load(path)
 
 
 # ------------------------------------------------------------------------------------------
