@@ -225,14 +225,91 @@ def _get(msg, dotted: str):
 def _as_seconds(v, unit_scale: float) -> float:
     if hasattr(v, "sec"):
         ns = getattr(v, "nanosec", getattr(v, "nsec", 0))
-        return float(v.sec) + float(ns) * 1e-9
+        # integer nanoseconds, then seconds: the rounding of a rostopic CSV's ns column
+        return float(int(v.sec) * 1_000_000_000 + int(ns)) * 1e-9
     return float(v) * unit_scale
+
+
+#: ``--ros-distro`` names -> rosbags type stores
+ROS_DISTROS = {"noetic": "ROS1_NOETIC", "dashing": "ROS2_DASHING", "eloquent": "ROS2_ELOQUENT",
+               "foxy": "ROS2_FOXY", "galactic": "ROS2_GALACTIC", "humble": "ROS2_HUMBLE",
+               "iron": "ROS2_IRON", "jazzy": "ROS2_JAZZY", "kilted": "ROS2_KILTED"}
+
+
+def _bag_distro(p: Path) -> str | None:
+    """The ROS distribution a bag names: ``ros_distro`` in a ROS 2 bag's metadata.yaml, else
+    the sqlite3 storage's ``schema`` table (Humble writes it there); None when neither."""
+    import sqlite3
+
+    if not p.is_dir():
+        return None
+    meta = p / "metadata.yaml"
+    if meta.is_file():
+        m = re.search(r"^\s*ros_distro:\s*(\S+)", meta.read_text(errors="replace"), re.M)
+        if m and m.group(1).strip("'\"").lower() in ROS_DISTROS:
+            return m.group(1).strip("'\"").lower()
+    for db in sorted(p.glob("*.db3")):
+        try:
+            con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+            try:
+                row = con.execute("SELECT ros_distro FROM schema").fetchone()
+            finally:
+                con.close()
+        except sqlite3.Error:
+            continue
+        if row and str(row[0]).lower() in ROS_DISTROS:
+            return str(row[0]).lower()
+    return None
+
+
+def _msg_files(msg_paths, bag_names=None) -> list[Path]:
+    """The ``.msg`` files given: files as named; of a folder, those whose message name a
+    bag type has (all of them when the bag's types are not known)."""
+    out = []
+    for m in msg_paths or ():
+        q = Path(m)
+        if q.is_dir():
+            out += [f for f in sorted(q.rglob("*.msg"))
+                    if not bag_names or f.stem in bag_names]
+        elif q.is_file():
+            out.append(q)
+        else:
+            raise FileNotFoundError(f"No such .msg file or folder: '{q}' (--msg)")
+    return out
+
+
+def _typestore(p: Path, ros_distro, msg_paths, bag_types):
+    """The type store for a bag: the named (or the bag's own) distro's, with the custom
+    ``.msg`` files registered under the bag's type names (matched by message name)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    distro = (ros_distro or "").lower() or _bag_distro(p)
+    if distro and distro not in ROS_DISTROS:
+        raise bad_param("read_rosbag", "ros_distro", f"one of {', '.join(ROS_DISTROS)}",
+                        ros_distro, ConfigError)
+    by_name: dict = {}
+    for t in bag_types:
+        by_name.setdefault(t.rsplit("/", 1)[-1], []).append(t)
+    files = _msg_files(msg_paths, set(by_name))
+    if not distro and not files:
+        return None, None
+    store = get_typestore(Stores[ROS_DISTROS[distro or "humble"]])
+    for f in files:
+        names = by_name.get(f.stem) or [f"{f.parent.parent.name}/msg/{f.stem}"]
+        for full in names:
+            try:
+                store.register(get_types_from_msg(f.read_text() + "\n", full))
+            except Exception as exc:  # rosbags' parser raises its own error classes
+                raise MeasurementFormatError(f"{f}: not a readable .msg file "
+                                             f"({str(exc).splitlines()[0]})") from None
+    return store, distro
 
 
 def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str = "id",
                 position_fields=("x", "y", "z"), range_field: str | None = "distanceFromTag",
                 rssi_field: str | None = "rssi", target_id: str = "tag",
-                time_unit: str = "s") -> MeasurementLog:
+                time_unit: str = "s", ros_distro: str | None = None,
+                msg_paths=()) -> MeasurementLog:
     """Read anchor messages from a ROS 1 bag or ROS 2 bag folder (``rosbags``, no ROS).
 
     Parameters
@@ -254,6 +331,12 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
     target_id : str
     time_unit : {"s", "ms", "us", "ns"}
         Unit of a numeric ``time_field``.
+    ros_distro : str, optional
+        For a bag that stores no message definitions (a Humble recorder's): the type store
+        of this distribution (:data:`ROS_DISTROS`); default the one the bag names.
+    msg_paths : sequence of paths
+        Custom messages' ``.msg`` files or folders of them, registered under the bag's type
+        name of the same message name (``Anchor.msg`` -> ``localizer_dwm1001/msg/Anchor``).
 
     Raises
     ------
@@ -269,13 +352,19 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
     if not p.exists():
         raise FileNotFoundError(f"No such bag: '{p}'")
     rows = {k: [] for k in ("t", "anc", "x", "y", "z", "r", "s")}
+    bag_types = _bag_types(p)
+    store, distro = _typestore(p, ros_distro, msg_paths, bag_types)
     try:
-        reader = hl.AnyReader([p])
+        reader = hl.AnyReader([p], default_typestore=store)
         reader.open()
     except Exception as exc:  # rosbags raises several reader-specific classes
-        raise MeasurementFormatError(f"{p}: not a readable ROS bag "
-                                     f"({str(exc).splitlines()[0] if str(exc) else exc})") \
-            from None
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "type definitions" in text or "default_typestore" in text:
+            raise ConfigError(f"{p}: the bag stores no message definitions and does not name "
+                              f"its ROS distribution: give --ros-distro "
+                              f"{'|'.join(ROS_DISTROS)} (and --msg for custom messages)") \
+                from None
+        raise MeasurementFormatError(f"{p}: not a readable ROS bag ({text})") from None
     try:
         conns = list(reader.connections)
         if topics:
@@ -285,6 +374,13 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                 raise MeasurementFormatError(f"{p}: no topic {', '.join(missing)} (topics: "
                                              f"{', '.join(sorted(known))})")
             conns = [c for c in conns if c.topic in topics]
+        unknown = sorted({c.msgtype for c in conns
+                          if c.msgtype not in reader.typestore.fielddefs})
+        if unknown:
+            raise ConfigError(f"{p}: message type {', '.join(unknown)} is not known: give its "
+                              f".msg file with --msg"
+                              + ("" if distro or ros_distro else
+                                 " (and the bag's distribution with --ros-distro)"))
         n_msgs = 0
         n_skipped = 0
         dropped: dict = {}
@@ -353,6 +449,14 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                    np.column_stack([rows["x"], rows["y"], rows["z"]]).astype(float),
                    np.asarray(rows["r"], float), np.asarray(rows["s"], float),
                    np.full(n, np.nan), None, rep, str(p))
+
+
+def _bag_types(p: Path) -> list[str]:
+    """Message type names a ROS 2 bag folder's metadata.yaml lists (none for ROS 1)."""
+    meta = p / "metadata.yaml" if p.is_dir() else None
+    if meta is None or not meta.is_file():
+        return []
+    return re.findall(r"^\s*type:\s*(\S+/\S+)\s*$", meta.read_text(errors="replace"), re.M)
 
 
 def _has(msg, dotted: str) -> bool:
