@@ -8,7 +8,10 @@ each a kind of cell:
 * ``methods`` — per case, every method of :mod:`trustloc.real.pipeline` (3-D: LS, WLS,
   GN, MAGD, EKF; with the known tag height: LS-h, GN-h, EKF-h), without and with TAD,
   scored by the authors' protocol (:mod:`trustloc.real.evaluate`, ``hanyang``) beside
-  the authors' LS and ESKF scored the same way;
+  the authors' LS and ESKF results scored the same way, and the fair baselines of
+  :mod:`trustloc.real.baselines` (the authors' LS node re-run on the log, a windowed LM);
+  every row also has its RMSE on the same epochs (``rmse_same_epochs_m``: where every
+  method without a detector and both baselines have a fix);
 * ``attack`` — per case, method, attack mode, strategy and seed: anchor
   ``malicious_anchor`` broadcasts falsified positions (:mod:`trustloc.real.replay`); the
   error without detection and with TAD under two policies — ``tad``: links weighted by
@@ -115,12 +118,23 @@ def _case(config, case: str):
     return _CACHE[key]
 
 
-def _score(res, truth, case) -> dict:
-    from ..real.evaluate import Track, hanyang_errors, metrics_from_errors, trajectory_type_of
+def _kind(case: str) -> str:
+    """The case's trajectory type (A/B) from its name; never assumed."""
+    from ..real.evaluate import trajectory_type_of
 
-    tr = Track(res.t_s, "s", res.position_m, res.usable)
-    kind = trajectory_type_of(case) or "A"
-    _, e3, e2, info = hanyang_errors(tr, truth[0], truth[1], kind)
+    kind = trajectory_type_of(case)
+    if kind is None:
+        raise ConfigError(f"real-uwb: cannot tell the trajectory type (A or B) of case "
+                          f"{case!r} from its name (Trajectory_A / Trajectory_B)")
+    return kind
+
+
+def _score(res, truth, case, mask=None) -> dict:
+    from ..real.evaluate import Track, hanyang_errors, metrics_from_errors
+
+    ok = res.usable if mask is None else res.usable & mask
+    tr = Track(res.t_s, "s", res.position_m, ok)
+    _, e3, e2, info = hanyang_errors(tr, truth[0], truth[1], _kind(case))
     if e3.size == 0:
         return {"rmse_3d_m": float("nan"), "rmse_2d_m": float("nan"),
                 "median_3d_m": float("nan"), "p95_3d_m": float("nan"), "n_epochs": 0,
@@ -165,26 +179,42 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                     tr = read_track(f)
                     from ..real.evaluate import hanyang_errors, metrics_from_errors
 
-                    _, e3, e2, _ = hanyang_errors(tr, truth[0], truth[1], "A")
+                    _, e3, e2, _ = hanyang_errors(tr, truth[0], truth[1], _kind(case))
                     rows.append({"kind": "methods", "case": case, "method": f"authors-{who}",
                                  "detector": "none", **metrics_from_errors(e3, e2),
                                  "epochs_no_fix": 0})
+            from ..real.baselines import authors_ls, windowed_lm
+
+            runs = []
             for m in config.methods:
                 for det in (("none", "tad", "tad-x") if m in config.tad_methods
                             else ("none",)):
                     cfg = replace(base, method=m, detector_policy="exclude" if det == "tad-x"
                                   else "reputation")
                     d = TADDetector(config.tad) if det != "none" else None
-                    res = localize_log(log, cfg, detector=d)
-                    sc = _score(res, truth, case)
-                    n_used = res.report["with_range"] - res.report["jump_gated"]
-                    rows.append({"kind": "methods", "case": case, "method": m,
-                                 "detector": det, **sc,
-                                 # throughput is timed by benchmarks/real_localize_throughput.py:
-                                 # a row holds only what the cell and its rng determine
-                                 "realtime_ranges_per_s": n_used / log.duration_s,
-                                 "epochs_no_fix": res.report["epochs_no_fix"],
-                                 "forced_links": int(res.report.get("forced_links", 0))})
+                    runs.append((m, det, localize_log(log, cfg, detector=d)))
+            bcfg = replace(base, method="gn")
+            runs += [("baseline-authors-ls", "none", authors_ls(log, bcfg)),
+                     ("baseline-windowed-lm", "none", windowed_lm(log, bcfg))]
+            # the same-epoch comparison: the epochs where every method without a detector
+            # and both baselines have a fix
+            same = np.ones(runs[0][2].t_s.size, bool)
+            for _, det, res in runs:
+                if det == "none" and res.t_s.size == same.size:
+                    same &= res.usable
+            for m, det, res in runs:
+                sc = _score(res, truth, case)
+                ss = _score(res, truth, case, same) if res.t_s.size == same.size else {}
+                n_used = res.report.get("with_range", 0) - res.report.get("jump_gated", 0)
+                rows.append({"kind": "methods", "case": case, "method": m,
+                             "detector": det, **sc,
+                             "rmse_same_epochs_m": ss.get("rmse_3d_m", float("nan")),
+                             "n_same_epochs": ss.get("n_epochs", 0),
+                             # throughput is timed by benchmarks/real_localize_throughput.py:
+                             # a row holds only what the cell and its rng determine
+                             "realtime_ranges_per_s": n_used / log.duration_s,
+                             "epochs_no_fix": res.report["epochs_no_fix"],
+                             "forced_links": int(res.report.get("forced_links", 0))})
             return rows
         if cell["kind"] == "rssi":
             return self._rssi(cell, config, folder, log, truth)
@@ -279,7 +309,8 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                     f"{r['method']}+{r['detector']}"
                 out["methods"].setdefault(r["case"], {})[key] = {
                     k: r[k] for k in ("rmse_3d_m", "rmse_2d_m", "median_3d_m", "p95_3d_m",
-                                      "n_epochs") if k in r}
+                                      "n_epochs", "rmse_same_epochs_m", "n_same_epochs")
+                    if k in r}
             elif r["kind"] == "rssi":
                 out["rssi"].setdefault(r["case"], {})[f"{r['method']}:{r['source']}"] = {
                     "rmse_3d_m": r["rmse_3d_m"], "rmse_2d_m": r["rmse_2d_m"],
@@ -294,17 +325,22 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                 groups.setdefault((r["case"], r["method"], r["mode"], r["strategy"],
                                    r["detector"]), []).append(r)
         for (case, m, mode, strat, det), rs in sorted(groups.items()):
-            def mean(k, rs=rs):
+            def med(k, rs=rs):
                 v = np.array([x[k] for x in rs], float)
-                return float(np.nanmean(v)) if np.isfinite(v).any() else None
+                return float(np.nanmedian(v)) if np.isfinite(v).any() else None
 
             att = np.array([x["rmse_attack_m"] for x in rs], float)
+            clean = np.array([x["rmse_clean_m"] for x in rs], float)
+            # an attack outcome is often bimodal (the detector catches it or not): the
+            # median and the share of draws worse than twice the clean RMSE, never a mean
             out["attack"].setdefault(case, {})[f"{m}:{mode}:{strat}:{det}"] = {
-                "runs": len(rs), "p_d": mean("p_d"), "p_f": mean("p_f"),
-                "p_f_clean": mean("p_f_clean"), "rmse_clean_m": mean("rmse_clean_m"),
-                "rmse_attack_m": mean("rmse_attack_m"),
+                "runs": len(rs), "p_d": med("p_d"), "p_f": med("p_f"),
+                "p_f_clean": med("p_f_clean"), "rmse_clean_m": med("rmse_clean_m"),
+                # the median over the draws (the key the claims read)
+                "rmse_attack_m": med("rmse_attack_m"),
+                "share_over_2x_clean": float(np.mean(att > 2 * clean)),
                 "rmse_attack_range_m": [float(np.nanmin(att)), float(np.nanmax(att))],
-                "median_attack_m": mean("median_attack_m")}
+                "median_attack_m": med("median_attack_m")}
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
