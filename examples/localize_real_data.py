@@ -1,9 +1,11 @@
-"""Localise a target from a measurement log and build the page of the output folder.
+"""Localise a target from a measurement log with the Python API, score it, save it.
 
 Writes a small log (a target circling among six UWB anchors, 0.1 m range noise) and its
-ground truth in the trustloc log format, runs ``trustloc localize`` on it, and writes
-``OUT/report.html`` with the metrics and figures. Replace the two files with a recording of
-your own (docs/real-data.md describes the format and the readers for other layouts).
+ground truth in the trustloc log format, runs :func:`trustloc.real.localize` on it (the
+defaults of ``trustloc localize``), scores the track with :func:`trustloc.real.evaluate`
+(SE(3) alignment, APE/RPE), and writes ``OUT/`` with the track, metrics, figures and
+``OUT/report.html``. Replace the two files with a recording of your own (docs/real-data.md
+describes the format and the readers for other layouts).
 
 Run: python examples/localize_real_data.py [OUT]
 """
@@ -14,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trustloc.cli import main
+import trustloc.real as real
 from trustloc.report import write_output_page
 
 work = Path(tempfile.mkdtemp(prefix="trustloc-real-"))
@@ -34,12 +36,15 @@ with open(work / "truth.csv", "w") as f:
     for tk, (x, y, z) in zip(t, truth):
         f.write(f"{tk},{x:.4f},{y:.4f},{z:.4f}\n")
 
-status = main(["localize", str(work / "log.csv"), "--truth", str(work / "truth.csv"),
-               "--truth-time-unit", "s", "--out", str(out)])
-if status != 0:
-    sys.exit(status)
-import json  # noqa: E402
-
-metrics = json.loads((out / "metrics.json").read_text())
-print(f"RMSE 3-D {metrics['rmse_3d_m']:.2f} m over {metrics['n_epochs']} epochs")
+run = real.localize(work / "log.csv", truth=work / "truth.csv",
+                    truth_options={"time_unit": "s"})
+run.save(out)
+ev = real.evaluate(out / "track.csv", work / "truth.csv", align="se3",
+                   truth_options={"time_unit": "s"})
+ev.save(out / "evaluate")
+print(f"RMSE 3-D {run.metrics['rmse_3d_m']:.2f} m over {run.metrics['n_epochs']} epochs; "
+      f"APE (se3) {ev.metrics['ape_rmse_m']:.2f} m, RPE {ev.metrics['rpe_rmse_m']:.2f} m")
+for name, m in run.same_epochs.items():
+    if m:
+        print(f"  same {m['n_epochs']} epochs: {name} {m['rmse_3d_m']:.2f} m")
 print(f"page: {write_output_page(out, title='localize: synthetic circle')}")

@@ -33,13 +33,14 @@ def guess_time_unit(column: str, first_value: float) -> str | None:
 def check_same_clock(track_t_s, truth_t_s, *, track_option: str = "--time-unit",
                      truth_option: str = "--truth-time-unit") -> None:
     """Raise an :class:`InputError` in CLI words when the track's times (s) and the truth's
-    (s) do not overlap: one of the two units is wrong."""
+    (s) overlap over less than 1 % of the track's span: one of the two units is wrong."""
     a = np.asarray(track_t_s, float)
     b = np.asarray(truth_t_s, float)
     a, b = a[np.isfinite(a)], b[np.isfinite(b)]
     if a.size == 0 or b.size == 0:
         return
-    if a.max() < b.min() or a.min() > b.max():
+    overlap = min(a.max(), b.max()) - max(a.min(), b.min())
+    if overlap <= 0.01 * max(a.max() - a.min(), 1e-9):
         raise InputError(
             f"the track's times ({a.min():.6g} to {a.max():.6g} s) do not overlap the "
             f"truth's ({b.min():.6g} to {b.max():.6g} s): one of the two time units is wrong; "

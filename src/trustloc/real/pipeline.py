@@ -69,8 +69,8 @@ class LocalizeConfig(Config):
     jump_gate_max: int = param(5, ge=0, integer=True,
                                doc="consecutive jumps after which a range is accepted")
     jump_speed_mps: float = param(5.0, gt=0.0, unit="m/s",
-                                  doc="the jump gate grows to this speed times the time "
-                                      "since the anchor's previous range")
+                                  doc="the jump gate grows by this speed times the time "
+                                      "since the anchor's previous range beyond 0.5 s")
     height_m: float | None = param(None, unit="m",
                                    doc="known target height in the anchors' frame (prior)")
     height_sigma_m: float = param(0.05, gt=0.0, unit="m", doc="std of the height prior")
@@ -220,31 +220,33 @@ def ranges_of(log, config: LocalizeConfig, ranging=None) -> np.ndarray:
 def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
     """Boolean keep-mask of the range-jump gate (per anchor, in time order).
 
-    The gate is ``max(jump_gate_m, jump_speed_mps * dt)`` for a range ``dt`` after its
-    anchor's previous accepted one: the authors' 0.5 m at their 10 Hz per anchor, and what
-    a target at ``jump_speed_mps`` can move between the sparse ranges of an asynchronous
-    log."""
+    A range more than the gate from its anchor's previous accepted range is dropped, unless
+    ``jump_gate_max`` came in a row. The gate is ``jump_gate_m`` (the authors' 0.5 m at
+    their 10 Hz per anchor) plus ``jump_speed_mps`` times the part of the time since the
+    anchor's previous accepted range beyond 0.5 s: what a target can move between the sparse
+    ranges
+    of an asynchronous log (``t`` None: the fixed gate)."""
     keep = np.isfinite(r)
     if cfg.jump_gate_m is None:
         return keep
     prev: dict = {}
-    prev_t: dict = {}
+    last_t: dict = {}
     run: dict = {}
     speed = cfg.jump_speed_mps
     for i in np.flatnonzero(keep):
         a = anchor_idx[i]
-        if a in prev:
-            gate = cfg.jump_gate_m if t is None else max(cfg.jump_gate_m,
-                                                         speed * (t[i] - prev_t[a]))
-            if abs(r[i] - prev[a]) > gate:
-                run[a] = run.get(a, 0) + 1
-                if run[a] < cfg.jump_gate_max:
-                    keep[i] = False
-                    continue
+        gate = cfg.jump_gate_m
+        if t is not None and a in last_t:
+            gate += speed * max(0.0, t[i] - last_t[a] - 0.5)
+        if a in prev and abs(r[i] - prev[a]) > gate:
+            run[a] = run.get(a, 0) + 1
+            if run[a] < cfg.jump_gate_max:
+                keep[i] = False
+                continue
         run[a] = 0
         prev[a] = r[i]
         if t is not None:
-            prev_t[a] = t[i]
+            last_t[a] = t[i]
     return keep
 
 
