@@ -26,6 +26,10 @@ Benchmarks (names for ``--only``)
     A :class:`~trustloc.localizer.Localizer` (MAGD + TAD) run of 100,000 time steps with
     a 1,000-UAV swarm, every UAV a target: time per step, resident memory, state bytes
     and garbage-collected objects, first window against the last (:mod:`.soak`).
+``localize``
+    ``localize`` on a simulated asynchronous TWR log (:mod:`.localize`): ranges/s of the
+    epoch methods (``ls``, ``gn``; target 1,000,000) and of the per-range tracker
+    (``ekf``; target 200,000), with the log's size in each row.
 ``reproduce``
     Not timed here: ``benchmarks/time_reproduce.sh`` runs ``trustloc reproduce`` under
     ``/usr/bin/time -v``; this entry only says so.
@@ -53,6 +57,7 @@ from ..errors import ConfigError
 from ._common import BenchConfig, _unavailable
 from ._common import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
 from ._common import _time_pair as _time_pair  # noqa: F401
+from .localize import bench_localize
 from .soak import bench_soak
 from .static import _time_inside as _time_inside  # noqa: F401
 from .static import bench_estimators, bench_gn
@@ -62,9 +67,10 @@ from .swarm import bench_swarm, swarm_step
 
 __all__ = ["NAMES", "BENCHES", "BenchConfig", "run", "main", "format_table", "machine_info",
            "bench_gn", "bench_estimators", "bench_swarm", "bench_reproduce", "bench_soak",
+           "bench_localize",
            "swarm_step"]
 
-NAMES = ("gn", "estimators", "swarm", "reproduce")
+NAMES = ("gn", "estimators", "swarm", "localize", "reproduce")
 
 # ------------------------------------------------------------------------------------------
 # (d) reproduction time (measured by the shell script)
@@ -78,7 +84,7 @@ def bench_reproduce(cfg: BenchConfig) -> dict:
 
 
 BENCHES = {"gn": bench_gn, "estimators": bench_estimators, "swarm": bench_swarm,
-           "reproduce": bench_reproduce, "soak": bench_soak}
+           "reproduce": bench_reproduce, "soak": bench_soak, "localize": bench_localize}
 
 
 # ------------------------------------------------------------------------------------------

@@ -69,8 +69,9 @@ class LocalizeConfig(Config):
     jump_gate_max: int = param(5, ge=0, integer=True,
                                doc="consecutive jumps after which a range is accepted")
     jump_speed_mps: float = param(5.0, gt=0.0, unit="m/s",
-                                  doc="the jump gate grows by this speed times the time "
-                                      "since the anchor's previous range beyond 0.5 s")
+                                  doc="per-range tracker: the jump gate is at least this "
+                                      "speed times the time since the anchor's previous "
+                                      "accepted range")
     height_m: float | None = param(None, unit="m",
                                    doc="known target height in the anchors' frame (prior)")
     height_sigma_m: float = param(0.05, gt=0.0, unit="m", doc="std of the height prior")
@@ -222,10 +223,9 @@ def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
 
     A range more than the gate from its anchor's previous accepted range is dropped, unless
     ``jump_gate_max`` came in a row. The gate is ``jump_gate_m`` (the authors' 0.5 m at
-    their 10 Hz per anchor) plus ``jump_speed_mps`` times the part of the time since the
-    anchor's previous accepted range beyond 0.5 s: what a target can move between the sparse
-    ranges
-    of an asynchronous log (``t`` None: the fixed gate)."""
+    their 10 Hz per anchor); with the times ``t`` (the per-range tracker's gate) it is
+    ``max(jump_gate_m, jump_speed_mps * dt)``, ``dt`` the time since that accepted range:
+    what a target can move between the sparse ranges of an asynchronous log."""
     keep = np.isfinite(r)
     if cfg.jump_gate_m is None:
         return keep
@@ -237,7 +237,7 @@ def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
         a = anchor_idx[i]
         gate = cfg.jump_gate_m
         if t is not None and a in last_t:
-            gate += speed * max(0.0, t[i] - last_t[a] - 0.5)
+            gate = max(gate, speed * (t[i] - last_t[a]))
         if a in prev and abs(r[i] - prev[a]) > gate:
             run[a] = run.get(a, 0) + 1
             if run[a] < cfg.jump_gate_max:
@@ -327,7 +327,9 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     from ..detectors import base  # noqa: F401
 
     t_start = time.perf_counter()
-    keep = _jump_gate(aidx, r_all, cfg, lg.t_s)
+    # the per-range tracker's gate grows with the time gap; the epoch methods keep the
+    # authors' fixed gate
+    keep = _jump_gate(aidx, r_all, cfg, lg.t_s if cfg.method in ("ekf", "ekf-h") else None)
     report = {"target_id": target_id, "messages": len(lg),
               "with_range": int(np.isfinite(r_all).sum()),
               "jump_gated": int(np.isfinite(r_all).sum() - keep.sum()),

@@ -27,6 +27,7 @@ no option is needed (docs/real-data.md: the asynchronous study).
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 
 import numpy as np
@@ -134,6 +135,17 @@ class BiasRangeEKF:
         self.h = height_m
         self.hs2 = float(height_sigma_m) ** 2
         self.clip = clip_sigma
+        # the process noise's pattern: dt³/3 (position), dt²/2 (cross), dt (velocity)
+        self._qk = np.zeros((6, 6))
+        self._qpat = np.zeros((6, 6), dtype=np.int64)
+        for k in range(3):
+            self._qk[k, k] = self._qk[k, k + 3] = self._qk[k + 3, k] = self.q
+            self._qk[k + 3, k + 3] = self.q
+            self._qpat[k, k + 3] = self._qpat[k + 3, k] = 1
+            self._qpat[k + 3, k + 3] = 2
+        self._q = np.zeros((n, n))
+        self._qdiag = np.zeros(n)
+        self._ib = np.arange(6, n)
         self.long_gate = self.gate if long_gate_chi2 is None else float(long_gate_chi2)
         self.rejects: dict = {}
         self.n_gated = 0
@@ -154,18 +166,14 @@ class BiasRangeEKF:
             return
         x, P = self.x, self.P
         x[:3] += dt * x[3:6]
-        # P <- F P F^T with F = [[I, dt I], [0, I]] on the kinematic block
+        # P <- F P F^T + Q with F = [[I, dt I], [0, I]] on the kinematic block
         P[:3, :] += dt * P[3:6, :]
         P[:, :3] += dt * P[:, 3:6]
-        q = self.q
-        i3 = np.arange(3)
-        P[i3, i3] += q * dt ** 3 / 3
-        P[i3, i3 + 3] += q * dt ** 2 / 2
-        P[i3 + 3, i3] += q * dt ** 2 / 2
-        P[i3 + 3, i3 + 3] += q * dt
+        self._q[:6, :6] = self._qk * np.array([dt ** 3 / 3, dt ** 2 / 2, dt])[self._qpat]
         if self.nb:
-            ib = np.arange(6, 6 + self.nb)
-            P[ib, ib] += self.qb * dt
+            self._qdiag[6:] = self.qb * dt
+            self._q[self._ib, self._ib] = self._qdiag[6:]
+        P += self._q
         self.t = float(t)
 
     def _update(self, H, nu, R) -> None:
@@ -319,7 +327,7 @@ class AsyncTracker:
             if weight > 0:
                 self.recent.append(nis)
                 if (len(self.recent) == self.restart_n
-                        and float(np.median(self.recent)) > self.restart_nis):
+                        and statistics.median(self.recent) > self.restart_nis):
                     self.lost = True
         if weight > 0:
             self.latest_t[k] = t
