@@ -208,3 +208,52 @@ def test_async_tracker_defaults_on_a_simulated_flight():
     # the epoch method with its real-time defaults rarely has four fresh ranges here
     gn = localize_log(log, LocalizeConfig(method="gn"))
     assert gn.usable.mean() < 0.5
+
+
+def test_progress_bar_on_request(tmp_path, capsys):
+    from trustloc.io.log import read_log
+    from trustloc.real.pipeline import LocalizeConfig, localize_log
+
+    log, _ = _log(tmp_path)
+    lg = read_log(log)
+    a = localize_log(lg, progress=True)
+    assert "range" in capsys.readouterr().err
+    b = localize_log(lg, progress=False)
+    assert np.array_equal(a.position_m, b.position_m, equal_nan=True)
+    localize_log(lg, LocalizeConfig(method="gn"), progress=True)
+    assert "epoch" in capsys.readouterr().err
+
+
+def test_tracker_predict_is_the_constant_velocity_model():
+    from trustloc.real.tracker import BiasRangeEKF
+
+    e = BiasRangeEKF(np.zeros(3), 0.0, 2, bias0=np.zeros(2), bias_sigma_m=0.3,
+                     accel_sigma=1.3, bias_walk=0.01)
+    A = np.random.default_rng(0).normal(size=(8, 8))
+    e.P = A @ A.T
+    P0 = e.P.copy()
+    dt = 0.7
+    e.predict(dt)
+    F = np.eye(8)
+    F[:3, 3:6] = dt * np.eye(3)
+    q = 1.3 ** 2
+    Q = np.zeros((8, 8))
+    Q[:3, :3] = q * dt ** 3 / 3 * np.eye(3)
+    Q[:3, 3:6] = Q[3:6, :3] = q * dt ** 2 / 2 * np.eye(3)
+    Q[3:6, 3:6] = q * dt * np.eye(3)
+    Q[6:, 6:] = 0.01 ** 2 * dt * np.eye(2)
+    assert np.allclose(e.P, F @ P0 @ F.T + Q, atol=1e-12)
+
+
+@needs_data
+def test_evaluate_scores_the_authors_results_on_the_same_epochs(tmp_path, capsys):
+    case = HANYANG / "dynamic" / CASES[0]
+    real.localize(case, format="hanyang-uwb").save(tmp_path / "run", plot=False)
+    assert main(["evaluate", str(tmp_path / "run" / "track.csv"), "--truth",
+                 str(case / "trajectory.csv"), "--protocol", "hanyang", "--baseline",
+                 str(case / "LS.csv"), "--out", str(tmp_path / "ev"), "--no-plot"]) == 0
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    s = m["same_epochs"]
+    assert s["track"]["n_epochs"] == s["LS.csv"]["n_epochs"] > 1000
+    assert s["track"]["rmse_3d_m"] < s["LS.csv"]["rmse_3d_m"]
+    assert "same " in capsys.readouterr().out

@@ -28,6 +28,9 @@ def register(sub) -> None:
     p.add_argument("--truth-format", default="auto", help="truth layout (plain protocol)")
     p.add_argument("--truth-time-unit", default=None, choices=["s", "ms", "us", "ns"],
                    help="unit of the truth's time column (plain protocol)")
+    p.add_argument("--baseline", action="append", default=[], metavar="TRACK",
+                   help="another track (e.g. the authors' LS.csv) scored with TRACK on the "
+                        "same epochs (repeatable)")
     p.add_argument("--align", default="none", choices=["none", "position", "se3"],
                    help="alignment before APE/RPE: none (default), position (mean offset) "
                         "or se3 (rotation and translation, Umeyama)")
@@ -53,7 +56,8 @@ def _handler(args) -> int:
                                             if args.truth_time_unit else {})}
     ev = evaluate(track, truth, protocol=args.protocol, align=args.align,
                   time_unit=args.time_unit, trajectory_type=args.trajectory_type,
-                  height_offset_m=args.height_offset, truth_options=topt)
+                  height_offset_m=args.height_offset, truth_options=topt,
+                  baselines=[str(resolve_input(b, args.data)) for b in args.baseline])
     ev.save(args.out, plot=not args.no_plot)
     m = ev.metrics
     if not args.quiet:
@@ -61,7 +65,9 @@ def _handler(args) -> int:
               f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
               f"{m['n_epochs']} rows; APE ({args.align}) {m['ape_rmse_m']:.3f} m, RPE "
               f"{_f(m['rpe_rmse_m'])} m per {m['rpe_delta_s']:g} s -> "
-              f"{Path(args.out) / 'metrics.json'}")
+              f"{Path(args.out) / 'metrics.json'}" + "".join(
+                  f"\n  same {v['n_epochs']} epochs: {k} {v['rmse_3d_m']:.3f} m"
+                  for k, v in m.get("same_epochs", {}).items() if v))
     return 0
 
 

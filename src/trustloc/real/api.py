@@ -142,7 +142,8 @@ def localize(source, format: str = "log", *, truth="auto", protocol: str | None 
              trajectory_type: str | None = None, height_offset_m: float | None = None,
              truth_options: dict | None = None, detector=None, ranging=None,
              anchor_bias=None, target_id: str | None = None, reader_options: dict | None = None,
-             config: dict | None = None, baselines: bool = True, **options) -> LocalizeRun:
+             config: dict | None = None, baselines: bool = True,
+             progress: bool | None = None, **options) -> LocalizeRun:
     """Localise a real log with the commands' defaults (``trustloc localize``).
 
     Parameters
@@ -160,6 +161,7 @@ def localize(source, format: str = "log", *, truth="auto", protocol: str | None 
     anchor_bias : dict, optional  anchor id -> calibrated range bias (m)
     config : dict, optional  LocalizeConfig fields (a TOML's table)
     baselines : bool  also run the authors' LS node and the windowed LM (same epochs)
+    progress : bool, optional  a progress bar (None: on a terminal, for long logs)
     **options : LocalizeConfig fields (``method="gn"``, ``height_m=1.0``...)
 
     Returns
@@ -200,7 +202,7 @@ def localize(source, format: str = "log", *, truth="auto", protocol: str | None 
 
         check_same_clock(log.t_s, tr.t_s, track_option="--time-unit")
     res = localize_log(log, cfg, detector=det, ranging=ranging, target_id=target_id,
-                       anchor_bias=anchor_bias)
+                       anchor_bias=anchor_bias, progress=progress)
     n_used = res.report["with_range"] - res.report["jump_gated"]
     meta = {"input": str(source) if isinstance(source, (str, Path)) else log.source,
             "format": format, "config": cfg.__dict__,
@@ -278,13 +280,51 @@ class Evaluation:
         return out
 
 
+def _same_epochs(track: Track, others: dict, tr, tol_s: float) -> dict:
+    """``track`` and every other track scored on the same epochs: the rows of ``track``
+    with a fix at which every other track has a row with a fix within ``tol_s``; each other
+    track contributes its nearest such row."""
+    t = track.t_s
+    keep = track.fix.copy()
+    near = {}
+    for name, o in others.items():
+        ot = o.t_s[o.fix]
+        if ot.size == 0:
+            keep[:] = False
+            continue
+        order = np.argsort(ot, kind="stable")
+        ot_s = ot[order]
+        j = np.clip(np.searchsorted(ot_s, t), 1, max(ot_s.size - 1, 1))
+        lo = np.clip(j - 1, 0, ot_s.size - 1)
+        hi = np.clip(j, 0, ot_s.size - 1)
+        pick = np.where(np.abs(ot_s[lo] - t) <= np.abs(ot_s[hi] - t), lo, hi)
+        keep &= np.abs(ot_s[pick] - t) <= tol_s
+        near[name] = np.flatnonzero(o.fix)[order][pick]
+    out = {}
+    for name, tk in (("track", track), *others.items()):
+        if name == "track":
+            pos = track.position_m
+        else:
+            pos = tk.position_m[near[name]]
+        try:
+            out[name] = score_track(Track(track.t_raw, track.unit, pos, keep), tr)[0]
+        except InputError:
+            out[name] = None
+    return out
+
+
 def evaluate(track, truth, *, protocol: str = "plain", align: str = "none",
              time_unit: str | None = None, trajectory_type: str | None = None,
              height_offset_m: float | None = None, truth_options: dict | None = None,
-             rpe_delta_s: float = 1.0, rpe_delta_m: float = 1.0) -> Evaluation:
+             rpe_delta_s: float = 1.0, rpe_delta_m: float = 1.0, baselines=None,
+             same_epoch_tol_s: float = 0.05) -> Evaluation:
     """Score a track (a file, a :class:`Track` or a :class:`LocalizeRun`) against a truth
     file (``trustloc evaluate``): the protocol's metrics, then APE/RPE after ``align``
-    (``none``, ``position``, ``se3``; :func:`trustloc.real.evaluate.ape_rpe`)."""
+    (``none``, ``position``, ``se3``; :func:`trustloc.real.evaluate.ape_rpe`).
+
+    ``baselines`` (paths, or name -> path): other tracks (e.g. the authors' ``LS.csv``)
+    scored with the track on the same epochs — the track's rows with a fix at which every
+    baseline has a row within ``same_epoch_tol_s`` — in ``metrics["same_epochs"]``."""
     from ..io.timeunits import check_same_clock
 
     if isinstance(track, LocalizeRun):
@@ -304,4 +344,11 @@ def evaluate(track, truth, *, protocol: str = "plain", align: str = "none",
     m["track_report"] = track.report
     m["track"] = track.source
     m["truth"] = str(truth)
+    if baselines:
+        named = baselines if isinstance(baselines, dict) else \
+            {Path(b).name: b for b in baselines}
+        others = {k: read_track(v) for k, v in named.items()}
+        m["same_epochs"] = _same_epochs(track, others, tr, same_epoch_tol_s)
+        m["same_epoch_rule"] = (f"the track's rows with a fix at which every baseline has a "
+                                f"row with a fix within {same_epoch_tol_s:g} s (its nearest)")
     return Evaluation(m, t, np.sqrt(e3), est, ref, tr, track)

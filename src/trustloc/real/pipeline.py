@@ -284,8 +284,27 @@ def _epochs_sweep(t, aidx, n_anchors):
     return np.asarray(times, float), np.asarray(rows, dtype=np.int64).reshape(-1, n_anchors)
 
 
+#: logs of at least this many messages show a progress bar (``progress=None``, on a terminal)
+PROGRESS_MIN_MESSAGES = 100_000
+
+
+def _progress(it, total: int, progress, desc: str):
+    """``it`` wrapped in a tqdm bar: ``progress`` True, or None on a terminal for long logs."""
+    import sys
+
+    if progress is None:
+        progress = total >= PROGRESS_MIN_MESSAGES and sys.stderr.isatty()
+    if not progress:
+        return it
+    from tqdm.auto import tqdm
+
+    return tqdm(it, total=total, desc=desc, unit="range" if desc == "ranges" else "epoch",
+                leave=False, mininterval=0.5)
+
+
 def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ranging=None,
-                 target_id: str | None = None, anchor_bias=None) -> LocalizeResult:
+                 target_id: str | None = None, anchor_bias=None,
+                 progress: bool | None = None) -> LocalizeResult:
     """Localise one target of a :class:`~trustloc.io.log.MeasurementLog`.
 
     Parameters
@@ -304,6 +323,9 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
         Anchor id -> calibrated range bias (m): the per-range tracker's prior (``bias=
         "online"``) or its fixed value (``bias="fixed"``); other anchors take
         ``range_bias_m``.
+    progress : bool, optional
+        A tqdm progress bar; None: on a terminal for logs of :data:`PROGRESS_MIN_MESSAGES`
+        messages or more.
 
     Returns
     -------
@@ -342,7 +364,7 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     table = ConstantErrorTable(cfg.range_bias_m, cfg.range_sigma_m)
     if cfg.method in ("ekf", "ekf-h"):
         res = _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1,
-                       anchor_ids, anchor_bias)
+                       anchor_ids, anchor_bias, progress)
     else:
         tk, aidx_k = t[rows], aidx[rows]
         if cfg.association == "latest":
@@ -350,7 +372,8 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
         else:
             grid, held = _epochs_sweep(tk, aidx_k, len(anchor_ids))
         held = np.where(held >= 0, rows[np.maximum(held, 0)], -1)   # back to log rows
-        res = _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids)
+        res = _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
+                          progress)
     if any(cfg.lever_arm_m):
         res.position_m = res.position_m - np.asarray(cfg.lever_arm_m, float)
     res.report = {**report, **res.report}
@@ -371,7 +394,8 @@ def _finish_rows(rr):
             "message": np.asarray(rr["message"], np.int64)}
 
 
-def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
+def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
+                progress=False):
     from ..detectors.base import DetectionContext
     from ..localizer import Localizer
     from ..types import Links
@@ -393,7 +417,7 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
         detector = keep
     if cfg.method in LOCALIZER_METHODS:
         loc = Localizer(cfg.method, detector=detector, error_table=table, n_ids=N)
-        for k in range(E):
+        for k in _progress(range(E), E, progress, "epochs"):
             m = has[k]
             if m.sum() == 0:
                 continue
@@ -409,7 +433,7 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids):
     # height-prior epoch solvers with the detector protocol of trustloc.detectors.base
     dstate = detector.init_state(1, N) if detector is not None else None
     prev = np.full(3, np.nan)
-    for k in range(E):
+    for k in _progress(range(E), E, progress, "epochs"):
         m = has[k]
         if m.sum() == 0:
             continue
@@ -467,7 +491,7 @@ def _log_reps(rr, t, slots, reputation, flags, held_row):
 
 
 def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_ids,
-             anchor_bias=None):
+             anchor_bias=None, progress=False):
     """Per-range tracker (:mod:`trustloc.real.tracker`); the track is its state on the epoch
     grid, from its first start on."""
     from ..detectors.base import DetectionContext
@@ -501,7 +525,7 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
     last_w: dict = {}       # anchor -> its last detector weight (KeepFix policy)
     n_forced = 0
     A_all = lg.anchor_pos_m
-    for i in rows:
+    for i in _progress(rows, rows.size, progress, "ranges"):
         ti = t[i]
         if trk.started:
             while g < grid.size and grid[g] < ti:
