@@ -257,3 +257,21 @@ def test_evaluate_scores_the_authors_results_on_the_same_epochs(tmp_path, capsys
     assert s["track"]["n_epochs"] == s["LS.csv"]["n_epochs"] > 1000
     assert s["track"]["rmse_3d_m"] < s["LS.csv"]["rmse_3d_m"]
     assert "same " in capsys.readouterr().out
+
+
+def test_one_time_unit_rule_for_truth_in_cli_words(tmp_path):
+    """A ``timestamp`` column above 1e15 is ns for truth as for tracks; an unknown unit is
+    asked for with the command's option, not the Python name."""
+    from trustloc.errors import TrajectoryFormatError
+    from trustloc.real.evaluate import read_truth
+
+    g = tmp_path / "trajectory.csv"
+    g.write_text("timestamp,x,y,z\n1.7e18,0,0,0\n1.7000000001e18,1,0,0\n")
+    tr = read_truth(g)
+    assert tr.t_s[0] == pytest.approx(1.7e9)
+    h = tmp_path / "t.csv"
+    h.write_text("t,x,y,z\n1,0,0,0\n2,1,1,1\n")
+    with pytest.raises(TrajectoryFormatError) as ei:
+        read_truth(h)
+    assert "give --truth-time-unit s|ms|us|ns" in str(ei.value)
+    assert "time_unit=" not in str(ei.value)

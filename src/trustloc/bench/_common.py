@@ -59,6 +59,8 @@ class BenchConfig:
     soak_reacquire : str or None
         The soak Localizer's lost-track policy (``Localizer(reacquire=)``); None: the
         paper's loop.
+    localize_ranges : int
+        Size of the simulated asynchronous log of the ``localize`` benchmark (ranges).
     """
 
     n_trials: int = 20_000
@@ -80,13 +82,15 @@ class BenchConfig:
     soak_uav: int = 1_000
     soak_windows: int = 20
     soak_reacquire: str | None = None
+    localize_ranges: int = 20_000
 
     @classmethod
     def quick(cls) -> BenchConfig:
         """Small sizes for a smoke test (seconds)."""
         return cls(n_trials=2_000, n_scipy=10, repeats=3, swarm_sizes=(300, 1_000, 3_000),
                    soak_steps=2_000, soak_uav=300, soak_windows=10,
-                   swarm_repeats=2, swarm_fresh_process=False, min_sample_s=0.01)
+                   swarm_repeats=2, swarm_fresh_process=False, min_sample_s=0.01,
+                   localize_ranges=2_000)
 
 
 # ------------------------------------------------------------------------------------------

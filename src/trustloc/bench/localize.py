@@ -31,7 +31,7 @@ def bench_localize(cfg: BenchConfig) -> dict:
     from ..real.asynclog import AsyncSchedule, simulate_async_log
     from ..real.pipeline import LocalizeConfig, localize_log
 
-    n = int(getattr(cfg, "localize_ranges", 20_000))
+    n = int(cfg.localize_ranges)
     sch = AsyncSchedule("bench", 8, 20.0, "round-robin", 0.1, 0.1)
     log, _, info = simulate_async_log(_flight(n / (20.0 * 0.9) + 1.0), sch,
                                       np.random.default_rng(cfg.seed))

@@ -368,12 +368,22 @@ def read_truth(truth_path, *, protocol: str = "plain", trajectory_type: str | No
     from ..errors import TrajectoryFormatError
     from ..mobility.trajectories import load_trajectory
 
+    opts = dict(truth_options or {})
     try:
-        traj = load_trajectory(truth_path, **(truth_options or {}))
+        traj = load_trajectory(truth_path, **opts)
     except TrajectoryFormatError as exc:
-        # the loader's hint names its own option; on these commands it is --truth-...
-        msg = str(exc).replace("(CLI: --time-unit)", "(CLI: --truth-time-unit)")
-        raise TrajectoryFormatError(msg) from None
+        msg = str(exc)
+        m = re.search(r"time unit of column '(.+?)' is not fixed by the layout \(the first "
+                      r"stamp ([-+0-9.eE]+)", msg)
+        unit = guess_time_unit(m.group(1), float(m.group(2))) if m and \
+            "time_unit" not in opts else None
+        if unit is None:
+            # the loader's hint names its Python option; on these commands it is --truth-...
+            msg = re.sub(r"give time_unit=\S+ \(CLI: --(truth-)?time-unit\)",
+                         "give --truth-time-unit s|ms|us|ns", msg)
+            raise TrajectoryFormatError(msg) from None
+        # the one time-unit rule of trustloc.io.timeunits, as for tracks
+        traj = load_trajectory(truth_path, **{**opts, "time_unit": unit})
     return Truth("plain", str(truth_path), float(height_offset_m or 0.0), trajectory=traj)
 
 
