@@ -275,3 +275,23 @@ def test_one_time_unit_rule_for_truth_in_cli_words(tmp_path):
         read_truth(h)
     assert "give --truth-time-unit s|ms|us|ns" in str(ei.value)
     assert "time_unit=" not in str(ei.value)
+
+
+def test_anchor_bias_file_and_lever_arm(tmp_path):
+    """A calibrated per-anchor bias is the fixed value with ``bias=fixed`` (a wrong one moves
+    the track); the lever arm is removed from the track."""
+    from trustloc.io.models import load_anchor_biases
+
+    log, truth = _log(tmp_path)
+    (tmp_path / "bias.toml").write_text('[anchor_bias_m]\na0 = 0.5\na1 = -0.5\n')
+    biases = load_anchor_biases(tmp_path / "bias.toml")
+    assert biases == {"a0": 0.5, "a1": -0.5}
+    a = real.localize(log, bias="fixed", baselines=False)
+    b = real.localize(log, bias="fixed", anchor_bias=biases, baselines=False)
+    assert np.nanmax(np.abs(a.result.position_m - b.result.position_m)) > 0.05
+    c = real.localize(log, lever_arm_m=(0.0, 0.0, 0.3), baselines=False)
+    d = real.localize(log, baselines=False)
+    np.testing.assert_allclose(c.result.position_m, d.result.position_m - [0, 0, 0.3])
+    (tmp_path / "bad.toml").write_text('a0 = "x"\n')
+    with pytest.raises(ConfigError, match="a0"):
+        load_anchor_biases(tmp_path / "bad.toml")

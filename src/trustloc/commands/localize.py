@@ -43,6 +43,9 @@ def register(sub) -> None:
                    help="use range_m (default) or ranges from rssi_dbm (needs --ranging)")
     p.add_argument("--ranging", default=None, metavar="FILE",
                    help="RangingModel TOML (e.g. calibrate's ranging.toml) for --ranges rssi")
+    p.add_argument("--anchor-bias", default=None, metavar="FILE",
+                   help="TOML of per-anchor range biases (m), [anchor_bias_m] \"3\" = 0.19: "
+                        "the tracker's prior (bias online) or fixed values (bias fixed)")
     p.add_argument("--protocol", default=None, choices=["plain", "hanyang"],
                    help="scoring protocol (default: hanyang for hanyang-uwb, else plain)")
     p.add_argument("--trajectory-type", default=None, choices=["A", "B"],
@@ -128,7 +131,7 @@ def build_config(args, fmt: str):
 def _handler(args) -> int:
     from ..data import resolve_input
     from ..io.log import reader_summary
-    from ..io.models import load_ranging
+    from ..io.models import load_anchor_biases, load_ranging
     from ..real.api import localize
 
     args.input = str(resolve_input(args.input, args.data))    # relative: also the data folder
@@ -139,7 +142,8 @@ def _handler(args) -> int:
     run = localize(args.input, args.format, truth=None if args.no_truth else truth,
                    protocol=args.protocol, trajectory_type=args.trajectory_type,
                    height_offset_m=args.height_offset, truth_options=topt,
-                   detector=args.detector, target_id=args.target,
+                   detector=args.detector, target_id=args.target, anchor_bias=(
+                       load_anchor_biases(args.anchor_bias) if args.anchor_bias else None),
                    ranging=load_ranging(args.ranging) if args.ranging else None,
                    reader_options=reader_options(args), config=cfg.__dict__)
     run.save(args.out, plot=not args.no_plot)
