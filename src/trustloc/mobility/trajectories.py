@@ -50,7 +50,7 @@ import numpy as np
 from .._docfill import docfiller
 from .._validate import as_float_array, check_choice, check_positive
 from ..errors import InputError, TrajectoryFormatError, bad_param
-from ..io import TIME_UNITS
+from ..io.timeunits import TIME_UNITS
 
 __all__ = ["Trajectory", "load_trajectory", "find_shared_trajectory", "FORMATS", "TIME_UNITS",
            "GAP_POLICIES"]
