@@ -70,7 +70,7 @@ def _handler(args: argparse.Namespace) -> int:
     args.files = [str(resolve_input(f, args.data)) for f in args.files]
 
     from ..remoteid import report
-    from ..remoteid.decode import decode_captures, require_scapy
+    from ..remoteid.decode import decode_captures
     from ..remoteid.screen import (
         DemoParams,
         ScreenParams,
@@ -81,7 +81,6 @@ def _handler(args: argparse.Namespace) -> int:
         synthetic_demo,
     )
 
-    require_scapy()
     receivers = [parse_receiver(r) for r in args.receiver]
     n_files = len(args.files)
     if len(receivers) not in (0, 1, n_files):

@@ -7,16 +7,20 @@ rates how plausible each sender's claims are.
 
 * :mod:`trustloc.remoteid.decode` — captures (pcap / pcapng) to messages: the transports
   (Wi-Fi Beacon vendor element, Wi-Fi NAN service discovery, Bluetooth 4 legacy and
-  Bluetooth 5 long-range advertisements) framed with scapy, the 25-byte messages and
-  message packs decoded from the published layout.
+  Bluetooth 5 long-range advertisements), the 25-byte messages and message packs decoded
+  from the published layout.
+* :mod:`trustloc.remoteid.raw` — the raw-byte fast path: pcap/pcapng reading and framing
+  without scapy, with a signature pre-check that drops other traffic first (scapy's
+  framing stays as ``engine="scapy"``, the reference).
 * :mod:`trustloc.remoteid.encode` — the inverse for the 25-byte messages (test fixtures and
   synthetic captures).
 * :mod:`trustloc.remoteid.screen` — plausibility screening of the claimed tracks against
   RSSI-implied ranges at receivers of known position, with TAD's reputation (``alg:TDAD``).
 
-The optional dependency scapy (extra ``remoteid``) is imported only when a capture is read.
+The optional dependency scapy (extra ``remoteid``) is imported only by ``engine="scapy"``
+and live capture.
 """
 
 from __future__ import annotations
 
-__all__ = ["decode", "encode", "screen"]
+__all__ = ["decode", "encode", "raw", "screen"]

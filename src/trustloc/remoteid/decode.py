@@ -72,12 +72,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ConfigError, InputError
+from . import raw
 
 __all__ = [
     "MESSAGE_SIZE", "PACK_MAX_MESSAGES", "TRANSPORTS", "MSG_TYPES", "MESSAGE_COLUMNS",
     "H_ACCURACY_M", "V_ACCURACY_M", "SPEED_ACCURACY_MPS", "NAN_SERVICE_ID",
     "MessageError", "CaptureStats", "CaptureDecode",
-    "decode_message", "decode_payload", "decode_capture", "decode_captures",
+    "decode_message", "decode_payload", "decode_capture", "decode_captures", "decode_frame",
+    "frame_containers", "carry_sender", "anchor_utc", "iter_raw_records", "ENGINES",
     "sigma_p_from_accuracy", "require_scapy",
 ]
 
@@ -99,6 +101,12 @@ V_ACCURACY_M = {1: 150.0, 2: 45.0, 3: 25.0, 4: 10.0, 5: 3.0, 6: 1.0}
 SPEED_ACCURACY_MPS = {1: 10.0, 2: 3.0, 3: 1.0, 4: 0.3}
 STATUS_NAMES = {0: "undeclared", 1: "ground", 2: "airborne", 3: "emergency",
                 4: "remote_id_failure"}
+#: EU UA category (System byte 17, high nibble; classification type 1 = EU)
+EU_CATEGORY_NAMES = {0: "undeclared", 1: "open", 2: "specific", 3: "certified"}
+#: EU UA class (System byte 17, low nibble): 0 undeclared, 1-7 classes C0-C6
+EU_CLASS_NAMES = {0: "undeclared", **{k: f"C{k - 1}" for k in range(1, 8)}}
+#: the System time stamp counts seconds from 2019-01-01 00:00:00 UTC
+ODID_EPOCH_UNIX_S = 1546300800
 ID_TYPE_NAMES = {0: "none", 1: "serial_number", 2: "caa_registration", 3: "utm_uuid",
                  4: "specific_session"}
 
@@ -138,6 +146,7 @@ MESSAGE_COLUMNS = (
     "id_type", "ua_type", "text", "operator_lat_deg", "operator_lon_deg", "operator_alt_m",
     "operator_location_type", "classification_type", "area_count", "area_radius_m",
     "area_ceiling_m", "area_floor_m", "auth_type", "auth_page",
+    "ua_category", "ua_class", "system_time_utc_s", "ts_utc_s",
 )
 
 _NAN = float("nan")
@@ -173,12 +182,8 @@ class MessageError(InputError):
         self.reason = reason
 
 
-class _Skip(Exception):
-    """A frame that is counted and skipped (``reason`` in :data:`FRAME_SKIP_REASONS`)."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
+#: a frame that is counted and skipped (``reason`` in :data:`FRAME_SKIP_REASONS`)
+_Skip = raw.Skip
 
 
 # ------------------------------------------------------------------------------------------
@@ -200,7 +205,8 @@ def _text(raw: bytes) -> str:
 def _latlon(lat_raw: int, lon_raw: int) -> tuple[float, float]:
     if lat_raw == 0 and lon_raw == 0:
         return _NAN, _NAN
-    lat, lon = lat_raw * 1e-7, lon_raw * 1e-7
+    # divided, not multiplied by 1e-7: the decimal value (45.5457468, not 45.545746799999996)
+    lat, lon = lat_raw / 1e7, lon_raw / 1e7
     if abs(lat) > 90.0 or abs(lon) > 180.0:
         return _NAN, _NAN
     return lat, lon
@@ -238,8 +244,8 @@ def _decode_location(b: bytes) -> dict:
         "v_accuracy_m": V_ACCURACY_M.get(v_acc, _NAN),
         "baro_accuracy_m": V_ACCURACY_M.get(baro_acc, _NAN),
         "speed_accuracy_mps": SPEED_ACCURACY_MPS.get(speed_acc, _NAN),
-        "ts_hour_s": ts * 0.1 if ts <= 36000 else _NAN,
-        "ts_accuracy_s": ts_acc * 0.1 if ts_acc else _NAN,
+        "ts_hour_s": ts / 10 if ts <= 36000 else _NAN,
+        "ts_accuracy_s": ts_acc / 10 if ts_acc else _NAN,
     }
 
 
@@ -257,11 +263,18 @@ def _decode_system(b: bytes) -> dict:
     lat, lon = _latlon(lat_raw, lon_raw)
     area_count, area_radius = struct.unpack_from("<HB", b, 10)
     ceiling, floor = struct.unpack_from("<HH", b, 13)
-    (op_alt,) = struct.unpack_from("<H", b, 18)
+    cat_class = b[17]
+    op_alt, stamp = struct.unpack_from("<HI", b, 18)
+    eu = classification == 1
     return {"operator_lat_deg": lat, "operator_lon_deg": lon, "operator_alt_m": _alt(op_alt),
             "operator_location_type": op_loc_type, "classification_type": classification,
             "area_count": area_count, "area_radius_m": area_radius * 10.0,
-            "area_ceiling_m": _alt(ceiling), "area_floor_m": _alt(floor)}
+            "area_ceiling_m": _alt(ceiling), "area_floor_m": _alt(floor),
+            "ua_category": EU_CATEGORY_NAMES.get(cat_class >> 4, str(cat_class >> 4))
+            if eu else "",
+            "ua_class": EU_CLASS_NAMES.get(cat_class & 0x0F, str(cat_class & 0x0F))
+            if eu else "",
+            "system_time_utc_s": float(ODID_EPOCH_UNIX_S + stamp) if stamp else _NAN}
 
 
 def _decode_operator_id(b: bytes) -> dict:
@@ -751,7 +764,114 @@ def _empty_row() -> dict:
     return dict.fromkeys(MESSAGE_COLUMNS)
 
 
-def decode_capture(path, *, capture: str | None = None) -> CaptureDecode:
+ENGINES = ("raw", "scapy")
+
+
+def frame_containers(data: bytes, linktype: int, engine: str = "raw"):
+    """(containers, rssi_dbm, channel, phy) of one frame, or raise the skip (``.reason``).
+
+    ``engine="raw"`` parses the bytes directly after a raw-byte pre-check
+    (:mod:`trustloc.remoteid.raw`); ``"scapy"`` frames with scapy (the reference).
+    """
+    if engine == "scapy":
+        return _frame_containers(data, linktype)
+    try:
+        return raw.frame_containers(data, linktype, make_container=_Container,
+                                    nan_attributes=_nan_attributes,
+                                    ad_structures=_ad_structures,
+                                    extended_adv=_extended_adv)
+    except _Skip:
+        raise
+    except Exception:                             # contradictory content: never fatal
+        raise _Skip("malformed") from None
+
+
+def decode_frame(data: bytes, linktype: int, t_s: float, frame: int, stats: CaptureStats,
+                 engine: str = "raw") -> list[dict]:
+    """The message rows of one capture record; ``stats`` counts the frame's outcome.
+
+    Parameters
+    ----------
+    data : bytes
+        The record as captured (link header included).
+    linktype : int
+    t_s : float
+        The record's time stamp (s).
+    frame : int
+        Its 1-based number in the capture.
+    stats : CaptureStats
+        Updated: ``frames_read``, ``linktypes``, ``frames_with_odid``, ``frames_skipped``,
+        ``message_skipped``, ``empty_packs``.
+    engine : {"raw", "scapy"}
+
+    Returns
+    -------
+    list of dict
+        One row per message (keys of :data:`MESSAGE_COLUMNS`; ``uas_id`` and ``ts_utc_s``
+        are filled afterwards from the sender's other messages, see :func:`carry_sender`).
+    """
+    stats.frames_read += 1
+    stats.linktypes[linktype] += 1
+    try:
+        found, rssi, chan, phy = frame_containers(data, linktype, engine)
+    except _Skip as exc:
+        stats.frames_skipped[exc.reason] += 1
+        return []
+    frame_rows = []
+    failed = []
+    for c in found:
+        try:
+            msgs = decode_payload(c.payload, stats.message_skipped)
+        except MessageError as exc:
+            failed.append(exc.reason)
+            continue
+        if not msgs:
+            stats.empty_packs += 1
+        for m in msgs:
+            r = _empty_row()
+            r.update(t_s=t_s, capture=stats.capture, frame=frame, transport=c.transport,
+                     sender_id=c.sender_id, rssi_dbm=rssi, channel=chan, phy=phy,
+                     counter=c.counter)
+            r.update(m)
+            frame_rows.append(r)
+    # a frame whose only Open Drone ID content is a cut or contradictory payload is
+    # skipped under that reason; otherwise each failed payload counts as a message skip
+    framing = [f for f in failed if f in ("truncated", "malformed")]
+    if framing and not frame_rows and len(framing) == len(failed):
+        stats.frames_skipped[framing[0]] += 1
+        return []
+    for f in failed:
+        stats.message_skipped[f] += 1
+    stats.frames_with_odid += 1
+    return frame_rows
+
+
+def open_capture(path):
+    """Open a capture file for :func:`trustloc.remoteid.raw.iter_capture` (one-line errors)."""
+    p = Path(path)
+    try:
+        return open(p, "rb")
+    except FileNotFoundError:
+        raise InputError(f"No such capture file: '{p}'") from None
+    except IsADirectoryError:
+        raise InputError(f"{p}: not a pcap or pcapng capture (a directory)") from None
+
+
+def iter_raw_records(path, stats: CaptureStats, start_frame: int = 0):
+    """Yield ``(frame, t_s, linktype, data)`` of a capture with the raw reader; cut frames
+    and an unreadable tail are recorded in ``stats``."""
+    p = Path(path)
+    with open_capture(p) as fh:
+        try:
+            for n, t, lt, data, cut in raw.iter_capture(fh, str(p), start_frame):
+                if cut:
+                    stats.cut_frames += 1
+                yield n, t, lt, data
+        except raw.CaptureReadError as exc:
+            stats.unreadable_tail = str(exc)
+
+
+def decode_capture(path, *, capture: str | None = None, engine: str = "raw") -> CaptureDecode:
     """Decode every Open Drone ID message of one pcap / pcapng capture.
 
     Parameters
@@ -759,80 +879,105 @@ def decode_capture(path, *, capture: str | None = None) -> CaptureDecode:
     path : str or Path
     capture : str, optional
         Name recorded in the ``capture`` column (default: the file name).
+    engine : {"raw", "scapy"}
+        ``"raw"`` (default): the raw-byte reader and framing of
+        :mod:`trustloc.remoteid.raw`, which drops frames without an Open Drone ID signature
+        before parsing them; ``"scapy"``: scapy's reader and dissectors (the reference).
 
     Returns
     -------
     CaptureDecode
         One row per message occurrence (repeated beacons are not merged), in capture order;
         ``uas_id`` is the sender's Basic ID (a serial number when it sends one, else the
-        first Basic ID it sent in this capture), carried to every message of that sender.
+        first Basic ID it sent in this capture), carried to every message of that sender;
+        ``ts_utc_s`` anchors a Location time stamp's hour with the sender's System time
+        stamp (:func:`carry_sender`).
 
     Raises
     ------
     InputError
         The file does not exist or is not a pcap/pcapng capture.
     ConfigError
-        scapy is not installed.
+        scapy is not installed (``engine="scapy"`` only).
     """
-    require_scapy()
+    if engine not in ENGINES:
+        raise InputError(f"The 'engine' parameter of decode_capture must be one of {ENGINES}. "
+                         f"Got {engine!r} instead.")
     p = Path(path)
     stats = CaptureStats(capture=capture or p.name)
     rows: list[dict] = []
-    for n, t, lt, data in _iter_records(p, stats):
-        stats.frames_read += 1
-        stats.linktypes[lt] += 1
-        try:
-            found, rssi, chan, phy = _frame_containers(data, lt)
-        except _Skip as exc:
-            stats.frames_skipped[exc.reason] += 1
-            continue
-        frame_rows = []
-        failed = []
-        for c in found:
-            try:
-                msgs = decode_payload(c.payload, stats.message_skipped)
-            except MessageError as exc:
-                failed.append(exc.reason)
-                continue
-            if not msgs:
-                stats.empty_packs += 1
-            for m in msgs:
-                r = _empty_row()
-                r.update(t_s=t, capture=stats.capture, frame=n, transport=c.transport,
-                         sender_id=c.sender_id, rssi_dbm=rssi, channel=chan, phy=phy,
-                         counter=c.counter)
-                r.update(m)
-                frame_rows.append(r)
-        # a frame whose only Open Drone ID content is a cut or contradictory payload is
-        # skipped under that reason; otherwise each failed payload counts as a message skip
-        framing = [f for f in failed if f in ("truncated", "malformed")]
-        if framing and not frame_rows and len(framing) == len(failed):
-            stats.frames_skipped[framing[0]] += 1
-            continue
-        for f in failed:
-            stats.message_skipped[f] += 1
-        stats.frames_with_odid += 1
-        rows.extend(frame_rows)
-    _carry_uas_id(rows)
+    if engine == "scapy":
+        require_scapy()
+        records = _iter_records(p, stats)
+    else:
+        records = iter_raw_records(p, stats)
+    for n, t, lt, data in records:
+        rows.extend(decode_frame(data, lt, t, n, stats, engine))
+    carry_sender(rows)
     return CaptureDecode(rows, stats)
 
 
-def _carry_uas_id(rows: list[dict]) -> None:
-    """Fill ``uas_id`` of every row from its sender's Basic ID (serial number preferred)."""
+def anchor_utc(ts_hour_s: float, t_s: float, system_utc_s: float, system_t_s: float) -> float:
+    """Absolute UTC time (s since 1970) of a Location time stamp (tenths of a second after
+    the full hour), the hour anchored by a System time stamp of the same sender.
+
+    The System message was heard at capture time ``system_t_s``; the Location message at
+    ``t_s``, so the Location's UTC time is near ``system_utc_s + (t_s - system_t_s)``. Of
+    the three candidate hours around that reference the nearest is taken.
+    """
+    if not (math.isfinite(ts_hour_s) and math.isfinite(system_utc_s)):
+        return _NAN
+    ref = system_utc_s + (t_s - system_t_s)
+    if not math.isfinite(ref):
+        return _NAN
+    hour = math.floor(ref / 3600.0) * 3600.0
+    best = min((hour + k * 3600.0 + ts_hour_s for k in (-1, 0, 1)), key=lambda v: abs(v - ref))
+    return round(best, 1)
+
+
+def basic_id_rank(row: dict):
+    """``(rank, text)`` of a Basic ID row for the sender's ``uas_id`` (serial number rank 0,
+    other ID types 1; lower wins, then the first heard), or None for other rows."""
+    if row["msg_type"] != "basic_id" or not row["text"]:
+        return None
+    return (0 if row["id_type"] == "serial_number" else 1, row["text"])
+
+
+def carry_sender(rows: list[dict]) -> None:
+    """Fill what a row takes from its sender's other messages, in place.
+
+    * ``uas_id`` from the sender's Basic ID (a serial number preferred, else the first);
+    * ``ts_utc_s`` of a Location row: its time stamp with the hour anchored by the
+      sender's latest System time stamp heard before it, or, before any, by its first
+      (:func:`anchor_utc`).
+    """
     best: dict[str, tuple[int, str]] = {}
+    first_sys: dict[str, tuple[float, float]] = {}
     for r in rows:
-        if r["msg_type"] != "basic_id" or not r["text"]:
-            continue
-        rank = 0 if r["id_type"] == "serial_number" else 1
-        cur = best.get(r["sender_id"])
-        if cur is None or rank < cur[0]:
-            best[r["sender_id"]] = (rank, r["text"])
+        br = basic_id_rank(r)
+        if br is not None:
+            cur = best.get(r["sender_id"])
+            if cur is None or br[0] < cur[0]:
+                best[r["sender_id"]] = br
+        if r["msg_type"] == "system" and _finite_num(r.get("system_time_utc_s")):
+            first_sys.setdefault(r["sender_id"], (r["system_time_utc_s"], r["t_s"]))
+    last_sys: dict[str, tuple[float, float]] = {}
     for r in rows:
-        hit = best.get(r["sender_id"])
+        s = r["sender_id"]
+        hit = best.get(s)
         r["uas_id"] = hit[1] if hit else ""
+        if r["msg_type"] == "system" and _finite_num(r.get("system_time_utc_s")):
+            last_sys[s] = (r["system_time_utc_s"], r["t_s"])
+        elif r["msg_type"] == "location":
+            ref = last_sys.get(s) or first_sys.get(s)
+            r["ts_utc_s"] = anchor_utc(r["ts_hour_s"], r["t_s"], *ref) if ref else _NAN
 
 
-def decode_captures(paths) -> list[CaptureDecode]:
+def _finite_num(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def decode_captures(paths, engine: str = "raw") -> list[CaptureDecode]:
     """:func:`decode_capture` for each path (names made unique if two files share one)."""
     out = []
     seen: Counter = Counter()
@@ -840,5 +985,5 @@ def decode_captures(paths) -> list[CaptureDecode]:
         name = Path(p).name
         seen[name] += 1
         out.append(decode_capture(p, capture=name if seen[name] == 1
-                                  else f"{name}#{seen[name]}"))
+                                  else f"{name}#{seen[name]}", engine=engine))
     return out
