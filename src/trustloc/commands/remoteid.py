@@ -3,8 +3,10 @@
 Writes ``DIR/messages.csv`` (one row per message occurrence), ``DIR/summary.json`` (frames,
 skips and their reasons, messages per type / sender / transport / capture, RSSI ranges) and
 ``DIR/measurements.csv`` (the Location messages as a measurement log, trustloc.io format).
-With ``--receiver`` it screens every sender's claims against its RSSI-implied ranges with
-TAD's reputation (``DIR/screening.csv``); ``--synthetic-demo`` adds the labelled synthetic
+``DIR/verdicts.csv`` holds every flag of the screening (:mod:`trustloc.remoteid.stream`,
+the same code as ``trustloc monitor``'s), each with its reason. With ``--receiver`` the
+screening also rates every sender's claims against its RSSI-implied ranges with TAD's
+reputation (``DIR/screening.csv``); ``--synthetic-demo`` adds the labelled synthetic
 screening demonstration built on the decoded claims (``DIR/demo/``).
 """
 
@@ -74,12 +76,11 @@ def _handler(args: argparse.Namespace) -> int:
     from ..remoteid.screen import (
         DemoParams,
         ScreenParams,
-        demo_ranging,
         load_ranging,
         location_log,
-        screen_log,
         synthetic_demo,
     )
+    from ..remoteid.stream import EVALUATION_COLUMNS, FLAG_COLUMNS, StreamParams, screen_messages
 
     receivers = [parse_receiver(r) for r in args.receiver]
     n_files = len(args.files)
@@ -117,23 +118,21 @@ def _handler(args: argparse.Namespace) -> int:
                                    t: rx_geo.get(t) for t in log.targets()},
                                "range_m": "RSSI through --ranging" if ranging else "absent"}
 
+    # the monitor's screening, message by message (trustloc.remoteid.stream)
+    sc, flags, evals = screen_messages([d.rows for d in decoded], rx_geo, ranging,
+                                       params=StreamParams(epoch_s=args.epoch),
+                                       target_of=target_of if rx_geo else None)
+    report.write_rows_csv(flags, out / "verdicts.csv", columns=FLAG_COLUMNS)
+    verdicts = sc.summary()
+    summary["verdicts"] = {"file": "verdicts.csv", "counts": verdicts["counts"],
+                           "senders": {k: {"status": v["status"], "flags": v["flags"]}
+                                       for k, v in verdicts["senders"].items()}}
     if receivers:
-        model = ranging or demo_ranging()
-        if log is None:
-            summary["screening"] = {"skipped": "no usable Location message"}
-        else:
-            from ..io.log import enu_from_geodetic
-
-            used = [t for t in log.targets()]
-            enu = {t: enu_from_geodetic([rx_geo[t][0]], [rx_geo[t][1]], [rx_geo[t][2]],
-                                        (log.origin["lat_deg"], log.origin["lon_deg"],
-                                         log.origin["alt_m"]))[0] for t in used}
-            res = screen_log(log, enu, model, params=ScreenParams(epoch_s=args.epoch))
-            report.write_rows_csv(res.rows, out / "screening.csv")
-            summary["screening"] = {**res.summary(), "file": "screening.csv",
-                                    "ranging_source": args.ranging or
-                                    "default (tab:pathpara, log10; uncalibrated)",
-                                    "receivers_geodetic": {t: rx_geo[t] for t in used}}
+        report.write_rows_csv(evals, out / "screening.csv", columns=EVALUATION_COLUMNS)
+        summary["screening"] = {**verdicts, "file": "screening.csv",
+                                "ranging_source": args.ranging or
+                                "default (tab:pathpara, log10; uncalibrated)",
+                                "receivers_geodetic": rx_geo}
 
     if args.synthetic_demo:
         demo = synthetic_demo(rows, ranging=ranging, params=DemoParams(n_runs=args.demo_runs),

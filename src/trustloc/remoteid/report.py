@@ -37,13 +37,14 @@ def write_messages_csv(rows, path) -> Path:
     return p
 
 
-def write_rows_csv(rows, path) -> Path:
-    """A list of same-keyed dicts as CSV (header from the first row; empty: no file body)."""
+def write_rows_csv(rows, path, columns=None) -> Path:
+    """A list of same-keyed dicts as CSV (header ``columns``, else from the first row;
+    no rows and no columns: an empty file)."""
     p = Path(path)
     with open(p, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
-        if rows:
-            cols = list(rows[0])
+        if rows or columns:
+            cols = list(columns or rows[0])
             w.writerow(cols)
             for r in rows:
                 w.writerow([_cell(r[c]) for c in cols])

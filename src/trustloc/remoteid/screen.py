@@ -53,7 +53,8 @@ from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..models.ranging import RangingModel
 
-__all__ = ["ScreenParams", "Screening", "screen_log", "demo_ranging", "synthetic_demo",
+__all__ = ["ScreenParams", "Screening", "screen_log", "time_outliers", "demo_ranging",
+           "synthetic_demo",
            "DemoParams", "location_log", "load_ranging"]
 
 def demo_ranging() -> RangingModel:
@@ -79,6 +80,35 @@ class ScreenParams(Config):
     epoch_s: float = param(1.0, gt=0.0, unit="s", doc="epoch length for TAD evaluations")
     missing_sigma_p_m: float = param(0.0, ge=0.0, unit="m",
                                      doc="σ_p of a claim without a stated accuracy")
+    time_outlier_s: float = param(3600.0, gt=0.0, unit="s",
+                                  doc="a time stamp this far from the capture's main span "
+                                      "is an outlier, set aside")
+    max_table_bytes: float = param(2.0 * 2**30, gt=0.0, unit="B",
+                                   doc="largest epoch × receiver × sender table allowed")
+
+
+def time_outliers(t, gap_s: float) -> np.ndarray:
+    """Mask of time stamps outside the capture's main span.
+
+    Sorted time stamps are cut into runs wherever two neighbours are more than ``gap_s``
+    apart; the run holding the most stamps (the earliest on a tie) is the span, every other
+    stamp an outlier (a record stamped in 2106 in a capture of 2023). No table is sized by
+    the outliers.
+    """
+    t = np.asarray(t, dtype=float)
+    out = ~np.isfinite(t)
+    idx = np.flatnonzero(~out)
+    if idx.size == 0:
+        return out
+    order = idx[np.argsort(t[idx], kind="stable")]
+    ts = t[order]
+    cuts = np.flatnonzero(np.diff(ts) > gap_s) + 1
+    starts = np.concatenate([[0], cuts])
+    ends = np.concatenate([cuts, [ts.size]])
+    best = int(np.argmax(ends - starts))
+    keep = np.zeros(t.shape, dtype=bool)
+    keep[order[starts[best]:ends[best]]] = True
+    return ~keep
 
 
 @dataclass
@@ -235,15 +265,28 @@ def screen_log(log, receivers: dict, ranging: RangingModel | None = None, *,
     sig = np.where(np.isfinite(sig), sig, params.missing_sigma_p_m)
 
     t = np.asarray(log.t_s, dtype=float)
-    t0 = float(t.min())
-    k_of = np.floor((t - t0) / params.epoch_s).astype(np.int64)
-    K = int(k_of.max()) + 1
+    outlier = time_outliers(t, params.time_outlier_s)
+    t_in = t[~outlier]
+    t0 = float(t_in.min())
+    span = float(t_in.max()) - t0
     B, N = len(rx_ids), len(senders)
+    # bound the tables before allocating them: (K, B, N) float64 + 2 bool + int64
+    K_f = math.floor(span / params.epoch_s) + 1.0
+    need = K_f * B * N * 18.0
+    if need > params.max_table_bytes:
+        raise ConfigError(f"The 'epoch_s' parameter of screen_log must give at most "
+                          f"{params.max_table_bytes / 2**30:.1f} GiB of epoch tables. Got "
+                          f"{params.epoch_s!r} s over a span of {span:.0f} s, {B} receiver(s) "
+                          f"and {N} sender(s): {need / 2**30:.1f} GiB instead.")
+    k_of = np.where(outlier, -1, np.floor((np.where(outlier, t0, t) - t0)
+                                          / params.epoch_s)).astype(np.int64)
+    K = int(k_of.max()) + 1
     # the last row per (epoch, receiver, sender): rows are time sorted, later ones overwrite
     last = np.full((K, B, N), -1, dtype=np.int64)
     bi = np.array([r_index[x] for x in log.target_id.tolist()])
     ni = np.array([s_index[x] for x in log.anchor_id.tolist()])
     order = np.argsort(t, kind="stable")
+    order = order[~outlier[order]]
     last[k_of[order], bi[order], ni[order]] = order
 
     det = TADDetector(tad)
@@ -294,7 +337,7 @@ def screen_log(log, receivers: dict, ranging: RangingModel | None = None, *,
                                                  "sigma_floor_m", "cdf_reading",
                                                  "update_reading", "branch_reading",
                                                  "order")},
-            "epoch_s": params.epoch_s}
+            "epoch_s": params.epoch_s, "time_outliers": int(outlier.sum())}
     return Screening(rx_ids, senders, epoch_t, reputation, evaluated, flagged, rows,
                      rx_pos, used)
 
