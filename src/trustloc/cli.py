@@ -28,7 +28,7 @@ class _Parser(argparse.ArgumentParser):
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
 COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate",
-                                     "calibrate", "simulate", "plugins")
+                                     "calibrate", "simulate", "plugins", "monitor")
 
 
 #: library parameters the run options set, and the option a CLI user typed for each: the

@@ -760,8 +760,11 @@ def _frame_containers(data: bytes, linktype: int):
     raise _Skip("unsupported_linktype")
 
 
+_EMPTY_ROW = dict.fromkeys(MESSAGE_COLUMNS)
+
+
 def _empty_row() -> dict:
-    return dict.fromkeys(MESSAGE_COLUMNS)
+    return _EMPTY_ROW.copy()
 
 
 ENGINES = ("raw", "scapy")

@@ -14,7 +14,8 @@ check              what is flagged
 ``acceleration``   the track's implied velocity changing faster than ``max_accel_mps2``
 ``velocity``       the claimed speed or direction disagreeing with the track's own motion
 ``rssi_range``     TAD (``alg:TDAD``): the RSSI-implied range against the claimed distance
-                   to each receiver, reputation per sender below ``reputation_threshold``
+                   to each receiver; the sender's reputation, averaged over its last
+                   ``reputation_window`` evaluations, below ``reputation_threshold``
 ``operator``       the operator position far from the claims, or moving implausibly fast
 ``takeoff``        the take-off altitude implied by altitude minus height over take-off
                    changing between messages
@@ -41,6 +42,7 @@ import numpy as np
 from ..config import Config, param
 from ..errors import bad_param
 from ..models.ranging import RangingModel
+from .decode import basic_id_rank, sigma_p_from_accuracy
 
 __all__ = ["StreamParams", "StreamScreener", "screen_messages", "CHECKS", "EVALUATION_COLUMNS",
            "FLAG_COLUMNS"]
@@ -86,7 +88,8 @@ class _Frame:
 
 
 def _fin(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    """A finite number (message fields are floats, ints or None)."""
+    return x is not None and x - x == 0
 
 
 @dataclass(frozen=True)
@@ -99,7 +102,10 @@ class StreamParams(Config):
     unknown_h_accuracy_m: float = param(18520.0, gt=0.0, unit="m",
                                         doc="95 % bound of an 'unknown' accuracy class (TAD)")
     reputation_threshold: float = param(0.5, ge=0.0, le=1.0,
-                                        doc="a sender below this reputation is flagged")
+                                        doc="a sender whose mean reputation over the window "
+                                            "is below this is flagged")
+    reputation_window: int = param(10, ge=1, integer=True,
+                                   doc="evaluations averaged for the RSSI flag")
     max_speed_mps: float = param(100.0, gt=0.0, unit="m/s", doc="fastest plausible UAS")
     max_accel_mps2: float = param(50.0, gt=0.0, unit="m/s^2",
                                   doc="largest plausible acceleration")
@@ -127,7 +133,7 @@ class StreamParams(Config):
 
 class _Sender:
     __slots__ = ("fix", "vel", "last_loc", "takeoff_alt", "operator", "loc_ts",
-                 "flags", "messages", "uas_id", "id_rank", "serials")
+                 "flags", "messages", "uas_id", "id_rank", "serials", "reps")
 
     def __init__(self):
         self.fix = None          # (t, e, n, u, slack) of the kinematic reference fix
@@ -141,6 +147,7 @@ class _Sender:
         self.uas_id = ""
         self.id_rank = None
         self.serials: dict = {}  # id_type -> set of ids
+        self.reps: list = []     # sender reputation after its latest evaluations
 
 
 class StreamScreener:
@@ -190,6 +197,7 @@ class StreamScreener:
         self.target_of = target_of or (lambda r: next(iter(self.receivers)))
         self.state: dict[str, _Sender] = {}
         self.links: dict = {}        # (rx, sender) -> [reputation, seen, flagged, evals, pens]
+        self.sender_links: dict = {}  # sender -> its link keys
         self.pending: dict = {}      # (rx, sender) -> claim of the open epoch
         self.t0 = None
         self.k = None
@@ -357,8 +365,6 @@ class StreamScreener:
 
     # ------------------------------------------------------------ Basic ID, System
     def _basic_id(self, row, s: _Sender, flags) -> None:
-        from .decode import basic_id_rank
-
         br = basic_id_rank(row)
         if br is None:
             return
@@ -407,8 +413,6 @@ class StreamScreener:
 
     # ----------------------------------------------------------------------- TAD
     def _tad_claim(self, row, enu, evals, flags) -> None:
-        from .decode import sigma_p_from_accuracy
-
         p = self.params
         t = row["t_s"]
         if self.t0 is None:
@@ -463,7 +467,10 @@ class StreamScreener:
         rows = []
         touched = set()
         for i, k in enumerate(keys):
-            st = self.links.setdefault(k, [0.0, 0, False, 0, 0])
+            st = self.links.get(k)
+            if st is None:
+                st = self.links[k] = [0.0, 0, False, 0, 0]
+                self.sender_links.setdefault(k[1], []).append(k)
             st[0] = float(state["reputation"][i, 0])
             st[1] = int(state["seen"][i, 0])
             st[2] = bool(state["flagged"][i, 0])
@@ -480,23 +487,31 @@ class StreamScreener:
             touched.add(k[1])
         self.counts["evaluations"] += L
         by_sender = {r["sender_id"]: r for r in rows}
+        p = self.params
         for snd in sorted(touched):
             rep = self.reputation(snd)
-            if rep is not None and rep < self.params.reputation_threshold:
+            s = self.state[snd]
+            s.reps.append(rep)
+            del s.reps[:-p.reputation_window]
+            mean = sum(s.reps) / len(s.reps)
+            if len(s.reps) >= min(3, p.reputation_window) and mean < p.reputation_threshold:
                 r = by_sender[snd]
                 c = next(cl for k, cl in zip(keys, claims) if k[1] == snd)
-                self._flag(flags, c[4], self.state[snd], "rssi_range", rep,
-                           f"reputation {rep:.2f} < {self.params.reputation_threshold:g}: "
-                           f"claims {r['claimed_dist_m']:.0f} m from {r['receiver_id']}, "
-                           f"RSSI {r['rssi_dbm']:g} dBm implies {r['range_m']:.0f} m")
+                self._flag(flags, c[4], s, "rssi_range", mean,
+                           f"reputation {mean:.2f} < {p.reputation_threshold:g} over the last "
+                           f"{len(s.reps)} evaluations: claims {r['claimed_dist_m']:.0f} m "
+                           f"from {r['receiver_id']}, RSSI {r['rssi_dbm']:g} dBm implies "
+                           f"{r['range_m']:.0f} m")
         return rows
 
     # ----------------------------------------------------------------------- state
     def reputation(self, sender_id: str):
         """Mean TAD reputation over the receivers that have heard ``sender_id`` (None: never
         evaluated)."""
-        reps = [v[0] for (rx, s), v in self.links.items() if s == sender_id]
-        return sum(reps) / len(reps) if reps else None
+        keys = self.sender_links.get(sender_id)
+        if not keys:
+            return None
+        return sum(self.links[k][0] for k in keys) / len(keys)
 
     def senders(self) -> dict:
         """Per sender: ``uas_id``, ``messages``, ``reputation``, ``flags`` (check ->

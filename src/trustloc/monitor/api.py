@@ -1,0 +1,222 @@
+"""The monitor's HTTP and WebSocket API (FastAPI), and its page.
+
+Endpoints (documented at ``/docs`` and ``/openapi.json``):
+
+=====================================  ====================================================
+``GET /api/health``                    status, source, replay state, messages, uptime
+``GET /api/stats``                     messages per ``msg_type`` (messages.csv names),
+                                       frames (read, with Remote ID, not Remote ID,
+                                       malformed, …), senders
+``GET /api/drones``                    per sender: ids, latest position and time,
+                                       reputation, flags with reasons, message count
+``GET /api/drones/{sender_id}/track``  the sender's claimed positions (``since``, ``limit``)
+``GET /api/messages``                  stored messages (``sender_id``, ``msg_type``,
+                                       ``since``, ``limit`` ≤ :data:`MAX_LIMIT`)
+``GET /api/config``                    the receiver (map frame) and the optional tile URL
+``WS /ws``                             pushes new positions and verdicts
+``GET /``                              the page; ``/static/…`` its scripts and styles
+=====================================  ====================================================
+
+Inputs are validated (422 with the parameter named), an unknown path or sender is 404, and
+there is no catch-all route. Static files come only from the package's ``static`` folder
+(Starlette's ``StaticFiles``, which refuses paths that leave it). Nothing received is ever
+executed: WebSocket input is read and discarded.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+import json
+import math
+import time
+from pathlib import Path
+
+from fastapi import FastAPI, HTTPException, Query, WebSocket, WebSocketDisconnect
+from fastapi import Path as PathParam
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from .. import _version
+from ..remoteid.decode import FRAME_SKIP_REASONS, MSG_TYPES
+from .store import MSG_COLUMNS, Store
+
+__all__ = ["create_app", "MAX_LIMIT", "MAX_TRACK", "STATIC_DIR"]
+
+MAX_LIMIT = 1000
+MAX_TRACK = 20000
+STATIC_DIR = Path(__file__).with_name("static")
+
+MsgType = enum.Enum("MsgType", {v: v for v in MSG_TYPES.values()}, type=str)
+
+
+def _num(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+class MonitorState:
+    """What the API reports about the running monitor (set by the runner)."""
+
+    def __init__(self, source_key: str, kind: str, receiver=None, hub=None, ingestor=None,
+                 tiles_url: str | None = None):
+        self.source_key = source_key
+        self.kind = kind
+        self.receiver = receiver
+        self.hub = hub
+        self.ingestor = ingestor
+        self.tiles_url = tiles_url
+        self.t0 = time.monotonic()
+
+    def replay(self):
+        """``"running"`` / ``"done"`` for a source that ends (a replay), else None."""
+        ing = self.ingestor
+        if ing is None or not ing.src.finite:
+            return None
+        return "running" if ing.state in ("starting", "running") else "done"
+
+
+def create_app(db_path, state: MonitorState) -> FastAPI:
+    """The FastAPI application serving the store at ``db_path`` for ``state``'s source."""
+    store = Store(db_path, readonly=True)
+    src = state.source_key
+    app = FastAPI(title="trustloc monitor", version=_version.__version__,
+                  description="A live Remote ID receiver that screens what drones claim: "
+                              "store, API and map page. See docs/monitor.md.")
+
+    def q(sql: str, args=()) -> list:
+        return [dict(r) for r in store.db.execute(sql, args)]
+
+    def sender_exists(sid: str) -> bool:
+        return bool(q("SELECT 1 FROM senders WHERE source = ? AND sender_id = ?", (src, sid)))
+
+    @app.get("/api/health", summary="Health and progress of the monitor")
+    def health() -> dict:
+        counts = store.counts(src)
+        ing = state.ingestor
+        return {"status": "failed" if ing is not None and ing.error else "ok",
+                "source": src, "replay": state.replay(),
+                "messages": sum(v for k, v in counts.items() if k.startswith("msg_type:")),
+                "uptime_s": round(time.monotonic() - state.t0, 3)}
+
+    @app.get("/api/stats", summary="Counts by message type, frames and senders")
+    def stats() -> dict:
+        c = store.counts(src)
+        msgs = {t: c.get(f"msg_type:{t}", 0) for t in MSG_TYPES.values()}
+        skipped = {r: c.get(f"frames_skipped:{r}", 0) for r in FRAME_SKIP_REASONS}
+        n_send = q("SELECT count(*) AS n, sum(status = 'flagged') AS f FROM senders "
+                   "WHERE source = ?", (src,))[0]
+        return {"messages": msgs, "messages_total": sum(msgs.values()),
+                "frames": {"read": c.get("frames_read", 0),
+                           "with_odid": c.get("frames_with_odid", 0),
+                           "non_odid": skipped["no_odid"], "malformed": skipped["malformed"],
+                           "skipped": skipped, "cut": c.get("cut_frames", 0)},
+                "message_skipped": {k.split(":", 1)[1]: v for k, v in c.items()
+                                    if k.startswith("message_skipped:")},
+                "senders": int(n_send["n"] or 0), "flagged_senders": int(n_send["f"] or 0)}
+
+    @app.get("/api/drones", summary="Every sender: latest claim, reputation and flags")
+    def drones() -> list:
+        out = []
+        for r in q("SELECT * FROM senders WHERE source = ? ORDER BY sender_id", (src,)):
+            out.append({"sender_id": r["sender_id"], "uas_id": r["uas_id"],
+                        "lat_deg": r["lat_deg"], "lon_deg": r["lon_deg"],
+                        "alt_m": r["alt_m"], "t_s": r["t_s"], "reputation": r["reputation"],
+                        "status": r["status"], "flags": json.loads(r["flags"] or "{}"),
+                        "messages": r["messages"]})
+        return out
+
+    @app.get("/api/drones/{sender_id}/track", summary="A sender's claimed track")
+    def track(sender_id: str = PathParam(..., max_length=64),
+              since: float | None = Query(None, allow_inf_nan=False,
+                                          description="only points after this time (s)"),
+              limit: int = Query(2000, ge=1, le=MAX_TRACK)) -> dict:
+        if not sender_exists(sender_id):
+            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
+        rows = q("SELECT t_s, lat_deg, lon_deg, alt_m, speed_mps, direction_deg FROM messages "
+                 "WHERE source = ? AND sender_id = ? AND msg_type = 'location' AND lat_deg IS "
+                 "NOT NULL AND t_s > ? ORDER BY t_s, frame, msg_index LIMIT ?",
+                 (src, sender_id, -math.inf if since is None else since, limit))
+        return {"sender_id": sender_id, "points": rows}
+
+    @app.get("/api/messages", summary="Stored messages (messages.csv columns)")
+    def messages(sender_id: str | None = Query(None, max_length=64),
+                 msg_type: MsgType | None = Query(None),  # noqa: B008
+                 since: float | None = Query(None, allow_inf_nan=False),
+                 limit: int = Query(100, ge=1, le=MAX_LIMIT,
+                                    description=f"at most {MAX_LIMIT}")) -> dict:
+        if sender_id is not None and not sender_exists(sender_id):
+            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
+        where, args = ["source = ?"], [src]
+        if sender_id is not None:
+            where.append("sender_id = ?")
+            args.append(sender_id)
+        if msg_type is not None:
+            where.append("msg_type = ?")
+            args.append(msg_type.value)
+        if since is not None:
+            where.append("t_s > ?")
+            args.append(since)
+        cols = ", ".join(f'"{c}"' for c in MSG_COLUMNS)
+        rows = q(f"SELECT {cols} FROM messages WHERE {' AND '.join(where)} "
+                 f"ORDER BY frame, msg_index LIMIT ?", (*args, limit))
+        return {"limit": limit, "count": len(rows), "messages": rows}
+
+    @app.get("/api/flags", summary="Flags raised by the screening, with their reasons")
+    def flags(sender_id: str | None = Query(None, max_length=64),
+              since: float | None = Query(None, allow_inf_nan=False),
+              limit: int = Query(100, ge=1, le=MAX_LIMIT)) -> dict:
+        if sender_id is not None and not sender_exists(sender_id):
+            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
+        where, args = ["source = ?"], [src]
+        if sender_id is not None:
+            where.append("sender_id = ?")
+            args.append(sender_id)
+        if since is not None:
+            where.append("t_s > ?")
+            args.append(since)
+        rows = q(f'SELECT seq, t_s, frame, sender_id, "check", value, reason FROM flags '
+                 f"WHERE {' AND '.join(where)} ORDER BY seq DESC LIMIT ?", (*args, limit))
+        return {"limit": limit, "count": len(rows), "flags": rows}
+
+    @app.get("/api/config", summary="The receiver (map frame origin) and optional tiles")
+    def config() -> dict:
+        rx = state.receiver
+        return {"receiver": None if rx is None else
+                {"lat_deg": rx[0], "lon_deg": rx[1], "alt_m": rx[2]},
+                "tiles_url": state.tiles_url, "source": src}
+
+    @app.websocket("/ws")
+    async def ws(websocket: WebSocket) -> None:
+        await websocket.accept()
+        hub = state.hub
+        seq = hub.seq if hub is not None else 0
+        await websocket.send_json({"type": "hello", "source": src, "seq": seq})
+        try:
+            while True:
+                try:                              # read and discard: nothing is executed
+                    await asyncio.wait_for(websocket.receive_text(), timeout=0.5)
+                except TimeoutError:
+                    pass
+                if hub is None:
+                    continue
+                seq, events = hub.since(seq)
+                if events:
+                    await websocket.send_json({"type": "events", "seq": seq,
+                                               "events": _jsonable(events)})
+        except (WebSocketDisconnect, RuntimeError):
+            return
+
+    @app.get("/", include_in_schema=False)
+    def index():
+        return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
+
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    return app
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return _num(v)
