@@ -175,6 +175,8 @@ class SniffSource(Source):
         self.capture_name = name
 
     def frames(self, after: int, stop: threading.Event):
+        import scapy.layers.bluetooth4LE  # noqa: F401  (registers the BLE link types)
+        import scapy.layers.dot11  # noqa: F401  (registers radiotap and 802.11)
         from scapy.config import conf
         from scapy.sendrecv import sniff
 
@@ -184,7 +186,8 @@ class SniffSource(Source):
 
         def feed(pkt):
             lt = conf.l2types.layer2num.get(type(pkt))
-            q.put((float(pkt.time), lt if lt is not None else -1, bytes(pkt),
+            data = getattr(pkt, "original", None) or bytes(pkt)   # the bytes as received
+            q.put((float(pkt.time), lt if lt is not None else -1, bytes(data),
                    int(getattr(pkt, "wirelen", None) or 0)))
 
         def worker():
