@@ -104,6 +104,7 @@ def test_replay_equals_batch_remoteid(tmp_path, name):
         {k: (x["status"], x["flags"]) for k, x in v.items()}
 
 
+@pytest.mark.slow
 def test_sniff_path_equals_replay(tmp_path):
     """--iface's code path (scapy's sniff), driven offline from a capture."""
     pytest.importorskip("scapy")

@@ -15,7 +15,7 @@
   }
   function trust(d) {
     const f = d.flags || {};
-    if (f.rssi_range || (d.reputation !== null && d.reputation < 0.5)) return "bad";
+    if (f.rssi_range) return "bad";            // the windowed TAD reputation flagged it
     return Object.keys(f).length ? "warn" : "ok";
   }
   const COLOURS = { ok: "#1f8f4e", warn: "#e09a00", bad: "#d42a2a" };
