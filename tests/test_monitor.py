@@ -305,19 +305,26 @@ def test_openapi_documents_the_endpoints(demo_app):
             "/api/messages"} <= set(paths)
 
 
-def test_websocket_pushes_positions_and_verdicts(demo_app):
-    mon, c = demo_app
+def test_websocket_pushes_positions_and_verdicts(tmp_path):
+    db = tmp_path / "ws.sqlite"
+    p = tmp_path / "w.pcap"
+    write_capture(p, 400)
+    src = sources.ReplaySource(p, speed=0)
+    mon = Monitor(db, src)
+    c = TestClient(mon.app())
+    mon.ingestor.resume()
     with c.websocket_connect("/ws") as ws:
-        hello = ws.receive_json()
-        assert hello["type"] == "hello"
+        assert ws.receive_json()["type"] == "hello"
         ws.send_text("__import__('os').system('false')")           # read, never run
-        mon.hub.publish([{"type": "drone", "sender_id": "x", "lat_deg": 1.0},
-                         {"type": "flag", "sender_id": "x", "check": "jump",
-                          "reason": "r", "value": float("nan")}])
+        ws.send_text("ping")
+        assert ws.receive_json()["type"] == "pong"
+        mon.ingestor._loop(0)                                      # a batch arrives
         msg = ws.receive_json()
-        assert msg["type"] == "events" and [e["type"] for e in msg["events"]] == \
-            ["drone", "flag"]
-        assert msg["events"][1]["value"] is None
+        assert msg["type"] == "events"
+        kinds = Counter(e["type"] for e in msg["events"])
+        assert kinds["drone"] == 7
+        ev = next(e for e in msg["events"] if e["type"] == "drone")
+        assert {"sender_id", "lat_deg", "lon_deg", "reputation", "flags"} <= set(ev)
 
 
 def test_monitor_binds_loopback_by_default():

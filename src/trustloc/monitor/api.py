@@ -17,10 +17,12 @@ Endpoints (documented at ``/docs`` and ``/openapi.json``):
 ``GET /``                              the page; ``/static/…`` its scripts and styles
 =====================================  ====================================================
 
-Inputs are validated (422 with the parameter named), an unknown path or sender is 404, and
-there is no catch-all route. Static files come only from the package's ``static`` folder
-(Starlette's ``StaticFiles``, which refuses paths that leave it). Nothing received is ever
-executed: WebSocket input is read and discarded.
+The handlers are coroutines that query SQLite directly on the event loop (each query takes
+a few milliseconds; no thread hand-offs). Inputs are validated (422 with the parameter
+named), an unknown path or sender is 404, and there is no catch-all route. Static files
+come only from the package's ``static`` folder (Starlette's ``StaticFiles``, which refuses
+paths that leave it). Nothing received is ever executed: WebSocket input is read and
+discarded (the text ``ping`` gets ``{"type": "pong"}`` back, a liveness probe).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from pathlib import Path
 
 from fastapi import FastAPI, HTTPException, Query, WebSocket, WebSocketDisconnect
 from fastapi import Path as PathParam
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from .. import _version
@@ -55,24 +57,26 @@ def _num(v):
 
 
 class MonitorState:
-    """What the API reports about the running monitor (set by the runner)."""
+    """What the API reports about the running monitor (``monitor``: has ``status()`` ->
+    ``(state, error)`` and ``source.finite``)."""
 
-    def __init__(self, source_key: str, kind: str, receiver=None, hub=None, ingestor=None,
+    def __init__(self, source_key: str, kind: str, receiver=None, monitor=None,
                  tiles_url: str | None = None):
         self.source_key = source_key
         self.kind = kind
         self.receiver = receiver
-        self.hub = hub
-        self.ingestor = ingestor
+        self.monitor = monitor
         self.tiles_url = tiles_url
         self.t0 = time.monotonic()
 
+    def status(self) -> tuple[str, str | None]:
+        return self.monitor.status() if self.monitor is not None else ("done", None)
+
     def replay(self):
         """``"running"`` / ``"done"`` for a source that ends (a replay), else None."""
-        ing = self.ingestor
-        if ing is None or not ing.src.finite:
+        if self.monitor is None or not self.monitor.source.finite:
             return None
-        return "running" if ing.state in ("starting", "running") else "done"
+        return "running" if self.status()[0] in ("starting", "running") else "done"
 
 
 def create_app(db_path, state: MonitorState) -> FastAPI:
@@ -84,22 +88,27 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
                               "store, API and map page. See docs/monitor.md.")
 
     def q(sql: str, args=()) -> list:
-        return [dict(r) for r in store.db.execute(sql, args)]
+        cur = store.db.execute(sql, args)
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, r)) for r in cur]
+
+    def fast(content) -> JSONResponse:
+        # already JSON types (SQLite values): skip FastAPI's per-value encoder
+        return JSONResponse(content)
 
     def sender_exists(sid: str) -> bool:
         return bool(q("SELECT 1 FROM senders WHERE source = ? AND sender_id = ?", (src, sid)))
 
     @app.get("/api/health", summary="Health and progress of the monitor")
-    def health() -> dict:
+    async def health() -> dict:
         counts = store.counts(src)
-        ing = state.ingestor
-        return {"status": "failed" if ing is not None and ing.error else "ok",
+        return {"status": "failed" if state.status()[0] == "failed" else "ok",
                 "source": src, "replay": state.replay(),
                 "messages": sum(v for k, v in counts.items() if k.startswith("msg_type:")),
                 "uptime_s": round(time.monotonic() - state.t0, 3)}
 
     @app.get("/api/stats", summary="Counts by message type, frames and senders")
-    def stats() -> dict:
+    async def stats() -> dict:
         c = store.counts(src)
         msgs = {t: c.get(f"msg_type:{t}", 0) for t in MSG_TYPES.values()}
         skipped = {r: c.get(f"frames_skipped:{r}", 0) for r in FRAME_SKIP_REASONS}
@@ -114,8 +123,9 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
                                     if k.startswith("message_skipped:")},
                 "senders": int(n_send["n"] or 0), "flagged_senders": int(n_send["f"] or 0)}
 
-    @app.get("/api/drones", summary="Every sender: latest claim, reputation and flags")
-    def drones() -> list:
+    @app.get("/api/drones", summary="Every sender: latest claim, reputation and flags",
+             response_class=JSONResponse)
+    async def drones():
         out = []
         for r in q("SELECT * FROM senders WHERE source = ? ORDER BY sender_id", (src,)):
             out.append({"sender_id": r["sender_id"], "uas_id": r["uas_id"],
@@ -123,27 +133,27 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
                         "alt_m": r["alt_m"], "t_s": r["t_s"], "reputation": r["reputation"],
                         "status": r["status"], "flags": json.loads(r["flags"] or "{}"),
                         "messages": r["messages"]})
-        return out
+        return fast(out)
 
     @app.get("/api/drones/{sender_id}/track", summary="A sender's claimed track")
-    def track(sender_id: str = PathParam(..., max_length=64),
+    async def track(sender_id: str = PathParam(..., max_length=64),
               since: float | None = Query(None, allow_inf_nan=False,
                                           description="only points after this time (s)"),
-              limit: int = Query(2000, ge=1, le=MAX_TRACK)) -> dict:
+              limit: int = Query(2000, ge=1, le=MAX_TRACK)):
         if not sender_exists(sender_id):
             raise HTTPException(404, f"unknown sender_id {sender_id!r}")
         rows = q("SELECT t_s, lat_deg, lon_deg, alt_m, speed_mps, direction_deg FROM messages "
                  "WHERE source = ? AND sender_id = ? AND msg_type = 'location' AND lat_deg IS "
                  "NOT NULL AND t_s > ? ORDER BY t_s, frame, msg_index LIMIT ?",
                  (src, sender_id, -math.inf if since is None else since, limit))
-        return {"sender_id": sender_id, "points": rows}
+        return fast({"sender_id": sender_id, "points": rows})
 
     @app.get("/api/messages", summary="Stored messages (messages.csv columns)")
-    def messages(sender_id: str | None = Query(None, max_length=64),
+    async def messages(sender_id: str | None = Query(None, max_length=64),
                  msg_type: MsgType | None = Query(None),  # noqa: B008
                  since: float | None = Query(None, allow_inf_nan=False),
                  limit: int = Query(100, ge=1, le=MAX_LIMIT,
-                                    description=f"at most {MAX_LIMIT}")) -> dict:
+                                    description=f"at most {MAX_LIMIT}")):
         if sender_id is not None and not sender_exists(sender_id):
             raise HTTPException(404, f"unknown sender_id {sender_id!r}")
         where, args = ["source = ?"], [src]
@@ -159,12 +169,12 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
         cols = ", ".join(f'"{c}"' for c in MSG_COLUMNS)
         rows = q(f"SELECT {cols} FROM messages WHERE {' AND '.join(where)} "
                  f"ORDER BY frame, msg_index LIMIT ?", (*args, limit))
-        return {"limit": limit, "count": len(rows), "messages": rows}
+        return fast({"limit": limit, "count": len(rows), "messages": rows})
 
     @app.get("/api/flags", summary="Flags raised by the screening, with their reasons")
-    def flags(sender_id: str | None = Query(None, max_length=64),
+    async def flags(sender_id: str | None = Query(None, max_length=64),
               since: float | None = Query(None, allow_inf_nan=False),
-              limit: int = Query(100, ge=1, le=MAX_LIMIT)) -> dict:
+              limit: int = Query(100, ge=1, le=MAX_LIMIT)):
         if sender_id is not None and not sender_exists(sender_id):
             raise HTTPException(404, f"unknown sender_id {sender_id!r}")
         where, args = ["source = ?"], [src]
@@ -176,38 +186,61 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
             args.append(since)
         rows = q(f'SELECT seq, t_s, frame, sender_id, "check", value, reason FROM flags '
                  f"WHERE {' AND '.join(where)} ORDER BY seq DESC LIMIT ?", (*args, limit))
-        return {"limit": limit, "count": len(rows), "flags": rows}
+        return fast({"limit": limit, "count": len(rows), "flags": rows})
 
     @app.get("/api/config", summary="The receiver (map frame origin) and optional tiles")
-    def config() -> dict:
+    async def config() -> dict:
         rx = state.receiver
         return {"receiver": None if rx is None else
                 {"lat_deg": rx[0], "lon_deg": rx[1], "alt_m": rx[2]},
                 "tiles_url": state.tiles_url, "source": src}
 
+    def cursor() -> tuple[int, int]:
+        r = store.db.execute("SELECT (SELECT coalesce(max(changed), 0) FROM senders WHERE "
+                             "source = ?), (SELECT coalesce(max(seq), -1) FROM flags WHERE "
+                             "source = ?)", (src, src)).fetchone()
+        return int(r[0]), int(r[1])
+
+    def events_since(cur: tuple[int, int]) -> tuple[tuple[int, int], list]:
+        """Sender rows changed and flags raised after the cursor (frame, flag seq)."""
+        changed, fseq = cur
+        out = []
+        for r in q("SELECT * FROM senders WHERE source = ? AND changed > ? "
+                   "ORDER BY sender_id", (src, changed)):
+            changed = max(changed, r["changed"])
+            out.append({"type": "drone", "sender_id": r["sender_id"], "uas_id": r["uas_id"],
+                        "lat_deg": r["lat_deg"], "lon_deg": r["lon_deg"], "alt_m": r["alt_m"],
+                        "t_s": r["t_s"], "reputation": r["reputation"],
+                        "status": r["status"], "flags": json.loads(r["flags"] or "{}"),
+                        "messages": r["messages"]})
+        for r in q('SELECT seq, t_s, frame, sender_id, "check", value, reason FROM flags '
+                   "WHERE source = ? AND seq > ? ORDER BY seq LIMIT 500", (src, fseq)):
+            fseq = r["seq"]
+            out.append({"type": "flag", **r})
+        return (changed, fseq), out
+
     @app.websocket("/ws")
     async def ws(websocket: WebSocket) -> None:
         await websocket.accept()
-        hub = state.hub
-        seq = hub.seq if hub is not None else 0
-        await websocket.send_json({"type": "hello", "source": src, "seq": seq})
+        cur = cursor()
+        await websocket.send_json({"type": "hello", "source": src})
         try:
             while True:
-                try:                              # read and discard: nothing is executed
-                    await asyncio.wait_for(websocket.receive_text(), timeout=0.5)
+                try:                  # read; nothing received is executed or interpreted,
+                    text = await asyncio.wait_for(websocket.receive_text(), timeout=0.5)
+                    if text == "ping":              # except the fixed liveness probe
+                        await websocket.send_json({"type": "pong"})
                 except TimeoutError:
                     pass
-                if hub is None:
-                    continue
-                seq, events = hub.since(seq)
+                cur, events = events_since(cur)
                 if events:
-                    await websocket.send_json({"type": "events", "seq": seq,
+                    await websocket.send_json({"type": "events",
                                                "events": _jsonable(events)})
         except (WebSocketDisconnect, RuntimeError):
             return
 
     @app.get("/", include_in_schema=False)
-    def index():
+    async def index():
         return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")

@@ -11,42 +11,14 @@ after the stored frame.
 
 from __future__ import annotations
 
-import collections
 import math
+import os
 import threading
 import time
 
 from ..remoteid.decode import CaptureStats, anchor_utc, basic_id_rank, decode_frame
 
-__all__ = ["Ingestor", "EventHub"]
-
-
-class EventHub:
-    """Recent events (positions and verdicts) for the WebSocket clients: a bounded ring with
-    sequence numbers; readers ask for what follows the last number they saw."""
-
-    def __init__(self, maxlen: int = 20000):
-        self._ring: collections.deque = collections.deque(maxlen=maxlen)
-        self._seq = 0
-        self._lock = threading.Lock()
-
-    def publish(self, events) -> None:
-        with self._lock:
-            for e in events:
-                self._seq += 1
-                self._ring.append((self._seq, e))
-
-    def since(self, seq: int, limit: int = 500) -> tuple[int, list]:
-        """``(last seq returned, events)`` after ``seq``, at most ``limit`` (the oldest)."""
-        with self._lock:
-            out = [(s, e) for s, e in self._ring if s > seq][:limit]
-            if not out:
-                return max(seq, 0) if seq <= self._seq else self._seq, []
-            return out[-1][0], [e for _, e in out]
-
-    @property
-    def seq(self) -> int:
-        return self._seq
+__all__ = ["Ingestor"]
 
 
 def _anchor_sql(h, t, utc, t_sys):
@@ -64,19 +36,17 @@ class Ingestor:
     store : Store
     source : trustloc.monitor.sources.Source
     screener : trustloc.remoteid.stream.StreamScreener
-    hub : EventHub, optional
     batch_frames : int
         Frames per transaction at most.
     batch_s : float
         Seconds between transactions at most (live and paced sources).
     """
 
-    def __init__(self, store, source, screener, *, hub: EventHub | None = None,
-                 batch_frames: int = 2000, batch_s: float = 0.5):
+    def __init__(self, store, source, screener, *, batch_frames: int = 2000,
+                 batch_s: float = 0.5):
         self.store = store
         self.src = source
         self.screener = screener
-        self.hub = hub or EventHub()
         self.batch_frames = batch_frames
         self.batch_s = batch_s
         self.state = "starting"          # starting, running, done, stopped, failed
@@ -93,6 +63,7 @@ class Ingestor:
         self._updates: list = []
         self.flag_seq = 0
         self.eval_seq = 0
+        self.parent_pid = None           # set in the ingest child: stop when orphaned
 
     # ------------------------------------------------------------------ rows
     def _sender(self, sid: str) -> dict:
@@ -267,15 +238,14 @@ class Ingestor:
             updates.append(("UPDATE messages SET uas_id = ? WHERE source = ? AND sender_id = ?",
                             (self.best_id[sid][1], self.src.key, sid)))
         senders = self._sender_rows()
+        if self.parent_pid is not None and os.getppid() != self.parent_pid:
+            raise SystemExit(0)          # the monitor is gone: write nothing more
         self.store.commit_batch(self.src.key, frame, msgs, counts, flags, evals, senders,
                                 updates, done=done)
         self._updates = []
         self._id_changed = set()
         self.messages += len(msgs)
         self.frames += stats.frames_read
-        events = [{"type": "drone", "sender_id": sid, **v} for sid, v in senders.items()]
-        events += [{"type": "flag", **f} for _, f in flags]
-        self.hub.publish(events)
 
 
 def _fin(x) -> bool:

@@ -47,6 +47,15 @@ class Source:
     def __init__(self):
         self._stop = threading.Event()
 
+    def __getstate__(self):                      # sent to the ingest process (spawn)
+        d = dict(self.__dict__)
+        d.pop("_stop", None)
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        self._stop = threading.Event()
+
     def bind(self, row: dict) -> None:
         """Adopt what the store recorded about this source (a restart)."""
 

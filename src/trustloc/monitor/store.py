@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import sqlite3
 import threading
 from pathlib import Path
@@ -31,6 +32,11 @@ from pathlib import Path
 from ..errors import InputError
 from ..remoteid.decode import MESSAGE_COLUMNS
 from ..remoteid.stream import EVALUATION_COLUMNS, FLAG_COLUMNS
+
+try:                                     # POSIX advisory locks: one writer per store
+    import fcntl
+except ImportError:                      # pragma: no cover (Windows)
+    fcntl = None
 
 __all__ = ["Store", "StoreError", "SCHEMA_VERSION", "MIGRATIONS", "MSG_COLUMNS"]
 
@@ -89,8 +95,13 @@ def _v2(db: sqlite3.Connection) -> None:
     db.execute("ALTER TABLE sources ADD COLUMN receiver TEXT")
 
 
+def _v3(db: sqlite3.Connection) -> None:
+    # the frame at which a sender's row last changed (the WebSocket's cursor)
+    db.execute("ALTER TABLE senders ADD COLUMN changed INTEGER NOT NULL DEFAULT 0")
+
+
 #: schema version -> migration from the version before
-MIGRATIONS = {1: _v1, 2: _v2}
+MIGRATIONS = {1: _v1, 2: _v2, 3: _v3}
 SCHEMA_VERSION = max(MIGRATIONS)
 
 
@@ -100,6 +111,9 @@ _NAN_COLS = {"rssi_dbm", "channel", "lat_deg", "lon_deg", "alt_m", "alt_baro_m",
              "baro_accuracy_m", "speed_accuracy_mps", "ts_hour_s", "ts_accuracy_s",
              "operator_lat_deg", "operator_lon_deg", "operator_alt_m", "area_ceiling_m",
              "area_floor_m", "system_time_utc_s", "ts_utc_s"}
+
+
+_ROW_GETTER = operator.itemgetter(*MSG_COLUMNS)
 
 
 class StoreError(InputError):
@@ -138,6 +152,7 @@ class Store:
                 db = self._connect()
                 db.execute("PRAGMA journal_mode=WAL")
                 db.execute("PRAGMA synchronous=NORMAL")
+                db.execute("PRAGMA cache_size=-65536")        # 64 MiB: index inserts
                 self._migrate(db)
             except sqlite3.DatabaseError as exc:
                 raise self._error(exc, "open") from None
@@ -193,6 +208,27 @@ class Store:
             except BaseException:
                 db.execute("ROLLBACK")
                 raise
+
+    def lock(self, timeout_s: float = 15.0) -> None:
+        """Take the store's writer lock (``FILE.lock``), waiting up to ``timeout_s`` for a
+        previous writer (a killed monitor's ingest) to go; then hold it until exit."""
+        if fcntl is None:
+            return
+        import time
+
+        fh = open(str(self.path) + ".lock", "a+")
+        t0 = time.monotonic()
+        while True:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                self._lock_fh = fh
+                return
+            except OSError:
+                if time.monotonic() - t0 > timeout_s:
+                    fh.close()
+                    raise StoreError(f"{self.path}: another monitor is writing to this "
+                                     f"store; stop it or use another --db") from None
+                time.sleep(0.1)
 
     def schema_version(self) -> int:
         return int(self.db.execute("PRAGMA user_version").fetchone()[0])
@@ -256,10 +292,11 @@ class Store:
         qs = ", ".join("?" * (len(MSG_COLUMNS) + 2))
         try:
             db.execute("BEGIN IMMEDIATE")
+            # SQLite stores a NaN as NULL: decoded rows bind as they are (no bools, no inf)
+            get = _ROW_GETTER
             db.executemany(f"INSERT OR IGNORE INTO messages (source, msg_index, {cols}) "
                            f"VALUES ({qs})",
-                           [(source, i, *(_clean(r.get(c)) for c in MSG_COLUMNS))
-                            for _, i, r in messages])
+                           [(source, i, *get(r)) for _, i, r in messages])
             for sql, params in updates:
                 db.execute(sql, params)
             db.executemany("INSERT INTO counts (source, key, n) VALUES (?, ?, ?) "
@@ -275,9 +312,10 @@ class Store:
                            [(source, s, *(_clean(e.get(c)) for c in EVALUATION_COLUMNS))
                             for s, e in evaluations])
             db.executemany("INSERT INTO senders (source, sender_id, uas_id, messages, "
-                           "reputation, status, flags, t_s, lat_deg, lon_deg, alt_m) VALUES "
-                           "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (source, sender_id) "
-                           "DO UPDATE SET uas_id = excluded.uas_id, messages = "
+                           "reputation, status, flags, t_s, lat_deg, lon_deg, alt_m, changed) "
+                           "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (source, "
+                           "sender_id) DO UPDATE SET changed = excluded.changed, "
+                           "uas_id = excluded.uas_id, messages = "
                            "excluded.messages, reputation = excluded.reputation, status = "
                            "excluded.status, flags = excluded.flags, t_s = "
                            "coalesce(excluded.t_s, t_s), lat_deg = coalesce(excluded.lat_deg, "
@@ -286,7 +324,8 @@ class Store:
                            [(source, sid, v["uas_id"], v["messages"], _clean(v["reputation"]),
                              v["status"], json.dumps(v["flags"]), _clean(v.get("t_s")),
                              _clean(v.get("lat_deg")), _clean(v.get("lon_deg")),
-                             _clean(v.get("alt_m"))) for sid, v in senders.items()])
+                             _clean(v.get("alt_m")), int(last_frame))
+                            for sid, v in senders.items()])
             db.execute("UPDATE sources SET last_frame = ?, done = ? WHERE source = ?",
                        (int(last_frame), int(done), source))
             db.execute("COMMIT")
