@@ -109,60 +109,92 @@ def stop(proc) -> None:
             proc.wait(5)
 
 
+class _Http:
+    """A minimal keep-alive HTTP/1.1 GET client on one loopback connection (the load must
+    cost the machine little besides the server's own work)."""
+
+    def __init__(self, host: str, port: int):
+        self.host, self.port = host, port
+        self.reader = self.writer = None
+
+    async def get(self, path: str) -> tuple[int, bytes]:
+        if self.writer is None:
+            self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+        self.writer.write(f"GET {path} HTTP/1.1\r\nHost: {self.host}\r\n\r\n".encode())
+        await self.writer.drain()
+        head = await self.reader.readuntil(b"\r\n\r\n")
+        lines = head.decode("latin-1").split("\r\n")
+        status = int(lines[0].split()[1])
+        n = next(int(x.split(":", 1)[1]) for x in lines if x.lower().startswith(
+            "content-length:"))
+        return status, await self.reader.readexactly(n)
+
+    async def close(self):
+        if self.writer is not None:
+            self.writer.close()
+
+
 async def _load(url: str, n_http: int, n_ws: int, seconds: float) -> dict:
-    import httpx
     import websockets
 
     lat_http: list = []
     lat_ws: list = []
     errors: list = []
+    host, port = url.split("//")[1].split(":")
+    port = int(port)
     paths = ["/api/health", "/api/stats", "/api/drones", "/api/messages?limit=100",
              "/api/messages?msg_type=location&limit=50"]
+    first = _Http(host, port)
+    st, body = await first.get("/api/drones")
+    drones = json.loads(body)
+    await first.close()
+    if drones:
+        paths.append(f"/api/drones/{drones[0]['sender_id']}/track?limit=500")
     t_end = time.monotonic() + seconds
-    async with httpx.AsyncClient(base_url=url, timeout=10.0) as client:
-        drones = (await client.get("/api/drones")).json()
-        if drones:
-            paths.append(f"/api/drones/{drones[0]['sender_id']}/track?limit=500")
 
-        async def http_client(i: int):
-            k = i
-            await asyncio.sleep(i / n_http)           # spread the clients over the second
-            nxt = time.monotonic()
-            while time.monotonic() < t_end:
-                t0 = time.perf_counter()
-                try:
-                    r = await client.get(paths[k % len(paths)])
-                    if r.status_code != 200:
-                        errors.append(f"{paths[k % len(paths)]}: {r.status_code}")
-                except Exception as exc:              # noqa: BLE001 (a benchmark counts it)
-                    errors.append(repr(exc))
-                lat_http.append(time.perf_counter() - t0)
-                k += 1
-                nxt += 1.0
-                await asyncio.sleep(max(0.0, nxt - time.monotonic()))
-
-        async def ws_client(i: int):
-            await asyncio.sleep(i / n_ws)
+    async def http_client(i: int):
+        c = _Http(host, port)
+        k = i
+        await asyncio.sleep(i / n_http)               # spread the clients over the second
+        nxt = time.monotonic()
+        while time.monotonic() < t_end:
+            t0 = time.perf_counter()
             try:
-                async with websockets.connect(url.replace("http", "ws") + "/ws",
-                                              max_size=2**24) as ws:
-                    await ws.recv()                   # hello
-                    nxt = time.monotonic()
-                    while time.monotonic() < t_end:
-                        t0 = time.perf_counter()
-                        await ws.send("ping")
-                        while True:                   # events may come before the pong
-                            msg = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
-                            if msg.get("type") == "pong":
-                                break
-                        lat_ws.append(time.perf_counter() - t0)
-                        nxt += 1.0
-                        await asyncio.sleep(max(0.0, nxt - time.monotonic()))
-            except Exception as exc:                  # noqa: BLE001
+                code, _ = await c.get(paths[k % len(paths)])
+                if code != 200:
+                    errors.append(f"{paths[k % len(paths)]}: {code}")
+            except Exception as exc:                  # noqa: BLE001 (a benchmark counts it)
                 errors.append(repr(exc))
+                await c.close()
+                c = _Http(host, port)
+            lat_http.append(time.perf_counter() - t0)
+            k += 1
+            nxt += 1.0
+            await asyncio.sleep(max(0.0, nxt - time.monotonic()))
+        await c.close()
 
-        await asyncio.gather(*[http_client(i) for i in range(n_http)],
-                             *[ws_client(i) for i in range(n_ws)])
+    async def ws_client(i: int):
+        await asyncio.sleep(i / n_ws)
+        try:
+            async with websockets.connect(url.replace("http", "ws") + "/ws",
+                                          max_size=2**24) as ws:
+                await ws.recv()                       # hello
+                nxt = time.monotonic()
+                while time.monotonic() < t_end:
+                    t0 = time.perf_counter()
+                    await ws.send("ping")
+                    while True:                       # events may come before the pong
+                        msg = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
+                        if msg.get("type") == "pong":
+                            break
+                    lat_ws.append(time.perf_counter() - t0)
+                    nxt += 1.0
+                    await asyncio.sleep(max(0.0, nxt - time.monotonic()))
+        except Exception as exc:                      # noqa: BLE001
+            errors.append(repr(exc))
+
+    await asyncio.gather(*[http_client(i) for i in range(n_http)],
+                         *[ws_client(i) for i in range(n_ws)])
     return {"http": _pct(lat_http), "ws": _pct(lat_ws),
             "all": _pct(lat_http + lat_ws), "errors": len(errors),
             "error_examples": errors[:5]}
@@ -243,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--load-s", type=float, default=20.0)
     ap.add_argument("--quick", action="store_true", help="20,000 messages, 8 s of load")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "records"))
+    ap.add_argument("--only", nargs="+", choices=["ingest", "api", "kill"],
+                    default=["ingest", "api", "kill"])
     a = ap.parse_args(argv)
     if a.quick:
         a.messages, a.load_s = 20_000, 8.0
@@ -258,14 +292,18 @@ def main(argv=None) -> int:
         rec["capture"] = write_capture(cap, a.messages, swarm=Swarm(0, n_honest=20))
         rec["capture"]["drones"] = 21
         rx = tuple(float(v) for v in RX.split(","))
-        rec["ingest"] = ingest_rate(cap, tmp / "ingest.sqlite", rx)
-        print("ingest:", json.dumps(rec["ingest"]), flush=True)
-        other = tmp / "other.pcap"
-        _foreign_capture(other, a.messages)
-        rec["foreign_traffic"] = ingest_rate(other, tmp / "other.sqlite", rx)
-        print("foreign traffic:", json.dumps(rec["foreign_traffic"]), flush=True)
-        rec["api_under_load"] = api_under_load(cap, tmp, a.load_s, "0")
-        print("api:", json.dumps(rec["api_under_load"]), flush=True)
+        if "ingest" in a.only:
+            rec["ingest"] = ingest_rate(cap, tmp / "ingest.sqlite", rx)
+            print("ingest:", json.dumps(rec["ingest"]), flush=True)
+            other = tmp / "other.pcap"
+            _foreign_capture(other, a.messages)
+            rec["foreign_traffic"] = ingest_rate(other, tmp / "other.sqlite", rx)
+            print("foreign traffic:", json.dumps(rec["foreign_traffic"]), flush=True)
+        if "api" in a.only:
+            rec["api_under_load"] = api_under_load(cap, tmp, a.load_s, "0")
+            print("api:", json.dumps(rec["api_under_load"]), flush=True)
+        if "kill" not in a.only:
+            return _save(rec, a.out)
         small = tmp / "kill.pcap"
         rec["kill_restart"] = {"capture": write_capture(small, max(20_000, a.messages // 2),
                                                         swarm=Swarm(1, n_honest=20))}
@@ -273,8 +311,12 @@ def main(argv=None) -> int:
                                                 rec["kill_restart"]["capture"]["frames"]))
         print("kill/restart equal:", rec["kill_restart"]["equal"],
               rec["kill_restart"]["kills"], flush=True)
+    return _save(rec, a.out)
+
+
+def _save(rec: dict, out_dir) -> int:
     rec["load_average_end"] = os.getloadavg()
-    out = Path(a.out)
+    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     f = out / f"bench-monitor-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}.json"
     f.write_text(json.dumps(rec, indent=2) + "\n")

@@ -94,7 +94,7 @@
 
   function currentT() {
     if (state.tMax === null) return null;
-    if ($("live").checked) return state.tMax;
+    if ($("live").checked) { $("slider").value = 1000; return state.tMax; }
     const f = $("slider").value / 1000;
     return state.tMin + f * (state.tMax - state.tMin);
   }
