@@ -172,3 +172,18 @@ def test_page_in_chromium_shows_the_spoofer_flagged(tmp_path):
                 p.wait(15)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+@pytest.mark.slow
+def test_example_monitor_replay_runs():
+    from test_monitor import SHARED, needs_shared  # noqa: F401
+
+    if SHARED is None or not (SHARED / "odid_wifi_bcn_sample.pcap").exists():
+        pytest.skip("shared Remote ID captures not present")
+    ex = Path(__file__).resolve().parents[1] / "examples" / "monitor_replay.py"
+    p = subprocess.run([sys.executable, str(ex), str(SHARED / "odid_wifi_bcn_sample.pcap")],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = p.stdout
+    assert "105 messages, replay done" in out and "MFG1A0123456789" in out
+    assert "flag rssi_range" in out and "limit above the cap: 422" in out
