@@ -36,7 +36,7 @@ from pathlib import Path
 
 from fastapi import FastAPI, HTTPException, Query, WebSocket, WebSocketDisconnect
 from fastapi import Path as PathParam
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from .. import _version
@@ -79,9 +79,28 @@ class MonitorState:
         return "running" if self.status()[0] in ("starting", "running") else "done"
 
 
-def create_app(db_path, state: MonitorState) -> FastAPI:
+#: seconds a read endpoint's answer is reused for the same query (many clients polling one
+#: dashboard ask the same questions; the store changes once per ingest batch anyway)
+CACHE_S = 0.25
+
+
+def create_app(db_path, state: MonitorState, cache_s: float = CACHE_S) -> FastAPI:
     """The FastAPI application serving the store at ``db_path`` for ``state``'s source."""
     store = Store(db_path, readonly=True)
+    cache: dict = {}
+
+    def cached(key, make):
+        """``make()`` (a JSON-able value), rendered once per ``cache_s`` for ``key``."""
+        now = time.monotonic()
+        hit = cache.get(key)
+        if hit is not None and now - hit[0] < cache_s:
+            body = hit[1]
+        else:
+            body = json.dumps(make(), separators=(",", ":"), allow_nan=False).encode()
+            if len(cache) > 256:
+                cache.clear()
+            cache[key] = (now, body)
+        return Response(body, media_type="application/json")
     src = state.source_key
     app = FastAPI(title="trustloc monitor", version=_version.__version__,
                   description="A live Remote ID receiver that screens what drones claim: "
@@ -107,8 +126,12 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
                 "messages": sum(v for k, v in counts.items() if k.startswith("msg_type:")),
                 "uptime_s": round(time.monotonic() - state.t0, 3)}
 
-    @app.get("/api/stats", summary="Counts by message type, frames and senders")
-    async def stats() -> dict:
+    @app.get("/api/stats", summary="Counts by message type, frames and senders",
+             response_class=JSONResponse)
+    async def stats():
+        return cached("stats", _stats)
+
+    def _stats() -> dict:
         c = store.counts(src)
         msgs = {t: c.get(f"msg_type:{t}", 0) for t in MSG_TYPES.values()}
         skipped = {r: c.get(f"frames_skipped:{r}", 0) for r in FRAME_SKIP_REASONS}
@@ -126,6 +149,9 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
     @app.get("/api/drones", summary="Every sender: latest claim, reputation and flags",
              response_class=JSONResponse)
     async def drones():
+        return cached("drones", _drones)
+
+    def _drones() -> list:
         out = []
         for r in q("SELECT * FROM senders WHERE source = ? ORDER BY sender_id", (src,)):
             out.append({"sender_id": r["sender_id"], "uas_id": r["uas_id"],
@@ -133,7 +159,7 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
                         "alt_m": r["alt_m"], "t_s": r["t_s"], "reputation": r["reputation"],
                         "status": r["status"], "flags": json.loads(r["flags"] or "{}"),
                         "messages": r["messages"]})
-        return fast(out)
+        return out
 
     @app.get("/api/drones/{sender_id}/track", summary="A sender's claimed track")
     async def track(sender_id: str = PathParam(..., max_length=64),
@@ -142,11 +168,12 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
               limit: int = Query(2000, ge=1, le=MAX_TRACK)):
         if not sender_exists(sender_id):
             raise HTTPException(404, f"unknown sender_id {sender_id!r}")
-        rows = q("SELECT t_s, lat_deg, lon_deg, alt_m, speed_mps, direction_deg FROM messages "
-                 "WHERE source = ? AND sender_id = ? AND msg_type = 'location' AND lat_deg IS "
-                 "NOT NULL AND t_s > ? ORDER BY t_s, frame, msg_index LIMIT ?",
-                 (src, sender_id, -math.inf if since is None else since, limit))
-        return fast({"sender_id": sender_id, "points": rows})
+        return cached(("track", sender_id, since, limit), lambda: {
+            "sender_id": sender_id, "points": q(
+                "SELECT t_s, lat_deg, lon_deg, alt_m, speed_mps, direction_deg FROM messages "
+                "WHERE source = ? AND sender_id = ? AND msg_type = 'location' AND lat_deg IS "
+                "NOT NULL AND t_s > ? ORDER BY t_s, frame, msg_index LIMIT ?",
+                (src, sender_id, -math.inf if since is None else since, limit))})
 
     @app.get("/api/messages", summary="Stored messages (messages.csv columns)")
     async def messages(sender_id: str | None = Query(None, max_length=64),
@@ -167,9 +194,12 @@ def create_app(db_path, state: MonitorState) -> FastAPI:
             where.append("t_s > ?")
             args.append(since)
         cols = ", ".join(f'"{c}"' for c in MSG_COLUMNS)
-        rows = q(f"SELECT {cols} FROM messages WHERE {' AND '.join(where)} "
-                 f"ORDER BY frame, msg_index LIMIT ?", (*args, limit))
-        return fast({"limit": limit, "count": len(rows), "messages": rows})
+
+        def make():
+            rows = q(f"SELECT {cols} FROM messages WHERE {' AND '.join(where)} "
+                     f"ORDER BY frame, msg_index LIMIT ?", (*args, limit))
+            return {"limit": limit, "count": len(rows), "messages": rows}
+        return cached(("messages", tuple(args), limit), make)
 
     @app.get("/api/flags", summary="Flags raised by the screening, with their reasons")
     async def flags(sender_id: str | None = Query(None, max_length=64),
