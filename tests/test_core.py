@@ -175,11 +175,11 @@ def test_cli_out_without_permission_one_line(tmp_path, capsys, monkeypatch):
     ["trajectory", "info"],
     ["trajectory", "info", "f.csv", "--time-unit", "hours"],
 ])
-def test_cli_usage_errors_one_line_exit_1(argv, capsys):
-    # argparse's own errors printed the usage too and exited with status 2
+def test_cli_usage_errors_one_line_exit_2(argv, capsys):
+    # argparse's own errors print the whole usage; ours one line, with argparse's status 2
     with pytest.raises(SystemExit) as e:
         main(argv)
-    assert e.value.code == 1
+    assert e.value.code == 2
     line = _one_error_line(capsys)
     assert line.startswith("trustloc") and "error:" in line and "--help" in line
 

@@ -124,3 +124,46 @@ def _class_name(cls) -> str:
                    if not m.startswith("_"))
     own = mod.startswith("trustloc") or mod in ("builtins", "")
     return f"a {cls.__qualname__}" if own else f"a {mod}.{cls.__qualname__}"
+
+
+def machine_memory_bytes() -> int:
+    """Physical memory of this machine (bytes), the smaller of RAM and an address-space
+    limit (``RLIMIT_AS``) where one is set; 0 when it cannot be told."""
+    import os
+
+    total = 0
+    try:
+        total = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        pass
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft not in (resource.RLIM_INFINITY, -1) and soft > 0:
+            total = min(total, int(soft)) if total else int(soft)
+    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
+        pass
+    return total
+
+
+def _gib(n: float) -> str:
+    for unit, k in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20)):
+        if n >= k:
+            return f"{n / k:.3g} {unit}"
+    return f"{n / 1024:.3g} KiB"
+
+
+def require_memory(n_bytes: float, what: str, cls: type = InputError) -> None:
+    """Refuse up front a run whose estimated memory ``n_bytes`` exceeds the machine's.
+
+    ``what`` says what asks for it (e.g. "localize: 2.3e11 epochs of 0.1 s over 23 s").
+    Raises ``cls`` (one line with the estimate) instead of a ``MemoryError`` later.
+    """
+    import math
+
+    have = machine_memory_bytes()
+    if not math.isfinite(n_bytes) or (have and n_bytes > have):
+        need = "more than can be counted" if not math.isfinite(n_bytes) else _gib(n_bytes)
+        raise cls(f"{what} needs about {need} of memory; this machine has "
+                  f"{_gib(have) if have else 'less'}. Refused before starting.")

@@ -15,14 +15,14 @@ from pathlib import Path
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose usage errors follow the package's rule: one line, status 1.
+    """An ``ArgumentParser`` whose usage errors are one line (argparse's exit status 2).
 
-    (argparse's own ``error`` prints the usage as well and exits with status 2.) Sub-command
-    parsers are made of the same class.
+    (argparse's own ``error`` prints the whole usage as well.) Sub-command parsers are made
+    of the same class.
     """
 
     def error(self, message: str):
-        self.exit(1, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"trustloc {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an unexpected internal error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     sub.add_parser("list", help="list the experiments and the paper labels they reproduce")
@@ -239,33 +241,99 @@ def _cmd_trajectory(args) -> int:
     return 0
 
 
+def _dispatch(parser, args) -> int:
+    if args.command == "list":
+        return _cmd_list(args)
+    if args.command == "run":
+        return _cmd_run(args, [args.id])
+    if args.command == "reproduce":
+        return _cmd_reproduce(args)
+    if args.command == "bench":
+        return _cmd_bench(args)
+    if args.command == "trajectory":
+        return _cmd_trajectory(args)
+    if getattr(args, "func", None) is not None:
+        return int(args.func(args) or 0)
+    parser.print_help()
+    return 0
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line (a message that spans lines is joined with "; ")."""
+    return "; ".join(s.strip() for s in str(text).splitlines() if s.strip())
+
+
+def _quiet_broken_pipe() -> None:
+    """After a closed pipe (``trustloc config show ... | head``): nothing more is written
+    (Python would otherwise complain when it flushes stdout at exit)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # pragma: no cover - stdout without a descriptor
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point; returns the exit status."""
+    """Console entry point; returns the exit status.
+
+    The rule of every command: bad input (files, options, configuration) prints one line
+    ``trustloc: error: ...`` and returns 1; a usage error (argparse) exits with status 2;
+    an unexpected internal error prints one line that says so and points to ``--debug``,
+    which prints its traceback instead. A closed pipe ends quietly.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv[:argv.index("--")] if "--" in argv else "--debug" in argv
+    if debug:   # accepted anywhere on the line, not only before the command
+        argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
     from .errors import TrustlocError
 
     try:
-        if args.command == "list":
-            return _cmd_list(args)
-        if args.command == "run":
-            return _cmd_run(args, [args.id])
-        if args.command == "reproduce":
-            return _cmd_reproduce(args)
-        if args.command == "bench":
-            return _cmd_bench(args)
-        if args.command == "trajectory":
-            return _cmd_trajectory(args)
-        if getattr(args, "func", None) is not None:
-            return int(args.func(args) or 0)
-        parser.print_help()
+        return _dispatch(parser, args)
+    except BrokenPipeError:   # the reader of our stdout went away: not an error of ours
+        _quiet_broken_pipe()
         return 0
     except (TrustlocError, OSError) as exc:  # OSError: missing file, folder, permission, ...
-        print(f"trustloc: error: {_cli_words(str(exc))}", file=sys.stderr)
+        if debug:
+            raise
+        print(f"trustloc: error: {_one_line(_cli_words(_os_words(exc)))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("trustloc: interrupted; finished cells are kept, rerun to resume", file=sys.stderr)
         return 130
+    except MemoryError:
+        if debug:
+            raise
+        print("trustloc: error: out of memory (the input or configuration asks for more "
+              "memory than this machine has; rerun with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+    except RecursionError:
+        if debug:
+            raise
+        print("trustloc: error: input nested too deeply to process (rerun with --debug for "
+              "the traceback)", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: one line here, the traceback with --debug
+        if debug:
+            raise
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"trustloc: internal error: {type(exc).__name__}: {_one_line(exc)[:300]} "
+              f"(at {Path(where.filename).name}:{where.lineno}; this is a bug in trustloc: "
+              f"rerun with --debug for the traceback and report it)", file=sys.stderr)
+        return 1
+
+
+def _os_words(exc: BaseException) -> str:
+    """The message of an error; for an ``OSError`` the file it names and the reason."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror if exc.filename is None else f"{exc.filename}: {exc.strerror}"
+    return str(exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

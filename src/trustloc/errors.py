@@ -36,6 +36,11 @@ class StoreError(TrustlocError, RuntimeError):
     """The result store under an output directory is unreadable or inconsistent."""
 
 
+class OutputError(TrustlocError, RuntimeError):
+    """A command's outputs could not be written (a full disk, no permission); nothing of the
+    run was left behind (names the file)."""
+
+
 class WorkerLostError(TrustlocError, RuntimeError):
     """A worker process (local or Dask) died while running cells; finished cells are kept."""
 

@@ -135,6 +135,27 @@ def build_config(args, fmt: str):
     return from_dict(LocalizeConfig, data)
 
 
+def check_size(log, cfg) -> None:
+    """Refuse up front a log and configuration whose epochs would not fit in memory (one
+    line with the estimate), instead of a ``MemoryError`` in the solve."""
+    from .._validate import require_memory
+
+    n_epochs = log.duration_s / cfg.epoch_s + 1
+    # per epoch: time, position, status, usable flag, covariance and detector rows (~ 200 B)
+    require_memory(n_epochs * 200.0, f"localize: {n_epochs:.3g} epochs of epoch_s = "
+                   f"{cfg.epoch_s:g} s over the log's {log.duration_s:.6g} s")
+
+
+def skips_line(report: dict) -> str:
+    """The reader's skips and drops, for the summary line ("" when there were none)."""
+    names = {"skipped_blank": "blank cells", "skipped_short": "short rows",
+             "blank_lines": "blank lines", "nul_lines": "NUL lines",
+             "out_of_span": "stamps out of the log's span", "merged_duplicates": "merged "
+             "duplicates", "sorted_rows": "rows sorted"}
+    parts = [f"{int(report[k])} {v}" for k, v in names.items() if report.get(k)]
+    return f"; reader: {', '.join(parts)}" if parts else ""
+
+
 def _handler(args) -> int:
     import time
     from pathlib import Path
@@ -149,6 +170,7 @@ def _handler(args) -> int:
     import numpy as np
 
     from ..errors import ConfigError
+    from ..io.outputs import output_folder
     from ..io.readers import default_truth
     from ..real.evaluate import Track, evaluate_track, write_track
     from ..real.outputs import plot_track_figures, write_json, write_reputations
@@ -167,63 +189,68 @@ def _handler(args) -> int:
         from ..detectors import make_detector
 
         detector = make_detector(args.detector)
-    res = localize_log(log, cfg, detector=detector, ranging=ranging, target_id=args.target)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_track(out / "track.csv", out / "track.tum", res.t_s, res.position_m, res.status)
-    if detector is not None:
-        write_reputations(out / "reputations.csv", res.rep_rows, res.anchor_ids)
-    n_used = res.report["with_range"] - res.report["jump_gated"]
-    meta = {"input": str(args.input), "format": args.format,
-            "config": cfg.__dict__, "detector": args.detector, "log": log.report,
-            "log_origin": log.origin, "pipeline": res.report,
-            "log_duration_s": log.duration_s, "read_s": t_read,
-            "ranges_per_s": n_used / max(res.report["solve_s"], 1e-12),
-            "realtime_ranges_per_s": n_used / max(log.duration_s, 1e-12)}
-    truth = args.truth
-    if truth is None and args.format == "hanyang-uwb" and not args.no_truth:
-        truth = default_truth(args.input)
-    if truth is not None and not args.no_truth:
-        protocol = args.protocol or ("hanyang" if args.format == "hanyang-uwb" else "plain")
-        topt = {"format": args.truth_format}
-        if args.truth_time_unit:
-            topt["time_unit"] = args.truth_time_unit
-        elif args.format == "hanyang-uwb":
-            topt["time_unit"] = "ns"
-        track = Track(res.t_s, "s", res.position_m, res.usable)
-        m, t_err, e3, _ = evaluate_track(track, truth, protocol=protocol,
-                                         trajectory_type=args.trajectory_type,
-                                         height_offset_m=args.height_offset,
-                                         truth_options=topt)
-        m["method"] = cfg.method
-        write_json(out / "metrics.json", m)
-        meta["metrics"] = m
-        if not args.no_plot:
-            from ..real.evaluate import read_hanyang_truth
+    check_size(log, cfg)
+    final = Path(args.out)
+    # everything goes to a temporary folder beside --out, moved into place on success only
+    with output_folder(final) as o:
+        res = localize_log(log, cfg, detector=detector, ranging=ranging, target_id=args.target)
+        out = o.dir
+        write_track(o / "track.csv", o / "track.tum", res.t_s, res.position_m, res.status)
+        if detector is not None:
+            write_reputations(o / "reputations.csv", res.rep_rows, res.anchor_ids)
+        n_used = res.report["with_range"] - res.report["jump_gated"]
+        meta = {"input": str(args.input), "format": args.format,
+                "config": cfg.__dict__, "detector": args.detector, "log": log.report,
+                "log_origin": log.origin, "pipeline": res.report,
+                "log_duration_s": log.duration_s, "read_s": t_read,
+                "ranges_per_s": n_used / max(res.report["solve_s"], 1e-12),
+                "realtime_ranges_per_s": n_used / max(log.duration_s, 1e-12)}
+        truth = args.truth
+        if truth is None and args.format == "hanyang-uwb" and not args.no_truth:
+            truth = default_truth(args.input)
+        if truth is not None and not args.no_truth:
+            protocol = args.protocol or ("hanyang" if args.format == "hanyang-uwb"
+                                         else "plain")
+            topt = {"format": args.truth_format}
+            if args.truth_time_unit:
+                topt["time_unit"] = args.truth_time_unit
+            elif args.format == "hanyang-uwb":
+                topt["time_unit"] = "ns"
+            track = Track(res.t_s, "s", res.position_m, res.usable)
+            m, t_err, e3, _ = evaluate_track(track, truth, protocol=protocol,
+                                             trajectory_type=args.trajectory_type,
+                                             height_offset_m=args.height_offset,
+                                             truth_options=topt)
+            m["method"] = cfg.method
+            write_json(o / "metrics.json", m)
+            meta["metrics"] = m
+            if not args.no_plot:
+                from ..real.evaluate import read_hanyang_truth
 
-            if protocol == "hanyang":
-                _, txyz = read_hanyang_truth(truth)
-            else:
-                from ..mobility.trajectories import load_trajectory
+                if protocol == "hanyang":
+                    _, txyz = read_hanyang_truth(truth)
+                else:
+                    from ..mobility.trajectories import load_trajectory
 
-                txyz = load_trajectory(truth, **topt).pos_m
-            ok = res.usable
-            anchors = np.unique(log.anchor_pos_m[:, :2], axis=0)
-            plot_track_figures(out, res.position_m[ok], txyz, t_err * 1e-9
-                               if protocol == "hanyang" else t_err, np.sqrt(e3),
-                               anchors_xy=anchors, label=cfg.method)
-    write_json(out / "meta.json", meta)
-    if not args.no_plot:   # the output page: metrics, figures and the run's facts
-        from ..report import write_output_page
+                    txyz = load_trajectory(truth, **topt).pos_m
+                ok = res.usable
+                anchors = np.unique(log.anchor_pos_m[:, :2], axis=0)
+                plot_track_figures(out, res.position_m[ok], txyz, t_err * 1e-9
+                                   if protocol == "hanyang" else t_err, np.sqrt(e3),
+                                   anchors_xy=anchors, label=cfg.method)
+        write_json(o / "meta.json", meta)
+        if not args.no_plot:   # the output page: metrics, figures and the run's facts
+            from ..report import write_output_page
 
-        write_output_page(out, title=f"trustloc localize: {Path(args.input).name}")
+            write_output_page(out, title=f"trustloc localize: {Path(args.input).name}")
     if not args.quiet:
         n_fix = int(res.usable.sum())
         print(f"{len(log)} messages from {len(res.anchor_ids)} anchors over "
               f"{log.duration_s:.1f} s -> {res.t_s.size} epochs ({n_fix} with a fix) by "
               f"{cfg.method} in {res.report['solve_s']:.2f} s "
               f"({meta['ranges_per_s']:.0f} ranges/s; the log's real time: "
-              f"{meta['realtime_ranges_per_s']:.1f} ranges/s) -> {out}")
+              f"{meta['realtime_ranges_per_s']:.1f} ranges/s{skips_line(log.report)}) "
+              f"-> {final}")
         if "metrics" in meta:
             m = meta["metrics"]
             print(f"  {m['protocol']}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D "

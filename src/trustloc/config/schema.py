@@ -32,6 +32,12 @@ from ..errors import ConfigError
 
 __all__ = ["Config", "param", "field_spec", "FieldSpec", "check_value", "resolve_hints"]
 
+#: magnitude bounds of every number of a configuration (see :func:`check_value`): lengths
+#: (unit "m") within 1e9 m, any other number within 1e100 and, unless 0, above 1e-100
+MAX_ABS_M = 1e9
+MAX_ABS = 1e100
+MIN_ABS = 1e-100
+
 _OPS = {
     ">=": (lambda a, b: a >= b, ">="),
     ">": (lambda a, b: a > b, ">"),
@@ -224,6 +230,14 @@ def _check_number(v, spec: FieldSpec, owner: str, name: str, integer: bool):
                    f"an integer of {len(str(abs(v)))} digits")
     if not math.isfinite(float(v)):
         raise _bad(owner, name, f"{spec.describe()} (finite)", v)
+    # sizes that no computation can use: a length beyond 1e9 m, any number beyond 1e100
+    # or (other than 0) below 1e-100 (their products and squares overflow or vanish)
+    a = abs(float(v))
+    big = MAX_ABS_M if spec.unit == "m" else MAX_ABS
+    if a > big or (0 < a < MIN_ABS and not isinstance(v, int)):
+        lim = (f"|value| <= {big:g}" + ("" if isinstance(v, int) else
+                                         f" and, unless 0, >= {MIN_ABS:g}"))
+        raise _bad(owner, name, f"{spec.describe()} ({lim})", v)
     for key, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
         bound = getattr(spec, key)
         if bound is not None and not _OPS[op][0](float(v), bound):

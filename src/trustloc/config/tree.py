@@ -134,11 +134,16 @@ def _coerce(value, spec: FieldSpec, path: str, owner: str, base):
                           f"number). Got an integer too large for a float instead.") from None
     try:
         check_value(value, spec, owner, spec.name)
-    except ConfigError:
+    except ConfigError as exc:
         got = repr(value)
         if len(got) > 80:   # a huge integer or a long list: the start is enough to find it
             got = f"{got[:60]}... ({len(got)} characters)"
-        raise ConfigError(f"config key {path!r} must be {spec.describe()}. "
+        import re
+
+        # the check's own words, which may add a bound (64-bit, finite, magnitude)
+        m = re.search(r" must be (.*)\. Got ", str(exc))
+        what = m.group(1) if m and m.group(1).startswith(spec.describe()) else spec.describe()
+        raise ConfigError(f"config key {path!r} must be {what}. "
                           f"Got {got} instead.") from None
     return value
 

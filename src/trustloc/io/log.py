@@ -184,11 +184,7 @@ def read_table(path, delimiter: str | None = ",") -> Table:
     while i < len(lines) and not lines[i].strip():
         i += 1
     if i < len(lines) and lines[i].startswith(META_PREFIX):
-        try:
-            meta = json.loads(lines[i][len(META_PREFIX):].strip() or "{}")
-        except json.JSONDecodeError as exc:
-            raise MeasurementFormatError(f"{p}: line {i + 1}: bad {META_PREFIX} metadata "
-                                         f"({exc.msg})") from None
+        meta = parse_meta(lines[i][len(META_PREFIX):].strip() or "{}", f"{p}: line {i + 1}")
         i += 1
         while i < len(lines) and not lines[i].strip():
             i += 1
@@ -209,11 +205,11 @@ def read_table(path, delimiter: str | None = ",") -> Table:
                                              "inside a data line")
             body[k] = ""
             report["nul_lines"] = report.get("nul_lines", 0) + 1
-    reader = csv.reader(body, delimiter=delimiter)
-    header = [h.strip() for h in next(reader)]
+    header = [h.strip() for h in _split_line(body[0], delimiter, p, header_line)]
     rows, nums = [], []
     width = len(header)
-    for k, fields in enumerate(reader, start=header_line + 1):
+    for k, ln in enumerate(body[1:], start=header_line + 1):
+        fields = _split_line(ln, delimiter, p, k) if ln else []
         if not fields or all(not f.strip() for f in fields):
             report["blank_lines"] += 1
             continue
@@ -230,6 +226,87 @@ def read_table(path, delimiter: str | None = ",") -> Table:
         nums.append(k)
     report["rows_read"] = len(rows) + report["skipped_short"]
     return Table(str(p), header, rows, nums, meta, report)
+
+
+#: the longest field a log line may hold (a measurement cell is a few dozen characters)
+MAX_FIELD_CHARS = 4096
+
+
+def _split_line(line: str, delimiter: str, path, line_no: int) -> list[str]:
+    """The fields of one physical line. Quotes are CSV quoting, checked per line: a field
+    that opens a quote and does not close it on its line is an error naming the line (it
+    never swallows the lines after it)."""
+    if '"' not in line:
+        fields = line.split(delimiter)
+    else:
+        try:
+            fields = next(csv.reader([line], delimiter=delimiter, strict=True))
+        except csv.Error as exc:
+            raise MeasurementFormatError(f"{path}: line {line_no}: unbalanced or misplaced "
+                                         f"quote ({exc})") from None
+        except StopIteration:   # pragma: no cover - a non-empty line gives a row
+            fields = []
+    if len(line) > MAX_FIELD_CHARS and any(len(f) > MAX_FIELD_CHARS for f in fields):
+        n = max(len(f) for f in fields)
+        raise MeasurementFormatError(f"{path}: line {line_no}: a field of {n} characters (the "
+                                     f"limit is {MAX_FIELD_CHARS}); not a measurement cell")
+    return fields
+
+
+def parse_meta(text: str, where: str) -> dict:
+    """The JSON of a ``#trustloc-log`` line (or Parquet metadata), checked: an object whose
+    ``origin``, if any, is ``{"lat_deg", "lon_deg", "alt_m"}`` of finite numbers in range.
+    ``where`` (file and line) starts the one-line error."""
+    try:
+        meta = json.loads(text)
+    except (ValueError, RecursionError) as exc:   # JSONDecodeError, bad UTF-8, deep nesting
+        raise MeasurementFormatError(f"{where}: bad {META_PREFIX} metadata "
+                                     f"({getattr(exc, 'msg', type(exc).__name__)})") from None
+    if not isinstance(meta, dict):
+        raise MeasurementFormatError(f"{where}: {META_PREFIX} metadata must be a JSON object. "
+                                     f"Got {type(meta).__name__} {_short(meta)} instead.")
+    o = meta.get("origin")
+    if o is not None:
+        meta["origin"] = check_origin(o, f"{where}: {META_PREFIX} metadata 'origin'")
+    return meta
+
+
+def _short(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def check_origin(o, what: str) -> dict:
+    """An ENU origin ``{"lat_deg", "lon_deg", "alt_m"}`` (or a 3-sequence) of finite numbers
+    with latitude in [-90, 90] and longitude in [-180, 180]; a one-line error otherwise."""
+    keys = ("lat_deg", "lon_deg", "alt_m")
+    if isinstance(o, dict):
+        vals = [o.get(k) for k in keys]
+    elif isinstance(o, (list, tuple)) and len(o) == 3:
+        vals = list(o)
+    else:
+        raise MeasurementFormatError(f"{what} must be an object with keys {list(keys)}. "
+                                     f"Got {_short(o)} instead.")
+    for k, v in zip(keys, vals):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise MeasurementFormatError(f"{what} must have a finite number under {k!r}. "
+                                         f"Got {_short(v)} instead.")
+    lat, lon, alt = (float(v) for v in vals)
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and abs(alt) <= MAX_ABS_M):
+        raise MeasurementFormatError(f"{what} must have lat_deg in [-90, 90], lon_deg in "
+                                     f"[-180, 180] and |alt_m| <= {MAX_ABS_M:g}. Got "
+                                     f"({lat!r}, {lon!r}, {alt!r}) instead.")
+    return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt}
+
+
+#: physical bounds of a log's numbers: positions, ranges and σ_p beyond 1e9 m (2.6 times the
+#: Moon's distance) are not measurements, and their squares would overflow the solvers;
+#: RSSI within ±500 dBm
+MAX_ABS_M = 1e9
+MAX_ABS_DBM = 500.0
+_BOUNDS = {"anchor_x_m": MAX_ABS_M, "anchor_y_m": MAX_ABS_M, "anchor_z_m": MAX_ABS_M,
+           "range_m": MAX_ABS_M, "anchor_sigma_m": MAX_ABS_M, "alt_m": MAX_ABS_M,
+           "rssi_dbm": MAX_ABS_DBM, "lat_deg": 90.0, "lon_deg": 180.0}
 
 
 def _parse_float(tok: str, path: str, line: int, name: str) -> float:
@@ -319,6 +396,10 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                 cols[c].append(math.nan)           # optional and blank: absent
                 continue
             v = _parse_float(tok, p, line, table.header[idx[c]])
+            if c in _BOUNDS and abs(v) > _BOUNDS[c]:
+                raise MeasurementFormatError(
+                    f"{p}: line {line}, column {table.header[idx[c]]!r}: {v!r} is outside "
+                    f"the physical range [-{_BOUNDS[c]:g}, {_BOUNDS[c]:g}]")
             if c in _NONNEG and v < 0:
                 raise MeasurementFormatError(f"{p}: line {line}, column "
                                              f"{table.header[idx[c]]!r}: negative value {v!r}")
@@ -347,10 +428,12 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
     if geodetic:
         lat, lon, alt = num("lat_deg"), num("lon_deg"), num("alt_m")
         if origin is None and table.meta.get("origin"):
-            o = table.meta["origin"]
+            o = check_origin(table.meta["origin"], f"{p}: metadata 'origin'")
             origin = (o["lat_deg"], o["lon_deg"], o["alt_m"])
         if origin is None:
             origin = (lat[0], lon[0], alt[0])
+        o = check_origin(tuple(origin), "the 'origin' parameter of log_from_table")
+        origin = (o["lat_deg"], o["lon_deg"], o["alt_m"])
         pos = enu_from_geodetic(lat, lon, alt, origin)
         rec_origin = {"lat_deg": float(origin[0]), "lon_deg": float(origin[1]),
                       "alt_m": float(origin[2])}
@@ -362,8 +445,53 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                    num("rssi_dbm"), num("anchor_sigma_m"), rec_origin, report, p)
 
 
+#: a stamp is out of the log's span when it lies more than this many interquartile ranges
+#: (at least :data:`SPAN_FENCE_MIN_S`) beyond the quartiles of the log's stamps ...
+SPAN_FENCE_IQR = 10.0
+SPAN_FENCE_MIN_S = 3600.0
+#: ... and such stamps are few: at most this share of the rows (else they are data, kept)
+SPAN_OUTLIER_SHARE = 0.01
+
+
+def out_of_span(t: np.ndarray) -> np.ndarray:
+    """Mask of time stamps far outside the span of the others (a clock glitch: one row
+    stamped in 2106, or at -1e308 s).
+
+    A stamp is out of span when it lies more than ``SPAN_FENCE_IQR`` interquartile ranges
+    (at least ``SPAN_FENCE_MIN_S`` seconds) below the first or above the third quartile of
+    all the stamps, and such stamps are at most ``SPAN_OUTLIER_SHARE`` of the rows (at least
+    one); otherwise nothing is out of span (a long pause between two sessions is data).
+    """
+    t = np.asarray(t, float)
+    if t.size < 3:
+        return np.zeros(t.size, bool)
+    q1, q3 = np.quantile(t, [0.25, 0.75])
+    w = max(SPAN_FENCE_IQR * (q3 - q1), SPAN_FENCE_MIN_S)
+    bad = (t < q1 - w) | (t > q3 + w)
+    n = int(bad.sum())
+    if n == 0 or n > max(1, int(SPAN_OUTLIER_SHARE * t.size)):
+        return np.zeros(t.size, bool)
+    return bad
+
+
+def _safe_mean(vals: np.ndarray, axis=None):
+    """Mean that never overflows (1e308 and 1e308 average to 1e308, not inf)."""
+    scale = np.max(np.abs(vals), axis=axis, keepdims=True) if vals.size else 1.0
+    scale = np.where(scale > 0, scale, 1.0)
+    m = np.mean(vals / scale, axis=axis, keepdims=True) * scale
+    return m.reshape(np.shape(np.mean(vals, axis=axis)))
+
+
 def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> MeasurementLog:
-    """Sort by time (stable) and merge duplicate (t_s, target_id, anchor_id) rows; count."""
+    """Set aside out-of-span stamps, sort by time (stable) and merge duplicate
+    (t_s, target_id, anchor_id) rows; count each."""
+    far = out_of_span(t)
+    if far.any():
+        report["out_of_span"] = int(report.get("out_of_span", 0)) + int(far.sum())
+        report["out_of_span_t_s"] = sorted(float(x) for x in t[far])[:10]
+        keep = ~far
+        t, tgt, anc, pos, rng, rssi, sig = (a[keep] for a in (t, tgt, anc, pos, rng, rssi,
+                                                               sig))
     order = np.argsort(t, kind="stable")
     report["sorted_rows"] = int(np.count_nonzero(order != np.arange(t.size)))
     t, tgt, anc, pos, rng, rssi, sig = (a[order] for a in (t, tgt, anc, pos, rng, rssi, sig))
@@ -371,12 +499,14 @@ def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> Measure
     same_t = np.flatnonzero(np.diff(t) == 0)
     if same_t.size:
         groups: dict = {}
-        # rows with equal times are adjacent after the sort; group the runs by key
-        run_start = None
-        for i in range(t.size):
-            if i > 0 and t[i] == t[i - 1]:
-                pass
-            else:
+        # rows with equal times are adjacent after the sort; group the runs by key (only
+        # the rows whose stamp repeats)
+        cand = np.zeros(t.size, bool)
+        cand[same_t] = True
+        cand[same_t + 1] = True
+        run_start = 0
+        for i in np.flatnonzero(cand).tolist():
+            if not (i > 0 and t[i] == t[i - 1]):
                 run_start = i
             groups.setdefault((run_start, tgt[i], anc[i]), []).append(i)
         for rows in groups.values():
@@ -385,8 +515,8 @@ def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> Measure
                 for a in (rng, rssi, sig):
                     vals = a[rows]
                     ok = np.isfinite(vals)
-                    a[first] = vals[ok].mean() if ok.any() else np.nan
-                pos[first] = pos[rows].mean(axis=0)
+                    a[first] = _safe_mean(vals[ok]) if ok.any() else np.nan
+                pos[first] = _safe_mean(pos[rows], axis=0)
                 dup[rest] = True
     report["merged_duplicates"] = int(dup.sum())
     keep = ~dup
@@ -447,7 +577,8 @@ def _read_parquet(p: Path, origin) -> MeasurementLog:
                                      f"({str(exc).splitlines()[0]})") from None
     meta = {}
     if tab.schema.metadata and b"trustloc" in tab.schema.metadata:
-        meta = json.loads(tab.schema.metadata[b"trustloc"])
+        raw = tab.schema.metadata[b"trustloc"]
+        meta = parse_meta(raw.decode("utf-8", "replace"), f"{p}: Parquet metadata 'trustloc'")
     names = tab.column_names
     # Parquet has no lines: give each row as "line" = row number + 2 (as if a CSV with header)
     data = {n: tab.column(n).to_pylist() for n in names}

@@ -124,6 +124,8 @@ def concat_logs(logs: list[MeasurementLog], source: str = "") -> MeasurementLog:
     for lg in logs:
         for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines"):
             rep[k] += int(lg.report.get(k, 0))
+        if lg.report.get("out_of_span"):
+            rep["out_of_span"] = rep.get("out_of_span", 0) + int(lg.report["out_of_span"])
     within = sum(int(lg.report.get("merged_duplicates", 0)) for lg in logs)
     cat = [np.concatenate([getattr(lg, a) for lg in logs]) for a in
            ("t_s", "target_id", "anchor_id", "anchor_pos_m", "range_m", "rssi_dbm",

@@ -25,7 +25,7 @@ import platform
 from pathlib import Path
 
 from .._text import plain_scalar
-from ..runner.store import atomic_write_text
+from ..io.outputs import atomic_write_text
 from . import claims as _claims
 
 __all__ = ["write_report", "write_output_page", "aggregate", "run_environment"]

@@ -20,11 +20,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import StoreError
+from ..io.outputs import _fsync_dir, atomic_write_text, atomic_write_texts
+
+__all__ = ["CellStore", "atomic_write_text", "atomic_write_texts", "cell_key", "dumps"]
 
 
 def _json_default(o):
@@ -44,67 +46,6 @@ def _json_default(o):
 def dumps(obj, *, sort_keys: bool = True) -> str:
     """JSON text with NumPy scalars/arrays converted (NaN kept as NaN)."""
     return json.dumps(obj, default=_json_default, sort_keys=sort_keys)
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (no-op where folders cannot be opened)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. Windows
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover - some file systems refuse fsync on folders
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_texts(folder: Path, texts: dict[str, str]) -> None:
-    """Write several files of ``folder`` all or none: every temp file is written and
-    ``fsync``-ed before the first rename, so a full disk or an unwritable folder leaves the
-    previous outputs untouched (and no temp file) instead of a mix of old and new files."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    temps: list[tuple[str, Path]] = []
-    try:
-        for name, text in texts.items():
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-            temps.append((name, Path(tmp)))
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-    except BaseException:
-        for _, tmp in temps:
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                pass
-        raise
-    for name, tmp in temps:
-        os.replace(tmp, folder / name)
-    _fsync_dir(folder)
 
 
 def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool, *,
