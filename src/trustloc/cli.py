@@ -174,6 +174,8 @@ def _cmd_run(args, ids) -> int:
     t0 = time.perf_counter()
     timings: dict = {}
     with Executor(backend=args.backend, workers=args.workers, scheduler=args.scheduler) as ex:
+        if args.scheduler is not None:   # a bad address is refused before --out is made
+            ex.start()
         for eid in ids:
             res = run_experiment(eid, quick=args.quick, out=args.out, seed=args.seed,
                                  quiet=args.quiet, plot=not args.no_plot, executor=ex,
@@ -289,8 +291,13 @@ def main(argv: list[str] | None = None) -> int:
         argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
+    import warnings
+
     from .errors import TrustlocError
 
+    if not debug:   # numeric warnings (overflow in a fit of absurd input) are not messages
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.showwarning = _one_line_warning
     try:
         return _dispatch(parser, args)
     except BrokenPipeError:   # the reader of our stdout went away: not an error of ours
@@ -327,6 +334,12 @@ def main(argv: list[str] | None = None) -> int:
               f"(at {Path(where.filename).name}:{where.lineno}; this is a bug in trustloc: "
               f"rerun with --debug for the traceback and report it)", file=sys.stderr)
         return 1
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one stderr line (``trustloc: warning: ...``), without source lines."""
+    print(f"trustloc: warning: {_one_line(message)}", file=sys.stderr if file is None
+          else file)
 
 
 def _os_words(exc: BaseException) -> str:

@@ -38,6 +38,8 @@ def _handler(args) -> int:
     import numpy as np
 
     from ..config import to_toml
+    from ..errors import ConfigError, InputError
+    from ..io.outputs import output_folder
     from ..io.readers import read_hanyang_static
     from ..real.calibrate import fit_path_loss
     from ..real.outputs import write_json
@@ -46,8 +48,11 @@ def _handler(args) -> int:
     s = read_hanyang_static(args.input, columns=tuple(cols))
     fit = fit_path_loss(s.distance_m, s.values[args.rssi_column], log_base=args.log_base,
                         confidence=args.confidence)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:   # the model is checked before anything is written
+        model = fit.ranging_model()
+    except ConfigError as exc:
+        raise InputError(f"{args.input}: the fit gives no valid path-loss model ({exc})") \
+            from None
     data = fit.to_dict()
     data["input"] = str(args.input)
     data["reader"] = {k: v for k, v in s.report.items() if k != "files"}
@@ -55,46 +60,57 @@ def _handler(args) -> int:
         rng = s.values[args.range_column]
         ok = np.isfinite(rng)
         err = rng[ok] - s.distance_m[ok]
-        data["range_error_m"] = {"mean": float(err.mean()), "std": float(err.std(ddof=1)),
+        data["range_error_m"] = {"mean": float(err.mean()) if err.size else None,
+                                 "std": float(err.std(ddof=1)) if err.size > 1 else None,
                                  "n": int(ok.sum())}
-    write_json(out / "fit.json", data)
-    model = fit.ranging_model()
     head = (f"# RangingModel fitted by 'trustloc calibrate' to {fit.n_samples} RSSI samples of "
             f"{args.input}\n# (OLS, log base {fit.log_base}; sigma_r fixed at the residual "
             "std: min = max).\n# Under [scenario.ranging] so that 'trustloc simulate --config "
             "SCENARIO.toml --config ranging.toml'\n# uses it; 'trustloc localize --ranging "
             "ranging.toml' reads it too.\n\n[scenario.ranging]\n")
-    (out / "ranging.toml").write_text(head + to_toml(model))
-    if not args.no_plot:
-        from .. import style
-
-        lf = np.log(10.0) if fit.log_base == "10" else 1.0
-        ok = np.isfinite(s.values[args.rssi_column])
-        d = s.distance_m[ok]
-        y = s.values[args.rssi_column][ok]
-        pred = fit.p0_dbm - 10 * fit.n_p * np.log(d / fit.d0_m) / lf
-        fig, ax = style.subplots(1, 2, figsize=(10, 3.8))
-        ax[0].scatter(d, y, s=4, color=style.COLORS[6], label="samples")
-        pd_ = np.array([r["distance_m"] for r in fit.per_distance])
-        ax[0].plot(pd_, [r["mean_rssi_dbm"] for r in fit.per_distance], label="mean per "
-                   "distance", **style.series(0))
-        ax[0].plot(pd_, [r["model_rssi_dbm"] for r in fit.per_distance],
-                   label=f"fit n_p={fit.n_p:.2f}", **style.series(1))
-        ax[0].set_xscale("log")
-        ax[0].set_xlabel("true distance (m)")
-        ax[0].set_ylabel("RSSI (dBm)")
-        ax[0].legend()
-        ax[1].scatter(d, y - pred, s=4, color=style.COLORS[2])
-        ax[1].axhline(0, color="k", lw=0.8)
-        ax[1].set_xscale("log")
-        ax[1].set_xlabel("true distance (m)")
-        ax[1].set_ylabel("residual (dB)")
-        style.save(fig, out, "residuals")
+    final = Path(args.out)
+    # all or nothing: a temporary folder beside --out, moved into place on success
+    with output_folder(final) as o:
+        out = o.dir
+        write_json(o / "fit.json", data)
+        (o / "ranging.toml").write_text(head + to_toml(model))
+        if not args.no_plot:
+            _plot(fit, s, args.rssi_column, out)
     if not args.quiet:
         c = int(round(100 * fit.confidence))
         print(f"P_r(d0) = {fit.p0_dbm:.2f} dBm [{fit.p0_ci[0]:.2f}, {fit.p0_ci[1]:.2f}], "
               f"n_p = {fit.n_p:.3f} [{fit.n_p_ci[0]:.3f}, {fit.n_p_ci[1]:.3f}], "
               f"σ_r = {fit.sigma_db:.2f} dB [{fit.sigma_ci[0]:.2f}, {fit.sigma_ci[1]:.2f}] "
               f"({c} % intervals, log{fit.log_base}, {fit.n_samples} samples, "
-              f"{fit.n_skipped} skipped) -> {out}")
+              f"{fit.n_skipped} skipped) -> {final}")
     return 0
+
+
+def _plot(fit, s, rssi_column, out) -> None:
+    """residuals.png: samples, means and the fit; residuals over distance."""
+    import numpy as np
+
+    from .. import style
+
+    lf = np.log(10.0) if fit.log_base == "10" else 1.0
+    ok = np.isfinite(s.values[rssi_column])
+    d = s.distance_m[ok]
+    y = s.values[rssi_column][ok]
+    pred = fit.p0_dbm - 10 * fit.n_p * np.log(d / fit.d0_m) / lf
+    fig, ax = style.subplots(1, 2, figsize=(10, 3.8))
+    ax[0].scatter(d, y, s=4, color=style.COLORS[6], label="samples")
+    pd_ = np.array([r["distance_m"] for r in fit.per_distance])
+    ax[0].plot(pd_, [r["mean_rssi_dbm"] for r in fit.per_distance], label="mean per "
+               "distance", **style.series(0))
+    ax[0].plot(pd_, [r["model_rssi_dbm"] for r in fit.per_distance],
+               label=f"fit n_p={fit.n_p:.2f}", **style.series(1))
+    ax[0].set_xscale("log")
+    ax[0].set_xlabel("true distance (m)")
+    ax[0].set_ylabel("RSSI (dBm)")
+    ax[0].legend()
+    ax[1].scatter(d, y - pred, s=4, color=style.COLORS[2])
+    ax[1].axhline(0, color="k", lw=0.8)
+    ax[1].set_xscale("log")
+    ax[1].set_xlabel("true distance (m)")
+    ax[1].set_ylabel("residual (dB)")
+    style.save(fig, out, "residuals")

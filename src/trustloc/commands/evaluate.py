@@ -35,10 +35,9 @@ def register(sub) -> None:
 def _handler(args) -> int:
     from pathlib import Path
 
-    import numpy as np
-
     from ..data import resolve_input
     from ..errors import ConfigError
+    from ..io.outputs import output_folder
     from ..real.evaluate import evaluate_track, read_track
     from ..real.outputs import write_json
 
@@ -58,24 +57,31 @@ def _handler(args) -> int:
     m["track"] = str(args.track)
     m["truth"] = str(truth)
     m["track_report"] = track.report
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "metrics.json", m)
-    if not args.no_plot:
-        from .. import style
-
-        ts = t * 1e-9 if args.protocol == "hanyang" else t
-        fig, ax = style.subplots(1, 2, figsize=(10, 3.6))
-        ax[0].plot(ts - ts[0], np.sqrt(e3), linewidth=0.8, color=style.COLORS[1])
-        ax[0].set_xlabel("time since first scored row (s)")
-        ax[0].set_ylabel("3-D error (m)")
-        e = np.sort(np.sqrt(e3))
-        ax[1].plot(e, np.arange(1, e.size + 1) / e.size, color=style.COLORS[1])
-        ax[1].set_xlabel("3-D error (m)")
-        ax[1].set_ylabel("CDF")
-        style.save(fig, out, "error")
+    final = Path(args.out)
+    with output_folder(final) as o:   # all or nothing, moved into place on success
+        write_json(o / "metrics.json", m)
+        if not args.no_plot:
+            _plot(t, e3, args.protocol, o.dir)
     if not args.quiet:
         print(f"{args.protocol}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D {m['rmse_2d_m']:.3f} m, "
               f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
-              f"{m['n_epochs']} rows -> {out / 'metrics.json'}")
+              f"{m['n_epochs']} rows -> {final / 'metrics.json'}")
     return 0
+
+
+def _plot(t, e3, protocol: str, out) -> None:
+    """error.png: the 3-D error over time and its CDF."""
+    import numpy as np
+
+    from .. import style
+
+    ts = t * 1e-9 if protocol == "hanyang" else t
+    fig, ax = style.subplots(1, 2, figsize=(10, 3.6))
+    ax[0].plot(ts - ts[0], np.sqrt(e3), linewidth=0.8, color=style.COLORS[1])
+    ax[0].set_xlabel("time since first scored row (s)")
+    ax[0].set_ylabel("3-D error (m)")
+    e = np.sort(np.sqrt(e3))
+    ax[1].plot(e, np.arange(1, e.size + 1) / e.size, color=style.COLORS[1])
+    ax[1].set_xlabel("3-D error (m)")
+    ax[1].set_ylabel("CDF")
+    style.save(fig, out, "error")

@@ -61,7 +61,6 @@ def parse_receiver(text: str) -> tuple[float, float, float]:
 
 
 def _handler(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
     from ..data import resolve_input
@@ -69,17 +68,10 @@ def _handler(args: argparse.Namespace) -> int:
     # relative names that do not exist here are looked for in the data folder
     args.files = [str(resolve_input(f, args.data)) for f in args.files]
 
+    from ..io.outputs import output_folder
     from ..remoteid import report
     from ..remoteid.decode import decode_captures, require_scapy
-    from ..remoteid.screen import (
-        DemoParams,
-        ScreenParams,
-        demo_ranging,
-        load_ranging,
-        location_log,
-        screen_log,
-        synthetic_demo,
-    )
+    from ..remoteid.screen import load_ranging
 
     require_scapy()
     receivers = [parse_receiver(r) for r in args.receiver]
@@ -95,12 +87,37 @@ def _handler(args: argparse.Namespace) -> int:
                           f"{args.demo_runs!r} instead.")
     ranging = load_ranging(args.ranging) if args.ranging else None
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    final = Path(args.out)
+    # the captures are read before --out exists; everything is written into a temporary
+    # folder beside it, moved into place on success only (all or nothing)
     decoded = decode_captures(args.files)
     rows = [r for d in decoded for r in d.rows]
-    report.write_messages_csv(rows, out / "messages.csv")
     summary = report.decode_summary(decoded)
+    with output_folder(final) as o:
+        out = o.dir
+        _outputs(args, decoded, rows, summary, receivers, ranging, out)
+    if not args.quiet:
+        print(report.text_summary(summary))
+        print(f"-> {final}")
+    return 0
+
+
+def _outputs(args, decoded, rows, summary, receivers, ranging, out) -> None:
+    """Write messages.csv, measurements.csv, screening.csv, demo/ and summary.json into
+    ``out`` (the staging folder of :func:`trustloc.io.outputs.output_folder`)."""
+    import json
+
+    from ..remoteid import report
+    from ..remoteid.screen import (
+        DemoParams,
+        ScreenParams,
+        demo_ranging,
+        location_log,
+        screen_log,
+        synthetic_demo,
+    )
+
+    report.write_messages_csv(rows, out / "messages.csv")
 
     if len(receivers) <= 1:
         target_of = lambda r: "rx0"                                          # noqa: E731
@@ -152,7 +169,3 @@ def _handler(args: argparse.Namespace) -> int:
                                      "statistics": demo["statistics"]}
 
     (out / "summary.json").write_text(json.dumps(report.jsonable(summary), indent=2) + "\n")
-    if not args.quiet:
-        print(report.text_summary(summary))
-        print(f"-> {out}")
-    return 0

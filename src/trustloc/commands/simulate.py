@@ -134,9 +134,15 @@ def _cmd_simulate(args) -> int:
                           f"instead, which is a file.")
     if note:
         print(f"trustloc: simulate: {note}", file=sys.stderr)
-    res = run_experiment("simulate", quick=args.quick, seed=args.seed, workers=args.workers,
-                         backend=args.backend, scheduler=args.scheduler, quiet=args.quiet,
-                         plot=not args.no_plot, config=cfg, out_dir=out_dir)
+    from ..runner import Executor
+
+    # the workers (or the Dask scheduler) are reached before DIR is made
+    with Executor(backend=args.backend, workers=args.workers,
+                  scheduler=args.scheduler) as ex:
+        if args.scheduler is not None:
+            ex.start()
+        res = run_experiment("simulate", quick=args.quick, seed=args.seed, quiet=args.quiet,
+                             plot=not args.no_plot, config=cfg, out_dir=out_dir, executor=ex)
     page = None
     try:
         from ..report import write_output_page

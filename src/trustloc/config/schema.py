@@ -50,7 +50,9 @@ def param(default: Any = MISSING, *, default_factory: Any = MISSING, doc: str = 
           ge: float | None = None, gt: float | None = None, le: float | None = None,
           lt: float | None = None, choices: tuple | None = None, integer: bool = False,
           reading: bool = False, unit: str | None = None, length: int | None = None,
-          item_choices: tuple | None = None, inert: str | None = None) -> Any:
+          item_choices: tuple | None = None, inert: str | None = None,
+          unique: bool = False, min_length: int | None = None,
+          includes: tuple | None = None) -> Any:
     """A dataclass field with declared constraints.
 
     Parameters
@@ -77,10 +79,17 @@ def param(default: Any = MISSING, *, default_factory: Any = MISSING, doc: str = 
     inert : str, optional
         Why changing this key cannot change a result (e.g. a label); the key-coverage test
         accepts such keys without a change of the cell key.
+    unique : bool
+        A tuple value must not repeat an item.
+    min_length : int, optional
+        Least length of a tuple value (1: not empty).
+    includes : tuple, optional
+        Items a tuple value must contain (e.g. the "none" baseline of a comparison).
     """
     meta = {"doc": doc, "ge": ge, "gt": gt, "le": le, "lt": lt, "choices": choices,
             "integer": integer, "reading": reading, "unit": unit, "length": length,
-            "item_choices": item_choices, "inert": inert}
+            "item_choices": item_choices, "inert": inert, "unique": unique,
+            "min_length": min_length, "includes": includes}
     kw: dict[str, Any] = {"metadata": {"trustloc": meta}}
     if default_factory is not MISSING:
         kw["default_factory"] = default_factory
@@ -109,11 +118,15 @@ class FieldSpec:
     length: int | None = None
     item_choices: tuple | None = None
     inert: str | None = None
+    unique: bool = False
+    min_length: int | None = None
+    includes: tuple | None = None
 
     @property
     def constraints(self) -> dict:
         """The declared constraints that are set (for docs and tests)."""
-        keys = ("ge", "gt", "le", "lt", "choices", "integer", "length", "item_choices")
+        keys = ("ge", "gt", "le", "lt", "choices", "integer", "length", "item_choices",
+                "unique", "min_length", "includes")
         return {k: getattr(self, k) for k in keys
                 if getattr(self, k) not in (None, False)}
 
@@ -134,6 +147,12 @@ class FieldSpec:
             parts.append(f"with items from {list(self.item_choices)}")
         if self.length is not None:
             parts.append(f"of length {self.length}")
+        if self.min_length is not None:
+            parts.append(f"of at least {self.min_length} item(s)")
+        if self.unique:
+            parts.append("without repeats")
+        if self.includes:
+            parts.append(f"including {list(self.includes)}")
         return " ".join(parts)
 
 
@@ -275,6 +294,12 @@ def check_value(value, spec: FieldSpec, owner: str, name: str | None = None) -> 
         if not isinstance(value, tuple):
             raise _bad(owner, name, spec.describe(), value)
         if spec.length is not None and len(value) != spec.length:
+            raise _bad(owner, name, spec.describe(), value)
+        if spec.min_length is not None and len(value) < spec.min_length:
+            raise _bad(owner, name, spec.describe(), value)
+        if spec.unique and len(set(map(repr, value))) != len(value):
+            raise _bad(owner, name, spec.describe(), value)
+        if spec.includes and any(x not in value for x in spec.includes):
             raise _bad(owner, name, spec.describe(), value)
         args = [a for a in typing.get_args(tp) if a is not Ellipsis]
         item_tp = args[0] if args else Any

@@ -254,6 +254,8 @@ def parse_set(text: str) -> tuple[str, Any]:
     key, raw = key.strip(), raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"'--set {key}=...': the value is nested too deeply") from None
     except tomllib.TOMLDecodeError:
         if raw and all(c.isalnum() or c in "_-." for c in raw):
             value = raw
@@ -398,6 +400,9 @@ def load_toml(path) -> TomlTable:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:   # arrays or tables nested thousands deep
+        raise ConfigError(f"{p}: invalid TOML: nested too deeply to be a configuration") \
+            from None
     return TomlTable(data, str(p), _key_lines(text))
 
 

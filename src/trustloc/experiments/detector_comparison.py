@@ -63,7 +63,8 @@ class DetectorComparisonConfig(Config):
                                                  "rows set mode and strategy")
     attack_rows: tuple[str, ...] = param(PERFORM_AD_ROWS, item_choices=PERFORM_AD_ROWS,
                                          doc="rows of tab:performAD")
-    detectors: tuple[str, ...] = param(PAPER_DETECTORS + EXTRA_DETECTORS,
+    detectors: tuple[str, ...] = param(PAPER_DETECTORS + EXTRA_DETECTORS, unique=True,
+                                       includes=("none",),
                                        doc="columns: detector names (plug-ins included)")
     detector_params: DetectorsConfig = param(default_factory=DetectorsConfig,
                                              doc="parameters of each detector")
@@ -71,7 +72,8 @@ class DetectorComparisonConfig(Config):
                                              doc="'paper' and the log10 noise-sensitivity "
                                                  "scenario")
     low_noise_detectors: tuple[str, ...] = param(
-        LOW_NOISE_DETECTORS, doc="columns run in the noise-sensitivity scenario")
+        LOW_NOISE_DETECTORS, unique=True, min_length=1,
+        doc="columns run in the noise-sensitivity scenario")
     runs: int = param(16, ge=1, doc="runs per block (the paper gives no count)")
     blocks: int = param(4, ge=1, doc="blocks (cells) per noise scenario")
 

@@ -86,6 +86,9 @@ def fit_path_loss(distance_m, rssi_dbm, *, log_base: str = "10", d0_m: float = 1
     if np.unique(d).size < 2 or d.size < 3:
         raise InputError(f"The {func} fit needs samples at 2 or more distances (3+ samples); "
                          f"got {d.size} at {np.unique(d).size}")
+    if np.ptp(y) == 0:    # no spread: no slope, no residual variance (was a ZeroDivisionError)
+        raise InputError(f"The 'rssi_dbm' parameter of {func} must vary between samples. Got "
+                         f"{float(y[0])!r} dBm in all {y.size} samples instead.")
     lf = math.log(10.0) if log_base == "10" else 1.0
     x = -10.0 * np.log(d / d0_m) / lf
     X = np.column_stack([np.ones_like(x), x])

@@ -93,7 +93,13 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"No such track file: '{p}'")
-    first = p.read_text(encoding="utf-8-sig").lstrip().splitlines()[:1]
+    raw = p.read_bytes()
+    try:
+        first = raw.decode("utf-8-sig").lstrip().splitlines()[:1]
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise MeasurementFormatError(f"{p}: line {line}: not a text file ({exc.reason} at "
+                                     f"byte {exc.start})") from None
     if p.suffix.lower() == ".tum" or (first and "," not in first[0]):
         return _read_tum(p, time_unit)
     tab = read_table(p, ",")
@@ -152,7 +158,7 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
 
 def _read_tum(p: Path, time_unit):
     t, xyz = [], []
-    for k, line in enumerate(p.read_text().splitlines(), start=1):
+    for k, line in enumerate(p.read_text(encoding="utf-8-sig").splitlines(), start=1):
         s = line.strip()
         if not s or s.startswith("#"):
             continue
@@ -202,6 +208,15 @@ def read_hanyang_truth(path):
                     for f, ln in zip(tab.rows, tab.line_no)], dtype=float)
     if arr.shape[0] < 2:
         raise MeasurementFormatError(f"{path}: fewer than 2 truth rows")
+    # the policy of every truth reader (load_trajectory): stamps strictly increase, refused
+    # (never sorted) otherwise
+    bad = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        what = "duplicate time stamp" if arr[i, 0] == arr[i - 1, 0] else "goes backwards"
+        raise MeasurementFormatError(
+            f"{path}: line {tab.line_no[i]}: time stamp {float(arr[i, 0])!r} after "
+            f"{float(arr[i - 1, 0])!r} ({what}; the truth's stamps must strictly increase)")
     return arr[:, 0], arr[:, 1:]
 
 

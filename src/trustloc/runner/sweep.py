@@ -90,6 +90,10 @@ def _watch_parent(parent_pid: int, period_s: float = 0.5, env: dict | None = Non
     threading.Thread(target=watch, name="trustloc-parent-watch", daemon=True).start()
 
 
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [type(exc).__name__])[0]
+
+
 def default_workers() -> int:
     """Cores this process may use (CPU affinity where the OS tells it, else ``cpu_count``)."""
     try:
@@ -177,6 +181,12 @@ class Executor:
             self._cluster.close()
             self._cluster = None
 
+    def start(self) -> Executor:
+        """Start the workers or connect to the scheduler now (a bad ``scheduler`` is refused
+        here, before any output folder is made); returns ``self``."""
+        self._ensure()
+        return self
+
     def _ensure(self):
         if self.backend == "local":
             if self.workers > 1 and self._pool is None:
@@ -196,13 +206,16 @@ class Executor:
             if self.scheduler:
                 try:
                     self._client = Client(self.scheduler, timeout=self.connect_timeout_s)
-                except (OSError, TimeoutError) as exc:
+                except (OSError, TimeoutError, ValueError, TypeError) as exc:   # ValueError:
+                    # not an address ("missing port number in address 'not a url'")
                     raise ConfigError(
                         f"The 'scheduler' parameter of Executor must be the address of a "
-                        f"running Dask "
-                        f"scheduler. Got {self.scheduler!r} instead, which did not answer "
-                        f"within {self.connect_timeout_s:g} s ({type(exc).__name__}).") \
-                        from None
+                        f"running Dask scheduler (tcp://HOST:PORT). Got {self.scheduler!r} "
+                        f"instead, "
+                        + (f"which is not an address ({_first_line(exc)})."
+                           if isinstance(exc, (ValueError, TypeError)) else
+                           f"which did not answer within {self.connect_timeout_s:g} s "
+                           f"({type(exc).__name__}).")) from None
             else:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                              host="127.0.0.1", dashboard_address=None,

@@ -138,6 +138,17 @@ class SecurityScenario(Config):
 
     __relations__ = (("n_malicious", "<=", "n_anchors"),)
 
+    def __post_init__(self):
+        super().__post_init__()
+        # make_world holds about 11 float64 values per anchor and step of a run (true and
+        # broadcast positions, their errors, the noise draws): refused up front when one
+        # run alone exceeds the machine's memory (--set n_anchors=100000000000)
+        from .._validate import require_memory
+
+        require_memory(88.0 * self.n_steps * self.n_anchors,
+                       f"one run's world ({self.n_anchors} anchors x {self.n_steps} steps of "
+                       f"duration_s / dt_s)", ConfigError)
+
     @property
     def n_steps(self) -> int:
         return max(1, int(round(self.duration_s / self.dt_s)))
