@@ -254,11 +254,38 @@ def test_inferred_n_ids_grows_like_a_preset_n_ids(rng):
         np.testing.assert_array_equal(eg.position_m, ef.position_m)
         np.testing.assert_array_equal(grow.reputation, fixed.reputation)
     rep_g = grow.detector_state["reputation"]
-    assert rep_g.shape == (1, 20)
-    np.testing.assert_array_equal(rep_g, fixed.detector_state["reputation"])
-    np.testing.assert_array_equal(grow.detector_state["seen"], fixed.detector_state["seen"])
-    assert rep_g[0, 2] < 0.5 and rep_g[0, 14] < 0.5       # the liar under both ids
-    np.testing.assert_array_equal(rep_g[0, 8:12], 1.0)      # never seen: initial value
+    assert rep_g.shape == (1, 16)                    # dense columns: the 16 ids seen
+    cols = grow.anchor_ids                           # the id of each column
+    np.testing.assert_array_equal(cols, list(range(8)) + list(range(12, 20)))
+    np.testing.assert_array_equal(rep_g, fixed.detector_state["reputation"][:, cols])
+    np.testing.assert_array_equal(grow.detector_state["seen"],
+                                  fixed.detector_state["seen"][:, cols])
+    assert rep_g[0, 2] < 0.5 and rep_g[0, 10] < 0.5       # the liar under both ids (2, 14)
+    np.testing.assert_array_equal(fixed.detector_state["reputation"][0, 8:12], 1.0)
+
+
+def test_huge_anchor_ids_map_to_dense_columns(rng):
+    """Ids of 4e8 or 1e12 cost one column each (they used to size the tables: 10 GB, or a
+    MemoryError), and the track is the one with ids 0..N-1."""
+    import time
+
+    from trustloc.detectors.tad import TADDetector
+
+    anchors, ranges, _ = _one_target(rng)
+    lie = ranges.copy()
+    lie[2] += 25.0
+    small = Localizer("magd", detector=TADDetector())
+    big = Localizer("magd", detector=TADDetector())
+    ids = np.arange(8, dtype=np.int64)
+    t0 = time.perf_counter()
+    for _ in range(4):
+        es = small.update(anchors, lie, 0.5, anchor_id=ids)
+        eb = big.update(anchors, lie, 0.5, anchor_id=ids * 400_000_000 + 10**12)
+        np.testing.assert_array_equal(es.position_m, eb.position_m)
+        np.testing.assert_array_equal(small.reputation, big.reputation)
+    assert time.perf_counter() - t0 < 5.0
+    assert big.detector_state["reputation"].shape == (1, 8)
+    np.testing.assert_array_equal(big.anchor_ids, ids * 400_000_000 + 10**12)
 
 
 class _ConstWeights(Detector):

@@ -88,10 +88,12 @@ class Localizer:
         Default :func:`trustloc.models.combined.default_table`.
     n_ids : int, optional
         Number of distinct global anchor ids (size of the detector's reputation tables).
-        Given: ids outside ``range(n_ids)`` raise. Default: ``max(N, max(anchor_id) + 1)``
-        of the first update, and the detector's tables grow (new ids start at the
-        detector's initial state) when a later update brings a larger id — anchors come
-        and go. Without a detector the ids are not used.
+        Given: ids outside ``range(n_ids)`` raise, and an id indexes the tables directly.
+        Default: the ids are mapped to dense columns in order of first appearance
+        (:attr:`anchor_ids` gives the id of each column), the tables start with
+        ``max(N, distinct ids)`` columns and grow when new ids arrive (at the detector's
+        initial state) — anchors come and go, and an id of 4e8 or 1e12 costs one column,
+        not a table that large. Without a detector the ids are not used.
     alpha : float, optional
         Fixed initial step α0 (m) of ``"gd_fixed"`` (overrides ``params.alpha0``).
     reacquire : {None, "ls", "wls", "l1", "gd", "gn"}
@@ -204,6 +206,8 @@ class Localizer:
         self._batch: int | None = None
         self._single: bool | None = None
         self._n_ids = self._n_ids_arg
+        self._id_keys = np.zeros(0, np.int64)      # known ids, sorted (inferred n_ids only)
+        self._id_cols = np.zeros(0, np.int64)      # their dense columns
         self._position = None
         self._flags = None
         self._reputation = None
@@ -277,8 +281,7 @@ class Localizer:
         if self._batch is None:
             self._batch, self._single = B, single
             if self._n_ids is None:
-                used = links.anchor_id[links.mask]
-                self._n_ids = int(max(N, (used.max() + 1) if used.size else 0))
+                self._n_ids = int(N)     # dense columns; more when more ids arrive
             return
         if B != self._batch or single != self._single:
             got = "a single target" if single else f"{B} targets"
@@ -358,6 +361,35 @@ class Localizer:
             self.__dict__.update(saved)
             raise
 
+    @property
+    def anchor_ids(self) -> np.ndarray:
+        """The global anchor id of each column of the detector's tables (inferred
+        ``n_ids``: order of first appearance; given ``n_ids``: ``arange(n_ids)``)."""
+        if self._n_ids_arg is not None:
+            return np.arange(self._n_ids_arg)
+        out = np.full(len(self._id_keys), -1, np.int64)
+        out[self._id_cols] = self._id_keys
+        return out
+
+    def _dense(self, links: Links, ids: np.ndarray) -> Links:
+        """``links`` with global ids replaced by dense columns (new ids get new columns,
+        the tables grow when they run out). Commits the new ids (the caller restores the
+        localizer if the update fails)."""
+        uniq, first = np.unique(ids, return_index=True)
+        known = np.isin(uniq, self._id_keys)
+        if not known.all():
+            new = uniq[~known][np.argsort(first[~known], kind="stable")]   # first appearance
+            cols = np.arange(len(self._id_keys), len(self._id_keys) + new.size)
+            keys = np.concatenate([self._id_keys, new])
+            allc = np.concatenate([self._id_cols, cols])
+            order = np.argsort(keys, kind="stable")
+            self._id_keys, self._id_cols = keys[order], allc[order]
+            if len(self._id_keys) > self._n_ids:
+                self._grow_ids(len(self._id_keys))
+        dense = np.full(links.anchor_id.shape, -1, np.int64)
+        dense[links.mask] = self._id_cols[np.searchsorted(self._id_keys, ids)]
+        return Links(links.anchor_pos_m, links.range_m, links.sigma_p_m, links.mask, dense)
+
     def _grow_ids(self, n_new: int) -> None:
         """Enlarge the id tables to ``n_new`` ids (inferred ``n_ids`` only).
 
@@ -392,8 +424,8 @@ class Localizer:
                 raise InputError(f"The 'anchor_id' parameter of {func} must lie in "
                                  f"range({self._n_ids}) (n_ids) on the used links. Got values "
                                  f"in [{lo}, {hi}] instead.")
-            if hi >= self._n_ids:
-                self._grow_ids(hi + 1)
+            if self._n_ids_arg is None:
+                links = self._dense(links, ids)
         B, N = links.range_m.shape
         # the reference table is looked up on the used links only (empty slots: μ 0, σ 1)
         mu = np.zeros((B, N))
