@@ -192,3 +192,31 @@ def test_corrupt_cell_of_any_kind_raises_store_error(tmp_path, no_sleep, content
     victim.unlink()
     again = run_experiment(EXP, out=tmp_path, workers=1, quiet=True, plot=False)
     assert again.n_resumed == N_CELLS - 1
+
+
+def test_tampered_cell_is_rerun_and_reported(tmp_path, reference, no_sleep, capsys):
+    """A stored cell that is still a valid cell record but whose content no longer matches
+    its checksum (edited, bit-flipped) is set aside, computed again and reported; the
+    outputs are those of an uninterrupted run."""
+    import json
+
+    res = run_experiment(EXP, out=tmp_path, workers=1, quiet=True, plot=False)
+    victim = sorted((res.out_dir / "cells").glob("*.json"))[1]
+    rec = json.loads(victim.read_text())
+    assert len(rec["sha256"]) == 64
+    rec["rows"][0] = {k: (v + 1 if isinstance(v, (int, float)) and not isinstance(v, bool)
+                          else v) for k, v in rec["rows"][0].items()}
+    victim.write_text(json.dumps(rec))
+    capsys.readouterr()
+    again = run_experiment(EXP, out=tmp_path, workers=1, quiet=True, plot=False)
+    err = capsys.readouterr().err
+    assert again.n_resumed == N_CELLS - 1
+    assert "1 stored cell(s)" in err and "checksum" in err
+    assert list((res.out_dir / "set-aside").glob(f"*-mismatch/{victim.name}"))
+    _assert_same_outputs(reference, again.out_dir)
+    # a cell without a checksum is not trusted either
+    rec = json.loads(victim.read_text())
+    del rec["sha256"]
+    victim.write_text(json.dumps(rec))
+    assert run_experiment(EXP, out=tmp_path, workers=1, quiet=True,
+                          plot=False).n_resumed == N_CELLS - 1

@@ -48,6 +48,16 @@ def dumps(obj, *, sort_keys: bool = True) -> str:
     return json.dumps(obj, default=_json_default, sort_keys=sort_keys)
 
 
+#: the key of a stored cell's checksum
+CHECKSUM = "sha256"
+
+
+def cell_checksum(rec: dict) -> str:
+    """SHA-256 (hex) of a cell record's JSON without its checksum key (key order kept)."""
+    return hashlib.sha256(dumps({k: v for k, v in rec.items() if k != CHECKSUM},
+                                sort_keys=False).encode()).hexdigest()
+
+
 def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool, *,
              config_fp: str | None = None, version: str | None = None) -> str:
     """File stem of one cell: ``<index:05d>-<16 hex digits of sha256(settings)>``.
@@ -76,14 +86,47 @@ class CellStore:
         return self.path(key).is_file()
 
     def put(self, key: str, record: dict) -> dict:
-        """Store ``record`` and return it as it will be read back by :meth:`get`.
+        """Store ``record`` with its checksum and return it as :meth:`get` will read it.
 
         Key order is kept (it gives the column order of ``results.csv``), and the caller
         should use the returned copy, so a fresh cell and a resumed one are the same bytes.
+        The file carries ``"sha256"``: the SHA-256 of the record's JSON without it
+        (:func:`cell_checksum`), so a cell changed after it was written is found.
         """
-        text = dumps(record, sort_keys=False)
-        atomic_write_text(self.path(key), text)
-        return json.loads(text)
+        rec = {k: v for k, v in record.items() if k != CHECKSUM}
+        text = dumps(rec, sort_keys=False)
+        rec = json.loads(text)
+        rec[CHECKSUM] = hashlib.sha256(text.encode()).hexdigest()
+        atomic_write_text(self.path(key), dumps(rec, sort_keys=False))
+        return rec
+
+    def matches(self, rec: dict) -> bool:
+        """True when a record read by :meth:`get` carries the checksum of its content."""
+        return isinstance(rec.get(CHECKSUM), str) and rec[CHECKSUM] == cell_checksum(rec)
+
+    def set_aside_keys(self, keys, why: str = "mismatch") -> tuple[int, Path] | None:
+        """Move the cells ``keys`` to ``<root>/set-aside/<stamp>-<why>/`` (kept, never
+        deleted); ``(count, folder)`` or None when there are none. Hold :meth:`lock`."""
+        paths = [self.path(k) for k in keys if self.path(k).is_file()]
+        if not paths:
+            return None
+        dest = self._aside_dir(why)
+        for p in paths:
+            os.replace(p, dest / p.name)
+        _fsync_dir(self.cells_dir)
+        return len(paths), dest
+
+    def _aside_dir(self, why: str = "") -> Path:
+        import time
+
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime()) + (f"-{why}" if why else "")
+        dest = self.root / "set-aside" / stamp
+        n = 1
+        while dest.exists():
+            n += 1
+            dest = self.root / "set-aside" / f"{stamp}-{n}"
+        dest.mkdir(parents=True)
+        return dest
 
     def set_aside(self, keep: set[str]) -> tuple[int, Path] | None:
         """Move stored cells whose key is not in ``keep`` to ``<root>/set-aside/<stamp>/``.
@@ -96,15 +139,7 @@ class CellStore:
         stale = sorted(p for p in self.cells_dir.glob("*.json") if p.stem not in keep)
         if not stale:
             return None
-        import time
-
-        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
-        dest = self.root / "set-aside" / stamp
-        n = 1
-        while dest.exists():
-            n += 1
-            dest = self.root / "set-aside" / f"{stamp}-{n}"
-        dest.mkdir(parents=True)
+        dest = self._aside_dir()
         for p in stale:
             os.replace(p, dest / p.name)
         _fsync_dir(self.cells_dir)

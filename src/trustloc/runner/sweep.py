@@ -529,9 +529,21 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                   f"settings; set aside in {aside[1]} and computing the new ones",
                   file=sys.stderr)
         rows_by_cell: dict[int, list[dict]] = {}
+        mismatched = []
         for i, k in enumerate(keys):
             if store.has(k):
-                rows_by_cell[i] = store.get(k)["rows"]
+                rec = store.get(k)
+                if store.matches(rec):
+                    rows_by_cell[i] = rec["rows"]
+                else:   # changed after it was written (or written without a checksum)
+                    mismatched.append(k)
+        if mismatched:
+            import sys
+
+            n, where = store.set_aside_keys(mismatched, "mismatch")
+            print(f"trustloc: {n} stored cell(s) in {store.cells_dir} do not match their "
+                  f"checksum (changed after they were written); set aside in {where} and "
+                  f"computed again", file=sys.stderr)
         n_resumed = len(rows_by_cell)
         todo = [(exp_id, i, cells[i], int(seed), module, config) for i in range(len(cells))
                 if i not in rows_by_cell]
