@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import MeasurementFormatError, bad_param
 from . import FORMAT_VERSION, GEODETIC_COLUMNS, LOG_COLUMNS
 from ._deps import require
+from .outputs import csv_cell, csv_uncell
 
 __all__ = [
     "MeasurementLog",
@@ -388,8 +389,8 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                 opt_meas and all(not fields[idx[c]].strip() for c in opt_meas)):
             report["skipped_blank"] += 1
             continue
-        for c in req_str:
-            cols[c].append(fields[idx[c]].strip())
+        for c in req_str:   # ids as written by csv_cell (spreadsheet-safe) read back
+            cols[c].append(csv_uncell(fields[idx[c]].strip()))
         for c in numeric:
             tok = fields[idx[c]]
             if not tok.strip():
@@ -642,5 +643,6 @@ def write_log(log: MeasurementLog, path) -> Path:
         w.writerow(cols)
         data = [column(c) for c in cols]
         for i in range(len(log)):
-            w.writerow([d[i] if c in _STRING else _fmt(d[i]) for c, d in zip(cols, data)])
+            w.writerow([csv_cell(d[i]) if c in _STRING else _fmt(d[i])
+                        for c, d in zip(cols, data)])
     return p

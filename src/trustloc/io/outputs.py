@@ -27,7 +27,7 @@ from pathlib import Path
 from ..errors import ConfigError, OutputError
 
 __all__ = ["atomic_write_text", "atomic_write_texts", "output_folder", "OutputFolder",
-           "csv_cell", "umask_mode", "MANIFEST"]
+           "csv_cell", "csv_uncell", "umask_mode", "MANIFEST"]
 
 #: the file in an output folder that lists what the last successful run wrote there (so a
 #: rerun into the same folder removes the previous run's files that it does not write again)
@@ -122,6 +122,14 @@ def csv_cell(value) -> str:
         except ValueError:
             return "'" + s
     return s
+
+
+def csv_uncell(text: str) -> str:
+    """The inverse of :func:`csv_cell`: a leading apostrophe before ``=``, ``+``, ``-``,
+    ``@``, tab or carriage return is dropped (trustloc's readers read back what it wrote)."""
+    if len(text) > 1 and text[0] == "'" and text[1] in "=+-@\t\r":
+        return text[1:]
+    return text
 
 
 class OutputFolder:

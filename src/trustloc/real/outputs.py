@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.outputs import csv_cell
+
 __all__ = ["write_reputations", "write_json", "plot_track_figures"]
 
 
@@ -17,7 +19,19 @@ def write_reputations(path, rep_rows: dict, anchor_ids) -> None:
         fh.write("t_s,anchor_id,reputation,flagged\n")
         for t, a, r, f in zip(rep_rows["t_s"], rep_rows["anchor"], rep_rows["reputation"],
                               rep_rows["flagged"]):
-            fh.write(f"{float(t)!r},{anchor_ids[int(a)]},{float(r)!r},{int(bool(f))}\n")
+            fh.write(f"{float(t)!r},{_id_cell(anchor_ids[int(a)])},{float(r)!r},"
+                     f"{int(bool(f))}\n")
+
+
+def _id_cell(v) -> str:
+    """An anchor id as a CSV cell: spreadsheet-safe (:func:`trustloc.io.outputs.csv_cell`)
+    and quoted where it holds a comma or a quote."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow([csv_cell(v)])
+    return buf.getvalue()
 
 
 def _clean(v):

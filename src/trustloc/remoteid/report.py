@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.outputs import csv_cell
 from .decode import MESSAGE_COLUMNS, MSG_TYPES, TRANSPORTS
 
 __all__ = ["write_messages_csv", "write_rows_csv", "write_measurements", "decode_summary",
@@ -22,7 +23,7 @@ def _cell(v) -> str:
         return "true" if v else "false"
     if isinstance(v, float):
         return "" if not math.isfinite(v) else repr(v)
-    return str(v)
+    return csv_cell(v)     # an id from the air never reaches a spreadsheet as a formula
 
 
 def write_messages_csv(rows, path) -> Path:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, StoreError, WorkerLostError
+from ..io.outputs import csv_cell, csv_uncell
 from .seeds import cell_rng
 from .store import CellStore, atomic_write_texts, cell_key, dumps
 
@@ -369,7 +370,7 @@ def _parse_cell(text: str, kind: str):
         return float(text)
     if kind == "bool":
         return text == "True"
-    return text
+    return csv_uncell(text)
 
 
 def _guess_cell(v: str):
@@ -395,7 +396,8 @@ def _rows_to_csv(rows: list[dict]) -> str:
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+        w.writerow({k: (repr(v) if isinstance(v, float) else
+                        csv_cell(v) if isinstance(v, str) else v) for k, v in r.items()})
     return buf.getvalue()
 
 
