@@ -102,11 +102,17 @@ class MeasurementLog:
 
     def targets(self) -> list[str]:
         """Distinct target ids in order of first appearance."""
-        return list(dict.fromkeys(self.target_id.tolist()))
+        return _first_appearance(self.target_id)[0]
 
     def anchors(self) -> list[str]:
         """Distinct anchor ids in order of first appearance."""
-        return list(dict.fromkeys(self.anchor_id.tolist()))
+        return _first_appearance(self.anchor_id)[0]
+
+    def anchor_codes(self) -> tuple[list[str], np.ndarray]:
+        """``(anchors(), index)``: the distinct anchor ids in order of first appearance and,
+        for every row, the position of its anchor in that list (int64), without a Python
+        object per row."""
+        return _first_appearance(self.anchor_id)
 
     def subset(self, rows) -> MeasurementLog:
         """The log restricted to ``rows`` (a boolean mask or indices; order kept)."""
@@ -132,11 +138,28 @@ class MeasurementLog:
                               source=self.source)
 
     def for_target(self, target_id: str) -> MeasurementLog:
-        """Rows received by one target."""
-        if target_id not in self.targets():
+        """Rows received by one target (the same arrays, not a copy, when every row is)."""
+        targets = self.targets()
+        if target_id not in targets:
             raise bad_param("MeasurementLog.for_target", "target_id",
-                            f"one of {self.targets()}", target_id)
+                            f"one of {targets}", target_id)
+        if len(targets) == 1:
+            return MeasurementLog(self.t_s, self.target_id, self.anchor_id, self.anchor_pos_m,
+                                  self.range_m, self.rssi_dbm, self.anchor_sigma_m,
+                                  self.origin, dict(self.report), self.source)
         return self.subset(self.target_id == target_id)
+
+
+def _first_appearance(ids: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """Distinct values of ``ids`` in order of first appearance, and each row's index."""
+    ids = np.asarray(ids)
+    if ids.size == 0:
+        return [], np.zeros(0, np.int64)
+    uniq, first, inv = np.unique(ids, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(order.size, np.int64)
+    rank[order] = np.arange(order.size)
+    return [str(x) for x in uniq[order]], rank[inv.reshape(-1)]
 
 
 # --------------------------------------------------------------------------- tables
@@ -412,6 +435,14 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                                      f"{report['skipped_blank']} with blank cells and "
                                      f"{report['skipped_short']} short rows)")
 
+    return _assemble(cols, n, constants, geodetic, table.meta, origin, time_scale, report, p)
+
+
+def _assemble(cols: dict, n: int, constants: dict, geodetic: bool, meta: dict, origin,
+              time_scale: float, report: dict, p) -> MeasurementLog:
+    """The log from parsed columns (lists or arrays): times scaled, geodetic anchors to ENU,
+    then :func:`_finish` (shared by the standard reader and the pyarrow one)."""
+
     def num(c):
         if c in cols:
             return np.asarray(cols[c], dtype=np.float64)
@@ -424,12 +455,14 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
             return np.asarray(cols[c], dtype=str)
         return np.full(n, str(constants[c]), dtype=object).astype(str)
 
-    t = num("t_s") * time_scale
+    t = num("t_s")
+    if time_scale != 1.0:
+        t = t * time_scale
     rec_origin = None
     if geodetic:
         lat, lon, alt = num("lat_deg"), num("lon_deg"), num("alt_m")
-        if origin is None and table.meta.get("origin"):
-            o = check_origin(table.meta["origin"], f"{p}: metadata 'origin'")
+        if origin is None and meta.get("origin"):
+            o = check_origin(meta["origin"], f"{p}: metadata 'origin'")
             origin = (o["lat_deg"], o["lon_deg"], o["alt_m"])
         if origin is None:
             origin = (lat[0], lon[0], alt[0])
@@ -438,9 +471,16 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
         pos = enu_from_geodetic(lat, lon, alt, origin)
         rec_origin = {"lat_deg": float(origin[0]), "lon_deg": float(origin[1]),
                       "alt_m": float(origin[2])}
+    elif "_pos" in cols:               # the (n, 3) positions of the pyarrow reader
+        pos = cols.pop("_pos")
+        o = meta.get("origin")
+        rec_origin = dict(o) if o else None
     else:
-        pos = np.column_stack([num(c) for c in _XYZ])
-        o = table.meta.get("origin")
+        pos = np.empty((n, 3))
+        for j, c in enumerate(_XYZ):
+            pos[:, j] = num(c)
+            cols.pop(c, None)          # the column's memory goes as soon as it is copied
+        o = meta.get("origin")
         rec_origin = dict(o) if o else None
     return _finish(t, text("target_id"), text("anchor_id"), pos, num("range_m"),
                    num("rssi_dbm"), num("anchor_sigma_m"), rec_origin, report, p)
@@ -493,9 +533,13 @@ def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> Measure
         keep = ~far
         t, tgt, anc, pos, rng, rssi, sig = (a[keep] for a in (t, tgt, anc, pos, rng, rssi,
                                                                sig))
-    order = np.argsort(t, kind="stable")
-    report["sorted_rows"] = int(np.count_nonzero(order != np.arange(t.size)))
-    t, tgt, anc, pos, rng, rssi, sig = (a[order] for a in (t, tgt, anc, pos, rng, rssi, sig))
+    if t.size and not np.all(t[1:] >= t[:-1]):      # a sorted log is not copied
+        order = np.argsort(t, kind="stable")
+        report["sorted_rows"] = int(np.count_nonzero(order != np.arange(t.size)))
+        t, tgt, anc, pos, rng, rssi, sig = (a[order] for a in (t, tgt, anc, pos, rng, rssi,
+                                                               sig))
+    else:
+        report["sorted_rows"] = 0
     dup = np.zeros(t.size, dtype=bool)
     same_t = np.flatnonzero(np.diff(t) == 0)
     if same_t.size:
@@ -520,10 +564,12 @@ def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> Measure
                 pos[first] = _safe_mean(pos[rows], axis=0)
                 dup[rest] = True
     report["merged_duplicates"] = int(dup.sum())
-    keep = ~dup
-    report["rows"] = int(keep.sum())
-    return MeasurementLog(t[keep], tgt[keep], anc[keep], pos[keep], rng[keep], rssi[keep],
-                          sig[keep], origin, report, str(source))
+    report["rows"] = int(t.size - dup.sum())
+    if dup.any():
+        keep = ~dup
+        t, tgt, anc, pos, rng, rssi, sig = (a[keep] for a in (t, tgt, anc, pos, rng, rssi,
+                                                              sig))
+    return MeasurementLog(t, tgt, anc, pos, rng, rssi, sig, origin, report, str(source))
 
 
 def enu_from_geodetic(lat_deg, lon_deg, alt_m, origin) -> np.ndarray:
@@ -564,7 +610,146 @@ def read_log(path, *, origin=None) -> MeasurementLog:
     p = Path(path)
     if p.suffix.lower() in (".parquet", ".pq"):
         return _read_parquet(p, origin)
-    return log_from_table(read_table(p, ","), origin=origin)
+    fast = _read_csv_arrow(p, origin)
+    if fast is not None:
+        return fast
+    log = log_from_table(read_table(p, ","), origin=origin)
+    log.report["reader"] = "csv"
+    return log
+
+
+#: bytes in a header line that send a log to the standard reader
+_IRREGULAR = (b'"', b"\x00", b"\r")
+
+
+def _count_lines(p: Path, chunk: int = 1 << 22) -> int:
+    """Number of lines of a file (newlines, plus a last line without one)."""
+    n, last = 0, b"\n"
+    with open(p, "rb") as fh:
+        while block := fh.read(chunk):
+            n += block.count(b"\n")
+            last = block[-1:]
+    return n + (last != b"\n")
+
+
+def _arrow_numbers(arr, dtype) -> np.ndarray:
+    """A null-free Arrow array of fixed-width numbers as a NumPy view of its buffer (the
+    Arrow ``to_numpy`` would import pandas, 50 MB and a second, for nothing here)."""
+    if arr.null_count:
+        raise ValueError("nulls")
+    dt = np.dtype(dtype)
+    return np.frombuffer(arr.buffers()[1], dtype=dt, count=len(arr),
+                         offset=arr.offset * dt.itemsize)
+
+
+def _read_csv_arrow(p: Path, origin) -> MeasurementLog | None:
+    """The pyarrow fast path of :func:`read_log` (CSV), or None to use the standard reader.
+
+    It serves files without anything the standard reader would skip, count or refuse (no
+    quotes, blank lines, short rows, blank cells, NaN/inf, bounds or encoding problems);
+    for every other file it returns None, so the standard reader gives the same result, or
+    the same one-line error with the line number. The two agree on every file
+    (``tests/test_fuzz_real_inputs.py::test_fast_and_standard_log_readers_agree``).
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        return None
+    try:
+        if not p.is_file() or p.stat().st_size < (1 << 16):
+            return None                       # small files: the standard reader is as fast
+        with open(p, "rb") as fh:
+            first = fh.readline()
+            head = fh.readline() if first.startswith(META_PREFIX.encode()) else first
+        meta_line = first if head is not first else None
+        if any(b in head for b in _IRREGULAR) or not head.endswith(b"\n"):
+            return None
+        header = [h.strip() for h in head.decode("utf-8").rstrip("\n").split(",")]
+    except (OSError, UnicodeDecodeError):
+        return None
+    if first.startswith(b"\xef\xbb\xbf") or len(set(header)) != len(header) or not all(header):
+        return None
+    meta = {}
+    if meta_line is not None:
+        meta = parse_meta(meta_line.decode("utf-8", "replace")[len(META_PREFIX):].strip()
+                          or "{}", f"{p}: line 1")
+    columns = {c: c for c in LOG_COLUMNS + GEODETIC_COLUMNS if c in header}
+    geodetic = not any(c in columns for c in _XYZ) and any(c in columns for c in
+                                                           GEODETIC_COLUMNS)
+    need = list(_REQUIRED) + list(GEODETIC_COLUMNS if geodetic else _XYZ)
+    if any(c not in columns for c in need) or not any(c in columns for c in
+                                                     ("range_m", "rssi_dbm")):
+        return None
+    types = {c: (pa.dictionary(pa.int32(), pa.string()) if c in _STRING else pa.float64())
+             for c in columns}
+    skip = 2 if meta_line else 1
+    n = _count_lines(p) - skip                # an upper bound: the arrays are sized once
+    if n <= 0:
+        return None
+    cols: dict = {c: (np.empty(n, np.int32) if c in _STRING else np.empty(n)) for c in columns
+                  if geodetic or c not in _XYZ}
+    if not geodetic:                          # the positions go to their (n, 3) array at once
+        pos = np.empty((n, 3))
+        cols.update({c: pos[:, j] for j, c in enumerate(_XYZ)})
+    codes: dict = {c: {} for c in _STRING if c in columns}
+    try:   # a Python file (no memory map: the file's pages would count as our memory) in
+        # 256 kB blocks, one thread: the reader adds ~15 MB, the arrays are the log's own
+        fh = open(p, "rb")
+        reader = pacsv.open_csv(
+            fh, read_options=pacsv.ReadOptions(skip_rows=skip, column_names=header,
+                                               use_threads=False, block_size=1 << 18),
+            # no quoting (a quote stays in the cell and sends the file to the standard
+            # reader); an empty line is an error here (the standard reader counts it)
+            parse_options=pacsv.ParseOptions(delimiter=",", quote_char=False,
+                                             newlines_in_values=False,
+                                             ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types=types, include_columns=list(columns), strings_can_be_null=False,
+                null_values=[]),
+            memory_pool=pa.system_memory_pool())
+        k = 0
+        for batch in reader:
+            m = batch.num_rows
+            if k + m > n:
+                return None
+            for c in columns:
+                arr = batch.column(c)
+                if c in codes:                # batch dictionary -> one code table
+                    table = codes[c]
+                    local = np.array([table.setdefault(v, len(table))
+                                      for v in arr.dictionary.to_pylist()], np.int32)
+                    cols[c][k:k + m] = local[_arrow_numbers(arr.indices, np.int32)]
+                else:
+                    cols[c][k:k + m] = _arrow_numbers(arr, np.float64)
+            k += m
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None                           # e.g. a short row: the standard reader counts it
+    finally:
+        fh.close()
+    n = k
+    if n == 0:
+        return None
+    for c in columns:
+        if c in codes:
+            raw = list(codes[c])
+            if any(not v or v != v.strip() or '"' in v or "\x00" in v for v in raw):
+                return None                   # blank, padded or quoted ids: standard reader
+            cols[c] = np.asarray([csv_uncell(v) for v in raw], dtype=str)[cols[c][:n]]
+        else:
+            a = cols[c] = cols[c][:n]   # (a view: the file's line count bounds the rows)
+            if not np.all(np.isfinite(a)) or (c in _BOUNDS and np.any(np.abs(a) > _BOUNDS[c])) \
+                    or (c in _NONNEG and np.any(a < 0)):
+                return None                   # the standard reader names the line
+    report = _new_report()
+    report["rows_read"] = n
+    report["extra_columns"] = [h for h in header if h not in columns]
+    report["reader"] = "pyarrow"
+    if not geodetic:
+        for c in _XYZ:
+            cols.pop(c)
+        cols["_pos"] = pos[:n]
+    return _assemble(cols, n, {}, geodetic, meta, origin, 1.0, report, str(p))
 
 
 def _read_parquet(p: Path, origin) -> MeasurementLog:

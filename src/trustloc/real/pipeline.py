@@ -275,9 +275,7 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
         target_id = targets[0]
     lg = log.for_target(target_id)
     r_all = ranges_of(lg, cfg, ranging)
-    anchor_ids = lg.anchors()
-    amap = {a: k for k, a in enumerate(anchor_ids)}
-    aidx = np.array([amap[a] for a in lg.anchor_id.tolist()], dtype=np.int64)
+    anchor_ids, aidx = lg.anchor_codes()   # no Python object per row (issue 22)
     sig_p = np.where(np.isfinite(lg.anchor_sigma_m), lg.anchor_sigma_m, cfg.anchor_sigma_m)
     # one-time imports (and their JIT-compiled kernels) are not part of the timed solve
     from .. import estimators, localizer  # noqa: F401
