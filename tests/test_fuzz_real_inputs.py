@@ -187,3 +187,74 @@ def test_fuzzed_captures(tmp_path, name, data):
             v = r.get(k)
             if v is not None and not (isinstance(v, float) and np.isnan(v)):
                 assert np.isfinite(v) and abs(v) <= 180
+
+
+# ------------------------------------------------- the pyarrow fast path (issue 22, item 7)
+def _both(path, monkeypatch):
+    """(fast log or None, standard log or the MeasurementFormatError)."""
+    pytest.importorskip("pyarrow")
+    from pathlib import Path
+
+    import trustloc.io.log as L
+
+    monkeypatch.setattr(L, "ARROW_MIN_BYTES", 0)
+    fast = L._read_csv_arrow(Path(path), None)
+    try:
+        std = L.log_from_table(L.read_table(path, ","))
+    except MeasurementFormatError as exc:
+        std = exc
+    return fast, std
+
+
+def _same(a, b):
+    for k in ("t_s", "anchor_pos_m", "range_m", "rssi_dbm", "anchor_sigma_m"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+    np.testing.assert_array_equal(a.anchor_id, b.anchor_id)
+    np.testing.assert_array_equal(a.target_id, b.target_id)
+    assert a.origin == b.origin
+    for k in ("rows", "skipped_blank", "skipped_short", "blank_lines", "sorted_rows",
+              "merged_duplicates", "extra_columns", "out_of_span"):
+        assert a.report.get(k) == b.report.get(k), k
+
+
+def test_fast_reader_serves_a_plain_log(tmp_path, monkeypatch):
+    from trustloc.io.log import read_log
+
+    path = _write(tmp_path, "plain.csv", '#trustloc-log {"format_version": 1}\n' + GOOD)
+    fast, std = _both(path, monkeypatch)
+    assert fast is not None and fast.report["reader"] == "pyarrow"
+    _same(fast, std)
+    assert read_log(path).report["reader"] == "pyarrow"
+
+
+_FAST_TOKENS = st.sampled_from([",", "\n", "\r\n", " ", "0", "1.5", "-3", "1e400", "nan",
+                                "inf", "tag", "A1", '"', "\x00", "é", "1_0", "0x10", "+2",
+                                ".5", "-", "=A1", "'=A1", "1e308", "2e9", "\t"])
+
+
+@FUZZ
+@given(st.data())
+def test_fast_and_standard_log_readers_agree(tmp_path, monkeypatch, data):
+    """On valid logs with random cells, rows and line breaks changed: the fast path gives
+    the standard reader's log, or stands aside (None) — never another answer, and never a
+    log where the standard reader refuses the file."""
+    rows = list(_ROWS)
+    for _ in range(data.draw(st.sampled_from([0, 0, 0, 1, 1, 2, 4]))):
+        i = data.draw(st.integers(0, len(rows) - 1))
+        cells = rows[i].split(",")
+        j = data.draw(st.integers(0, len(cells) - 1))
+        cells[j] = data.draw(st.one_of(
+            st.sampled_from(["0", "1.5", "-3", "+2", ".5", "2e9", "1e-3", "B7", "-A", "=x"]),
+            st.lists(_FAST_TOKENS, min_size=0, max_size=3).map("".join)))
+        rows[i] = ",".join(cells)
+    if data.draw(st.booleans()):
+        rows.insert(data.draw(st.integers(0, len(rows))), rows[0])        # a duplicate
+    if data.draw(st.booleans()):
+        rows.reverse()                                                    # out of order
+    text = HEADER + "\n" + "\n".join(rows) + data.draw(st.sampled_from(["\n", "", "\n\n"]))
+    path = _write(tmp_path, "f.csv", text)
+    fast, std = _both(path, monkeypatch)
+    if isinstance(std, MeasurementFormatError):
+        assert fast is None, (text, std)
+    elif fast is not None:
+        _same(fast, std)

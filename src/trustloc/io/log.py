@@ -618,6 +618,8 @@ def read_log(path, *, origin=None) -> MeasurementLog:
     return log
 
 
+#: logs smaller than this are read by the standard reader (as fast for them)
+ARROW_MIN_BYTES = 1 << 16
 #: bytes in a header line that send a log to the standard reader
 _IRREGULAR = (b'"', b"\x00", b"\r")
 
@@ -657,7 +659,7 @@ def _read_csv_arrow(p: Path, origin) -> MeasurementLog | None:
     except ImportError:
         return None
     try:
-        if not p.is_file() or p.stat().st_size < (1 << 16):
+        if not p.is_file() or p.stat().st_size < ARROW_MIN_BYTES:
             return None                       # small files: the standard reader is as fast
         with open(p, "rb") as fh:
             first = fh.readline()
