@@ -64,8 +64,40 @@ def run_localize(log: Path, out: Path, src: str | None) -> dict:
             "reader": meta["log"].get("reader", "csv")}
 
 
+_READ = """
+import json, resource, sys, time
+t = time.perf_counter(); c = time.process_time()
+from trustloc.io.log import read_log
+lg = read_log(sys.argv[1])
+print(json.dumps({"read_wall_s": time.perf_counter() - t, "read_cpu_s": time.process_time() - c,
+                  "read_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "reader": lg.report.get("reader", "csv")}))
+"""
+
+
+def measure_read(log: Path, src: str | None, repeat: int = 3) -> dict:
+    """``read_log`` alone in a fresh process (imports included), best of ``repeat``."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = src or str(HERE.parent / "src")
+    runs = []
+    for _ in range(repeat):
+        r = subprocess.run([sys.executable, "-c", _READ, str(log)], capture_output=True,
+                           text=True, env=env, check=True)
+        runs.append(json.loads(r.stdout))
+    best = min(runs, key=lambda x: x["read_wall_s"])
+    return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in best.items()}
+
+
+def tiny_baseline(src: str | None) -> float:
+    """Peak RSS (MB) of the same ``localize`` on a 400-row log: the command's fixed cost."""
+    with tempfile.TemporaryDirectory() as d:
+        log = make_log(Path(d) / "tiny.csv", 400)
+        return run_localize(log, Path(d) / "out", src)["peak_rss_mb"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--label", default="", help="a name for the record (before/after)")
     ap.add_argument("--rows", type=int, default=773_000)
     ap.add_argument("--src", default=None, help="the src folder of the checkout to run")
     ap.add_argument("--log", default=None, help="reuse this log instead of writing one")
@@ -75,6 +107,8 @@ def main(argv=None) -> int:
         log = Path(a.log) if a.log else make_log(Path(d) / "big.csv", a.rows)
         size_mb = log.stat().st_size / 2 ** 20
         res = run_localize(log, Path(d) / "out", a.src)
+        res.update(measure_read(log, a.src))
+        res["tiny_log_peak_rss_mb"] = tiny_baseline(a.src)
     try:
         import pyarrow
         pa = pyarrow.__version__
@@ -83,13 +117,18 @@ def main(argv=None) -> int:
     res.update({"file_mb": round(size_mb, 1),
                 "peak_over_file": round(res["peak_rss_mb"] / size_mb, 2),
                 "read_mb_per_s": round(size_mb / max(res["read_s"], 1e-9), 1),
-                "src": a.src or "this checkout", "pyarrow": pa,
+                "read_alone_mb_per_s_wall": round(size_mb / res["read_wall_s"], 1),
+                "read_alone_mb_per_s_cpu": round(size_mb / res["read_cpu_s"], 1),
+                "read_alone_peak_over_file": round(res["read_peak_rss_mb"] / size_mb, 2),
+                "peak_above_tiny_over_file": round(
+                    (res["peak_rss_mb"] - res["tiny_log_peak_rss_mb"]) / size_mb, 2),
+                "src": a.src or "this checkout", "label": a.label, "pyarrow": pa,
                 "load_average_1min": round(os.getloadavg()[0], 2),
                 "cpus": os.cpu_count()})
     print(json.dumps(res, indent=2))
     if a.record:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        p = HERE / "records" / f"big_log-{stamp}.json"
+        p = HERE / "records" / f"big_log-{a.label or 'run'}-{stamp}.json"
         p.write_text(json.dumps(res, indent=2) + "\n")
         print(f"-> {p}")
     return 0

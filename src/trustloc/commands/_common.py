@@ -33,3 +33,17 @@ def add_output_options(p, out: str, *, plot: str = "skip the figures") -> None:
     ``--out DIR`` (default ``out``), ``--data DIR``, ``--no-plot`` and ``--quiet``."""
     add_out_data_options(p, out)
     add_plot_quiet_options(p, plot=plot)
+
+
+def check_finite_options(args, *names: str) -> None:
+    """Refuse NaN/inf in float options (argparse's ``float`` accepts "nan" and "inf"):
+    one :class:`~trustloc.errors.ConfigError` line naming the option."""
+    import math
+
+    from ..errors import ConfigError
+
+    for name in names:
+        v = getattr(args, name.lstrip("-").replace("-", "_"), None)
+        if v is not None and not math.isfinite(v):
+            raise ConfigError(f"The '{name}' option must be a finite number. Got {v!r} "
+                              f"instead.")

@@ -40,7 +40,9 @@ def _handler(args) -> int:
     from ..io.outputs import output_folder
     from ..real.evaluate import evaluate_track, read_track
     from ..real.outputs import write_json
+    from ._common import check_finite_options
 
+    check_finite_options(args, "--height-offset")
     track = read_track(args.track, time_unit=args.time_unit)
     truth = None if args.truth is None else str(resolve_input(args.truth, args.data))
     if truth is None:

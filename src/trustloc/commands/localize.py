@@ -175,7 +175,9 @@ def _handler(args) -> int:
     from ..real.evaluate import Track, evaluate_track, write_track
     from ..real.outputs import plot_track_figures, write_json, write_reputations
     from ..real.pipeline import localize_log
+    from ._common import check_finite_options
 
+    check_finite_options(args, "--height", "--height-offset")
     t_read = time.perf_counter()
     log = read_input(args)
     t_read = time.perf_counter() - t_read
