@@ -65,3 +65,17 @@ def add_config_options(p) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
                    help="override one configuration key, VALUE a TOML literal "
                         "(e.g. --set scenario.ranging.log_base='\"10\"'); repeatable")
+
+
+def check_finite_options(args, *names: str) -> None:
+    """Refuse NaN/inf in float options (argparse's ``float`` accepts "nan" and "inf"):
+    one :class:`~trustloc.errors.ConfigError` line naming the option."""
+    import math
+
+    from ..errors import ConfigError
+
+    for name in names:
+        v = getattr(args, name.lstrip("-").replace("-", "_"), None)
+        if v is not None and not math.isfinite(v):
+            raise ConfigError(f"The '{name}' option must be a finite number. Got {v!r} "
+                              f"instead.")

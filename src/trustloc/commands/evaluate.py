@@ -44,6 +44,9 @@ def _handler(args) -> int:
     from ..data import resolve_input
     from ..errors import ConfigError
     from ..real.api import evaluate
+    from ._options import check_finite_options
+
+    check_finite_options(args, "--height-offset")
 
     track = str(resolve_input(args.track, args.data))   # relative: also the data folder
     truth = None if args.truth is None else str(resolve_input(args.truth, args.data))

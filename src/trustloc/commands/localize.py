@@ -102,13 +102,6 @@ def reader_options(args: argparse.Namespace) -> dict:
     return {}
 
 
-def read_input(args: argparse.Namespace):
-    """The log of ``args.input`` in ``args.format``."""
-    from ..io.readers import read_measurements
-
-    return read_measurements(args.input, args.format, **reader_options(args))
-
-
 def build_config(args, fmt: str):
     """LocalizeConfig from the format's defaults, --config, --set and the direct options
     (:func:`trustloc.real.api.make_config`: contradictions refused)."""
@@ -133,7 +126,9 @@ def _handler(args) -> int:
     from ..io.log import reader_summary
     from ..io.models import load_anchor_biases, load_ranging
     from ..real.api import localize
+    from ._options import check_finite_options
 
+    check_finite_options(args, "--height", "--height-offset")
     args.input = str(resolve_input(args.input, args.data))    # relative: also the data folder
     truth = "auto" if args.truth is None else str(resolve_input(args.truth, args.data))
     topt = {"format": args.truth_format, **({"time_unit": args.truth_time_unit}

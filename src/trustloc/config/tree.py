@@ -136,11 +136,16 @@ def _coerce(value, spec: FieldSpec, path: str, owner: str, base):
                           f"number). Got an integer too large for a float instead.") from None
     try:
         check_value(value, spec, owner, spec.name)
-    except ConfigError:
+    except ConfigError as exc:
         got = repr(value)
         if len(got) > 80:   # a huge integer or a long list: the start is enough to find it
             got = f"{got[:60]}... ({len(got)} characters)"
-        raise ConfigError(f"config key {path!r} must be {spec.describe()}. "
+        import re
+
+        # the check's own words, which may add a bound (64-bit, finite, magnitude)
+        m = re.search(r" must be (.*)\. Got ", str(exc))
+        what = m.group(1) if m and m.group(1).startswith(spec.describe()) else spec.describe()
+        raise ConfigError(f"config key {path!r} must be {what}. "
                           f"Got {got} instead.") from None
     return value
 
@@ -299,6 +304,8 @@ def parse_set(text: str) -> tuple[str, Any]:
     key, raw = key.strip(), raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"'--set {key}=...': the value is nested too deeply") from None
     except tomllib.TOMLDecodeError:
         if raw and all(c.isalnum() or c in "_-." for c in raw):
             value = raw
@@ -443,6 +450,9 @@ def load_toml(path) -> TomlTable:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    except RecursionError:   # arrays or tables nested thousands deep
+        raise ConfigError(f"{p}: invalid TOML: nested too deeply to be a configuration") \
+            from None
     return TomlTable(data, str(p), _key_lines(text))
 
 

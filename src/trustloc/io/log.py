@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import MeasurementFormatError, bad_param
 from . import FORMAT_VERSION, GEODETIC_COLUMNS, LOG_COLUMNS
 from ._deps import require
+from .outputs import csv_cell, csv_uncell
 
 __all__ = [
     "MeasurementLog",
@@ -38,6 +39,8 @@ META_PREFIX = "#trustloc-log"
 _REQUIRED = ("t_s", "target_id", "anchor_id")
 _XYZ = ("anchor_x_m", "anchor_y_m", "anchor_z_m")
 _STRING = ("target_id", "anchor_id")
+# a range may be negative (additive noise, offset-corrected UWB; issue 14): only σ_p may not
+_NONNEG = ("anchor_sigma_m",)
 
 
 def _new_report() -> dict:
@@ -141,11 +144,17 @@ class MeasurementLog:
 
     def targets(self) -> list[str]:
         """Distinct target ids in order of first appearance."""
-        return list(dict.fromkeys(self.target_id.tolist()))
+        return _first_appearance(self.target_id)[0]
 
     def anchors(self) -> list[str]:
         """Distinct anchor ids in order of first appearance."""
-        return list(dict.fromkeys(self.anchor_id.tolist()))
+        return _first_appearance(self.anchor_id)[0]
+
+    def anchor_codes(self) -> tuple[list[str], np.ndarray]:
+        """``(anchors(), index)``: the distinct anchor ids in order of first appearance and,
+        for every row, the position of its anchor in that list (int64), without a Python
+        object per row."""
+        return _first_appearance(self.anchor_id)
 
     def subset(self, rows) -> MeasurementLog:
         """The log restricted to ``rows`` (a boolean mask or indices; order kept)."""
@@ -171,11 +180,28 @@ class MeasurementLog:
                               source=self.source)
 
     def for_target(self, target_id: str) -> MeasurementLog:
-        """Rows received by one target."""
-        if target_id not in self.targets():
+        """Rows received by one target (the same arrays, not a copy, when every row is)."""
+        targets = self.targets()
+        if target_id not in targets:
             raise bad_param("MeasurementLog.for_target", "target_id",
-                            f"one of {self.targets()}", target_id)
+                            f"one of {targets}", target_id)
+        if len(targets) == 1:
+            return MeasurementLog(self.t_s, self.target_id, self.anchor_id, self.anchor_pos_m,
+                                  self.range_m, self.rssi_dbm, self.anchor_sigma_m,
+                                  self.origin, dict(self.report), self.source)
         return self.subset(self.target_id == target_id)
+
+
+def _first_appearance(ids: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """Distinct values of ``ids`` in order of first appearance, and each row's index."""
+    ids = np.asarray(ids)
+    if ids.size == 0:
+        return [], np.zeros(0, np.int64)
+    uniq, first, inv = np.unique(ids, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(order.size, np.int64)
+    rank[order] = np.arange(order.size)
+    return [str(x) for x in uniq[order]], rank[inv.reshape(-1)]
 
 
 # --------------------------------------------------------------------------- tables
@@ -224,11 +250,7 @@ def read_table(path, delimiter: str | None = ",") -> Table:
     while i < len(lines) and not lines[i].strip():
         i += 1
     if i < len(lines) and lines[i].startswith(META_PREFIX):
-        try:
-            meta = json.loads(lines[i][len(META_PREFIX):].strip() or "{}")
-        except json.JSONDecodeError as exc:
-            raise MeasurementFormatError(f"{p}: line {i + 1}: bad {META_PREFIX} metadata "
-                                         f"({exc.msg})") from None
+        meta = parse_meta(lines[i][len(META_PREFIX):].strip() or "{}", f"{p}: line {i + 1}")
         i += 1
         while i < len(lines) and not lines[i].strip():
             i += 1
@@ -249,11 +271,11 @@ def read_table(path, delimiter: str | None = ",") -> Table:
                                              "inside a data line")
             body[k] = ""
             report["nul_lines"] = report.get("nul_lines", 0) + 1
-    reader = csv.reader(body, delimiter=delimiter)
-    header = [h.strip() for h in next(reader)]
+    header = [h.strip() for h in _split_line(body[0], delimiter, p, header_line)]
     rows, nums = [], []
     width = len(header)
-    for k, fields in enumerate(reader, start=header_line + 1):
+    for k, ln in enumerate(body[1:], start=header_line + 1):
+        fields = _split_line(ln, delimiter, p, k) if ln else []
         if not fields or all(not f.strip() for f in fields):
             report["blank_lines"] += 1
             continue
@@ -270,6 +292,87 @@ def read_table(path, delimiter: str | None = ",") -> Table:
         nums.append(k)
     report["rows_read"] = len(rows) + report["skipped_short"]
     return Table(str(p), header, rows, nums, meta, report)
+
+
+#: the longest field a log line may hold (a measurement cell is a few dozen characters)
+MAX_FIELD_CHARS = 4096
+
+
+def _split_line(line: str, delimiter: str, path, line_no: int) -> list[str]:
+    """The fields of one physical line. Quotes are CSV quoting, checked per line: a field
+    that opens a quote and does not close it on its line is an error naming the line (it
+    never swallows the lines after it)."""
+    if '"' not in line:
+        fields = line.split(delimiter)
+    else:
+        try:
+            fields = next(csv.reader([line], delimiter=delimiter, strict=True))
+        except csv.Error as exc:
+            raise MeasurementFormatError(f"{path}: line {line_no}: unbalanced or misplaced "
+                                         f"quote ({exc})") from None
+        except StopIteration:   # pragma: no cover - a non-empty line gives a row
+            fields = []
+    if len(line) > MAX_FIELD_CHARS and any(len(f) > MAX_FIELD_CHARS for f in fields):
+        n = max(len(f) for f in fields)
+        raise MeasurementFormatError(f"{path}: line {line_no}: a field of {n} characters (the "
+                                     f"limit is {MAX_FIELD_CHARS}); not a measurement cell")
+    return fields
+
+
+def parse_meta(text: str, where: str) -> dict:
+    """The JSON of a ``#trustloc-log`` line (or Parquet metadata), checked: an object whose
+    ``origin``, if any, is ``{"lat_deg", "lon_deg", "alt_m"}`` of finite numbers in range.
+    ``where`` (file and line) starts the one-line error."""
+    try:
+        meta = json.loads(text)
+    except (ValueError, RecursionError) as exc:   # JSONDecodeError, bad UTF-8, deep nesting
+        raise MeasurementFormatError(f"{where}: bad {META_PREFIX} metadata "
+                                     f"({getattr(exc, 'msg', type(exc).__name__)})") from None
+    if not isinstance(meta, dict):
+        raise MeasurementFormatError(f"{where}: {META_PREFIX} metadata must be a JSON object. "
+                                     f"Got {type(meta).__name__} {_short(meta)} instead.")
+    o = meta.get("origin")
+    if o is not None:
+        meta["origin"] = check_origin(o, f"{where}: {META_PREFIX} metadata 'origin'")
+    return meta
+
+
+def _short(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def check_origin(o, what: str) -> dict:
+    """An ENU origin ``{"lat_deg", "lon_deg", "alt_m"}`` (or a 3-sequence) of finite numbers
+    with latitude in [-90, 90] and longitude in [-180, 180]; a one-line error otherwise."""
+    keys = ("lat_deg", "lon_deg", "alt_m")
+    if isinstance(o, dict):
+        vals = [o.get(k) for k in keys]
+    elif isinstance(o, (list, tuple)) and len(o) == 3:
+        vals = list(o)
+    else:
+        raise MeasurementFormatError(f"{what} must be an object with keys {list(keys)}. "
+                                     f"Got {_short(o)} instead.")
+    for k, v in zip(keys, vals):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise MeasurementFormatError(f"{what} must have a finite number under {k!r}. "
+                                         f"Got {_short(v)} instead.")
+    lat, lon, alt = (float(v) for v in vals)
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and abs(alt) <= MAX_ABS_M):
+        raise MeasurementFormatError(f"{what} must have lat_deg in [-90, 90], lon_deg in "
+                                     f"[-180, 180] and |alt_m| <= {MAX_ABS_M:g}. Got "
+                                     f"({lat!r}, {lon!r}, {alt!r}) instead.")
+    return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt}
+
+
+#: physical bounds of a log's numbers: positions, ranges and σ_p beyond 1e9 m (2.6 times the
+#: Moon's distance) are not measurements, and their squares would overflow the solvers;
+#: RSSI within ±500 dBm
+MAX_ABS_M = 1e9
+MAX_ABS_DBM = 500.0
+_BOUNDS = {"anchor_x_m": MAX_ABS_M, "anchor_y_m": MAX_ABS_M, "anchor_z_m": MAX_ABS_M,
+           "range_m": MAX_ABS_M, "anchor_sigma_m": MAX_ABS_M, "alt_m": MAX_ABS_M,
+           "rssi_dbm": MAX_ABS_DBM, "lat_deg": 90.0, "lon_deg": 180.0}
 
 
 def reader_summary(report: dict) -> str:
@@ -398,8 +501,8 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
         if lost is not None:
             report["skipped_dropped"] = report.get("skipped_dropped", 0) + 1
             continue
-        for c in req_str:
-            cols[c].append(fields[idx[c]].strip())
+        for c in req_str:   # ids as written by csv_cell (spreadsheet-safe) read back
+            cols[c].append(csv_uncell(fields[idx[c]].strip()))
         for c in numeric:
             cols[c].append(vals[c])
         lines.append(line)
@@ -410,6 +513,14 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
                                      f"{report['skipped_blank']} with blank cells and "
                                      f"{report['skipped_short']} short rows"
                                      + (f"; {dr}" if dr else "") + ")")
+
+    return _assemble(cols, n, constants, geodetic, table.meta, origin, time_scale, report, p)
+
+
+def _assemble(cols: dict, n: int, constants: dict, geodetic: bool, meta: dict, origin,
+              time_scale: float, report: dict, p) -> MeasurementLog:
+    """The log from parsed columns (lists or arrays): times scaled, geodetic anchors to ENU,
+    then :func:`_finish` (shared by the standard reader and the pyarrow one)."""
 
     def num(c):
         if c in cols:
@@ -423,41 +534,103 @@ def log_from_table(table: Table, columns: dict | None = None, *, time_scale: flo
             return np.asarray(cols[c], dtype=str)
         return np.full(n, str(constants[c]), dtype=object).astype(str)
 
-    t = num("t_s") * time_scale
+    t = num("t_s")
+    if time_scale != 1.0:
+        t = t * time_scale
     rec_origin = None
     if geodetic:
         lat, lon, alt = num("lat_deg"), num("lon_deg"), num("alt_m")
-        if origin is None and table.meta.get("origin"):
-            o = table.meta["origin"]
+        if origin is None and meta.get("origin"):
+            o = check_origin(meta["origin"], f"{p}: metadata 'origin'")
             origin = (o["lat_deg"], o["lon_deg"], o["alt_m"])
         if origin is None:
             origin = (lat[0], lon[0], alt[0])
+        o = check_origin(tuple(origin), "the 'origin' parameter of log_from_table")
+        origin = (o["lat_deg"], o["lon_deg"], o["alt_m"])
         pos = enu_from_geodetic(lat, lon, alt, origin)
         rec_origin = {"lat_deg": float(origin[0]), "lon_deg": float(origin[1]),
                       "alt_m": float(origin[2])}
+    elif "_pos" in cols:               # the (n, 3) positions of the pyarrow reader
+        pos = cols.pop("_pos")
+        o = meta.get("origin")
+        rec_origin = dict(o) if o else None
     else:
-        pos = np.column_stack([num(c) for c in _XYZ])
-        o = table.meta.get("origin")
+        pos = np.empty((n, 3))
+        for j, c in enumerate(_XYZ):
+            pos[:, j] = num(c)
+            cols.pop(c, None)          # the column's memory goes as soon as it is copied
+        o = meta.get("origin")
         rec_origin = dict(o) if o else None
     return _finish(t, text("target_id"), text("anchor_id"), pos, num("range_m"),
                    num("rssi_dbm"), num("anchor_sigma_m"), rec_origin, report, p)
 
 
+#: a stamp is out of the log's span when it lies more than this many interquartile ranges
+#: (at least :data:`SPAN_FENCE_MIN_S`) beyond the quartiles of the log's stamps ...
+SPAN_FENCE_IQR = 10.0
+SPAN_FENCE_MIN_S = 3600.0
+#: ... and such stamps are few: at most this share of the rows (else they are data, kept)
+SPAN_OUTLIER_SHARE = 0.01
+
+
+def out_of_span(t: np.ndarray) -> np.ndarray:
+    """Mask of time stamps far outside the span of the others (a clock glitch: one row
+    stamped in 2106, or at -1e308 s).
+
+    A stamp is out of span when it lies more than ``SPAN_FENCE_IQR`` interquartile ranges
+    (at least ``SPAN_FENCE_MIN_S`` seconds) below the first or above the third quartile of
+    all the stamps, and such stamps are at most ``SPAN_OUTLIER_SHARE`` of the rows (at least
+    one); otherwise nothing is out of span (a long pause between two sessions is data).
+    """
+    t = np.asarray(t, float)
+    if t.size < 3:
+        return np.zeros(t.size, bool)
+    q1, q3 = np.quantile(t, [0.25, 0.75])
+    w = max(SPAN_FENCE_IQR * (q3 - q1), SPAN_FENCE_MIN_S)
+    bad = (t < q1 - w) | (t > q3 + w)
+    n = int(bad.sum())
+    if n == 0 or n > max(1, int(SPAN_OUTLIER_SHARE * t.size)):
+        return np.zeros(t.size, bool)
+    return bad
+
+
+def _safe_mean(vals: np.ndarray, axis=None):
+    """Mean that never overflows (1e308 and 1e308 average to 1e308, not inf)."""
+    scale = np.max(np.abs(vals), axis=axis, keepdims=True) if vals.size else 1.0
+    scale = np.where(scale > 0, scale, 1.0)
+    m = np.mean(vals / scale, axis=axis, keepdims=True) * scale
+    return m.reshape(np.shape(np.mean(vals, axis=axis)))
+
+
 def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> MeasurementLog:
-    """Sort by time (stable) and merge duplicate (t_s, target_id, anchor_id) rows; count."""
-    order = np.argsort(t, kind="stable")
-    report["sorted_rows"] = int(np.count_nonzero(order != np.arange(t.size)))
-    t, tgt, anc, pos, rng, rssi, sig = (a[order] for a in (t, tgt, anc, pos, rng, rssi, sig))
+    """Set aside out-of-span stamps, sort by time (stable) and merge duplicate
+    (t_s, target_id, anchor_id) rows; count each."""
+    far = out_of_span(t)
+    if far.any():
+        report["out_of_span"] = int(report.get("out_of_span", 0)) + int(far.sum())
+        report["out_of_span_t_s"] = sorted(float(x) for x in t[far])[:10]
+        keep = ~far
+        t, tgt, anc, pos, rng, rssi, sig = (a[keep] for a in (t, tgt, anc, pos, rng, rssi,
+                                                               sig))
+    if t.size and not np.all(t[1:] >= t[:-1]):      # a sorted log is not copied
+        order = np.argsort(t, kind="stable")
+        report["sorted_rows"] = int(np.count_nonzero(order != np.arange(t.size)))
+        t, tgt, anc, pos, rng, rssi, sig = (a[order] for a in (t, tgt, anc, pos, rng, rssi,
+                                                               sig))
+    else:
+        report["sorted_rows"] = 0
     dup = np.zeros(t.size, dtype=bool)
     same_t = np.flatnonzero(np.diff(t) == 0)
     if same_t.size:
         groups: dict = {}
-        # rows with equal times are adjacent after the sort; group the runs by key
-        run_start = None
-        for i in range(t.size):
-            if i > 0 and t[i] == t[i - 1]:
-                pass
-            else:
+        # rows with equal times are adjacent after the sort; group the runs by key (only
+        # the rows whose stamp repeats)
+        cand = np.zeros(t.size, bool)
+        cand[same_t] = True
+        cand[same_t + 1] = True
+        run_start = 0
+        for i in np.flatnonzero(cand).tolist():
+            if not (i > 0 and t[i] == t[i - 1]):
                 run_start = i
             groups.setdefault((run_start, tgt[i], anc[i]), []).append(i)
         for rows in groups.values():
@@ -466,14 +639,16 @@ def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> Measure
                 for a in (rng, rssi, sig):
                     vals = a[rows]
                     ok = np.isfinite(vals)
-                    a[first] = vals[ok].mean() if ok.any() else np.nan
-                pos[first] = pos[rows].mean(axis=0)
+                    a[first] = _safe_mean(vals[ok]) if ok.any() else np.nan
+                pos[first] = _safe_mean(pos[rows], axis=0)
                 dup[rest] = True
     report["merged_duplicates"] = int(dup.sum())
-    keep = ~dup
-    report["rows"] = int(keep.sum())
-    return MeasurementLog(t[keep], tgt[keep], anc[keep], pos[keep], rng[keep], rssi[keep],
-                          sig[keep], origin, report, str(source))
+    report["rows"] = int(t.size - dup.sum())
+    if dup.any():
+        keep = ~dup
+        t, tgt, anc, pos, rng, rssi, sig = (a[keep] for a in (t, tgt, anc, pos, rng, rssi,
+                                                              sig))
+    return MeasurementLog(t, tgt, anc, pos, rng, rssi, sig, origin, report, str(source))
 
 
 def enu_from_geodetic(lat_deg, lon_deg, alt_m, origin) -> np.ndarray:
@@ -514,7 +689,148 @@ def read_log(path, *, origin=None) -> MeasurementLog:
     p = Path(path)
     if p.suffix.lower() in (".parquet", ".pq"):
         return _read_parquet(p, origin)
-    return log_from_table(read_table(p, ","), origin=origin)
+    fast = _read_csv_arrow(p, origin)
+    if fast is not None:
+        return fast
+    log = log_from_table(read_table(p, ","), origin=origin)
+    log.report["reader"] = "csv"
+    return log
+
+
+#: logs smaller than this are read by the standard reader (as fast for them)
+ARROW_MIN_BYTES = 1 << 16
+#: bytes in a header line that send a log to the standard reader
+_IRREGULAR = (b'"', b"\x00", b"\r")
+
+
+def _count_lines(p: Path, chunk: int = 1 << 22) -> int:
+    """Number of lines of a file (newlines, plus a last line without one)."""
+    n, last = 0, b"\n"
+    with open(p, "rb") as fh:
+        while block := fh.read(chunk):
+            n += block.count(b"\n")
+            last = block[-1:]
+    return n + (last != b"\n")
+
+
+def _arrow_numbers(arr, dtype) -> np.ndarray:
+    """A null-free Arrow array of fixed-width numbers as a NumPy view of its buffer (the
+    Arrow ``to_numpy`` would import pandas, 50 MB and a second, for nothing here)."""
+    if arr.null_count:
+        raise ValueError("nulls")
+    dt = np.dtype(dtype)
+    return np.frombuffer(arr.buffers()[1], dtype=dt, count=len(arr),
+                         offset=arr.offset * dt.itemsize)
+
+
+def _read_csv_arrow(p: Path, origin) -> MeasurementLog | None:
+    """The pyarrow fast path of :func:`read_log` (CSV), or None to use the standard reader.
+
+    It serves files without anything the standard reader would skip, count or refuse (no
+    quotes, blank lines, short rows, blank cells, NaN/inf, bounds or encoding problems);
+    for every other file it returns None, so the standard reader gives the same result, or
+    the same one-line error with the line number. The two agree on every file
+    (``tests/test_fuzz_real_inputs.py::test_fast_and_standard_log_readers_agree``).
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        return None
+    try:
+        if not p.is_file() or p.stat().st_size < ARROW_MIN_BYTES:
+            return None                       # small files: the standard reader is as fast
+        with open(p, "rb") as fh:
+            first = fh.readline()
+            head = fh.readline() if first.startswith(META_PREFIX.encode()) else first
+        meta_line = first if head is not first else None
+        if any(b in head for b in _IRREGULAR) or not head.endswith(b"\n"):
+            return None
+        header = [h.strip() for h in head.decode("utf-8").rstrip("\n").split(",")]
+    except (OSError, UnicodeDecodeError):
+        return None
+    if first.startswith(b"\xef\xbb\xbf") or len(set(header)) != len(header) or not all(header):
+        return None
+    meta = {}
+    if meta_line is not None:
+        meta = parse_meta(meta_line.decode("utf-8", "replace")[len(META_PREFIX):].strip()
+                          or "{}", f"{p}: line 1")
+    columns = {c: c for c in LOG_COLUMNS + GEODETIC_COLUMNS if c in header}
+    geodetic = not any(c in columns for c in _XYZ) and any(c in columns for c in
+                                                           GEODETIC_COLUMNS)
+    need = list(_REQUIRED) + list(GEODETIC_COLUMNS if geodetic else _XYZ)
+    if any(c not in columns for c in need) or not any(c in columns for c in
+                                                     ("range_m", "rssi_dbm")):
+        return None
+    types = {c: (pa.dictionary(pa.int32(), pa.string()) if c in _STRING else pa.float64())
+             for c in columns}
+    skip = 2 if meta_line else 1
+    n = _count_lines(p) - skip                # an upper bound: the arrays are sized once
+    if n <= 0:
+        return None
+    cols: dict = {c: (np.empty(n, np.int32) if c in _STRING else np.empty(n)) for c in columns
+                  if geodetic or c not in _XYZ}
+    if not geodetic:                          # the positions go to their (n, 3) array at once
+        pos = np.empty((n, 3))
+        cols.update({c: pos[:, j] for j, c in enumerate(_XYZ)})
+    codes: dict = {c: {} for c in _STRING if c in columns}
+    try:   # a Python file (no memory map: the file's pages would count as our memory) in
+        # 256 kB blocks, one thread: the reader adds ~15 MB, the arrays are the log's own
+        fh = open(p, "rb")
+        reader = pacsv.open_csv(
+            fh, read_options=pacsv.ReadOptions(skip_rows=skip, column_names=header,
+                                               use_threads=False, block_size=1 << 18),
+            # no quoting (a quote stays in the cell and sends the file to the standard
+            # reader); an empty line is an error here (the standard reader counts it)
+            parse_options=pacsv.ParseOptions(delimiter=",", quote_char=False,
+                                             newlines_in_values=False,
+                                             ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types=types, include_columns=list(columns), strings_can_be_null=False,
+                null_values=[]),
+            memory_pool=pa.system_memory_pool())
+        k = 0
+        for batch in reader:
+            m = batch.num_rows
+            if k + m > n:
+                return None
+            for c in columns:
+                arr = batch.column(c)
+                if c in codes:                # batch dictionary -> one code table
+                    table = codes[c]
+                    local = np.array([table.setdefault(v, len(table))
+                                      for v in arr.dictionary.to_pylist()], np.int32)
+                    cols[c][k:k + m] = local[_arrow_numbers(arr.indices, np.int32)]
+                else:
+                    cols[c][k:k + m] = _arrow_numbers(arr, np.float64)
+            k += m
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None                           # e.g. a short row: the standard reader counts it
+    finally:
+        fh.close()
+    n = k
+    if n == 0:
+        return None
+    for c in columns:
+        if c in codes:
+            raw = list(codes[c])
+            if any(not v or v != v.strip() or '"' in v or "\x00" in v for v in raw):
+                return None                   # blank, padded or quoted ids: standard reader
+            cols[c] = np.asarray([csv_uncell(v) for v in raw], dtype=str)[cols[c][:n]]
+        else:
+            a = cols[c] = cols[c][:n]   # (a view: the file's line count bounds the rows)
+            if not np.all(np.isfinite(a)) or (c in _BOUNDS and np.any(np.abs(a) > _BOUNDS[c])) \
+                    or (c in _NONNEG and np.any(a < 0)):
+                return None                   # the standard reader names the line
+    report = _new_report()
+    report["rows_read"] = n
+    report["extra_columns"] = [h for h in header if h not in columns]
+    report["reader"] = "pyarrow"
+    if not geodetic:
+        for c in _XYZ:
+            cols.pop(c)
+        cols["_pos"] = pos[:n]
+    return _assemble(cols, n, {}, geodetic, meta, origin, 1.0, report, str(p))
 
 
 def _read_parquet(p: Path, origin) -> MeasurementLog:
@@ -528,7 +844,8 @@ def _read_parquet(p: Path, origin) -> MeasurementLog:
                                      f"({str(exc).splitlines()[0]})") from None
     meta = {}
     if tab.schema.metadata and b"trustloc" in tab.schema.metadata:
-        meta = json.loads(tab.schema.metadata[b"trustloc"])
+        raw = tab.schema.metadata[b"trustloc"]
+        meta = parse_meta(raw.decode("utf-8", "replace"), f"{p}: Parquet metadata 'trustloc'")
     names = tab.column_names
     # Parquet has no lines: give each row as "line" = row number + 2 (as if a CSV with header)
     data = {n: tab.column(n).to_pylist() for n in names}
@@ -592,5 +909,6 @@ def write_log(log: MeasurementLog, path) -> Path:
         w.writerow(cols)
         data = [column(c) for c in cols]
         for i in range(len(log)):
-            w.writerow([d[i] if c in _STRING else _fmt(d[i]) for c, d in zip(cols, data)])
+            w.writerow([csv_cell(d[i]) if c in _STRING else _fmt(d[i])
+                        for c, d in zip(cols, data)])
     return p

@@ -117,25 +117,38 @@ class LocalizeRun:
     def save(self, out_dir, *, plot: bool = True) -> Path:
         """Write ``track.csv``, ``track.tum``, ``meta.json``, ``metrics.json`` (with truth),
         ``reputations.csv`` (with a detector) and the figures into ``out_dir``."""
+        from ..io.outputs import output_folder
         from .outputs import plot_track_figures, write_json, write_reputations
 
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
         r = self.result
-        write_track(out / "track.csv", out / "track.tum", r.t_s, r.position_m, r.status)
-        if r.rep_rows:
-            write_reputations(out / "reputations.csv", r.rep_rows, r.anchor_ids)
-        if self.metrics is not None:
-            write_json(out / "metrics.json", {**self.metrics,
-                                              "same_epochs": self.same_epochs})
-        write_json(out / "meta.json", self.meta)
-        if plot and self.metrics is not None and self.n_fix:
-            m, t, e3, _ = score_track(self.track(), self.truth)
-            anchors = np.unique(self.log.anchor_pos_m[:, :2], axis=0)
-            plot_track_figures(out, r.position_m[r.usable], self.truth.pos_m, t * 1e-9
-                               if self.truth.protocol == "hanyang" else t, np.sqrt(e3),
-                               anchors_xy=anchors, label=self.config.method)
-        return out
+        # all or nothing: a temporary folder beside out_dir, moved into place on success
+        with output_folder(out_dir) as o:
+            out = o.dir
+            write_track(out / "track.csv", out / "track.tum", r.t_s, r.position_m, r.status)
+            if r.rep_rows:
+                write_reputations(out / "reputations.csv", r.rep_rows, r.anchor_ids)
+            if self.metrics is not None:
+                write_json(out / "metrics.json", {**self.metrics,
+                                                  "same_epochs": self.same_epochs})
+            write_json(out / "meta.json", self.meta)
+            if plot and self.metrics is not None and self.n_fix:
+                m, t, e3, _ = score_track(self.track(), self.truth)
+                anchors = np.unique(self.log.anchor_pos_m[:, :2], axis=0)
+                plot_track_figures(out, r.position_m[r.usable], self.truth.pos_m, t * 1e-9
+                                   if self.truth.protocol == "hanyang" else t, np.sqrt(e3),
+                                   anchors_xy=anchors, label=self.config.method)
+        return Path(out_dir)
+
+
+def _check_size(log, cfg) -> None:
+    """Refuse up front a log and configuration whose epochs would not fit in memory (one
+    line with the estimate), instead of a ``MemoryError`` in the solve."""
+    from .._validate import require_memory
+
+    n_epochs = log.duration_s / cfg.epoch_s + 1
+    # per epoch: time, position, status, usable flag, covariance and detector rows (~ 200 B)
+    require_memory(n_epochs * 200.0, f"localize: {n_epochs:.3g} epochs of epoch_s = "
+                   f"{cfg.epoch_s:g} s over the log's {log.duration_s:.6g} s")
 
 
 def localize(source, format: str = "log", *, truth="auto", protocol: str | None = None,
@@ -201,6 +214,7 @@ def localize(source, format: str = "log", *, truth="auto", protocol: str | None 
         from ..io.timeunits import check_same_clock
 
         check_same_clock(log.t_s, tr.t_s, track_option="--time-unit")
+    _check_size(log, cfg)
     res = localize_log(log, cfg, detector=det, ranging=ranging, target_id=target_id,
                        anchor_bias=anchor_bias, progress=progress)
     n_used = res.report["with_range"] - res.report["jump_gated"]
@@ -269,15 +283,15 @@ class Evaluation:
     def save(self, out_dir, *, plot: bool = True) -> Path:
         """``metrics.json`` and, with ``plot``, the error figures and the track over the
         truth (plan view, height over time)."""
+        from ..io.outputs import output_folder
         from .outputs import plot_evaluation, write_json
 
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "metrics.json", self.metrics)
-        if plot:
-            ts = self.t * 1e-9 if self.metrics.get("protocol") == "hanyang" else self.t
-            plot_evaluation(out, ts, self.err3_m, self.est_m, self.ref_m)
-        return out
+        with output_folder(out_dir) as o:     # all or nothing
+            write_json(o.dir / "metrics.json", self.metrics)
+            if plot:
+                ts = self.t * 1e-9 if self.metrics.get("protocol") == "hanyang" else self.t
+                plot_evaluation(o.dir, ts, self.err3_m, self.est_m, self.ref_m)
+        return Path(out_dir)
 
 
 def _same_epochs(track: Track, others: dict, tr, tol_s: float) -> dict:

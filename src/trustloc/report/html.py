@@ -25,7 +25,7 @@ import platform
 from pathlib import Path
 
 from ..experiments._claims import NOT_EVALUATED, STATUSES, overall
-from ..runner.store import atomic_write_text
+from ..io.outputs import atomic_write_text
 from .text import estimate_text, fmt, key_numbers, run_claims
 
 __all__ = ["write_report", "write_output_page", "aggregate", "run_environment"]

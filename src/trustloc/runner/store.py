@@ -20,11 +20,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import StoreError
+from ..io.outputs import _fsync_dir, atomic_write_text, atomic_write_texts
+
+__all__ = ["CellStore", "atomic_write_text", "atomic_write_texts", "cell_key", "dumps"]
 
 
 def _json_default(o):
@@ -46,65 +48,14 @@ def dumps(obj, *, sort_keys: bool = True) -> str:
     return json.dumps(obj, default=_json_default, sort_keys=sort_keys)
 
 
-def _fsync_dir(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (no-op where folders cannot be opened)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. Windows
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover - some file systems refuse fsync on folders
-        pass
-    finally:
-        os.close(fd)
+#: the key of a stored cell's checksum
+CHECKSUM = "sha256"
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_texts(folder: Path, texts: dict[str, str]) -> None:
-    """Write several files of ``folder`` all or none: every temp file is written and
-    ``fsync``-ed before the first rename, so a full disk or an unwritable folder leaves the
-    previous outputs untouched (and no temp file) instead of a mix of old and new files."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    temps: list[tuple[str, Path]] = []
-    try:
-        for name, text in texts.items():
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-            temps.append((name, Path(tmp)))
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-    except BaseException:
-        for _, tmp in temps:
-            try:
-                tmp.unlink()
-            except FileNotFoundError:
-                pass
-        raise
-    for name, tmp in temps:
-        os.replace(tmp, folder / name)
-    _fsync_dir(folder)
+def cell_checksum(rec: dict) -> str:
+    """SHA-256 (hex) of a cell record's JSON without its checksum key (key order kept)."""
+    return hashlib.sha256(dumps({k: v for k, v in rec.items() if k != CHECKSUM},
+                                sort_keys=False).encode()).hexdigest()
 
 
 def cell_key(exp_id: str, index: int, cell: dict, seed: int, quick: bool, *,
@@ -135,14 +86,47 @@ class CellStore:
         return self.path(key).is_file()
 
     def put(self, key: str, record: dict) -> dict:
-        """Store ``record`` and return it as it will be read back by :meth:`get`.
+        """Store ``record`` with its checksum and return it as :meth:`get` will read it.
 
         Key order is kept (it gives the column order of ``results.csv``), and the caller
         should use the returned copy, so a fresh cell and a resumed one are the same bytes.
+        The file carries ``"sha256"``: the SHA-256 of the record's JSON without it
+        (:func:`cell_checksum`), so a cell changed after it was written is found.
         """
-        text = dumps(record, sort_keys=False)
-        atomic_write_text(self.path(key), text)
-        return json.loads(text)
+        rec = {k: v for k, v in record.items() if k != CHECKSUM}
+        text = dumps(rec, sort_keys=False)
+        rec = json.loads(text)
+        rec[CHECKSUM] = hashlib.sha256(text.encode()).hexdigest()
+        atomic_write_text(self.path(key), dumps(rec, sort_keys=False))
+        return rec
+
+    def matches(self, rec: dict) -> bool:
+        """True when a record read by :meth:`get` carries the checksum of its content."""
+        return isinstance(rec.get(CHECKSUM), str) and rec[CHECKSUM] == cell_checksum(rec)
+
+    def set_aside_keys(self, keys, why: str = "mismatch") -> tuple[int, Path] | None:
+        """Move the cells ``keys`` to ``<root>/set-aside/<stamp>-<why>/`` (kept, never
+        deleted); ``(count, folder)`` or None when there are none. Hold :meth:`lock`."""
+        paths = [self.path(k) for k in keys if self.path(k).is_file()]
+        if not paths:
+            return None
+        dest = self._aside_dir(why)
+        for p in paths:
+            os.replace(p, dest / p.name)
+        _fsync_dir(self.cells_dir)
+        return len(paths), dest
+
+    def _aside_dir(self, why: str = "") -> Path:
+        import time
+
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime()) + (f"-{why}" if why else "")
+        dest = self.root / "set-aside" / stamp
+        n = 1
+        while dest.exists():
+            n += 1
+            dest = self.root / "set-aside" / f"{stamp}-{n}"
+        dest.mkdir(parents=True)
+        return dest
 
     def set_aside(self, keep: set[str]) -> tuple[int, Path] | None:
         """Move stored cells whose key is not in ``keep`` to ``<root>/set-aside/<stamp>/``.
@@ -155,15 +139,7 @@ class CellStore:
         stale = sorted(p for p in self.cells_dir.glob("*.json") if p.stem not in keep)
         if not stale:
             return None
-        import time
-
-        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
-        dest = self.root / "set-aside" / stamp
-        n = 1
-        while dest.exists():
-            n += 1
-            dest = self.root / "set-aside" / f"{stamp}-{n}"
-        dest.mkdir(parents=True)
+        dest = self._aside_dir()
         for p in stale:
             os.replace(p, dest / p.name)
         _fsync_dir(self.cells_dir)

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import ConfigError, StoreError, WorkerLostError
 from ..experiments import evaluate_claims
+from ..io.outputs import csv_cell, csv_uncell
 from .seeds import cell_rng
 from .store import CellStore, atomic_write_texts, cell_key, dumps
 
@@ -89,6 +90,10 @@ def _watch_parent(parent_pid: int, period_s: float = 0.5, env: dict | None = Non
                 os._exit(1)
 
     threading.Thread(target=watch, name="trustloc-parent-watch", daemon=True).start()
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
 def default_workers() -> int:
@@ -178,6 +183,12 @@ class Executor:
             self._cluster.close()
             self._cluster = None
 
+    def start(self) -> Executor:
+        """Start the workers or connect to the scheduler now (a bad ``scheduler`` is refused
+        here, before any output folder is made); returns ``self``."""
+        self._ensure()
+        return self
+
     def _ensure(self):
         if self.backend == "local":
             if self.workers > 1 and self._pool is None:
@@ -197,13 +208,16 @@ class Executor:
             if self.scheduler:
                 try:
                     self._client = Client(self.scheduler, timeout=self.connect_timeout_s)
-                except (OSError, TimeoutError) as exc:
+                except (OSError, TimeoutError, ValueError, TypeError) as exc:   # ValueError:
+                    # not an address ("missing port number in address 'not a url'")
                     raise ConfigError(
                         f"The 'scheduler' parameter of Executor must be the address of a "
-                        f"running Dask "
-                        f"scheduler. Got {self.scheduler!r} instead, which did not answer "
-                        f"within {self.connect_timeout_s:g} s ({type(exc).__name__}).") \
-                        from None
+                        f"running Dask scheduler (tcp://HOST:PORT). Got {self.scheduler!r} "
+                        f"instead, "
+                        + (f"which is not an address ({_first_line(exc)})."
+                           if isinstance(exc, (ValueError, TypeError)) else
+                           f"which did not answer within {self.connect_timeout_s:g} s "
+                           f"({type(exc).__name__}).")) from None
             else:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                              host="127.0.0.1", dashboard_address=None,
@@ -371,7 +385,7 @@ def _parse_cell(text: str, kind: str):
         return float(text)
     if kind == "bool":
         return text == "True"
-    return text
+    return csv_uncell(text)
 
 
 def _guess_cell(v: str):
@@ -397,7 +411,8 @@ def _rows_to_csv(rows: list[dict]) -> str:
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+        w.writerow({k: (repr(v) if isinstance(v, float) else
+                        csv_cell(v) if isinstance(v, str) else v) for k, v in r.items()})
     return buf.getvalue()
 
 
@@ -525,9 +540,21 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                   f"settings; set aside in {aside[1]} and computing the new ones",
                   file=sys.stderr)
         rows_by_cell: dict[int, list[dict]] = {}
+        mismatched = []
         for i, k in enumerate(keys):
             if store.has(k):
-                rows_by_cell[i] = store.get(k)["rows"]
+                rec = store.get(k)
+                if store.matches(rec):
+                    rows_by_cell[i] = rec["rows"]
+                else:   # changed after it was written (or written without a checksum)
+                    mismatched.append(k)
+        if mismatched:
+            import sys
+
+            n, where = store.set_aside_keys(mismatched, "mismatch")
+            print(f"trustloc: {n} stored cell(s) in {store.cells_dir} do not match their "
+                  f"checksum (changed after they were written); set aside in {where} and "
+                  f"computed again", file=sys.stderr)
         n_resumed = len(rows_by_cell)
         todo = [(exp_id, i, cells[i], int(seed), module, config) for i in range(len(cells))
                 if i not in rows_by_cell]
