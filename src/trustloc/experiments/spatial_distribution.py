@@ -158,10 +158,17 @@ class SpatialDistribution(Experiment, id="spatial-distribution",
                 "sum_crlb_stretched_m2": float(np.sum(crlb_t[np.isfinite(crlb_t)])),
                 "n_crlb": int(np.isfinite(crlb).sum()),
             })
+            # one row per repetition (world), the same index for every method of the cell
+            rows.extend({"kind": "run", "r_z_m": float(cell["r_z_m"]), "method": method,
+                         "run": j, "n_trials": 1, "n_usable": int(ok[j]),
+                         "sum_error_m": float(e[j]) if ok[j] else 0.0,
+                         "sum_sq_error_m2": float(e[j] ** 2) if ok[j] else 0.0,
+                         "error_m": float(e[j])} for j in range(e.size))
         return rows
 
     def summarize(self, rows: list[Row], config) -> dict:
         METHODS = config.methods
+        rows = [r for r in rows if r.get("kind") != "run"]    # the per-cell aggregates
         r_z = sorted({float(r["r_z_m"]) for r in rows})
         mean_err = {m: [] for m in METHODS}
         rmse = {m: [] for m in METHODS}

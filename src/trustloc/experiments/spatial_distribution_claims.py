@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._claims import (
     HOLDS,
+    N_BOOT,
     NOT_HOLD,
     PARTLY,
     Comparison,
@@ -20,42 +23,87 @@ SUSCEPTIBLE = ("The simulation results revealed that both the WLS, LS and LN-1 t
                "localization exhibited lower sensitivity to this non-uniformity.")
 
 
+def _ratios(ev, methods, n_boot: int = N_BOOT, seed: int = 0):
+    """Error ratio R_z smallest / largest per method with 95 % bootstrap intervals (the runs
+    of each R_z resampled on their own, the methods of a run kept together), and the
+    bootstrap draws: ``({m: (est, lo, hi)}, {m: draws})``."""
+    rz = sorted({r["r_z_m"] for r in ev.rows or () if r.get("kind") == "run"})
+    if not rz:
+        ev.series("error_m", method=methods[0])   # raises NoRuns
+    mats = []
+    for z in (rz[0], rz[-1]):
+        per = ev.runs("error_m", by="method", r_z_m=z)
+        keys = sorted(set.intersection(*(set(per[m]) for m in methods)), key=str)
+        mats.append(np.array([[per[m][k] for m in methods] for k in keys], float))
+    rng = np.random.default_rng(seed)
+
+    def stat(a, b):
+        return np.nanmean(a, axis=0) / np.nanmean(b, axis=0)
+
+    est = stat(*mats)
+    draws = np.array([stat(mats[0][rng.integers(0, len(mats[0]), len(mats[0]))],
+                           mats[1][rng.integers(0, len(mats[1]), len(mats[1]))])
+                      for _ in range(n_boot)])
+    lo, hi = np.quantile(draws, 0.025, axis=0), np.quantile(draws, 0.975, axis=0)
+    n = min(len(m) for m in mats)
+    return ({m: (float(est[i]), float(lo[i]), float(hi[i])) for i, m in enumerate(methods)},
+            {m: draws[:, i] for i, m in enumerate(methods)}, n)
+
+
 @claim(EXP, "ls-wls-degrade-as-r-z-shrinks", "fig:errorsp", "LS and WLS degrade as R_z shrinks",
        statistic="ratio",
-       rule="error at R_z = 3 m over that at 29 m: a method degrades when the ratio exceeds "
-            "1.5; holds when both LS and WLS do, partly when one does, does not hold when "
-            "neither does", quote=SUSCEPTIBLE)
+       rule="error at the smallest R_z over that at the largest, with a 95 % bootstrap "
+            "interval over runs: a method degrades when the interval lies above 1.5, does "
+            "not when it lies below; holds when both LS and WLS degrade, does not hold when "
+            "neither does, partly otherwise", quote=SUSCEPTIBLE)
 def _sd_ls(ev):
-    d = ev.get("degradation_ratio")
-    ok = [d[m] > 1.5 for m in ("ls", "wls")]
-    return Verdict(share_status(sum(ok), 2),
-                   f"error at R_z = 3 m over 29 m: LS {d['ls']:.2f}, WLS {d['wls']:.2f} "
-                   f"(degrades: > 1.5)", min(d["ls"], d["wls"]), None, None, 2)
+    r, _, n = _ratios(ev, ["ls", "wls"])
+    ok = [r[m][1] > 1.5 for m in ("ls", "wls")]
+    bad = [r[m][2] < 1.5 for m in ("ls", "wls")]
+    st = HOLDS if all(ok) else (NOT_HOLD if all(bad) else PARTLY)
+    weak = min(("ls", "wls"), key=lambda m: r[m][1])
+    return Verdict(st, "; ".join(f"{m.upper()} {r[m][0]:.2f} [{r[m][1]:.2f}, {r[m][2]:.2f}]"
+                                 for m in ("ls", "wls")) + " (degrades: > 1.5)",
+                   r[weak][0], None, (r[weak][1], r[weak][2]), n)
 
 
 @claim(EXP, "ln1-degrades-less-than-ls-wls", "fig:errorsp", "LN-1 degrades less than LS and WLS",
        statistic="ratio",
-       rule="the ratio error(R_z = 3 m) / error(29 m) of LN-1 below that of LS and of WLS: "
-            "holds below both, partly below one, does not hold below neither",
+       rule="the difference of the error ratios (LS or WLS − LN-1; smallest over largest "
+            "R_z), with a 95 % bootstrap interval over runs: holds when both intervals lie "
+            "above 0, does not hold when both lie below, partly otherwise",
        quote=SUSCEPTIBLE)
 def _sd_l1(ev):
-    d = ev.get("degradation_ratio")
-    ok = [d["l1"] < d[m] for m in ("ls", "wls")]
-    return Verdict(share_status(sum(ok), 2),
-                   f"ratio LN-1 {d['l1']:.2f} against LS {d['ls']:.2f}, WLS {d['wls']:.2f}",
-                   d["l1"], None, None, 2)
+    r, d, n = _ratios(ev, ["l1", "ls", "wls"])
+    parts, sts = [], []
+    for m in ("ls", "wls"):
+        diff = d[m] - d["l1"]
+        lo, hi = np.quantile(diff, [0.025, 0.975])
+        est = r[m][0] - r["l1"][0]
+        sts.append(HOLDS if lo > 0 else (NOT_HOLD if hi < 0 else PARTLY))
+        parts.append((m, est, lo, hi))
+    st = HOLDS if all(s == HOLDS for s in sts) else (
+        NOT_HOLD if all(s == NOT_HOLD for s in sts) else PARTLY)
+    weak = min(parts, key=lambda p: p[2])
+    return Verdict(st, f"ratio LN-1 {r['l1'][0]:.2f} against "
+                   + ", ".join(f"{m.upper()} {r[m][0]:.2f} (difference {e:+.2f} [{lo:+.2f}, "
+                               f"{hi:+.2f}])" for m, e, lo, hi in parts),
+                   weak[1], None, (weak[2], weak[3]), n)
 
 
 @claim(EXP, "gd-independent-of-spatial-distribution", "fig:errorsp", "GD hardly degrades",
        statistic="ratio",
-       rule="GD's ratio error(R_z = 3 m) / error(29 m): holds below 1.25, partly below 2, "
-            "does not hold otherwise",
+       rule="GD's error ratio smallest / largest R_z with a 95 % bootstrap interval over runs: "
+            "holds when the interval lies below 1.25, does not hold when it lies above 2, "
+            "partly otherwise",
        quote="The performance of GD-based localization appeared to be independent of the "
              "spatial distribution")
 def _sd_gd(ev):
-    d = ev.get("degradation_ratio")["gd"]
-    status = HOLDS if d < 1.25 else (PARTLY if d < 2.0 else NOT_HOLD)
-    return Verdict(status, f"GD ratio {d:.2f} (hardly: < 1.25)", d)
+    r, _, n = _ratios(ev, ["gd"])
+    est, lo, hi = r["gd"]
+    status = HOLDS if hi < 1.25 else (NOT_HOLD if lo > 2.0 else PARTLY)
+    return Verdict(status, f"GD ratio {est:.2f} [{lo:.2f}, {hi:.2f}] (hardly: < 1.25)", est,
+                   None, (lo, hi), n)
 
 
 @claim(EXP, "scaled-crlb-follows-error-trend", "eq:scalemat",
