@@ -307,6 +307,10 @@ SCHEMA_NAME = "results.schema.json"
 COLUMN_TYPES = ("int", "float", "bool", "str")
 
 
+#: the layout of the rows a cell returns, part of every cell's store key: a stored cell of
+#: an older layout (before the per-run rows, ``kind = "run"``) is computed again, never
+#: reused without them
+ROWS_FORMAT = "rows-2"
 #: the file beside ``summary.json`` holding every claim's verdict (see claims_json)
 CLAIMS_NAME = "claims.json"
 
@@ -422,8 +426,8 @@ def plan_cells(exp, config, *, seed: int, quick: bool,
         fp = fingerprint(config)
     if data_fp is not None:
         fp = data_fp if fp is None else f"{fp}+data:{data_fp}"
-    keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp, version=__version__)
-            for i, c in enumerate(cells)]
+    keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp,
+                     version=f"{__version__}+{ROWS_FORMAT}") for i, c in enumerate(cells)]
     return cells, keys
 
 
