@@ -188,3 +188,30 @@ def test_real_uwb_claim_reads_tad_numbers_beside_the_attack():
                  "gn-h:manipulation:random": {"rmse_attack_m": 9.0, "rmse_attack_tad_m": 3.0}}}
     v = _entries("real-uwb", {"attack": att, "methods": {}})["tad-lowers-error-real-uwb"]
     assert v["verdict"] == claims.HOLDS and "2 of 2" in v["reason"]
+
+
+def test_report_page_layout_from_the_recorded_run(tmp_path):
+    """Contents, configuration and readings collapsed, no paper column beyond the paper,
+    estimate ± SE and the rule beside each claim, α0 without a unit, the natural-log note."""
+    import re
+    import shutil
+
+    rec = Path(__file__).resolve().parents[1] / "docs" / "repro" / "full-run"
+    if not rec.is_dir():
+        pytest.skip("no recorded full run")
+    for eid in ("magd-step-size", "optimal-attack", "ranging-error"):
+        shutil.copytree(rec / eid, tmp_path / eid)
+    text = write_report(tmp_path).read_text()
+    assert "<nav id='toc'>" in text and "<details open" not in text
+    assert "<summary>readings in force</summary>" in text
+    sec = text[text.index('id="optimal-attack"'):]
+    sec = sec[:sec.index("</section>")]
+    assert "Beyond the paper" in sec and "<th>deviation</th>" not in sec
+    magd = text[text.index('id="magd-step-size"'):]
+    magd = magd[:magd.index("</section>")]
+    assert "magd-beats-best-fixed-step" in magd and " ± " in magd and "2 SE" in magd
+    assert re.search(r"best fixed step α0</td><td class='mono'>tab:simuMAGD</td>"
+                     r"<td class='num'>1\.50</td>", magd)
+    assert "read as ln" in text
+    # the verdict line counts the claims' verdicts, never "0 of 1 claims hold"
+    assert re.search(r"Verdict:</strong> .*?— of \d+ claims: ", magd)
