@@ -85,16 +85,19 @@ def _ts_at(ev):
 
 
 @claim(EXP, "p-d-falls-with-p-a", "fig:sensi_test",
-       "P_d falls as the malicious rate p_a grows", statistic="paired_difference",
+       "P_d falls as the malicious rate p_a grows", statistic="share",
        rule="at every (mode, A_t, ε^t): P_d(smaller p_a) − P_d(larger p_a), two independent "
-            "samples of runs (SE of the difference of the means); holds when every point "
-            "exceeds 2 SE, does not hold when none does and some are below −2 SE, partly "
-            "otherwise", quote=PD)
+            "samples of runs (SE of the difference of the means; the p_a are separate "
+            "worlds); the estimate is the share of points above 2 SE: holds when every point "
+            "is, does not hold when none is and some are below −2 SE, partly otherwise",
+       quote=PD)
 def _ts_pa(ev):
     pas, ats, ths = _axes(ev)
     parts = [_unpaired(_series(ev, P_D, m, pas[0], a, t), _series(ev, P_D, m, pas[-1], a, t))
              for m in MODES for a in ats for t in ths]
-    return _count_verdict(parts, "points", "P_d lower at the larger p_a")
+    v = _count_verdict(parts, "points", "P_d lower at the larger p_a")
+    k = sum(difference_status(e, s_) == HOLDS for e, s_, _ in parts)
+    return Verdict(v.status, v.reason, k / len(parts), None, None, v.n)
 
 
 def _unpaired(a, b):
@@ -116,10 +119,11 @@ def _ts_pf(ev):
 
 
 @claim(EXP, "p-f-depends-on-p-a-under-bias", "fig:sensi_test",
-       "under bias attacks P_f depends strongly on p_a", statistic="paired_difference",
+       "under bias attacks P_f depends strongly on p_a", statistic="share",
        rule="under bias, at every (A_t, ε^t): |P_f(larger p_a) − P_f(smaller p_a)| (two "
-            "independent samples of runs) against 2 SE; holds when every point differs by "
-            "more than 2 SE, does not hold when none does, partly otherwise", quote=PF)
+            "independent samples of runs) against 2 SE; the estimate is the share of points "
+            "that differ by more than 2 SE: holds when every point does, does not hold when "
+            "none does, partly otherwise", quote=PF)
 def _ts_pf_pa(ev):
     pas, ats, ths = _axes(ev)
     parts = []
@@ -133,7 +137,7 @@ def _ts_pf_pa(ev):
     return Verdict(share_status(k, len(parts)),
                    f"P_f differs between p_a = {pas[0]:g} and {pas[-1]:g} by more than 2 SE at "
                    f"{k} of {len(parts)} points (weakest |difference| {d:.4f} ± {se:.4f})",
-                   d, se, None, n)
+                   k / len(parts), None, None, n)
 
 
 @claim(EXP, "p-f-independent-of-attack-parameter", "fig:sensi_test",
