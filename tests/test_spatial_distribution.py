@@ -36,10 +36,16 @@ def test_run_cell_is_pure_function_of_rng():
     r2 = exp.run_cell(cell, np.random.default_rng(3), cfg)
     r3 = exp.run_cell(cell, np.random.default_rng(4), cfg)
     assert r1 == r2 and r1 != r3
-    assert [r["method"] for r in r1] == list(METHODS)
-    for r in r1:
+    agg = [r for r in r1 if r.get("kind") != "run"]
+    assert [r["method"] for r in agg] == list(METHODS)
+    for r in agg:
         assert r["n_trials"] == 8 and 0 <= r["n_usable"] <= 8
         assert all(isinstance(v, (str, int, float, bool)) for v in r.values())
+        # one row per repetition, the index shared by every method (one world each)
+        runs = [q for q in r1 if q.get("kind") == "run" and q["method"] == r["method"]]
+        assert [q["run"] for q in runs] == list(range(8))
+        assert sum(q["sum_error_m"] for q in runs) == pytest.approx(r["sum_error_m"])
+        assert sum(q["n_usable"] for q in runs) == r["n_usable"]
 
 
 @pytest.fixture(scope="module")
