@@ -244,7 +244,32 @@ def block_simumagd(rec: Recorded) -> list[str]:
     return out
 
 
+def block_errorsp(rec: Recorded) -> list[str]:
+    """``fig:errorsp``: mean error and RMSE against R_z per method, with the bounds."""
+    s = rec.summary("spatial-distribution")
+    rz = s["r_z_m"]
+    names = {"ls": "LS", "wls": "WLS", "l1": "LN-1", "gd": "GD", "gn": "GN"}
+    head = ["| R_z (m) | " + " | ".join(f"{z:g}" for z in rz) + " |",
+            "|---|" + "---|" * len(rz)]
+    out = ["Mean Euclidean error (m):", ""] + head
+    out += [f"| {names.get(m, m)} | " + " | ".join(_fmt(v) for v in vals) + " |"
+            for m, vals in s["mean_error_m"].items()]
+    out += ["", "RMSE against the bounds (m):", ""] + head
+    out += [f"| {names.get(m, m)} | " + " | ".join(_fmt(v) for v in vals) + " |"
+            for m, vals in s["rmse_m"].items()]
+    out.append("| √CRLB | " + " | ".join(_fmt(v) for v in s["crlb_rmse_m"]) + " |")
+    out.append("| √CRLB scaled | " + " | ".join(_fmt(v) for v in s["crlb_scaled_rmse_m"])
+               + " |")
+    d = s["degradation_ratio"]
+    out += ["", "Error ratio R_z smallest / largest (`degradation_ratio`): "
+            + ", ".join(f"{names.get(k, k)} {_fmt(v)}" for k, v in d.items()
+                        if k in names) + f"; √CRLB {_fmt(d['crlb'])}, √CRLB scaled "
+            f"{_fmt(d['crlb_scaled'])}."]
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
+          "errorsp": lambda rec, *a: block_errorsp(rec),
           "simumagd": lambda rec, *a: block_simumagd(rec),
           "claims": lambda rec, *a: block_claims(rec, a, reasons=True),
           "headline": lambda rec, *a: block_headline(rec),
