@@ -138,8 +138,10 @@ def block_verdict_counts(rec: Recorded) -> list[str]:
         for c in rec.claims(e):
             counts[c["verdict"]] += 1
     total = sum(counts.values())
-    return [f"Of the {total} registered claims: "
-            + ", ".join(f"{n} {s}" for s, n in counts.items()) + "."]
+    plural = {"holds": "hold", "does not hold": "do not hold", "partly": "hold partly",
+              "not evaluated": "are not evaluated"}
+    return [f"Of the {total} registered claims, "
+            + ", ".join(f"{n} {plural.get(s, s)}" for s, n in counts.items()) + "."]
 
 
 def _s(rec, exp, path, spec=".2f"):
