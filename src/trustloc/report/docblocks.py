@@ -139,7 +139,7 @@ def block_verdict_counts(rec: Recorded) -> list[str]:
             counts[c["verdict"]] += 1
     total = sum(counts.values())
     plural = {"holds": "hold", "does not hold": "do not hold", "partly": "hold partly",
-              "not evaluated": "are not evaluated"}
+              "not evaluated": "not evaluated"}
     return [f"Of the {total} registered claims, "
             + ", ".join(f"{n} {plural.get(s, s)}" for s, n in counts.items()) + "."]
 
