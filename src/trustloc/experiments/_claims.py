@@ -32,6 +32,32 @@ import numpy as np
 
 from ..errors import bad_param
 
+#: the vocabulary of the claims modules beside each experiment (``from ._claims import *``)
+__all__ = [
+    "Comparison",
+    "HOLDS",
+    "NOT_EVALUATED",
+    "NOT_HOLD",
+    "N_BOOT",
+    "PARTLY",
+    "Verdict",
+    "bootstrap",
+    "claim",
+    "combine",
+    "comparison_table",
+    "difference_status",
+    "difference_verdict",
+    "get",
+    "interval_status",
+    "is_num",
+    "mean_se",
+    "paired",
+    "run_matrix",
+    "share_status",
+    "stratified_verdict",
+]
+
+
 HOLDS = "holds"
 PARTLY = "partly"
 NOT_HOLD = "does not hold"

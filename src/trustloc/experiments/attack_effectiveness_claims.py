@@ -3,21 +3,7 @@ fig:mani_para), decided on the per-run rows (see :mod:`trustloc.experiments._cla
 
 from __future__ import annotations
 
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    combine,
-    comparison_table,
-    difference_verdict,
-    get,
-    is_num,
-    paired,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "attack-effectiveness"
 MODES = ("bias", "manipulation")

@@ -3,16 +3,7 @@ fig:crlbscale)."""
 
 from __future__ import annotations
 
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    get,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "crlb-altitude"
 

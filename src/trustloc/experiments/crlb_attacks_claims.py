@@ -3,18 +3,7 @@ fig:mani_eva, fig:jam_eva)."""
 
 from __future__ import annotations
 
-from ._claims import (
-    HOLDS,
-    NOT_EVALUATED,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    get,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "crlb-attacks"
 

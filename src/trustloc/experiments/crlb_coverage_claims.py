@@ -3,17 +3,7 @@
 from __future__ import annotations
 
 from .. import paper
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    get,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "crlb-coverage"
 SENTENCE = ("Our numerical assessment verified the relation between CRLB and the number of "

@@ -4,20 +4,7 @@ the per-run rows (see :mod:`trustloc.experiments._claims`)."""
 from __future__ import annotations
 
 from .. import paper
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    bootstrap,
-    claim,
-    combine,
-    comparison_table,
-    difference_verdict,
-    get,
-    run_matrix,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "detector-comparison"
 ATTACK_ROWS = ("coordinated_manipulation", "random_manipulation", "coordinated_bias",

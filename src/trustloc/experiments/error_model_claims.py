@@ -3,17 +3,7 @@ fig:coverteddist)."""
 
 from __future__ import annotations
 
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    get,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "error-model"
 

@@ -6,20 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import paper
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    bootstrap,
-    claim,
-    combine,
-    comparison_table,
-    difference_verdict,
-    run_matrix,
-    stratified_verdict,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "magd-step-size"
 SENTENCE = ("For the best fixed step sizes, α = (1.5, 2.5, 2.8) yielded average localization "

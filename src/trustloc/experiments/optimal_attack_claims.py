@@ -4,7 +4,7 @@ the paper's figures)."""
 from __future__ import annotations
 
 from .. import paper
-from ._claims import Comparison, Verdict, claim, comparison_table, get, share_status
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "optimal-attack"
 SENTENCE = "Sec. VI-D: the attacker's optimal A_t is where P_d(A_t) = 1/2 (eq:atkeffectivesness2)"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._claims import HOLDS, NOT_HOLD, PARTLY, Comparison, Verdict, claim, comparison_table, get
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "ranging-error"
 SENTENCE = ("The inaccurate RSSI estimation leads to a distance estimation error ε(d), as shown "

@@ -4,19 +4,7 @@ on the per-run rows (see :mod:`trustloc.experiments._claims`)."""
 from __future__ import annotations
 
 from .. import paper
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    bootstrap,
-    claim,
-    comparison_table,
-    difference_verdict,
-    get,
-    run_matrix,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "reputation-propagation"
 RULE = ("holds when the paired difference ({a} − {b}, over the runs of the paper's 30 % "

@@ -3,7 +3,7 @@ beyond the paper)."""
 
 from __future__ import annotations
 
-from ._claims import Comparison, Verdict, claim, comparison_table, get, is_num, share_status
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "rp-gain-map"
 

@@ -4,18 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._claims import (
-    HOLDS,
-    N_BOOT,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    get,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "spatial-distribution"
 SUSCEPTIBLE = ("The simulation results revealed that both the WLS, LS and LN-1 techniques are "

@@ -5,20 +5,7 @@ from __future__ import annotations
 
 import math
 
-from ._claims import (
-    HOLDS,
-    NOT_HOLD,
-    PARTLY,
-    Comparison,
-    Verdict,
-    claim,
-    comparison_table,
-    difference_status,
-    get,
-    mean_se,
-    paired,
-    share_status,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "tad-sensitivity"
 MODES = ("bias", "manipulation")

@@ -6,18 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import paper
-from ._claims import (
-    Comparison,
-    Verdict,
-    bootstrap,
-    claim,
-    combine,
-    comparison_table,
-    difference_verdict,
-    get,
-    interval_status,
-    run_matrix,
-)
+from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "threshold-sweep"
 MODES = ("bias", "manipulation")
