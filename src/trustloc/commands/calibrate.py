@@ -96,12 +96,12 @@ def _plot(fit, s, rssi_column, out) -> None:
     import numpy as np
 
     from .. import style
+    from ..models.ranging import path_loss_db
 
-    lf = np.log(10.0) if fit.log_base == "10" else 1.0
     ok = np.isfinite(s.values[rssi_column])
     d = s.distance_m[ok]
     y = s.values[rssi_column][ok]
-    pred = fit.p0_dbm - 10 * fit.n_p * np.log(d / fit.d0_m) / lf
+    pred = fit.p0_dbm - path_loss_db(d, n_p=fit.n_p, d0_m=fit.d0_m, log_base=fit.log_base)
     fig, ax = style.subplots(1, 2, figsize=(10, 3.8))
     ax[0].scatter(d, y, s=4, color=style.COLORS[6], label="samples")
     pd_ = np.array([r["distance_m"] for r in fit.per_distance])

@@ -36,6 +36,7 @@ from ..attacks import AttackConfig
 from ..config import Config, param
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
+from ..models.ranging import LOG_BASES
 from ..real.pipeline import METHODS, LocalizeConfig
 from .base import Experiment, Row
 from .catalog import register
@@ -83,7 +84,9 @@ class RealUWBConfig(Config):
                                           doc="methods run on RSSI-derived ranges")
     rssi_sigma_m: float = param(10.0, gt=0.0, unit="m",
                                 doc="range-error std assumed for RSSI ranges")
-    log_base: str = param("10", choices=("10", "e"), doc="path-loss log base of the fit")
+    log_base: str = param("10", choices=LOG_BASES,
+                          doc="log base of the path-loss fit to the real RSSI (not the paper's "
+                              "reading: real dB data follow the textbook log10)")
 
 
 def _root(config) -> Path:

@@ -38,6 +38,8 @@ from ..errors import bad_param
 __all__ = [
     "DEFAULT_RANGING",
     "LOG_BASES",
+    "log_factor",
+    "path_loss_db",
     "RangingModel",
     "lognormal_factor_moments",
     "mean_rssi_dbm",
@@ -88,7 +90,7 @@ class RangingModel(Config):
     @property
     def log_factor(self) -> float:
         """``ln b`` for the logarithm base b (1 for ``"e"``, ln 10 for ``"10"``)."""
-        return 1.0 if self.log_base == "e" else float(np.log(10.0))
+        return log_factor(self.log_base)
 
     @property
     def kappa(self) -> float:
@@ -97,6 +99,17 @@ class RangingModel(Config):
 
 
 DEFAULT_RANGING = RangingModel()
+
+
+def log_factor(log_base: str) -> float:
+    """``ln b`` of the logarithm base ``b`` of ``eq:pathloss`` (one of :data:`LOG_BASES`)."""
+    return 1.0 if log_base == "e" else float(np.log(10.0))
+
+
+def path_loss_db(dist_m, *, n_p: float, d0_m: float, log_base: str):
+    """The path loss ``10 n_p log_b(d / d0)`` in dB of ``eq:pathloss`` (the one place the law
+    is written; the RSSI is ``P_r(d0)`` minus it), for any array of distances d > 0."""
+    return 10.0 * n_p * np.log(np.asarray(dist_m, dtype=float) / d0_m) / log_factor(log_base)
 
 
 def _check_model(model, func):
@@ -128,7 +141,8 @@ def mean_rssi_dbm(dist_m, model: RangingModel = DEFAULT_RANGING):
     d = as_float_array(dist_m, func, "dist_m")
     if np.any(d <= 0):
         raise bad_param(func, "dist_m", "> 0 everywhere (log path loss)", float(np.min(d)))
-    return model.p0_dbm - 10.0 * model.n_p * np.log(d / model.d0_m) / model.log_factor
+    return model.p0_dbm - path_loss_db(d, n_p=model.n_p, d0_m=model.d0_m,
+                                       log_base=model.log_base)
 
 
 def rssi_dbm(dist_m, rng: np.random.Generator, model: RangingModel = DEFAULT_RANGING, *,

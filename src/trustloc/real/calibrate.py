@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, bad_param
+from ..models.ranging import LOG_BASES, path_loss_db
 
 __all__ = ["PathLossFit", "fit_path_loss"]
 
@@ -70,8 +71,8 @@ def fit_path_loss(distance_m, rssi_dbm, *, log_base: str = "10", d0_m: float = 1
     from scipy import stats
 
     func = "fit_path_loss"
-    if log_base not in ("10", "e"):
-        raise bad_param(func, "log_base", "'10' or 'e'", log_base)
+    if log_base not in LOG_BASES:
+        raise bad_param(func, "log_base", f"one of {list(LOG_BASES)}", log_base)
     if not 0 < confidence < 1:
         raise bad_param(func, "confidence", "a number in (0, 1)", confidence)
     d = np.asarray(distance_m, dtype=float)
@@ -89,8 +90,7 @@ def fit_path_loss(distance_m, rssi_dbm, *, log_base: str = "10", d0_m: float = 1
     if np.ptp(y) == 0:    # no spread: no slope, no residual variance (was a ZeroDivisionError)
         raise InputError(f"The 'rssi_dbm' parameter of {func} must vary between samples. Got "
                          f"{float(y[0])!r} dBm in all {y.size} samples instead.")
-    lf = math.log(10.0) if log_base == "10" else 1.0
-    x = -10.0 * np.log(d / d0_m) / lf
+    x = -path_loss_db(d, n_p=1.0, d0_m=d0_m, log_base=log_base)   # the regressor of n_p
     X = np.column_stack([np.ones_like(x), x])
     beta, *_ = np.linalg.lstsq(X, y, rcond=None)
     res = y - X @ beta
@@ -107,7 +107,8 @@ def fit_path_loss(distance_m, rssi_dbm, *, log_base: str = "10", d0_m: float = 1
         m = d == dm
         per.append({"distance_m": float(dm), "n": int(m.sum()),
                     "mean_rssi_dbm": float(y[m].mean()), "std_rssi_dbm": float(y[m].std()),
-                    "model_rssi_dbm": float(beta[0] - 10 * beta[1] * math.log(dm / d0_m) / lf)})
+                    "model_rssi_dbm": float(beta[0] - path_loss_db(
+                        dm, n_p=beta[1], d0_m=d0_m, log_base=log_base))})
     ss_tot = float(((y - y.mean()) ** 2).sum())
     return PathLossFit(float(beta[0]), float(beta[1]), math.sqrt(s2),
                        (float(beta[0] - tq * se[0]), float(beta[0] + tq * se[0])),
