@@ -463,3 +463,19 @@ def test_example_package_installs_and_is_found_through_its_entry_point(tmp_path)
     assert f"three_sigma ({err['three_sigma']:.2f} m)" in svg
     # not installed in this environment: the name is unknown here
     assert "three_sigma" not in available_detectors()
+
+
+def test_every_builtin_is_a_registry_entry_of_the_module_that_defines_it():
+    homes = {"detector": "trustloc.detectors.", "estimator": "trustloc.estimators.",
+             "tracker": "trustloc.estimators.magd", "attack": "trustloc.attacks",
+             "experiment": "trustloc.experiments."}
+    for kind, home in homes.items():
+        entries = plugins.registry(kind).entries(builtin=True)
+        assert entries, kind
+        for e in entries:
+            obj = e.obj if kind in ("detector", "estimator", "experiment") else type(e.obj)
+            assert obj.__module__.startswith(home), (kind, e.name, obj.__module__)
+    assert plugins.registry("estimator").names(builtin=True) == ["ls", "wls", "l1", "gd", "gn"]
+    assert plugins.registry("tracker").names(builtin=True) == ["magd", "gd_fixed"]
+    assert plugins.registry("attack").names(builtin=True) == ["none", "jamming", "bias",
+                                                              "manipulation"]
