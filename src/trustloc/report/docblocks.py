@@ -81,6 +81,19 @@ class Recorded:
     def experiments(self) -> list[str]:
         return sorted(p.parent.name for p in self.folder.glob("*/claims.json"))
 
+    def bench(self, name: str) -> dict:
+        """A benchmark record of the repository (``benchmarks/records/NAME``, the JSON that
+        ``trustloc bench --json`` writes)."""
+        key = ("<bench>", name)
+        if key not in self._cache:
+            root = self.folder.resolve().parents[2]       # docs/repro/full-run -> the root
+            p = root / "benchmarks" / "records" / name
+            if not p.is_file():
+                raise InputError(f"The benchmark record {name!r} is not in "
+                                 f"benchmarks/records ({p}).")
+            self._cache[key] = json.loads(p.read_text(encoding="utf-8"))
+        return self._cache[key]
+
 
 # ------------------------------------------------------------------------------------------
 # formatting
@@ -270,7 +283,74 @@ def block_errorsp(rec: Recorded) -> list[str]:
     return out
 
 
+def _bench_value(v, unit: str = "") -> str:
+    if not _num(v):
+        return "–" if v is None else _cell(str(v))
+    a = abs(float(v))
+    txt = f"{v:.3g}" if a < 1000 else f"{v:,.0f}"
+    return f"{txt} {unit}".strip()
+
+
+def block_bench(rec: Recorded, record: str, *names: str) -> list[str]:
+    """The rows of the benchmarks ``names`` (default all) of one ``trustloc bench`` record:
+    figure, ours, baseline, ratio, target and whether it is met, then the record's machine,
+    load and date."""
+    d = rec.bench(record)
+    out = ["| figure | ours | baseline | ratio | target |", "|---|---|---|---|---|"]
+    for name, b in d["benchmarks"].items():
+        if names and name not in names:
+            continue
+        for r in b.get("rows", []):
+            met = r.get("meets_target")
+            target = _cell(str(r.get("target") or "–"))
+            if met is not None and r.get("target"):
+                target += ": met" if met else ": **not met**"
+            base = r.get("baseline") or "–"
+            if _num(r.get("baseline_value")):
+                base = f"{base}: {_bench_value(r['baseline_value'], r.get('unit', ''))}"
+            ratio = f"{r['ratio']:.2f}×" if _num(r.get("ratio")) else "–"
+            out.append(f"| {_cell(str(r.get('figure')))} | "
+                       f"{_bench_value(r.get('value'), r.get('unit', ''))} | {_cell(str(base))}"
+                       f" | {ratio} | {target} |")
+    m = d.get("meta", {})
+    load = m.get("load_average_at_start") or [None]
+    out += ["", f"Record `benchmarks/records/{record}`: trustloc {m.get('trustloc')}, "
+                f"{m.get('cpu', '?')}, {m.get('available_cores', '?')} cores, load average "
+                f"{_fmt(load[0])} at the start, {m.get('date_utc', '?')}."]
+    return out
+
+
+def block_soak(rec: Recorded, record: str) -> list[str]:
+    """A soak run (``benchmarks/soak_long.py``'s JSON lines): its setup, then the first and
+    last window and the range over all windows of each figure."""
+    root = rec.folder.resolve().parents[2]
+    p = root / "benchmarks" / "records" / record
+    if not p.is_file():
+        raise InputError(f"The soak record {record!r} is not in benchmarks/records ({p}).")
+    lines = [json.loads(x) for x in p.read_text(encoding="utf-8").splitlines() if x.strip()]
+    head, wins = lines[0], [w for w in lines[1:] if "window" in w]
+    if not wins:
+        raise InputError(f"The soak record {record!r} has no window.")
+    figs = [("median time per step", "median_step_s", "s"), ("resident memory", "rss_mb", "MB"),
+            ("tracker + detector state", "state_bytes", "B"),
+            ("objects tracked by the GC", "gc_objects", ""),
+            ("usable fraction", "usable_fraction", "")]
+    out = [f"{head.get('steps')} steps of {head.get('n_uav')} UAVs on {head.get('threads')} "
+           f"thread(s), {len(wins)} windows (seed {head.get('seed')}, started "
+           f"{head.get('start_utc')}; record `benchmarks/records/{record}`).", "",
+           "| figure | first window | last window | all windows |", "|---|---|---|---|"]
+    for label, key, unit in figs:
+        vals = [w[key] for w in wins if _num(w.get(key))]
+        if not vals:
+            continue
+        out.append(f"| {label} | {_bench_value(vals[0], unit)} | {_bench_value(vals[-1], unit)}"
+                   f" | {_bench_value(min(vals), unit)} – {_bench_value(max(vals), unit)} |")
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
+          "soak": lambda rec, record, *a: block_soak(rec, record),
+          "bench": lambda rec, record, *names: block_bench(rec, record, *names),
           "errorsp": lambda rec, *a: block_errorsp(rec),
           "simumagd": lambda rec, *a: block_simumagd(rec),
           "claims": lambda rec, *a: block_claims(rec, a, reasons=True),
