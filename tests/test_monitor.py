@@ -197,7 +197,7 @@ def test_full_disk_is_a_clear_error_and_the_store_stays_consistent(tmp_path, dem
     db = tmp_path / "full.sqlite"
     mon = Monitor(db, sources.ReplaySource(demo_pcap, speed=0), batch_frames=50)
     pages = mon.store.db.execute("PRAGMA page_count").fetchone()[0]
-    mon.store.db.execute(f"PRAGMA max_page_count = {pages + 40}")   # the disk fills up
+    mon.store.on_connect.append(f"PRAGMA max_page_count = {pages + 40}")  # the disk fills up
     mon.ingestor.run()
     err = mon.ingestor.error
     assert isinstance(err, StoreError) and "disk is full" in str(err)

@@ -13,12 +13,51 @@ from __future__ import annotations
 
 import math
 import os
+import queue
 import threading
 import time
 
 from ..remoteid.decode import CaptureStats, anchor_utc, basic_id_rank, decode_frame
 
 __all__ = ["Ingestor"]
+
+
+class _Writer:
+    """Commits batches in a thread of its own, one at a time and in order, so SQLite's work
+    (which runs without the interpreter lock) overlaps the decoding of the next batch.
+    An error of a batch is raised at the next :meth:`submit` or at :meth:`finish`."""
+
+    def __init__(self, store):
+        self.store = store
+        self.q: queue.Queue = queue.Queue(maxsize=1)
+        self.error: BaseException | None = None
+        self.th = threading.Thread(target=self._run, name="trustloc-store", daemon=True)
+        self.th.start()
+
+    def _run(self) -> None:
+        self.store.db.create_function("anchor_utc", 4, _anchor_sql, deterministic=True)
+        while True:
+            job = self.q.get()
+            if job is None:
+                return
+            if self.error is None:
+                try:
+                    self.store.commit_batch(*job[0], **job[1])
+                except BaseException as exc:  # noqa: BLE001 (raised in the ingest thread)
+                    self.error = exc
+            self.q.task_done()
+
+    def submit(self, *args, **kw) -> None:
+        if self.error is not None:
+            raise self.error
+        self.q.put((args, kw))
+
+    def finish(self) -> None:
+        self.q.join()
+        self.q.put(None)
+        self.th.join()
+        if self.error is not None:
+            raise self.error
 
 
 def _anchor_sql(h, t, utc, t_sys):
@@ -64,6 +103,8 @@ class Ingestor:
         self.flag_seq = 0
         self.eval_seq = 0
         self.parent_pid = None           # set in the ingest child: stop when orphaned
+        self._writer = None
+        self._ended = False
 
     # ------------------------------------------------------------------ rows
     def _sender(self, sid: str) -> dict:
@@ -190,6 +231,16 @@ class Ingestor:
         self.src.stop()
 
     def _loop(self, last: int) -> None:
+        self._writer = _Writer(self.store)
+        try:
+            self._frames(last)
+        finally:
+            w, self._writer = self._writer, None
+            w.finish()
+        if self._ended:
+            self.state = "done"
+
+    def _frames(self, last: int) -> None:
         stats = CaptureStats(capture=self.src.capture_name)
         msgs: list = []
         flags: list = []
@@ -219,8 +270,7 @@ class Ingestor:
             f, e = self.screener.flush()
             self._note(f, e, flags, evals, live=True)
         self._commit(frame, stats, msgs, flags, evals, done=ended)
-        if ended:
-            self.state = "done"
+        self._ended = ended
 
     def _commit(self, frame, stats, msgs, flags, evals, done) -> None:
         counts = {"frames_read": stats.frames_read, "frames_with_odid": stats.frames_with_odid,
@@ -240,8 +290,11 @@ class Ingestor:
         senders = self._sender_rows()
         if self.parent_pid is not None and os.getppid() != self.parent_pid:
             raise SystemExit(0)          # the monitor is gone: write nothing more
-        self.store.commit_batch(self.src.key, frame, msgs, counts, flags, evals, senders,
-                                updates, done=done)
+        args = (self.src.key, frame, msgs, counts, flags, evals, senders, updates)
+        if getattr(self, "_writer", None) is not None:
+            self._writer.submit(*args, done=done)
+        else:
+            self.store.commit_batch(*args, done=done)
         self._updates = []
         self._id_changed = set()
         self.messages += len(msgs)

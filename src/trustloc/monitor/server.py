@@ -52,7 +52,10 @@ def ingest_process(db, source, receiver, ranging, params, batch_frames, batch_s,
 
     The child runs at a lower scheduling priority (``nice`` +5): on a busy machine the API
     keeps answering and the ingest takes the CPU that is left."""
+    import signal
+
     _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C stops the parent, which ends us
     try:
         os.nice(5)
     except (OSError, AttributeError):

@@ -143,6 +143,9 @@ class Store:
         self.path = Path(path)
         self.readonly = readonly
         self._local = threading.local()
+        #: statements run on every new connection (each thread has its own), e.g. a
+        #: ``PRAGMA max_page_count`` that simulates a full disk in the tests
+        self.on_connect: list = []
         if readonly:
             if not self.path.exists():
                 raise StoreError(f"{self.path}: no such monitor store")
@@ -168,6 +171,8 @@ class Store:
                 db = sqlite3.connect(str(self.path), check_same_thread=False, timeout=10.0,
                                      isolation_level=None)
             db.row_factory = sqlite3.Row
+            for stmt in self.on_connect:
+                db.execute(stmt)
             self._local.db = db
         return db
 
