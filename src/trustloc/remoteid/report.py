@@ -252,6 +252,10 @@ def text_summary(summary: dict) -> str:
     if "screening" in summary and "senders" in summary["screening"]:
         for s, v in summary["screening"]["senders"].items():
             lines.append(f"screening {s}: final reputation {v['reputation_final']}")
+    for s, v in summary.get("verdicts", {}).get("senders", {}).items():
+        if v["flags"]:
+            flags = ", ".join(f"{k} x{f['count']}" for k, f in v["flags"].items())
+            lines.append(f"verdicts {s}: flagged ({flags}; reasons in verdicts.csv)")
     if "synthetic_demo" in summary:
         st = summary["synthetic_demo"]["statistics"]
         for scen, v in st.items():
