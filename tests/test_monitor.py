@@ -277,7 +277,22 @@ def test_api_contract(demo_app):
     assert m["count"] == 5 and {r["msg_type"] for r in m["messages"]} == {"system"}
     assert set(m["messages"][0]) == set(MESSAGE_COLUMNS)
     assert c.get("/api/flags", params={"sender_id": sid}).json()["count"] > 0
-    assert c.get("/api/config").json()["receiver"]["lat_deg"] == 48.137154
+    cfg = c.get("/api/config").json()
+    assert cfg["receiver"]["lat_deg"] == 48.137154 and cfg["tiles_url"] is None
+
+
+def test_tiles_url_is_checked(tmp_path, monkeypatch):
+    from trustloc.errors import ConfigError
+
+    p = tmp_path / "t.pcap"
+    write_capture(p, 40)
+    monkeypatch.setenv("TRUSTLOC_MONITOR_TILES", "file:///etc/{z}/{x}/{y}")
+    with pytest.raises(ConfigError, match="TRUSTLOC_MONITOR_TILES"):
+        Monitor(tmp_path / "t.sqlite", sources.ReplaySource(p, speed=0))
+    monkeypatch.setenv("TRUSTLOC_MONITOR_TILES", "https://tiles.example/{z}/{x}/{y}.png")
+    mon = Monitor(tmp_path / "t.sqlite", sources.ReplaySource(p, speed=0))
+    assert TestClient(mon.app()).get("/api/config").json()["tiles_url"] == \
+        "https://tiles.example/{z}/{x}/{y}.png"
 
 
 @pytest.mark.parametrize("url, code", [

@@ -187,3 +187,61 @@ def test_example_monitor_replay_runs():
     out = p.stdout
     assert "105 messages, replay done" in out and "MFG1A0123456789" in out
     assert "flag rssi_range" in out and "limit above the cap: 422" in out
+
+
+def _png() -> bytes:
+    """A 1×1 grey PNG."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        c = struct.pack(">I", len(data)) + kind + data
+        return c + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    raw = b"\x00\x99\x99\x99"
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+@pytest.mark.slow
+def test_page_draws_optional_tiles_from_the_users_url(tmp_path, monkeypatch):
+    import http.server
+    import threading
+
+    png = _png()
+    asked: list = []
+
+    class Tiles(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):                              # any /{z}/{x}/{y}.png: one image
+            asked.append(self.path)
+            self.send_response(200)
+            self.send_header("Content-Type", "image/png")
+            self.send_header("Content-Length", str(len(png)))
+            self.end_headers()
+            self.wfile.write(png)
+
+        def log_message(self, *a):
+            pass
+
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Tiles)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    monkeypatch.setenv("TRUSTLOC_MONITOR_TILES",
+                       f"http://127.0.0.1:{srv.server_address[1]}/{{z}}/{{x}}/{{y}}.png")
+    log = tmp_path / "tiles.txt"
+    with open(log, "w") as fh:
+        p = start(["--demo", "--speed", "4", "--db", str(tmp_path / "t.sqlite")], fh)
+        driver = None
+        try:
+            url = url_of(log, p)
+            driver = _chromium()
+            driver.get(url + "/")
+            from selenium.webdriver.support.ui import WebDriverWait
+
+            WebDriverWait(driver, 60).until(lambda d: d.execute_script(
+                "return window.trustlocMonitor && window.trustlocMonitor.tilesDrawn > 0;"))
+            assert asked and all(re.fullmatch(r"/\d+/\d+/\d+\.png", a) for a in asked)
+        finally:
+            if driver is not None:
+                driver.quit()
+            p.send_signal(signal.SIGINT)
+            p.wait(15)
+            srv.shutdown()

@@ -83,6 +83,10 @@ class Monitor:
         Default: the source's own (the demo's receiver).
     ranging : RangingModel or None
     params : trustloc.remoteid.stream.StreamParams or None
+    tiles_url : str, optional
+        Background map tiles for the page, a slippy-map template such as
+        ``https://tile.example/{z}/{x}/{y}.png`` (default ``$TRUSTLOC_MONITOR_TILES``; none:
+        the page uses no tile server).
 
     ``ingestor`` runs the source in this process (tests, the benchmark); :func:`run_monitor`
     runs it in a child process instead.
@@ -91,6 +95,14 @@ class Monitor:
     def __init__(self, db, source, *, receiver=None, ranging=None, params=None,
                  batch_frames: int = 2000, batch_s: float = 0.5, tiles_url=None):
         from .api import MonitorState
+
+        if tiles_url is None:            # optional map tiles: a slippy-map URL template
+            tiles_url = os.environ.get("TRUSTLOC_MONITOR_TILES") or None
+        if tiles_url is not None and not (
+                str(tiles_url).startswith(("http://", "https://"))
+                and all(k in str(tiles_url) for k in ("{z}", "{x}", "{y}"))):
+            raise ConfigError(f"The TRUSTLOC_MONITOR_TILES variable must be an http(s) URL "
+                              f"with {{z}}, {{x}} and {{y}}. Got {tiles_url!r} instead.")
 
         receiver = tuple(receiver) if receiver else source.receiver
         source.receiver = receiver

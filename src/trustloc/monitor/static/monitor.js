@@ -3,7 +3,9 @@
 "use strict";
 (function () {
   const TAIL_S = 60;
-  const state = { rx: null, drones: {}, tracks: {}, tMin: null, tMax: null, view: null };
+  const state = { rx: null, drones: {}, tracks: {}, tMin: null, tMax: null, view: null,
+                  tiles: null, tileCache: {}, tilesDrawn: 0 };
+  window.trustlocMonitor = state;              // for the browser test
   const $ = (id) => document.getElementById(id);
   const canvas = $("map"), ctx = canvas.getContext("2d");
   const R = 6378137.0, DEG = Math.PI / 180;
@@ -42,6 +44,7 @@
     $("source").textContent = cfg.source;
     const drones = await getJSON("/api/drones");
     for (const d of drones) state.drones[d.sender_id] = d;
+    state.tiles = cfg.tiles_url || null;
     if (cfg.receiver) state.rx = cfg.receiver;
     else {
       const d0 = drones.find((d) => d.lat_deg !== null);
@@ -124,11 +127,12 @@
     const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
     const s = Math.min(W - 2 * pad, H - 2 * pad) / span;
     const X = (e) => W / 2 + (e - cx) * s, Y = (n) => H / 2 - (n - cy) * s;
+    const eMin = cx - W / 2 / s, eMax = cx + W / 2 / s, nMin = cy - H / 2 / s, nMax = cy + H / 2 / s;
+    drawTiles(X, Y, s, eMin, eMax, nMin, nMax);
     // grid
     const step = niceStep(span);
     ctx.strokeStyle = "#e6eaf0"; ctx.lineWidth = 1; ctx.fillStyle = "#9aa3b2";
     ctx.font = "10px sans-serif";
-    const eMin = cx - W / 2 / s, eMax = cx + W / 2 / s, nMin = cy - H / 2 / s, nMax = cy + H / 2 / s;
     for (let e = Math.ceil(eMin / step) * step; e <= eMax; e += step) {
       ctx.beginPath(); ctx.moveTo(X(e), 0); ctx.lineTo(X(e), H); ctx.stroke();
       ctx.fillText("E " + Math.round(e), X(e) + 2, H - 4);
@@ -162,6 +166,38 @@
     ctx.fillText("ENU about the receiver · grid " + fmtM(step), W - 230, 16);
     $("tlabel").textContent = t === null ? "" : new Date(t * 1000).toISOString().slice(11, 21) + " UTC";
     renderList();
+  }
+
+  // optional background tiles (a slippy-map URL template the user set; none by default)
+  function drawTiles(X, Y, s, eMin, eMax, nMin, nMax) {
+    if (!state.tiles) return;
+    const lat0 = state.rx.lat_deg, lon0 = state.rx.lon_deg, c0 = Math.cos(lat0 * DEG);
+    const lat = (n) => lat0 + n / (DEG * R), lon = (e) => lon0 + e / (DEG * R * c0);
+    let z = Math.round(Math.log2(156543.03392 * c0 * s));
+    z = Math.max(0, Math.min(19, z));
+    const N = Math.pow(2, z);
+    const tx = (lo) => Math.floor((lo + 180) / 360 * N);
+    const ty = (la) => Math.floor((1 - Math.log(Math.tan(la * DEG) + 1 / Math.cos(la * DEG)) / Math.PI) / 2 * N);
+    const tlon = (x) => x / N * 360 - 180;
+    const tlat = (y) => Math.atan(Math.sinh(Math.PI * (1 - 2 * y / N))) / DEG;
+    const x0 = tx(lon(eMin)), x1 = tx(lon(eMax)), y0 = ty(lat(nMax)), y1 = ty(lat(nMin));
+    if ((x1 - x0 + 1) * (y1 - y0 + 1) > 64) return;
+    state.tilesDrawn = 0;
+    for (let x = x0; x <= x1; x++) for (let y = y0; y <= y1; y++) {
+      const url = state.tiles.replace("{z}", z).replace("{x}", x).replace("{y}", y);
+      let img = state.tileCache[url];
+      if (!img) {
+        img = state.tileCache[url] = new Image();
+        img.onload = () => requestAnimationFrame(render);
+        img.src = url;
+      }
+      if (!img.complete || !img.naturalWidth) continue;
+      const [e0, n0] = enu(tlat(y), tlon(x)), [e1, n1] = enu(tlat(y + 1), tlon(x + 1));
+      ctx.globalAlpha = 0.6;
+      ctx.drawImage(img, X(e0), Y(n0), X(e1) - X(e0), Y(n1) - Y(n0));
+      ctx.globalAlpha = 1;
+      state.tilesDrawn++;
+    }
   }
 
   function renderList() {
