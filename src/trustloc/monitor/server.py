@@ -134,11 +134,12 @@ class Monitor:
         if self.proc.exitcode == 0:
             row = self.store.source(self.source.key)
             return ("done" if row and row["done"] else "stopped"), None
-        msg = None
-        try:
-            msg = self.errors.get(timeout=1.0)
-        except Exception:                            # noqa: BLE001 (no message: killed)
-            pass
+        msg = getattr(self, "_error", None)
+        if msg is None and self.errors is not None:
+            try:
+                msg = self.errors.get(timeout=1.0)
+            except Exception:                        # noqa: BLE001 (no message: killed)
+                pass
         self._error = msg or f"the ingest process ended with status {self.proc.exitcode}"
         return "failed", self._error
 
@@ -146,6 +147,11 @@ class Monitor:
         if self.proc is not None and self.proc.is_alive():
             self.proc.terminate()
             self.proc.join(10)
+        if self.errors is not None:
+            self.status()                                # read a pending error first
+            self.errors.close()
+            self.errors.join_thread()
+            self.errors = None
 
     def app(self):
         from .api import create_app
@@ -179,7 +185,7 @@ def run_monitor(mon: Monitor, host: str = "127.0.0.1", port: int = 8787, *,
         raise ConfigError(f"The '--port' option must be in [0, 65535]. Got {port!r} instead.")
     app = mon.app()
     server = uvicorn.Server(uvicorn.Config(app, host=host, port=int(port),
-                                           log_level="warning", access_log=False,
+                                           log_level="critical", access_log=False,
                                            lifespan="off"))
     mon.start_process()
     stop = threading.Event()
@@ -209,11 +215,23 @@ def run_monitor(mon: Monitor, host: str = "127.0.0.1", port: int = 8787, *,
 
     th = threading.Thread(target=report, name="trustloc-status", daemon=True)
     th.start()
+    import signal
+
+    # uvicorn stops gracefully on SIGTERM and then re-raises it to the previous handler:
+    # make that one return, so that the ingest process and its queue are cleaned up below
+    prev = signal.signal(signal.SIGTERM, lambda *_: None)
     try:
-        server.run()
+        try:
+            server.run()
+        except SystemExit:                       # uvicorn exits when it cannot bind
+            pass
     finally:
         stop.set()
         mon.stop()
+        signal.signal(signal.SIGTERM, prev)
     if failure:
         raise InputError(failure[0])
+    if not server.started:
+        raise ConfigError(f"The monitor cannot serve on {host}:{port} (the address is in use "
+                          f"or not allowed); choose another '--port' or '--host'.")
     return 0
