@@ -197,7 +197,7 @@ def test_full_disk_is_a_clear_error_and_the_store_stays_consistent(tmp_path, dem
     db = tmp_path / "full.sqlite"
     mon = Monitor(db, sources.ReplaySource(demo_pcap, speed=0), batch_frames=50)
     pages = mon.store.db.execute("PRAGMA page_count").fetchone()[0]
-    mon.store.db.execute(f"PRAGMA max_page_count = {pages + 40}")   # the disk fills up
+    mon.store.on_connect.append(f"PRAGMA max_page_count = {pages + 40}")  # the disk fills up
     mon.ingestor.run()
     err = mon.ingestor.error
     assert isinstance(err, StoreError) and "disk is full" in str(err)
@@ -277,7 +277,22 @@ def test_api_contract(demo_app):
     assert m["count"] == 5 and {r["msg_type"] for r in m["messages"]} == {"system"}
     assert set(m["messages"][0]) == set(MESSAGE_COLUMNS)
     assert c.get("/api/flags", params={"sender_id": sid}).json()["count"] > 0
-    assert c.get("/api/config").json()["receiver"]["lat_deg"] == 48.137154
+    cfg = c.get("/api/config").json()
+    assert cfg["receiver"]["lat_deg"] == 48.137154 and cfg["tiles_url"] is None
+
+
+def test_tiles_url_is_checked(tmp_path, monkeypatch):
+    from trustloc.errors import ConfigError
+
+    p = tmp_path / "t.pcap"
+    write_capture(p, 40)
+    monkeypatch.setenv("TRUSTLOC_MONITOR_TILES", "file:///etc/{z}/{x}/{y}")
+    with pytest.raises(ConfigError, match="TRUSTLOC_MONITOR_TILES"):
+        Monitor(tmp_path / "t.sqlite", sources.ReplaySource(p, speed=0))
+    monkeypatch.setenv("TRUSTLOC_MONITOR_TILES", "https://tiles.example/{z}/{x}/{y}.png")
+    mon = Monitor(tmp_path / "t.sqlite", sources.ReplaySource(p, speed=0))
+    assert TestClient(mon.app()).get("/api/config").json()["tiles_url"] == \
+        "https://tiles.example/{z}/{x}/{y}.png"
 
 
 @pytest.mark.parametrize("url, code", [
