@@ -100,45 +100,32 @@ def _reflect_box(pos: np.ndarray, vel_sign: np.ndarray, box: np.ndarray):
 # ====================================================================== target (tab:setup1)
 @dataclass(frozen=True)
 class TargetMotionParams(Config):
-    """Motion of the target UAV u_k (``tab:setup1``, Sec. V-D).
-
-    Attributes
-    ----------
-    speed_min_mps, speed_max_mps : float
-        ``V ~ U(0.6, 3.4)`` m/s (tab:setup1).
-    speed_period_s : float
-        The speed (and, with ``heading_mode="per_period"``, the heading) is redrawn every
-        ``speed_period_s`` seconds. Not given in the paper ("we introduced periodic changes
-        in the movement speed"); default 10 s, i.e. 5 changes over T = 50 s.
-    heading_mode : {"smooth", "per_period"}
-        ``"smooth"``: the heading performs a random walk, ``dψ ~ N(0, σ_ψ² dt)`` every step
-        (continuous turns); ``"per_period"``: a new heading ``U(0, 2π)`` at each redraw and
-        straight flight in between.
-    turn_std_rad_per_sqrt_s : float
-        σ_ψ of the smooth heading walk (rad/√s); default 0.3 (a ~40° turn in 10 s, 1σ).
-    pitch_max_rad : float
-        Climb angle drawn ``U(-pitch_max, pitch_max)`` with each redraw; 0 (default) keeps
-        level flight.
-    box_m : tuple of 3 float or None
-        If given, the target is kept in ``[0, box_m]`` by mirror reflection at the walls.
-    random_phase : bool
-        Draw each run's first redraw time ``U(0, speed_period_s)`` instead of having every
-        run redraw at the same instants.
-    """
+    """Motion of the target UAV u_k (``tab:setup1``, Sec. V-D)."""
 
     speed_min_mps: float = param(0.6, ge=0.0, unit="m/s", doc="lower bound of V ~ U (tab:setup1)")
     speed_max_mps: float = param(3.4, gt=0.0, unit="m/s", doc="upper bound of V ~ U (tab:setup1)")
-    speed_period_s: float = param(10.0, gt=0.0, unit="s", reading=True,
-                                  doc="the speed is redrawn every this many seconds (not given)")
-    heading_mode: str = param("smooth", choices=("smooth", "per_period"), reading=True,
-                              doc="heading: smooth random walk, or redrawn with the speed")
-    turn_std_rad_per_sqrt_s: float = param(0.3, ge=0.0, unit="rad/√s",
-                                           doc="σ_ψ of the smooth heading walk")
-    pitch_max_rad: float = param(0.0, ge=0.0, lt=math.pi / 2, unit="rad",
-                                 doc="climb angle drawn U(-pitch_max, pitch_max) per redraw")
-    box_m: tuple[float, ...] | None = param(None, gt=0.0, length=3, unit="m",
-                                            doc="keep the target in [0, box_m] (none: no walls)")
-    random_phase: bool = param(False, doc="draw each run's first redraw time U(0, period)")
+    speed_period_s: float = param(
+        10.0, gt=0.0, unit="s", reading=True,
+        doc="the speed (and, with heading_mode 'per_period', the heading) is redrawn every "
+            "this many seconds; not given in the paper (\"we introduced periodic changes in "
+            "the movement speed\"), the default gives 5 changes over T = 50 s")
+    heading_mode: str = param(
+        "smooth", choices=("smooth", "per_period"), reading=True,
+        doc="'smooth': the heading performs a random walk dψ ~ N(0, σ_ψ² dt) every step "
+            "(continuous turns); 'per_period': a new heading U(0, 2π) at each redraw and "
+            "straight flight in between")
+    turn_std_rad_per_sqrt_s: float = param(
+        0.3, ge=0.0, unit="rad/√s",
+        doc="σ_ψ of the smooth heading walk; the default is a ~40° turn in 10 s (1σ)")
+    pitch_max_rad: float = param(
+        0.0, ge=0.0, lt=math.pi / 2, unit="rad",
+        doc="climb angle drawn U(-pitch_max, pitch_max) with each redraw (0: level flight)")
+    box_m: tuple[float, ...] | None = param(
+        None, gt=0.0, length=3, unit="m",
+        doc="keep the target in [0, box_m] by mirror reflection at the walls (none: no walls)")
+    random_phase: bool = param(
+        False, doc="draw each run's first redraw time U(0, speed_period_s) instead of having "
+                   "every run redraw at the same instants")
 
     __relations__ = (("speed_max_mps", ">=", "speed_min_mps"),)
 
@@ -290,18 +277,6 @@ def simulate_target(n_steps: int, dt_s: float, batch: int, rng: np.random.Genera
 class RandomWaypointParams(Config):
     """Anchor swarm of ``tab:setup2`` (Sec. VII): random waypoint in a box.
 
-    Attributes
-    ----------
-    box_m : (float, float, float)
-        Map size (m); default ``[300, 300, 10]`` (tab:setup2).
-    n_uav : int
-        Number of UAVs; default 100 (tab:setup2).
-    speed_min_mps, speed_max_mps : float
-        ``V ~ U(0.3, 1.7)`` m/s (tab:setup2), redrawn for every leg.
-    pause_s : float
-        Hover time at each destination before the next leg; 0 (default; the paper names
-        none).
-
     Notes
     -----
     Starting positions are uniform in the box. The random-waypoint model's stationary
@@ -313,10 +288,14 @@ class RandomWaypointParams(Config):
     box_m: tuple[float, ...] = param((300.0, 300.0, 10.0), gt=0.0, length=3, unit="m",
                                      doc="map size (tab:setup2)")
     n_uav: int = param(100, gt=0, doc="number of UAVs (tab:setup2)")
-    speed_min_mps: float = param(0.3, gt=0.0, unit="m/s",
-                                 doc="lower bound of V ~ U per leg (> 0: a UAV must arrive)")
-    speed_max_mps: float = param(1.7, gt=0.0, unit="m/s", doc="upper bound of V ~ U per leg")
-    pause_s: float = param(0.0, ge=0.0, unit="s", doc="hover time at each destination")
+    speed_min_mps: float = param(
+        0.3, gt=0.0, unit="m/s",
+        doc="lower bound of V ~ U, redrawn for every leg (tab:setup2; > 0: a UAV must arrive)")
+    speed_max_mps: float = param(1.7, gt=0.0, unit="m/s",
+                                 doc="upper bound of V ~ U, redrawn for every leg (tab:setup2)")
+    pause_s: float = param(0.0, ge=0.0, unit="s",
+                           doc="hover time at each destination before the next leg (the paper "
+                               "names none)")
 
     __relations__ = (("speed_max_mps", ">=", "speed_min_mps"),)
 
@@ -550,29 +529,21 @@ def simulate_swarm(n_steps: int, dt_s: float, batch: int, rng: np.random.Generat
 # ====================================================================== escorts (tab:setup1)
 @dataclass(frozen=True)
 class EscortParams(Config):
-    """Anchors around a moving target (``tab:setup1`` scenario of the MAGD experiment).
+    """Anchors around a moving target (``tab:setup1`` scenario of the MAGD experiment)."""
 
-    Attributes
-    ----------
-    radius_m : float
-        Radius of the sphere around the target the anchors are drawn in (m); default 50 m,
-        the 3GPP broadcast range d_max used throughout Sec. IV-V (the text gives no radius
-        for this experiment).
-    inner_radius_m : float
-        No anchor closer than this (m); default 1 m = d0 of the path-loss model
-        (tab:pathpara), below which the RSSI range inverse is not meaningful.
-    jitter_std_mps : float
-        σ of the random walk each anchor's offset from the target performs: every step adds
-        ``N(0, σ² dt)`` per axis (σ in m/√s, so ``σ √dt`` m per step, independent of how the
-        time is cut into steps); default 0.5. Offsets leaving the shell are reflected
-        radially back into it.
-    """
-
-    radius_m: float = param(50.0, gt=0.0, unit="m", reading=True,
-                            doc="radius of the sphere the anchors are drawn in (not given)")
-    inner_radius_m: float = param(1.0, ge=0.0, unit="m", doc="no anchor closer than this")
-    jitter_std_mps: float = param(0.5, ge=0.0, unit="m/√s",
-                                  doc="σ of the random walk of each anchor's offset")
+    radius_m: float = param(
+        50.0, gt=0.0, unit="m", reading=True,
+        doc="radius of the sphere around the target the anchors are drawn in; not given for "
+            "this experiment, the default is the 3GPP broadcast range d_max of Sec. IV-V")
+    inner_radius_m: float = param(
+        1.0, ge=0.0, unit="m",
+        doc="no anchor closer than this; the default is d0 of the path-loss model "
+            "(tab:pathpara), below which the RSSI range inverse is not meaningful")
+    jitter_std_mps: float = param(
+        0.5, ge=0.0, unit="m/√s",
+        doc="σ of the random walk of each anchor's offset: every step adds N(0, σ² dt) per "
+            "axis (σ √dt m per step, whatever the step); offsets leaving the shell are "
+            "reflected radially back into it")
 
     __relations__ = (("inner_radius_m", "<", "radius_m"),)
 
@@ -648,31 +619,23 @@ def step_escort(state: EscortState, dt_s: float, rng: np.random.Generator,
 # ====================================================================== stalkers (Sec. VI-A)
 @dataclass(frozen=True)
 class StalkingParams(Config):
-    """Malicious UAVs following one victim (stalking strategy, Sec. VI-A).
+    """Malicious UAVs following one victim (stalking strategy, Sec. VI-A)."""
 
-    Attributes
-    ----------
-    standoff_m : float
-        Distance each stalker keeps from the victim (m); default 20 m, well inside the
-        50 m broadcast range so that the stalkers stay the victim's neighbours.
-    speed_max_mps : float or None
-        Top speed of a stalker (m/s); ``None`` puts it on its stand-off point every step.
-        Default 5 m/s (faster than the targets of tab:setup1/2, so they keep up).
-    aim_noise_std_m : float
-        The attacker knows the victim's true position "albeit with some ambiguity"
-        (Sec. VII): stalkers aim at the victim's position plus ``N(0, σ² I3)``; default 1 m.
-    horizontal : bool
-        Stand-off directions in the horizontal plane (default, suits a 10 m high map), or
-        isotropic in 3-D.
-    """
-
-    standoff_m: float = param(20.0, ge=0.0, unit="m",
-                              doc="distance a stalker keeps from the victim")
-    speed_max_mps: float | None = param(5.0, gt=0.0, unit="m/s",
-                                        doc="top speed of a stalker (none: on its point each step)")
-    aim_noise_std_m: float = param(1.0, ge=0.0, unit="m",
-                                   doc="σ of the attacker's ambiguity about the victim's position")
-    horizontal: bool = param(True, doc="stand-off directions horizontal (else isotropic 3-D)")
+    standoff_m: float = param(
+        20.0, ge=0.0, unit="m",
+        doc="distance a stalker keeps from the victim; the default is well inside the 50 m "
+            "broadcast range, so that the stalkers stay the victim's neighbours")
+    speed_max_mps: float | None = param(
+        5.0, gt=0.0, unit="m/s",
+        doc="top speed of a stalker (none: on its stand-off point every step); the default is "
+            "faster than the targets of tab:setup1/2, so they keep up")
+    aim_noise_std_m: float = param(
+        1.0, ge=0.0, unit="m",
+        doc="σ of the attacker's ambiguity (Sec. VII: \"albeit with some ambiguity\"): "
+            "stalkers aim at the victim's true position plus N(0, σ² I3)")
+    horizontal: bool = param(
+        True, doc="stand-off directions in the horizontal plane (suits a 10 m high map), "
+                  "else isotropic in 3-D")
 
 
 @dataclass(frozen=True)
