@@ -58,41 +58,25 @@ FLIGHT_ENV = "TRUSTLOC_FLIGHT"
 
 @dataclass(frozen=True)
 class TrackingScenario(Config):
-    """The ``tab:setup1`` tracking scenario.
-
-    Attributes
-    ----------
-    duration_s : float
-        Simulation time T = 50 s (tab:setup1).
-    dt_s : float
-        Interval ΔT between two estimates; 1 s (not given by the paper; gives the "50
-        estimates" of Sec. V-D). Estimates are made at t = 0, Δt, …, T − Δt.
-    target : TargetMotionParams
-        Motion of the synthetic target (V ~ U(0.6, 3.4) m/s, redrawn every 10 s).
-    escort : EscortParams
-        Anchors in the 50-m sphere around the target, moving with it plus jitter.
-    ranging : RangingModel
-        RSSI model (tab:pathpara).
-    position : PositionErrorModel
-        σ_p law (σ²_p ~ U(0.1, 3.0) m², tab:setup1).
-    sigma_p_per : {"run", "step"}
-        σ_p,n drawn once per anchor and run (default: an anchor's GNSS quality) or
-        redrawn every step.
-    """
+    """The ``tab:setup1`` tracking scenario."""
 
     duration_s: float = param(50.0, gt=0.0, unit="s", doc="simulation time T (tab:setup1)")
-    dt_s: float = param(1.0, gt=0.0, unit="s", reading=True,
-                        doc="interval ΔT between two estimates (not given)")
+    dt_s: float = param(
+        1.0, gt=0.0, unit="s", reading=True,
+        doc="interval ΔT between two estimates, made at t = 0, Δt, …, T − Δt; not given by "
+            "the paper, the default gives the \"50 estimates\" of Sec. V-D")
     target: TargetMotionParams = param(default_factory=TargetMotionParams,
                                        doc="motion of the synthetic target")
     escort: EscortParams = param(default_factory=EscortParams,
-                                 doc="anchors in the sphere around the target")
+                                 doc="anchors in the sphere around the target, moving with it "
+                                     "plus jitter")
     ranging: RangingModel = param(default_factory=RangingModel,
                                   doc="RSSI path-loss model (tab:pathpara)")
     position: PositionErrorModel = param(default_factory=PositionErrorModel,
                                          doc="law of the anchors' position-error level σ_p")
     sigma_p_per: str = param("run", choices=("run", "step"),
-                             doc="σ_p,n drawn once per anchor and run, or every step")
+                             doc="σ_p,n drawn once per anchor and run (an anchor's GNSS "
+                                 "quality), or redrawn every step")
 
     def __post_init__(self):
         super().__post_init__()
