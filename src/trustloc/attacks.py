@@ -104,69 +104,49 @@ class AttackConfig(Config):
     the bounds under attack (:mod:`trustloc.bounds`) both take it. The paper uses two sets of
     values, both named here so that no experiment relies on the defaults: :data:`TAB_SETUP2`
     (σ̃_M² = 600, B̃ = 6) and :data:`SEC_VI_C` (σ̃_M² = 400, B̃ = [3, 3, 3]).
-
-    Attributes
-    ----------
-    mode : {"none", "jamming", "bias", "manipulation"} or a plug-in's mode
-        A mode registered with :func:`trustloc.plugins.register_attack` falsifies through
-        its own ``falsify`` (and ``falsify_ranges``); the strategies apply unchanged.
-    strategy : {"random", "coordinated", "stalking"}
-    rate : float
-        Attack rate r_a in [0, 1]: probability that a malicious anchor falsifies a given time
-        step's message (``random``/``stalking``) or that a time frame is attacked
-        (``coordinated``). ``tab:setup2``: 0.7.
-    bias_m : float
-        Position bias B̃ (m). ``tab:setup2``: 6 (Sec. VI-C uses [3, 3, 3]).
-    bias_reading : {"per_axis", "norm"}
-        How the scalar B̃ becomes a vector: ``"per_axis"`` (default) B̃ = [b, b, b] — the form
-        of Sec. VI-C's [3, 3, 3]; ``"norm"`` B̃ = b (1, 1, 1)/√3, i.e. ‖B̃‖ = b.
-    sigma_j2 : float
-        Jamming power σ̃_J² (m², Sec. VI-C: 8).
-    sigma_m2 : float
-        Manipulation index σ̃_M² (m², ``tab:setup2``: 600).
-    manipulation_reading : {"zero_mean", "zero_mean_printed_width", "printed"}
-        Draw of the manipulation offset p̃ per axis. The printed p̃ ~ U(0, σ̃_M²/3) has mean
-        σ̃_M²/6 (100 m at 600), contradicting the text's "unbiased" (Sec. VI-C).
-        ``"zero_mean"`` (default): U(−σ̃_M, σ̃_M), zero mean with per-axis variance σ̃_M²/3,
-        i.e. the second argument read as a power as in N(0, σ²/3) elsewhere in the paper (total
-        power σ̃_M²); ``"zero_mean_printed_width"``: U(−σ̃_M²/6, σ̃_M²/6), the printed interval
-        centred; ``"printed"``: U(0, σ̃_M²/3) literally.
-    frame_steps : int
-        Length of a coordinated attack frame in time steps (``coordinated`` only; also the
-        hold length of ``manipulation_hold="per_frame"``). The paper gives no value;
-        default 10 (1 s at the security simulation's Δt = 0.1 s).
-    manipulation_hold : {"per_step", "per_frame"}
-        Whether each attacker's manipulation offset p̃ is redrawn every time step
-        (``"per_step"``, default) or drawn once per frame of ``frame_steps`` steps and held
-        (``"per_frame"``: a manipulated position that stays put for a frame, as a hijacked
-        UAV reporting a consistent fake position would). Sec. VI-A does not say.
-    jamming_reading : {"printed", "zero_mean"}
-        Law of the jamming range offset d̃. ``"printed"`` (default): d̃ ~ U(0, σ̃_J²) as
-        printed in Sec. VI-A, mean σ̃_J²/2 (4 m at σ̃_J² = 8) — it lengthens every jammed
-        range, acting as a bias, while the bound of Sec. VI-C treats jamming as unbiased.
-        ``"zero_mean"``: U(−σ̃_J²/2, σ̃_J²/2), the same variance σ̃_J⁴/12 with zero mean.
     """
 
     mode: str = param("bias", choices=NameChoices("attack"),
-                      doc="attack mode (a plug-in's registered mode too)")
+                      doc="attack mode; a mode registered with plugins.register_attack falsifies "
+                          "through its own falsify (and falsify_ranges), the strategies apply "
+                          "unchanged")
     strategy: str = param("random", choices=STRATEGIES, doc="attack strategy")
     rate: float = param(0.7, ge=0.0, le=1.0,
-                        doc="attack rate r_a: probability a malicious anchor falsifies a step")
-    bias_m: float = param(6.0, ge=0.0, unit="m", doc="position bias B̃")
+                        doc="attack rate r_a (tab:setup2): probability that a malicious anchor "
+                            "falsifies a given step's message (random, stalking) or that a time "
+                            "frame is attacked (coordinated)")
+    bias_m: float = param(6.0, ge=0.0, unit="m",
+                          doc="position bias B̃ (tab:setup2; Sec. VI-C uses [3, 3, 3])")
     bias_reading: str = param("per_axis", choices=BIAS_READINGS, reading=True,
-                              doc="scalar B̃ as [b, b, b] (per_axis) or with norm b")
-    sigma_j2: float = param(8.0, ge=0.0, unit="m²", doc="jamming power σ̃_J²")
-    sigma_m2: float = param(600.0, gt=0.0, unit="m²", doc="manipulation index σ̃_M²")
-    manipulation_reading: str = param("zero_mean", choices=MANIPULATION_READINGS, reading=True,
-                                      doc="draw of the manipulation offset p̃ per axis")
+                              doc="how the scalar B̃ becomes a vector: 'per_axis' B̃ = [b, b, b], "
+                                  "the form of Sec. VI-C's [3, 3, 3]; 'norm' B̃ = b (1, 1, 1)/√3, "
+                                  "i.e. ‖B̃‖ = b")
+    sigma_j2: float = param(8.0, ge=0.0, unit="m²", doc="jamming power σ̃_J² (Sec. VI-C)")
+    sigma_m2: float = param(600.0, gt=0.0, unit="m²",
+                            doc="manipulation index σ̃_M² (tab:setup2)")
+    manipulation_reading: str = param(
+        "zero_mean", choices=MANIPULATION_READINGS, reading=True,
+        doc="draw of the manipulation offset p̃ per axis; the printed U(0, σ̃_M²/3) has mean "
+            "σ̃_M²/6 (100 m at 600), against the text's \"unbiased\" (Sec. VI-C). "
+            "'zero_mean': U(−σ̃_M, σ̃_M), per-axis variance σ̃_M²/3 (the second argument read "
+            "as a power, as in N(0, σ²/3) elsewhere); 'zero_mean_printed_width': the printed "
+            "interval centred, U(−σ̃_M²/6, σ̃_M²/6); 'printed': U(0, σ̃_M²/3) literally")
     frame_steps: int = param(10, gt=0, reading=True,
-                             doc="length of a coordinated attack frame in time steps")
+                             doc="length of a coordinated attack frame in time steps (also the "
+                                 "hold of manipulation_hold 'per_frame'); not given in the "
+                                 "paper, the default is 1 s at the security simulation's "
+                                 "Δt = 0.1 s")
     manipulation_hold: str = param("per_step", choices=MANIPULATION_HOLDS, reading=True,
-                                   doc="manipulation offset p̃ redrawn per step or held "
-                                       "for a frame of frame_steps steps")
-    jamming_reading: str = param("printed", choices=JAMMING_READINGS, reading=True,
-                                 doc="jamming range offset d̃: U(0, σ̃_J²) as printed, or "
-                                     "zero-mean with the same variance")
+                                   doc="manipulation offset p̃ redrawn every step, or drawn once "
+                                       "per frame of frame_steps steps and held (a hijacked UAV "
+                                       "reporting a consistent fake position); Sec. VI-A does "
+                                       "not say")
+    jamming_reading: str = param(
+        "printed", choices=JAMMING_READINGS, reading=True,
+        doc="law of the jamming range offset d̃: 'printed' U(0, σ̃_J²) of Sec. VI-A, mean "
+            "σ̃_J²/2, which lengthens every jammed range like a bias while the bound of "
+            "Sec. VI-C treats jamming as unbiased; 'zero_mean' U(−σ̃_J²/2, σ̃_J²/2), the same "
+            "variance σ̃_J⁴/12 with zero mean")
 
     @property
     def bias_vector_m(self) -> np.ndarray:
