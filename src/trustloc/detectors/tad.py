@@ -65,55 +65,34 @@ SIGMA_P_MIN_M = math.sqrt(0.1)
 
 @dataclass(frozen=True)
 class TADParams(Config):
-    """TAD parameters (``tab:setup2``).
-
-    Attributes
-    ----------
-    reward, penalty : float
-        λ_r = 0.2, λ_p = −0.8.
-    forget : float
-        Forget factor γ = 0.5.
-    threshold : float
-        Confidence threshold ε^t = 0.95.
-    sigma_floor_m : float
-        σ_p,min, the floor on σ^f (m); √0.1 (variance reading of σ²_p ~ U(0.1, 3)).
-    cdf_reading, update_reading, branch_reading : str
-        See the module docstring.
-    initial_reputation : float
-        r at t = 1 (``alg:TDAD``: 1).
-    exclude_flagged : bool
-        False (default): ``alg:TDAD`` as printed — a flagged link only loses reputation
-        (a first penalty leaves it at r = 0.2, still used by MAGD). True: a link flagged at
-        its latest evaluation gets weight 0 at the step it weights (detection as
-        exclusion, the model of ``eq:atkeffectivesness2``, which counts
-        N(1 − p_a P_d − P_f) usable links); the reputation update is unchanged.
-    order : {"before", "after"}
-        Which estimate is "the current position estimate" of ``alg:TDAD``. ``"before"``
-        (default): the estimate the target holds when the step's messages arrive, p̂_{t−1}
-        (``ctx.prev_position_m``), not yet moved by this step's (possibly falsified) data;
-        detection runs in ``weights`` and the new reputation weights this very step.
-        ``"after"``: the estimate of this step (detection in ``update``; the new
-        reputation weights the next step). See docs/repro/security.md for the evidence.
-    """
+    """TAD parameters (``tab:setup2``)."""
 
     reward: float = param(0.2, ge=-1.0, le=1.0, doc="reward λ_r (tab:setup2)")
     penalty: float = param(-0.8, ge=-1.0, le=1.0, doc="penalty λ_p (tab:setup2)")
-    forget: float = param(0.5, ge=0.0, le=1.0, doc="forget factor γ")
-    threshold: float = param(0.95, ge=0.0, le=1.0, doc="confidence threshold ε^t")
+    forget: float = param(0.5, ge=0.0, le=1.0, doc="forget factor γ (tab:setup2)")
+    threshold: float = param(0.95, ge=0.0, le=1.0, doc="confidence threshold ε^t (tab:setup2)")
     sigma_floor_m: float = param(SIGMA_P_MIN_M, ge=0.0, unit="m",
-                                 doc="floor σ_p,min on σ^f (variance reading: √0.1)")
+                                 doc="floor σ_p,min on σ^f; the default √0.1 is the variance "
+                                     "reading of σ²_p ~ U(0.1, 3)")
     cdf_reading: str = param("two_sided", choices=CDF_READINGS, reading=True,
                              doc="ξ from the one- or two-sided CDF of Ê/σ^f (alg:TDAD)")
     update_reading: str = param("forget_to_trust", choices=UPDATE_READINGS, reading=True,
                                 doc="reputation update: forget towards trust, or as printed")
     branch_reading: str = param("penalise_large", choices=BRANCH_READINGS, reading=True,
                                 doc="penalise ξ > ε^t, or the printed branch (reward)")
-    initial_reputation: float = param(1.0, ge=0.0, le=1.0, doc="reputation r at t = 1")
-    order: str = param("before", choices=ORDERS, reading=True,
-                       doc="detect with the estimate before or after this step's messages")
-    exclude_flagged: bool = param(False, reading=True,
-                                  doc="a link flagged at its latest evaluation gets "
-                                      "weight 0 (detection as exclusion)")
+    initial_reputation: float = param(1.0, ge=0.0, le=1.0, doc="reputation r at t = 1 (alg:TDAD)")
+    order: str = param(
+        "before", choices=ORDERS, reading=True,
+        doc="which estimate is alg:TDAD's \"current position estimate\": 'before' p̂_{t−1}, "
+            "not yet moved by this step's (possibly falsified) data, and the new reputation "
+            "weights this very step; 'after' this step's, weighting the next step (evidence: "
+            "docs/repro/security.md)")
+    exclude_flagged: bool = param(
+        False, reading=True,
+        doc="a link flagged at its latest evaluation gets weight 0 at the step it weights "
+            "(detection as exclusion, the model of eq:atkeffectivesness2) with the reputation "
+            "update unchanged; false: alg:TDAD as printed, a first penalty leaves r = 0.2, "
+            "still used by MAGD")
 
 
 def residual_cdf(position_m, links: Links, mu_f_m, sigma_f_m, params: TADParams) -> np.ndarray:

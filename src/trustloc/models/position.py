@@ -37,21 +37,13 @@ def _leggauss(n: int):
 
 @dataclass(frozen=True)
 class PositionErrorModel(Config):
-    """Law of the per-anchor position-error level σ_p (``tab:setup1``, ``tab:setup2``).
-
-    Attributes
-    ----------
-    low, high : float
-        Bounds of the uniform law (0.1, 3.0): of σ_p² in m² under the ``"variance"``
-        reading, of σ_p in m under ``"std"``.
-    sigma_p_reading : {"variance", "std"}
-        Which quantity is uniform (see the module docstring).
-    """
+    """Law of the per-anchor position-error level σ_p (``tab:setup1``, ``tab:setup2``)."""
 
     low: float = param(0.1, ge=0.0, doc="lower bound of the uniform law (σ_p² in m² or σ_p in m)")
     high: float = param(3.0, ge=0.0, doc="upper bound of the uniform law (σ_p² in m² or σ_p in m)")
     sigma_p_reading: str = param("variance", choices=SIGMA_P_READINGS, reading=True,
-                                 doc="which quantity is uniform: σ_p² (variance) or σ_p (std)")
+                                 doc="which quantity is uniform: σ_p² (variance) or σ_p (std); "
+                                     "see the module docstring")
 
     __relations__ = (("high", ">=", "low"),)
 
