@@ -46,46 +46,27 @@ COMBINE_RULES = ("mean", "min", "product")
 
 @dataclass(frozen=True)
 class RPParams(Config):
-    """Reputation-propagation parameters (Sec. VI-B; F_p is our choice, see module doc).
-
-    Attributes
-    ----------
-    propagation : {"power", "exp", "identity"}
-        Family of the convex propagation function F_p.
-    exponent : float
-        κ of the family (power: r^κ; exp: (e^{κr} − 1)/(e^κ − 1)). Default 2.
-    min_seen : int
-        An uploader's rating of anchor n counts only if it evaluated n at least this often.
-    unmet_uploader : {"initial", "exclude"}
-        r_km for an uploader u_m that the target has never evaluated (never in range). The
-        paper only says the uploads are "evaluated based on the local reputation r_km".
-        ``"initial"`` (default): the local reputation as TAD keeps it, i.e. TAD's initial
-        reputation 1 for an unmet UAV — the same trust TAD gives any anchor it meets for
-        the first time; ``"exclude"``: weight 0 until the target has evaluated u_m at
-        least once (only uploaders the target could check count). With uploaders flying
-        in the victim's formation (the default stalking scenario) every uploader is met
-        and the two coincide; with distant honest uploaders "exclude" leaves only the
-        (met) malicious uploaders, see docs/repro/security.md.
-    combine : {"mean", "min", "product"}
-        How the propagated and the local reputation are merged. ``"mean"`` (default) is the
-        paper's printed rule (F_p(r̃) + r)/2. ``"min"`` (min(F_p(r̃), r)) and ``"product"``
-        (F_p(r̃) · r) are **ablations, not the paper's rule**: they let neither source
-        re-admit a link the other has zeroed (docs/repro/security.md, sensitivity study).
-    tad : TADParams
-        Parameters of the local TAD.
-    """
+    """Reputation-propagation parameters (Sec. VI-B; F_p is our choice, see module doc)."""
 
     propagation: str = param("power", choices=PROPAGATIONS, reading=True,
                              doc="family of the convex propagation function F_p (not given)")
-    exponent: float = param(2.0, gt=0.0, doc="κ of the F_p family (power: r^κ)")
+    exponent: float = param(2.0, gt=0.0,
+                            doc="κ of the F_p family (power: r^κ; exp: (e^{κr} − 1)/(e^κ − 1))")
     min_seen: int = param(1, gt=0, doc="evaluations of an anchor before an uploader's rating "
                           "of it counts")
-    unmet_uploader: str = param("initial", choices=UNMET_UPLOADER_READINGS, reading=True,
-                                doc="r_km of an uploader the target never evaluated")
-    combine: str = param("mean", choices=COMBINE_RULES,
-                         doc="merge of propagated and local reputation (mean: the paper's)")
+    unmet_uploader: str = param(
+        "initial", choices=UNMET_UPLOADER_READINGS, reading=True,
+        doc="r_km of an uploader the target never evaluated (the paper: uploads are "
+            "\"evaluated based on the local reputation r_km\"): 'initial' TAD's initial "
+            "reputation 1, as for any anchor met first; 'exclude' weight 0 until evaluated "
+            "once (with distant honest uploaders this leaves only the met malicious ones, see "
+            "docs/repro/security.md)")
+    combine: str = param(
+        "mean", choices=COMBINE_RULES,
+        doc="merge of propagated and local reputation: 'mean' the paper's (F_p(r̃) + r)/2; "
+            "'min' and 'product' are ablations, not the paper's rule, letting neither source "
+            "re-admit a link the other has zeroed")
     tad: TADParams = param(default_factory=TADParams, doc="parameters of the local TAD")
-
 
 def propagation_function(r, params: RPParams) -> np.ndarray:
     """F_p(r), elementwise, r in [0, 1] -> [0, 1], convex."""
