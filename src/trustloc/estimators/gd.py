@@ -27,29 +27,12 @@ INITS = ("centroid", "ls")
 
 @params_class
 class GDParams(Config):
-    """Parameters of :func:`gd` (Sec. V-B: K_max = 50, [α₀, β] = [1.5, 0.8], θ_GD = 1e-5).
-
-    Attributes
-    ----------
-    max_iter : int
-        K_max.
-    alpha0 : float
-        Initial step length α₀, metres.
-    beta : float
-        Discount β ∈ (0, 1) applied to α on a cost increase.
-    tol : float
-        θ_GD, metres (threshold on the decrease of f and on α).
-    init : {"centroid", "ls"}
-        Starting point when no ``x0`` is given (not stated in the paper).
-    reject_increase : bool
-        Undo a step that increased f (True) or keep it and only shrink α (False).
-    %(geometry_rtol)s
-    """
+    """Parameters of :func:`gd` (Sec. V-B: K_max = 50, [α₀, β] = [1.5, 0.8], θ_GD = 1e-5)."""
 
     max_iter: int = param(50, gt=0, doc="K_max, maximum iterations")
     alpha0: float = param(1.5, gt=0.0, unit="m", doc="initial step length α₀")
     beta: float = param(0.8, gt=0.0, lt=1.0, doc="discount β applied to α on a cost increase")
-    tol: float = param(1e-5, gt=0.0, unit="m", doc="θ_GD, threshold on the decrease of f and α")
+    tol: float = param(1e-5, gt=0.0, unit="m", doc="θ_GD, threshold on the decrease of f and on α")
     init: str = param("centroid", choices=INITS, reading=True,
                       doc="starting point when no x0 is given (not stated in the paper)")
     reject_increase: bool = param(True, doc="undo a step that increased f (else only shrink α)")

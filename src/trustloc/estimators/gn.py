@@ -37,28 +37,16 @@ from ._kernels import NO_PRIOR, Damping
 
 @params_class
 class GNParams(Config):
-    """Parameters of :func:`gn` (not in the paper; chosen for full convergence).
-
-    Attributes
-    ----------
-    max_iter : int
-        Maximum LM iterations.
-    tol : float
-        Relative step tolerance (‖δ‖ ≤ tol·L, L the RMS anchor spread).
-    lambda0, lambda_up, lambda_down : float
-        Initial LM damping (relative to tr(H)/3 = Σ w/3) and its increase/decrease factors.
-    second_order : bool
-        Use the exact Hessian where positive definite (Newton–LM) instead of the
-        Gauss–Newton matrix.
-    %(geometry_rtol)s
-    """
+    """Parameters of :func:`gn` (not in the paper; chosen for full convergence)."""
 
     max_iter: int = param(50, gt=0, doc="maximum Levenberg–Marquardt iterations")
-    tol: float = param(1e-7, gt=0.0, doc="relative step tolerance (‖δ‖ ≤ tol·L)")
-    lambda0: float = param(1e-3, ge=0.0, doc="initial LM damping relative to tr(H)/3")
+    tol: float = param(1e-7, gt=0.0,
+                       doc="relative step tolerance (‖δ‖ ≤ tol·L, L the RMS anchor spread)")
+    lambda0: float = param(1e-3, ge=0.0, doc="initial LM damping, relative to tr(H)/3 = Σ w/3")
     lambda_up: float = param(10.0, gt=1.0, doc="factor increasing the LM damping")
     lambda_down: float = param(10.0, gt=1.0, doc="factor decreasing the LM damping")
-    second_order: bool = param(True, doc="exact Hessian where positive definite (Newton–LM)")
+    second_order: bool = param(True, doc="use the exact Hessian where positive definite "
+                                         "(Newton–LM) instead of the Gauss–Newton matrix")
     geometry_rtol: float = geometry_rtol_param()
 
 

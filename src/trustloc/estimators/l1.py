@@ -37,36 +37,22 @@ STOPPING_RULES = ("residuals", "slack_change")
 
 @params_class
 class ADMMParams(Config):
-    """Parameters of :func:`l1` (Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3).
-
-    Attributes
-    ----------
-    max_iter : int
-        K_max, maximum ADMM iterations.
-    rho : float
-        ADMM penalty ρ (in 1/m² since b is in m²); the soft threshold is 1/ρ.
-    tol : float
-        θ_LN, relative primal/dual residual tolerance.
-    tol_abs : float
-        Absolute tolerance of the residual rule (m²-scale, 1e-4; not given by the paper).
-    stopping : {"residuals", "slack_change"}
-        ``"residuals"`` (default): the standard criterion of Boyd et al. (2011, Sec. 3.3.1),
-        ‖r‖ ≤ √n ε_abs + θ_LN max(‖Au‖, ‖w‖, ‖b‖) and ‖s‖ ≤ √4 ε_abs + θ_LN ‖ρ Aᵀ y‖ with
-        the primal residual r = Au − w − b and the dual residual s = ρ Aᵀ(w^{k+1} − w^k).
-        ``"slack_change"``: the former rule ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…), which at
-        the paper's K_max = 300, ρ = 0.3, θ_LN = 1e-3 stops after about 50 iterations with
-        an ℓ1 cost 0.3–1.3 % above the optimum.
-    %(geometry_rtol)s
-    """
+    """Parameters of :func:`l1` (Sec. V-B: K_max = 300, ρ = 0.3, θ_LN = 1e-3)."""
 
     max_iter: int = param(300, gt=0, doc="K_max, maximum ADMM iterations")
-    rho: float = param(0.3, gt=0.0, unit="1/m²", doc="ADMM penalty ρ (soft threshold 1/ρ)")
+    rho: float = param(0.3, gt=0.0, unit="1/m²",
+                       doc="ADMM penalty ρ (b is in m²); the soft threshold is 1/ρ")
     tol: float = param(1e-3, gt=0.0, doc="θ_LN, relative primal/dual residual tolerance")
     tol_abs: float = param(1e-4, gt=0.0,
-                           doc="absolute residual tolerance (stopping='residuals')")
-    stopping: str = param("residuals", choices=STOPPING_RULES,
-                          doc="Boyd et al.'s primal/dual residuals with absolute and relative "
-                              "tolerances, or the former slack-change rule")
+                           doc="absolute tolerance of the residual rule (stopping='residuals'; "
+                               "m²-scale, not given by the paper)")
+    stopping: str = param(
+        "residuals", choices=STOPPING_RULES,
+        doc="'residuals': Boyd et al. (2011, Sec. 3.3.1), ‖r‖ ≤ √n ε_abs + θ_LN max(‖Au‖, "
+            "‖w‖, ‖b‖) and ‖s‖ ≤ √4 ε_abs + θ_LN ‖ρ Aᵀ y‖ (r = Au − w − b, s = ρ Aᵀ(w^{k+1} − "
+            "w^k)); 'slack_change': the former rule ‖r‖, ‖w^{k+1} − w^k‖ ≤ θ_LN max(…), which "
+            "at the paper's constants stops after about 50 iterations 0.3–1.3 % above the "
+            "optimal ℓ1 cost")
     geometry_rtol: float = geometry_rtol_param()
 
 

@@ -23,12 +23,7 @@ from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, se
 
 @params_class
 class LSParams(Config):
-    """Parameters of :func:`ls` (Sec. V-A; no tunable constants in the paper).
-
-    Attributes
-    ----------
-    %(geometry_rtol)s
-    """
+    """Parameters of :func:`ls` (Sec. V-A; no tunable constants in the paper)."""
 
     geometry_rtol: float = geometry_rtol_param()
 

@@ -21,18 +21,11 @@ from .ls import _run_linear
 
 @params_class
 class WLSParams(Config):
-    """Parameters of :func:`wls` (Sec. V-A).
-
-    Attributes
-    ----------
-    weight_power : float
-        W_nn = σ_M,n^(−weight_power). 1 is the paper's printed W = diag(1/σ_M,n);
-        2 gives inverse-variance weights.
-    %(geometry_rtol)s
-    """
+    """Parameters of :func:`wls` (Sec. V-A)."""
 
     weight_power: float = param(1.0, ge=0.0, reading=True,
-                                doc="W = diag(σ_M^-weight_power): 1 as printed, 2 inverse variance")
+                                doc="W_nn = σ_M,n^(−weight_power): 1 is the paper's printed "
+                                    "W = diag(1/σ_M,n), 2 gives inverse-variance weights")
     geometry_rtol: float = geometry_rtol_param()
 
 
