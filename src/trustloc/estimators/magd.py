@@ -86,109 +86,63 @@ _GRAD_L2, _GRAD_L1 = 0, 1
 
 @dataclass(frozen=True)
 class MAGDParams(Config):
-    """Parameters of MAGD (``tab:setup1``, "MGAD" block, and Steps 1–4 of Sec. V-C).
+    """Parameters of MAGD (``tab:setup1``, "MGAD" block, and Steps 1–4 of Sec. V-C)."""
 
-    Attributes
-    ----------
-    eps_max, eps_min : float
-        Step-size thresholds [ε_max, ε_min] = [50, 5] (Step 1: α_0 = max(ε_max/n, ε_min);
-        Step 3 floor ε_min/n).
-    beta1 : float
-        Discount of α̂ within a time step when the loss rises (Step 2), 0.5.
-    beta2 : float
-        Decrement of α after a stable time step (Step 3), 0.05.
-    momentum : float
-        Heavy-ball momentum m on the previous iteration's step, 1e-5 (``alg:MAGD`` prints
-        ``m*p̂``; read as heavy-ball momentum). Reset to zero at every time step.
-    tol : float
-        Convergence threshold θ = 1e-8 on the change of D̄ between iterations.
-    max_iter : int
-        K = 30 iterations per time step.
-    stable_ratio : float
-        Step 3 threshold on |D̄_t − D̿|/D̿, 0.3.
-    rho_threshold : float
-        Step 4 threshold on ρ, 1.3.
-    window : int
-        Smoothing window φ of Step 4 in time steps. **Not given by the paper**; default 5
-        (half of the 10-s speed period of the ``tab:setup1`` scenario in
-        :mod:`trustloc.sim.tracking`). The printed normalisation 1/(t − φ) is read as 1/φ
-        (a mean over the window; fewer terms while t < φ).
-    loss : {"mean_abs", "signed", "mean_sq"}
-        Reading of D̄ (Step 2): ``"mean_abs"`` (default; Step 2 calls it "the loss") is
-        (1/n) Σ c_n |e_n|; ``"signed"`` is the printed (1/n) Σ c_n e_n (then Steps 3 and 4
-        use |D̿| and |D̄_t/D̿|); ``"mean_sq"`` is (1/n) Σ c_n e_n².
-    step_per_anchor : bool
-        False (default): an iteration moves by α̂ metres; True (as printed in
-        ``alg:MAGD``): by α̂/n. With α̂/n, Step 1 gives 50/N² … 5/N m per iteration
-        (0.125 m at N = 40, at most 3.75 m per time step with K = 30) and the Step-3 floor
-        ε_min/n gives 5/n² m (3 mm at n = 40): MAGD then cannot follow a target at
-        0.6–3.4 m/s from a cold start (measured in docs/repro/magd.md). Without /n the MAGD
-        rate range [ε_min/n, max(ε_max/N, ε_min)] = [0.125, 10] m brackets the fixed steps
-        0.1–2.9 m of tab:simuMAGD it is compared with.
-    carry_inner_rate : bool
-        False (default): the Step-2 reductions of α̂ act within the time step only and
-        Steps 3/4 update the time-level rate α_t; True: α_{t+1} starts from the reduced
-        α̂_{t,K}.
-    alpha_max : float or None
-        Upper cap on α after Step 4 (Step 4 has no cap in the paper, and a V_t close to
-        zero makes ρ unbounded). None (default): the Step-1 rate max(ε_max/n, ε_min) for
-        the current n — Step 1 sizes α for the largest loss, the one at t = 0, and the
-        text wants α "monotonically decreasing with … the time step"; Step 4 restores α
-        when it became "too small for the current setup", not beyond. A number: a fixed
-        cap (e.g. 50 = ε_max).
-    v_floor_m : float
-        Floor on V_t in Step 4 (guards V_t = 0), 1e-6 m.
-    min_anchors : int
-        Fewer usable links than this give status TOO_FEW_ANCHORS and leave the state of
-        that target unchanged, 4.
-    init : {"first_anchor", "nearest_anchor", "centroid", "ls"}
-        Start point at t = 0 when no x0 is given. ``"first_anchor"`` (default): the
-        broadcast position of the first usable link — a cold start, as Step 1 assumes
-        ("the loss L^m at t = 0 is typically very large"); ``"nearest_anchor"``: the
-        anchor with the smallest measured range; ``"centroid"``: the mean of the usable
-        anchors' positions; ``"ls"``: the linear LS solution of Sec. V-A (centroid where
-        it is rank-deficient). MAGD's Step 1 rate makes it much less sensitive to this
-        than the fixed-step trackers with small α0 (docs/repro/magd.md).
-    gradient : {"l1", "l2"}
-        The descent direction of Step 2 (one key shared with :class:`GDTrackerParams`).
-        ``"l1"`` (default): the (sub-)gradient of the loss the text states three times —
-        the MLE of ``eq:optimize``, the GD of Sec. V-A ("g = −∇f" of that cost) and "the
-        primary object of GD is to minimize the loss function f = Σ |‖p°_n − p̂‖ − d°_n|"
-        (Sec. V-C) — with the weights c_n = w^f_n r_n of D̄, whose rise Step 2 watches:
-        G = Σ c_n (p̂ − p°_n)/d̂_n · sign(e_n); every link pulls with its weight only (a
-        falsified link with a 60–110 m residual no longer dominates). ``"l2"``:
-        ``alg:MAGD`` line 4 / ``eq:MAGDref`` as printed, G = Σ c_n (p̂ − p°_n)/d̂_n · e_n —
-        the gradient of ½ Σ c_n e_n², an L2 loss, whose links pull in proportion to their
-        residual. Measured under both: docs/repro/readings.md.
-    """
-
-    eps_max: float = param(50.0, gt=0.0, doc="step-size threshold ε_max (Step 1)")
-    eps_min: float = param(5.0, gt=0.0, doc="step-size threshold ε_min (Steps 1 and 3)")
-    beta1: float = param(0.5, gt=0.0, lt=1.0, doc="discount of α̂ when the loss rises (Step 2)")
+    eps_max: float = param(50.0, gt=0.0,
+                           doc="step-size threshold ε_max (tab:setup1; Step 1: "
+                               "α_0 = max(ε_max/n, ε_min))")
+    eps_min: float = param(5.0, gt=0.0,
+                           doc="step-size threshold ε_min (tab:setup1; Step 1, and the Step 3 "
+                               "floor ε_min/n)")
+    beta1: float = param(0.5, gt=0.0, lt=1.0,
+                         doc="discount of α̂ within a time step when the loss rises (Step 2)")
     beta2: float = param(0.05, ge=0.0, doc="decrement of α after a stable time step (Step 3)")
-    momentum: float = param(1e-5, ge=0.0, doc="heavy-ball momentum m (alg:MAGD m*p̂)")
-    tol: float = param(1e-8, ge=0.0, doc="convergence threshold θ on the change of D̄")
-    max_iter: int = param(30, gt=0, doc="K, iterations per time step")
+    momentum: float = param(1e-5, ge=0.0,
+                            doc="heavy-ball momentum m on the previous iteration's step "
+                                "(alg:MAGD prints m*p̂), reset to zero at every time step")
+    tol: float = param(1e-8, ge=0.0,
+                       doc="convergence threshold θ on the change of D̄ between iterations")
+    max_iter: int = param(30, gt=0, doc="K, iterations per time step (tab:setup1)")
     stable_ratio: float = param(0.3, ge=0.0, doc="Step 3 threshold on |D̄_t − D̿|/D̿")
     rho_threshold: float = param(1.3, gt=0.0, doc="Step 4 threshold on ρ")
-    window: int = param(5, gt=0, reading=True,
-                        doc="smoothing window φ of Step 4 in time steps (not given)")
-    loss: str = param("mean_abs", choices=LOSS_READINGS, reading=True,
-                      doc="reading of the loss D̄ of Step 2")
-    step_per_anchor: bool = param(False, reading=True,
-                                  doc="move by α̂/n per iteration as printed (else by α̂)")
-    carry_inner_rate: bool = param(False, reading=True,
-                                   doc="α_{t+1} starts from the Step-2-reduced α̂_{t,K}")
-    alpha_max: float | None = param(None, gt=0.0, reading=True, unit="m",
-                                    doc="cap on α after Step 4 (none: the Step-1 rate)")
-    v_floor_m: float = param(1e-6, gt=0.0, unit="m", doc="floor on V_t in Step 4")
-    min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged")
-    init: str = param("first_anchor", choices=INIT_READINGS, reading=True,
-                      doc="start point at t = 0 when no x0 is given")
-    gradient: str = param("l1", choices=GRADIENT_READINGS, reading=True,
-                          doc="descent direction of Step 2: L1 sub-gradient of the loss the "
-                              "text states (eq:optimize), or alg:MAGD's printed L2 gradient")
-
+    window: int = param(
+        5, gt=0, reading=True,
+        doc="smoothing window φ of Step 4 in time steps, not given by the paper (the default "
+            "is half the 10-s speed period of the tab:setup1 scenario); the printed "
+            "normalisation 1/(t − φ) is read as 1/φ, a mean over the window")
+    loss: str = param(
+        "mean_abs", choices=LOSS_READINGS, reading=True,
+        doc="reading of the loss D̄ of Step 2: 'mean_abs' (Step 2 calls it \"the loss\") "
+            "(1/n) Σ c_n |e_n|; 'signed' the printed (1/n) Σ c_n e_n (Steps 3 and 4 then use "
+            "|D̿| and |D̄_t/D̿|); 'mean_sq' (1/n) Σ c_n e_n²")
+    step_per_anchor: bool = param(
+        False, reading=True,
+        doc="move by α̂/n per iteration as printed in alg:MAGD (else by α̂): with /n MAGD "
+            "cannot follow a 0.6–3.4 m/s target from a cold start (docs/repro/magd.md), "
+            "without it the rates [0.125, 10] m bracket the fixed steps of tab:simuMAGD")
+    carry_inner_rate: bool = param(
+        False, reading=True,
+        doc="α_{t+1} starts from the Step-2-reduced α̂_{t,K} (else the Step-2 reductions act "
+            "within the time step only and Steps 3/4 update the time-level rate α_t)")
+    alpha_max: float | None = param(
+        None, gt=0.0, reading=True, unit="m",
+        doc="cap on α after Step 4, which has none in the paper (a V_t near 0 makes ρ "
+            "unbounded); none: the Step-1 rate max(ε_max/n, ε_min), since Step 1 sizes α for "
+            "the largest loss and the text wants α \"monotonically decreasing\"")
+    v_floor_m: float = param(1e-6, gt=0.0, unit="m", doc="floor on V_t in Step 4 (guards V_t = 0)")
+    min_anchors: int = param(4, gt=0, doc="fewer usable links give status TOO_FEW_ANCHORS and "
+                                          "leave the target's state unchanged")
+    init: str = param(
+        "first_anchor", choices=INIT_READINGS, reading=True,
+        doc="start point at t = 0 when no x0 is given: 'first_anchor' the first usable link's "
+            "broadcast position, a cold start as Step 1 assumes; 'nearest_anchor' the smallest "
+            "range; 'centroid' the anchors' mean; 'ls' the linear LS of Sec. V-A")
+    gradient: str = param(
+        "l1", choices=GRADIENT_READINGS, reading=True,
+        doc="descent direction of Step 2: 'l1' the sub-gradient Σ c_n (p̂ − p°_n)/d̂_n "
+            "sign(e_n) of the loss the text states (eq:optimize, Sec. V-A, V-C), every link "
+            "pulling with its weight only; 'l2' alg:MAGD line 4 / eq:MAGDref as printed, "
+            "Σ c_n (p̂ − p°_n)/d̂_n e_n (measured: docs/repro/readings.md)")
 
 @dataclass(frozen=True)
 class GDTrackerParams(Config):
@@ -197,41 +151,27 @@ class GDTrackerParams(Config):
     At every time step the iteration starts from the previous estimate with step α0 and
     multiplies the step by β whenever the loss rises ("α0 will be reduced by β, it is the
     same approach we used in Subsec. V-B"): ``p ← p − α g/‖g‖``.
-
-    Attributes
-    ----------
-    alpha0 : float
-        Initial step α0 in m (Sec. V-B uses 1.5; tab:simuMAGD sweeps 0.1 … 2.9).
-    beta : float
-        Discount factor β = 0.8 (Sec. V-B).
-    max_iter : int
-        Iterations per time step; 30 = K of tab:setup1 (same budget as MAGD; Sec. V-B's
-        static GD uses 50).
-    tol : float
-        Convergence threshold θ_GD = 1e-5 (Sec. V-B) on the change of the loss.
-    gradient : {"l1", "l2"}
-        The same key as :attr:`MAGDParams.gradient`. ``"l1"`` (default): the GD of Sec. V-B
-        on f = Σ_n |‖p°_n − p‖ − d°_n| (``eq:optimize``; sub-gradient Σ sign(e_n) u_n, no
-        σ^f weights, no μ^f, loss (1/n) f); ``"l2"``: exactly MAGD's residual-weighted
-        gradient of ``alg:MAGD`` with w^f and μ^f (formerly ``cost="magd"``), only the
-        step-size rule differs. Reputation weights multiply the links in both.
-    momentum : float
-        Heavy-ball momentum (0: Sec. V-B has none).
-    min_anchors, init
-        As in :class:`MAGDParams`.
     """
 
-    alpha0: float = param(1.5, gt=0.0, unit="m", doc="initial step α0")
-    beta: float = param(0.8, gt=0.0, lt=1.0, doc="discount factor β on a loss increase")
-    max_iter: int = param(30, gt=0, doc="iterations per time step")
-    tol: float = param(1e-5, ge=0.0, doc="convergence threshold θ_GD on the change of the loss")
-    gradient: str = param("l1", choices=GRADIENT_READINGS, reading=True,
-                          doc="descent direction: Sec. V-B's L1 sub-gradient or MAGD's L2 gradient")
+    alpha0: float = param(1.5, gt=0.0, unit="m",
+                          doc="initial step α0 (Sec. V-B uses 1.5; tab:simuMAGD sweeps 0.1 … 2.9)")
+    beta: float = param(0.8, gt=0.0, lt=1.0,
+                        doc="discount factor β on a loss increase (Sec. V-B)")
+    max_iter: int = param(30, gt=0,
+                          doc="iterations per time step; the default is K of tab:setup1 (MAGD's "
+                              "budget; Sec. V-B's static GD uses 50)")
+    tol: float = param(1e-5, ge=0.0,
+                       doc="convergence threshold θ_GD on the change of the loss (Sec. V-B)")
+    gradient: str = param(
+        "l1", choices=GRADIENT_READINGS, reading=True,
+        doc="the key of MAGDParams.gradient: 'l1' the GD of Sec. V-B on f = Σ_n |‖p°_n − p‖ − "
+            "d°_n| (eq:optimize; no σ^f weights, no μ^f); 'l2' MAGD's residual-weighted "
+            "gradient of alg:MAGD with w^f and μ^f; reputation weights multiply the links in both")
     momentum: float = param(0.0, ge=0.0, doc="heavy-ball momentum (0: Sec. V-B has none)")
-    min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged")
+    min_anchors: int = param(4, gt=0, doc="fewer usable links leave the target unchanged "
+                                          "(as in MAGDParams)")
     init: str = param("first_anchor", choices=INIT_READINGS, reading=True,
-                      doc="start point at t = 0 when no x0 is given")
-
+                      doc="start point at t = 0 when no x0 is given (as in MAGDParams)")
 
 @dataclass(frozen=True)
 class MAGDState:
