@@ -42,30 +42,20 @@ LABELS = {"ls": "LS", "wls": "WLS", "l1": "LN-1 (ADMM)", "gd": "GD", "gn": "GN (
 
 @dataclass(frozen=True)
 class SpatialDistributionConfig(LinkModelsConfig):
-    """Setting of Sec. V-B (fig:errorsp).
+    """Setting of Sec. V-B (fig:errorsp)."""
 
-    Attributes
-    ----------
-    r_z_min_m, r_z_max_m, r_z_step_m : float
-        R_z grid, 3 … 29 m ("The R_z varied from 3 to 29"); the step (2 m) is not given.
-    n_anchors : int
-        N = 30.
-    d_max_m : float
-        Maximum target–anchor distance d_R = 50 m.
-    repetitions : int
-        Monte-Carlo repetitions per R_z (paper: 100; ``--quick``: 25).
-    r_z_reading : {"box", "slab"}
-        Reading of the cap geometry, see :func:`trustloc.geometry.sample_spherical_cap`.
-    """
-
-    r_z_min_m: float = param(3.0, gt=0.0, unit="m", doc="smallest R_z")
-    r_z_max_m: float = param(29.0, gt=0.0, unit="m", doc="largest R_z")
+    r_z_min_m: float = param(3.0, gt=0.0, unit="m",
+                             doc="smallest R_z (Sec. V-B: \"The R_z varied from 3 to 29\")")
+    r_z_max_m: float = param(29.0, gt=0.0, unit="m", doc="largest R_z (Sec. V-B)")
     r_z_step_m: float = param(2.0, gt=0.0, unit="m", doc="R_z step (not given in the paper)")
-    n_anchors: int = param(30, ge=4, doc="anchors N")
-    d_max_m: float = param(50.0, gt=0.0, unit="m", doc="maximum target–anchor distance d_R")
-    repetitions: int = param(100, ge=1, doc="Monte-Carlo repetitions per R_z")
+    n_anchors: int = param(30, ge=4, doc="anchors N (Sec. V-B)")
+    d_max_m: float = param(50.0, gt=0.0, unit="m",
+                           doc="maximum target–anchor distance d_R (Sec. V-B)")
+    repetitions: int = param(100, ge=1, doc="Monte-Carlo repetitions per R_z (the paper's 100; "
+                                            "the quick run of the catalogue uses fewer)")
     r_z_reading: str = param("box", choices=R_Z_READINGS, reading=True,
-                             doc="meaning of R_z in the spherical cap (trustloc.geometry)")
+                             doc="meaning of R_z in the spherical cap, see "
+                                 "trustloc.geometry.sample_spherical_cap")
     methods: tuple[str, ...] = param(METHODS, item_choices=METHODS,
                                      doc="estimators compared")
     position: PositionErrorModel = param(default_factory=PositionErrorModel,
