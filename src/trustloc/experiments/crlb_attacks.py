@@ -50,40 +50,29 @@ STRATEGIES = ("random", "coordinated")
 
 @dataclass(frozen=True)
 class CrlbAttackConfig(Config):
-    """Parameters of ``crlb-attacks`` (Sec. VI-C; values not in the paper are marked).
+    """Parameters of ``crlb-attacks`` (Sec. VI-C; values not in the paper are marked)."""
 
-    Attributes
-    ----------
-    attack : the attack parameters of the bounds and of the simulated attacks (Sec. VI-C:
-        σ̃²_J = 8, σ̃²_M = 400, B̃ = 3 per axis, r_a = 0.7; mode and strategy are swept)
-    p_a_bound : p_a grid of the bounds (0.15 … 0.75 step 0.05)
-    p_a_sim : p_a grid of the simulation (0.15 … 0.65; p_a ≤ r_a)
-    mean_anchors : mean anchor count of the bound geometries (20)
-    radius_m : anchor ball radius of the bound geometries (50 m)
-    n_geometries : geometries averaged for the bounds (not given; ``--quick``: 400)
-    scenario : the security scenario of the simulation (tab:setup2's map with 133 anchors,
-        ~20 in range, not given; 5 s runs)
-    n_runs : simulated runs per p_a (not given; ``--quick``: 3)
-    block_runs : runs per cell (each cell simulates every p_a on one world)
-    bound_every : steps between bound evaluations on the simulated geometry
-    """
-
-    attack: AttackConfig = param(SEC_VI_C, doc="attack parameters (Sec. VI-C)")
+    attack: AttackConfig = param(SEC_VI_C, doc="attack parameters of the bounds and of the "
+                                 "simulated attacks (Sec. VI-C; mode and strategy are swept)")
     p_a_bound: tuple[float, ...] = param(
         tuple(np.round(np.arange(0.15, 0.751, 0.05), 2).tolist()), ge=0.0, le=1.0,
         doc="p_a grid of the bounds")
     p_a_sim: tuple[float, ...] = param((0.15, 0.25, 0.35, 0.45, 0.55, 0.65), ge=0.0, le=1.0,
                                        doc="p_a grid of the simulation (p_a <= r_a)")
     mean_anchors: float = param(20.0, gt=0.0, doc="mean anchor count of the bound geometries")
-    radius_m: float = param(50.0, gt=0.0, unit="m", doc="radius of the bound geometries")
-    n_geometries: int = param(4000, ge=1, doc="geometries averaged for the bounds")
+    radius_m: float = param(50.0, gt=0.0, unit="m",
+                            doc="anchor ball radius of the bound geometries")
+    n_geometries: int = param(4000, ge=1, doc="geometries averaged for the bounds (not given)")
     scenario: SecurityScenario = param(
         default_factory=lambda: SecurityScenario(n_anchors=133, duration_s=DEFAULT_DURATION_S,
                                                  n_malicious=0),
-        doc="security scenario of the simulation (n_malicious is set from p_a)")
-    n_runs: int = param(120, ge=1, doc="simulated runs per p_a")
-    block_runs: int = param(40, ge=1, doc="runs per cell")
-    bound_every: int = param(10, ge=1, doc="steps between bound evaluations")
+        doc="security scenario of the simulation: tab:setup2's map with 133 anchors, ~20 in "
+            "range (not given), 5 s runs; n_malicious is set from p_a")
+    n_runs: int = param(120, ge=1, doc="simulated runs per p_a (not given)")
+    block_runs: int = param(40, ge=1,
+                            doc="runs per cell (each cell simulates every p_a on one world)")
+    bound_every: int = param(10, ge=1,
+                             doc="steps between bound evaluations on the simulated geometry")
 
     @property
     def rate(self) -> float:

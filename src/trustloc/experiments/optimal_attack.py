@@ -51,47 +51,30 @@ from .catalog import register
 
 @dataclass(frozen=True)
 class OptimalAttackConfig(AttackStudyConfig):
-    """Parameters of ``optimal-attack`` (none are given by the paper).
-
-    Attributes
-    ----------
-    p_a_values : falsified-link rates (0.14, 0.28: the sensitivity test's values)
-    rate, strategy : r_a = 0.7, random
-    bias_domain_m, manipulation_domain_m2 : (low, high) of the searched A_t
-    n_coarse : coarse geometric grid points
-    n_fine : refinement points between the neighbours of the best coarse point
-    n_runs : runs per (mode, p_a) (``--quick``: 4)
-    duration_s : run length (5 s)
-    n_bootstrap : bootstrap resamples for the standard error of the optimum's location
-    rp_lying_uploaders : numbers of falsifying uploaders (of 10)
-    rp_runs : stalking runs per k (``--quick``: 1)
-    rp_steps : stalking time steps (100, ``tab:performTP``; ``--quick``: 25, the run-time
-        budget)
-    attack : the other attack parameters (``tab:setup2``)
-    scenario : the world of the search (``tab:setup2``; duration and n_malicious set from
-        duration_s and p_a)
-    stalking : the stalking scenario of the attack on RP
-    detectors : the detectors' parameters (TAD)
-    """
+    """Parameters of ``optimal-attack`` (none are given by the paper)."""
 
     p_a_values: tuple[float, ...] = param((0.14, 0.28), ge=0.0, le=1.0,
-                                          doc="falsified-link rates p_a")
+                                          doc="falsified-link rates p_a (the default: the "
+                                              "sensitivity test's values)")
     rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a")
     bias_domain_m: tuple[float, ...] = param((0.5, 64.0), gt=0.0, length=2, unit="m",
-                                             doc="(low, high) of the searched bias B̃")
+                                             doc="(low, high) of the searched A_t = B̃")
     manipulation_domain_m2: tuple[float, ...] = param(
-        (10.0, 25600.0), gt=0.0, length=2, unit="m²", doc="(low, high) of the searched σ̃²_M")
+        (10.0, 25600.0), gt=0.0, length=2, unit="m²",
+        doc="(low, high) of the searched A_t = σ̃²_M")
     n_coarse: int = param(10, ge=2, doc="coarse geometric grid points")
     n_fine: int = param(6, ge=0, doc="refinement points between the best coarse neighbours")
     n_runs: int = param(300, ge=1, doc="runs per (mode, p_a)")
     duration_s: float = param(DEFAULT_DURATION_S, gt=0.0, unit="s", doc="run length")
-    n_bootstrap: int = param(400, ge=1, doc="bootstrap resamples for the optimum's SE")
+    n_bootstrap: int = param(400, ge=1, doc="bootstrap resamples for the standard error "
+                                                 "of the optimum's location")
     rp_lying_uploaders: tuple[int, ...] = param((0, 3, 6, 9), ge=0,
                                                 doc="numbers of falsifying uploaders (of 10)")
     rp_runs: int = param(50, ge=1, doc="stalking runs per number of liars")
     rp_steps: int = param(100, ge=1, doc="stalking time steps (tab:performTP)")
     scenario: SecurityScenario = param(default_factory=SecurityScenario,
-                                       doc="the world of the search (tab:setup2)")
+                                       doc="the world of the search (tab:setup2); its duration "
+                                           "and n_malicious are set from duration_s and p_a")
     stalking: StalkingScenario = param(default_factory=StalkingScenario,
                                        doc="the stalking scenario of the attack on RP")
 
