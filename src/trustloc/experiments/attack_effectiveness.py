@@ -127,24 +127,12 @@ class EffectivenessConfig(AttackStudyConfig):
     """Parameters of ``attack-effectiveness`` (``fig:attkeffi``; values not in the paper
     are marked).
 
-    Attributes
-    ----------
-    p_a : float, falsified-link rate (0.14, the sensitivity test's value)
-    rate : float, attack rate r_a (``tab:setup2``: 0.7)
-    strategy : str, attack strategy ("random")
-    bias_grid_m : B̃ per axis (m), doubling grid (not given)
-    manipulation_grid_m2 : σ̃²_M (m²), quadrupling grid (not given)
-    n_runs : int, Monte-Carlo runs (2000, Sec. VII; ``--quick``: 16)
-    block_runs : int, runs per cell
-    duration_s : float, run length (5 s; the paper's T = 15 s is ``tab:setup2``)
-    attack : AttackConfig, the other attack parameters (``tab:setup2``); mode, strategy,
-        rate and the swept parameter are set per row
-    scenario : SecurityScenario, the world (``tab:setup2``); duration and n_malicious are
-        set from ``duration_s`` and ``p_a``
-    detectors : DetectorsConfig, the detectors' parameters (TAD is compared with none)
+    Of the shared ``attack``, the mode, strategy, rate and swept parameter are set per row;
+    of the ``detectors``, TAD is compared with none.
     """
 
-    p_a: float = param(0.14, ge=0.0, le=1.0, doc="falsified-link rate p_a")
+    p_a: float = param(0.14, ge=0.0, le=1.0, doc="falsified-link rate p_a (the default: the "
+                                                  "sensitivity test's value)")
     rate: float = param(0.7, ge=0.0, le=1.0, doc="attack rate r_a (tab:setup2)")
     bias_grid_m: tuple[float, ...] = param((2.0, 4.0, 8.0, 16.0, 32.0, 64.0), gt=0.0,
                                            unit="m", doc="B̃ per axis, doubling grid (not given)")
