@@ -43,7 +43,7 @@ class PositionErrorModel(Config):
     high: float = param(3.0, ge=0.0, doc="upper bound of the uniform law (σ_p² in m² or σ_p in m)")
     sigma_p_reading: str = param("variance", choices=SIGMA_P_READINGS, reading=True,
                                  doc="which quantity is uniform: σ_p² (variance) or σ_p (std); "
-                                     "see the module docstring")
+                                     "see trustloc.models.position")
 
     __relations__ = (("high", ">=", "low"),)
 
