@@ -347,11 +347,13 @@ def _default_words(f: dataclasses.Field) -> str:
     if f.default is not MISSING:
         v = f.default
         if dataclasses.is_dataclass(v):
-            return f"a {type(v).__name__}"
+            return f"a {type(v).__name__} (its defaults)"
         return f"``{v!r}``"
     if f.default_factory is not MISSING:
-        fac = f.default_factory
-        return f"a {getattr(fac, '__name__', 'new value')}()"
+        name = getattr(f.default_factory, "__name__", "")
+        if name.isidentifier() and name[:1].isupper():
+            return f"a {name} (its defaults)"
+        return "computed when built"
     return "required"
 
 

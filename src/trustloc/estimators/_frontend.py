@@ -67,10 +67,6 @@ DOCS = {
         GeometryError
             Single problem with fewer than 4 anchors or collinear/coplanar anchors (a batch
             reports ``Status.TOO_FEW_ANCHORS`` / ``DEGENERATE_GEOMETRY`` per trial instead).""",
-    "geometry_rtol": """
-        geometry_rtol : float
-            Relative tolerance on σ_min/σ_max of the centred anchor matrix below which the
-            anchors count as collinear/coplanar (see :mod:`trustloc.estimators._frontend`).""",
 }
 
 #: decorator filling the ``%(name)s`` lines of an estimator's docstring from :data:`DOCS`
@@ -86,7 +82,8 @@ def params_class(cls):
 def geometry_rtol_param():
     """The ``geometry_rtol`` field of every estimator's parameters (default 1e-6)."""
     return param(GEOMETRY_RTOL, gt=0.0, lt=1.0,
-                 doc="relative σ_min/σ_max below which anchors are degenerate")
+                 doc="relative tolerance on σ_min/σ_max of the centred anchor matrix below "
+                     "which the anchors count as collinear/coplanar (degenerate)")
 
 
 @dataclass(frozen=True)
