@@ -9,6 +9,8 @@ detector, and with truth ``DIR/metrics.json`` and the figures.
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 from pathlib import Path
 
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
@@ -132,20 +134,24 @@ def _handler(args) -> int:
     from ..data import resolve_input
     from ..io.log import reader_summary
     from ..io.models import load_anchor_biases, load_ranging
-    from ..real.api import localize
+    from ..real.api import NoFixWarning, localize
 
     args.input = str(resolve_input(args.input, args.data))    # relative: also the data folder
     truth = "auto" if args.truth is None else str(resolve_input(args.truth, args.data))
     topt = {"format": args.truth_format, **({"time_unit": args.truth_time_unit}
                                             if args.truth_time_unit else {})}
     cfg = build_config(args, args.format)
-    run = localize(args.input, args.format, truth=None if args.no_truth else truth,
-                   protocol=args.protocol, trajectory_type=args.trajectory_type,
-                   height_offset_m=args.height_offset, truth_options=topt,
-                   detector=args.detector, target_id=args.target, anchor_bias=(
-                       load_anchor_biases(args.anchor_bias) if args.anchor_bias else None),
-                   ranging=load_ranging(args.ranging) if args.ranging else None,
-                   reader_options=reader_options(args), config=cfg.__dict__)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NoFixWarning)
+        run = localize(args.input, args.format, truth=None if args.no_truth else truth,
+                       protocol=args.protocol, trajectory_type=args.trajectory_type,
+                       height_offset_m=args.height_offset, truth_options=topt,
+                       detector=args.detector, target_id=args.target, anchor_bias=(
+                           load_anchor_biases(args.anchor_bias) if args.anchor_bias else None),
+                       ranging=load_ranging(args.ranging) if args.ranging else None,
+                       reader_options=reader_options(args), config=cfg.__dict__)
+    for w in caught:        # the no-fix warning, in the command's words
+        print(f"trustloc: warning: {w.message}", file=sys.stderr)
     run.save(args.out, plot=not args.no_plot)
     if not args.no_plot:   # the output page: metrics, figures and the run's facts
         from ..report import write_output_page
