@@ -43,6 +43,7 @@ def _log(tmp_path, n_anchors=6, seconds=10.0, name="log.csv"):
     return tmp_path / name, tmp_path / "truth.csv"
 
 
+@pytest.mark.slow
 @needs_data
 @pytest.mark.parametrize("case", CASES)
 def test_defaults_beat_the_authors_ls_on_the_same_epochs(case):
@@ -245,6 +246,7 @@ def test_tracker_predict_is_the_constant_velocity_model():
     assert np.allclose(e.P, F @ P0 @ F.T + Q, atol=1e-12)
 
 
+@pytest.mark.slow
 @needs_data
 def test_evaluate_scores_the_authors_results_on_the_same_epochs(tmp_path, capsys):
     case = HANYANG / "dynamic" / CASES[0]

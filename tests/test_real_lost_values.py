@@ -28,6 +28,7 @@ def _inject(path: Path, column: str, lines, value: str = "-inf") -> None:
     path.write_text("\n".join(text) + "\n")
 
 
+@pytest.mark.slow
 @needs_data
 def test_case_with_inf_rssi_localizes_and_counts(tmp_path, capsys):
     from trustloc.io.readers import read_hanyang_uwb

@@ -67,6 +67,7 @@ def humble_bag(dest: Path, case: Path, *, distro_in_db: bool = True) -> Path:
     return dest
 
 
+@pytest.mark.slow
 @needs_data
 def test_humble_bag_with_msg_gives_the_case_track(tmp_path, capsys):
     case = DATA / "dynamic" / CASE
