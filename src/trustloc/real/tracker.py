@@ -36,6 +36,90 @@ from .solvers import gn_height, ls_height
 
 __all__ = ["BiasRangeEKF", "auto_settings", "window_fix", "AsyncTracker"]
 
+try:  # numba is a dependency; keep the module importable without a working JIT
+    from numba import njit
+except ImportError:  # pragma: no cover
+    njit = None
+
+
+def _predict_py(x, P, dt, q, qb, nb):
+    """In place: x <- F x, P <- F P Fᵀ + Q (constant velocity; bias random walk)."""
+    n = x.shape[0]
+    for i in range(3):
+        x[i] += dt * x[3 + i]
+    for i in range(3):
+        for j in range(n):
+            P[i, j] += dt * P[3 + i, j]
+    for i in range(n):
+        for j in range(3):
+            P[i, j] += dt * P[i, 3 + j]
+    for i in range(3):
+        P[i, i] += q * dt ** 3 / 3
+        P[i, i + 3] += q * dt ** 2 / 2
+        P[i + 3, i] += q * dt ** 2 / 2
+        P[i + 3, i + 3] += q * dt
+    for i in range(6, 6 + nb):
+        P[i, i] += qb * dt
+
+
+def _innov_py(x, P, ax, ay, az, r, k, b_fixed, nb, R):
+    """(ν, S, h0, h1, h2) of one range: H = [unit line of sight, 0, 0, 0, 1 on bias k]."""
+    dx, dy, dz = x[0] - ax, x[1] - ay, x[2] - az
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    dm = max(d, 1e-9)
+    h0, h1, h2 = dx / dm, dy / dm, dz / dm
+    S = R
+    for i in range(3):
+        hi = (h0, h1, h2)[i]
+        S += hi * (h0 * P[i, 0] + h1 * P[i, 1] + h2 * P[i, 2])
+    if nb:
+        j = 6 + k
+        S += 2.0 * (h0 * P[j, 0] + h1 * P[j, 1] + h2 * P[j, 2]) + P[j, j]
+        b = x[j]
+    else:
+        b = b_fixed
+    return r - b - d, S, h0, h1, h2
+
+
+def _scalar_update_py(x, P, PH, S, nu):
+    n = x.shape[0]
+    for i in range(n):
+        x[i] += PH[i] / S * nu
+    for i in range(n):
+        ki = PH[i] / S
+        for j in range(n):
+            P[i, j] -= ki * PH[j]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+def _update_py(x, P, h0, h1, h2, k, nb, nu, R, hz, hs2, use_h):
+    """In place: the Kalman update by one range (H as in :func:`_innovation_py`), then the
+    height pseudo-measurement z = hz (variance hs2) when ``use_h``."""
+    n = x.shape[0]
+    PH = np.empty(n)
+    for i in range(n):
+        PH[i] = h0 * P[i, 0] + h1 * P[i, 1] + h2 * P[i, 2] + (P[i, 6 + k] if nb else 0.0)
+    S = R + h0 * PH[0] + h1 * PH[1] + h2 * PH[2] + (PH[6 + k] if nb else 0.0)
+    _scalar_update(x, P, PH, S, nu)
+    if use_h:
+        for i in range(n):
+            PH[i] = P[i, 2]
+        _scalar_update(x, P, PH, hs2 + PH[2], hz - x[2])
+
+
+if njit is not None:
+    _predict = njit(cache=True)(_predict_py)
+    _innov = njit(cache=True)(_innov_py)
+    _scalar_update = njit(cache=True)(_scalar_update_py)
+    _update = njit(cache=True)(_update_py)
+else:  # pragma: no cover
+    _predict, _innov, _scalar_update, _update = (_predict_py, _innov_py, _scalar_update_py,
+                                                 _update_py)
+
 
 def auto_settings(t_s, anchor_idx, n_anchors: int, *, min_window_s: float = 0.3) -> dict:
     """The tracker's rate-dependent defaults from a log's time stamps.
@@ -135,17 +219,6 @@ class BiasRangeEKF:
         self.h = height_m
         self.hs2 = float(height_sigma_m) ** 2
         self.clip = clip_sigma
-        # the process noise's pattern: dt³/3 (position), dt²/2 (cross), dt (velocity)
-        self._qk = np.zeros((6, 6))
-        self._qpat = np.zeros((6, 6), dtype=np.int64)
-        for k in range(3):
-            self._qk[k, k] = self._qk[k, k + 3] = self._qk[k + 3, k] = self.q
-            self._qk[k + 3, k + 3] = self.q
-            self._qpat[k, k + 3] = self._qpat[k + 3, k] = 1
-            self._qpat[k + 3, k + 3] = 2
-        self._q = np.zeros((n, n))
-        self._qdiag = np.zeros(n)
-        self._ib = np.arange(6, n)
         self.long_gate = self.gate if long_gate_chi2 is None else float(long_gate_chi2)
         self.rejects: dict = {}
         self.n_gated = 0
@@ -164,37 +237,8 @@ class BiasRangeEKF:
         dt = float(t) - self.t
         if dt <= 0:
             return
-        x, P = self.x, self.P
-        x[:3] += dt * x[3:6]
-        # P <- F P F^T + Q with F = [[I, dt I], [0, I]] on the kinematic block
-        P[:3, :] += dt * P[3:6, :]
-        P[:, :3] += dt * P[:, 3:6]
-        self._q[:6, :6] = self._qk * np.array([dt ** 3 / 3, dt ** 2 / 2, dt])[self._qpat]
-        if self.nb:
-            self._qdiag[6:] = self.qb * dt
-            self._q[self._ib, self._ib] = self._qdiag[6:]
-        P += self._q
+        _predict(self.x, self.P, dt, self.q, self.qb, self.nb)
         self.t = float(t)
-
-    def _update(self, H, nu, R) -> None:
-        PH = self.P @ H
-        S = float(H @ PH + R)
-        K = PH / S
-        self.x += K * nu
-        self.P -= np.outer(K, PH)
-        self.P = 0.5 * (self.P + self.P.T)
-
-    def innovation(self, anchor_m, range_m: float, k: int, sigma_p_m: float = 0.0):
-        """(H, ν, S without the weight) of one range at the current state."""
-        diff = self.x[:3] - np.asarray(anchor_m, float)
-        d = float(math.sqrt(diff @ diff))
-        H = np.zeros(self.x.size)
-        H[:3] = diff / max(d, 1e-9)
-        b = self.bias_fixed[k] if not self.nb else self.x[6 + k]
-        if self.nb:
-            H[6 + k] = 1.0
-        R = self.sigma_m ** 2 + float(sigma_p_m) ** 2
-        return H, float(range_m) - b - d, R
 
     def update_range(self, t: float, anchor_m, range_m: float, k: int, *,
                      sigma_p_m: float = 0.0, weight: float = 1.0):
@@ -207,8 +251,11 @@ class BiasRangeEKF:
             squared before the update.
         """
         self.predict(t)
-        H, nu, R = self.innovation(anchor_m, range_m, k, sigma_p_m)
-        S = float(H @ self.P @ H + R)
+        R = self.sigma_m ** 2 + float(sigma_p_m) ** 2
+        nu, S, h0, h1, h2 = _innov(self.x, self.P, float(anchor_m[0]), float(anchor_m[1]),
+                                   float(anchor_m[2]), float(range_m), int(k),
+                                   float(self.bias_fixed[k]) if not self.nb else 0.0,
+                                   self.nb, R)
         nis = nu * nu / S
         if weight <= 0:
             return False, nis
@@ -220,17 +267,14 @@ class BiasRangeEKF:
                 return False, nis
             self.n_forced += 1
         self.rejects[k] = 0
-        R = R / weight
+        Rw = R / weight
         if self.clip is not None:
             # Huber's ψ on the innovation: one long (NLOS) range that passes the gate moves
             # the state no more than a ``clip_sigma`` innovation would
-            lim = self.clip * math.sqrt(float(H @ self.P @ H + R))
+            lim = self.clip * math.sqrt(S - R + Rw)
             nu = max(-lim, min(lim, nu))
-        self._update(H, nu, R)
-        if self.h is not None:
-            Hz = np.zeros(self.x.size)
-            Hz[2] = 1.0
-            self._update(Hz, self.h - self.x[2], self.hs2)
+        _update(self.x, self.P, h0, h1, h2, int(k), self.nb, nu, Rw,
+                0.0 if self.h is None else float(self.h), self.hs2, self.h is not None)
         return True, nis
 
 
