@@ -297,3 +297,26 @@ def test_anchor_bias_file_and_lever_arm(tmp_path):
     (tmp_path / "bad.toml").write_text('a0 = "x"\n')
     with pytest.raises(ConfigError, match="a0"):
         load_anchor_biases(tmp_path / "bad.toml")
+
+
+def test_tracker_update_is_the_kalman_update():
+    """The compiled range update equals the dense Kalman update with H = [u, 0, e_k]."""
+    from trustloc.real.tracker import BiasRangeEKF
+
+    rng = np.random.default_rng(1)
+    e = BiasRangeEKF(np.array([1.0, 2.0, 0.5]), 0.0, 3, bias0=np.full(3, 0.1),
+                     bias_sigma_m=0.3, clip_sigma=None, gate_chi2=1e9, long_gate_chi2=1e9)
+    A = rng.normal(size=(9, 9))
+    e.P = A @ A.T + np.eye(9)
+    x0, P0 = e.x.copy(), e.P.copy()
+    a = np.array([4.0, -1.0, 2.0])
+    ok, nis = e.update_range(0.0, a, 5.0, 1)
+    u = (x0[:3] - a) / np.linalg.norm(x0[:3] - a)
+    H = np.zeros(9)
+    H[:3], H[7] = u, 1.0
+    nu = 5.0 - x0[7] - np.linalg.norm(x0[:3] - a)
+    S = H @ P0 @ H + 0.1 ** 2
+    K = P0 @ H / S
+    assert ok and nis == pytest.approx(nu * nu / S)
+    np.testing.assert_allclose(e.x, x0 + K * nu, atol=1e-12)
+    np.testing.assert_allclose(e.P, P0 - np.outer(K, H @ P0), atol=1e-10)
