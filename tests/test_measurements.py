@@ -89,25 +89,34 @@ def test_messy_rules_counted(tmp_path):
     assert np.isnan(lg.rssi_dbm[2]) and lg.rssi_dbm[0] == -60
 
 
-@pytest.mark.parametrize("bad, what", [("nan", "non-finite"), ("inf", "non-finite"),
-                                        ("abc", "is not a number")])
-def test_bad_numeric_names_file_and_line(tmp_path, bad, what):
-    text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,{bad},-60\n"
+def test_text_that_is_not_a_number_names_file_and_line(tmp_path):
+    text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,abc,-60\n"
     p = _write(tmp_path, text)
     with pytest.raises(MeasurementFormatError) as e:
         read_log(p)
     msg = str(e.value)
-    assert str(p) in msg and "line 3" in msg and what in msg and "\n" not in msg
+    assert str(p) in msg and "line 3" in msg and "is not a number" in msg and "\n" not in msg
 
 
-def test_negative_range_kept_negative_sigma_refused(tmp_path):
-    """A range is kept as measured, negative too (issue 14); a negative σ_p is an error."""
+@pytest.mark.parametrize("bad", ["nan", "inf", "-inf"])
+def test_a_lost_range_is_dropped_and_counted_the_row_kept(tmp_path, bad):
+    """A non-finite value is a lost measurement (issue 19): dropped, counted, and the row's
+    other valid fields kept (here the RSSI)."""
+    text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,{bad},-61\n"
+    lg = read_log(_write(tmp_path, text))
+    assert len(lg) == 2 and lg.rssi_dbm[1] == -61 and np.isnan(lg.range_m[1])
+    assert lg.report["dropped"] == {"non-finite range_m": 1}
+
+
+def test_negative_range_kept_negative_sigma_dropped(tmp_path):
+    """A range is kept as measured, negative too (issue 14); a negative σ_p is implausible:
+    dropped and counted."""
     text = f"{HEADER}\n1.0,t,a,0,0,0,4.0,-60\n2.0,t,a,0,0,0,-0.25,-60\n"
     assert read_log(_write(tmp_path, text)).range_m[1] == -0.25
     bad = (f"{HEADER},anchor_sigma_m\n1.0,t,a,0,0,0,4.0,-60,0.5\n"
            f"2.0,t,a,0,0,0,4.0,-60,-0.5\n")
-    with pytest.raises(MeasurementFormatError, match="line 3.*negative"):
-        read_log(_write(tmp_path, bad))
+    lg = read_log(_write(tmp_path, bad))
+    assert lg.report["dropped"] == {"implausible anchor_sigma_m": 1}
 
 
 def test_missing_columns_and_unreadable(tmp_path):

@@ -273,9 +273,9 @@ def bench_estimators(cfg: BenchConfig) -> dict:
     if l1p.get("stopping", "slack_change") != "slack_change":
         # the fused ADMM kernel implements the slack-change stopping rule: time the library
         # under that rule too, so that both do the same iterations
-        from ..estimators import PARAMS
+        from ..estimators import ADMMParams
 
-        l1_kw["params"] = PARAMS["l1"](stopping="slack_change")
+        l1_kw["params"] = ADMMParams(stopping="slack_change")
         notes.append(f"l1: library default stopping={l1p['stopping']!r}; timed with "
                      f"stopping='slack_change', the rule the fused ADMM kernel implements")
     static("l1", lambda: estimate(a, d, method="l1", threads=1, **l1_kw),
@@ -306,9 +306,9 @@ def bench_estimators(cfg: BenchConfig) -> dict:
 
 def _params(method: str) -> dict:
     """The library's default parameters of a static method, as a dict."""
-    from ..estimators import PARAMS
+    from ..plugins import registry
 
-    return asdict(PARAMS[method]())
+    return asdict(registry("estimator").entry(method).options["params"]())
 
 
 def _bench_magd(cfg, a, d, sig, truth, rng, timings):
