@@ -370,7 +370,8 @@ def corpus() -> list[Case]:
     # simulate and run configurations
     sim = ["simulate", "--config", "s.toml", "--out", "out", "--workers", "1", "--quiet",
            "--no-plot"]
-    s_toml = "runs = 1\nblocks = 1\n[scenario]\nduration_s = 1.0\nn_anchors = 20\n"
+    s_toml = ("runs = 1\nblocks = 1\n[scenario]\nduration_s = 1.0\nn_anchors = 20\n"
+              "n_malicious = 5\n")
     for s in ["scenario.duration_s=1e308", "scenario.dt_s=1e-300", "scenario.dt_s=0",
               "scenario.map_m=[1e308,1e308,10.0]", "scenario.map_m=[1,2]",
               "scenario.n_anchors=100000000000", "scenario.n_anchors=0",

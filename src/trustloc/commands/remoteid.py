@@ -79,9 +79,9 @@ def _handler(args: argparse.Namespace) -> int:
     if len(receivers) not in (0, 1, n_files):
         raise ConfigError(f"The '--receiver' option must be given once (all captures) or once "
                           f"per capture ({n_files}). Got {len(receivers)} instead.")
-    if not args.epoch > 0 or not math.isfinite(args.epoch):
-        raise ConfigError(f"The '--epoch' option must be a positive number of seconds. Got "
-                          f"{args.epoch!r} instead.")
+    if not 1e-3 <= args.epoch <= 1e6:      # NaN fails this too
+        raise ConfigError(f"The '--epoch' option must be a number of seconds in [0.001, "
+                          f"1e6]. Got {args.epoch!r} instead.")
     if args.demo_runs < 1:
         raise ConfigError(f"The '--demo-runs' option must be a positive integer. Got "
                           f"{args.demo_runs!r} instead.")
@@ -146,6 +146,14 @@ def _outputs(args, decoded, rows, summary, receivers, ranging, out) -> None:
             enu = {t: enu_from_geodetic([rx_geo[t][0]], [rx_geo[t][1]], [rx_geo[t][2]],
                                         (log.origin["lat_deg"], log.origin["lon_deg"],
                                          log.origin["alt_m"]))[0] for t in used}
+            from .._validate import require_memory
+
+            # the screening grid spans the claims' stamps: refused up front when a stamp far
+            # from the others (a clock glitch) would make it larger than the machine
+            n_epochs = log.duration_s / args.epoch + 1
+            require_memory(n_epochs * 64.0 * max(len(used), 1),
+                           f"remoteid: screening {n_epochs:.3g} epochs of {args.epoch:g} s "
+                           f"(the claims span {log.duration_s:.6g} s)")
             res = screen_log(log, enu, model, params=ScreenParams(epoch_s=args.epoch))
             report.write_rows_csv(res.rows, out / "screening.csv")
             summary["screening"] = {**res.summary(), "file": "screening.csv",
