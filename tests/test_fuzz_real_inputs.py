@@ -258,3 +258,156 @@ def test_fast_and_standard_log_readers_agree(tmp_path, monkeypatch, data):
         assert fast is None, (text, std)
     elif fast is not None:
         _same(fast, std)
+
+
+# ------------------------------------------ every reader (issue 22, item 8): two outcomes
+def _one_line_error(exc, path):
+    msg = str(exc)
+    assert "\n" not in msg and str(path) in msg, msg
+
+
+_CELL = st.sampled_from(["-60", "-60.5", "", " ", "nan", "inf", "1e400", "1e308", "-1e308",
+                         '"', '"-60"', "x", "\x00", "é", "1_0", "=A1", "-", "0"])
+
+
+@FUZZ
+@given(st.data())
+def test_fuzzed_static_folders(tmp_path, data):
+    """read_hanyang_static (calibrate): a StaticSamples with finite-or-NaN values, or one
+    MeasurementFormatError line naming the file."""
+    import tempfile
+    from pathlib import Path
+
+    from trustloc.io.readers import read_hanyang_static
+
+    d = Path(tempfile.mkdtemp(dir=tmp_path))
+    for dist in (2, 4):
+        rows = [data.draw(_CELL) + "," + data.draw(st.sampled_from([str(dist), "", "x"]))
+                for _ in range(data.draw(st.integers(0, 5)))]
+        raw = ("RSSI(dBm),Distance\n" + "\n".join(rows) + "\n").encode()
+        if data.draw(st.booleans()):
+            raw = mutated(data, raw.decode("utf-8", "replace"))
+        (d / f"{dist}m.csv").write_bytes(raw)
+    try:
+        s = read_hanyang_static(d)
+    except MeasurementFormatError as exc:
+        assert "\n" not in str(exc) and str(d) in str(exc)
+        return
+    for v in s.values.values():
+        assert np.all(np.isfinite(v) | np.isnan(v))
+
+
+_TRACK = "t_s,x_m,y_m,z_m,status\n" + "".join(f"{0.1 * k:.1f},{k},0,1,OK\n" for k in range(8))
+
+
+@FUZZ
+@given(st.one_of(st.binary(max_size=200), st.data()))
+def test_fuzzed_tracks(tmp_path, data):
+    """read_track (evaluate): a Track with finite times, or one MeasurementFormatError."""
+    from trustloc.real.evaluate import read_track
+
+    raw = data if isinstance(data, bytes) else mutated(data, _TRACK)
+    path = _write(tmp_path, "track.csv", raw)
+    try:
+        tr = read_track(path)
+    except MeasurementFormatError as exc:
+        _one_line_error(exc, path)
+        return
+    assert np.all(np.isfinite(tr.t_raw))
+
+
+_TRUTH = "timestamp,x,y,z\n" + "".join(f"{1.7e18 + k * 1e8:.0f},{k},0,1\n" for k in range(8))
+
+
+@FUZZ
+@given(st.data())
+def test_fuzzed_hanyang_truth(tmp_path, data):
+    """read_hanyang_truth: strictly increasing finite stamps, or one line (the policy of
+    every truth reader: time order and duplicates refused)."""
+    from trustloc.real.evaluate import read_hanyang_truth
+
+    lines = _TRUTH.splitlines()
+    if data.draw(st.booleans()):
+        i = data.draw(st.integers(1, len(lines) - 2))
+        lines[i], lines[i + 1] = lines[i + 1], lines[i]
+    text = "\n".join(lines) + "\n"
+    path = _write(tmp_path, "trajectory.csv", mutated(data, text) if data.draw(st.booleans())
+                  else text)
+    try:
+        t, xyz = read_hanyang_truth(path)
+    except MeasurementFormatError as exc:
+        _one_line_error(exc, path)
+        return
+    assert np.all(np.diff(t) > 0) and np.all(np.isfinite(xyz))
+
+
+@FUZZ
+@given(st.data())
+def test_fuzzed_csv_logs_with_mappings(tmp_path, data):
+    """read_csv_log (``--format csv``) with any delimiter, unit and mapping: a log or one
+    line (MeasurementFormatError for the file, ConfigError for the options)."""
+    from trustloc.errors import ConfigError
+    from trustloc.io.readers import read_csv_log
+
+    delim = data.draw(st.sampled_from([",", ";", "\t", "|"]))
+    text = GOOD.replace(",", delim)
+    if data.draw(st.booleans()):
+        text = mutated(data, text).decode("utf-8", "replace")
+    path = _write(tmp_path, "log.txt", text)
+    cols = data.draw(st.dictionaries(
+        st.sampled_from(["t_s", "anchor_id", "range_m", "rssi_dbm", "lat_deg", "nope"]),
+        st.sampled_from(["t_s", "anchor_id", "range_m", "0", "7", "99", "missing"]),
+        max_size=3))
+    try:
+        log = read_csv_log(path, columns=cols, time_unit=data.draw(st.sampled_from(
+            ["s", "ms", "ns"])), delimiter=data.draw(st.sampled_from([None, delim, "tab",
+                                                                      ";;"])))
+    except (MeasurementFormatError, ConfigError) as exc:
+        assert "\n" not in str(exc)
+        return
+    assert np.all(np.isfinite(log.t_s)) and np.all(np.isfinite(log.anchor_pos_m))
+
+
+@pytest.mark.parametrize("meta", [b"{bad json", b"[1, 2]", b'{"origin": "x"}',
+                                  b'{"origin": {"lat_deg": 91, "lon_deg": 0, "alt_m": 0}}',
+                                  b"\xff\xfe", b"[" * 100000])
+def test_parquet_metadata_checked(tmp_path, meta):
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+    from trustloc.io.log import read_log
+
+    tab = pa.table({"t_s": [0.0, 0.1, 0.2], "target_id": ["t"] * 3, "anchor_id": ["a", "b", "c"],
+                    "anchor_x_m": [0.0, 1.0, 2.0], "anchor_y_m": [0.0] * 3,
+                    "anchor_z_m": [0.0] * 3, "range_m": [1.0, 2.0, 3.0]})
+    p = tmp_path / "log.parquet"
+    pq.write_table(tab.replace_schema_metadata({b"trustloc": meta}), p)
+    with pytest.raises(MeasurementFormatError) as ei:
+        read_log(p)
+    _one_line_error(ei.value, p)
+
+
+def test_log_readers_checked_against_their_counts(tmp_path):
+    """A row opening with an unbalanced quote names its line (it used to swallow 389 of 400
+    rows as 'skipped_short: 1'); latitude beyond 90 is refused; merging 1e308 duplicates
+    stays finite; a stamp far out of the log's span is set aside and counted."""
+    from trustloc.io.log import _finish, _new_report, read_log
+
+    with pytest.raises(MeasurementFormatError, match="line 5: unbalanced"):
+        read_log(_write(tmp_path, "q.csv", GOOD.replace(_ROWS[3], '"' + _ROWS[3])))
+    geo = ("t_s,target_id,anchor_id,lat_deg,lon_deg,alt_m,range_m\n"
+           "0,t,a,50,8,0,5\n0.1,t,b,91,8,0,5\n")
+    with pytest.raises(MeasurementFormatError, match="line 3, column 'lat_deg'"):
+        read_log(_write(tmp_path, "g.csv", geo))
+    t = np.array([1.0, 1.0, 2.0])
+    big = np.array([1e308, 1e308, 5.0])
+    log = _finish(t, np.array(["t"] * 3), np.array(["a", "a", "b"]), np.full((3, 3), 1e308),
+                  big.copy(), np.full(3, np.nan), np.full(3, np.nan), None, _new_report(), "x")
+    assert log.report["merged_duplicates"] == 1 and log.range_m[0] == 1e308
+    assert np.all(np.isfinite(log.anchor_pos_m))
+    rows = [r for r in _ROWS] + [_ROWS[0].replace("0.0,", "4291747200.0,", 1)]
+    log = read_log(_write(tmp_path, "far.csv", HEADER + "\n" + "\n".join(rows) + "\n"))
+    assert log.report["out_of_span"] == 1 and log.t_s.max() < 10
+    # a long pause between two sessions of many rows is data, not an outlier
+    two = [r.replace(r.split(",")[0], str(float(r.split(",")[0]) + 1e6), 1) for r in _ROWS]
+    log = read_log(_write(tmp_path, "two.csv", HEADER + "\n" + "\n".join(_ROWS + two) + "\n"))
+    assert "out_of_span" not in log.report and len(log) == 24

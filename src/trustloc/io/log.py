@@ -520,7 +520,7 @@ def _safe_mean(vals: np.ndarray, axis=None):
     scale = np.max(np.abs(vals), axis=axis, keepdims=True) if vals.size else 1.0
     scale = np.where(scale > 0, scale, 1.0)
     m = np.mean(vals / scale, axis=axis, keepdims=True) * scale
-    return m.reshape(np.shape(np.mean(vals, axis=axis)))
+    return m.reshape(() if axis is None else np.delete(vals.shape, axis))
 
 
 def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> MeasurementLog:
