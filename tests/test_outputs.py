@@ -358,3 +358,27 @@ def test_broken_pipe_ends_quietly():
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 0, err
     assert "Broken pipe" not in err and "Traceback" not in err
+
+
+def test_output_folder_dot_and_an_unwritable_parent(tmp_path, monkeypatch):
+    """``--out .`` writes into the working folder itself; where the parent of --out cannot
+    be written but --out can, the staging folder goes inside --out."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    with output_folder(".") as o:
+        (o / "a.txt").write_text("1")
+    assert (work / "a.txt").read_text() == "1"
+    _no_temp_left(work)
+    real_mkdtemp = __import__("tempfile").mkdtemp
+
+    def no_parent(dir=None, **kw):
+        if Path(dir) == tmp_path:
+            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
+        return real_mkdtemp(dir=dir, **kw)
+
+    monkeypatch.setattr("trustloc.io.outputs.tempfile.mkdtemp", no_parent)
+    with output_folder(work) as o:
+        (o / "b.txt").write_text("2")
+    assert (work / "b.txt").read_text() == "2" and not (work / "a.txt").exists()
+    _no_temp_left(work)

@@ -293,11 +293,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import warnings
 
+    with warnings.catch_warnings():   # restored when main returns (main runs in tests too)
+        if not debug:   # numeric warnings (overflow in a fit of absurd input) are not messages
+            warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.showwarning = _one_line_warning
+        return _main(parser, args, debug)
+
+
+def _main(parser, args, debug: bool) -> int:
     from .errors import TrustlocError
 
-    if not debug:   # numeric warnings (overflow in a fit of absurd input) are not messages
-        warnings.simplefilter("ignore", RuntimeWarning)
-        warnings.showwarning = _one_line_warning
     try:
         return _dispatch(parser, args)
     except BrokenPipeError:   # the reader of our stdout went away: not an error of ours

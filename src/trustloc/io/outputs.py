@@ -228,11 +228,20 @@ def output_folder(out, *, option: str = "--out"):
     if final.exists() and not final.is_dir():
         raise ConfigError(f"The '{option}' option must be a folder. Got {str(final)!r} "
                           f"instead, which is a file.")
-    parent = final.absolute().parent
+    full = Path(os.path.abspath(final))          # "." and "a/.." name real folders
+    parent = full.parent
     made = _created_parents(parent)
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{final.name}.", suffix=".tmp"))
+        try:
+            staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{full.name}.",
+                                            suffix=".tmp"))
+        except PermissionError:
+            if not full.is_dir():
+                raise
+            # a writable --out in a folder we may not write: stage inside it
+            staging = Path(tempfile.mkdtemp(dir=full, prefix=".trustloc-staging.",
+                                            suffix=".tmp"))
     except OSError as exc:
         _remove_empty(made)
         raise OutputError(f"cannot write {final}: {exc.strerror or exc} (the '{option}' "
@@ -240,11 +249,11 @@ def output_folder(out, *, option: str = "--out"):
     o = OutputFolder(staging, final)
     try:
         yield o
-        names = sorted(p.name for p in staging.iterdir())
+        names = sorted(p.name for p in staging.iterdir() if p.name != MANIFEST)
         (staging / MANIFEST).write_text(json.dumps({"files": names}) + "\n")
         _sync_tree(staging)
         _set_modes(staging)
-        _move_into_place(staging, final, names)
+        _move_into_place(staging, full, names)
     except OSError as exc:
         where = o._failed_name(exc)
         shutil.rmtree(staging, ignore_errors=True)
