@@ -545,6 +545,10 @@ def run_case(case: Case, root: Path, mem_gib: float, timeout: float) -> dict:
     if rc == 2:
         ok = case.expect == "usage" and one
         return {**res, "ok": ok, "why": "" if ok else "unexpected usage error"}
+    if rc == 1 and err and "got a fix" in err[-1] and err[-1].startswith("trustloc: warning"):
+        # localize's outcome for a run without a single fix: exit 1 and one warning line
+        ok = case.expect in ("ok", "either")
+        return {**res, "ok": ok, "why": "" if ok else "no fix on bad input"}
     if rc == 1:
         if not one:
             return {**res, "ok": False, "why": f"{len(err)} stderr lines"}

@@ -80,6 +80,10 @@ def _outcome(capsys, argv) -> None:
     cap = capsys.readouterr()
     err = cap.err.strip().splitlines()
     assert rc in (0, 1), (argv, rc)
+    if rc == 1 and err and "got a fix" in err[-1]:
+        # localize's own outcome for a run without a single fix: exit 1 and one warning
+        assert err[-1].startswith("trustloc: warning: "), (argv, err)
+        return
     if rc == 1:
         assert len(err) == 1 and err[0].startswith("trustloc: error: "), (argv, err)
     else:

@@ -224,7 +224,9 @@ def test_localize_with_bad_truth_leaves_the_previous_run(tmp_path, capsys):
 
 
 def test_calibrate_checks_the_model_before_writing(tmp_path, capsys):
-    folder = _static_folder(tmp_path, rssi=lambda d, j: 1.86e305 if j == 0 else -60.0 - d)
+    # RSSI that grows with distance fits n_p < 0: no valid RangingModel (an RSSI of 1.86e305
+    # is no longer a case: it is dropped as implausible and counted, issue 19)
+    folder = _static_folder(tmp_path, rssi=lambda d, j: -60.0 + 0.5 * d)
     out = tmp_path / "cal"
     assert main(["calibrate", str(folder), "--out", str(out), "--no-plot"]) == 1
     line = _err_line(capsys)
@@ -323,10 +325,10 @@ def test_full_disk_remoteid(small_disk, tmp_path, capsys):
 def test_internal_error_one_line_and_debug_traceback(tmp_path, capsys, monkeypatch):
     import trustloc.commands.localize as loc
 
-    def broken(args):
+    def broken(args, fmt):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(loc, "read_input", broken)
+    monkeypatch.setattr(loc, "build_config", broken)
     log = tmp_path / "log.csv"
     log.write_text(_log_text(10))
     assert main(["localize", str(log), "--out", str(tmp_path / "o")]) == 1

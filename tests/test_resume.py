@@ -17,7 +17,7 @@ from trustloc.runner import run_experiment
 from trustloc.runner.store import CellStore
 
 EXP = "selftest-sweep"
-N_CELLS = len(selftest.SelfTestSweep().cells(quick=False))
+N_CELLS = len(selftest.SelfTestSweep().cells(selftest.SelfTestSweep().config()))
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="uses /proc and SIGKILL")
 
@@ -109,6 +109,7 @@ def _assert_same_outputs(a: Path, b: Path) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path, reference, no_sleep,
                                                             workers):

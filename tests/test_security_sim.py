@@ -9,7 +9,7 @@ from trustloc.attacks import AttackConfig
 from trustloc.detectors.base import NoDetector
 from trustloc.detectors.tad import TADDetector
 from trustloc.errors import ConfigError
-from trustloc.mobility.swarm import stationary_waypoints
+from trustloc.mobility.motion import stationary_waypoints
 from trustloc.sim.security import (
     SecurityScenario,
     StalkingScenario,
@@ -107,7 +107,7 @@ def test_stalking_world_followers_stay_close():
     assert w.malicious[:, :n_mal].all() and not w.malicious[:, n_mal:].any()
     assert lies.sum(axis=1).tolist() == [3, 3, 3]
     assert np.all(w.malicious[np.arange(3)[:, None], up_id] == lies)
-    # the uploaders localise themselves: their query positions are their own positions
+    # the uploaders localize themselves: their query positions are their own positions
     np.testing.assert_allclose(w.target_m[:, :, 1:], np.take_along_axis(
         w.anchor_true_m, up_id[None, :, :, None].repeat(10, 0), axis=2))
 
@@ -207,7 +207,7 @@ def test_stalking_cloud_latency_reads_the_right_step(monkeypatch, delay):
 
     published, read = [], []
     real_pub = rpmod.ReputationCloud.publish
-    real_merge = rpmod.TadRpDetector.merged_reputation
+    real_merge = rpmod.TADRPDetector.merged_reputation
 
     def pub(self, uploads, uploader_id, valid, target_id=None):
         published.append((id(self), np.array(uploads), np.array(valid), np.array(uploader_id)))
@@ -218,7 +218,7 @@ def test_stalking_cloud_latency_reads_the_right_step(monkeypatch, delay):
         return real_merge(self, state)
 
     monkeypatch.setattr(rpmod.ReputationCloud, "publish", pub)
-    monkeypatch.setattr(rpmod.TadRpDetector, "merged_reputation", merge)
+    monkeypatch.setattr(rpmod.TADRPDetector, "merged_reputation", merge)
     st = StalkingScenario(base=SecurityScenario(n_anchors=40), n_steps=5,
                           cloud_delay_steps=delay)
     res = simulate_stalking(st, AttackConfig(mode="bias", strategy="stalking"), 2,

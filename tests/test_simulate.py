@@ -19,7 +19,7 @@ import pytest
 from trustloc import cli
 from trustloc.config import from_dict, to_toml, with_overrides
 from trustloc.experiments import all_experiments, get
-from trustloc.experiments.simulate import SimulationConfig, point_statistics
+from trustloc.experiments.scenario import SimulationConfig, point_statistics
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: (example, --set overrides that keep its smoke run small)
@@ -41,6 +41,7 @@ def _main(argv, capsys):
     return rc, out, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SMOKE))
 def test_example_runs(name, tmp_path, capsys):
     out = tmp_path / "out"
@@ -290,7 +291,7 @@ def test_plugin_detector_runs_as_a_column():
 
 
 def test_tracker_key_selects_the_localizer():
-    """``tracker`` reaches the simulation: another localiser, other errors on the same
+    """``tracker`` reaches the simulation: another localizer, other errors on the same
     world; its parameter table is read (a changed Gauss–Newton iteration cap changes them)."""
     exp = get("simulate")
 

@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from .commands._options import add_config_options, add_run_options  # noqa: F401
+
 
 class _Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one line (argparse's exit status 2).
@@ -28,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 #: modules under trustloc/commands/ that add sub-commands (each defines ``register(sub)``;
 #: keep their top-level imports light, so that ``trustloc --help`` stays instant)
 COMMAND_MODULES: tuple[str, ...] = ("config", "report", "remoteid", "localize", "evaluate",
-                                     "calibrate", "simulate", "plugins")
+                                     "calibrate", "simulate", "plugins", "monitor")
 
 
 #: library parameters the run options set, and the option a CLI user typed for each: the
@@ -49,36 +51,6 @@ def _cli_words(message: str) -> str:
     for lib, opt in _OPTION_WORDS:
         message = message.replace(lib, opt)
     return message
-
-
-def add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--quick", action="store_true",
-                   help="same curves with fewer Monte-Carlo repetitions (seconds)")
-    p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory (default: ./results)")
-    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all cores)")
-    p.add_argument("--backend", choices=["local", "dask"], default="local",
-                   help="execution backend (default local processes)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="Dask scheduler address (default: start a local cluster)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-plot", action="store_true", help="skip the figures")
-    add_config_options(p)
-    from .data import add_data_options
-
-    add_data_options(p)
-
-
-def add_config_options(p: argparse.ArgumentParser) -> None:
-    """``--config FILE.toml`` (repeatable, merged in order) and ``--set KEY=VALUE``."""
-    p.add_argument("--config", action="append", default=[], metavar="FILE.toml",
-                   dest="config_files",
-                   help="TOML configuration merged over the defaults (repeatable, in order)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
-                   help="override one configuration key, VALUE a TOML literal "
-                        "(e.g. --set scenario.ranging.log_base='\"10\"'); repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -153,12 +125,12 @@ def _cmd_list(args) -> int:
 
 
 def _print_summary(res) -> None:
-    """A few key numbers beside the paper's and the verdict (trustloc.report.claims)."""
-    from .report.claims import summary_lines
+    """A few key numbers beside the paper's and the verdicts (the run's claims.json)."""
+    from .report.text import summary_lines
 
     print(f"[{res.exp_id}] {res.n_cells} cells ({res.n_resumed} resumed) in {res.wall_s:.1f} s "
           f"-> {res.out_dir}")
-    for line in summary_lines(res.exp_id, res.summary):
+    for line in summary_lines(res.exp_id, res.summary, res.out_dir):
         print(f"  {line}")
 
 

@@ -5,7 +5,7 @@ Benchmarks (names for ``--only``)
 ``gn``
     Static batched maximum-likelihood solve, 20,000 trials x 20 anchors:
     ``estimate(method="gn")`` time per trial against the hand-fused numba Gauss–Newton
-    kernel of :mod:`trustloc.bench._fused` (target: at most 1.5x the fused time), once on
+    kernel of ``benchmarks/yardsticks.py`` (target: at most 1.5x the fused time), once on
     one thread against the serial kernel and once on every core (``threads=``) against the
     kernel's numba ``prange`` twin, and against ``scipy.optimize.least_squares`` looped
     over a subset of trials in one process (target: at least 300x faster per trial), at
@@ -16,7 +16,7 @@ Benchmarks (names for ``--only``)
     kernel doing the same arithmetic (target: within 2x); the agreement of the positions
     and of the iteration counts is reported, so "same arithmetic" is checked, not assumed.
 ``swarm``
-    Every UAV of a swarm localises itself from its neighbours within 50 m in one time step
+    Every UAV of a swarm localizes itself from its neighbours within 50 m in one time step
     (:func:`trustloc.sim.swarm.localize_swarm`: cell-grid neighbour search, broadcast
     positions and RSSI ranges, then a GN or MAGD solve) for 1k, 10k, 100k and 1M UAVs,
     each size in a fresh subprocess: time per step on every core and on one (GN), cost
@@ -26,6 +26,10 @@ Benchmarks (names for ``--only``)
     A :class:`~trustloc.localizer.Localizer` (MAGD + TAD) run of 100,000 time steps with
     a 1,000-UAV swarm, every UAV a target: time per step, resident memory, state bytes
     and garbage-collected objects, first window against the last (:mod:`.soak`).
+``localize``
+    ``localize`` on a simulated asynchronous TWR log (:mod:`.localize`): ranges/s of the
+    epoch methods (``ls``, ``gn``; target 1,000,000) and of the per-range tracker
+    (``ekf``; target 200,000), with the log's size in each row.
 ``reproduce``
     Not timed here: ``benchmarks/time_reproduce.sh`` runs ``trustloc reproduce`` under
     ``/usr/bin/time -v``; this entry only says so.
@@ -50,21 +54,23 @@ import numpy as np
 
 from .._threads import available_cores
 from ..errors import ConfigError
-from ._common import BenchConfig, _unavailable
-from ._common import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
-from ._common import _time_pair as _time_pair  # noqa: F401
+from ._timing import BenchConfig, _unavailable
+from ._timing import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
+from ._timing import _time_pair as _time_pair  # noqa: F401
+from .localize import bench_localize
+from .scale import _slope as _slope  # noqa: F401  (tests)
+from .scale import _swarm_box as _swarm_box  # noqa: F401
+from .scale import bench_swarm, swarm_step
 from .soak import bench_soak
 from .static import _time_inside as _time_inside  # noqa: F401
 from .static import bench_estimators, bench_gn
-from .swarm import _slope as _slope  # noqa: F401  (tests)
-from .swarm import _swarm_box as _swarm_box  # noqa: F401
-from .swarm import bench_swarm, swarm_step
 
 __all__ = ["NAMES", "BENCHES", "BenchConfig", "run", "main", "format_table", "machine_info",
            "bench_gn", "bench_estimators", "bench_swarm", "bench_reproduce", "bench_soak",
+           "bench_localize",
            "swarm_step"]
 
-NAMES = ("gn", "estimators", "swarm", "reproduce")
+NAMES = ("gn", "estimators", "swarm", "localize", "reproduce")
 
 # ------------------------------------------------------------------------------------------
 # (d) reproduction time (measured by the shell script)
@@ -78,7 +84,7 @@ def bench_reproduce(cfg: BenchConfig) -> dict:
 
 
 BENCHES = {"gn": bench_gn, "estimators": bench_estimators, "swarm": bench_swarm,
-           "reproduce": bench_reproduce, "soak": bench_soak}
+           "reproduce": bench_reproduce, "soak": bench_soak, "localize": bench_localize}
 
 
 # ------------------------------------------------------------------------------------------

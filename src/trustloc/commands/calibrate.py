@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    from ._common import add_output_options
+    from ._options import add_output_options
 
     p = sub.add_parser("calibrate", help="fit the path-loss model to RSSI at known distances",
                        description="OLS fit of P_r(d) = P_r(d0) - 10 n_p log(d/d0) + "
@@ -55,7 +55,7 @@ def _handler(args) -> int:
             from None
     data = fit.to_dict()
     data["input"] = str(args.input)
-    data["reader"] = {k: v for k, v in s.report.items() if k != "files"}
+    data["reader"] = dict(s.report)
     if args.range_column:
         rng = s.values[args.range_column]
         ok = np.isfinite(rng)
@@ -83,6 +83,11 @@ def _handler(args) -> int:
               f"σ_r = {fit.sigma_db:.2f} dB [{fit.sigma_ci[0]:.2f}, {fit.sigma_ci[1]:.2f}] "
               f"({c} % intervals, log{fit.log_base}, {fit.n_samples} samples, "
               f"{fit.n_skipped} skipped) -> {final}")
+        from ..io.log import drops_summary
+
+        if drops_summary(s.report):
+            print(f"  reader: {s.report['rows']} rows in {len(s.report['files'])} files; "
+                  f"{drops_summary(s.report)}")
     return 0
 
 
@@ -91,12 +96,12 @@ def _plot(fit, s, rssi_column, out) -> None:
     import numpy as np
 
     from .. import style
+    from ..models.ranging import path_loss_db
 
-    lf = np.log(10.0) if fit.log_base == "10" else 1.0
     ok = np.isfinite(s.values[rssi_column])
     d = s.distance_m[ok]
     y = s.values[rssi_column][ok]
-    pred = fit.p0_dbm - 10 * fit.n_p * np.log(d / fit.d0_m) / lf
+    pred = fit.p0_dbm - path_loss_db(d, n_p=fit.n_p, d0_m=fit.d0_m, log_base=fit.log_base)
     fig, ax = style.subplots(1, 2, figsize=(10, 3.8))
     ax[0].scatter(d, y, s=4, color=style.COLORS[6], label="samples")
     pd_ = np.array([r["distance_m"] for r in fit.per_distance])

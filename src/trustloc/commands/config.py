@@ -38,12 +38,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
 
         known = set(all_experiments(include_hidden=True))
         for eid, exp in exps.items():
-            if exp.config_class is None:
-                if tables or set_pairs:
-                    raise ConfigError(f"experiment {eid!r} has no configuration tree; "
-                                      f"--config/--set cannot apply")
-                configs[eid] = None
-                continue
             own = []
             for t in tables:
                 if not any(k in known for k in t):
@@ -57,9 +51,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
         return configs
     used: set[str] = set()
     for eid, exp in exps.items():
-        if exp.config_class is None:
-            configs[eid] = None
-            continue
         base = exp.config(quick=quick)
         merged: dict = {}
         for t in tables:
@@ -130,7 +121,7 @@ def _cmd_show(args) -> int:
 
 
 def register(sub) -> None:
-    from ..cli import add_config_options
+    from ._options import add_config_options
 
     p = sub.add_parser("config", help="show an experiment's effective configuration")
     csub = p.add_subparsers(dest="ccommand", metavar="SUBCOMMAND")

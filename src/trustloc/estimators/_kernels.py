@@ -9,9 +9,15 @@ written in each kernel's own loop body (see :func:`_fail` for why).
 Every kernel loops over trials inside the compiled code (``parallel=False``), makes one pass
 over the anchors per iteration, allocates nothing per trial (per call: two scratch vectors
 of length ``N`` for ADMM, one (32, 16) block for LS) and solves its fixed 3x3 systems by a
-hand-written Cholesky factorisation. Plain-NumPy references of each kernel live in
-:mod:`trustloc.estimators._reference` and are checked against these in
-``tests/test_estimators_kernels.py``.
+hand-written Cholesky factorisation. Plain-NumPy oracles of each kernel live with the tests
+(``tests/_oracles.py``) and are checked against these in ``tests/test_estimators_kernels.py``.
+
+Weighted Gauss–Newton / Levenberg–Marquardt has one home, :func:`gn_core` (damping rule and
+step acceptance in a :class:`Damping` record, an optional Gaussian :class:`Prior` on the
+position: a known height, a previous fix): the estimator :func:`gn_kernel`, the detectors'
+and real-data fits (:func:`fit_kernel`, through
+:func:`trustloc.estimators.fit.gauss_newton_fit`) and the RANSAC hypotheses of
+:mod:`trustloc.detectors.robust` all run it.
 
 All cores: the kernels are compiled with ``nogil=True`` and treat trials independently, so
 :func:`trustloc._threads.run_sliced` runs one kernel per thread on contiguous slices of a
@@ -33,6 +39,7 @@ scatter matrix S = Σ w_n q_n q_nᵀ — the same matrix whose rank decides dege
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -403,7 +410,7 @@ def _admm_link(bv, wv, yv, n, au, thr, au2, w2, pr2, dw2):
     w_n ← S_{1/ρ}((A u)_n − b_n + y_n) (soft threshold at ``thr`` = 1/ρ), Δw_n, the primal
     residual r_n = (A u)_n − w_n − b_n and y_n ← y_n + r_n. Returns the new w_n, Δw_n, y_n and
     the sums ‖A u‖², ‖w‖², ‖r‖², ‖Δw‖² with link ``n`` added. (Also inlined by the ADMM
-    yardstick of :mod:`trustloc.bench._fused`.)
+    yardstick of ``benchmarks/yardsticks.py``.)
     """
     v = au - bv[n] + yv[n]
     wn = v - thr if v > thr else (v + thr if v < -thr else 0.0)
@@ -591,15 +598,75 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
 
 
 # ------------------------------------------------------------------------------------------
-# Gauss-Newton / Levenberg-Marquardt maximum likelihood
+# Gauss-Newton / Levenberg-Marquardt: the one weighted core (estimator, detectors, real data)
 # ------------------------------------------------------------------------------------------
+class Damping(NamedTuple):
+    """How :func:`gn_core` damps and accepts its steps (a record of compile-time-typed fields).
+
+    ``line_search`` False: Levenberg–Marquardt, δ = −(M + μ I)⁻¹ g with μ = λ·damp_scale,
+    λ ← λ/``lambda_down`` after a step that lowers F, λ ← λ·``lambda_up`` after one that does
+    not (undone). ``line_search`` True: a fixed tiny damping μ = 1e-9 tr M + 1e-12 and a
+    backtracking line search over the step fractions 1, ½, …, 1/16 (the first that does not
+    raise F is taken; none: the iteration stops). ``second_order``: M is the exact Hessian
+    of F/2 (else the Gauss–Newton matrix Σ w u uᵀ).
+    """
+
+    second_order: bool
+    lambda0: float
+    lambda_up: float
+    lambda_down: float
+    line_search: bool
+
+
+class Prior(NamedTuple):
+    """A Gaussian prior on the position: F gains Σ_k prec[i, k] (p_k − mean[i, k])².
+
+    ``mean`` and ``prec`` are (B, 3) (an axis with precision 0 has no prior and its mean is
+    not read); ``active`` False: no prior, the arrays are not read. A known height h with
+    std σ_h: mean (·, ·, h), prec (0, 0, 1/σ_h²); a previous fix p′ with std σ: mean p′,
+    prec 1/σ² on every axis.
+    """
+
+    mean: np.ndarray
+    prec: np.ndarray
+    active: bool
+
+
+#: floor on the anchor distance in the line-search rule's Jacobian (m)
+DIST_EPS_M = 1e-9
+
+#: the prior of a problem that has none (arrays never read)
+NO_PRIOR = Prior(np.zeros((1, 3)), np.zeros((1, 3)), False)
+
+
 @njit(cache=True, inline="always")
-def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
-    """One pass: F = Σ w r², g = Σ w r u and the curvature matrix M (upper triangle).
+def _prior_term(prior, i, k, p):
+    """prec_k (p_k − mean_k) and prec_k of axis ``k`` of trial ``i`` (0, 0 without a prior)."""
+    q = prior.prec[i, k]
+    if q > 0.0:
+        return q * (p - prior.mean[i, k]), q
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _prior_cost(prior, i, px, py, pz):
+    """Σ_k prec_k (p_k − mean_k)² of trial ``i``."""
+    f = 0.0
+    for k, p in ((0, px), (1, py), (2, pz)):
+        e, q = _prior_term(prior, i, k, p)
+        if q > 0.0:
+            f += e * (p - prior.mean[i, k])
+    return f
+
+
+@njit(cache=True, inline="always")
+def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order, prior):
+    """One pass: F = Σ w r² (+ prior), g = Σ w r u (+ prior) and the curvature matrix M.
 
     r = ρ − d°_n, ρ = ‖p − p°_n‖, u = (p − p°_n)/ρ, κ = r/ρ. Gauss–Newton:
     M = Σ w u uᵀ. ``second_order``: the exact Hessian of F/2,
-    M = Σ w (1 − κ) u uᵀ + c I with c = Σ w κ (returned separately).
+    M = Σ w (1 − κ) u uᵀ + c I with c = Σ w κ (returned separately). A :class:`Prior` adds
+    its precision to the diagonal of M.
     """
     N = d.shape[1]
     H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -622,12 +689,17 @@ def _l2_system(a, d, m, w, has_w, i, px, py, pz, second_order):
             k = wr * inv if second_order else 0.0
             c += k
             H = _add_outer(H, wn - k, ux, uy, uz)
-    return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
+    if not prior.active:
+        return f, H[0] + c, H[1], H[2], H[3] + c, H[4], H[5] + c, g0, g1, g2
+    f += _prior_cost(prior, i, px, py, pz)
+    h00, h11, h22, g0, g1, g2 = _prior_system(prior, i, px, py, pz, H[0] + c, H[3] + c,
+                                              H[5] + c, g0, g1, g2)
+    return f, h00, H[1], H[2], h11, H[4], h22, g0, g1, g2
 
 
 @njit(cache=True, inline="always")
-def _l2_cost(a, d, m, w, has_w, i, px, py, pz):
-    """F = Σ w (‖p − p°_n‖ − d°_n)² only (one light pass)."""
+def _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior):
+    """F = Σ w (‖p − p°_n‖ − d°_n)² (+ prior) only (one light pass)."""
     N = d.shape[1]
     f = 0.0
     for n in range(N):
@@ -635,6 +707,8 @@ def _l2_cost(a, d, m, w, has_w, i, px, py, pz):
             wn = _weight(w, has_w, i, n)
             res = _offset(a, i, n, px, py, pz)[3] - d[i, n]
             f += wn * res * res
+    if prior.active:
+        f += _prior_cost(prior, i, px, py, pz)
     return f
 
 
@@ -644,18 +718,126 @@ def _damp_up(lam, lambda_up):
     return lam * lambda_up if lam > 0.0 else 1e-12
 
 
-@njit(cache=True)
-def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, lambda_up,
-        lambda_down, second_order):
-    """Damped (Gauss-)Newton iterations from (px, py, pz); returns p, F, status, iterations.
+@njit(cache=True, inline="always")
+def _prior_system(prior, i, px, py, pz, h00, h11, h22, g0, g1, g2):
+    """The :class:`Prior`'s precision added to the diagonal of M, its gradient to g."""
+    e0, q0 = _prior_term(prior, i, 0, px)
+    e1, q1 = _prior_term(prior, i, 1, py)
+    e2, q2 = _prior_term(prior, i, 2, pz)
+    return h00 + q0, h11 + q1, h22 + q2, g0 + e0, g1 + e1, g2 + e2
 
-    δ = −(M + μ I)⁻¹ g, μ = λ·damp_scale (damp_scale = tr(Σ w u uᵀ)/3 = Σ w/3); a matrix
-    that is not positive definite (possible for the exact Hessian far from the optimum) is
-    handled like a rejected step (λ ← λ·λ_up) until the damping makes it so.
+
+@njit(cache=True, inline="always")
+def _gn_system(a, d, m, w, has_w, i, px, py, pz, prior):
+    """The line-search rule's linearisation: H = Σ w j jᵀ and g = Σ w r j (+ prior), with
+    the distance floored at :data:`DIST_EPS_M` (ρ = max(‖p − p°_n‖, floor), r = ρ − d°_n,
+    j = (p − p°_n)/ρ): the arithmetic of the detectors' fit, kept operation for operation."""
+    N = d.shape[1]
+    H = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g0 = g1 = g2 = 0.0
+    for n in range(N):
+        if m[i, n]:
+            wn = _weight(w, has_w, i, n)
+            dx, dy, dz, rr = _offset(a, i, n, px, py, pz)
+            dist = max(rr, DIST_EPS_M)
+            r = dist - d[i, n]
+            jx = dx / dist
+            jy = dy / dist
+            jz = dz / dist
+            H = _add_outer(H, wn, jx, jy, jz)
+            g0 += wn * jx * r
+            g1 += wn * jy * r
+            g2 += wn * jz * r
+    if not prior.active:
+        return H[0], H[1], H[2], H[3], H[4], H[5], g0, g1, g2
+    h00, h11, h22, g0, g1, g2 = _prior_system(prior, i, px, py, pz, H[0], H[3], H[5],
+                                              g0, g1, g2)
+    return h00, H[1], H[2], h11, H[4], h22, g0, g1, g2
+
+
+@njit(cache=True, inline="always")
+def _adjugate_step(m00, m01, m02, m11, m12, m22, g0, g1, g2):
+    """s = −(M + δI)⁻¹ g of the symmetric 3x3 M (upper triangle), δ = 1e-9 tr M + 1e-12,
+    solved by the adjugate (the line-search rule's solve)."""
+    damp = 1e-9 * (m00 + m11 + m22) + 1e-12
+    m00 += damp
+    m11 += damp
+    m22 += damp
+    A = m11 * m22 - m12 * m12
+    Bc = -(m01 * m22 - m12 * m02)
+    C = m01 * m12 - m11 * m02
+    E = m00 * m22 - m02 * m02
+    F = -(m00 * m12 - m01 * m02)
+    I_ = m00 * m11 - m01 * m01
+    det = m00 * A + m01 * Bc + m02 * C
+    return (-(A * g0 + Bc * g1 + C * g2) / det, -(Bc * g0 + E * g1 + F * g2) / det,
+            -(C * g0 + F * g1 + I_ * g2) / det)
+
+
+@njit(cache=True, inline="always")
+def _line_search(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, prior):
+    """Gauss–Newton with a backtracking line search (``Damping.line_search``).
+
+    Each iteration: s = −(H + δI)⁻¹ g (:func:`_gn_system`, :func:`_adjugate_step`), then the
+    first of p + s, p + s/2, …, p + s/16 whose F does not exceed the current F; none: stop
+    (OK). Stops (OK) after a step of length ≤ ``thr``.
     """
+    f = _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior)
+    st = MAX_ITER
+    k = 0
+    while k < max_iter:
+        k += 1
+        h00, h01, h02, h11, h12, h22, g0, g1, g2 = _gn_system(a, d, m, w, has_w, i, px, py,
+                                                              pz, prior)
+        s0, s1, s2 = _adjugate_step(h00, h01, h02, h11, h12, h22, g0, g1, g2)
+        acc = False
+        qx, qy, qz = px, py, pz
+        t = 1.0
+        for _ in range(5):   # fractions 1, 1/2, 1/4, 1/8, 1/16
+            qx = px + t * s0
+            qy = py + t * s1
+            qz = pz + t * s2
+            fc = _l2_cost(a, d, m, w, has_w, i, qx, qy, qz, prior)
+            if fc <= f:
+                acc = True
+                f = fc
+                break
+            t *= 0.5
+        if not acc:
+            st = OK
+            break
+        step = math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+        px, py, pz = qx, qy, qz
+        if not step > thr:
+            st = OK
+            break
+    return px, py, pz, f, st, k
+
+
+@njit(cache=True)
+def gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, damping, prior):
+    """The weighted Gauss–Newton / Levenberg–Marquardt core: iterations from (px, py, pz).
+
+    Minimises F(p) = Σ w_n (‖p − p°_n‖ − d°_n)² (+ the :class:`Prior`) over the links of
+    trial ``i`` where ``m`` is True, with the step rule of ``damping`` (a :class:`Damping`);
+    at most ``max_iter`` iterations. Returns p, F, status (OK / MAX_ITER) and the
+    iterations.
+
+    * Levenberg–Marquardt (``line_search`` False): δ = −(M + μ I)⁻¹ g by Cholesky,
+      μ = λ·``damp_scale`` (tr(Σ w u uᵀ)/3 = Σ w/3 makes it rotation invariant), M the exact
+      Hessian of F/2 (``second_order``) or Σ w u uᵀ (:func:`_l2_system`). Stops (OK) after
+      taking a step ≤ ``thr``, without the cost test (at that scale the change of F is at
+      rounding level, so comparing costs would decide by rounding noise). A matrix that is
+      not positive definite (possible for the exact Hessian far from the optimum) is handled
+      like a rejected step (λ ← λ·λ_up) until the damping makes it so.
+    * Line search (``line_search`` True): :func:`_line_search` (``damp_scale`` unused).
+    """
+    if damping.line_search:
+        return _line_search(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, prior)
+    so = damping.second_order
     f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = _l2_system(a, d, m, w, has_w, i,
-                                                            px, py, pz, second_order)
-    lam = lambda0
+                                                            px, py, pz, so, prior)
+    lam = damping.lambda0
     st = MAX_ITER
     k = 0
     while k < max_iter:
@@ -664,7 +846,7 @@ def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, la
         okc, l00, l10, l11, l20, l21, l22 = _chol3(h00 + mu, h01, h02, h11 + mu, h12,
                                                    h22 + mu)
         if not okc:
-            lam = _damp_up(lam, lambda_up)
+            lam = _damp_up(lam, damping.lambda_up)
             if lam > 1e30:
                 break
             continue
@@ -673,38 +855,35 @@ def _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp_scale, lambda0, la
         qx = px - s0
         qy = py - s1
         qz = pz - s2
-        # a step below tol·L is taken unconditionally: at that scale the change of F is
-        # at rounding level, so comparing costs would decide by rounding noise; only F is
-        # needed at the final point (a lighter pass)
         if step <= thr:
             px, py, pz = qx, qy, qz
-            f = _l2_cost(a, d, m, w, has_w, i, px, py, pz)
+            f = _l2_cost(a, d, m, w, has_w, i, px, py, pz, prior)
             st = OK
             break
-        nsys = _l2_system(a, d, m, w, has_w, i, qx, qy, qz, second_order)
+        nsys = _l2_system(a, d, m, w, has_w, i, qx, qy, qz, so, prior)
         if nsys[0] < f:
             px, py, pz = qx, qy, qz
             f, h00, h01, h02, h11, h12, h22, g0, g1, g2 = nsys
-            lam /= lambda_down
+            lam /= damping.lambda_down
         else:
-            lam = _damp_up(lam, lambda_up)
+            lam = _damp_up(lam, damping.lambda_up)
     return px, py, pz, f, st, k
 
 
 @njit(cache=True, nogil=True)
-def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambda_up,
-              lambda_down, second_order, pos, status, iters, cost):
+def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior, pos,
+              status, iters, cost):
     """Damped Gauss–Newton / Newton on F(p) = Σ w_n (‖p − p°_n‖ − d°_n)², w_n = 1/σ_n².
 
-    δ = −(M + μ I)⁻¹ g with μ = λ Σw/3 (= λ tr(H)/3, rotation invariant damping) and M the
-    exact Hessian of F/2 (``second_order``) or the Gauss–Newton matrix H = Σ w u uᵀ (see
-    :func:`_l2_system`, :func:`_lm`). Accepted steps (F decreases) divide λ by ``lambda_down``,
-    rejected ones multiply it by ``lambda_up``. Stops (OK) after taking a step
-    ‖δ‖ ≤ tol·L (taken without the cost test), L the RMS anchor distance from the
-    centroid. Start: ``x0`` if given, else the unweighted LS solution (computed in the
-    pass that builds the scatter matrix); fallback: if that start is not finite or the
-    iteration ends at ``max_iter``, a second run from the anchor centroid, keeping the run
-    with the lower F.
+    The estimator :func:`~trustloc.estimators.gn`: the core :func:`gn_core` in LM mode with
+    μ = λ Σw/3 (= λ tr(H)/3, rotation invariant damping) and M the exact Hessian of F/2
+    (``damping.second_order``) or the Gauss–Newton matrix H = Σ w u uᵀ. Stops (OK) after
+    taking a step ‖δ‖ ≤ tol·L, L the RMS anchor distance from the centroid. Start: ``x0``
+    if given, else the unweighted LS solution (computed in the pass that builds the scatter
+    matrix); fallback: if that start is not finite or the iteration ends at ``max_iter``, a
+    second run from the anchor centroid, keeping the run with the lower F. ``prior`` is
+    :data:`NO_PRIOR` (the estimator has none; a real one would not be sliced by the
+    threaded runner).
     """
     B = d.shape[0]
     for i in range(B):
@@ -733,12 +912,11 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
             pz = cz + rz
             if not _finite3(px, py, pz):
                 px, py, pz = cx, cy, cz
-        px, py, pz, f, st, k = _lm(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
-                                   lambda0, lambda_up, lambda_down, second_order)
+        px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
+                                      damping, prior)
         if st != OK and not has_x0:
-            qx, qy, qz, f2, st2, k2 = _lm(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
-                                          damp, lambda0, lambda_up, lambda_down,
-                                          second_order)
+            qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
+                                             damp, damping, prior)
             k += k2
             if f2 < f or not math.isfinite(f):
                 px, py, pz, f, st = qx, qy, qz, f2, st2
@@ -747,3 +925,24 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, lambda0, lambd
             continue
         pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
         status[i], iters[i], cost[i] = st, k, f
+
+
+@njit(cache=True, nogil=True)
+def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters):
+    """The core :func:`gn_core` from ``x`` (B, 3), updated in place: the weighted fit of
+    :func:`trustloc.estimators.fit.gauss_newton_fit` (no geometry test, no restart; a row
+    whose start is not finite keeps it, with NaN cost and status NON_FINITE)."""
+    for i in range(d.shape[0]):
+        if not _finite3(x[i, 0], x[i, 1], x[i, 2]):
+            cost[i], status[i], iters[i] = np.nan, NON_FINITE, 0
+            continue
+        ws = 0.0
+        for n in range(d.shape[1]):
+            if m[i, n]:
+                ws += w[i, n]
+        if prior.active:
+            ws += prior.prec[i, 0] + prior.prec[i, 1] + prior.prec[i, 2]
+        px, py, pz, f, st, k = gn_core(a, d, m, w, True, i, x[i, 0], x[i, 1], x[i, 2],
+                                      max_iter, thr, ws / 3.0, damping, prior)
+        x[i, 0], x[i, 1], x[i, 2] = px, py, pz
+        cost[i], status[i], iters[i] = f, st, k

@@ -1,4 +1,4 @@
-"""LN-1 (l1 plane fitting) localisation solved by ADMM, Sec. V-A/V-B.
+"""LN-1 (l1 plane fitting) localization solved by ADMM, Sec. V-A/V-B.
 
     min_{u, w} ‖w‖₁  subject to  A u − w = b        (A, b, u as in :mod:`.ls`)
 
@@ -27,8 +27,9 @@ reuses one Cholesky factor of the 3x3 centred scatter matrix per trial.
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config, param
-from ._common import fill_doc, geometry_rtol_param, params_class, setup, solve
+from ._frontend import fill_doc, geometry_rtol_param, params_class, setup, solve
 
 #: stopping rules of the ADMM iteration (index = the kernels' stop_code)
 STOPPING_RULES = ("residuals", "slack_change")
@@ -70,8 +71,10 @@ class ADMMParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "l1", params=ADMMParams, takes_x0=False, takes_sigma=False,
+                 iterative=True)
 def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
-       max_iter: int | None = None, tol: float | None = None, backend: str = "numba",
+       max_iter: int | None = None, tol: float | None = None, backend: str | None = None,
        threads: int | None = None):
     """LN-1 position by ADMM (Sec. V-A).
 
@@ -100,4 +103,4 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
     return solve(func, "l1", "admm", prob,
                  (p.geometry_rtol, float(p.rho), int(p.max_iter), float(p.tol),
                   float(p.tol_abs), STOPPING_RULES.index(p.stopping)),
-                 p.geometry_rtol, backend, threads)
+                 p.geometry_rtol, threads)

@@ -1,4 +1,4 @@
-"""Weighted least squares (WLS) localisation, Sec. V-A.
+"""Weighted least squares (WLS) localization, Sec. V-A.
 
     u = (Aᵀ W A)⁻¹ Aᵀ W b,   W = diag(1/σ_M,n^weight_power)
 
@@ -12,9 +12,10 @@ in :mod:`trustloc.estimators.ls`.
 
 from __future__ import annotations
 
+from .. import plugins
 from ..config import Config, param
 from ..errors import bad_param
-from ._common import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
+from ._frontend import configure, fill_doc, geometry_rtol_param, params_class, prepare, weights
 from .ls import _run_linear
 
 
@@ -36,8 +37,10 @@ class WLSParams(Config):
 
 
 @fill_doc
+@plugins.builtin("estimator", "wls", params=WLSParams, takes_x0=False, takes_sigma=True,
+                 iterative=False)
 def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None = None,
-        backend: str = "numba", threads: int | None = None):
+        backend: str | None = None, threads: int | None = None):
     """Weighted least-squares position (Sec. V-A).
 
     Parameters
@@ -69,6 +72,6 @@ def wls(anchor_pos_m, range_m, sigma_m, *, mask=None, params: WLSParams | None =
     power = float(params.weight_power)
     # kernels validate σ through the weights, which only works when σ ↦ σ^-p is monotone
     prob = prepare(func, anchor_pos_m, range_m, sigma_m, mask, None,
-                   check_values=backend == "numpy" or power == 0.0)
+                   check_values=power == 0.0)
     w = weights(prob.sigma_m, power)
-    return _run_linear(func, prob, w, params.geometry_rtol, "wls", backend, threads)
+    return _run_linear(func, prob, w, params.geometry_rtol, "wls", threads)

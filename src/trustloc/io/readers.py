@@ -22,7 +22,18 @@ import numpy as np
 from .._validate import check_choice
 from ..errors import ConfigError, MeasurementFormatError, bad_param
 from ._deps import require
-from .log import MeasurementLog, _finish, _new_report, log_from_table, read_log, read_table
+from .log import (
+    MeasurementLog,
+    _finish,
+    _new_report,
+    _parse_number,
+    count_drop,
+    log_from_table,
+    read_log,
+    read_table,
+    value_problem,
+)
+from .timeunits import TIME_UNITS
 
 __all__ = [
     "FORMATS",
@@ -38,7 +49,6 @@ __all__ = [
 ]
 
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _HANYANG_COLS = {"anchor_id": "field.id", "anchor_x_m": "field.x", "anchor_y_m": "field.y",
                  "anchor_z_m": "field.z", "range_m": "field.distanceFromTag",
                  "rssi_dbm": "field.rssi"}
@@ -108,8 +118,10 @@ def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> 
         cols = dict(_HANYANG_COLS, t_s=_HANYANG_TIME[time])
         lg = log_from_table(tab, cols, time_scale=1e-9, constants={"target_id": target_id})
         parts.append(lg)
-        per_file[f.name] = {k: lg.report[k] for k in ("rows", "skipped_blank", "skipped_short",
-                                                       "sorted_rows", "merged_duplicates")}
+        per_file[f.name] = {k: lg.report.get(k, 0) for k in (
+            "rows", "skipped_blank", "skipped_short", "skipped_dropped", "sorted_rows",
+            "merged_duplicates")}
+        per_file[f.name]["dropped"] = dict(lg.report.get("dropped", {}))
     log = concat_logs(parts, source=str(folder))
     log.report["anchor_files"] = per_file
     log.report["extra_columns"] = sorted({c for p in parts for c in p.report["extra_columns"]})
@@ -121,9 +133,13 @@ def concat_logs(logs: list[MeasurementLog], source: str = "") -> MeasurementLog:
     if not logs:
         raise bad_param("concat_logs", "logs", "at least one log", logs)
     rep = _new_report()
+    rep["skipped_dropped"] = 0
     for lg in logs:
-        for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines"):
+        for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines",
+                  "skipped_dropped"):
             rep[k] += int(lg.report.get(k, 0))
+        for k, v in lg.report.get("dropped", {}).items():
+            rep["dropped"][k] = rep["dropped"].get(k, 0) + int(v)
         if lg.report.get("out_of_span"):
             rep["out_of_span"] = rep.get("out_of_span", 0) + int(lg.report["out_of_span"])
     within = sum(int(lg.report.get("merged_duplicates", 0)) for lg in logs)
@@ -211,14 +227,91 @@ def _get(msg, dotted: str):
 def _as_seconds(v, unit_scale: float) -> float:
     if hasattr(v, "sec"):
         ns = getattr(v, "nanosec", getattr(v, "nsec", 0))
-        return float(v.sec) + float(ns) * 1e-9
+        # integer nanoseconds, then seconds: the rounding of a rostopic CSV's ns column
+        return float(int(v.sec) * 1_000_000_000 + int(ns)) * 1e-9
     return float(v) * unit_scale
+
+
+#: ``--ros-distro`` names -> rosbags type stores
+ROS_DISTROS = {"noetic": "ROS1_NOETIC", "dashing": "ROS2_DASHING", "eloquent": "ROS2_ELOQUENT",
+               "foxy": "ROS2_FOXY", "galactic": "ROS2_GALACTIC", "humble": "ROS2_HUMBLE",
+               "iron": "ROS2_IRON", "jazzy": "ROS2_JAZZY", "kilted": "ROS2_KILTED"}
+
+
+def _bag_distro(p: Path) -> str | None:
+    """The ROS distribution a bag names: ``ros_distro`` in a ROS 2 bag's metadata.yaml, else
+    the sqlite3 storage's ``schema`` table (Humble writes it there); None when neither."""
+    import sqlite3
+
+    if not p.is_dir():
+        return None
+    meta = p / "metadata.yaml"
+    if meta.is_file():
+        m = re.search(r"^\s*ros_distro:\s*(\S+)", meta.read_text(errors="replace"), re.M)
+        if m and m.group(1).strip("'\"").lower() in ROS_DISTROS:
+            return m.group(1).strip("'\"").lower()
+    for db in sorted(p.glob("*.db3")):
+        try:
+            con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+            try:
+                row = con.execute("SELECT ros_distro FROM schema").fetchone()
+            finally:
+                con.close()
+        except sqlite3.Error:
+            continue
+        if row and str(row[0]).lower() in ROS_DISTROS:
+            return str(row[0]).lower()
+    return None
+
+
+def _msg_files(msg_paths, bag_names=None) -> list[Path]:
+    """The ``.msg`` files given: files as named; of a folder, those whose message name a
+    bag type has (all of them when the bag's types are not known)."""
+    out = []
+    for m in msg_paths or ():
+        q = Path(m)
+        if q.is_dir():
+            out += [f for f in sorted(q.rglob("*.msg"))
+                    if not bag_names or f.stem in bag_names]
+        elif q.is_file():
+            out.append(q)
+        else:
+            raise FileNotFoundError(f"No such .msg file or folder: '{q}' (--msg)")
+    return out
+
+
+def _typestore(p: Path, ros_distro, msg_paths, bag_types):
+    """The type store for a bag: the named (or the bag's own) distro's, with the custom
+    ``.msg`` files registered under the bag's type names (matched by message name)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    distro = (ros_distro or "").lower() or _bag_distro(p)
+    if distro and distro not in ROS_DISTROS:
+        raise bad_param("read_rosbag", "ros_distro", f"one of {', '.join(ROS_DISTROS)}",
+                        ros_distro, ConfigError)
+    by_name: dict = {}
+    for t in bag_types:
+        by_name.setdefault(t.rsplit("/", 1)[-1], []).append(t)
+    files = _msg_files(msg_paths, set(by_name))
+    if not distro and not files:
+        return None, None
+    store = get_typestore(Stores[ROS_DISTROS[distro or "humble"]])
+    for f in files:
+        names = by_name.get(f.stem) or [f"{f.parent.parent.name}/msg/{f.stem}"]
+        for full in names:
+            try:
+                store.register(get_types_from_msg(f.read_text() + "\n", full))
+            except Exception as exc:  # rosbags' parser raises its own error classes
+                raise MeasurementFormatError(f"{f}: not a readable .msg file "
+                                             f"({str(exc).splitlines()[0]})") from None
+    return store, distro
 
 
 def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str = "id",
                 position_fields=("x", "y", "z"), range_field: str | None = "distanceFromTag",
                 rssi_field: str | None = "rssi", target_id: str = "tag",
-                time_unit: str = "s") -> MeasurementLog:
+                time_unit: str = "s", ros_distro: str | None = None,
+                msg_paths=()) -> MeasurementLog:
     """Read anchor messages from a ROS 1 bag or ROS 2 bag folder (``rosbags``, no ROS).
 
     Parameters
@@ -240,6 +333,12 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
     target_id : str
     time_unit : {"s", "ms", "us", "ns"}
         Unit of a numeric ``time_field``.
+    ros_distro : str, optional
+        For a bag that stores no message definitions (a Humble recorder's): the type store
+        of this distribution (:data:`ROS_DISTROS`); default the one the bag names.
+    msg_paths : sequence of paths
+        Custom messages' ``.msg`` files or folders of them, registered under the bag's type
+        name of the same message name (``Anchor.msg`` -> ``localizer_dwm1001/msg/Anchor``).
 
     Raises
     ------
@@ -255,13 +354,19 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
     if not p.exists():
         raise FileNotFoundError(f"No such bag: '{p}'")
     rows = {k: [] for k in ("t", "anc", "x", "y", "z", "r", "s")}
+    bag_types = _bag_types(p)
+    store, distro = _typestore(p, ros_distro, msg_paths, bag_types)
     try:
-        reader = hl.AnyReader([p])
+        reader = hl.AnyReader([p], default_typestore=store)
         reader.open()
     except Exception as exc:  # rosbags raises several reader-specific classes
-        raise MeasurementFormatError(f"{p}: not a readable ROS bag "
-                                     f"({str(exc).splitlines()[0] if str(exc) else exc})") \
-            from None
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "type definitions" in text or "default_typestore" in text:
+            raise ConfigError(f"{p}: the bag stores no message definitions and does not name "
+                              f"its ROS distribution: give --ros-distro "
+                              f"{'|'.join(ROS_DISTROS)} (and --msg for custom messages)") \
+                from None
+        raise MeasurementFormatError(f"{p}: not a readable ROS bag ({text})") from None
     try:
         conns = list(reader.connections)
         if topics:
@@ -271,7 +376,16 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                 raise MeasurementFormatError(f"{p}: no topic {', '.join(missing)} (topics: "
                                              f"{', '.join(sorted(known))})")
             conns = [c for c in conns if c.topic in topics]
+        unknown = sorted({c.msgtype for c in conns
+                          if c.msgtype not in reader.typestore.fielddefs})
+        if unknown:
+            raise ConfigError(f"{p}: message type {', '.join(unknown)} is not known: give its "
+                              f".msg file with --msg"
+                              + ("" if distro or ros_distro else
+                                 " (and the bag's distribution with --ros-distro)"))
         n_msgs = 0
+        n_skipped = 0
+        dropped: dict = {}
         skipped_topics = set()
         for conn, stamp_ns, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
@@ -297,15 +411,27 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
             except AttributeError as exc:
                 raise MeasurementFormatError(f"{where} ({conn.msgtype}): no field "
                                              f"{exc.args[0]!r}") from None
-            checks = [("time", t), (position_fields[0], xyz[0]), (position_fields[1], xyz[1]),
-                      (position_fields[2], xyz[2])]
-            if range_field and _has(msg, range_field):
-                checks.append((range_field, r))
-            if rssi_field and _has(msg, rssi_field):
-                checks.append((rssi_field, s))
-            bad = [f"{name}={v!r}" for name, v in checks if not np.isfinite(v)]
-            if bad:
-                raise MeasurementFormatError(f"{where}: non-finite value {', '.join(bad)}")
+            rep_b = {"dropped": dropped}
+            if not np.isfinite(t) or not all(np.isfinite(xyz)):
+                for name, v in (("t_s", t), ("anchor_x_m", xyz[0]), ("anchor_y_m", xyz[1]),
+                                ("anchor_z_m", xyz[2])):
+                    if not np.isfinite(v):
+                        count_drop(rep_b, "non-finite", name)
+                n_skipped += 1
+                continue
+            has_r = bool(range_field) and _has(msg, range_field)
+            has_s = bool(rssi_field) and _has(msg, rssi_field)
+            why = value_problem("range_m", r) if has_r else None
+            if why is not None:
+                count_drop(rep_b, why, "range_m")
+                r = np.nan
+            why = value_problem("rssi_dbm", s) if has_s else None
+            if why is not None:
+                count_drop(rep_b, why, "rssi_dbm")
+                s = np.nan
+            if not (np.isfinite(r) or np.isfinite(s)):
+                n_skipped += 1
+                continue
             for k, v in zip(rows, (t, anc, *xyz, r, s)):
                 rows[k].append(v)
     finally:
@@ -316,13 +442,23 @@ def read_rosbag(path, *, topics=None, time_field: str = "stamp", id_field: str =
                                      f"{', '.join(sorted(c.topic for c in conns)) or 'none'}")
     n = len(rows["t"])
     rep = _new_report()
-    rep["rows_read"] = n
+    rep["rows_read"] = n + n_skipped
+    rep["skipped_dropped"] = n_skipped
+    rep["dropped"] = dropped
     rep["skipped_topics"] = sorted(skipped_topics)
     return _finish(np.asarray(rows["t"], float), np.full(n, target_id).astype(str),
                    np.asarray(rows["anc"], dtype=str),
                    np.column_stack([rows["x"], rows["y"], rows["z"]]).astype(float),
                    np.asarray(rows["r"], float), np.asarray(rows["s"], float),
                    np.full(n, np.nan), None, rep, str(p))
+
+
+def _bag_types(p: Path) -> list[str]:
+    """Message type names a ROS 2 bag folder's metadata.yaml lists (none for ROS 1)."""
+    meta = p / "metadata.yaml" if p.is_dir() else None
+    if meta is None or not meta.is_file():
+        return []
+    return re.findall(r"^\s*type:\s*(\S+/\S+)\s*$", meta.read_text(errors="replace"), re.M)
 
 
 def _has(msg, dotted: str) -> bool:
@@ -353,6 +489,16 @@ class StaticSamples:
 
     def __len__(self) -> int:
         return int(self.distance_m.size)
+
+
+def _static_kind(column: str) -> str:
+    """The log quantity a static-set column holds, for its value limits."""
+    low = column.lower()
+    if "rssi" in low or "dbm" in low:
+        return "rssi_dbm"
+    if "dist" in low or "range" in low:
+        return "range_m"
+    return column
 
 
 _DIST_NAME = re.compile(r"^(\d+(?:\.\d+)?)m$")
@@ -388,7 +534,7 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
     dist, vals = [], {c: [] for c in columns}
     per_file = {}
     tot = {"rows": 0, "skipped_short": 0, "blank_cells": {c: 0 for c in columns},
-           "blank_lines": 0, "nul_lines": 0}
+           "blank_lines": 0, "nul_lines": 0, "dropped": {}}
     for dm, f in files:
         tab = read_table(f, ",")
         idx = {}
@@ -397,19 +543,25 @@ def read_hanyang_static(folder, columns=("RSSI(dBm)", "Distance")) -> StaticSamp
                 raise MeasurementFormatError(f"{f}: no column {c!r} (header: "
                                              f"{', '.join(tab.header)})")
             idx[c] = tab.header.index(c)
-        from .log import _parse_float
-
+        frep: dict = {"dropped": {}}
         for fields, line in zip(tab.rows, tab.line_no):
             for c in columns:
                 tok = fields[idx[c]]
                 if tok.strip():
-                    vals[c].append(_parse_float(tok, str(f), line, c))
+                    v = _parse_number(tok, str(f), line, c)
+                    why = value_problem(_static_kind(c), v)
+                    if why is not None:      # a lost signal (-inf dBm): dropped, counted
+                        count_drop(frep, why, c)
+                        count_drop(tot, why, c)
+                        v = np.nan
+                    vals[c].append(v)
                 else:
                     vals[c].append(np.nan)
                     tot["blank_cells"][c] += 1
             dist.append(dm)
         per_file[f.name] = {"distance_m": dm, "rows": len(tab.rows),
-                            "skipped_short": tab.report["skipped_short"]}
+                            "skipped_short": tab.report["skipped_short"],
+                            "dropped": frep["dropped"]}
         tot["rows"] += len(tab.rows)
         tot["skipped_short"] += tab.report["skipped_short"]
         tot["blank_lines"] += tab.report["blank_lines"]

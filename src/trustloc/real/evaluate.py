@@ -34,14 +34,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, InputError, MeasurementFormatError, bad_param
-from ..io.log import _col, _parse_float, read_table
+from ..io.log import _col, _parse_float, _parse_number, count_drop, read_table
+from ..io.timeunits import TIME_UNITS, guess_time_unit
 
-__all__ = ["Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
+__all__ = ["Truth", "read_truth", "score_track", "ape_rpe", "umeyama", "ALIGNMENTS",
+           "Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
            "hanyang_errors", "plain_errors", "metrics_from_errors", "evaluate_track",
            "PROTOCOLS", "write_track"]
 
 PROTOCOLS = ("plain", "hanyang")
-_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
 @dataclass
@@ -64,12 +65,12 @@ class Track:
 
     @property
     def t_s(self) -> np.ndarray:
-        return self.t_raw * _TIME_UNITS[self.unit]
+        return self.t_raw * TIME_UNITS[self.unit]
 
     @property
     def t_ns(self) -> np.ndarray:
         """Times in (floating-point) nanoseconds; exact for nanosecond files."""
-        return self.t_raw if self.unit == "ns" else self.t_raw * (_TIME_UNITS[self.unit] / 1e-9)
+        return self.t_raw if self.unit == "ns" else self.t_raw * (TIME_UNITS[self.unit] / 1e-9)
 
 
 _TIME_NAMES = ("t_s", "timestamp", "time", "t", "%time")
@@ -121,17 +122,28 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
     pi = [_col(tab, c, "position") for c in pos_cols]
     si = tab.header.index("status") if "status" in tab.header else None
     t, xyz, fix = [], [], []
+    rep: dict = {"dropped": {}}
     for fields, line in zip(tab.rows, tab.line_no):
         tok = fields[ti]
         if not tok.strip():
             raise MeasurementFormatError(f"{p}: line {line}: blank time")
-        t.append(_parse_float(tok, str(p), line, tab.header[ti]))
+        tv = _parse_number(tok, str(p), line, tab.header[ti])
+        if not np.isfinite(tv):                   # no time: the row is dropped, counted
+            count_drop(rep, "non-finite", tab.header[ti])
+            continue
+        t.append(tv)
         cells = [fields[j] for j in pi]
         if all(not c.strip() for c in cells):
             xyz.append([np.nan] * 3)
             fix.append(False)
             continue
-        xyz.append([_parse_float(c, str(p), line, tab.header[j]) for c, j in zip(cells, pi)])
+        v = [_parse_number(c, str(p), line, tab.header[j]) for c, j in zip(cells, pi)]
+        if not np.all(np.isfinite(v)):            # a lost position: a row without a fix
+            count_drop(rep, "non-finite", "position")
+            xyz.append([np.nan] * 3)
+            fix.append(False)
+            continue
+        xyz.append(v)
         ok = True
         if si is not None:
             ok = fields[si].strip() in ("OK", "MAX_ITER")
@@ -141,18 +153,15 @@ def read_track(path, *, time_unit: str | None = None, time_col=None,
     t = np.asarray(t, float)
     tname = tab.header[ti].lower()
     if time_unit is None:
-        if tname == "t_s":
-            time_unit = "s"
-        elif tname in ("timestamp", "%time") and t[0] > 1e15:
-            time_unit = "ns"
-        else:
+        time_unit = guess_time_unit(tname, float(t[0]))
+        if time_unit is None:
             raise MeasurementFormatError(f"{p}: the unit of time column {tab.header[ti]!r} "
                                          "is not known; give --time-unit s|ms|us|ns")
     xyz = np.asarray(xyz, float)
     fix = np.asarray(fix, bool)
-    rep = {"rows": int(t.size), "rows_no_fix": int((~fix).sum()),
-           "skipped_short": tab.report["skipped_short"],
-           "duplicate_times": int(np.count_nonzero(np.diff(t) == 0))}
+    rep.update({"rows": int(t.size), "rows_no_fix": int((~fix).sum()),
+                "skipped_short": tab.report["skipped_short"],
+                "duplicate_times": int(np.count_nonzero(np.diff(t) == 0))})
     return Track(t, time_unit, xyz, fix, str(p), rep)
 
 
@@ -204,8 +213,9 @@ def read_hanyang_truth(path):
     """Raw truth rows of a Hanyang ``trajectory.csv``: (t_ns float, x, y, z), file order."""
     tab = read_table(path, ",")
     cols = [_col(tab, c, "truth") for c in ("timestamp", "x", "y", "z")]
-    arr = np.array([[_parse_float(f[c], str(path), ln, tab.header[c]) for c in cols]
-                    for f, ln in zip(tab.rows, tab.line_no)], dtype=float)
+    arr = np.array([[_parse_number(f[c], str(path), ln, tab.header[c]) for c in cols]
+                    for f, ln in zip(tab.rows, tab.line_no)], dtype=float).reshape(-1, 4)
+    arr = arr[np.all(np.isfinite(arr), axis=1)]   # a lost truth row is dropped
     if arr.shape[0] < 2:
         raise MeasurementFormatError(f"{path}: fewer than 2 truth rows")
     # the policy of every truth reader (load_trajectory): stamps strictly increase, refused
@@ -291,6 +301,7 @@ def hanyang_errors(track: Track, truth_t_ns, truth_xyz, trajectory_type: str, *,
     dz = truth[:, 2] + height_offset_m - p[:, 2]
     e2 = dx ** 2 + dy ** 2
     e3 = e2 + dz ** 2
+    info["_pairs"] = (p, truth + np.array([0.0, 0.0, height_offset_m]))
     return tt[sel], e3, e2, info
 
 
@@ -304,7 +315,8 @@ def plain_errors(track: Track, truth, *, height_offset_m: float = 0.0):
     d = track.position_m[sel] - ref
     e2 = d[:, 0] ** 2 + d[:, 1] ** 2
     info = {"rows_outside_truth": int((~inside).sum()),
-            "rows_no_fix": int((inside & ~track.fix).sum())}
+            "rows_no_fix": int((inside & ~track.fix).sum()),
+            "_pairs": (track.position_m[sel], ref)}
     return t[sel], e2 + d[:, 2] ** 2, e2, info
 
 
@@ -321,17 +333,43 @@ def metrics_from_errors(e3_sq, e2_sq) -> dict:
             "n_epochs": int(e3_sq.size)}
 
 
-def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
-                   trajectory_type: str | None = None, height_offset_m: float | None = None,
-                   truth_options: dict | None = None):
-    """Score ``track`` against the truth file; returns (metrics, times, e3_sq, e2_sq).
+@dataclass
+class Truth:
+    """A truth read and checked once, before any solve (:func:`read_truth`).
 
-    ``metrics`` has the five metrics of :func:`metrics_from_errors`, ``protocol`` and the
-    protocol's counts. ``trajectory_type`` (hanyang) defaults to the one in the truth's
-    folder name.
+    Attributes
+    ----------
+    protocol : "plain" or "hanyang" ; path : str
+    trajectory : Trajectory (plain) ; t_ns, xyz : raw rows (hanyang) ; kind : "A"/"B"
+    height_offset_m : float  added to the truth's z when scoring
+    """
+
+    protocol: str
+    path: str
+    height_offset_m: float
+    trajectory: object = None
+    t_ns: np.ndarray | None = None
+    xyz: np.ndarray | None = None
+    kind: str | None = None
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self.t_ns * 1e-9 if self.protocol == "hanyang" else self.trajectory.t_s
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return self.xyz if self.protocol == "hanyang" else self.trajectory.pos_m
+
+
+def read_truth(truth_path, *, protocol: str = "plain", trajectory_type: str | None = None,
+               height_offset_m: float | None = None, truth_options: dict | None = None
+               ) -> Truth:
+    """Read the truth of ``protocol`` (``hanyang``: the case's ``trajectory.csv`` with its
+    type A/B from the folder name unless given; ``plain``: any trajectory file of
+    :func:`trustloc.mobility.trajectories.load_trajectory`, ``truth_options`` its options).
     """
     if protocol not in PROTOCOLS:
-        raise bad_param("evaluate_track", "protocol", f"one of {list(PROTOCOLS)}", protocol,
+        raise bad_param("evaluate", "protocol", f"one of {list(PROTOCOLS)}", protocol,
                         ConfigError)
     if protocol == "hanyang":
         kind = trajectory_type or trajectory_type_of(Path(truth_path).parent)
@@ -339,20 +377,123 @@ def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
             raise ConfigError(f"cannot tell the trajectory type (A or B) from "
                               f"'{Path(truth_path).parent.name}'; give --trajectory-type")
         tt, tx = read_hanyang_truth(truth_path)
-        t, e3, e2, info = hanyang_errors(track, tt, tx, kind, height_offset_m=1.0
-                                         if height_offset_m is None else height_offset_m)
-        info["trajectory_type"] = kind
-    else:
-        from ..errors import TrajectoryFormatError
-        from ..mobility.trajectories import load_trajectory
+        _window(tt, tx, kind)                    # the window exists: checked before a solve
+        return Truth("hanyang", str(truth_path), 1.0 if height_offset_m is None
+                     else float(height_offset_m), t_ns=tt, xyz=tx, kind=kind)
+    from ..errors import TrajectoryFormatError
+    from ..mobility.trajectories import load_trajectory
 
-        try:
-            truth = load_trajectory(truth_path, **(truth_options or {}))
-        except TrajectoryFormatError as exc:
-            # the loader's hint names its own option; on these commands it is --truth-...
-            msg = str(exc).replace("(CLI: --time-unit)", "(CLI: --truth-time-unit)")
+    opts = dict(truth_options or {})
+    try:
+        traj = load_trajectory(truth_path, **opts)
+    except TrajectoryFormatError as exc:
+        msg = str(exc)
+        m = re.search(r"time unit of column '(.+?)' is not fixed by the layout \(the first "
+                      r"stamp ([-+0-9.eE]+)", msg)
+        unit = guess_time_unit(m.group(1), float(m.group(2))) if m and \
+            "time_unit" not in opts else None
+        if unit is None:
+            # the loader's hint names its Python option; on these commands it is --truth-...
+            msg = re.sub(r"give time_unit=\S+ \(CLI: --(truth-)?time-unit\)",
+                         "give --truth-time-unit s|ms|us|ns", msg)
             raise TrajectoryFormatError(msg) from None
-        t, e3, e2, info = plain_errors(track, truth, height_offset_m=height_offset_m or 0.0)
+        # the one time-unit rule of trustloc.io.timeunits, as for tracks
+        traj = load_trajectory(truth_path, **{**opts, "time_unit": unit})
+    return Truth("plain", str(truth_path), float(height_offset_m or 0.0), trajectory=traj)
+
+
+def score_track(track: Track, truth: Truth, *, mask=None, with_pairs: bool = False):
+    """Score ``track`` (rows with a fix, and in ``mask`` when given) against ``truth``;
+    returns (metrics, times, e3_sq, e2_sq) and, ``with_pairs``, the (estimate, truth) pairs.
+    """
+    if mask is not None:
+        track = Track(track.t_raw, track.unit, track.position_m, track.fix & np.asarray(mask),
+                      track.source, track.report)
+    if truth.protocol == "hanyang":
+        t, e3, e2, info = hanyang_errors(track, truth.t_ns, truth.xyz, truth.kind,
+                                         height_offset_m=truth.height_offset_m)
+        info["trajectory_type"] = truth.kind
+    else:
+        t, e3, e2, info = plain_errors(track, truth.trajectory,
+                                       height_offset_m=truth.height_offset_m)
+    pairs = info.pop("_pairs")
     m = metrics_from_errors(e3, e2)
-    m.update(protocol=protocol, **info)
-    return m, t, e3, e2
+    m.update(protocol=truth.protocol, **info)
+    return (m, t, e3, e2, pairs) if with_pairs else (m, t, e3, e2)
+
+
+def evaluate_track(track: Track, truth_path, *, protocol: str = "plain",
+                   trajectory_type: str | None = None, height_offset_m: float | None = None,
+                   truth_options: dict | None = None):
+    """Score ``track`` against the truth file; returns (metrics, times, e3_sq, e2_sq).
+
+    ``metrics`` has the five metrics of :func:`metrics_from_errors`, ``protocol`` and the
+    protocol's counts. ``trajectory_type`` (hanyang) defaults to the one in the truth's
+    folder name. (:func:`read_truth` then :func:`score_track`.)
+    """
+    truth = read_truth(truth_path, protocol=protocol, trajectory_type=trajectory_type,
+                       height_offset_m=height_offset_m, truth_options=truth_options)
+    return score_track(track, truth)
+
+
+# --------------------------------------------------------------------------- APE / RPE
+ALIGNMENTS = ("none", "position", "se3")
+
+
+def umeyama(est, ref, *, rotation: bool = True):
+    """Least-squares rigid alignment ``ref ≈ R est + t`` (Umeyama 1991, no scale).
+
+    Returns (R (3, 3), t (3,)); ``rotation=False`` gives R = I (translation only)."""
+    x = np.asarray(est, float)
+    y = np.asarray(ref, float)
+    mx, my = x.mean(axis=0), y.mean(axis=0)
+    if not rotation:
+        return np.eye(3), my - mx
+    C = (y - my).T @ (x - mx) / x.shape[0]
+    U, _, Vt = np.linalg.svd(C)
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[2, 2] = -1.0
+    R = U @ S @ Vt
+    return R, my - R @ mx
+
+
+def ape_rpe(t_s, est, ref, *, align: str = "none", delta_s: float = 1.0,
+            delta_m: float = 1.0) -> dict:
+    """Absolute and relative position errors of paired rows (translation parts only).
+
+    ``align``: ``none``; ``position`` (the mean offset removed); ``se3`` (rotation and
+    translation, :func:`umeyama`). APE: the RMSE of ‖R est + t − ref‖. RPE per time: for each
+    row i, the first row j at least ``delta_s`` later, the error ‖(est_j − est_i) − (ref_j −
+    ref_i)‖ (after the rotation); RPE per distance: j the first row whose truth has travelled
+    ``delta_m`` along its path from row i.
+    """
+    from .._validate import check_choice
+
+    check_choice(align, ALIGNMENTS, "ape_rpe", "align")
+    t = np.asarray(t_s, float)
+    x = np.asarray(est, float)
+    y = np.asarray(ref, float)
+    R, tr = (np.eye(3), np.zeros(3)) if align == "none" or x.shape[0] < 3 else \
+        umeyama(x, y, rotation=align == "se3")
+    xa = x @ R.T + tr
+    e = np.linalg.norm(xa - y, axis=1)
+    out = {"alignment": align, "alignment_rotation": R.tolist(),
+           "alignment_translation_m": tr.tolist(),
+           "ape_rmse_m": float(np.sqrt(np.mean(e ** 2))) if e.size else None,
+           "ape_median_m": float(np.median(e)) if e.size else None}
+
+    def rel(j):
+        ok = j < t.size
+        i = np.flatnonzero(ok)
+        j = j[ok]
+        d = (xa[j] - xa[i]) - (y[j] - y[i])
+        return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if i.size else None, int(i.size)
+
+    out["rpe_rmse_m"], out["rpe_pairs"] = rel(np.searchsorted(t, t + delta_s, side="left"))
+    out["rpe_delta_s"] = float(delta_s)
+    path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(y, axis=0), axis=1))])
+    out["rpe_per_distance_rmse_m"], out["rpe_per_distance_pairs"] = rel(
+        np.searchsorted(path, path + delta_m, side="left"))
+    out["rpe_delta_m"] = float(delta_m)
+    return out

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, StoreError, WorkerLostError
+from ..experiments import evaluate_claims
 from ..io.outputs import csv_cell, csv_uncell
 from .seeds import cell_rng
 from .store import CellStore, atomic_write_texts, cell_key, dumps
@@ -29,16 +30,16 @@ BACKENDS = ("local", "dask")
 
 
 def _run_cell_task(exp_id: str, index: int, cell: dict, seed: int,
-                   module: str | None = None, config=None) -> tuple[int, list[dict]]:
+                   module: str | None, config) -> tuple[int, list[dict]]:
     """Executed in a worker: rebuild the experiment by id and run one cell.
 
     ``module`` is the module defining the experiment's class; importing it registers
     experiments the registry's discovery skips (private ``_`` modules, user plug-ins).
-    ``config`` is the effective configuration (``None`` for a legacy experiment).
+    ``config`` is the effective configuration.
     """
     exp = _worker_experiment(exp_id, module)
     rng = cell_rng(seed, exp_id, index)
-    rows = exp.run_cell(cell, rng) if config is None else exp.run_cell(cell, rng, config)
+    rows = exp.run_cell(cell, rng, config)
     return index, rows
 
 
@@ -53,7 +54,7 @@ def _worker_experiment(exp_id: str, module: str | None):
     if module:
         import importlib
 
-        from ..experiments import registry
+        from ..experiments import catalog as registry
 
         importlib.import_module(module)
         cls = registry.registered(exp_id)
@@ -320,6 +321,24 @@ SCHEMA_NAME = "results.schema.json"
 COLUMN_TYPES = ("int", "float", "bool", "str")
 
 
+#: the layout of the rows a cell returns, part of every cell's store key: a stored cell of
+#: an older layout (before the per-run rows, ``kind = "run"``) is computed again, never
+#: reused without them
+ROWS_FORMAT = "rows-2"
+#: the file beside ``summary.json`` holding every claim's verdict (see claims_json)
+CLAIMS_NAME = "claims.json"
+
+
+def claims_json(exp_id: str, summary: dict, rows: list[dict], *, quick: bool = False) -> str:
+    """The text of ``claims.json``: the list of every claim of the paper registered for
+    ``exp_id`` (:func:`trustloc.experiments.evaluate_claims`) decided on this run's summary
+    and rows; a claim resting on too few runs (``quick``) says so in ``few_runs`` and its
+    reason."""
+    del quick   # the entries tell by their own counts of runs
+    return json.dumps(evaluate_claims(exp_id, summary, rows), indent=2, ensure_ascii=False,
+                      allow_nan=False) + "\n"
+
+
 def _value_type(v) -> str | None:
     if v is None:
         return None
@@ -414,16 +433,12 @@ def plan_cells(exp, config, *, seed: int, quick: bool,
     from .._version import __version__
     from ..config import fingerprint
 
-    if config is None:   # legacy protocol
-        cells = exp.cells(quick=quick)
-        fp = None
-    else:
-        cells = exp.cells(config)
-        fp = fingerprint(config)
+    cells = exp.cells(config)
+    fp = fingerprint(config)
     if data_fp is not None:
-        fp = data_fp if fp is None else f"{fp}+data:{data_fp}"
-    keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp, version=__version__)
-            for i, c in enumerate(cells)]
+        fp = f"{fp}+data:{data_fp}"
+    keys = [cell_key(exp.id, i, c, seed, quick, config_fp=fp,
+                     version=f"{__version__}+{ROWS_FORMAT}") for i, c in enumerate(cells)]
     return cells, keys
 
 
@@ -434,8 +449,10 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                    config=None, out_dir: str | os.PathLike | None = None) -> RunResult:
     """Run (or resume) one registered experiment and write its outputs.
 
-    Writes ``<out>/<id>/results.csv``, ``summary.json``, PNG figures and the per-cell store
-    ``cells/``. Finished cells found in the store are not run again.
+    Writes ``<out>/<id>/results.csv`` (the cells' rows: aggregates and, where the
+    experiment gives them, one ``kind = "run"`` row per Monte-Carlo run), ``summary.json``,
+    ``claims.json`` (every claim of the paper decided on this run), PNG figures and the
+    per-cell store ``cells/``. Finished cells found in the store are not run again.
 
     Parameters
     ----------
@@ -490,12 +507,8 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
                           f"integer. Got {seed!r} instead.")
     exp = get(exp_id)
     module = type(exp).__module__
-    if exp.config_class is not None and config is None:
+    if config is None:
         config = exp.config(quick=quick, files=config_files, sets=sets)
-    elif exp.config_class is None and (config_files or sets):
-        raise ConfigError(f"The 'config_files' and 'sets' parameters of run_experiment need "
-                          f"an experiment with a configuration tree. Got experiment "
-                          f"{exp_id!r}, which has none, instead.")
     # recorded data: found, or the fall back reported (and refused by --require-data) before
     # anything is written
     from ..data import check_needs
@@ -607,6 +620,7 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
         outputs["results.csv"] = _rows_to_csv(rows)
         outputs[SCHEMA_NAME] = _schema_json(rows)
         outputs["summary.json"] = json.dumps(json.loads(dumps(full)), indent=2)
+        outputs[CLAIMS_NAME] = claims_json(exp_id, summary, rows, quick=quick)
         try:
             atomic_write_texts(out_dir, outputs)
         except OSError as exc:

@@ -4,7 +4,7 @@ One call simulates a batch of independent runs. In each run 100 anchor UAVs fly 
 destinations in a [300, 300, 10] m map, a target UAV follows a real (or synthetic) flight
 placed in the map, anchors within 50 m broadcast their noisy positions and σ_p, the target
 measures RSSI ranges, malicious anchors falsify what they send (:mod:`trustloc.attacks`), and
-the target localises itself once per time step with MAGD and a detector.
+the target localizes itself once per time step with MAGD and a detector.
 
 Common random numbers. The world (anchor motion, σ_p, malicious set, position noise, range
 noise, target flight) is drawn from one child stream of the generator and the attacks from
@@ -22,7 +22,7 @@ average of 15").
 
 The stalking scenario (``tab:performTP``) adds followers: the malicious anchors and ten
 uploaders fly in formation around the victim (the attacker knows the victim's true position
-up to an ambiguity), the uploaders localise themselves with MAGD + TAD and upload their
+up to an ambiguity), the uploaders localize themselves with MAGD + TAD and upload their
 reputations to a :class:`~trustloc.detectors.rp.ReputationCloud`, and three of them are
 malicious and upload falsified reputations.
 """
@@ -52,12 +52,12 @@ from ..attacks import (
 from ..config import Config, param
 from ..detectors.base import Detector
 from ..detectors.metrics import ConfusionCounts, detection_counts
-from ..detectors.rp import ReputationCloud, RPParams, TadRpDetector
+from ..detectors.rp import ReputationCloud, RPParams, TADRPDetector
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..estimators.magd import MAGDParams
 from ..localizer import Localizer
-from ..mobility.swarm import (
+from ..mobility.motion import (
     RandomWaypointParams,
     StalkingParams,
     flight_windows,
@@ -87,7 +87,7 @@ class SecurityScenario(Config):
     speed_range_mps : (2,) anchor speed V ~ U(0.3, 1.7) m/s, drawn per leg
     duration_s : float, T = 15 s
     dt_s : float, time step Δt (not given; 0.1 s)
-    radius_m : float, cooperative localisation range 50 m
+    radius_m : float, cooperative localization range 50 m
     position : PositionErrorModel, σ²_p ~ U(0.1, 3) (variance reading)
     ranging : RangingModel, ``tab:pathpara``
     target_motion : {"trajectory", "synthetic"}
@@ -119,7 +119,7 @@ class SecurityScenario(Config):
                                                doc="anchor speed V ~ U(lo, hi), drawn per leg")
     duration_s: float = param(15.0, gt=0.0, unit="s", doc="simulated time T")
     dt_s: float = param(0.1, gt=0.0, unit="s", reading=True, doc="time step Δt (not given)")
-    radius_m: float = param(50.0, gt=0.0, unit="m", doc="cooperative localisation range")
+    radius_m: float = param(50.0, gt=0.0, unit="m", doc="cooperative localization range")
     position: PositionErrorModel = param(default_factory=PositionErrorModel,
                                          doc="law of the anchors' position-error level σ_p")
     ranging: RangingModel = param(default_factory=RangingModel,
@@ -166,9 +166,9 @@ class StalkingScenario(Config):
     n_uploaders : int, 10 UAVs upload reputations
     n_lying_uploaders : int, 3 of them are malicious and upload falsified reputations
     n_steps : int, 100 time steps
-    follow : trustloc.mobility.swarm.StalkingParams
+    follow : trustloc.mobility.motion.StalkingParams
         How the followers (the malicious UAVs and, with ``uploader_placement="followers"``,
-        the honest uploaders) fly: :func:`~trustloc.mobility.swarm.step_stalkers`, a
+        the honest uploaders) fly: :func:`~trustloc.mobility.motion.step_stalkers`, a
         stand-off point 20 m from the victim in a random horizontal direction, aimed at the
         victim's true position plus N(0, 1 m² I3) — the attacker's "ambiguity" — at up to
         5 m/s.
@@ -185,7 +185,7 @@ class StalkingScenario(Config):
         stalkers than around the victim). Unused otherwise.
     cloud_delay_steps : {0, 1}
         Cloud latency. 1 (default): the victim at step t reads the uploads of step t−1
-        (the uploaders localise after the victim); 0: it reads those of step t (the
+        (the uploaders localize after the victim); 0: it reads those of step t (the
         uploaders evaluate the same step's broadcasts first). Not given in the paper.
     """
 
@@ -273,7 +273,7 @@ def _localizer(detector: Detector | None, n_ids: int, magd: MAGDParams,
 def random_waypoint(n_runs: int, n_uav: int, n_steps: int, dt_s: float, box_m,
                     speed_range_mps, rng: np.random.Generator, *, stationary: bool = True
                     ) -> np.ndarray:
-    """The scenario's anchor motion: :func:`trustloc.mobility.swarm.simulate_swarm` with the
+    """The scenario's anchor motion: :func:`trustloc.mobility.motion.simulate_swarm` with the
     random-waypoint parameters of ``tab:setup2`` (stationary start by default).
 
     Returns
@@ -332,7 +332,7 @@ class World:
     anchor_bcast_m: np.ndarray    # (T, B, n, 3) honest broadcast positions p°
     sigma_p_m: np.ndarray         # (B, n)
     malicious: np.ndarray         # (B, n) bool
-    target_m: np.ndarray          # (T, B, Q, 3) true positions of the localising UAVs
+    target_m: np.ndarray          # (T, B, Q, 3) true positions of the localizing UAVs
     range_noise: np.ndarray       # (T, B, Q, n) standard-normal draws of the RSSI noise
     sigma_r_db: np.ndarray        # (T, B, Q, n)
     self_id: np.ndarray           # (B, Q) anchor id of each query (-1 if not an anchor)
@@ -398,7 +398,7 @@ class SecurityResult:
     Attributes
     ----------
     attacks : list of attack names (rows), detectors : list of detector names (columns)
-    error_m : dict detector -> (n_attacks, B, T) localisation errors (m)
+    error_m : dict detector -> (n_attacks, B, T) localization errors (m)
     counts : dict detector -> ConfusionCounts of (n_attacks, T) int arrays, summed over runs
         and links: the detector's flags against the falsification ground truth
     n_links : (B, T) anchors in range of the target
@@ -601,7 +601,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
     """Victim errors for no attack, no detection, TAD, TAD+RP, TAD+RP under lies.
 
     ``rp``: a :class:`~trustloc.detectors.rp.RPParams` (its ``tad`` is the TAD of every
-    localiser); overrides ``tad`` and ``rp_kw``. ``tracker``: ``(method, params)`` of the
+    localizer); overrides ``tad`` and ``rp_kw``. ``tracker``: ``(method, params)`` of the
     victims' and uploaders' :class:`~trustloc.localizer.Localizer` (default MAGD).
 
     ``extra_lies``: further :func:`~trustloc.attacks.falsify_reputations` lies, each run as
@@ -631,8 +631,8 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
         "no_attack": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), False),
         "no_detection": (_localizer(Detector(), n, scn.magd, scn.ranging, tracker), True),
         "tad": (_localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker), True),
-        "tad_rp": (_localizer(TadRpDetector(rp, cloud_h), n, scn.magd, scn.ranging, tracker), True),
-        "tad_rp_falsified_reputation": (_localizer(TadRpDetector(rp, cloud_f), n,
+        "tad_rp": (_localizer(TADRPDetector(rp, cloud_h), n, scn.magd, scn.ranging, tracker), True),
+        "tad_rp_falsified_reputation": (_localizer(TADRPDetector(rp, cloud_f), n,
                                                      scn.magd, scn.ranging, tracker), True),
     }
     lie_clouds = {st.reputation_lie: cloud_f}
@@ -640,7 +640,7 @@ def simulate_stalking(st: StalkingScenario, attack: AttackConfig, n_runs: int,
         if lie not in lie_clouds:
             lie_clouds[lie] = ReputationCloud()
             victims[f"tad_rp_falsified_reputation:{lie}"] = (
-                _localizer(TadRpDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging, tracker),
+                _localizer(TADRPDetector(rp, lie_clouds[lie]), n, scn.magd, scn.ranging, tracker),
                 True)
     uploaders = _localizer(TADDetector(tad), n, scn.magd, scn.ranging, tracker)
     err = {k: np.full((B, T), np.nan) for k in victims}
@@ -713,13 +713,17 @@ def paper_attacks(base: AttackConfig | None = None, names=PERFORM_AD_ROWS
 
 
 def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
-                  attack_tags: dict | None = None, detector_tags: dict | None = None,
-                  **tags) -> list:
+                  runs_rows: bool = True, attack_tags: dict | None = None,
+                  detector_tags: dict | None = None, **tags) -> list:
     """Flat rows of a :class:`SecurityResult`.
 
     ``kind="mean"``: one per (attack, detector) with the run-mean error over all steps, the
-    confusion counts and the number of runs; ``kind="curve"``: one per (attack, detector,
-    step) with the error averaged over the runs (for the error-vs-time figures).
+    confusion counts and the number of runs; ``kind="run"`` (with ``runs_rows``): one per
+    (attack, detector, Monte-Carlo run) with the same columns for that run alone
+    (``runs = 1``) and its index ``run`` (``block`` x runs per block + the run's place in the
+    batch: the same index for every attack and detector evaluated on the same world, common
+    random numbers); ``kind="curve"``: one per (attack, detector, step) with the error
+    averaged over the runs (for the error-vs-time figures).
 
     The ``attack`` and ``detector`` columns hold the row and column names of the
     simulation, unless ``attack_tags`` / ``detector_tags`` map a name to the columns that
@@ -749,6 +753,8 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
                              **c_all.as_row(), tp_eval=c_eval.tp, fn_eval=c_eval.fn,
                              falsified_share=float(res.falsified_share[i]),
                              mean_links=float(res.n_links.mean())))
+            if runs_rows:
+                rows.extend(_run_rows(res, d, i, run_mean, dict(tags, **a_cols, **d_cols)))
             if curves:
                 with np.errstate(invalid="ignore"):
                     c = np.nanmean(e, axis=0)
@@ -757,6 +763,26 @@ def security_rows(res: SecurityResult, dt_s: float, *, curves: bool = True,
                                      t_s=round(t * dt_s, 6), runs=int(e.shape[0]),
                                      error_m=float(v)))
     return rows
+
+
+def _run_rows(res: SecurityResult, d: str, i: int, run_mean: np.ndarray, cols: dict) -> list:
+    """The ``kind="run"`` rows of attack row ``i`` and detector ``d`` (see security_rows)."""
+    e = res.error_m[d][i]                                     # (B, T)
+    n_runs = e.shape[0]
+    offset = int(cols.get("block", 0)) * n_runs
+    rc = res.run_counts.get(d)
+    links = res.n_links.mean(axis=-1) if np.ndim(res.n_links) == 2 else None
+    out = []
+    for j in range(n_runs):
+        counts = rc[i, j].as_row() if rc is not None else {}
+        out.append(dict(cols, kind="run", run=offset + j,
+                        runs=int(np.isfinite(run_mean[j])),
+                        error_m=float(run_mean[j]), error_sq_m2=float(run_mean[j] ** 2),
+                        failed_steps=int((~np.isfinite(e[j])).sum()), **counts,
+                        falsified_share=float(res.falsified_share[i]),
+                        mean_links=float(links[j]) if links is not None
+                        else float(np.mean(res.n_links))))
+    return out
 
 
 @dataclass
