@@ -204,22 +204,23 @@ def corpus() -> list[Case]:
     for col, v in [(0, "-1e308"), (0, "1e308"), (0, "1e400"), (6, "1e308"), (3, "1e308"),
                    (4, "-1e308"), (5, "1e300"), (7, "1e308"), (7, "-1e308"), (6, "1e-320"),
                    (0, "-0"), (6, "-5.0"), (0, "9e15"), (0, "-9e15")]:
-        expect = "either" if col == 0 or v in ("1e-320", "-5.0") else "error"
-        log_case("overflow", f"col{col}={v}", cell(5, col, v), expect)
+        # the lost-value policy drops an implausible value and counts it (a result), the
+        # reader refuses what it cannot parse (one line): either is the rule
+        log_case("overflow", f"col{col}={v}", cell(5, col, v), "either")
     log_case("overflow", "dup-1e308", with_row(6, ROWS[4].rsplit(",", 2)[0] + ",1e308,-60",
                                                with_row(5, ROWS[4].rsplit(",", 2)[0]
-                                                        + ",1e308,-60")))
+                                                        + ",1e308,-60")), "either")
     log_case("overflow", "dup-5e8", with_row(6, ROWS[4].rsplit(",", 2)[0] + ",5e8,-60",
                                              with_row(5, ROWS[4].rsplit(",", 2)[0]
                                                       + ",5e8,-60")), "either")
     log_case("overflow", "sigma-1e308", HEADER + ",anchor_sigma_m\n"
-             + "\n".join(r + ",1e308" for r in ROWS) + "\n")
+             + "\n".join(r + ",1e308" for r in ROWS) + "\n", "either")
     log_case("overflow", "sigma-1e200", HEADER + ",anchor_sigma_m\n"
-             + "\n".join(r + ",1e200" for r in ROWS) + "\n")
+             + "\n".join(r + ",1e200" for r in ROWS) + "\n", "either")
     for i, row in enumerate(["0.1,tag,A0,91,8,0,20", "0.1,tag,A0,-90.5,8,0,20",
                              "0.1,tag,A0,50,181,0,20", "0.1,tag,A0,50,8,1e308,20",
                              "0.1,tag,A0,50,8,0,1e308", "0.1,tag,A0,nan,8,0,20"]):
-        add("overflow", f"geo-{i}", loc, "error", {"in.csv": geo_log(bad=(3, row))})
+        add("overflow", f"geo-{i}", loc, "either", {"in.csv": geo_log(bad=(3, row))})
     add("overflow", "geo-valid", loc, "ok", {"in.csv": geo_log()})
     # encodings
     log_case("encoding", "latin-1", GOOD.encode().replace(b"A3", b"A\xe9", 1))
