@@ -80,9 +80,9 @@ def _handler(args: argparse.Namespace) -> int:
     if len(receivers) not in (0, 1, n_files):
         raise ConfigError(f"The '--receiver' option must be given once (all captures) or once "
                           f"per capture ({n_files}). Got {len(receivers)} instead.")
-    if not args.epoch > 0 or not math.isfinite(args.epoch):
-        raise ConfigError(f"The '--epoch' option must be a positive number of seconds. Got "
-                          f"{args.epoch!r} instead.")
+    if not 1e-3 <= args.epoch <= 1e6:      # NaN fails this too
+        raise ConfigError(f"The '--epoch' option must be a number of seconds in [0.001, "
+                          f"1e6]. Got {args.epoch!r} instead.")
     if args.demo_runs < 1:
         raise ConfigError(f"The '--demo-runs' option must be a positive integer. Got "
                           f"{args.demo_runs!r} instead.")

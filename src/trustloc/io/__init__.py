@@ -46,7 +46,8 @@ Rules, each applied and counted in :attr:`MeasurementLog.report` (never silently
   ``report["dropped"]`` as ``"<reason> <column>": n`` (per file too, for the readers of
   several files): a NaN/±inf (``-inf`` dBm is a lost signal; ``1e400`` overflows) is
   ``non-finite``; a value outside :data:`trustloc.io.log.VALUE_LIMITS` (an RSSI sentinel
-  such as -999 dBm, a range beyond 10 km or below -5 m, a negative sigma) is
+  such as -999 dBm, a range beyond 10 km or below -5 m, a negative sigma, a latitude
+  beyond ±90 or a longitude beyond ±180, a coordinate beyond 1e9 m) is
   ``implausible``. The row keeps its other valid fields; a row that loses its time or an
   anchor coordinate, or has neither a range nor an RSSI left, is skipped
   (``skipped_dropped``). ``localize`` prints the counts ("dropped 3 non-finite rssi_dbm");

@@ -52,8 +52,14 @@ def _new_report() -> dict:
 #: plausible values of the measured quantities; a value outside is "implausible" and
 #: dropped (a lost-signal RSSI sentinel such as -999 dBm, a range of 1e9 m from a radio that
 #: reports "no range" that way). Negative ranges down to -5 m stay (offset-corrected UWB).
+#: Coordinates: latitude in [-90, 90], longitude in [-180, 180], Cartesian positions and
+#: heights within 1e9 m (2.6 times the Moon's distance; their squares would overflow the
+#: solvers) — a latitude of 91 used to give positions beyond 1e6 m with status OK.
 VALUE_LIMITS = {"range_m": (-5.0, 1e4), "rssi_dbm": (-200.0, 30.0),
-                "anchor_sigma_m": (0.0, math.inf)}
+                "anchor_sigma_m": (0.0, math.inf), "lat_deg": (-90.0, 90.0),
+                "lon_deg": (-180.0, 180.0), "alt_m": (-1e9, 1e9),
+                "anchor_x_m": (-1e9, 1e9), "anchor_y_m": (-1e9, 1e9),
+                "anchor_z_m": (-1e9, 1e9)}
 
 
 def value_problem(name: str, v: float) -> str | None:
@@ -365,14 +371,8 @@ def check_origin(o, what: str) -> dict:
     return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt}
 
 
-#: physical bounds of a log's numbers: positions, ranges and σ_p beyond 1e9 m (2.6 times the
-#: Moon's distance) are not measurements, and their squares would overflow the solvers;
-#: RSSI within ±500 dBm
+#: the largest height of a geodetic origin (m), as for the coordinates of VALUE_LIMITS
 MAX_ABS_M = 1e9
-MAX_ABS_DBM = 500.0
-_BOUNDS = {"anchor_x_m": MAX_ABS_M, "anchor_y_m": MAX_ABS_M, "anchor_z_m": MAX_ABS_M,
-           "range_m": MAX_ABS_M, "anchor_sigma_m": MAX_ABS_M, "alt_m": MAX_ABS_M,
-           "rssi_dbm": MAX_ABS_DBM, "lat_deg": 90.0, "lon_deg": 180.0}
 
 
 def reader_summary(report: dict) -> str:
@@ -599,7 +599,7 @@ def _safe_mean(vals: np.ndarray, axis=None):
     scale = np.max(np.abs(vals), axis=axis, keepdims=True) if vals.size else 1.0
     scale = np.where(scale > 0, scale, 1.0)
     m = np.mean(vals / scale, axis=axis, keepdims=True) * scale
-    return m.reshape(np.shape(np.mean(vals, axis=axis)))
+    return m.reshape(() if axis is None else np.delete(vals.shape, axis))
 
 
 def _finish(t, tgt, anc, pos, rng, rssi, sig, origin, report, source) -> MeasurementLog:
@@ -819,9 +819,9 @@ def _read_csv_arrow(p: Path, origin) -> MeasurementLog | None:
             cols[c] = np.asarray([csv_uncell(v) for v in raw], dtype=str)[cols[c][:n]]
         else:
             a = cols[c] = cols[c][:n]   # (a view: the file's line count bounds the rows)
-            if not np.all(np.isfinite(a)) or (c in _BOUNDS and np.any(np.abs(a) > _BOUNDS[c])) \
-                    or (c in _NONNEG and np.any(a < 0)):
-                return None                   # the standard reader names the line
+            lo, hi = VALUE_LIMITS.get(c, (-math.inf, math.inf))
+            if not (np.all(np.isfinite(a)) and np.all(a >= lo) and np.all(a <= hi)):
+                return None                   # the standard reader drops and counts them
     report = _new_report()
     report["rows_read"] = n
     report["extra_columns"] = [h for h in header if h not in columns]
