@@ -116,3 +116,14 @@ def test_gn_height_is_the_core_with_a_height_prior(rng):
     np.testing.assert_array_equal(pos, ref)
     assert (it, cost) == (int(it2), float(c2))
     assert np.linalg.norm(pos - p[0]) < 0.2
+
+
+def test_gauss_newton_fit_numpy_is_a_deprecated_alias(rng):
+    from trustloc.estimators.fit import gauss_newton_fit_numpy
+
+    a, p, d, w = _problem(rng, B=5)
+    with pytest.warns(DeprecationWarning, match="gauss_newton_fit_numpy"):
+        x, c = gauss_newton_fit_numpy(a, d, w, p + 1.0)
+    x2, c2 = gauss_newton_fit(a, d, w, p + 1.0)
+    np.testing.assert_array_equal(x, x2)
+    np.testing.assert_array_equal(c, c2)

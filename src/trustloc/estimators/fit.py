@@ -24,6 +24,8 @@ restart) runs too. Its plain-NumPy oracle lives with the tests (``tests/_oracles
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .._validate import as_float_array, check_choice, check_positive
@@ -204,3 +206,11 @@ def gauss_newton_fit(anchor_pos_m, rho_m, weight, x0_m, *, n_iter: int = 10,
     if info:
         return pos, cost, iters.reshape(shape), status.reshape(shape)
     return pos, cost
+
+
+def gauss_newton_fit_numpy(*args, **kwargs):
+    """Deprecated alias of :func:`gauss_newton_fit` (one release): the plain-NumPy reference
+    became a test oracle (``tests/_oracles.py``); this runs the compiled core."""
+    warnings.warn("gauss_newton_fit_numpy is deprecated: it runs gauss_newton_fit (the NumPy "
+                  "reference is a test oracle now)", DeprecationWarning, stacklevel=2)
+    return gauss_newton_fit(*args, **kwargs)
