@@ -601,14 +601,15 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
 # Gauss-Newton / Levenberg-Marquardt: the one weighted core (estimator, detectors, real data)
 # ------------------------------------------------------------------------------------------
 class Damping(NamedTuple):
-    """How :func:`gn_core` damps and accepts its steps (a record of compile-time-typed fields).
+    """How :func:`gn_core` damps and accepts its steps (a record passed to the kernels).
 
     ``line_search`` False: Levenberg–Marquardt, δ = −(M + μ I)⁻¹ g with μ = λ·damp_scale,
     λ ← λ/``lambda_down`` after a step that lowers F, λ ← λ·``lambda_up`` after one that does
-    not (undone). ``line_search`` True: a fixed tiny damping μ = 1e-9 tr M + 1e-12 and a
-    backtracking line search over the step fractions 1, ½, …, 1/16 (the first that does not
-    raise F is taken; none: the iteration stops). ``second_order``: M is the exact Hessian
-    of F/2 (else the Gauss–Newton matrix Σ w u uᵀ).
+    not (undone); ``second_order``: M is the exact Hessian of F/2 (else the Gauss–Newton
+    matrix Σ w u uᵀ). ``line_search`` True (the λ fields and ``second_order`` unused): the
+    Gauss–Newton matrix with a fixed tiny damping 1e-9 tr H + 1e-12 and a backtracking line
+    search over the step fractions 1, ½, …, 1/16 (the first that does not raise F is taken;
+    none: the iteration stops), see :func:`_line_search`.
     """
 
     second_order: bool
