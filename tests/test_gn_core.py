@@ -11,6 +11,7 @@ from scipy.optimize import least_squares
 from trustloc import Status
 from trustloc.errors import InputError
 from trustloc.estimators.fit import gauss_newton_fit
+from trustloc.real.solvers import gn_height
 
 
 def _problem(rng, B=40, N=8, noise=0.3):
@@ -101,6 +102,20 @@ def test_statuses_and_bad_input(rng):
         gauss_newton_fit(a, d, w, x0, prior_m=p)
     with pytest.warns(DeprecationWarning):
         gauss_newton_fit(a, d, w, x0, backend="numpy")
+
+
+def test_gn_height_is_the_core_with_a_height_prior(rng):
+    a, p, d, _ = _problem(rng, B=1, N=3, noise=0.02)
+    x0 = p[0] + 0.3
+    pos, it, cost = gn_height(a[0], d[0], x0, sigma_m=0.1, height_m=p[0, 2],
+                              height_sigma_m=0.05)
+    ref, c2, it2, _ = gauss_newton_fit(a[0], d[0], np.full(3, 1.0 / 0.1 ** 2), x0, n_iter=20,
+                                       tol_m=1e-6, damping="lm", info=True,
+                                       prior_m=(0, 0, p[0, 2]),
+                                       prior_sigma_m=(np.inf, np.inf, 0.05))
+    np.testing.assert_array_equal(pos, ref)
+    assert (it, cost) == (int(it2), float(c2))
+    assert np.linalg.norm(pos - p[0]) < 0.2
 
 
 def test_gauss_newton_fit_numpy_is_a_deprecated_alias(rng):

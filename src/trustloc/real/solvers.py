@@ -8,9 +8,10 @@ fixed height, a ground robot) can use it as a prior:
 
 * :func:`ls_height` — closed-form linear least squares in (x, y) with z fixed at the known
   height (the "2-D mode"; needs three anchors whose horizontal positions are not collinear);
-* :func:`gn_height` — Gauss-Newton / Levenberg-Marquardt on the ranges plus a soft height
-  prior ``(z - h)² / σ_h²``, warm-started; three anchors suffice, and a warm start picks
-  the right side when the horizontal anchor positions are collinear (mirror ambiguity);
+* :func:`gn_height` — Levenberg-Marquardt on the ranges plus a soft height prior
+  ``(z - h)² / σ_h²``, warm-started (the package's one Gauss–Newton core); three anchors
+  suffice, and a warm start picks the right side when the horizontal anchor positions are
+  collinear (mirror ambiguity);
 * :class:`RangeEKF` — an extended Kalman filter with a constant-velocity model that takes
   ranges one at a time as they arrive (no epoch association), with an innovation gate and
   an optional height pseudo-measurement.
@@ -26,6 +27,7 @@ import math
 import numpy as np
 
 from ..errors import bad_param
+from ..estimators.fit import gauss_newton_fit
 
 __all__ = ["ConstantErrorTable", "ls_height", "gn_height", "RangeEKF"]
 
@@ -97,7 +99,9 @@ def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
               max_iter: int = 20, tol_m: float = 1e-6):
     """Levenberg–Marquardt on ranges with an optional soft height prior.
 
-    Minimises ``Σ w_n (‖p − a_n‖ − (r_n − μ))² / σ_n² + (z − h)² / σ_h²`` from ``x0``.
+    Minimises ``Σ w_n (‖p − a_n‖ − (r_n − μ))² / σ_n² + (z − h)² / σ_h²`` from ``x0``: the
+    package's one Gauss–Newton core (:func:`trustloc.estimators.fit.gauss_newton_fit` with
+    ``damping="lm"`` and a height prior).
 
     Parameters
     ----------
@@ -123,42 +127,13 @@ def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
     need = 3 if height_m is not None else 4
     if use.sum() < need:
         return None, 0, math.nan
-    a, r, sw = a[use], r[use], np.sqrt(w[use]) / sig[use]
-    p = np.asarray(x0, dtype=float).copy()
-    lam = 1e-3
-
-    def resid(q):
-        d = np.linalg.norm(q - a, axis=1)
-        res = (d - r) * sw
-        if height_m is not None:
-            res = np.append(res, (q[2] - height_m) / height_sigma_m)
-        return res, d
-
-    res, d = resid(p)
-    cost = float(res @ res)
-    it = 0
-    while it < max_iter:
-        it += 1
-        J = (p - a) / np.maximum(d, 1e-12)[:, None] * sw[:, None]
-        if height_m is not None:
-            J = np.vstack([J, [0.0, 0.0, 1.0 / height_sigma_m]])
-        g = J.T @ res
-        H = J.T @ J
-        improved = False
-        for _ in range(10):
-            step = np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), -g)
-            q = p + step
-            res_q, d_q = resid(q)
-            c_q = float(res_q @ res_q)
-            if c_q <= cost:
-                p, res, d, cost = q, res_q, d_q, c_q
-                lam = max(lam / 3, 1e-9)
-                improved = True
-                break
-            lam *= 4
-        if not improved or np.linalg.norm(step) < tol_m:
-            break
-    return p, it, cost
+    prior = {} if height_m is None else {
+        "prior_m": (0.0, 0.0, float(height_m)),
+        "prior_sigma_m": (math.inf, math.inf, float(height_sigma_m))}
+    p, cost, it, _ = gauss_newton_fit(a, r, np.where(use, w / sig ** 2, 0.0),
+                                      np.asarray(x0, dtype=float), n_iter=int(max_iter),
+                                      tol_m=float(tol_m), damping="lm", info=True, **prior)
+    return p, int(it), float(cost)
 
 
 class RangeEKF:
