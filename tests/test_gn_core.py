@@ -109,7 +109,7 @@ def test_gn_height_is_the_core_with_a_height_prior(rng):
     x0 = p[0] + 0.3
     pos, it, cost = gn_height(a[0], d[0], x0, sigma_m=0.1, height_m=p[0, 2],
                               height_sigma_m=0.05)
-    ref, c2, it2, _ = gauss_newton_fit(a[0], d[0], np.full(3, 1.0 / 0.1 ** 2), x0, n_iter=20,
+    ref, c2, it2, _ = gauss_newton_fit(a[0], d[0], np.full(3, 1.0 / 0.1 ** 2), x0, n_iter=200,
                                        tol_m=1e-6, damping="lm", info=True,
                                        prior_m=(0, 0, p[0, 2]),
                                        prior_sigma_m=(np.inf, np.inf, 0.05))

@@ -112,11 +112,14 @@ def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
     height_sigma_m : float  prior std σ_h (m)
     weights : (N,) in [0, 1], optional  reputations (0 drops a link)
     bias_m : float  mean range error μ removed from the ranges
+    max_iter : int  iterations, each of up to 10 damping tries (at most ``10 max_iter``
+        linear solves)
+    tol_m : float  step length (m) that stops the iteration
 
     Returns
     -------
     position : ndarray (3,) or None (too few links for the unknowns)
-    iterations : int
+    iterations : int  linear solves (steps taken or rejected)
     cost : float
     """
     a = np.asarray(anchors, dtype=float)
@@ -130,8 +133,9 @@ def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
     prior = {} if height_m is None else {
         "prior_m": (0.0, 0.0, float(height_m)),
         "prior_sigma_m": (math.inf, math.inf, float(height_sigma_m))}
+    # max_iter iterations of up to 10 damping tries each: the same budget of linear solves
     p, cost, it, _ = gauss_newton_fit(a, r, np.where(use, w / sig ** 2, 0.0),
-                                      np.asarray(x0, dtype=float), n_iter=int(max_iter),
+                                      np.asarray(x0, dtype=float), n_iter=10 * int(max_iter),
                                       tol_m=float(tol_m), damping="lm", info=True, **prior)
     return p, int(it), float(cost)
 
