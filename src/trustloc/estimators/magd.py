@@ -376,92 +376,111 @@ def _step_kernel(lo, hi, state, links, sc, out, est):
     """One tracker time step for targets ``lo..hi-1`` (MAGD if ``sc.mode`` == 0, the
     fixed-step GD tracker if 1).
 
-    ``state`` and ``out`` are :class:`StepArrays` (read / written), ``links`` a
+    ``state`` (read) and ``out`` (written; it arrives holding a copy of ``state``, so a
+    target that fails keeps its state) are :class:`StepArrays`, ``links`` a
     :class:`StepLinks`, ``sc`` the :class:`KernelScalars`, ``est`` a :class:`StepEstimate`
-    (written); the input arrays are only read. Must stay operation-for-operation equal to
-    the NumPy oracle of ``tests/_oracles.py``.
+    (written; it arrives with iterations 0 and cost NaN). The records are unpacked once
+    here: taking an array out of a record inside the loop costs a reference-count update
+    each time (measured: 3x the increfs, the step 10 % slower). Must stay
+    operation-for-operation equal to the NumPy oracle of ``tests/_oracles.py``.
     """
-    c = np.empty(links.range_m.shape[1])
+    pos, _, alpha, lsum, lcnt, vsum, vcnt, _, _, wcnt, tt, init = state
+    anchors, ranges, valid, rep, mu, sig = links
+    o_pos, o_prev, o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win, o_wcnt, o_tt, \
+        o_init = out
+    e_pos, e_status, e_iter, e_cost = est
+    c = np.empty(ranges.shape[1])
     for b in range(lo, hi):
-        _carry_state(state, out, est, b)
-        n, smax = _usable(links, b)
+        n, smax = _usable(valid, sig, b)
         if n < sc.min_anchors:
-            est.position_m[b, 0] = est.position_m[b, 1] = est.position_m[b, 2] = np.nan
-            est.status[b] = _TOO_FEW
+            _no_fix(e_pos, e_status, b, _TOO_FEW)
             continue
-        _link_weights(links, b, smax, c)
+        _link_weights(valid, sig, rep, b, smax, c)
         nf = float(n)
-        px, py, pz = _start_point(state, links, sc, b, nf)
-        a_t = _start_rate(state, sc, b, nf)
-        px, py, pz, dk, it, conv, ah = _descend(links, sc, b, c, nf, px, py, pz, a_t)
-        est.iterations[b] = it
+        px, py, pz = _start_point(pos, init, anchors, valid, ranges, sc.init_code, b, nf)
+        a_t = _start_rate(alpha, init, sc, b, nf)
+        px, py, pz, dk, it, conv, ah = _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz,
+                                                a_t)
+        e_iter[b] = it
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
                 and math.isfinite(dk)):
-            est.position_m[b, 0] = est.position_m[b, 1] = est.position_m[b, 2] = np.nan
-            est.status[b] = _NON_FINITE
+            _no_fix(e_pos, e_status, b, _NON_FINITE)
             continue
-        est.position_m[b, 0] = px
-        est.position_m[b, 1] = py
-        est.position_m[b, 2] = pz
-        est.cost[b] = dk
-        est.status[b] = _OK if conv else _MAX_ITER
-        _commit(state, out, sc, b, nf, px, py, pz, dk, ah if sc.carry else a_t)
+        e_pos[b, 0] = px
+        e_pos[b, 1] = py
+        e_pos[b, 2] = pz
+        e_cost[b] = dk
+        e_status[b] = _OK if conv else _MAX_ITER
+        # commit (Steps 3 and 4 for MAGD after its first step)
+        a_next = ah if sc.carry else a_t
+        if sc.mode == 0 and init[b]:
+            vdx = px - pos[b, 0]
+            vdy = py - pos[b, 1]
+            vdz = pz - pos[b, 2]
+            v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
+            ls = lsum[b] + dk
+            lc = lcnt[b] + 1
+            vs = vsum[b] + v_t
+            vc = vcnt[b] + 1
+            a_next, r_d = _step3(sc, nf, dk, ls / lc, a_next)
+            term = math.sqrt(r_d * ((vs / vc) / max(v_t, sc.v_floor)))
+            a_next = _step4(o_win, b, wcnt[b], term, sc, nf, a_next)
+            o_lsum[b] = ls
+            o_lcnt[b] = lc
+            o_vsum[b] = vs
+            o_vcnt[b] = vc
+            o_wcnt[b] = wcnt[b] + 1
+        o_alpha[b] = a_next
+        o_lastl[b] = dk
+        if init[b]:
+            for a in range(3):
+                o_prev[b, a] = pos[b, a]
+        o_pos[b, 0] = px
+        o_pos[b, 1] = py
+        o_pos[b, 2] = pz
+        o_tt[b] = tt[b] + 1
+        o_init[b] = True
 
 
 @njit(cache=True, inline="always")
-def _carry_state(state, out, est, b):
-    """Copy the state of target ``b`` through (a target that fails keeps it unchanged)."""
+def _no_fix(e_pos, e_status, b, code):
+    """Target ``b`` gets no estimate (NaN position, status ``code``); its state is kept."""
     for a in range(3):
-        out.position_m[b, a] = state.position_m[b, a]
-        out.prev_position_m[b, a] = state.prev_position_m[b, a]
-    out.alpha[b] = state.alpha[b]
-    out.loss_sum[b] = state.loss_sum[b]
-    out.loss_count[b] = state.loss_count[b]
-    out.speed_sum[b] = state.speed_sum[b]
-    out.speed_count[b] = state.speed_count[b]
-    out.last_loss[b] = state.last_loss[b]
-    for j in range(state.window.shape[1]):
-        out.window[b, j] = state.window[b, j]
-    out.window_count[b] = state.window_count[b]
-    out.t[b] = state.t[b]
-    out.initialised[b] = state.initialised[b]
-    est.iterations[b] = 0
-    est.cost[b] = np.nan
+        e_pos[b, a] = np.nan
+    e_status[b] = code
 
 
 @njit(cache=True, inline="always")
-def _usable(links, b):
+def _usable(valid, sig, b):
     """Number n of usable links of target ``b`` and their largest σ^f."""
     n = 0
     smax = 0.0
-    for j in range(links.range_m.shape[1]):
-        if links.valid[b, j]:
+    for j in range(valid.shape[1]):
+        if valid[b, j]:
             n += 1
-            if links.sigma_f_m[b, j] > smax:
-                smax = links.sigma_f_m[b, j]
+            if sig[b, j] > smax:
+                smax = sig[b, j]
     return n, smax
 
 
 @njit(cache=True, inline="always")
-def _link_weights(links, b, smax, c):
+def _link_weights(valid, sig, rep, b, smax, c):
     """c_n = w^f_n r_n with w^f = max(σ^f)/σ^f (alg:MAGD line 3, eq:MAGDref); 0 if unused."""
-    for j in range(links.range_m.shape[1]):
-        if links.valid[b, j]:
-            c[j] = smax / links.sigma_f_m[b, j] * links.reputation[b, j]
+    for j in range(valid.shape[1]):
+        if valid[b, j]:
+            c[j] = smax / sig[b, j] * rep[b, j]
         else:
             c[j] = 0.0
 
 
 @njit(cache=True, inline="always")
-def _start_point(state, links, sc, b, nf):
+def _start_point(pos, init, anchors, valid, ranges, init_code, b, nf):
     """p̂ at the start of the step: the last estimate (or x0), else the ``init`` point."""
-    pos = state.position_m
-    if state.initialised[b]:
+    if init[b]:
         return pos[b, 0], pos[b, 1], pos[b, 2]
     if math.isfinite(pos[b, 0]) and math.isfinite(pos[b, 1]) and math.isfinite(pos[b, 2]):
         return pos[b, 0], pos[b, 1], pos[b, 2]
-    anchors, valid = links.anchor_pos_m, links.valid
-    if sc.init_code == 0:
+    if init_code == 0:
         px = 0.0
         py = 0.0
         pz = 0.0
@@ -474,29 +493,28 @@ def _start_point(state, links, sc, b, nf):
     jb = -1
     for j in range(valid.shape[1]):
         if valid[b, j]:
-            if jb < 0 or (sc.init_code == 2 and links.range_m[b, j] < links.range_m[b, jb]):
+            if jb < 0 or (init_code == 2 and ranges[b, j] < ranges[b, jb]):
                 jb = j
     return anchors[b, jb, 0], anchors[b, jb, 1], anchors[b, jb, 2]
 
 
 @njit(cache=True, inline="always")
-def _start_rate(state, sc, b, nf):
+def _start_rate(alpha, init, sc, b, nf):
     """α at the start of the step: α0 (fixed tracker), α_t, or Step 1 at the first step."""
     if sc.mode == 1:
         return sc.alpha_fixed
-    if state.initialised[b]:
-        return state.alpha[b]
+    if init[b]:
+        return alpha[b]
     return max(sc.eps_max / nf, sc.eps_min)  # Step 1
 
 
 @njit(cache=True, inline="always")
-def _loss_grad(links, sc, b, c, px, py, pz):
+def _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz):
     """Σ c_n L(e_n) and the descent direction G of Step 2 at p̂, one pass over the links."""
     dk = 0.0
     gx = 0.0
     gy = 0.0
     gz = 0.0
-    anchors = links.anchor_pos_m
     for j in range(c.shape[0]):
         cj = c[j]
         if cj > 0.0:
@@ -504,7 +522,7 @@ def _loss_grad(links, sc, b, c, px, py, pz):
             dy = py - anchors[b, j, 1]
             dz = pz - anchors[b, j, 2]
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-            e = dist - links.range_m[b, j] + links.mu_f_m[b, j]
+            e = dist - ranges[b, j] + mu[b, j]
             if sc.loss_code == 0:
                 dk += cj * abs(e)
             elif sc.loss_code == 1:
@@ -527,7 +545,7 @@ def _loss_grad(links, sc, b, c, px, py, pz):
 
 
 @njit(cache=True, inline="always")
-def _descend(links, sc, b, c, nf, px, py, pz, a_t):
+def _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz, a_t):
     """Step 2 / alg:MAGD: K normalised descent iterations, α̂ ← β α̂ on a rising loss.
 
     Returns p̂, D̄ at p̂, the iterations taken, whether the loss change fell below θ (or the
@@ -543,7 +561,7 @@ def _descend(links, sc, b, c, nf, px, py, pz, a_t):
     it = 0
     dk = 0.0
     for k in range(sc.max_iter + 1):
-        dk, gx, gy, gz = _loss_grad(links, sc, b, c, px, py, pz)
+        dk, gx, gy, gz = _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz)
         dk = dk / nf
         if dk > d_prev:
             ah = ah * sc.beta_in
@@ -569,20 +587,11 @@ def _descend(links, sc, b, c, nf, px, py, pz, a_t):
 
 
 @njit(cache=True, inline="always")
-def _adapt_rate(state, out, sc, b, nf, px, py, pz, dk, a_next):
-    """Steps 3 and 4 of MAGD after a committed step: running means, window, new α."""
-    pos = state.position_m
-    vdx = px - pos[b, 0]
-    vdy = py - pos[b, 1]
-    vdz = pz - pos[b, 2]
-    v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
-    ls = state.loss_sum[b] + dk
-    lc = state.loss_count[b] + 1
-    vs = state.speed_sum[b] + v_t
-    vc = state.speed_count[b] + 1
-    dmean = ls / lc
-    vmean = vs / vc
-    # Step 3: stable loss -> smaller rate, floored at ε_min/n
+def _step3(sc, nf, dk, dmean, a_next):
+    """Step 3: a stable loss (|D̄_t − D̿|/D̿ ≤ stable_ratio) lowers α, floored at ε_min/n.
+
+    Returns the new α and the ratio D̄_t/D̿ of Step 4 (|·| for the signed loss, 1 when
+    D̿ ≤ 0)."""
     den = abs(dmean) if sc.loss_code == 1 else dmean
     if den > 0.0:
         rel = abs(dk - dmean) / den
@@ -594,45 +603,24 @@ def _adapt_rate(state, out, sc, b, nf, px, py, pz, dk, a_next):
         r_d = 1.0
     if rel <= sc.stable_ratio:
         a_next = max(a_next - sc.beta2, sc.eps_min / nf)
-    # Step 4: ρ over the window φ
-    phi = state.window.shape[1]
-    term = math.sqrt(r_d * (vmean / max(v_t, sc.v_floor)))
-    out.window[b, state.window_count[b] % phi] = term
-    wc = state.window_count[b] + 1
-    m = min(wc, phi)
+    return a_next, r_d
+
+
+@njit(cache=True, inline="always")
+def _step4(o_win, b, wc0, term, sc, nf, a_next):
+    """Step 4: ``term`` into the ring buffer, ρ = its mean; ρ > ρ_thr raises α, capped."""
+    phi = o_win.shape[1]
+    o_win[b, wc0 % phi] = term
+    m = min(wc0 + 1, phi)
     rs = 0.0
     for j in range(m):
-        rs += out.window[b, j]
+        rs += o_win[b, j]
     rho = rs / m
     if rho > sc.rho_thr:
         a_next = a_next * rho
     if sc.alpha_max > 0.0:
-        a_next = min(a_next, sc.alpha_max)
-    else:
-        a_next = min(a_next, max(sc.eps_max / nf, sc.eps_min))
-    out.loss_sum[b] = ls
-    out.loss_count[b] = lc
-    out.speed_sum[b] = vs
-    out.speed_count[b] = vc
-    out.window_count[b] = wc
-    return a_next
-
-
-@njit(cache=True, inline="always")
-def _commit(state, out, sc, b, nf, px, py, pz, dk, a_next):
-    """Write the new state of target ``b`` (Steps 3/4 for MAGD after its first step)."""
-    if sc.mode == 0 and state.initialised[b]:
-        a_next = _adapt_rate(state, out, sc, b, nf, px, py, pz, dk, a_next)
-    out.alpha[b] = a_next
-    out.last_loss[b] = dk
-    if state.initialised[b]:
-        for a in range(3):
-            out.prev_position_m[b, a] = state.position_m[b, a]
-    out.position_m[b, 0] = px
-    out.position_m[b, 1] = py
-    out.position_m[b, 2] = pz
-    out.t[b] = state.t[b] + 1
-    out.initialised[b] = True
+        return min(a_next, sc.alpha_max)
+    return min(a_next, max(sc.eps_max / nf, sc.eps_min))
 
 
 # --------------------------------------------------------------------------------------
@@ -777,9 +765,10 @@ def _run(state: StepArrays, links: StepLinks, scalars: KernelScalars, *, threads
          func: str = "magd_step") -> StepOutputs:
     """One kernel call on the state and link records (:func:`_prepare`)."""
     B = state.position_m.shape[0]
-    out = StepArrays(*(np.empty(a.shape, dt) for a, dt in zip(state, _STATE_DTYPES)))
-    est = StepEstimate(np.empty((B, 3)), np.empty(B, np.int8), np.empty(B, np.int64),
-                       np.empty(B))
+    # the kernel writes only what a committed step changes: start from a copy of the state
+    out = StepArrays(*(np.array(a, dtype=dt) for a, dt in zip(state, _STATE_DTYPES)))
+    est = StepEstimate(np.empty((B, 3)), np.empty(B, np.int8), np.zeros(B, np.int64),
+                       np.full(B, np.nan))
     # rows are independent: a large batch runs in row ranges, one thread each (bit-identical)
     run_rows(_step_kernel, (state, links, scalars, out, est), B, threads, func,
              work_per_row=links.range_m.shape[1])
