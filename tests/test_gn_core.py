@@ -109,10 +109,21 @@ def test_gn_height_is_the_core_with_a_height_prior(rng):
     x0 = p[0] + 0.3
     pos, it, cost = gn_height(a[0], d[0], x0, sigma_m=0.1, height_m=p[0, 2],
                               height_sigma_m=0.05)
-    ref, c2, it2, _ = gauss_newton_fit(a[0], d[0], np.full(3, 1.0 / 0.1 ** 2), x0, n_iter=20,
+    ref, c2, it2, _ = gauss_newton_fit(a[0], d[0], np.full(3, 1.0 / 0.1 ** 2), x0, n_iter=200,
                                        tol_m=1e-6, damping="lm", info=True,
                                        prior_m=(0, 0, p[0, 2]),
                                        prior_sigma_m=(np.inf, np.inf, 0.05))
     np.testing.assert_array_equal(pos, ref)
     assert (it, cost) == (int(it2), float(c2))
     assert np.linalg.norm(pos - p[0]) < 0.2
+
+
+def test_gauss_newton_fit_numpy_is_a_deprecated_alias(rng):
+    from trustloc.estimators.fit import gauss_newton_fit_numpy
+
+    a, p, d, w = _problem(rng, B=5)
+    with pytest.warns(DeprecationWarning, match="gauss_newton_fit_numpy"):
+        x, c = gauss_newton_fit_numpy(a, d, w, p + 1.0)
+    x2, c2 = gauss_newton_fit(a, d, w, p + 1.0)
+    np.testing.assert_array_equal(x, x2)
+    np.testing.assert_array_equal(c, c2)
