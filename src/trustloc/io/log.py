@@ -54,9 +54,10 @@ def _new_report() -> dict:
 #: reports "no range" that way). Negative ranges down to -5 m stay (offset-corrected UWB).
 #: Coordinates: latitude in [-90, 90], longitude in [-180, 180], Cartesian positions and
 #: heights within 1e9 m (2.6 times the Moon's distance; their squares would overflow the
-#: solvers) — a latitude of 91 used to give positions beyond 1e6 m with status OK.
+#: solvers) — a latitude of 91 used to give positions beyond 1e6 m with status OK. σ_p is
+#: bounded the same way: its square enters every weight.
 VALUE_LIMITS = {"range_m": (-5.0, 1e4), "rssi_dbm": (-200.0, 30.0),
-                "anchor_sigma_m": (0.0, math.inf), "lat_deg": (-90.0, 90.0),
+                "anchor_sigma_m": (0.0, 1e9), "lat_deg": (-90.0, 90.0),
                 "lon_deg": (-180.0, 180.0), "alt_m": (-1e9, 1e9),
                 "anchor_x_m": (-1e9, 1e9), "anchor_y_m": (-1e9, 1e9),
                 "anchor_z_m": (-1e9, 1e9)}
