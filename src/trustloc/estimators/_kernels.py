@@ -947,3 +947,23 @@ def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters
                                       max_iter, thr, ws / 3.0, damping, prior)
         x[i, 0], x[i, 1], x[i, 2] = px, py, pz
         cost[i], status[i], iters[i] = f, st, k
+
+
+@njit(cache=True, nogil=True)
+def gn_chain_kernel(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status,
+                    iters, cost):
+    """:func:`gn_kernel` on the trials in order, each started from the last usable
+    (OK / MAX_ITER) estimate before it, the first (and every trial before a usable one)
+    from the LS start: ``Localizer("gn")`` fed one trial per step, without the Python call
+    per step. Each trial is :func:`gn_kernel` on that one row (the same arithmetic)."""
+    B = d.shape[0]
+    x0 = np.empty((1, 3))
+    have = False
+    for i in range(B):
+        wi = w[i:i + 1] if has_w else w
+        gn_kernel(a[i:i + 1], d[i:i + 1], m[i:i + 1], wi, has_w, x0, have, rtol, max_iter,
+                  tol, damping, prior, pos[i:i + 1], status[i:i + 1], iters[i:i + 1],
+                  cost[i:i + 1])
+        if status[i] == OK or status[i] == MAX_ITER:
+            x0[0, 0], x0[0, 1], x0[0, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
+            have = True

@@ -91,3 +91,55 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
                  (w, has_w, xa, has_x0, p.geometry_rtol, int(p.max_iter), float(p.tol), damping,
                   NO_PRIOR),
                  p.geometry_rtol, threads)
+
+
+def gn_sequential(anchor_pos_m, range_m, *, sigma_m=None, mask=None,
+                  params: GNParams | None = None):
+    """:func:`gn` on a sequence of problems, each started from the last usable estimate.
+
+    What ``Localizer("gn")`` gives when fed one row per step without a detector (its warm
+    start: the previous usable estimate, the first from the LS start with the centroid
+    fallback), in one compiled loop instead of a Python call per step; each row's result is
+    that of :func:`gn` on the row with that ``x0``.
+
+    Parameters
+    ----------
+    anchor_pos_m : array_like, shape (B, N, 3)
+    range_m : array_like, shape (B, N)
+    sigma_m : float or array_like broadcastable to (B, N), optional
+    mask : array_like of bool, shape (B, N), optional
+    params : GNParams, optional
+
+    Returns
+    -------
+    Estimate
+        Of shape (B,), the rows in order.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes or invalid values (as :func:`gn`).
+    """
+    import numpy as np
+
+    from ._frontend import finish, outputs
+    from ._kernels import gn_chain_kernel
+
+    func = "gn_sequential"
+    p, prob = setup(func, None, params, GNParams, anchor_pos_m, range_m, sigma_m=sigma_m,
+                    mask=mask)
+    if len(prob.batch_shape) != 1:
+        from ..errors import bad_param
+
+        raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
+                        f"an array of batch shape {prob.batch_shape}")
+    w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
+    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
+                      float(p.lambda_down), False)
+    B = prob.range_m.shape[0]
+    pos, st, it, cost = outputs(B)
+    if B:
+        gn_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, np.ascontiguousarray(w),
+                        has_w, float(p.geometry_rtol), int(p.max_iter), float(p.tol), damping,
+                        NO_PRIOR, pos, st, it, cost)
+    return finish(func, prob, pos, st, it, cost, "gn", p.geometry_rtol)

@@ -225,29 +225,11 @@ def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
     ``jump_gate_max`` came in a row. The gate is ``jump_gate_m`` (the authors' 0.5 m at
     their 10 Hz per anchor); with the times ``t`` (the per-range tracker's gate) it is
     ``max(jump_gate_m, jump_speed_mps * dt)``, ``dt`` the time since that accepted range:
-    what a target can move between the sparse ranges of an asynchronous log."""
-    keep = np.isfinite(r)
-    if cfg.jump_gate_m is None:
-        return keep
-    prev: dict = {}
-    last_t: dict = {}
-    run: dict = {}
-    speed = cfg.jump_speed_mps
-    for i in np.flatnonzero(keep):
-        a = anchor_idx[i]
-        gate = cfg.jump_gate_m
-        if t is not None and a in last_t:
-            gate = max(gate, speed * (t[i] - last_t[a]))
-        if a in prev and abs(r[i] - prev[a]) > gate:
-            run[a] = run.get(a, 0) + 1
-            if run[a] < cfg.jump_gate_max:
-                keep[i] = False
-                continue
-        run[a] = 0
-        prev[a] = r[i]
-        if t is not None:
-            last_t[a] = t[i]
-    return keep
+    what a target can move between the sparse ranges of an asynchronous log. Compiled
+    (:func:`trustloc.real._fast.jump_gate`)."""
+    from ._fast import jump_gate
+
+    return jump_gate(anchor_idx, r, cfg, t)
 
 
 def _epochs_latest(t, aidx, n_anchors, cfg, t0, t1):
@@ -283,6 +265,10 @@ def _epochs_sweep(t, aidx, n_anchors):
         rows.append(cur.copy())
     return np.asarray(times, float), np.asarray(rows, dtype=np.int64).reshape(-1, n_anchors)
 
+
+#: the compiled loops (:mod:`trustloc.real._fast`) run where they apply; False: the Python
+#: loops everywhere (the tests' oracle of the compiled ones)
+COMPILED = True
 
 #: logs of at least this many messages show a progress bar (``progress=None``, on a terminal)
 PROGRESS_MIN_MESSAGES = 100_000
@@ -408,6 +394,9 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
     R = np.where(has, r_all[safe], 0.0)
     S = np.where(has, sig_p[safe], 0.0)
     ids = np.broadcast_to(np.arange(N), (E, N))
+    fast = _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids)
+    if fast is not None:
+        return fast
     keep = None
     if detector is not None:
         keep = KeepFix(detector, 3 if cfg.method in HEIGHT_METHODS else 4,
@@ -459,6 +448,72 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
                           _finish_rows(rr) if detector is not None else {}, _forced(keep))
 
 
+def _tad_params(detector):
+    """The TADParams of a plain :class:`~trustloc.detectors.tad.TADDetector` (whose loop
+    is compiled here), else None."""
+    from ..detectors.tad import TADDetector
+
+    return detector.params if type(detector) is TADDetector else None
+
+
+def _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids):
+    """The epoch loop in one call where it has one (else None, and ``_run_epochs`` loops):
+
+    * the static estimators without a warm start (``ls``, ``wls``, ``l1``), no detector: one
+      batched :func:`~trustloc.estimators.estimate` of every epoch (each row as
+      ``Localizer`` solves it);
+    * ``gn`` without a detector: :func:`~trustloc.estimators.gn.gn_sequential` (each epoch
+      warm-started from the last usable fix, as ``Localizer("gn")``);
+    * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
+      :func:`trustloc.real._fast.height_epochs`.
+    """
+    from ..plugins import registry
+
+    if not COMPILED:
+        return None
+    E, N = R.shape
+    pos = np.full((E, 3), np.nan)
+    status = np.full(E, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
+    if cfg.method in ("ls-h", "gn-h"):
+        tad = _tad_params(detector)
+        if detector is not None and tad is None:
+            return None
+        pos, status, rows, forced = _fast_height(A, R, S, has, grid, held, cfg, tad)
+        return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None
+                              else {}, {} if tad is None else {"forced_links": forced})
+    entry = registry("estimator").entry(cfg.method)
+    if detector is not None or entry is None or not entry.builtin:
+        return None
+    opts = entry.options
+    if opts.get("takes_x0") and cfg.method != "gn":
+        return None
+    sel = np.flatnonzero(has.any(axis=1))
+    if sel.size:
+        m = has[sel]
+        a = np.where(m[..., None], A[sel], 0.0)
+        sig = np.ones(m.shape)
+        sig[m] = table.lookup(R[sel][m], S[sel][m])[1]
+        if cfg.method == "gn":
+            from ..estimators.gn import gn_sequential
+
+            est = gn_sequential(a, R[sel], sigma_m=sig, mask=m)
+        else:
+            from ..estimators import estimate
+
+            kw = {"sigma_m": sig} if opts.get("takes_sigma") else {}
+            est = estimate(a, R[sel], method=cfg.method, mask=m, **kw)
+        ok = est.usable
+        status[sel] = est.status
+        pos[sel[ok]] = est.position_m[ok]
+    return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
+
+
+def _fast_height(A, R, S, has, grid, held, cfg, tad):
+    from ._fast import height_epochs
+
+    return height_epochs(A, R, S, has, grid, held, cfg, tad)
+
+
 def _forced(keep) -> dict:
     return {} if keep is None else {"forced_links": keep.forced}
 
@@ -492,15 +547,11 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
              anchor_bias=None, progress=False):
     """Per-range tracker (:mod:`trustloc.real.tracker`); the track is its state on the epoch
     grid, from its first start on."""
-    from ..detectors.base import DetectionContext
-    from ..types import Links
-    from .tracker import AsyncTracker, auto_settings
+    from .tracker import auto_settings
 
     N = len(anchor_ids)
     t = lg.t_s
     grid = t0 + cfg.epoch_s * np.arange(int(math.floor((t1 - t0) / cfg.epoch_s + 1e-9)) + 1)
-    pos = np.full((grid.size, 3), np.nan)
-    status = np.full(grid.size, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
     h = cfg.height_m if cfg.method == "ekf-h" else None
     need = 3 if h is not None else 4
     auto = auto_settings(t[rows], aidx[rows], N, min_window_s=cfg.max_age_s)
@@ -510,6 +561,48 @@ def _run_ekf(lg, r_all, rows, aidx, sig_p, cfg, detector, table, t0, t1, anchor_
         for k, a in enumerate(anchor_ids):
             if a in anchor_bias:
                 bias0[k] = float(anchor_bias[a])
+    tad = _tad_params(detector)
+    if COMPILED and (detector is None or tad is not None):
+        from ._fast import TrackRun
+
+        run = TrackRun(t[rows], lg.anchor_pos_m[rows], r_all[rows], aidx[rows], sig_p[rows],
+                       rows, grid, n_anchors=N, need=need, window_s=window,
+                       restart_n=auto["restart_n"], restart_nis=cfg.restart_nis, bias0=bias0,
+                       bias_sigma_m=cfg.bias_sigma_m, online=cfg.bias == "online",
+                       sigma_m=cfg.range_sigma_m, height_m=h,
+                       height_sigma_m=cfg.height_sigma_m, accel_sigma=cfg.accel_sigma,
+                       gate_chi2=cfg.gate_chi2, gate_max_reject=cfg.gate_max_reject,
+                       clip_sigma=cfg.clip_sigma, long_gate_chi2=cfg.long_gate_chi2,
+                       tad=tad, policy_exclude=cfg.detector_policy == "exclude",
+                       range_bias_m=cfg.range_bias_m)
+        bar = _progress(None, rows.size, progress, "ranges")
+        run.run(progress=bar)
+        if bar is not None:
+            bar.close()
+        rep = run.report()
+        rep["auto"] = {"window_s": window, "restart_n": auto["restart_n"],
+                       "anchor_period_s": auto["anchor_period_s"]}
+        if detector is not None:
+            rep["forced_links"] = run.forced_links
+        return LocalizeResult(grid, run.pos, run.status, anchor_ids,
+                              run.rep_rows() if detector is not None else {}, rep)
+    return _run_ekf_loop(lg, r_all, rows, aidx, sig_p, cfg, detector, table, grid, h, need,
+                         auto, window, bias0, anchor_ids, progress)
+
+
+def _run_ekf_loop(lg, r_all, rows, aidx, sig_p, cfg, detector, table, grid, h, need, auto,
+                  window, bias0, anchor_ids, progress=False):
+    """The per-range loop in Python, for a detector other than a plain TAD (a Python
+    object called per range); the compiled :class:`~trustloc.real._fast.TrackRun` runs
+    the same steps otherwise."""
+    from ..detectors.base import DetectionContext
+    from ..types import Links
+    from .tracker import AsyncTracker
+
+    N = len(anchor_ids)
+    t = lg.t_s
+    pos = np.full((grid.size, 3), np.nan)
+    status = np.full(grid.size, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
     trk = AsyncTracker(N, need=need, window_s=window, restart_n=auto["restart_n"],
                        restart_nis=cfg.restart_nis, bias0=bias0,
                        bias_sigma_m=cfg.bias_sigma_m, online=cfg.bias == "online",

@@ -1,0 +1,671 @@
+"""Compiled loops of :func:`trustloc.real.pipeline.localize_log` (issue 19, item 8: speed).
+
+A real log is long (8,400 ranges for a 4-minute Hanyang case, millions for a day of
+flights), and a Python call per range or per epoch dominated ``localize``. Here the loops
+run in numba, with the arithmetic of the per-range and per-epoch code they replace, so the
+results are the same (to rounding where a library routine differs, e.g. ``erf``):
+
+* :func:`jump_gate` — the range-jump outlier gate of ``localize_log``;
+* :class:`TrackRun` — the per-range tracker of ``method="ekf"``/``"ekf-h"``
+  (:class:`~trustloc.real.tracker.AsyncTracker` and its
+  :class:`~trustloc.real.tracker.BiasRangeEKF`): predict, gate, Huber clip, update, the
+  restart test, the epoch grid, and, optionally, the TAD detector
+  (:class:`~trustloc.detectors.tad.TADDetector`, ``alg:TDAD``) per range with the
+  pipeline's keep-a-fix policy. The compiled loop hands back to Python only where the
+  tracker tries a (re)start: the window fix (:func:`~trustloc.real.tracker.window_fix`, the
+  library's LS start and Gauss–Newton core) is the same call as in the tracker;
+* :func:`height_epochs` — the epoch solvers with a height prior (``ls-h``, ``gn-h``) and,
+  optionally, TAD per epoch with the keep-a-fix policy of
+  :class:`~trustloc.real.pipeline.KeepFix`; Gauss–Newton is the library's one core
+  (:func:`trustloc.estimators._kernels.gn_core`, as in
+  :func:`~trustloc.real.solvers.gn_height`).
+
+The per-range and per-epoch Python loops remain in :mod:`trustloc.real.pipeline` for
+detectors other than TAD (a detector is a Python object); the tests compare both paths
+(``tests/test_real_fast.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..estimators._kernels import Prior, gn_core
+from .tracker import _innov, _predict, _update
+
+__all__ = ["jump_gate", "TrackRun", "height_epochs", "tad_arrays"]
+
+_SQRT1_2 = 0.7071067811865476
+
+
+# ------------------------------------------------------------------------------------------
+# the range-jump gate
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _jump_gate_kernel(aidx, r, t, use_t, gate_m, gate_max, speed, n_anchors, keep):
+    prev = np.zeros(n_anchors)
+    has_prev = np.zeros(n_anchors, np.bool_)
+    last_t = np.zeros(n_anchors)
+    has_t = np.zeros(n_anchors, np.bool_)
+    run = np.zeros(n_anchors, np.int64)
+    for i in range(r.size):
+        if not keep[i]:
+            continue
+        a = aidx[i]
+        gate = gate_m
+        if use_t and has_t[a]:
+            g2 = speed * (t[i] - last_t[a])
+            if g2 > gate:
+                gate = g2
+        if has_prev[a] and abs(r[i] - prev[a]) > gate:
+            run[a] += 1
+            if run[a] < gate_max:
+                keep[i] = False
+                continue
+        run[a] = 0
+        prev[a] = r[i]
+        has_prev[a] = True
+        if use_t:
+            last_t[a] = t[i]
+            has_t[a] = True
+
+
+def jump_gate(anchor_idx, r, cfg, t=None) -> np.ndarray:
+    """Keep-mask of the range-jump gate (the rule of
+    :func:`trustloc.real.pipeline._jump_gate`, compiled)."""
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    keep = np.isfinite(r)
+    if cfg.jump_gate_m is None:
+        return keep
+    a = np.ascontiguousarray(anchor_idx, dtype=np.int64)
+    n = int(a.max()) + 1 if a.size else 0
+    tt = np.zeros(1) if t is None else np.ascontiguousarray(t, dtype=np.float64)
+    _jump_gate_kernel(a, r, tt, t is not None, float(cfg.jump_gate_m), int(cfg.jump_gate_max),
+                      float(cfg.jump_speed_mps), n, keep)
+    return keep
+
+
+# ------------------------------------------------------------------------------------------
+# TAD (alg:TDAD) on one link, as trustloc.detectors.tad does it for a (1, 1) batch
+# ------------------------------------------------------------------------------------------
+#: positions in the float parameter vector of :func:`tad_arrays`
+_T_REWARD, _T_PENALTY, _T_FORGET, _T_THRESHOLD, _T_FLOOR = range(5)
+#: positions in the int parameter vector of :func:`tad_arrays`
+_TI_TWO_SIDED, _TI_FORGET_TO_TRUST, _TI_PENALISE_LARGE, _TI_BEFORE, _TI_EXCLUDE = range(5)
+
+
+def tad_arrays(params):
+    """The float and int parameter vectors of a :class:`~trustloc.detectors.tad.TADParams`
+    for the compiled TAD of this module."""
+    fp = np.array([params.reward, params.penalty, params.forget, params.threshold,
+                   params.sigma_floor_m], dtype=np.float64)
+    ip = np.array([params.cdf_reading == "two_sided",
+                   params.update_reading == "forget_to_trust",
+                   params.branch_reading == "penalise_large", params.order == "before",
+                   bool(params.exclude_flagged)], dtype=np.int64)
+    return fp, ip
+
+
+@njit(cache=True, inline="always")
+def _ndtr(a):
+    """Φ(a), the normal CDF, as scipy.special.ndtr computes it (erf near 0, erfc else)."""
+    x = a * _SQRT1_2
+    z = abs(x)
+    if z < _SQRT1_2:
+        return 0.5 + 0.5 * math.erf(x)
+    y = 0.5 * math.erfc(z)
+    return 1.0 - y if x > 0 else y
+
+
+@njit(cache=True)
+def _tad_link(px, py, pz, ax, ay, az, r, mu, sf, fp, ip, rep, seen, flagged, k):
+    """Evaluate one link of anchor ``k`` from the estimate (px, py, pz) and update its
+    reputation (``TADDetector._evaluate``); returns the flag (the penalised link). A
+    non-finite estimate evaluates nothing and flags nothing."""
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+        return False
+    dx = px - ax
+    dy = py - ay
+    dz = pz - az
+    d_hat = math.sqrt(dx * dx + dy * dy + dz * dz)
+    err = abs(d_hat - r + mu)
+    sig = max(sf, fp[_T_FLOOR])
+    if sig > 0:
+        z = err / sig
+    else:
+        z = math.inf if err > 0 else err * 0.0
+    xi = 2.0 * _ndtr(z) - 1.0 if ip[_TI_TWO_SIDED] else _ndtr(z)
+    flag = xi > fp[_T_THRESHOLD]
+    pen = flag if ip[_TI_PENALISE_LARGE] else not flag
+    r_hat = fp[_T_PENALTY] if pen else fp[_T_REWARD]
+    if ip[_TI_FORGET_TO_TRUST]:
+        v = fp[_T_FORGET] * (rep[k] - 1.0) + 1.0 + r_hat
+    else:
+        v = fp[_T_FORGET] * (rep[k] + 1.0) - 1.0 + r_hat
+    rep[k] = min(max(v, 0.0), 1.0)
+    seen[k] += 1
+    flagged[k] = pen
+    return pen
+
+
+# ------------------------------------------------------------------------------------------
+# the per-range tracker
+# ------------------------------------------------------------------------------------------
+# integer state slots
+(_S_STARTED, _S_LOST, _S_G, _S_WAIT, _S_GATED_TOT, _S_FORCED_TOT, _S_GATED, _S_FORCED,
+ _S_REC_N, _S_REC_HEAD, _S_STARTS, _S_RESTARTS, _S_RR, _S_DET_FORCED, _S_PHASE,
+ _S_PEND, _S_DET_ACTIVE, _S_LEN) = range(18)
+# float state slots
+_F_T, _F_W, _F_LEN = range(3)
+# float parameters
+(_P_WINDOW, _P_RESTART_NIS, _P_SIGMA, _P_H, _P_HS2, _P_Q, _P_QB, _P_GATE, _P_LONG_GATE,
+ _P_CLIP, _P_MU, _P_LEN) = range(12)
+# int parameters
+(_I_NEED, _I_RESTART_N, _I_NB, _I_HAS_H, _I_GATE_MAX, _I_HAS_CLIP, _I_HAS_DET,
+ _I_POLICY_EXCLUDE, _I_LEN) = range(9)
+
+
+@njit(cache=True)
+def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st, bias_fixed,
+                  rejects, recent, latest_t, latest_a, latest_r, prm, ipm, rep, seen,
+                  flagged, last_w, has_last_w, tfp, tip, rr_t, rr_a, rr_w, rr_f, rr_m):
+    """Rows ``j0 … j1-1`` of the tracker; returns the row at which a (re)start must be
+    tried (the caller runs the window fix and calls again from it), or -1."""
+    G = grid.size
+    nb = ipm[_I_NB]
+    need = ipm[_I_NEED]
+    has_det = ipm[_I_HAS_DET] != 0
+    before = tip[_TI_BEFORE] != 0
+    sig2 = prm[_P_SIGMA] * prm[_P_SIGMA]
+    j = j0
+    while j < j1:
+        ti = t[j]
+        kk = k[j]
+        ax, ay, az = anc[j, 0], anc[j, 1], anc[j, 2]
+        if st[_S_PHASE] == 0:
+            started = st[_S_STARTED] != 0
+            g = st[_S_G]
+            if started:
+                while g < G and grid[g] < ti:
+                    dt = grid[g] - fs[_F_T]
+                    if dt > 0:
+                        _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+                        fs[_F_T] = grid[g]
+                    pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
+                    status[g] = 0
+                    g += 1
+            else:
+                g = np.searchsorted(grid, ti)
+            st[_S_G] = g
+            w = 1.0
+            det_active = False
+            pend = False
+            if has_det and started:
+                dt = ti - fs[_F_T]
+                if dt > 0:
+                    _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+                    fs[_F_T] = ti
+                sf = math.sqrt(sig2 + sp[j] * sp[j])
+                if before:
+                    pend = _tad_link(x[0], x[1], x[2], ax, ay, az, r[j], prm[_P_MU], sf, tfp,
+                                     tip, rep, seen, flagged, kk)
+                w = rep[kk]
+                if tip[_TI_EXCLUDE] and flagged[kk]:
+                    w = 0.0
+                if ipm[_I_POLICY_EXCLUDE] and before and pend:
+                    w = 0.0
+                last_w[kk] = w
+                has_last_w[kk] = True
+                if w <= 0:
+                    cnt = 0
+                    for n in range(last_w.size):
+                        if has_last_w[n] and last_w[n] > 0:
+                            cnt += 1
+                    if cnt < need:
+                        w = 1.0
+                        st[_S_DET_FORCED] += 1
+                det_active = True
+            # AsyncTracker.add
+            if started:
+                dt = ti - fs[_F_T]
+                if dt > 0:
+                    _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+                    fs[_F_T] = ti
+                R = sig2 + sp[j] * sp[j]
+                bfix = bias_fixed[kk] if nb == 0 else 0.0
+                nu, S, h0, h1, h2 = _innov(x, P, ax, ay, az, r[j], kk, bfix, nb, R)
+                nis = nu * nu / S
+                if w > 0:
+                    take = True
+                    gate = prm[_P_LONG_GATE] if nu > 0 else prm[_P_GATE]
+                    if nis > gate:
+                        nrej = rejects[kk] + 1
+                        if nrej <= ipm[_I_GATE_MAX]:
+                            rejects[kk] = nrej
+                            st[_S_GATED] += 1
+                            take = False
+                        else:
+                            st[_S_FORCED] += 1
+                    if take:
+                        rejects[kk] = 0
+                        Rw = R / w
+                        if ipm[_I_HAS_CLIP]:
+                            lim = prm[_P_CLIP] * math.sqrt(S - R + Rw)
+                            nu = max(-lim, min(lim, nu))
+                        _update(x, P, h0, h1, h2, kk, nb, nu, Rw, prm[_P_H], prm[_P_HS2],
+                                ipm[_I_HAS_H] != 0)
+                    rn = ipm[_I_RESTART_N]
+                    recent[st[_S_REC_HEAD]] = nis
+                    st[_S_REC_HEAD] = (st[_S_REC_HEAD] + 1) % rn
+                    if st[_S_REC_N] < rn:
+                        st[_S_REC_N] += 1
+                    if st[_S_REC_N] == rn and np.median(recent) > prm[_P_RESTART_NIS]:
+                        st[_S_LOST] = 1
+            if w > 0:
+                latest_t[kk] = ti
+                latest_a[kk, 0], latest_a[kk, 1], latest_a[kk, 2] = ax, ay, az
+                latest_r[kk] = r[j]
+            if not started or st[_S_LOST]:
+                cnt = 0
+                for n in range(latest_t.size):
+                    if ti - latest_t[n] <= prm[_P_WINDOW]:
+                        cnt += 1
+                if cnt >= need:
+                    fs[_F_W] = w
+                    st[_S_PEND] = pend
+                    st[_S_DET_ACTIVE] = det_active
+                    st[_S_PHASE] = 1
+                    return j
+                if not started:
+                    st[_S_WAIT] += 1
+        else:                       # back from a start attempt at row j
+            st[_S_PHASE] = 0
+            w = fs[_F_W]
+            pend = st[_S_PEND] != 0
+            det_active = st[_S_DET_ACTIVE] != 0
+        if det_active:
+            if before:
+                fl = pend
+            else:
+                fl = _tad_link(x[0], x[1], x[2], ax, ay, az, r[j], prm[_P_MU],
+                               math.sqrt(sig2 + sp[j] * sp[j]), tfp, tip, rep, seen,
+                               flagged, kk)
+            c = st[_S_RR]
+            rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = ti, kk, w, fl, msg[j]
+            st[_S_RR] = c + 1
+        j += 1
+    return -1
+
+
+@njit(cache=True)
+def _track_tail(grid, pos, status, x, P, fs, st, prm, nb):
+    """The epochs after the last range (the tracker's prediction)."""
+    g = st[_S_G]
+    if st[_S_STARTED] == 0:
+        return
+    while g < grid.size:
+        dt = grid[g] - fs[_F_T]
+        if dt > 0:
+            _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+            fs[_F_T] = grid[g]
+        pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
+        status[g] = 0
+        g += 1
+    st[_S_G] = g
+
+
+class TrackRun:
+    """One run of the per-range tracker over a log's kept ranges, compiled.
+
+    Parameters
+    ----------
+    t, anchor_m, range_m, anchor_idx, sigma_p_m, message : arrays of the kept ranges, in
+        time order (``message``: their log rows, for the detector's rows)
+    grid : (G,) epoch times
+    n_anchors, need, window_s, restart_n, restart_nis, bias0, bias_sigma_m, online, sigma_m,
+    height_m, height_sigma_m, accel_sigma, gate_chi2, gate_max_reject, clip_sigma,
+    long_gate_chi2 : the :class:`~trustloc.real.tracker.AsyncTracker` settings (the EKF's
+        bias walk and initial velocity std are the tracker's defaults)
+    tad : TADParams or None ; policy_exclude : bool ; range_bias_m : float
+        The detector (None: none), the pipeline's ``detector_policy == "exclude"`` and the
+        error table's mean (σ^f from ``sigma_m`` and σ_p, as
+        :class:`~trustloc.real.solvers.ConstantErrorTable`).
+    """
+
+    BIAS_WALK = 0.005
+    INIT_VEL_SIGMA = 2.0
+
+    def __init__(self, t, anchor_m, range_m, anchor_idx, sigma_p_m, message, grid, *,
+                 n_anchors, need, window_s, restart_n, restart_nis, bias0, bias_sigma_m,
+                 online, sigma_m, height_m, height_sigma_m, accel_sigma, gate_chi2,
+                 gate_max_reject, clip_sigma, long_gate_chi2, tad=None,
+                 policy_exclude=False, range_bias_m=0.0):
+        f64 = np.float64
+        self.t = np.ascontiguousarray(t, f64)
+        self.anc = np.ascontiguousarray(anchor_m, f64)
+        self.r = np.ascontiguousarray(range_m, f64)
+        self.k = np.ascontiguousarray(anchor_idx, np.int64)
+        self.sp = np.ascontiguousarray(sigma_p_m, f64)
+        self.msg = np.ascontiguousarray(message, np.int64)
+        self.grid = np.ascontiguousarray(grid, f64)
+        N = int(n_anchors)
+        self.N, self.need, self.window_s = N, int(need), float(window_s)
+        self.online, self.sigma_m = bool(online), float(sigma_m)
+        self.h, self.hs = height_m, float(height_sigma_m)
+        self.bias0 = np.asarray(bias0, f64).reshape(-1).copy()
+        self.bias_sigma_m = float(bias_sigma_m)
+        nb = N if online else 0
+        self.nb = nb
+        n = 6 + nb
+        self.x = np.zeros(n)
+        self.P = np.zeros((n, n))
+        self.fs = np.zeros(_F_LEN)
+        self.st = np.zeros(_S_LEN, np.int64)
+        self.bias_fixed = self.bias0.copy()
+        self.rejects = np.zeros(N, np.int64)
+        self.recent = np.zeros(int(restart_n))
+        self.latest_t = np.full(N, -np.inf)
+        self.latest_a = np.zeros((N, 3))
+        self.latest_r = np.zeros(N)
+        long_gate = gate_chi2 if long_gate_chi2 is None else long_gate_chi2
+        self.prm = np.array([window_s, restart_nis, sigma_m,
+                             0.0 if height_m is None else float(height_m),
+                             float(height_sigma_m) ** 2, float(accel_sigma) ** 2,
+                             self.BIAS_WALK ** 2, gate_chi2, long_gate,
+                             0.0 if clip_sigma is None else float(clip_sigma),
+                             float(range_bias_m)], dtype=f64)
+        self.ipm = np.array([need, restart_n, nb, height_m is not None, gate_max_reject,
+                             clip_sigma is not None, tad is not None, bool(policy_exclude)],
+                            dtype=np.int64)
+        if tad is not None:
+            self.tfp, self.tip = tad_arrays(tad)
+            init = float(tad.initial_reputation)
+        else:
+            self.tfp, self.tip = np.zeros(5), np.zeros(5, np.int64)
+            init = 1.0
+        self.rep = np.full(N, init)
+        self.seen = np.zeros(N, np.int64)
+        self.flagged = np.zeros(N, np.bool_)
+        self.last_w = np.zeros(N)
+        self.has_last_w = np.zeros(N, np.bool_)
+        M = self.r.size if tad is not None else 0
+        self.rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
+                   np.empty(M, np.int64))
+        G = self.grid.size
+        self.pos = np.full((G, 3), np.nan)
+        self.status = np.full(G, 2, dtype=np.int8)        # Status.TOO_FEW_ANCHORS
+
+    # -------------------------------------------------------------------- Python side
+    def _try_start(self, j: int) -> None:
+        """``AsyncTracker._try_start`` at row ``j`` (the kernel checked the anchor count)."""
+        from .tracker import window_fix
+
+        st = self.st
+        ti = float(self.t[j])
+        started = bool(st[_S_STARTED])
+        fresh = np.flatnonzero(ti - self.latest_t <= self.window_s)
+        cur_bias = self.x[6:].copy() if self.nb else self.bias_fixed.copy()
+        bias = self.bias0[fresh] if not started or not self.online else cur_bias[fresh]
+        p = window_fix(self.latest_a[fresh], self.latest_r[fresh], need=self.need,
+                       sigma_m=self.sigma_m, height_m=self.h, height_sigma_m=self.hs,
+                       bias_m=bias)
+        if p is None:
+            if not started:
+                st[_S_WAIT] += 1
+            return
+        if started:
+            st[_S_GATED_TOT] += st[_S_GATED]
+            st[_S_FORCED_TOT] += st[_S_FORCED]
+            st[_S_RESTARTS] += 1
+        b0 = self.bias0 if not started else cur_bias
+        pos_sigma = max(0.5, 1.0 * self.window_s)
+        self.x[:] = 0.0
+        self.x[:3] = np.asarray(p, float)
+        if self.nb:
+            self.x[6:] = b0
+        self.bias_fixed = np.asarray(b0, float).copy()
+        self.P[:] = np.diag([pos_sigma ** 2] * 3 + [self.INIT_VEL_SIGMA ** 2] * 3
+                            + [self.bias_sigma_m ** 2] * self.nb)
+        self.fs[_F_T] = ti
+        self.rejects[:] = 0
+        st[_S_GATED] = st[_S_FORCED] = 0
+        st[_S_STARTS] += 1
+        st[_S_STARTED] = 1
+        st[_S_LOST] = 0
+        st[_S_REC_N] = st[_S_REC_HEAD] = 0
+
+    def run(self, progress=None) -> None:
+        """Feed every range (``progress``: a tqdm bar updated per chunk, or None)."""
+        M = self.r.size
+        chunk = M if progress is None else max(1, min(M, 50_000))
+        j = 0
+        while j < M:
+            j1 = min(M, j + chunk)
+            while True:
+                stop = _track_kernel(j, j1, self.t, self.anc, self.r, self.k, self.sp,
+                                     self.msg, self.grid, self.pos, self.status, self.x,
+                                     self.P, self.fs, self.st, self.bias_fixed, self.rejects,
+                                     self.recent, self.latest_t, self.latest_a,
+                                     self.latest_r, self.prm, self.ipm, self.rep, self.seen,
+                                     self.flagged, self.last_w, self.has_last_w, self.tfp,
+                                     self.tip, *self.rr)
+                if stop < 0:
+                    break
+                self._try_start(int(stop))
+                j = int(stop)           # the kernel finishes row ``stop`` (phase 1)
+            if progress is not None:
+                progress.update(j1 - (progress.n or 0))
+            j = j1
+        _track_tail(self.grid, self.pos, self.status, self.x, self.P, self.fs, self.st,
+                    self.prm, self.nb)
+
+    def report(self) -> dict:
+        """``AsyncTracker.report()``."""
+        st = self.st
+        started = bool(st[_S_STARTED])
+        out = {"init_wait_ranges": int(st[_S_WAIT]),
+               "ekf_gated": int(st[_S_GATED_TOT] + (st[_S_GATED] if started else 0)),
+               "ekf_forced": int(st[_S_FORCED_TOT] + (st[_S_FORCED] if started else 0)),
+               "starts": int(st[_S_STARTS]), "restarts": int(st[_S_RESTARTS]),
+               "window_s": self.window_s}
+        if started:
+            out["anchor_bias_m"] = (self.x[6:] if self.nb else self.bias_fixed).tolist()
+        return out
+
+    @property
+    def forced_links(self) -> int:
+        return int(self.st[_S_DET_FORCED])
+
+    def rep_rows(self) -> dict:
+        """The detector's rows (``LocalizeResult.rep_rows``)."""
+        c = int(self.st[_S_RR])
+        t, a, w, f, m = self.rr
+        return {"t_s": t[:c].copy(), "anchor": a[:c].copy(), "reputation": w[:c].copy(),
+                "flagged": f[:c].copy(), "message": m[:c].copy()}
+
+
+# ------------------------------------------------------------------------------------------
+# epoch solvers with a known height
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _ls_height(a, r, h, w, use):
+    """:func:`trustloc.real.solvers.ls_height` on the links ``use``; (ok, x, y)."""
+    n = 0
+    for i in range(r.size):
+        if use[i]:
+            n += 1
+    if n < 3:
+        return False, 0.0, 0.0
+    Aw = np.empty((n, 3))
+    bw = np.empty(n)
+    c = 0
+    for i in range(r.size):
+        if use[i]:
+            s = math.sqrt(w[i])
+            Aw[c, 0] = -2 * a[i, 0] * s
+            Aw[c, 1] = -2 * a[i, 1] * s
+            Aw[c, 2] = s
+            b = r[i] ** 2 - (a[i, 0] ** 2 + a[i, 1] ** 2 + a[i, 2] ** 2) \
+                + 2 * a[i, 2] * h - h ** 2
+            bw[c] = b * s
+            c += 1
+    sv = np.linalg.svd(Aw)[1]
+    if sv[sv.size - 1] <= 1e-9 * sv[0]:
+        return False, 0.0, 0.0
+    sol = np.linalg.lstsq(Aw, bw)[0]
+    return True, sol[0], sol[1]
+
+
+@njit(cache=True)
+def _height_kernel(A, R, S, has, grid, held, gn, h, sigma, bias, max_iter, tol, damping,
+                   prior, rho, mk, w, pos, status, has_det, fp, ip, policy_exclude, need,
+                   rep, seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m, counts):
+    """The height-prior epoch loop of ``localize_log`` (``_run_epochs``), compiled.
+
+    ``rho`` (E, N): the ranges less the bias; ``mk``, ``w`` (E, N): scratch (the links and
+    weights of each epoch's Gauss–Newton fit); ``counts``: [forced links, detector rows].
+    """
+    E, N = R.shape
+    before = ip[_TI_BEFORE] != 0
+    px, py, pz = np.nan, np.nan, np.nan
+    sf = np.empty(N)
+    wd = np.empty(N)
+    pend = np.zeros(N, np.bool_)
+    taken = np.zeros(N, np.bool_)
+    for e in range(E):
+        nm = 0
+        for n in range(N):
+            if has[e, n]:
+                nm += 1
+        if nm == 0:
+            continue
+        for n in range(N):
+            sf[n] = math.sqrt(sigma * sigma + S[e, n] * S[e, n])
+            wd[n] = 1.0 if has[e, n] else 0.0
+        if has_det:
+            for n in range(N):
+                pend[n] = False
+                if has[e, n] and before:
+                    pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2],
+                                        R[e, n], bias, sf[n], fp, ip, rep, seen, flagged, n)
+            npos = 0
+            for n in range(N):
+                v = 0.0
+                if has[e, n]:
+                    v = rep[n]
+                    if ip[_TI_EXCLUDE] and flagged[n]:
+                        v = 0.0
+                    if policy_exclude and pend[n]:
+                        v = 0.0
+                wd[n] = v
+                if v > 0:
+                    npos += 1
+            # KeepFix: never fewer than ``need`` weighted links (highest weights, then slot)
+            if npos < need <= nm:
+                taken[:] = False
+                for _ in range(need):
+                    best = -1
+                    bv = 0.0
+                    for n in range(N):
+                        if taken[n]:
+                            continue
+                        v = wd[n] if has[e, n] else -1.0
+                        if best < 0 or v > bv:
+                            best, bv = n, v
+                    taken[best] = True
+                    if wd[best] <= 0:
+                        counts[0] += 1
+                        wd[best] = 1.0
+        nu = 0
+        for n in range(N):
+            mk[e, n] = wd[n] > 0
+            if mk[e, n]:
+                nu += 1
+        fix = False
+        qx, qy, qz = np.nan, np.nan, np.nan
+        if not gn:
+            fix, qx, qy = _ls_height(A[e], rho[e], h, wd, mk[e])
+            qz = h
+        elif nu >= 3:
+            if math.isfinite(px) and math.isfinite(py) and math.isfinite(pz):
+                ok, sx, sy, sz = True, px, py, pz
+            else:
+                ok, sx, sy = _ls_height(A[e], rho[e], h, wd, mk[e])
+                sz = h
+            if ok:
+                ws = 0.0
+                for n in range(N):
+                    w[e, n] = wd[n] / (sf[n] * sf[n]) if mk[e, n] else 0.0
+                    if mk[e, n]:
+                        ws += w[e, n]
+                ws += prior.prec[e, 0] + prior.prec[e, 1] + prior.prec[e, 2]
+                qx, qy, qz, _, _, _ = gn_core(A, rho, mk, w, True, e, sx, sy, sz, max_iter,
+                                              tol, ws / 3.0, damping, prior)
+                fix = True
+        if fix:
+            pos[e, 0], pos[e, 1], pos[e, 2] = qx, qy, qz
+            status[e] = 0
+            px, py, pz = qx, qy, qz
+        if has_det:
+            for n in range(N):
+                if not has[e, n]:
+                    continue
+                if before:
+                    fl = pend[n]
+                else:
+                    fl = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n],
+                                   bias, sf[n], fp, ip, rep, seen, flagged, n)
+                c = counts[1]
+                rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = grid[e], n, wd[n], fl, \
+                    held[e, n]
+                counts[1] = c + 1
+
+
+def height_epochs(A, R, S, has, grid, held, cfg, tad=None):
+    """The epochs of ``ls-h``/``gn-h`` (and TAD with the keep-a-fix policy), compiled.
+
+    Parameters
+    ----------
+    A : (E, N, 3) ; R, S : (E, N) ; has : (E, N) bool  each epoch's held links
+    grid : (E,) ; held : (E, N) their log rows
+    cfg : LocalizeConfig ; tad : TADParams or None
+
+    Returns
+    -------
+    pos (E, 3), status (E,) int8, rep_rows dict or None, forced links int
+    """
+    from ..estimators.fit import LM_DAMPING
+
+    E, N = R.shape
+    f64 = np.float64
+    A = np.ascontiguousarray(A, f64)
+    R = np.ascontiguousarray(R, f64)
+    rho = np.ascontiguousarray(R - cfg.range_bias_m)
+    prior = Prior(np.ascontiguousarray(np.broadcast_to([0.0, 0.0, float(cfg.height_m)],
+                                                       (E, 3))),
+                  np.ascontiguousarray(np.broadcast_to([0.0, 0.0,
+                                                        1.0 / cfg.height_sigma_m ** 2],
+                                                       (E, 3))), True)
+    pos = np.full((E, 3), np.nan)
+    status = np.full(E, 2, dtype=np.int8)          # Status.TOO_FEW_ANCHORS
+    M = int(has.sum()) if tad is not None else 0
+    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
+          np.empty(M, np.int64))
+    fp, ip = tad_arrays(tad) if tad is not None else (np.zeros(5), np.zeros(5, np.int64))
+    rep = np.full(N, tad.initial_reputation if tad is not None else 1.0)
+    counts = np.zeros(2, np.int64)
+    _height_kernel(A, R, np.ascontiguousarray(S, f64), np.ascontiguousarray(has, np.bool_),
+                   np.ascontiguousarray(grid, f64), np.ascontiguousarray(held, np.int64),
+                   cfg.method == "gn-h", float(cfg.height_m), float(cfg.range_sigma_m),
+                   float(cfg.range_bias_m), 200, 1e-6, LM_DAMPING, prior, rho,
+                   np.zeros((E, N), np.bool_), np.zeros((E, N)), pos, status, tad is not None,
+                   fp, ip, cfg.detector_policy == "exclude", 3, rep, np.zeros(N, np.int64),
+                   np.zeros(N, np.bool_), *rr, counts)
+    rows = None
+    if tad is not None:
+        c = int(counts[1])
+        rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
+                "flagged": rr[3][:c], "message": rr[4][:c]}
+    return pos, status, rows, int(counts[0])
