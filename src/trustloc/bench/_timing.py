@@ -65,6 +65,8 @@ class BenchConfig:
         paper's loop.
     localize_ranges : int
         Size of the simulated asynchronous log of the ``localize`` benchmark (ranges).
+    localize_baseline_ranges : int
+        The first ranges of that log that its baseline (the pipeline's Python loops) runs.
     """
 
     n_trials: int = 20_000
@@ -86,7 +88,8 @@ class BenchConfig:
     soak_uav: int = 1_000
     soak_windows: int = 20
     soak_reacquire: str | None = None
-    localize_ranges: int = 20_000
+    localize_ranges: int = 200_000
+    localize_baseline_ranges: int = 10_000
 
     @classmethod
     def quick(cls) -> BenchConfig:
@@ -94,7 +97,7 @@ class BenchConfig:
         return cls(n_trials=2_000, n_scipy=10, repeats=3, swarm_sizes=(300, 1_000, 3_000),
                    soak_steps=2_000, soak_uav=300, soak_windows=10,
                    swarm_repeats=2, swarm_fresh_process=False, min_sample_s=0.01,
-                   localize_ranges=2_000)
+                   localize_ranges=5_000, localize_baseline_ranges=1_000)
 
 
 # ------------------------------------------------------------------------------------------

@@ -953,17 +953,50 @@ def fit_kernel(a, d, m, w, x, max_iter, thr, damping, prior, cost, status, iters
 def gn_chain_kernel(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status,
                     iters, cost):
     """:func:`gn_kernel` on the trials in order, each started from the last usable
-    (OK / MAX_ITER) estimate before it, the first (and every trial before a usable one)
-    from the LS start: ``Localizer("gn")`` fed one trial per step, without the Python call
-    per step. Each trial is :func:`gn_kernel` on that one row (the same arithmetic)."""
+    (OK / MAX_ITER) estimate before it; the first (and every trial before a usable one)
+    from the LS start with the centroid fallback: ``Localizer("gn")`` fed one trial per
+    step, without a Python call per step. The loop body is :func:`gn_kernel`'s with that
+    start (the same helpers and core, so each trial's result is that of
+    :func:`gn_kernel` on the trial alone with that ``x0``)."""
     B = d.shape[0]
-    x0 = np.empty((1, 3))
     have = False
+    sx = sy = sz = 0.0
     for i in range(B):
-        wi = w[i:i + 1] if has_w else w
-        gn_kernel(a[i:i + 1], d[i:i + 1], m[i:i + 1], wi, has_w, x0, have, rtol, max_iter,
-                  tol, damping, prior, pos[i:i + 1], status[i:i + 1], iters[i:i + 1],
-                  cost[i:i + 1])
-        if status[i] == OK or status[i] == MAX_ITER:
-            x0[0, 0], x0[0, 1], x0[0, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
-            have = True
+        cnt, wsum, cx, cy, cz = _centroid(a, d, m, w, has_w, False, i)
+        if not _enough(pos, status, iters, cost, i, cnt):
+            continue
+        ws = float(cnt)
+        damp = wsum / 3.0
+        sxx, sxy, sxz, syy, syz, szz, b0, b1, b2, _, _ = _ls_sums(a, d, m, w, False, i,
+                                                                 cx, cy, cz)
+        if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
+            continue
+        okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
+                                                    sxz, syy, syz, szz)
+        if not okc:
+            continue
+        thr = tol * math.sqrt((sxx + syy + szz) / ws)
+        if have:
+            px, py, pz = sx, sy, sz
+        else:
+            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, b0, b1, b2)
+            px = cx + rx
+            py = cy + ry
+            pz = cz + rz
+            if not _finite3(px, py, pz):
+                px, py, pz = cx, cy, cz
+        px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
+                                      damping, prior)
+        if st != OK and not have:
+            qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
+                                             damp, damping, prior)
+            k += k2
+            if f2 < f or not math.isfinite(f):
+                px, py, pz, f, st = qx, qy, qz, f2, st2
+        if not (_finite3(px, py, pz) and math.isfinite(f)):
+            _fail(pos, status, iters, cost, i, NON_FINITE)
+            continue
+        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+        status[i], iters[i], cost[i] = st, k, f
+        sx, sy, sz = px, py, pz
+        have = True

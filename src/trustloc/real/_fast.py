@@ -669,3 +669,74 @@ def height_epochs(A, R, S, has, grid, held, cfg, tad=None):
         rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
                 "flagged": rr[3][:c], "message": rr[4][:c]}
     return pos, status, rows, int(counts[0])
+
+
+# ------------------------------------------------------------------------------------------
+# epoch association and the per-epoch arrays
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _latest_kernel(t, aidx, grid, max_age, held):
+    """``held[g, a]``: the last row of anchor ``a`` at or before ``grid[g]`` if at most
+    ``max_age`` old, else -1 (``t`` sorted)."""
+    N = held.shape[1]
+    last = np.full(N, -1, np.int64)
+    p = 0
+    M = t.size
+    for g in range(grid.size):
+        while p < M and t[p] <= grid[g]:
+            last[aidx[p]] = p
+            p += 1
+        for a in range(N):
+            j = last[a]
+            held[g, a] = j if j >= 0 and grid[g] - t[j] <= max_age else -1
+
+
+def epochs_latest(t, aidx, n_anchors, max_age_s, grid):
+    """The ``association="latest"`` epochs of ``localize_log`` (``_epochs_latest``) in one
+    pass over the sorted times; None when ``t`` is not sorted (the caller's searchsorted
+    form then applies)."""
+    t = np.ascontiguousarray(t, np.float64)
+    if t.size > 1 and not np.all(t[1:] >= t[:-1]):
+        return None
+    held = np.empty((grid.size, int(n_anchors)), np.int64)
+    _latest_kernel(t, np.ascontiguousarray(aidx, np.int64),
+                   np.ascontiguousarray(grid, np.float64), float(max_age_s) + 1e-12, held)
+    return held
+
+
+@njit(cache=True)
+def _gather_kernel(held, sel, anchor_pos, r_all, sig_p, sigma, A, R, S, m, sig):
+    N = held.shape[1]
+    for i in range(sel.size):
+        e = sel[i]
+        for n in range(N):
+            j = held[e, n]
+            if j >= 0:
+                A[i, n, 0], A[i, n, 1], A[i, n, 2] = anchor_pos[j, 0], anchor_pos[j, 1], \
+                    anchor_pos[j, 2]
+                R[i, n] = r_all[j]
+                S[i, n] = sig_p[j]
+                m[i, n] = True
+                sig[i, n] = math.sqrt(sigma * sigma + sig_p[j] * sig_p[j])
+            else:
+                A[i, n, 0] = A[i, n, 1] = A[i, n, 2] = 0.0
+                R[i, n] = 0.0
+                S[i, n] = 0.0
+                m[i, n] = False
+                sig[i, n] = 1.0
+
+
+def gather_epochs(held, anchor_pos_m, r_all, sig_p, sigma_m, sel=None):
+    """Per-epoch arrays of the held messages (empty slots 0, σ^f 1; ``sel``: only these
+    epochs): ``A (E, N, 3), R, S, has, sigma_f (E, N)``."""
+    held = np.ascontiguousarray(held, np.int64)
+    E, N = held.shape
+    sel = np.arange(E, dtype=np.int64) if sel is None else np.ascontiguousarray(sel,
+                                                                               np.int64)
+    B = sel.size
+    A, R, S = np.empty((B, N, 3)), np.empty((B, N)), np.empty((B, N))
+    m, sig = np.empty((B, N), np.bool_), np.empty((B, N))
+    _gather_kernel(held, sel, np.ascontiguousarray(anchor_pos_m, np.float64),
+                   np.ascontiguousarray(r_all, np.float64),
+                   np.ascontiguousarray(sig_p, np.float64), float(sigma_m), A, R, S, m, sig)
+    return A, R, S, m, sig

@@ -235,6 +235,12 @@ def _jump_gate(anchor_idx, r, cfg: LocalizeConfig, t=None):
 def _epochs_latest(t, aidx, n_anchors, cfg, t0, t1):
     """Epoch times and, per epoch and anchor, the index of the message held (-1 none)."""
     grid = t0 + cfg.epoch_s * np.arange(int(math.floor((t1 - t0) / cfg.epoch_s + 1e-9)) + 1)
+    if COMPILED:
+        from ._fast import epochs_latest
+
+        held = epochs_latest(t, aidx, n_anchors, cfg.max_age_s, grid)
+        if held is not None:
+            return grid, held
     held = np.full((grid.size, n_anchors), -1, dtype=np.int64)
     for a in range(n_anchors):
         rows = np.flatnonzero(aidx == a)
@@ -384,6 +390,9 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
     from ..localizer import Localizer
     from ..types import Links
 
+    fast = _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids)
+    if fast is not None:
+        return fast
     E, N = held.shape
     pos = np.full((E, 3), np.nan)
     status = np.full(E, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
@@ -394,9 +403,6 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
     R = np.where(has, r_all[safe], 0.0)
     S = np.where(has, sig_p[safe], 0.0)
     ids = np.broadcast_to(np.arange(N), (E, N))
-    fast = _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids)
-    if fast is not None:
-        return fast
     keep = None
     if detector is not None:
         keep = KeepFix(detector, 3 if cfg.method in HEIGHT_METHODS else 4,
@@ -456,7 +462,7 @@ def _tad_params(detector):
     return detector.params if type(detector) is TADDetector else None
 
 
-def _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids):
+def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
     """The epoch loop in one call where it has one (else None, and ``_run_epochs`` loops):
 
     * the static estimators without a warm start (``ls``, ``wls``, ``l1``), no detector: one
@@ -466,19 +472,24 @@ def _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids):
       warm-started from the last usable fix, as ``Localizer("gn")``);
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
+
+    The per-epoch arrays are gathered by :func:`trustloc.real._fast.gather_epochs`.
     """
     from ..plugins import registry
+    from ._fast import gather_epochs, height_epochs
 
     if not COMPILED:
         return None
-    E, N = R.shape
+    E, N = held.shape
     pos = np.full((E, 3), np.nan)
     status = np.full(E, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
     if cfg.method in ("ls-h", "gn-h"):
         tad = _tad_params(detector)
         if detector is not None and tad is None:
             return None
-        pos, status, rows, forced = _fast_height(A, R, S, has, grid, held, cfg, tad)
+        A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+                                        cfg.range_sigma_m)
+        pos, status, rows, forced = height_epochs(A, R, S, has, grid, held, cfg, tad)
         return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None
                               else {}, {} if tad is None else {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
@@ -487,31 +498,23 @@ def _epochs_fast(A, R, S, has, grid, held, cfg, detector, table, anchor_ids):
     opts = entry.options
     if opts.get("takes_x0") and cfg.method != "gn":
         return None
-    sel = np.flatnonzero(has.any(axis=1))
+    sel = np.flatnonzero((held >= 0).any(axis=1))
     if sel.size:
-        m = has[sel]
-        a = np.where(m[..., None], A[sel], 0.0)
-        sig = np.ones(m.shape)
-        sig[m] = table.lookup(R[sel][m], S[sel][m])[1]
+        a, R, _, m, sig = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+                                        cfg.range_sigma_m, sel)
         if cfg.method == "gn":
             from ..estimators.gn import gn_sequential
 
-            est = gn_sequential(a, R[sel], sigma_m=sig, mask=m)
+            est = gn_sequential(a, R, sigma_m=sig, mask=m)
         else:
             from ..estimators import estimate
 
             kw = {"sigma_m": sig} if opts.get("takes_sigma") else {}
-            est = estimate(a, R[sel], method=cfg.method, mask=m, **kw)
+            est = estimate(a, R, method=cfg.method, mask=m, **kw)
         ok = est.usable
         status[sel] = est.status
         pos[sel[ok]] = est.position_m[ok]
     return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
-
-
-def _fast_height(A, R, S, has, grid, held, cfg, tad):
-    from ._fast import height_epochs
-
-    return height_epochs(A, R, S, has, grid, held, cfg, tad)
 
 
 def _forced(keep) -> dict:
