@@ -17,7 +17,11 @@ each a kind of cell:
   error without detection and with TAD under two policies — ``tad``: links weighted by
   their reputations as in ``alg:TDAD``/``eq:MAGDref``; ``tad-x``: links flagged at this
   step also excluded — and TAD's P_d/P_f. TAD keeps the paper's parameters
-  (``tab:setup2``); its σ^f is the radio's ``range_sigma_m`` floored at σ_p,min = √0.1 m;
+  (``tab:setup2``); its σ^f is the radio's ``range_sigma_m`` floored at σ_p,min = √0.1 m.
+  Each draw is a row ``kind="run"`` (column ``run``: the draw, the same falsified log for
+  no detection and both policies); each cell adds its aggregate rows ``kind="attack"``: the
+  median RMSE over the draws and the share of draws whose RMSE exceeds twice the clean
+  one (an attack's outcome is bimodal, the detector catches it or not: never a mean);
 * ``rssi`` — per case, ranges inverted from the RSSI with the path-loss model fitted to the
   static data of the same environment (``trustloc calibrate``), beside the UWB ranges.
 
@@ -79,7 +83,8 @@ class RealUWBConfig(Config):
     frame_s: float = param(1.0, gt=0.0, unit="s", doc="coordinated attack frame")
     attack_start_s: float = param(0.0, ge=0.0, unit="s",
                                   doc="no message falsified before this time into the log")
-    seeds: int = param(2, ge=1, doc="attack draws per case/method/mode/strategy cell")
+    seeds: int = param(10, ge=1, doc="attack draws per case/method/mode/strategy cell "
+                                     "(the verdicts need 10 or more per attacked row)")
     rssi_methods: tuple[str, ...] = param(("gn-h", "ekf-h"), item_choices=METHODS,
                                           doc="methods run on RSSI-derived ranges")
     rssi_sigma_m: float = param(10.0, gt=0.0, unit="m",
@@ -145,6 +150,34 @@ def _score(res, truth, case, mask=None) -> dict:
     m = metrics_from_errors(e3, e2)
     m["rows_in_window"] = info["rows_in_window"]
     return m
+
+
+def attack_stats(draws: list) -> dict:
+    """The statistics of one attacked row over its draws (rows ``kind="run"``).
+
+    An attack's outcome is often bimodal (the detector catches the falsified anchor or
+    not), so the row is the median over the draws and the share of draws whose RMSE exceeds
+    twice the clean one, never a mean: ``runs``, ``rmse_attack_median_m`` (also as
+    ``rmse_attack_m``), ``share_over_2x_clean``, ``rmse_attack_range_m``, and the medians of
+    ``p_d``, ``p_f``, ``p_f_clean``, ``rmse_clean_m`` and ``median_attack_m``.
+    """
+    def med(k):
+        v = np.array([x[k] for x in draws], float)
+        return float(np.nanmedian(v)) if np.isfinite(v).any() else None
+
+    att = np.array([x["rmse_attack_m"] for x in draws], float)
+    clean = np.array([x["rmse_clean_m"] for x in draws], float)
+    fin = np.isfinite(att)
+    return {"runs": len(draws), "p_d": med("p_d"), "p_f": med("p_f"),
+            "p_f_clean": med("p_f_clean"), "rmse_clean_m": med("rmse_clean_m"),
+            "rmse_attack_median_m": med("rmse_attack_m"),
+            "rmse_attack_m": med("rmse_attack_m"),
+            # a draw without a fix counts as worse than twice the clean RMSE
+            "share_over_2x_clean": float(np.mean(~fin | (att > 2 * clean))) if len(draws)
+            else None,
+            "rmse_attack_range_m": [float(np.nanmin(att)), float(np.nanmax(att))]
+            if fin.any() else [None, None],
+            "median_attack_m": med("median_attack_m")}
 
 
 @register
@@ -250,9 +283,9 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                 sc = _score(res, truth, case)
                 rates = detection_rates_of(res.rep_rows, active) if k != "none" else \
                     {"p_d": float("nan"), "p_f": float("nan")}
-                rows.append({"kind": "attack", "case": case, "method": cell["method"],
+                rows.append({"kind": "run", "case": case, "method": cell["method"],
                              "mode": cell["mode"], "strategy": cell["strategy"],
-                             "seed": seed, "detector": k,
+                             "run": seed, "seed": seed, "detector": k,
                              "rmse_clean_m": clean[k]["rmse_3d_m"],
                              "p_f_clean": p_f_clean.get(k, float("nan")),
                              "rmse_attack_m": sc["rmse_3d_m"],
@@ -261,6 +294,12 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                              "p_d": rates["p_d"], "p_f": rates["p_f"],
                              "falsified_messages": int(active.sum()),
                              "forced_links": int(res.report.get("forced_links", 0))})
+        for k in ("none", *pol):
+            agg = attack_stats([r for r in rows if r["detector"] == k])
+            lo, hi = agg.pop("rmse_attack_range_m")
+            rows.append({"kind": "attack", "case": case, "method": cell["method"],
+                         "mode": cell["mode"], "strategy": cell["strategy"], "detector": k,
+                         **agg, "rmse_attack_min_m": lo, "rmse_attack_max_m": hi})
         return rows
 
     def _rssi(self, cell, config, folder, log, truth) -> list[Row]:
@@ -324,26 +363,12 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
                                       "n_p", "sigma_db")}
         groups: dict = {}
         for r in rows:
-            if r["kind"] == "attack":
+            if r["kind"] == "run":
                 groups.setdefault((r["case"], r["method"], r["mode"], r["strategy"],
                                    r["detector"]), []).append(r)
         for (case, m, mode, strat, det), rs in sorted(groups.items()):
-            def med(k, rs=rs):
-                v = np.array([x[k] for x in rs], float)
-                return float(np.nanmedian(v)) if np.isfinite(v).any() else None
-
-            att = np.array([x["rmse_attack_m"] for x in rs], float)
-            clean = np.array([x["rmse_clean_m"] for x in rs], float)
-            # an attack outcome is often bimodal (the detector catches it or not): the
-            # median and the share of draws worse than twice the clean RMSE, never a mean
-            out["attack"].setdefault(case, {})[f"{m}:{mode}:{strat}:{det}"] = {
-                "runs": len(rs), "p_d": med("p_d"), "p_f": med("p_f"),
-                "p_f_clean": med("p_f_clean"), "rmse_clean_m": med("rmse_clean_m"),
-                # the median over the draws (the key the claims read)
-                "rmse_attack_m": med("rmse_attack_m"),
-                "share_over_2x_clean": float(np.mean(att > 2 * clean)),
-                "rmse_attack_range_m": [float(np.nanmin(att)), float(np.nanmax(att))],
-                "median_attack_m": med("median_attack_m")}
+            out["attack"].setdefault(case, {})[f"{m}:{mode}:{strat}:{det}"] = \
+                attack_stats(rs)
         return out
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
