@@ -390,7 +390,7 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
     from ..localizer import Localizer
     from ..types import Links
 
-    fast = _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids)
+    fast = _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress)
     if fast is not None:
         return fast
     E, N = held.shape
@@ -462,7 +462,7 @@ def _tad_params(detector):
     return detector.params if type(detector) is TADDetector else None
 
 
-def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
+def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress=False):
     """The epoch loop in one call where it has one (else None, and ``_run_epochs`` loops):
 
     * the static estimators without a warm start (``ls``, ``wls``, ``l1``), no detector: one
@@ -473,7 +473,8 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
 
-    The per-epoch arrays are gathered by :func:`trustloc.real._fast.gather_epochs`.
+    The per-epoch arrays are gathered by :func:`trustloc.real._fast.gather_epochs`; a
+    progress bar (``progress``) advances once, when the call returns.
     """
     from ..plugins import registry
     from ._fast import gather_epochs, height_epochs
@@ -489,7 +490,8 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
             return None
         A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
                                         cfg.range_sigma_m)
-        pos, status, rows, forced = height_epochs(A, R, S, has, grid, held, cfg, tad)
+        with _bar(E, progress):
+            pos, status, rows, forced = height_epochs(A, R, S, has, grid, held, cfg, tad)
         return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None
                               else {}, {} if tad is None else {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
@@ -499,6 +501,32 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
     if opts.get("takes_x0") and cfg.method != "gn":
         return None
     sel = np.flatnonzero((held >= 0).any(axis=1))
+    with _bar(E, progress):
+        _solve_static(lg, r_all, sig_p, held, cfg, opts, sel, pos, status)
+    return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
+
+
+class _bar:
+    """A tqdm bar of ``total`` epochs completed in one step (``progress`` as in
+    :func:`_progress`)."""
+
+    def __init__(self, total, progress):
+        self.total, self.bar = total, _progress(None, total, progress, "epochs")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            if exc[0] is None:
+                self.bar.update(self.total)
+            self.bar.close()
+
+
+def _solve_static(lg, r_all, sig_p, held, cfg, opts, sel, pos, status):
+    """Every epoch ``sel`` of a static method in one call (into ``pos``, ``status``)."""
+    from ._fast import gather_epochs
+
     if sel.size:
         a, R, _, m, sig = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
                                         cfg.range_sigma_m, sel)
@@ -514,7 +542,6 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids):
         ok = est.usable
         status[sel] = est.status
         pos[sel[ok]] = est.position_m[ok]
-    return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
 
 
 def _forced(keep) -> dict:
