@@ -80,9 +80,10 @@ def bench_localize(cfg: BenchConfig) -> dict:
             base, _, _ = _rate(base_log, c, tad, 1)
         finally:
             pipeline.COMPILED = saved
-        name = f"localize {method}{'+tad' if tad else ''}: ranges/s"
+        name = (f"localize {method}{' + TAD' if tad else ''}: ranges/s, "
+                f"{len(log):,}-range log")
         rows.append(_row(name, rate, "ranges/s",
-                         baseline=f"Python loops on the first {nb} ranges",
+                         baseline=f"Python loops on its first {nb:,} ranges",
                          baseline_value=base, ratio=rate / base,
                          target=f">= {target:,.0f} ranges/s", meets=bool(rate >= target),
                          log_ranges=int(len(log)), baseline_ranges=nb,
