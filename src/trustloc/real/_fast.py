@@ -32,10 +32,11 @@ import math
 import numpy as np
 from numba import njit
 
-from ..estimators._kernels import Prior, gn_core
+from ..estimators._kernels import Prior, gn_core, gn_kernel
 from .tracker import _innov, _predict, _update
 
-__all__ = ["jump_gate", "TrackRun", "height_epochs", "tad_arrays"]
+__all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "tad_arrays",
+           "epochs_latest", "gather_epochs"]
 
 _SQRT1_2 = 0.7071067811865476
 
@@ -740,3 +741,129 @@ def gather_epochs(held, anchor_pos_m, r_all, sig_p, sigma_m, sel=None):
                    np.ascontiguousarray(r_all, np.float64),
                    np.ascontiguousarray(sig_p, np.float64), float(sigma_m), A, R, S, m, sig)
     return A, R, S, m, sig
+
+
+# ------------------------------------------------------------------------------------------
+# 3-D Gauss–Newton epochs with TAD (``Localizer("gn", detector=KeepFix(TAD))``)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, damping,
+                   no_prior, w, pos, status, fp, ip, policy_exclude, need, rep, seen, flagged,
+                   rr_t, rr_a, rr_w, rr_f, rr_m, counts, out_pos, out_st, out_it, out_cost):
+    """Per epoch: TAD's weights from the last usable estimate, the keep-a-fix rule, then
+    :func:`~trustloc.estimators._kernels.gn_kernel` on the epoch's links of weight > 0,
+    warm-started from the last usable estimate (as ``Localizer`` does), then TAD's update.
+    ``A`` holds 0 on empty slots; ``w`` (E, N): scratch for the GN weights 1/σ^f²."""
+    E, N = R.shape
+    before = ip[_TI_BEFORE] != 0
+    px, py, pz = np.nan, np.nan, np.nan       # the Localizer's last usable estimate
+    sf = np.empty(N)
+    wd = np.empty(N)
+    pend = np.zeros(N, np.bool_)
+    taken = np.zeros(N, np.bool_)
+    used = np.zeros((1, N), np.bool_)
+    x0 = np.empty((1, 3))
+    for e in range(E):
+        nm = 0
+        for n in range(N):
+            if has[e, n]:
+                nm += 1
+        if nm == 0:
+            continue
+        for n in range(N):
+            sf[n] = math.sqrt(sigma * sigma + S[e, n] * S[e, n]) if has[e, n] else 1.0
+            pend[n] = False
+            if has[e, n] and before:
+                pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n],
+                                    mu, sf[n], fp, ip, rep, seen, flagged, n)
+        npos = 0
+        for n in range(N):
+            v = 0.0
+            if has[e, n]:
+                v = rep[n]
+                if ip[_TI_EXCLUDE] and flagged[n]:
+                    v = 0.0
+                if policy_exclude and pend[n]:
+                    v = 0.0
+            wd[n] = v
+            if v > 0:
+                npos += 1
+        if npos < need <= nm:
+            taken[:] = False
+            for _ in range(need):
+                best = -1
+                bv = 0.0
+                for n in range(N):
+                    if taken[n]:
+                        continue
+                    v = wd[n] if has[e, n] else -1.0
+                    if best < 0 or v > bv:
+                        best, bv = n, v
+                taken[best] = True
+                if wd[best] <= 0:
+                    counts[0] += 1
+                    wd[best] = 1.0
+        for n in range(N):
+            used[0, n] = has[e, n] and wd[n] > 0
+            w[e, n] = 1.0 / (sf[n] * abs(sf[n]))
+        have = math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
+        x0[0, 0], x0[0, 1], x0[0, 2] = px, py, pz
+        gn_kernel(A[e:e + 1], R[e:e + 1], used, w[e:e + 1], True, x0, have, rtol, max_iter,
+                  tol, damping, no_prior, out_pos, out_st, out_it, out_cost)
+        st = out_st[0]
+        status[e] = st
+        qx, qy, qz = out_pos[0, 0], out_pos[0, 1], out_pos[0, 2]
+        if st == 0 or st == 1:
+            pos[e, 0], pos[e, 1], pos[e, 2] = qx, qy, qz
+        for n in range(N):
+            if not has[e, n]:
+                continue
+            if before:
+                fl = pend[n]
+            else:
+                fl = _tad_link(qx, qy, qz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n], mu,
+                               sf[n], fp, ip, rep, seen, flagged, n)
+            c = counts[1]
+            rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = grid[e], n, wd[n], fl, held[e, n]
+            counts[1] = c + 1
+        if st == 0 or st == 1:
+            px, py, pz = qx, qy, qz
+
+
+def gn_tad_epochs(A, R, S, has, grid, held, cfg, tad):
+    """The epochs of ``gn`` with a plain TAD (the pipeline's keep-a-fix policy, 4 links),
+    compiled: what ``Localizer("gn", detector=KeepFix(TADDetector(tad)))`` gives epoch by
+    epoch. ``A`` must hold 0 on empty slots (:func:`gather_epochs`).
+
+    Returns
+    -------
+    pos (E, 3), status (E,) int8, rep_rows dict, forced links int
+    """
+    from ..estimators import GNParams
+    from ..estimators._kernels import NO_PRIOR, Damping
+
+    p = GNParams()
+    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
+                      float(p.lambda_down), False)
+    E, N = R.shape
+    pos = np.full((E, 3), np.nan)
+    status = np.full(E, 2, dtype=np.int8)          # Status.TOO_FEW_ANCHORS
+    M = int(has.sum())
+    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
+          np.empty(M, np.int64))
+    fp, ip = tad_arrays(tad)
+    counts = np.zeros(2, np.int64)
+    _gn_tad_kernel(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(R, np.float64),
+                   np.ascontiguousarray(S, np.float64), np.ascontiguousarray(has, np.bool_),
+                   np.ascontiguousarray(grid, np.float64),
+                   np.ascontiguousarray(held, np.int64), float(cfg.range_sigma_m),
+                   float(cfg.range_bias_m), float(p.geometry_rtol), int(p.max_iter),
+                   float(p.tol), damping, NO_PRIOR, np.zeros((E, N)), pos, status, fp, ip,
+                   cfg.detector_policy == "exclude", 4, np.full(N, tad.initial_reputation),
+                   np.zeros(N, np.int64), np.zeros(N, np.bool_), *rr, counts,
+                   np.empty((1, 3)), np.empty(1, np.int8), np.empty(1, np.int64),
+                   np.empty(1))
+    c = int(counts[1])
+    rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
+            "flagged": rr[3][:c], "message": rr[4][:c]}
+    return pos, status, rows, int(counts[0])

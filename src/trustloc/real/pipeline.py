@@ -470,6 +470,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
       ``Localizer`` solves it);
     * ``gn`` without a detector: :func:`~trustloc.estimators.gn.gn_sequential` (each epoch
       warm-started from the last usable fix, as ``Localizer("gn")``);
+    * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
 
@@ -477,7 +478,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     progress bar (``progress``) advances once, when the call returns.
     """
     from ..plugins import registry
-    from ._fast import gather_epochs, height_epochs
+    from ._fast import gather_epochs, gn_tad_epochs, height_epochs
 
     if not COMPILED:
         return None
@@ -494,6 +495,15 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
             pos, status, rows, forced = height_epochs(A, R, S, has, grid, held, cfg, tad)
         return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None
                               else {}, {} if tad is None else {"forced_links": forced})
+    if cfg.method == "gn" and detector is not None:
+        tad = _tad_params(detector)
+        if tad is None:
+            return None
+        A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+                                        cfg.range_sigma_m)
+        with _bar(E, progress):
+            pos, status, rows, forced = gn_tad_epochs(A, R, S, has, grid, held, cfg, tad)
+        return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
     if detector is not None or entry is None or not entry.builtin:
         return None
