@@ -9,11 +9,10 @@ results are the same (to rounding where a library routine differs, e.g. ``erf``)
 * :class:`TrackRun` — the per-range tracker of ``method="ekf"``/``"ekf-h"``
   (:class:`~trustloc.real.tracker.AsyncTracker` and its
   :class:`~trustloc.real.tracker.BiasRangeEKF`): predict, gate, Huber clip, update, the
-  restart test, the epoch grid, and, optionally, the TAD detector
-  (:class:`~trustloc.detectors.tad.TADDetector`, ``alg:TDAD``) per range with the
-  pipeline's keep-a-fix policy. The compiled loop hands back to Python only where the
-  tracker tries a (re)start: the window fix (:func:`~trustloc.real.tracker.window_fix`, the
-  library's LS start and Gauss–Newton core) is the same call as in the tracker;
+  restart test, the window fix of a (re)start (:func:`~trustloc.real.tracker.window_fix`:
+  the library's LS kernel or the height LS, then its one Gauss–Newton core), the epoch grid,
+  and, optionally, the TAD detector (:class:`~trustloc.detectors.tad.TADDetector`,
+  ``alg:TDAD``) per range with the pipeline's keep-a-fix policy;
 * :func:`height_epochs` — the epoch solvers with a height prior (``ls-h``, ``gn-h``) and,
   optionally, TAD per epoch with the keep-a-fix policy of
   :class:`~trustloc.real.pipeline.KeepFix`; Gauss–Newton is the library's one core
@@ -32,7 +31,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..estimators._kernels import Prior, gn_core, gn_kernel
+from ..estimators._kernels import Prior, gn_core, gn_kernel, ls_kernel
+from ..estimators.ls import LSParams
 from .tracker import _innov, _predict, _update
 
 __all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "tad_arrays",
@@ -152,28 +152,198 @@ def _tad_link(px, py, pz, ax, ay, az, r, mu, sf, fp, ip, rep, seen, flagged, k):
 
 
 # ------------------------------------------------------------------------------------------
+# the window fix (trustloc.real.tracker.window_fix), compiled
+# ------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _pairwise_sum(x, n):
+    """``np.sum`` of ``x[:n]`` as numpy adds a short vector (its pairwise sum, n ≤ 128:
+    a plain loop below 8, else 8 partial sums)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += x[i]
+        return res
+    r0, r1, r2, r3 = x[0], x[1], x[2], x[3]
+    r4, r5, r6, r7 = x[4], x[5], x[6], x[7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += x[i]
+        r1 += x[i + 1]
+        r2 += x[i + 2]
+        r3 += x[i + 3]
+        r4 += x[i + 4]
+        r5 += x[i + 5]
+        r6 += x[i + 6]
+        r7 += x[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += x[i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _window_fix_kernel(A, R, need, sigma, has_h, h, hs, max_resid, ls_rtol, prior3, prior_h,
+                       lm, ls_damp):
+    """:func:`trustloc.real.tracker.window_fix` on the bias-corrected ranges ``R``:
+    (ok, x, y, z). ``prior_h``: the height prior record (1 row); ``prior3``: none."""
+    n_all = R.size
+    use = np.ones(n_all, np.bool_)
+    res = np.empty(n_all)
+    sq = np.empty(n_all)
+    while True:
+        n = 0
+        for i in range(n_all):
+            if use[i]:
+                n += 1
+        if n < need:
+            return False, 0.0, 0.0, 0.0
+        a = np.empty((1, n, 3))
+        r = np.empty((1, n))
+        c = 0
+        for i in range(n_all):
+            if use[i]:
+                a[0, c, 0], a[0, c, 1], a[0, c, 2] = A[i, 0], A[i, 1], A[i, 2]
+                r[0, c] = R[i]
+                c += 1
+        m = np.ones((1, n), np.bool_)
+        ok = False
+        px = py = pz = np.nan
+        if has_h:
+            okh, sx, sy = _ls_height(a[0], r[0], h, np.ones(n), m[0])
+            if okh:
+                w = np.full((1, n), 1.0 / (sigma * sigma))
+                ws = 0.0
+                for k in range(n):
+                    ws += w[0, k]
+                ws += prior_h.prec[0, 0] + prior_h.prec[0, 1] + prior_h.prec[0, 2]
+                px, py, pz, _, _, _ = gn_core(a, r, m, w, True, 0, sx, sy, h, 200, 1e-6,
+                                              ws / 3.0, lm, prior_h)
+                ok = True
+        else:
+            pos = np.empty((1, 3))
+            stt = np.empty(1, np.int8)
+            its = np.zeros(1, np.int64)
+            cst = np.empty(1)
+            ls_kernel(a, r, m, np.empty((1, 1)), False, ls_rtol, pos, stt, its, cst)
+            if stt[0] == 0 or stt[0] == 1:
+                sx, sy, sz = pos[0, 0], pos[0, 1], pos[0, 2]
+                if math.isfinite(sx) and math.isfinite(sy) and math.isfinite(sz):
+                    w = np.ones((1, n))
+                    px, py, pz, _, _, _ = gn_core(a, r, m, w, True, 0, sx, sy, sz, 10, 1e-7,
+                                                  n / 3.0, ls_damp, prior3)
+                else:
+                    px, py, pz = sx, sy, sz
+                ok = True
+        if not ok or not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            return False, 0.0, 0.0, 0.0
+        for i in range(n_all):
+            dx = A[i, 0] - px
+            dy = A[i, 1] - py
+            dz = A[i, 2] - pz
+            res[i] = math.sqrt(dx * dx + dy * dy + dz * dz) - R[i]
+        c = 0
+        for i in range(n_all):
+            if use[i]:
+                sq[c] = res[i] * res[i]
+                c += 1
+        if math.sqrt(_pairwise_sum(sq, n) / n) <= max_resid:
+            return True, px, py, pz
+        if n == need:
+            return False, 0.0, 0.0, 0.0
+        worst = -1
+        wv = -1.0
+        for i in range(n_all):
+            if use[i] and (worst < 0 or abs(res[i]) > wv):
+                worst, wv = i, abs(res[i])
+        use[worst] = False
+
+
+# ------------------------------------------------------------------------------------------
 # the per-range tracker
 # ------------------------------------------------------------------------------------------
 # integer state slots
 (_S_STARTED, _S_LOST, _S_G, _S_WAIT, _S_GATED_TOT, _S_FORCED_TOT, _S_GATED, _S_FORCED,
- _S_REC_N, _S_REC_HEAD, _S_STARTS, _S_RESTARTS, _S_RR, _S_DET_FORCED, _S_PHASE,
- _S_PEND, _S_DET_ACTIVE, _S_LEN) = range(18)
+ _S_REC_N, _S_REC_HEAD, _S_STARTS, _S_RESTARTS, _S_RR, _S_DET_FORCED, _S_LEN) = range(15)
 # float state slots
-_F_T, _F_W, _F_LEN = range(3)
+_F_T, _F_LEN = range(2)
 # float parameters
 (_P_WINDOW, _P_RESTART_NIS, _P_SIGMA, _P_H, _P_HS2, _P_Q, _P_QB, _P_GATE, _P_LONG_GATE,
- _P_CLIP, _P_MU, _P_LEN) = range(12)
+ _P_CLIP, _P_MU, _P_HS, _P_BIAS_SIGMA, _P_INIT_VEL, _P_LS_RTOL, _P_MAX_RESID,
+ _P_LEN) = range(17)
 # int parameters
 (_I_NEED, _I_RESTART_N, _I_NB, _I_HAS_H, _I_GATE_MAX, _I_HAS_CLIP, _I_HAS_DET,
- _I_POLICY_EXCLUDE, _I_LEN) = range(9)
+ _I_POLICY_EXCLUDE, _I_ONLINE, _I_LEN) = range(10)
+
+
+@njit(cache=True)
+def _try_start(ti, x, P, fs, st, bias0, bias_fixed, rejects, latest_t, latest_a, latest_r,
+               prm, ipm, prior3, prior_h, lm, ls_damp):
+    """``AsyncTracker._try_start`` at time ``ti`` (the caller checked the anchor count):
+    the window fix of the anchors heard within the window, then a fresh EKF."""
+    N = latest_t.size
+    nb = ipm[_I_NB]
+    started = st[_S_STARTED] != 0
+    nf = 0
+    for n in range(N):
+        if ti - latest_t[n] <= prm[_P_WINDOW]:
+            nf += 1
+    A = np.empty((nf, 3))
+    R = np.empty(nf)
+    c = 0
+    for n in range(N):
+        if ti - latest_t[n] <= prm[_P_WINDOW]:
+            cur = (x[6 + n] if nb else bias_fixed[n])
+            b = bias0[n] if not started or ipm[_I_ONLINE] == 0 else cur
+            A[c, 0], A[c, 1], A[c, 2] = latest_a[n, 0], latest_a[n, 1], latest_a[n, 2]
+            R[c] = latest_r[n] - b
+            c += 1
+    ok, px, py, pz = _window_fix_kernel(A, R, ipm[_I_NEED], prm[_P_SIGMA],
+                                        ipm[_I_HAS_H] != 0, prm[_P_H], prm[_P_HS],
+                                        prm[_P_MAX_RESID], prm[_P_LS_RTOL], prior3, prior_h,
+                                        lm, ls_damp)
+    if not ok:
+        if not started:
+            st[_S_WAIT] += 1
+        return
+    b0 = np.empty(N)
+    for n in range(N):
+        b0[n] = bias0[n] if not started else (x[6 + n] if nb else bias_fixed[n])
+    if started:
+        st[_S_GATED_TOT] += st[_S_GATED]
+        st[_S_FORCED_TOT] += st[_S_FORCED]
+        st[_S_RESTARTS] += 1
+    ps = max(0.5, 1.0 * prm[_P_WINDOW])
+    x[:] = 0.0
+    x[0], x[1], x[2] = px, py, pz
+    for n in range(N):
+        if nb:
+            x[6 + n] = b0[n]
+        bias_fixed[n] = b0[n]
+    P[:, :] = 0.0
+    for i in range(3):
+        P[i, i] = ps * ps
+        P[3 + i, 3 + i] = prm[_P_INIT_VEL] * prm[_P_INIT_VEL]
+    for i in range(nb):
+        P[6 + i, 6 + i] = prm[_P_BIAS_SIGMA] * prm[_P_BIAS_SIGMA]
+    fs[_F_T] = ti
+    rejects[:] = 0
+    st[_S_GATED] = 0
+    st[_S_FORCED] = 0
+    st[_S_STARTS] += 1
+    st[_S_STARTED] = 1
+    st[_S_LOST] = 0
+    st[_S_REC_N] = 0
+    st[_S_REC_HEAD] = 0
 
 
 @njit(cache=True)
 def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st, bias_fixed,
                   rejects, recent, latest_t, latest_a, latest_r, prm, ipm, rep, seen,
-                  flagged, last_w, has_last_w, tfp, tip, rr_t, rr_a, rr_w, rr_f, rr_m):
-    """Rows ``j0 … j1-1`` of the tracker; returns the row at which a (re)start must be
-    tried (the caller runs the window fix and calls again from it), or -1."""
+                  flagged, last_w, has_last_w, tfp, tip, rr_t, rr_a, rr_w, rr_f, rr_m,
+                  bias0, prior3, prior_h, lm, ls_damp):
+    """Rows ``j0 … j1-1`` of the tracker (a (re)start by :func:`_try_start`)."""
     G = grid.size
     nb = ipm[_I_NB]
     need = ipm[_I_NEED]
@@ -185,107 +355,98 @@ def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st
         ti = t[j]
         kk = k[j]
         ax, ay, az = anc[j, 0], anc[j, 1], anc[j, 2]
-        if st[_S_PHASE] == 0:
-            started = st[_S_STARTED] != 0
-            g = st[_S_G]
-            if started:
-                while g < G and grid[g] < ti:
-                    dt = grid[g] - fs[_F_T]
-                    if dt > 0:
-                        _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
-                        fs[_F_T] = grid[g]
-                    pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
-                    status[g] = 0
-                    g += 1
-            else:
-                g = np.searchsorted(grid, ti)
-            st[_S_G] = g
-            w = 1.0
-            det_active = False
-            pend = False
-            if has_det and started:
-                dt = ti - fs[_F_T]
+        started = st[_S_STARTED] != 0
+        g = st[_S_G]
+        if started:
+            while g < G and grid[g] < ti:
+                dt = grid[g] - fs[_F_T]
                 if dt > 0:
                     _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
-                    fs[_F_T] = ti
-                sf = math.sqrt(sig2 + sp[j] * sp[j])
-                if before:
-                    pend = _tad_link(x[0], x[1], x[2], ax, ay, az, r[j], prm[_P_MU], sf, tfp,
-                                     tip, rep, seen, flagged, kk)
-                w = rep[kk]
-                if tip[_TI_EXCLUDE] and flagged[kk]:
-                    w = 0.0
-                if ipm[_I_POLICY_EXCLUDE] and before and pend:
-                    w = 0.0
-                last_w[kk] = w
-                has_last_w[kk] = True
-                if w <= 0:
-                    cnt = 0
-                    for n in range(last_w.size):
-                        if has_last_w[n] and last_w[n] > 0:
-                            cnt += 1
-                    if cnt < need:
-                        w = 1.0
-                        st[_S_DET_FORCED] += 1
-                det_active = True
-            # AsyncTracker.add
-            if started:
-                dt = ti - fs[_F_T]
-                if dt > 0:
-                    _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
-                    fs[_F_T] = ti
-                R = sig2 + sp[j] * sp[j]
-                bfix = bias_fixed[kk] if nb == 0 else 0.0
-                nu, S, h0, h1, h2 = _innov(x, P, ax, ay, az, r[j], kk, bfix, nb, R)
-                nis = nu * nu / S
-                if w > 0:
-                    take = True
-                    gate = prm[_P_LONG_GATE] if nu > 0 else prm[_P_GATE]
-                    if nis > gate:
-                        nrej = rejects[kk] + 1
-                        if nrej <= ipm[_I_GATE_MAX]:
-                            rejects[kk] = nrej
-                            st[_S_GATED] += 1
-                            take = False
-                        else:
-                            st[_S_FORCED] += 1
-                    if take:
-                        rejects[kk] = 0
-                        Rw = R / w
-                        if ipm[_I_HAS_CLIP]:
-                            lim = prm[_P_CLIP] * math.sqrt(S - R + Rw)
-                            nu = max(-lim, min(lim, nu))
-                        _update(x, P, h0, h1, h2, kk, nb, nu, Rw, prm[_P_H], prm[_P_HS2],
-                                ipm[_I_HAS_H] != 0)
-                    rn = ipm[_I_RESTART_N]
-                    recent[st[_S_REC_HEAD]] = nis
-                    st[_S_REC_HEAD] = (st[_S_REC_HEAD] + 1) % rn
-                    if st[_S_REC_N] < rn:
-                        st[_S_REC_N] += 1
-                    if st[_S_REC_N] == rn and np.median(recent) > prm[_P_RESTART_NIS]:
-                        st[_S_LOST] = 1
-            if w > 0:
-                latest_t[kk] = ti
-                latest_a[kk, 0], latest_a[kk, 1], latest_a[kk, 2] = ax, ay, az
-                latest_r[kk] = r[j]
-            if not started or st[_S_LOST]:
+                    fs[_F_T] = grid[g]
+                pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
+                status[g] = 0
+                g += 1
+        else:
+            g = np.searchsorted(grid, ti)
+        st[_S_G] = g
+        w = 1.0
+        det_active = False
+        pend = False
+        if has_det and started:
+            dt = ti - fs[_F_T]
+            if dt > 0:
+                _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+                fs[_F_T] = ti
+            sf = math.sqrt(sig2 + sp[j] * sp[j])
+            if before:
+                pend = _tad_link(x[0], x[1], x[2], ax, ay, az, r[j], prm[_P_MU], sf, tfp,
+                                 tip, rep, seen, flagged, kk)
+            w = rep[kk]
+            if tip[_TI_EXCLUDE] and flagged[kk]:
+                w = 0.0
+            if ipm[_I_POLICY_EXCLUDE] and before and pend:
+                w = 0.0
+            last_w[kk] = w
+            has_last_w[kk] = True
+            if w <= 0:
                 cnt = 0
-                for n in range(latest_t.size):
-                    if ti - latest_t[n] <= prm[_P_WINDOW]:
+                for n in range(last_w.size):
+                    if has_last_w[n] and last_w[n] > 0:
                         cnt += 1
-                if cnt >= need:
-                    fs[_F_W] = w
-                    st[_S_PEND] = pend
-                    st[_S_DET_ACTIVE] = det_active
-                    st[_S_PHASE] = 1
-                    return j
-                if not started:
-                    st[_S_WAIT] += 1
-        else:                       # back from a start attempt at row j
-            st[_S_PHASE] = 0
-            w = fs[_F_W]
-            pend = st[_S_PEND] != 0
-            det_active = st[_S_DET_ACTIVE] != 0
+                if cnt < need:
+                    w = 1.0
+                    st[_S_DET_FORCED] += 1
+            det_active = True
+        # AsyncTracker.add
+        if started:
+            dt = ti - fs[_F_T]
+            if dt > 0:
+                _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
+                fs[_F_T] = ti
+            R = sig2 + sp[j] * sp[j]
+            bfix = bias_fixed[kk] if nb == 0 else 0.0
+            nu, S, h0, h1, h2 = _innov(x, P, ax, ay, az, r[j], kk, bfix, nb, R)
+            nis = nu * nu / S
+            if w > 0:
+                take = True
+                gate = prm[_P_LONG_GATE] if nu > 0 else prm[_P_GATE]
+                if nis > gate:
+                    nrej = rejects[kk] + 1
+                    if nrej <= ipm[_I_GATE_MAX]:
+                        rejects[kk] = nrej
+                        st[_S_GATED] += 1
+                        take = False
+                    else:
+                        st[_S_FORCED] += 1
+                if take:
+                    rejects[kk] = 0
+                    Rw = R / w
+                    if ipm[_I_HAS_CLIP]:
+                        lim = prm[_P_CLIP] * math.sqrt(S - R + Rw)
+                        nu = max(-lim, min(lim, nu))
+                    _update(x, P, h0, h1, h2, kk, nb, nu, Rw, prm[_P_H], prm[_P_HS2],
+                            ipm[_I_HAS_H] != 0)
+                rn = ipm[_I_RESTART_N]
+                recent[st[_S_REC_HEAD]] = nis
+                st[_S_REC_HEAD] = (st[_S_REC_HEAD] + 1) % rn
+                if st[_S_REC_N] < rn:
+                    st[_S_REC_N] += 1
+                if st[_S_REC_N] == rn and np.median(recent) > prm[_P_RESTART_NIS]:
+                    st[_S_LOST] = 1
+        if w > 0:
+            latest_t[kk] = ti
+            latest_a[kk, 0], latest_a[kk, 1], latest_a[kk, 2] = ax, ay, az
+            latest_r[kk] = r[j]
+        if not started or st[_S_LOST]:
+            cnt = 0
+            for n in range(latest_t.size):
+                if ti - latest_t[n] <= prm[_P_WINDOW]:
+                    cnt += 1
+            if cnt >= need:
+                _try_start(ti, x, P, fs, st, bias0, bias_fixed, rejects, latest_t,
+                           latest_a, latest_r, prm, ipm, prior3, prior_h, lm, ls_damp)
+            elif not started:
+                st[_S_WAIT] += 1
         if det_active:
             if before:
                 fl = pend
@@ -297,7 +458,6 @@ def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st
             rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = ti, kk, w, fl, msg[j]
             st[_S_RR] = c + 1
         j += 1
-    return -1
 
 
 @njit(cache=True)
@@ -337,6 +497,8 @@ class TrackRun:
 
     BIAS_WALK = 0.005
     INIT_VEL_SIGMA = 2.0
+    #: ``window_fix``'s default ``max_resid_m``
+    MAX_RESID_M = 1.5
 
     def __init__(self, t, anchor_m, range_m, anchor_idx, sigma_p_m, message, grid, *,
                  n_anchors, need, window_s, restart_n, restart_nis, bias0, bias_sigma_m,
@@ -376,10 +538,16 @@ class TrackRun:
                              float(height_sigma_m) ** 2, float(accel_sigma) ** 2,
                              self.BIAS_WALK ** 2, gate_chi2, long_gate,
                              0.0 if clip_sigma is None else float(clip_sigma),
-                             float(range_bias_m)], dtype=f64)
+                             float(range_bias_m), float(height_sigma_m), bias_sigma_m,
+                             self.INIT_VEL_SIGMA, LSParams().geometry_rtol,
+                             self.MAX_RESID_M], dtype=f64)
         self.ipm = np.array([need, restart_n, nb, height_m is not None, gate_max_reject,
-                             clip_sigma is not None, tad is not None, bool(policy_exclude)],
-                            dtype=np.int64)
+                             clip_sigma is not None, tad is not None, bool(policy_exclude),
+                             bool(online)], dtype=np.int64)
+        hs = float(height_sigma_m)
+        self.prior_h = Prior(np.array([[0.0, 0.0, 0.0 if height_m is None
+                                        else float(height_m)]]),
+                             np.array([[0.0, 0.0, 1.0 / hs ** 2]]), True)
         if tad is not None:
             self.tfp, self.tip = tad_arrays(tad)
             init = float(tad.initial_reputation)
@@ -398,67 +566,24 @@ class TrackRun:
         self.pos = np.full((G, 3), np.nan)
         self.status = np.full(G, 2, dtype=np.int8)        # Status.TOO_FEW_ANCHORS
 
-    # -------------------------------------------------------------------- Python side
-    def _try_start(self, j: int) -> None:
-        """``AsyncTracker._try_start`` at row ``j`` (the kernel checked the anchor count)."""
-        from .tracker import window_fix
-
-        st = self.st
-        ti = float(self.t[j])
-        started = bool(st[_S_STARTED])
-        fresh = np.flatnonzero(ti - self.latest_t <= self.window_s)
-        cur_bias = self.x[6:].copy() if self.nb else self.bias_fixed.copy()
-        bias = self.bias0[fresh] if not started or not self.online else cur_bias[fresh]
-        p = window_fix(self.latest_a[fresh], self.latest_r[fresh], need=self.need,
-                       sigma_m=self.sigma_m, height_m=self.h, height_sigma_m=self.hs,
-                       bias_m=bias)
-        if p is None:
-            if not started:
-                st[_S_WAIT] += 1
-            return
-        if started:
-            st[_S_GATED_TOT] += st[_S_GATED]
-            st[_S_FORCED_TOT] += st[_S_FORCED]
-            st[_S_RESTARTS] += 1
-        b0 = self.bias0 if not started else cur_bias
-        pos_sigma = max(0.5, 1.0 * self.window_s)
-        self.x[:] = 0.0
-        self.x[:3] = np.asarray(p, float)
-        if self.nb:
-            self.x[6:] = b0
-        self.bias_fixed = np.asarray(b0, float).copy()
-        self.P[:] = np.diag([pos_sigma ** 2] * 3 + [self.INIT_VEL_SIGMA ** 2] * 3
-                            + [self.bias_sigma_m ** 2] * self.nb)
-        self.fs[_F_T] = ti
-        self.rejects[:] = 0
-        st[_S_GATED] = st[_S_FORCED] = 0
-        st[_S_STARTS] += 1
-        st[_S_STARTED] = 1
-        st[_S_LOST] = 0
-        st[_S_REC_N] = st[_S_REC_HEAD] = 0
-
     def run(self, progress=None) -> None:
         """Feed every range (``progress``: a tqdm bar updated per chunk, or None)."""
+        from ..estimators._kernels import NO_PRIOR
+        from ..estimators.fit import LINE_SEARCH, LM_DAMPING
+
         M = self.r.size
         chunk = M if progress is None else max(1, min(M, 50_000))
-        j = 0
-        while j < M:
+        for j in range(0, M, chunk):
             j1 = min(M, j + chunk)
-            while True:
-                stop = _track_kernel(j, j1, self.t, self.anc, self.r, self.k, self.sp,
-                                     self.msg, self.grid, self.pos, self.status, self.x,
-                                     self.P, self.fs, self.st, self.bias_fixed, self.rejects,
-                                     self.recent, self.latest_t, self.latest_a,
-                                     self.latest_r, self.prm, self.ipm, self.rep, self.seen,
-                                     self.flagged, self.last_w, self.has_last_w, self.tfp,
-                                     self.tip, *self.rr)
-                if stop < 0:
-                    break
-                self._try_start(int(stop))
-                j = int(stop)           # the kernel finishes row ``stop`` (phase 1)
+            _track_kernel(j, j1, self.t, self.anc, self.r, self.k, self.sp, self.msg,
+                          self.grid, self.pos, self.status, self.x, self.P, self.fs, self.st,
+                          self.bias_fixed, self.rejects, self.recent, self.latest_t,
+                          self.latest_a, self.latest_r, self.prm, self.ipm, self.rep,
+                          self.seen, self.flagged, self.last_w, self.has_last_w, self.tfp,
+                          self.tip, *self.rr, self.bias0, NO_PRIOR, self.prior_h,
+                          LM_DAMPING, LINE_SEARCH)
             if progress is not None:
-                progress.update(j1 - (progress.n or 0))
-            j = j1
+                progress.update(j1 - j)
         _track_tail(self.grid, self.pos, self.status, self.x, self.P, self.fs, self.st,
                     self.prm, self.nb)
 
