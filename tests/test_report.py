@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from trustloc import paper
@@ -215,3 +216,52 @@ def test_report_page_layout_from_the_recorded_run(tmp_path):
     assert "read as ln" in text
     # the verdict line counts the claims' verdicts, never "0 of 1 claims hold"
     assert re.search(r"Verdict:</strong> .*?— of \d+ claims: ", magd)
+
+
+def _ru_runs(none, tad, clean=1.0, case="c", g=("ekf-h", "bias", "random")):
+    """Per-draw rows of one attacked row (kind = "run")."""
+    rows = []
+    for det, vals in (("none", none), ("tad", tad)):
+        rows += [{"kind": "run", "case": case, "method": g[0], "mode": g[1], "strategy": g[2],
+                  "detector": det, "run": k, "rmse_attack_m": v, "rmse_clean_m": clean,
+                  "median_attack_m": v, "p_d": 0.5, "p_f": 0.1, "p_f_clean": 0.1}
+                 for k, v in enumerate(vals)]
+    return rows
+
+
+def test_real_uwb_claims_read_medians_and_shares_of_the_draws():
+    """Bimodal draws: a mean would call TAD worse (one 90 m draw), the median and the share
+    of draws over twice the clean RMSE do not."""
+    from trustloc.experiments.real_uwb import attack_stats
+
+    none = [9.0, 8.0, 10.0, 9.5, 8.5, 9.0, 11.0, 10.0, 9.0, 8.0]
+    tad = [1.1, 1.0, 90.0, 1.2, 1.0, 0.9, 1.1, 1.0, 1.3, 1.0]
+    assert np.mean(tad) > np.mean(none)
+    rows = _ru_runs(none, tad)
+    st = attack_stats([r for r in rows if r["detector"] == "tad"])
+    assert st["runs"] == 10 and st["rmse_attack_median_m"] == pytest.approx(1.05)
+    assert st["share_over_2x_clean"] == pytest.approx(0.1)
+    summary = {"attack": {}, "methods": {}}
+    ent = {c["id"]: c for c in claims.evaluate_claims("real-uwb", summary, rows)}
+    v = ent["tad-lowers-error-real-uwb"]
+    assert v["verdict"] == claims.HOLDS and "10–10 draws" not in v["reason"]
+    assert "1 of 1" in v["reason"] and "10 draws" in v["reason"]
+    f = ent["tad-fewer-failed-draws-real-uwb"]
+    assert f["statistic"] == "share" and f["estimate"] == pytest.approx(0.1 - 1.0)
+    assert f["n"] == 10 and f["few_runs"]                 # 10 < MIN_RUNS draws in all
+    # a TAD whose median is lower but that fails more draws does not count
+    tad2 = [1.0] * 6 + [30.0] * 4            # median 1.0, 40 % of draws over 2 m
+    none2 = [1.5] * 8 + [2.5] * 2            # median 1.5, 20 %
+    v2 = {c["id"]: c for c in claims.evaluate_claims("real-uwb", summary,
+                                                     _ru_runs(none2, tad2))}
+    assert v2["tad-lowers-error-real-uwb"]["verdict"] == claims.NOT_HOLD
+
+
+def test_real_uwb_summary_is_the_median_never_the_mean(tmp_path):
+    from trustloc.experiments.real_uwb import RealUWB, RealUWBConfig
+
+    rows = _ru_runs([9.0, 8.0, 10.0], [1.0, 50.0, 1.2])
+    s = RealUWB().summarize(rows, RealUWBConfig())
+    e = s["attack"]["c"]["ekf-h:bias:random:tad"]
+    assert e["rmse_attack_m"] == e["rmse_attack_median_m"] == 1.2
+    assert e["share_over_2x_clean"] == pytest.approx(1 / 3) and e["runs"] == 3

@@ -120,7 +120,9 @@ def _ru_tad(ev):
                 sh = "" if e[1] is None or base[1] is None else \
                     f", share over 2× clean {e[1]:.0%} vs {base[1]:.0%}"
                 worst.append(f"{case} {g} {d}: median {e[0]:.2f} vs {base[0]:.2f} m{sh}")
-    runs = f" ({min(draws)}–{max(draws)} draws per row)" if draws else ""
+    span = "" if not draws else (f"{min(draws)}" if min(draws) == max(draws)
+                                 else f"{min(draws)}–{max(draws)}")
+    runs = f" ({span} draws per row)" if draws else ""
     return Verdict(share_status(k, n), f"TAD lowers the error in {k} of {n} replayed attack "
                                        f"rows{runs}" + (f" (not: {'; '.join(worst[:3])})"
                                                         if worst else ""),
