@@ -27,7 +27,7 @@ needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="Hanyang UWB data not 
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
 #: the methods with a compiled loop (epoch methods without a detector; gn, the height methods
 #: and the tracker also with TAD)
-PLAIN = ("ls", "wls", "l1", "gn", "ls-h", "gn-h", "ekf", "ekf-h")
+PLAIN = ("ls", "wls", "l1", "gd", "gn", "ls-h", "gn-h", "ekf", "ekf-h")
 WITH_TAD = ("gn", "ls-h", "gn-h", "ekf", "ekf-h")
 #: position agreement (m): rounding only
 ATOL_M = 1e-9
@@ -185,6 +185,26 @@ def test_latest_association_equals_the_searchsorted_form():
     np.testing.assert_array_equal(grid, g2)
     np.testing.assert_array_equal(held, ref)
     assert epochs_latest(t[::-1], a, 4, cfg.max_age_s, grid) is None   # unsorted: refused
+
+
+def test_gd_sequential_is_the_localizer_step_by_step():
+    from trustloc.estimators.gd import gd_sequential
+    from trustloc.localizer import Localizer
+
+    rng = np.random.default_rng(3)
+    B, N = 40, 6
+    truth = np.c_[np.linspace(0, 5, B), np.zeros(B), np.full(B, 1.0)]
+    anc = rng.uniform(-10, 10, (B, N, 3))
+    r = np.linalg.norm(anc - truth[:, None], axis=-1) + rng.normal(0, 0.1, (B, N))
+    m = rng.random((B, N)) < 0.85
+    m[:3] = False                                         # no fix before the fourth step
+    est = gd_sequential(anc, r, mask=m)
+    loc = Localizer("gd")
+    for k in range(B):
+        e = loc.update(anc[k], r[k], np.zeros(N), mask=m[k])
+        assert e.status == est.status[k]
+        if e.usable:
+            np.testing.assert_array_equal(est.position_m[k], e.position_m)
 
 
 def test_gn_sequential_is_the_localizer_step_by_step():

@@ -1000,3 +1000,26 @@ def gn_chain_kernel(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos,
         status[i], iters[i], cost[i] = st, k, f
         sx, sy, sz = px, py, pz
         have = True
+
+
+@njit(cache=True, nogil=True)
+def gd_chain_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_increase,
+                    pos, status, iters, cost):
+    """:func:`gd_kernel` on the trials in order, each started from the last usable
+    (OK / MAX_ITER) estimate before it; a trial before any usable one starts from its row of
+    ``x0`` (where ``has_x0``) or the kernel's own start: ``Localizer("gd")`` fed one trial
+    per step. Each trial is :func:`gd_kernel` on that one row (the same arithmetic)."""
+    B = d.shape[0]
+    prev = np.empty((1, 3))
+    have = False
+    for i in range(B):
+        if have:
+            xi, hi = prev, True
+        else:
+            xi, hi = (x0[i:i + 1], True) if has_x0 else (x0[0:1], False)
+        gd_kernel(a[i:i + 1], d[i:i + 1], m[i:i + 1], xi, hi, rtol, alpha0, beta, max_iter,
+                  tol, reject_increase, pos[i:i + 1], status[i:i + 1], iters[i:i + 1],
+                  cost[i:i + 1])
+        if status[i] == OK or status[i] == MAX_ITER:
+            prev[0, 0], prev[0, 1], prev[0, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
+            have = True

@@ -80,3 +80,52 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
                  (xa, has_x0, p.geometry_rtol, float(p.alpha0), float(p.beta),
                   int(p.max_iter), float(p.tol), bool(p.reject_increase)),
                  p.geometry_rtol, threads)
+
+
+def gd_sequential(anchor_pos_m, range_m, *, mask=None, params: GDParams | None = None):
+    """:func:`gd` on a sequence of problems, each started from the last usable estimate.
+
+    What ``Localizer("gd")`` gives when fed one row per step without a detector (its warm
+    start: the previous usable estimate; before the first, the start of ``params.init``),
+    in one compiled loop instead of a Python call per step.
+
+    Parameters
+    ----------
+    anchor_pos_m : array_like, shape (B, N, 3)
+    range_m : array_like, shape (B, N)
+    mask : array_like of bool, shape (B, N), optional
+    params : GDParams, optional
+
+    Returns
+    -------
+    Estimate
+        Of shape (B,), the rows in order.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes or invalid values (as :func:`gd`).
+    """
+    from ..errors import bad_param
+    from ._frontend import finish, outputs
+    from ._kernels import gd_chain_kernel
+
+    func = "gd_sequential"
+    p, prob = setup(func, None, params, GDParams, anchor_pos_m, range_m, mask=mask)
+    if len(prob.batch_shape) != 1:
+        raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
+                        f"an array of batch shape {prob.batch_shape}")
+    x = None
+    if p.init == "ls":
+        start = _run_linear(func, prob, None, p.geometry_rtol, "ls")
+        x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
+                                          0.0).reshape(-1, 3))
+    xa, has_x0 = optional(x, 3)
+    B = prob.range_m.shape[0]
+    pos, st, it, cost = outputs(B)
+    if B:
+        gd_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0,
+                        float(p.geometry_rtol), float(p.alpha0), float(p.beta),
+                        int(p.max_iter), float(p.tol), bool(p.reject_increase), pos, st, it,
+                        cost)
+    return finish(func, prob, pos, st, it, cost, "gd", p.geometry_rtol)

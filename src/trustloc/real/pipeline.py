@@ -468,8 +468,9 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     * the static estimators without a warm start (``ls``, ``wls``, ``l1``), no detector: one
       batched :func:`~trustloc.estimators.estimate` of every epoch (each row as
       ``Localizer`` solves it);
-    * ``gn`` without a detector: :func:`~trustloc.estimators.gn.gn_sequential` (each epoch
-      warm-started from the last usable fix, as ``Localizer("gn")``);
+    * ``gn`` and ``gd`` without a detector: :func:`~trustloc.estimators.gn.gn_sequential`,
+      :func:`~trustloc.estimators.gd.gd_sequential` (each epoch warm-started from the last
+      usable fix, as ``Localizer`` does);
     * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
@@ -508,7 +509,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     if detector is not None or entry is None or not entry.builtin:
         return None
     opts = entry.options
-    if opts.get("takes_x0") and cfg.method != "gn":
+    if opts.get("takes_x0") and cfg.method not in ("gn", "gd"):
         return None
     sel = np.flatnonzero((held >= 0).any(axis=1))
     with _bar(E, progress):
@@ -544,6 +545,10 @@ def _solve_static(lg, r_all, sig_p, held, cfg, opts, sel, pos, status):
             from ..estimators.gn import gn_sequential
 
             est = gn_sequential(a, R, sigma_m=sig, mask=m)
+        elif cfg.method == "gd":
+            from ..estimators.gd import gd_sequential
+
+            est = gd_sequential(a, R, mask=m)
         else:
             from ..estimators import estimate
 
