@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import re
 import signal
@@ -151,6 +152,16 @@ async def _load(url: str, n_http: int, n_ws: int, seconds: float) -> dict:
     if drones:
         paths.append(f"/api/drones/{drones[0]['sender_id']}/track?limit=500")
     t_end = time.monotonic() + seconds
+    t_done = [math.inf]                               # when the replay was first seen done
+
+    async def watcher():
+        c = _Http(host, port)
+        while time.monotonic() < t_end and t_done[0] == math.inf:
+            _, body = await c.get("/api/health")
+            if json.loads(body).get("replay") == "done":
+                t_done[0] = time.monotonic()
+            await asyncio.sleep(0.1)
+        await c.close()
 
     async def http_client(i: int):
         c = _Http(host, port)
@@ -159,6 +170,7 @@ async def _load(url: str, n_http: int, n_ws: int, seconds: float) -> dict:
         nxt = time.monotonic()
         while time.monotonic() < t_end:
             t0 = time.perf_counter()
+            started = time.monotonic()
             try:
                 code, _ = await c.get(paths[k % len(paths)])
                 if code != 200:
@@ -167,7 +179,7 @@ async def _load(url: str, n_http: int, n_ws: int, seconds: float) -> dict:
                 errors.append(repr(exc))
                 await c.close()
                 c = _Http(host, port)
-            lat_http.append(time.perf_counter() - t0)
+            lat_http.append((started, time.perf_counter() - t0))
             k += 1
             nxt += 1.0
             await asyncio.sleep(max(0.0, nxt - time.monotonic()))
@@ -182,22 +194,30 @@ async def _load(url: str, n_http: int, n_ws: int, seconds: float) -> dict:
                 nxt = time.monotonic()
                 while time.monotonic() < t_end:
                     t0 = time.perf_counter()
+                    started = time.monotonic()
                     await ws.send("ping")
                     while True:                       # events may come before the pong
                         msg = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
                         if msg.get("type") == "pong":
                             break
-                    lat_ws.append(time.perf_counter() - t0)
+                    lat_ws.append((started, time.perf_counter() - t0))
                     nxt += 1.0
                     await asyncio.sleep(max(0.0, nxt - time.monotonic()))
         except Exception as exc:                      # noqa: BLE001
             errors.append(repr(exc))
 
-    await asyncio.gather(*[http_client(i) for i in range(n_http)],
+    await asyncio.gather(watcher(), *[http_client(i) for i in range(n_http)],
                          *[ws_client(i) for i in range(n_ws)])
-    return {"http": _pct(lat_http), "ws": _pct(lat_ws),
-            "all": _pct(lat_http + lat_ws), "errors": len(errors),
-            "error_examples": errors[:5]}
+
+    def during(v):                                    # requests started while it replayed
+        return [lat for t, lat in v if t < t_done[0]]
+
+    every = [lat for _, lat in lat_http + lat_ws]
+    return {"http": _pct(during(lat_http)), "ws": _pct(during(lat_ws)),
+            "all": _pct(during(lat_http) + during(lat_ws)),
+            "all_including_after_replay": _pct(every),
+            "replay_seconds_under_load": round(min(t_done[0], t_end) - (t_end - seconds), 2),
+            "errors": len(errors), "error_examples": errors[:5]}
 
 
 def _pct(v) -> dict:
@@ -212,6 +232,9 @@ def _pct(v) -> dict:
 
 
 def api_under_load(cap, tmp: Path, seconds: float, speed: str) -> dict:
+    """Latency of the loopback clients; ``http``/``ws``/``all`` count only the requests
+    started while the replay was still ingesting (the replay's end is seen by polling
+    ``/api/health``), so a replay that ends early cannot flatter the numbers."""
     log = tmp / "load.log"
     with open(log, "w") as fh:
         p = start_monitor(["--replay", str(cap), "--speed", speed, "--db",
@@ -300,7 +323,11 @@ def main(argv=None) -> int:
             rec["foreign_traffic"] = ingest_rate(other, tmp / "other.sqlite", rx)
             print("foreign traffic:", json.dumps(rec["foreign_traffic"]), flush=True)
         if "api" in a.only:
-            rec["api_under_load"] = api_under_load(cap, tmp, a.load_s, "0")
+            # a replay that outlasts the load: ingest runs at 10-20k messages/s here
+            big = tmp / "load.pcap"
+            n_load = max(a.messages, int(a.load_s * 25_000))
+            rec["api_capture"] = write_capture(big, n_load, swarm=Swarm(2, n_honest=20))
+            rec["api_under_load"] = api_under_load(big, tmp, a.load_s, "0")
             print("api:", json.dumps(rec["api_under_load"]), flush=True)
         if "kill" not in a.only:
             return _save(rec, a.out)

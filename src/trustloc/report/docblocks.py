@@ -348,7 +348,58 @@ def block_soak(rec: Recorded, record: str) -> list[str]:
     return out
 
 
+#: the monitor benchmark's targets (issue 21): (row, record path, unit, bound, direction)
+MONITOR_TARGETS = (
+    ("ingest at `--speed 0` with screening, wall clock", "ingest.messages_per_s_wall",
+     "msg/s", 5000.0, ">="),
+    ("ingest, CPU time", "ingest.messages_per_s_cpu", "msg/s", None, None),
+    ("other traffic (Beacons without Remote ID), wall clock",
+     "foreign_traffic.frames_per_s_wall", "frames/s", 20000.0, ">="),
+    ("API p99 during the replay, HTTP", "api_under_load.http.p99_ms", "ms", 100.0, "<="),
+    ("API p99 during the replay, WebSocket ping", "api_under_load.ws.p99_ms", "ms", 100.0,
+     "<="),
+    ("API errors", "api_under_load.errors", "", 0.0, "<="),
+)
+
+
+def block_monitor_bench(rec: Recorded, record: str) -> list[str]:
+    """The rows of a ``benchmarks/bench_monitor.py`` record against the monitor's targets,
+    then the kill-and-restart comparison and the record's machine and load."""
+    d = rec.bench(record)
+    out = ["| row | measured | target |", "|---|---|---|"]
+    for label, path, unit, bound, op in MONITOR_TARGETS:
+        v = get(d, path)
+        if bound is None:
+            target = "–"
+        else:
+            met = v is not None and (v >= bound if op == ">=" else v <= bound)
+            target = f"{op} {_bench_value(bound, unit)}: " + ("met" if met else "**not met**")
+        out.append(f"| {label} | {_bench_value(v, unit)} | {target} |")
+    cap, load = d.get("capture", {}), d.get("api_under_load", {})
+    kr = d.get("kill_restart", {})
+    if kr:
+        kills = ", ".join(f"{k['after_frame']:,}" for k in kr.get("kills", []))
+        dup = sum(k.get("duplicates", 0) for k in kr.get("kills", []))
+        out.append(f"| SIGKILL after frames {kills} of "
+                   f"{kr.get('capture', {}).get('frames', 0):,}, restart after each | "
+                   f"{len(kr.get('differences', {}))} differences from the uninterrupted "
+                   f"run, {dup} duplicates | equal: {'met' if kr.get('equal') else '**not met**'}"
+                   " |")
+    la, le = d.get("load_average_start") or [None], d.get("load_average_end") or [None]
+    out += ["", f"Record `benchmarks/records/{record}` ({d.get('utc', '?')}, {d.get('cpus')} "
+                f"cores, load average {_fmt(la[0])} at the start and {_fmt(le[0])} at the end): "
+                f"ingest of {cap.get('messages', 0):,} messages in {cap.get('frames', 0):,} "
+                f"frames from {cap.get('drones', '?')} drones; the API load is "
+                f"{load.get('clients', {}).get('http', '?')} HTTP and "
+                f"{load.get('clients', {}).get('websocket', '?')} WebSocket clients at 1 "
+                f"request/s each for {_fmt(load.get('load_s'), '.0f')} s, counted while the "
+                f"replay was still ingesting ({_fmt(load.get('replay_seconds_under_load'), '.0f')}"
+                f" s of it)."]
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
+          "monitor-bench": lambda rec, record, *a: block_monitor_bench(rec, record),
           "soak": lambda rec, record, *a: block_soak(rec, record),
           "bench": lambda rec, record, *names: block_bench(rec, record, *names),
           "errorsp": lambda rec, *a: block_errorsp(rec),
