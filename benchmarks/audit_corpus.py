@@ -6,6 +6,9 @@ and a time limit (``--timeout``, default 90 s). A case is *handled* when the run
 of the rule's outcomes:
 
 * exit 0 (a result) where the input is valid (``expect`` "ok" or "either");
+* exit 0 with the lost value counted in the summary line ("dropped ...") where the input
+  holds a value the readers' lost-value policy drops (``expect`` "dropped": a NaN cell,
+  an RSSI of 1e308);
 * exit 1 with exactly one stderr line ``trustloc: error: ...`` (not an internal error, not
   "out of memory") where the input is bad ("error" or "either"), and no output folder left
   behind (or the previous one unchanged);
@@ -47,7 +50,7 @@ class Case:
     category: str
     name: str
     argv: list
-    expect: str                 # "ok", "error", "either", "usage"
+    expect: str                 # "ok", "error", "either", "usage", "dropped"
     files: dict = field(default_factory=dict)     # relative path -> str | bytes
     out: str | None = "out"     # the --out folder that must not be left by a failure
     prior: bool = False         # an earlier run's outputs exist in out (must stay as they were)
@@ -333,7 +336,8 @@ def corpus() -> list[Case]:
                           ("latin-1", track.encode().replace(b"6.0", b"\xe9", 1), "error"),
                           ("empty", "", "error"), ("text", "hello world\n", "error"),
                           ("tum-text", "0.0 a b c 0 0 0 1\n", "error"),
-                          ("nan", track.replace("6.0,3.0,OK\n", "nan,3.0,OK\n", 1), "error"),
+                          ("nan", track.replace("6.0,3.0,OK\n", "nan,3.0,OK\n", 1),
+                           "dropped"),
                           ("1e308", track.replace("6.0,3.0,OK\n", "1e308,3.0,OK\n", 1),
                            "either"),
                           ("quote", track.replace("0.500,", '"0.500,'), "error")]:
@@ -347,10 +351,11 @@ def corpus() -> list[Case]:
     cal = ["calibrate", "st", "--out", "out", "--no-plot", "--quiet"]
     add("calibrate", "ok", cal, "ok", static_files())
     add("calibrate", "constant-rssi", cal, "error", static_files(lambda d, j: -60.0))
-    add("calibrate", "p0-1.86e305", cal, "error",
+    cal_loud = [a for a in cal if a != "--quiet"]     # the summary line names the drops
+    add("calibrate", "p0-1.86e305", cal_loud, "dropped",
         static_files(lambda d, j: 1.86e305 if j == 0 else -60.0 - d))
     add("calibrate", "one-distance", cal, "error", static_files(dists=(4,)))
-    add("calibrate", "nan-cell", cal, "error", {**static_files(), "st/2m.csv":
+    add("calibrate", "nan-cell", cal_loud, "dropped", {**static_files(), "st/2m.csv":
                                                 "RSSI(dBm),Distance\nnan,2\n-50,2\n"})
     add("calibrate", "binary-file", cal, "error", {**static_files(),
                                                    "st/2m.csv": b"\x00\xff" * 100})
@@ -366,7 +371,7 @@ def corpus() -> list[Case]:
     add("calibrate", "confidence-nan", [*cal, "--confidence", "nan"], "error", static_files())
     add("calibrate", "quote", cal, "error", {**static_files(), "st/2m.csv":
                                              'RSSI(dBm),Distance\n"-50,2\n-51,2\n'})
-    add("calibrate", "huge-rssi", cal, "error",
+    add("calibrate", "huge-rssi", cal_loud, "dropped",
         static_files(lambda d, j: 1e308 if j == 3 else -40.0 - d))
     # simulate and run configurations
     sim = ["simulate", "--config", "s.toml", "--out", "out", "--workers", "1", "--quiet",
@@ -541,6 +546,9 @@ def run_case(case: Case, root: Path, mem_gib: float, timeout: float) -> dict:
     if rc == 99 or any("Traceback" in e for e in err):
         return {**res, "ok": False, "why": "traceback"}
     if rc == 0:
+        if case.expect == "dropped":
+            ok = "dropped" in out_path.read_text(errors="replace")
+            return {**res, "ok": ok, "why": "" if ok else "a dropped value not in the summary"}
         ok = case.expect in ("ok", "either")
         return {**res, "ok": ok, "why": "" if ok else "exit 0 on bad input"}
     if rc == 2:

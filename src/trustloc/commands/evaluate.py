@@ -62,16 +62,29 @@ def _handler(args) -> int:
                   height_offset_m=args.height_offset, truth_options=topt,
                   baselines=[str(resolve_input(b, args.data)) for b in args.baseline])
     ev.save(args.out, plot=not args.no_plot)
-    m = ev.metrics
     if not args.quiet:
-        print(f"{args.protocol}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D {m['rmse_2d_m']:.3f} m, "
-              f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
-              f"{m['n_epochs']} rows; APE ({args.align}) {m['ape_rmse_m']:.3f} m, RPE "
-              f"{_f(m['rpe_rmse_m'])} m per {m['rpe_delta_s']:g} s -> "
-              f"{Path(args.out) / 'metrics.json'}" + "".join(
-                  f"\n  same {v['n_epochs']} epochs: {k} {v['rmse_3d_m']:.3f} m"
-                  for k, v in m.get("same_epochs", {}).items() if v))
+        print(_summary(args, ev.metrics))
     return 0
+
+
+def _summary(args, m: dict) -> str:
+    """The one summary line (and the reader's counts where it dropped or skipped rows)."""
+    from pathlib import Path
+
+    from ..io.log import drops_summary
+
+    rep = m.get("track_report") or {}
+    skipped = [f"{rep[k]} {k.replace('_', ' ')}" for k in ("skipped_short", "duplicate_times")
+               if rep.get(k)]
+    reader = "; ".join(x for x in [drops_summary(rep), ", ".join(skipped)] if x)
+    return (f"{args.protocol}: RMSE 3-D {m['rmse_3d_m']:.3f} m, 2-D {m['rmse_2d_m']:.3f} m, "
+            f"median {m['median_3d_m']:.3f} m, p95 {m['p95_3d_m']:.3f} m over "
+            f"{m['n_epochs']} rows; APE ({args.align}) {m['ape_rmse_m']:.3f} m, RPE "
+            f"{_f(m['rpe_rmse_m'])} m per {m['rpe_delta_s']:g} s -> "
+            f"{Path(args.out) / 'metrics.json'}"
+            + "".join(f"\n  same {v['n_epochs']} epochs: {k} {v['rmse_3d_m']:.3f} m"
+                      for k, v in m.get("same_epochs", {}).items() if v)
+            + (f"\n  track reader: {rep.get('rows', '?')} rows; {reader}" if reader else ""))
 
 
 def _f(v) -> str:
