@@ -50,7 +50,7 @@ from typing import ClassVar
 
 import numpy as np
 from numba import njit
-from scipy import special, stats
+from scipy import special
 
 from .. import plugins
 from .._validate import check_type
@@ -250,7 +250,7 @@ class RAIMDetector(_MemorylessDetector, Config):
     def threshold(self, dof):
         """Chi-square threshold ``χ²_{1−p_fa}(dof)``; +inf where ``dof < 1``."""
         dof = np.asarray(dof)
-        thr = stats.chi2.isf(self.p_fa, np.maximum(dof, 1))
+        thr = special.chdtri(np.maximum(dof, 1), self.p_fa)   # χ² isf (scipy.stats: 1 s import)
         return np.where(dof >= 1, thr, np.inf)
 
     def fde(self, links: Links, ctx: DetectionContext):

@@ -734,13 +734,16 @@ def _read_csv_arrow(p: Path, origin) -> MeasurementLog | None:
     (``tests/test_fuzz_real_inputs.py::test_fast_and_standard_log_readers_agree``).
     """
     try:
+        if not p.is_file() or p.stat().st_size < ARROW_MIN_BYTES:
+            return None                       # small files: the standard reader is as fast
+    except OSError:
+        return None                           # the standard reader says why, in its words
+    try:                                      # (and pyarrow, ~100 MB, is not imported)
         import pyarrow as pa
         import pyarrow.csv as pacsv
     except ImportError:
         return None
     try:
-        if not p.is_file() or p.stat().st_size < ARROW_MIN_BYTES:
-            return None                       # small files: the standard reader is as fast
         with open(p, "rb") as fh:
             first = fh.readline()
             head = fh.readline() if first.startswith(META_PREFIX.encode()) else first
