@@ -398,7 +398,57 @@ def block_monitor_bench(rec: Recorded, record: str) -> list[str]:
     return out
 
 
+def block_big_log(rec: Recorded, before: str, after: str) -> list[str]:
+    """``benchmarks/big_log.py``'s records before and after, side by side (issue 22, item 7:
+    3x the file size or less, 50 MB/s or more)."""
+    b, a = rec.bench(before), rec.bench(after)
+    rows = [("rows of the log", "rows", "", None),
+            ("file size", "file_mb", "MiB", None),
+            ("reader", "reader", "", None),
+            ("`localize` wall time", "wall_s", "s", None),
+            ("`localize` peak resident memory", "peak_rss_mb", "MB", None),
+            ("peak of the same command on a 400-row log (its fixed cost)",
+             "tiny_log_peak_rss_mb", "MB", None),
+            ("peak above that fixed cost, over the file size", "peak_above_tiny_over_file",
+             "×", ("<=", 3.0)),
+            ("whole peak over the file size", "peak_over_file", "×", None),
+            ("read rate inside `localize`", "read_mb_per_s", "MB/s", (">=", 50.0))]
+    out = ["| figure | before | after | target |", "|---|---|---|---|"]
+    for label, key, unit, target in rows:
+        tv = "–"
+        if target:
+            op, bound = target
+            v = a.get(key)
+            met = _num(v) and (v <= bound if op == "<=" else v >= bound)
+            tv = f"{op} {bound:g} {unit}: " + ("met" if met else "**not met**")
+        out.append(f"| {label} | {_bench_value(b.get(key), unit)} | "
+                   f"{_bench_value(a.get(key), unit)} | {tv} |")
+    out += ["", f"Records `benchmarks/records/{before}` (`--src` of the code before the change, "
+                f"load average {_fmt(b.get('load_average_1min'))}) and "
+                f"`benchmarks/records/{after}` (load average "
+                f"{_fmt(a.get('load_average_1min'))}), {a.get('cpus')} cores, pyarrow "
+                f"{a.get('pyarrow')}."]
+    return out
+
+
+def block_audit(rec: Recorded, record: str) -> list[str]:
+    """The tally of ``benchmarks/audit_corpus.py --json``: tried / handled / failed per
+    category and in all, then each failure."""
+    d = rec.bench(record)
+    out = ["| category | tried | handled | failed |", "|---|---|---|---|"]
+    for cat, t in d["by_category"].items():
+        out.append(f"| {cat} | {t['tried']} | {t['handled']} | {t['failed']} |")
+    t = d["total"]
+    out.append(f"| **all** | **{t['tried']}** | **{t['handled']}** | **{t['failed']}** |")
+    out += [""] + [f"- failed: `{f['category']}/{f['case']}`: {_cell(f.get('why', ''))}"
+                   for f in d.get("failures", [])]
+    out.append(f"Record `benchmarks/records/{record}`.")
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
+          "audit": lambda rec, record, *a: block_audit(rec, record),
+          "big-log": lambda rec, before, after, *a: block_big_log(rec, before, after),
           "monitor-bench": lambda rec, record, *a: block_monitor_bench(rec, record),
           "soak": lambda rec, record, *a: block_soak(rec, record),
           "bench": lambda rec, record, *names: block_bench(rec, record, *names),
