@@ -67,3 +67,100 @@ def test_render_rejects_an_unknown_block(tmp_path):
         docblocks.render("<!-- gen:nope -->\n<!-- /gen:nope -->", rec)
     assert docblocks.pm({"estimate": 0.0123, "se": 0.0456, "unit": "m",
                          "statistic": "paired_difference"}) == "+0.012 ± 0.046 m"
+
+
+# ------------------------------------------------------------------------------------------
+# no hand-typed result in the docs' prose (issue 18, item 6)
+#
+# The rule, stated: in README.md and docs/**/*.md (not docs/reference/ nor the recorded run
+# docs/repro/full-run/, and not docs/repro/readings.md, which benchmarks/readings_study.py
+# writes whole), outside fenced code, inline code, HTML comments, generated blocks
+# (``<!-- gen:NAME -->`` … ``<!-- /gen:NAME -->``, ``<!-- readings-*:begin -->`` …
+# ``:end -->``) and inline values (``<!-- v:… -->…<!-- /v -->``), a *result-like number* is
+#
+# * a number with a fractional part followed by a unit of a result: m, m², cm, mm, %, s,
+#   ms, µs, min, h, ×, dB, dBm, m/s, msg/s, ranges/s, steps/s (``1.71 m``, ``0.7 %``,
+#   ``3.9 ms``, ``2.3×``); or
+# * any number followed by ``±`` (``0.012 ± 0.045``).
+#
+# Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are the paper's parameters and are
+# not matched; a number with a fractional part that is an input is listed in
+# TYPED_NUMBER_ALLOWED with its page, and nothing else may be.
+import re  # noqa: E402
+
+_FENCE = re.compile(r"^(```|~~~)[^\n]*\n.*?^\1[ \t]*$", re.S | re.M)
+_GENERATED = (re.compile(r"<!-- gen:(?P<n>[a-z-]+)[^>]*-->.*?<!-- /gen:(?P=n) -->", re.S),
+              re.compile(r"<!-- readings-(study|items):begin -->.*?<!-- readings-\1:end -->",
+                         re.S),
+              re.compile(r"<!-- [vcp]:[^>]*?-->.*?<!-- /v -->", re.S),
+              re.compile(r"<!--.*?-->", re.S))
+_INLINE_CODE = re.compile(r"``.*?``|`[^`\n]*`")
+_UNIT = r"(?:m/s²|m/s|msg/s|ranges/s|steps/s|m²|cm|mm|ms|µs|min|dBm|dB|m|%|s|h|×)"
+RESULT_NUMBER = re.compile(r"(?<![\w.^/√−-])[-+−]?\d+\.\d+\s?" + _UNIT + r"(?![\w²³])"
+                           r"|(?<![\w.])[-+−]?\d+(?:\.\d+)?\s?±")
+#: (page, the matched text): inputs, not results — each with why
+TYPED_NUMBER_ALLOWED = {
+    ("docs/reproduction.md", "0.316 m"),     # σ_p,min = √0.1 m, the paper's floor (tab:setup2)
+    ("docs/reproduction.md", "28.9 m"),      # R_z where the ball's cube is a cube (√(50²/3))
+    ("docs/reproduction.md", "0.1 s"),       # Δt of the security scenario (our choice)
+    ("docs/repro/security.md", "0.1 s"),     # the same Δt
+}
+_EXCLUDED_PAGES = ("docs/repro/readings.md",)
+
+
+def prose(text: str) -> str:
+    """``text`` with code, comments and generated parts blanked (line numbers kept)."""
+    def blank(m):
+        return "\n" * m.group(0).count("\n")
+
+    text = _FENCE.sub(blank, text)
+    for rx in _GENERATED:
+        text = rx.sub(blank, text)
+    return _INLINE_CODE.sub(" ", text)
+
+
+def typed_numbers(page: str, text: str) -> list[str]:
+    """``"page:line: number"`` for every result-like number typed in ``text``'s prose."""
+    out = []
+    for i, line in enumerate(prose(text).splitlines(), 1):
+        for m in RESULT_NUMBER.finditer(line):
+            hit = m.group(0).strip()
+            if (page, hit) not in TYPED_NUMBER_ALLOWED:
+                out.append(f"{page}:{i}: {hit!r}")
+    return out
+
+
+def _doc_pages():
+    pages = [ROOT / "README.md"] + sorted((ROOT / "docs").rglob("*.md"))
+    for p in pages:
+        rel = p.relative_to(ROOT).as_posix()
+        if rel.startswith(("docs/reference/", "docs/repro/full-run/", "docs/_build/")) \
+                or rel in _EXCLUDED_PAGES:
+            continue
+        yield rel, p.read_text(encoding="utf-8")
+
+
+def test_no_result_number_typed_in_the_docs_prose():
+    hits = [h for rel, text in _doc_pages() for h in typed_numbers(rel, text)]
+    assert not hits, ("numbers typed by hand in the docs' prose (put them in a generated "
+                      "block or an inline value of trustloc.report.docblocks, or remove "
+                      f"them; {len(hits)}):\n" + "\n".join(hits))
+
+
+def test_the_typed_number_rule_can_fail():
+    """The rule catches a result typed into prose, in a table and beside ±, and ignores
+    code, comments, generated blocks, inline values and the paper's integer parameters."""
+    text = ("MAGD reaches 1.71 m here.\n| TAD | 5.09 m | 0.7 % |\nlead 0.012 ± 0.045\n"
+            "`1.71 m` in code, <!-- 1.71 m --> in a comment, a 50 m range, 600 m², T = 15 s\n"
+            "```\n1.71 m\n```\n<!-- gen:headline -->\n| 1.71 m |\n<!-- /gen:headline -->\n"
+            "MAGD <!-- v:magd-step-size:magd_error_m -->1.71<!-- /v --> m; 3.9 ms, 2.3×\n")
+    got = typed_numbers("docs/x.md", text)
+    assert [g.split(": ", 1)[1] for g in got] == [
+        "'1.71 m'", "'5.09 m'", "'0.7 %'", "'0.012 ±'", "'3.9 ms'", "'2.3×'"], got
+    assert [g.split(":")[1] for g in got] == ["1", "2", "2", "3", "11", "11"]
+    # the allow-list is per page
+    assert typed_numbers("docs/reproduction.md", "σ_p,min = 0.316 m") == []
+    assert typed_numbers("docs/x.md", "σ_p,min = 0.316 m") == ["docs/x.md:1: '0.316 m'"]
+    # an edited copy of a real page fails
+    text = (ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    assert typed_numbers("docs/reproduction.md", text + "\nTAD gives 2.06 m.\n")

@@ -18,7 +18,8 @@ Two kinds of block, both HTML comments (invisible in the rendered page):
   ``NAME`` is one of :data:`BLOCKS`: ``claims-table`` (every claim: paper's claim, ours
   ± SE, rule, verdict), ``claims EXP`` (one experiment's claims), ``headline`` (the README's
   table of key numbers beside the paper's), ``verdict-counts``, ``curve EXP CONFIG ...``
-  (a recorded per-step curve, ``curves.json``);
+  (a recorded per-step curve, ``curves.json``), ``performad`` / ``performtp`` (the paper's
+  security tables beside ours ± SE), ``simumagd``, ``errorsp``, ``bench``, ``soak``;
 * an inline value inside a sentence::
 
       MAGD's mean error is <!-- v:magd-step-size:magd_error_m:.2f -->1.71<!-- /v --> m
@@ -348,6 +349,68 @@ def block_soak(rec: Recorded, record: str) -> list[str]:
     return out
 
 
+_DET = {"none": "No AD", "recursive": "Recursive", "tad": "TAD", "wdoc": "WDOC",
+        "twdoc": "TWDOC", "raim": "RAIM*", "huber": "Huber*", "ransac": "RANSAC*"}
+
+
+def block_performad(rec: Recorded, exp_id: str = "detector-comparison") -> list[str]:
+    """``tab:performAD``: per attack row and detector, the paper / ours ± SE (m), then the
+    P_d / P_f of each detector (robust baselines, not in the paper, starred)."""
+    s = rec.summary(exp_id)
+    err, se, det = s["all_error_m"], s.get("error_se_m", {}), s.get("detection", {})
+    rows = list(paper.PERFORMAD_ERROR_M)
+    cols = [d for d in _DET if any(d in err.get(r, {}) for r in rows)]
+    out = ["| row | " + " | ".join(_DET[d] for d in cols) + " |",
+           "|---|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for d in cols:
+            p = paper.PERFORMAD_ERROR_M[r].get(d)
+            v = err.get(r, {}).get(d)
+            txt = "–" if v is None else f"{_fmt(v)} ± {_fmt(se.get(r, {}).get(d))}"
+            cells.append(txt if d in ("raim", "huber", "ransac") else
+                         f"{_fmt(p) if p is not None else '–'} / {txt}")
+        out.append(f"| {r.replace('_', ' ')} | " + " | ".join(cells) + " |")
+    out += ["", "P_d / P_f (pooled over links and steps):", "",
+            "| row | " + " | ".join(_DET[d] for d in cols if d != "none") + " |",
+            "|---|" + "---|" * (len(cols) - 1)]
+    for r in rows:
+        cells = []
+        for d in cols:
+            if d == "none":
+                continue
+            x = det.get(r, {}).get(d) or {}
+            pd = "–" if r == "no_attack" else _fmt(x.get("P_d"))
+            cells.append(f"{pd} / {_fmt(x.get('P_f'), '.3f')}")
+        out.append(f"| {r.replace('_', ' ')} | " + " | ".join(cells) + " |")
+    return out
+
+
+def block_performtp(rec: Recorded, exp_id: str = "reputation-propagation") -> list[str]:
+    """``tab:performTP``: per row the paper beside ours ± SE for each malicious share, and
+    under the log10 sensitivity scenario (m)."""
+    s = rec.summary(exp_id)
+    by, se = s.get("error_m_by_share", {}), s.get("error_se_m_by_share", {})
+    log10 = s.get("error_m_log10_pathloss", {})
+    shares = sorted(by, key=float, reverse=True)
+    names = {"no_attack": "no attack", "no_detection": "without TAD", "tad": "TAD",
+             "tad_rp": "TAD + RP", "tad_rp_falsified_reputation":
+             "TAD + RP, falsified reputations (`invert`)",
+             "tad_rp_falsified_reputation:all_one": "… lie `all_one`",
+             "tad_rp_falsified_reputation:all_zero": "… lie `all_zero`"}
+    out = ["| row | paper | " + " | ".join(f"ours, {float(x) * 100:.0f} % malicious" for x in shares)
+           + " | ours, 30 %, log10 |", "|---|---|" + "---|" * (len(shares) + 1)]
+    for k, name in names.items():
+        if not any(k in by[x] for x in shares):
+            continue
+        p = paper.PERFORMTP_ERROR_M.get(k)
+        cells = [f"{_fmt(by[x].get(k))} ± {_fmt(se.get(x, {}).get(k))}" if k in by[x]
+                 else "–" for x in shares]
+        out.append(f"| {name} | {_fmt(p) if p is not None else '–'} | " + " | ".join(cells)
+                   + f" | {_fmt(log10.get(k)) if k in log10 else '–'} |")
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "soak": lambda rec, record, *a: block_soak(rec, record),
           "bench": lambda rec, record, *names: block_bench(rec, record, *names),
@@ -356,7 +419,9 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "claims": lambda rec, *a: block_claims(rec, a, reasons=True),
           "headline": lambda rec, *a: block_headline(rec),
           "verdict-counts": lambda rec, *a: block_verdict_counts(rec),
-          "curve": lambda rec, exp, *cfg: block_curve(rec, exp, *cfg)}
+          "curve": lambda rec, exp, *cfg: block_curve(rec, exp, *cfg),
+          "performad": lambda rec, *a: block_performad(rec, *a),
+          "performtp": lambda rec, *a: block_performtp(rec, *a)}
 
 
 def inline_value(rec: Recorded, kind: str, spec: str) -> str:
