@@ -19,7 +19,8 @@ Two kinds of block, both HTML comments (invisible in the rendered page):
   ± SE, rule, verdict), ``claims EXP`` (one experiment's claims), ``headline`` (the README's
   table of key numbers beside the paper's), ``verdict-counts``, ``curve EXP CONFIG ...``
   (a recorded per-step curve, ``curves.json``), ``performad`` / ``performtp`` (the paper's
-  security tables beside ours ± SE), ``simumagd``, ``errorsp``, ``bench``, ``soak``;
+  security tables beside ours ± SE), ``simumagd``, ``errorsp``, ``bench``, ``soak``, ``series EXP LABEL=X LABEL=PATH ...``
+  (recorded curves against one grid);
 * an inline value inside a sentence::
 
       MAGD's mean error is <!-- v:magd-step-size:magd_error_m:.2f -->1.71<!-- /v --> m
@@ -411,6 +412,35 @@ def block_performtp(rec: Recorded, exp_id: str = "reputation-propagation") -> li
     return out
 
 
+def block_series(rec: Recorded, exp_id: str, x_spec: str, *rows: str) -> list[str]:
+    """A table of recorded curves against one grid. ``x_spec`` is ``LABEL=PATH`` of the grid
+    (a list of the summary), each of ``rows`` ``LABEL=PATH`` or ``LABEL=PATH±SE_PATH``, a
+    ``:FORMAT`` after the paths (default ``.2f``); ``~`` in a label is a space."""
+    s = rec.summary(exp_id)
+
+    def parse(spec):
+        label, _, path = spec.partition("=")
+        path, _, fmt = path.partition(":")
+        return label.replace("~", " "), path, fmt or ".2f"
+
+    def cell(x, fmt):
+        return _fmt(x, fmt) if _num(x) or x is None else "–"
+
+    xl, xp, xf = parse(x_spec)
+    xs = get(s, xp)
+    out = [f"| {xl} | " + " | ".join(cell(x, "g" if xf == ".2f" else xf) for x in xs)
+           + " |", "|---|" + "---|" * len(xs)]
+    for spec in rows:
+        label, path, fmt = parse(spec)
+        path, _, se_path = path.partition("±")
+        ys = get(s, path)
+        ses = get(s, se_path) if se_path else None
+        cells = [cell(y, fmt) + (f" ± {cell(ses[i], fmt)}" if ses is not None and _num(y)
+                                 else "") for i, y in enumerate(ys)]
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    return out
+
+
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "soak": lambda rec, record, *a: block_soak(rec, record),
           "bench": lambda rec, record, *names: block_bench(rec, record, *names),
@@ -421,7 +451,8 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "verdict-counts": lambda rec, *a: block_verdict_counts(rec),
           "curve": lambda rec, exp, *cfg: block_curve(rec, exp, *cfg),
           "performad": lambda rec, *a: block_performad(rec, *a),
-          "performtp": lambda rec, *a: block_performtp(rec, *a)}
+          "performtp": lambda rec, *a: block_performtp(rec, *a),
+          "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows)}
 
 
 def inline_value(rec: Recorded, kind: str, spec: str) -> str:
