@@ -104,6 +104,7 @@ TYPED_NUMBER_ALLOWED = {
     ("docs/reproduction.md", "28.9 m"),      # R_z where the ball's cube is a cube (√(50²/3))
     ("docs/reproduction.md", "0.1 s"),       # Δt of the security scenario (our choice)
     ("docs/repro/security.md", "0.1 s"),     # the same Δt
+    ("docs/repro/models-bounds.md", "28.9 m"),  # R_z of the cube, as in reproduction.md
 }
 _EXCLUDED_PAGES = ("docs/repro/readings.md",)
 

@@ -455,6 +455,24 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows)}
 
 
+def _value(summary: dict, path: str):
+    """A number of a summary: ``path`` dotted (``|`` where a key holds a dot); an integer
+    part indexes a list (``sigma_m_vs_coverage.9``)."""
+    try:
+        return get(summary, path)
+    except KeyError:
+        pass
+    cur = summary
+    for part in path.split("|") if "|" in path else path.split("."):
+        if isinstance(cur, list) and re.fullmatch(r"-?\d+", part):
+            cur = cur[int(part)]
+        elif isinstance(cur, dict) and part in cur:
+            cur = cur[part]
+        else:
+            return get(summary, path)          # raises MissingNumber naming the path
+    return cur
+
+
 def inline_value(rec: Recorded, kind: str, spec: str) -> str:
     """The text of one inline value (``v:``, ``c:`` or ``p:``)."""
     parts = spec.split(":")
@@ -469,7 +487,7 @@ def inline_value(rec: Recorded, kind: str, spec: str) -> str:
         return format(v, fmt)
     if kind == "v":
         exp, path = parts[0], parts[1]
-        return _fmt(get(rec.summary(exp), path), parts[2] if len(parts) > 2 else ".2f")
+        return _fmt(_value(rec.summary(exp), path), parts[2] if len(parts) > 2 else ".2f")
     exp, cid, field = parts[0], parts[1], parts[2]
     (c,) = [c for c in rec.claims(exp) if c["id"] == cid] or [None]
     if c is None:
