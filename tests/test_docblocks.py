@@ -105,6 +105,8 @@ TYPED_NUMBER_ALLOWED = {
     ("docs/reproduction.md", "0.1 s"),       # Δt of the security scenario (our choice)
     ("docs/repro/security.md", "0.1 s"),     # the same Δt
     ("docs/repro/models-bounds.md", "28.9 m"),  # R_z of the cube, as in reproduction.md
+    ("docs/repro/estimators.md", "1.5 m"),     # α₀ of GDParams (Sec. V-B)
+    ("docs/monitor.md", "0.25 s"),              # the read endpoints' answer cache (a setting)
 }
 _EXCLUDED_PAGES = ("docs/repro/readings.md",)
 

@@ -26,7 +26,8 @@ Two kinds of block, both HTML comments (invisible in the rendered page):
       MAGD's mean error is <!-- v:magd-step-size:magd_error_m:.2f -->1.71<!-- /v --> m
 
   ``v:EXP:PATH[:FORMAT]`` a number of the summary (``PATH`` dotted, ``|`` where a key holds a
-  dot; ``FORMAT`` a Python format spec, default ``.2f``); ``c:EXP:CLAIM:FIELD`` a field of a
+  dot, an integer part indexes a list; ``FORMAT`` a Python format spec, default ``.2f``;
+  ``v:@RECORD:PATH`` reads ``benchmarks/records/RECORD`` instead); ``c:EXP:CLAIM:FIELD`` a field of a
   claim (``verdict``, ``estimate``, ``se``, ``pm`` = estimate ± SE with the unit, ``interval``,
   ``n``); ``p:KEY[:FORMAT]`` a value the paper prints (:func:`trustloc.paper.value`).
 """
@@ -440,6 +441,35 @@ def block_series(rec: Recorded, exp_id: str, x_spec: str, *rows: str) -> list[st
         out.append(f"| {label} | " + " | ".join(cells) + " |")
     return out
 
+def block_simulate(rec: Recorded, record: str) -> list[str]:
+    """The points of a ``trustloc simulate`` run recorded as ``benchmarks/records/RECORD``
+    (its ``summary.json``): per point and detector the mean ± SE, median and 95th percentile
+    (m), P_d / P_f and the anchors in range; a stalking point has the paper's
+    ``tab:performTP`` value beside it."""
+    s = rec.bench(record)
+    tp = {"no_attack": "no_attack", "none": "no_detection", "tad": "tad", "tad_rp": "tad_rp",
+          "tad_rp_falsified_reputation": "tad_rp_falsified_reputation"}
+    stalking = any(pt.get("kind") == "stalking" for pt in s["points"])
+    head = "| point | detector | mean ± SE | median | p95 | P_d | P_f | anchors in range |"
+    out = [head + (" paper |" if stalking else ""),
+           "|---|---|---|---|---|---|---|---|" + ("---|" if stalking else "")]
+    for pt in s["points"]:
+        for d, v in pt["detectors"].items():
+            row = (f"| {_cell(pt.get('label', ''))} | {d} | {_fmt(v.get('error_mean_m'))} ± "
+                   f"{_fmt(v.get('error_mean_m_se'))} | {_fmt(v.get('error_median_m'))} | "
+                   f"{_fmt(v.get('error_p95_m'))} | {_fmt(v.get('P_d')) if 'P_d' in v else ''}"
+                   f" | {_fmt(v.get('P_f')) if 'P_f' in v else ''} | "
+                   f"{_fmt(v.get('mean_links'), '.1f')} |")
+            if stalking:
+                pv = paper.PERFORMTP_ERROR_M.get(tp.get(d, ""))
+                row += f" {_fmt(pv) if pv is not None else ''} |"
+            out.append(row)
+    m = s.get("_meta", {})
+    out += ["", f"Record `benchmarks/records/{record}` (`summary.json` of `trustloc simulate "
+                f"--seed {m.get('seed', '?')}`; {s.get('runs_per_point', '?')} runs per point)."]
+    return out
+
+
 
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "soak": lambda rec, record, *a: block_soak(rec, record),
@@ -452,7 +482,8 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "curve": lambda rec, exp, *cfg: block_curve(rec, exp, *cfg),
           "performad": lambda rec, *a: block_performad(rec, *a),
           "performtp": lambda rec, *a: block_performtp(rec, *a),
-          "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows)}
+          "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows),
+          "simulate": lambda rec, record, *a: block_simulate(rec, record)}
 
 
 def _value(summary: dict, path: str):
@@ -487,7 +518,8 @@ def inline_value(rec: Recorded, kind: str, spec: str) -> str:
         return format(v, fmt)
     if kind == "v":
         exp, path = parts[0], parts[1]
-        return _fmt(_value(rec.summary(exp), path), parts[2] if len(parts) > 2 else ".2f")
+        src = rec.bench(exp[1:]) if exp.startswith("@") else rec.summary(exp)
+        return _fmt(_value(src, path), parts[2] if len(parts) > 2 else ".2f")
     exp, cid, field = parts[0], parts[1], parts[2]
     (c,) = [c for c in rec.claims(exp) if c["id"] == cid] or [None]
     if c is None:
