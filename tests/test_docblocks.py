@@ -75,8 +75,9 @@ def test_render_rejects_an_unknown_block(tmp_path):
 # The rule, stated: in README.md and docs/**/*.md (not docs/reference/ nor the recorded run
 # docs/repro/full-run/, and not docs/repro/readings.md, which benchmarks/readings_study.py
 # writes whole), outside fenced code, inline code, HTML comments, generated blocks
-# (``<!-- gen:NAME -->`` … ``<!-- /gen:NAME -->``, ``<!-- readings-*:begin -->`` …
-# ``:end -->``) and inline values (``<!-- v:… -->…<!-- /v -->``), a *result-like number* is
+# (``<!-- gen:NAME -->`` … ``<!-- /gen:NAME -->``, and the blocks other scripts write between
+# ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``: the readings study, the Hanyang and
+# asynchronous-ranging tables) and inline values (``<!-- v:… -->…<!-- /v -->``), a *result-like number* is
 #
 # * a number with a fractional part followed by a unit of a result: m, m², cm, mm, %, s,
 #   ms, µs, min, h, ×, dB, dBm, m/s, msg/s, ranges/s, steps/s (``1.71 m``, ``0.7 %``,
@@ -84,17 +85,18 @@ def test_render_rejects_an_unknown_block(tmp_path):
 # * any number followed by ``±`` (``0.012 ± 0.045``).
 #
 # Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are the paper's parameters and are
-# not matched; a number with a fractional part that is an input is listed in
+# not matched, nor is the value given to a named parameter (``\`epoch_s\` = 0.1 s``); a number with a fractional part that is an input is listed in
 # TYPED_NUMBER_ALLOWED with its page, and nothing else may be.
 import re  # noqa: E402
 
 _FENCE = re.compile(r"^(```|~~~)[^\n]*\n.*?^\1[ \t]*$", re.S | re.M)
 _GENERATED = (re.compile(r"<!-- gen:(?P<n>[a-z-]+)[^>]*-->.*?<!-- /gen:(?P=n) -->", re.S),
-              re.compile(r"<!-- readings-(study|items):begin -->.*?<!-- readings-\1:end -->",
-                         re.S),
+              re.compile(r"<!-- ([a-z-]+):begin -->.*?<!-- \1:end -->", re.S),
               re.compile(r"<!-- [vcp]:[^>]*?-->.*?<!-- /v -->", re.S),
               re.compile(r"<!--.*?-->", re.S))
 _INLINE_CODE = re.compile(r"``.*?``|`[^`\n]*`")
+#: the value of a named parameter, ``\`epoch_s\` = 0.1 s``: an input, not a result
+_PARAMETER_VALUE = re.compile(r"(`[^`\n]+`\s*=\s*)[-+−]?\d+(?:\.\d+)?")
 _UNIT = r"(?:m/s²|m/s|msg/s|ranges/s|steps/s|m²|cm|mm|ms|µs|min|dBm|dB|m|%|s|h|×)"
 RESULT_NUMBER = re.compile(r"(?<![\w.^/√−-])[-+−]?\d+\.\d+\s?" + _UNIT + r"(?![\w²³])"
                            r"|(?<![\w.])[-+−]?\d+(?:\.\d+)?\s?±")
@@ -119,6 +121,7 @@ def prose(text: str) -> str:
     text = _FENCE.sub(blank, text)
     for rx in _GENERATED:
         text = rx.sub(blank, text)
+    text = _PARAMETER_VALUE.sub(lambda m: m.group(1), text)
     return _INLINE_CODE.sub(" ", text)
 
 
@@ -161,6 +164,9 @@ def test_the_typed_number_rule_can_fail():
     assert [g.split(": ", 1)[1] for g in got] == [
         "'1.71 m'", "'5.09 m'", "'0.7 %'", "'0.012 ±'", "'3.9 ms'", "'2.3×'"], got
     assert [g.split(":")[1] for g in got] == ["1", "2", "2", "3", "11", "11"]
+    # a named parameter's value is an input
+    assert typed_numbers("docs/x.md", "every `epoch_s` = 0.1 s, at most 0.3 s old") == [
+        "docs/x.md:1: '0.3 s'"]
     # the allow-list is per page
     assert typed_numbers("docs/reproduction.md", "σ_p,min = 0.316 m") == []
     assert typed_numbers("docs/x.md", "σ_p,min = 0.316 m") == ["docs/x.md:1: '0.316 m'"]

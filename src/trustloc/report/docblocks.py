@@ -466,7 +466,56 @@ def block_simulate(rec: Recorded, record: str) -> list[str]:
             out.append(row)
     m = s.get("_meta", {})
     out += ["", f"Record `benchmarks/records/{record}` (`summary.json` of `trustloc simulate "
-                f"--seed {m.get('seed', '?')}`; {s.get('runs_per_point', '?')} runs per point)."]
+                f"--seed {m.get('seed', '?')}`; {', '.join(map(str, s['runs_per_point'])) if isinstance(s.get('runs_per_point'), list) else s.get('runs_per_point', '?')} runs per point)."]
+    return out
+
+
+def _case(name: str) -> str:
+    return name.split("_")[0]
+
+
+def block_realattack(rec: Recorded, exp_id: str = "real-uwb") -> list[str]:
+    """``real-uwb``'s replayed attacks: per case, method, mode and strategy the RMSE without
+    detection, with TAD and with TAD-x (range over the draws; median error; P_d / P_f)."""
+    s = rec.summary(exp_id)["attack"]
+    out = ["| case | method | mode | strategy | draws | no AD RMSE (min–max) | TAD RMSE "
+           "(min–max) | TAD P_d / P_f | TAD-x RMSE (min–max) | TAD-x P_d / P_f | clean RMSE |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def rng(x):
+        r = x.get("rmse_attack_range_m") or [None, None]
+        return f"{_fmt(x.get('rmse_attack_m'))} ({_fmt(r[0])}–{_fmt(r[1])})"
+
+    for case, rows in s.items():
+        keys = sorted({k.rsplit(":", 1)[0] for k in rows})
+        for k in keys:
+            method, mode, strategy = k.split(":")
+            none, tad, tx = (rows.get(f"{k}:{d}", {}) for d in ("none", "tad", "tad-x"))
+            out.append(f"| {_case(case)} | {method} | {mode} | {strategy} | "
+                       f"{none.get('runs', '–')} | {rng(none)} | {rng(tad)} | "
+                       f"{_fmt(tad.get('p_d'))} / {_fmt(tad.get('p_f'), '.3f')} | {rng(tx)} | "
+                       f"{_fmt(tx.get('p_d'))} / {_fmt(tx.get('p_f'), '.3f')} | "
+                       f"{_fmt(none.get('rmse_clean_m'))} |")
+    return out
+
+
+def block_realrssi(rec: Recorded, exp_id: str = "real-uwb") -> list[str]:
+    """``real-uwb``'s RSSI ranging: the path-loss fit of the static set, the range errors
+    and the RMSE of ``gn-h`` / ``ekf-h`` from UWB and from RSSI ranges, per case."""
+    s = rec.summary(exp_id)
+    out = ["| case | ranges | P_r(d0) (dBm) | n_p (log10) | σ_r (dB) | median abs range error "
+           "(m) | RMS range error (m) | gn-h RMSE 3-D (m) | ekf-h RMSE 3-D (m) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for case, r in s["ranging"].items():
+        loc = s.get("rssi", {}).get(case, {})
+        for kind, name in (("uwb", "UWB time of flight"), ("rssi", "RSSI, fitted model")):
+            x = r.get(kind, {})
+            out.append(f"| {_case(case)} | {name} | {_fmt(x.get('p0_dbm'))} | "
+                       f"{_fmt(x.get('n_p'), '.3f')} | {_fmt(x.get('sigma_db'))} | "
+                       f"{_fmt(x.get('median_abs_range_err_m'))} | "
+                       f"{_fmt(x.get('rms_range_err_m'))} | "
+                       f"{_fmt(loc.get(f'gn-h:{kind}', {}).get('rmse_3d_m'))} | "
+                       f"{_fmt(loc.get(f'ekf-h:{kind}', {}).get('rmse_3d_m'))} |")
     return out
 
 
@@ -483,7 +532,9 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "performad": lambda rec, *a: block_performad(rec, *a),
           "performtp": lambda rec, *a: block_performtp(rec, *a),
           "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows),
-          "simulate": lambda rec, record, *a: block_simulate(rec, record)}
+          "simulate": lambda rec, record, *a: block_simulate(rec, record),
+          "realattack": lambda rec, *a: block_realattack(rec, *a),
+          "realrssi": lambda rec, *a: block_realrssi(rec, *a)}
 
 
 def _value(summary: dict, path: str):
