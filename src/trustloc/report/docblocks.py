@@ -519,6 +519,77 @@ def block_realrssi(rec: Recorded, exp_id: str = "real-uwb") -> list[str]:
     return out
 
 
+def block_remoteid(rec: Recorded, record: str, table: str) -> list[str]:
+    """Tables of a recorded ``trustloc remoteid --synthetic-demo`` run
+    (``benchmarks/records/RECORD``): ``captures`` (what each shared capture holds),
+    ``epochs`` (the demo's receiver-mean reputation per epoch), ``receivers`` (per receiver)
+    or ``calibration`` (the screener's P_r(d0) offset sweep, ghost scenario)."""
+    d = rec.bench(record)
+    if table == "captures":
+        out = ["| capture, transport | frames read / with ODID | skipped | Basic ID | Location "
+               "(with fix) | Self ID | System | Operator ID | RSSI over ODID frames (dBm) |",
+               "|---|---|---|---|---|---|---|---|---|"]
+        for name, c in d["captures"].items():
+            per = c.get("messages_per_transport", {})
+            for i, (tr, m) in enumerate(per.items()):
+                r = c.get("rssi_dbm", {}).get(tr, {})
+                skipped = ", ".join(f"{n} `{k}`" for k, n in c.get("frames_skipped", {}).items())
+                loc = m.get("location", 0)
+                lc = c["location"]
+                fix = (loc if lc["with_fix"] == lc["messages"] else 0 if not lc["with_fix"]
+                       else lc["with_fix"] if len(per) == 1 else "–")
+                out.append(
+                    f"| `{name}`, `{tr}` | "
+                    + (f"{c['frames_read']} / {c['frames_with_odid']} | {skipped or 'none'}"
+                       if i == 0 else " | ")
+                    + f" | {m.get('basic_id', 0)} | {loc} ({fix}) | {m.get('self_id', 0)} | "
+                    f"{m.get('system', 0)} | {m.get('operator_id', 0)} | "
+                    f"{_fmt(r.get('min'), '.0f')} … {_fmt(r.get('max'), '.0f')}, median "
+                    f"{_fmt(r.get('median'), '.0f')} (sd {_fmt(r.get('std'), '.1f')}) |")
+        return out
+    demo = d["synthetic_demo"]
+    st = demo["statistics"]
+    pairs = [(sc, who) for sc in ("ghost", "circle") for who in ("honest", "spoofer")]
+    if table == "epochs":
+        n = len(st["ghost"]["honest"]["sender_reputation_by_epoch"])
+        out = ["| epoch (s) | " + " | ".join(str(i + 1) for i in range(n)) + " |",
+               "|---|" + "---|" * n]
+        for sc, who in pairs:
+            out.append(f"| {sc}: {who} | " + " | ".join(
+                _fmt(v) for v in st[sc][who]["sender_reputation_by_epoch"]) + " |")
+        return out
+    if table == "receivers":
+        out = ["| scenario, sender | penalty rate per receiver | mean reputation per receiver "
+               "| receiver-mean reputation: mean, final | runs with final receiver-mean < 0.5 "
+               "| runs with final min over receivers < 0.5 |", "|---|---|---|---|---|---|"]
+        for sc, who in pairs:
+            x = st[sc][who]
+            out.append(f"| {sc}, {who} | "
+                       + " / ".join(_fmt(v, ".3f") for v in x["penalty_rate_per_receiver"])
+                       + " | " + " / ".join(_fmt(v) for v in x["reputation_mean_per_receiver"])
+                       + f" | {_fmt(x['sender_reputation_mean'])}, "
+                       f"{_fmt(x['sender_reputation_final'])} | "
+                       f"{_fmt(x['fraction_final_below_0.5'], '.1%')} | "
+                       f"{_fmt(x['fraction_min_final_below_0.5'], '.0%')} |")
+        return out
+    if table == "calibration":
+        sweep = demo["calibration_sweep"]
+        keys = list(sweep)
+        out = ["| Δ P_r(d0) (dB) | " + " | ".join(f"{float(k):+g}" for k in keys) + " |",
+               "|---|" + "---|" * len(keys)]
+        for who in ("honest", "spoofer"):
+            cells = []
+            for k in keys:
+                x = sweep[k][who]
+                pr = x["penalty_rate_per_receiver"]
+                cells.append(f"{_fmt(x['sender_reputation_mean'])} "
+                             f"({_fmt(sum(pr) / len(pr))})")
+            out.append(f"| {who}: mean reputation (penalty rate) | " + " | ".join(cells) + " |")
+        return out
+    raise InputError(f"Unknown remoteid table {table!r}: captures, epochs, receivers or "
+                     f"calibration.")
+
+
 
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "soak": lambda rec, record, *a: block_soak(rec, record),
@@ -534,7 +605,8 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "series": lambda rec, exp, x, *rows: block_series(rec, exp, x, *rows),
           "simulate": lambda rec, record, *a: block_simulate(rec, record),
           "realattack": lambda rec, *a: block_realattack(rec, *a),
-          "realrssi": lambda rec, *a: block_realrssi(rec, *a)}
+          "realrssi": lambda rec, *a: block_realrssi(rec, *a),
+          "remoteid": lambda rec, record, table, *a: block_remoteid(rec, record, table)}
 
 
 def _value(summary: dict, path: str):
