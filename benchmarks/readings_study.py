@@ -280,7 +280,11 @@ def main(argv=None):
         refresh(store, out)
         save()
 
-        write_docs(data[key], rds, quick=args.quick)
+        try:
+            source = jpath.resolve().relative_to(ROOT).as_posix()
+        except ValueError:
+            source = str(jpath)
+        write_docs(data[key], rds, quick=args.quick, source=source)
 
 
 #: manipulation law x strength, no detection (item 4a): which reproduces 2.76 / 3.06 m

@@ -590,6 +590,21 @@ def block_remoteid(rec: Recorded, record: str, table: str) -> list[str]:
                      f"calibration.")
 
 
+def block_throughput(rec: Recorded, record: str) -> list[str]:
+    """``benchmarks/real_localize_throughput.py --json``'s record: per method the solve time,
+    ranges per second and the multiple of the log's real-time rate."""
+    d = rec.bench(record)
+    out = ["| method | solve (s) | ranges/s | × real time |", "|---|---|---|---|"]
+    for name, m in d["methods"].items():
+        out.append(f"| {name} | {_fmt(m['solve_s'])} | {_fmt(m['ranges_per_s'], ',.0f')} | "
+                   f"{_fmt(m['times_real_time'], ',.0f')} |")
+    load = d.get("load_average_start") or [None]
+    out += ["", f"Record `benchmarks/records/{record}`: {d.get('case')}, {d.get('messages')} "
+                f"ranges over {_fmt(d.get('duration_s'), '.1f')} s, {d.get('cpus')} CPUs, load "
+                f"average {_fmt(load[0], '.1f')} at the start, {d.get('utc')}."]
+    return out
+
+
 
 BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "soak": lambda rec, record, *a: block_soak(rec, record),
@@ -606,7 +621,8 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "simulate": lambda rec, record, *a: block_simulate(rec, record),
           "realattack": lambda rec, *a: block_realattack(rec, *a),
           "realrssi": lambda rec, *a: block_realrssi(rec, *a),
-          "remoteid": lambda rec, record, table, *a: block_remoteid(rec, record, table)}
+          "remoteid": lambda rec, record, table, *a: block_remoteid(rec, record, table),
+          "throughput": lambda rec, record, *a: block_throughput(rec, record)}
 
 
 def _value(summary: dict, path: str):
