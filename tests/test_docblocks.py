@@ -77,16 +77,19 @@ def test_render_rejects_an_unknown_block(tmp_path):
 # writes whole), outside fenced code, inline code, HTML comments, generated blocks
 # (``<!-- gen:NAME -->`` … ``<!-- /gen:NAME -->``, and the blocks other scripts write between
 # ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``: the readings study, the Hanyang and
-# asynchronous-ranging tables) and inline values (``<!-- v:… -->…<!-- /v -->``), a *result-like number* is
+# asynchronous-ranging tables) and inline values (``<!-- v:… -->…<!-- /v -->``), a
+# *result-like number* is
 #
 # * a number with a fractional part followed by a unit of a result: m, m², cm, mm, %, s,
 #   ms, µs, min, h, ×, dB, dBm, m/s, msg/s, ranges/s, steps/s (``1.71 m``, ``0.7 %``,
 #   ``3.9 ms``, ``2.3×``); or
 # * any number followed by ``±`` (``0.012 ± 0.045``).
 #
-# Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are the paper's parameters and are
-# not matched, nor is the value given to a named parameter (``\`epoch_s\` = 0.1 s``); a number with a fractional part that is an input is listed in
-# TYPED_NUMBER_ALLOWED with its page, and nothing else may be.
+# Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are mostly the paper's parameters and
+# are not matched, nor is the value given to a named parameter (``\`epoch_s\` = 0.1 s``); a
+# number with a fractional part that is an input is listed in TYPED_NUMBER_ALLOWED with its
+# page, and nothing else may be. (The rule is narrow on purpose: integers and unit-less
+# results are left to review.)
 import re  # noqa: E402
 
 _FENCE = re.compile(r"^(```|~~~)[^\n]*\n.*?^\1[ \t]*$", re.S | re.M)

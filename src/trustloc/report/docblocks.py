@@ -19,17 +19,19 @@ Two kinds of block, both HTML comments (invisible in the rendered page):
   ± SE, rule, verdict), ``claims EXP`` (one experiment's claims), ``headline`` (the README's
   table of key numbers beside the paper's), ``verdict-counts``, ``curve EXP CONFIG ...``
   (a recorded per-step curve, ``curves.json``), ``performad`` / ``performtp`` (the paper's
-  security tables beside ours ± SE), ``simumagd``, ``errorsp``, ``bench``, ``soak``, ``series EXP LABEL=X LABEL=PATH ...``
-  (recorded curves against one grid);
+  security tables beside ours ± SE), ``simumagd``, ``errorsp``, ``bench``, ``soak``,
+  ``series EXP LABEL=X LABEL=PATH ...`` (recorded curves against one grid), ``simulate``,
+  ``realattack``, ``realrssi``, ``remoteid``, ``throughput`` (recorded runs of
+  ``benchmarks/records/``);
 * an inline value inside a sentence::
 
       MAGD's mean error is <!-- v:magd-step-size:magd_error_m:.2f -->1.71<!-- /v --> m
 
   ``v:EXP:PATH[:FORMAT]`` a number of the summary (``PATH`` dotted, ``|`` where a key holds a
   dot, an integer part indexes a list; ``FORMAT`` a Python format spec, default ``.2f``;
-  ``v:@RECORD:PATH`` reads ``benchmarks/records/RECORD`` instead); ``c:EXP:CLAIM:FIELD`` a field of a
-  claim (``verdict``, ``estimate``, ``se``, ``pm`` = estimate ± SE with the unit, ``interval``,
-  ``n``); ``p:KEY[:FORMAT]`` a value the paper prints (:func:`trustloc.paper.value`).
+  ``v:@RECORD:PATH`` reads ``benchmarks/records/RECORD`` instead); ``c:EXP:CLAIM:FIELD`` a
+  field of a claim (``verdict``, ``estimate``, ``se``, ``pm`` = estimate ± SE with the unit,
+  ``interval``, ``n``); ``p:KEY[:FORMAT]`` a value the paper prints (:func:`trustloc.paper.value`).
 """
 
 from __future__ import annotations
@@ -400,8 +402,9 @@ def block_performtp(rec: Recorded, exp_id: str = "reputation-propagation") -> li
              "TAD + RP, falsified reputations (`invert`)",
              "tad_rp_falsified_reputation:all_one": "… lie `all_one`",
              "tad_rp_falsified_reputation:all_zero": "… lie `all_zero`"}
-    out = ["| row | paper | " + " | ".join(f"ours, {float(x) * 100:.0f} % malicious" for x in shares)
-           + " | ours, 30 %, log10 |", "|---|---|" + "---|" * (len(shares) + 1)]
+    cols = " | ".join(f"ours, {float(x) * 100:.0f} % malicious" for x in shares)
+    out = ["| row | paper | " + cols + " | ours, 30 %, log10 |",
+           "|---|---|" + "---|" * (len(shares) + 1)]
     for k, name in names.items():
         if not any(k in by[x] for x in shares):
             continue
@@ -465,8 +468,10 @@ def block_simulate(rec: Recorded, record: str) -> list[str]:
                 row += f" {_fmt(pv) if pv is not None else ''} |"
             out.append(row)
     m = s.get("_meta", {})
+    runs = s.get("runs_per_point", "?")
+    runs = ", ".join(map(str, runs)) if isinstance(runs, list) else runs
     out += ["", f"Record `benchmarks/records/{record}` (`summary.json` of `trustloc simulate "
-                f"--seed {m.get('seed', '?')}`; {', '.join(map(str, s['runs_per_point'])) if isinstance(s.get('runs_per_point'), list) else s.get('runs_per_point', '?')} runs per point)."]
+                f"--seed {m.get('seed', '?')}`; {runs} runs per point)."]
     return out
 
 
