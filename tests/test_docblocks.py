@@ -86,7 +86,8 @@ def test_render_rejects_an_unknown_block(tmp_path):
 # * any number followed by ``±`` (``0.012 ± 0.045``).
 #
 # Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are mostly the paper's parameters and
-# are not matched, nor is the value given to a named parameter (``\`epoch_s\` = 0.1 s``); a
+# are not matched, nor is the value given to a named parameter (a field of a trustloc
+# configuration class: ``\`epoch_s\` = 0.1 s``); a
 # number with a fractional part that is an input is listed in TYPED_NUMBER_ALLOWED with its
 # page, and nothing else may be. (The rule is narrow on purpose: integers and unit-less
 # results are left to review.)
@@ -98,8 +99,30 @@ _GENERATED = (re.compile(r"<!-- gen:(?P<n>[a-z-]+)[^>]*-->.*?<!-- /gen:(?P=n) --
               re.compile(r"<!-- [vcp]:[^>]*?-->.*?<!-- /v -->", re.S),
               re.compile(r"<!--.*?-->", re.S))
 _INLINE_CODE = re.compile(r"``.*?``|`[^`\n]*`")
-#: the value of a named parameter, ``\`epoch_s\` = 0.1 s``: an input, not a result
-_PARAMETER_VALUE = re.compile(r"(`[^`\n]+`\s*=\s*)[-+−]?\d+(?:\.\d+)?")
+#: the value given to a named parameter, ``\`epoch_s\` = 0.1 s``: an input, not a result
+_PARAMETER_VALUE = re.compile(r"(`([A-Za-z_][\w.]*)`\s*=\s*)[-+−]?\d+(?:\.\d+)?")
+
+
+def _config_fields() -> frozenset:
+    """The field names of every trustloc configuration class (the named parameters)."""
+    import dataclasses
+
+    from trustloc.config import Config
+    from trustloc.experiments.catalog import all_experiments
+    from trustloc.real import pipeline  # noqa: F401  (LocalizeConfig)
+
+    all_experiments()
+
+    def subs(c):
+        for s in c.__subclasses__():
+            yield s
+            yield from subs(s)
+
+    return frozenset(f.name for c in subs(Config) if dataclasses.is_dataclass(c)
+                     for f in dataclasses.fields(c))
+
+
+_FIELDS: list = []
 _UNIT = r"(?:m/s²|m/s|msg/s|ranges/s|steps/s|m²|cm|mm|ms|µs|min|dBm|dB|m|%|s|h|×)"
 RESULT_NUMBER = re.compile(r"(?<![\w.^/√−-])[-+−]?\d+\.\d+\s?" + _UNIT + r"(?![\w²³])"
                            r"|(?<![\w.])[-+−]?\d+(?:\.\d+)?\s?±")
@@ -124,7 +147,11 @@ def prose(text: str) -> str:
     text = _FENCE.sub(blank, text)
     for rx in _GENERATED:
         text = rx.sub(blank, text)
-    text = _PARAMETER_VALUE.sub(lambda m: m.group(1), text)
+    if not _FIELDS:
+        _FIELDS.append(_config_fields())
+    text = _PARAMETER_VALUE.sub(
+        lambda m: m.group(1) if m.group(2).rsplit(".", 1)[-1] in _FIELDS[0] else m.group(0),
+        text)
     return _INLINE_CODE.sub(" ", text)
 
 
@@ -170,6 +197,8 @@ def test_the_typed_number_rule_can_fail():
     # a named parameter's value is an input
     assert typed_numbers("docs/x.md", "every `epoch_s` = 0.1 s, at most 0.3 s old") == [
         "docs/x.md:1: '0.3 s'"]
+    assert typed_numbers("docs/x.md", "`magd_error_m` = 1.71 m") == [
+        "docs/x.md:1: '1.71 m'"]                        # a summary key is no parameter
     # the allow-list is per page
     assert typed_numbers("docs/reproduction.md", "σ_p,min = 0.316 m") == []
     assert typed_numbers("docs/x.md", "σ_p,min = 0.316 m") == ["docs/x.md:1: '0.316 m'"]
