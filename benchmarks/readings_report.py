@@ -127,7 +127,11 @@ def _closest(st: dict) -> dict:
 
 
 def write_docs(store: dict, readings, *, quick: bool = False,
-               source: str = "benchmarks/results/readings_study.json") -> None:
+               source: str = "benchmarks/results/readings_study.json",
+               write: bool = True, root: Path = ROOT) -> dict:
+    """Render ``docs/repro/readings.md`` and the two blocks of ``docs/reproduction.md`` from
+    the study's ``store``; write them unless ``write=False``. Returns ``{relative path:
+    text}`` (``tests/test_docblocks.py`` compares them with the pages)."""
     rs = _Tables
     runs = store["runs"]
     _UNAFFECTED.clear()
@@ -250,9 +254,15 @@ def write_docs(store: dict, readings, *, quick: bool = False,
               f"on the shared 2-core machine with other work beside it; runs collected from "
               f"disk or resumed from stored cells count only what they ran): "
               f"{secs / 60:.0f} min.", ""]
-    (ROOT / "docs" / "repro" / "readings.md").write_text("\n".join(lines))
+    out = {"docs/repro/readings.md": "\n".join(lines)}
     best = _closest(st) if st else None
-    _write_block(runs, names, exps, pv, rs, best)
+    block = _write_block(runs, names, exps, pv, rs, best, root=root)
+    if block is not None:
+        out["docs/reproduction.md"] = block
+    if write:
+        for rel, text in out.items():
+            (root / rel).write_text(text)
+    return out
 
 
 def _specific(runs, names) -> list[str]:
@@ -349,11 +359,11 @@ def _specific(runs, names) -> list[str]:
     return out
 
 
-def _write_block(runs, names, exps, pv, rs, strength_best=None) -> None:
-    path = ROOT / "docs" / "reproduction.md"
+def _write_block(runs, names, exps, pv, rs, strength_best=None, root: Path = ROOT):
+    path = root / "docs" / "reproduction.md"
     text = path.read_text()
     if BEGIN not in text or END not in text:
-        return
+        return None
     b = [BEGIN, "",
          "| reading | claims hold | partly | do not hold | MAD tab:simuMAGD | "
          "MAD tab:performAD | MAD tab:performTP |", "|---|---|---|---|---|---|---|"]
@@ -404,7 +414,7 @@ def _write_block(runs, names, exps, pv, rs, strength_best=None) -> None:
         i, j = text.index(IBEGIN), text.index(IEND) + len(IEND)
         text = text[:i] + "\n".join([IBEGIN, ""] + _items(runs, strength_best) + ["", IEND]) \
             + text[j:]
-    path.write_text(text)
+    return text
 
 
 def _get(runs, key, *path):

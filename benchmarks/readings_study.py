@@ -84,6 +84,8 @@ CANNOT_MOVE = {"jamming=zero_mean": _NO_JAMMING,
 EXCLUDED = ("real-uwb",)
 #: experiments run under the defaults only
 DEFAULTS_ONLY = ("rp-gain-map", "real-uwb")
+#: the recorded study the generated pages come from (``--json`` to write another)
+RECORD = ROOT / "benchmarks" / "records" / "readings-study-20261224.json"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -205,3 +205,26 @@ def test_the_typed_number_rule_can_fail():
     # an edited copy of a real page fails
     text = (ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8")
     assert typed_numbers("docs/reproduction.md", text + "\nTAD gives 2.06 m.\n")
+
+
+def test_readings_pages_match_the_recorded_study():
+    """docs/repro/readings.md and reproduction.md's readings blocks are what the recorded
+    readings study (benchmarks/records/readings-study-*.json) gives."""
+    import json
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import readings_report
+        import readings_study
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    record = readings_study.RECORD
+    data = json.loads(record.read_text(encoding="utf-8"))
+    pages = readings_report.write_docs(data["full"], readings_study.readings(), write=False,
+                                       source=record.relative_to(ROOT).as_posix())
+    for rel, text in pages.items():
+        assert (ROOT / rel).read_text(encoding="utf-8") == text, (
+            f"{rel} differs from the recorded readings study: run python "
+            f"benchmarks/readings_study.py --docs --json {record.relative_to(ROOT)} "
+            f"(never edit the generated tables by hand)")
