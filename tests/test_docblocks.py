@@ -83,7 +83,8 @@ def test_render_rejects_an_unknown_block(tmp_path):
 # * a number with a fractional part followed by a unit of a result: m, m², cm, mm, %, s,
 #   ms, µs, min, h, ×, dB, dBm, m/s, msg/s, ranges/s, steps/s (``1.71 m``, ``0.7 %``,
 #   ``3.9 ms``, ``2.3×``); or
-# * any number followed by ``±`` (``0.012 ± 0.045``).
+# * any number followed by ``±`` (``0.012 ± 0.045``), or a number with a fractional part
+#   after it (``(± 0.06)``).
 #
 # Integers with a unit (``50 m``, ``600 m²``, ``15 s``) are mostly the paper's parameters and
 # are not matched, nor is the value given to a named parameter (a field of a trustloc
@@ -125,7 +126,7 @@ def _config_fields() -> frozenset:
 _FIELDS: list = []
 _UNIT = r"(?:m/s²|m/s|msg/s|ranges/s|steps/s|m²|cm|mm|ms|µs|min|dBm|dB|m|%|s|h|×)"
 RESULT_NUMBER = re.compile(r"(?<![\w.^/√−-])[-+−]?\d+\.\d+\s?" + _UNIT + r"(?![\w²³])"
-                           r"|(?<![\w.])[-+−]?\d+(?:\.\d+)?\s?±")
+                           r"|(?<![\w.])[-+−]?\d+(?:\.\d+)?\s?±|±\s?\d+\.\d+")
 #: (page, the matched text): inputs, not results — each with why
 TYPED_NUMBER_ALLOWED = {
     ("docs/reproduction.md", "0.316 m"),     # σ_p,min = √0.1 m, the paper's floor (tab:setup2)
@@ -189,11 +190,12 @@ def test_the_typed_number_rule_can_fail():
     text = ("MAGD reaches 1.71 m here.\n| TAD | 5.09 m | 0.7 % |\nlead 0.012 ± 0.045\n"
             "`1.71 m` in code, <!-- 1.71 m --> in a comment, a 50 m range, 600 m², T = 15 s\n"
             "```\n1.71 m\n```\n<!-- gen:headline -->\n| 1.71 m |\n<!-- /gen:headline -->\n"
-            "MAGD <!-- v:magd-step-size:magd_error_m -->1.71<!-- /v --> m; 3.9 ms, 2.3×\n")
+            "MAGD <!-- v:magd-step-size:magd_error_m -->1.71<!-- /v --> m; 3.9 ms, 2.3×\n"
+            "its SE (± 0.06)\n")
     got = typed_numbers("docs/x.md", text)
     assert [g.split(": ", 1)[1] for g in got] == [
-        "'1.71 m'", "'5.09 m'", "'0.7 %'", "'0.012 ±'", "'3.9 ms'", "'2.3×'"], got
-    assert [g.split(":")[1] for g in got] == ["1", "2", "2", "3", "11", "11"]
+        "'1.71 m'", "'5.09 m'", "'0.7 %'", "'0.012 ±'", "'3.9 ms'", "'2.3×'", "'± 0.06'"], got
+    assert [g.split(":")[1] for g in got] == ["1", "2", "2", "3", "11", "11", "12"]
     # a named parameter's value is an input
     assert typed_numbers("docs/x.md", "every `epoch_s` = 0.1 s, at most 0.3 s old") == [
         "docs/x.md:1: '0.3 s'"]
