@@ -13,15 +13,20 @@ paper-vs-ours tables
 (``tab:simuMAGD``, ``tab:performAD``, ``tab:performTP``) are built from the summaries, with the
 mean absolute deviation from the paper per reading.
 
-Outputs: ``benchmarks/results/readings_study.json`` (every number) and
-``docs/repro/readings.md`` (the tables, generated — do not edit by hand); with ``--docs``
-the summary block of ``docs/reproduction.md`` between the ``readings-study`` markers is
-replaced too.
+Outputs: ``--json`` (every number; default ``benchmarks/results/readings_study.json``) and,
+with ``--docs``, ``docs/repro/readings.md`` (the tables, generated — do not edit by hand) and
+the blocks of ``docs/reproduction.md`` between the ``readings-study`` and ``readings-items``
+markers. The study the docs are generated from is recorded in :data:`RECORD`
+(``benchmarks/records/readings-study-20261224.json``: pass it as ``--json`` to rerun or
+extend it; runs already in it with the same overrides are not rerun, and each run's cells
+resume from ``--out``); ``benchmarks/refresh_docs.py`` rewrites the pages from it without
+running anything, and ``tests/test_docblocks.py`` checks them against it.
 
 Usage::
 
     python benchmarks/readings_study.py [--quick] [--readings a,b] [--experiments x,y]
                                         [--workers 1] [--out results/readings] [--docs]
+                                        [--json benchmarks/records/readings-study-*.json]
 
 Cost (full, one worker on the project's 2-core machine): see the header of the generated
 page (each run's wall time is recorded).

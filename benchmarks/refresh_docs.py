@@ -12,7 +12,9 @@ One command::
   ``reputation-propagation`` (``curves.json``, from its ``results.csv``), and writes
   ``docs/repro/full-run/README.md`` (the run's command, seed and versions);
 * every generated block of ``README.md`` and ``docs/`` is then recomputed from the recorded
-  run (:mod:`trustloc.report.docblocks`); without ``--from`` only this step runs;
+  run and the records of ``benchmarks/records/`` (:mod:`trustloc.report.docblocks`), and the
+  readings study's pages from its record (``benchmarks/readings_study.py``, ``RECORD``);
+  without ``--from`` only this step runs;
 * ``--figures`` copies the run's figures over those of ``docs/figures`` (same names);
 * ``--screenshots`` rebuilds ``RUN_DIR/report.html`` and the README's screenshots
   (``docs/img/screenshots.py``: headless chromium + selenium, where installed).
@@ -31,6 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))     # the readings study's modules
 
 from trustloc.report import docblocks  # noqa: E402
 
@@ -130,8 +133,30 @@ def main(argv=None) -> int:
             subprocess.run([sys.executable, str(ROOT / "docs" / "img" / "screenshots.py"),
                             str(run_dir)], check=False)
     changed = docblocks.refresh(ROOT)
+    changed += readings_pages()
     print("refreshed: " + (", ".join(changed) if changed else "nothing (all blocks current)"))
     return 0
+
+
+def readings_pages() -> list[str]:
+    """Rewrite the readings study's pages (``docs/repro/readings.md`` and the readings blocks
+    of ``docs/reproduction.md``) from its record, without running anything (the study itself:
+    ``benchmarks/readings_study.py``)."""
+    import readings_report
+    import readings_study
+
+    record = readings_study.RECORD
+    if not record.is_file():
+        return []
+    data = json.loads(record.read_text(encoding="utf-8"))
+    pages = readings_report.write_docs(data["full"], readings_study.readings(), write=False,
+                                       source=record.relative_to(ROOT).as_posix())
+    out = []
+    for rel, text in pages.items():
+        if (ROOT / rel).read_text(encoding="utf-8") != text:
+            (ROOT / rel).write_text(text, encoding="utf-8")
+            out.append(rel)
+    return out
 
 
 if __name__ == "__main__":
