@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip("scapy")
 pytest.importorskip("pymap3d")
 
+import _scapy_framing as S
 from scapy.layers.bluetooth import EIR_Hdr, EIR_ServiceData16BitUUID
 from scapy.layers.bluetooth4LE import BTLE, BTLE_ADV, BTLE_ADV_NONCONN_IND, BTLE_RF
 from scapy.layers.dot11 import (
@@ -341,14 +342,14 @@ def test_truncated_and_foreign_frames_never_crash(tmp_path):
     for f, lt in zip(full, lts):
         for n in range(len(f)):
             try:
-                D._frame_containers(f[:n], lt)
+                S.frame_containers(f[:n], lt)
             except D._Skip as exc:
                 assert exc.reason in D.FRAME_SKIP_REASONS
     for lt in D.SUPPORTED_LINKTYPES:
         for _ in range(150):
             junk = rng.integers(0, 256, rng.integers(0, 120)).astype(np.uint8).tobytes()
             try:
-                D._frame_containers(junk, lt)
+                S.frame_containers(junk, lt)
             except D._Skip as exc:
                 assert exc.reason in D.FRAME_SKIP_REASONS
     # cut frames in a capture and an unsupported link type are counted, not fatal
@@ -453,7 +454,7 @@ def test_shared_bt5_long_range(shared):
 
     agree = bad = 0
     for data, _ in RawPcapReader(str(SHARED / "odid_bt5_lr_sample.pcapng")):
-        ll, _, _, phy, ok = D._nordic_header(data)
+        ll, _, _, phy, ok = S.nordic_header(data)
         off = 5 if phy == "coded" else 4
         n = ll[off + 1]
         match = BTLE.compute_crc(ll[off: off + 2 + n]) == ll[off + 2 + n: off + 5 + n]

@@ -12,6 +12,7 @@ import pytest
 
 pytest.importorskip("scapy")
 
+import _scapy_framing as S
 from scapy.layers.bluetooth4LE import BTLE
 from scapy.layers.dot11 import Dot11, Dot11Beacon, Dot11Elt, RadioTap
 from scapy.utils import PcapNgWriter
@@ -27,6 +28,7 @@ from test_remoteid import (
     write,
 )
 
+from trustloc.errors import InputError
 from trustloc.remoteid import decode as D
 from trustloc.remoteid import raw
 from trustloc.remoteid.encode import (
@@ -48,8 +50,8 @@ def _same(a, b) -> bool:
 @needs_shared
 @pytest.mark.parametrize("name", NAMES)
 def test_raw_path_equals_scapy_path_on_shared_captures(name):
-    ref = D.decode_capture(SHARED / name, engine="scapy")
-    fast = D.decode_capture(SHARED / name, engine="raw")
+    ref = S.decode_capture_scapy(SHARED / name)
+    fast = D.decode_capture(SHARED / name)
     assert len(ref.rows) == len(fast.rows) > 0
     assert all(_same(a, b) for a, b in zip(ref.rows, fast.rows))
     assert ref.stats == fast.stats
@@ -67,9 +69,9 @@ def test_raw_path_equals_scapy_on_fixtures_and_their_cuts():
     for f, lt in _fixture_frames():
         for n in range(len(f) + 1):
             out = []
-            for engine in ("scapy", "raw"):
+            for framing in (S.frame_containers, None):
                 st = D.CaptureStats("x")
-                out.append((D.decode_frame(f[:n], lt, 1.0, 1, st, engine), st))
+                out.append((D.decode_frame(f[:n], lt, 1.0, 1, st, framing), st))
             (ra, sa), (rb, sb) = out
             assert len(ra) == len(rb) and all(_same(a, b) for a, b in zip(ra, rb))
             if ra:                               # a decodable frame: identical accounting
@@ -115,7 +117,7 @@ def test_pcapng_reader_and_nordic(tmp_path):
         w.linktype = 272
         w.write(pkt)
     w.close()
-    a, b = (D.decode_capture(p, engine=e) for e in ("scapy", "raw"))
+    a, b = S.decode_capture_scapy(p), D.decode_capture(p)
     assert len(a.rows) == len(b.rows) == 3
     assert all(_same(x, y) for x, y in zip(a.rows, b.rows)) and a.stats == b.stats
 
@@ -188,3 +190,14 @@ def test_other_traffic_passes_at_20000_frames_per_second(tmp_path):
     assert d.stats.frames_skipped == Counter(no_odid=n - 1)
     print(f"other traffic: {best:.0f} frames/s")
     assert best >= 20_000, f"{best:.0f} frames/s"
+
+
+@needs_shared
+def test_engine_scapy_is_deprecated_and_served_by_the_raw_path():
+    name = NAMES[0]
+    with pytest.warns(DeprecationWarning, match="engine='scapy'"):
+        old = D.decode_capture(SHARED / name, engine="scapy")
+    new = D.decode_capture(SHARED / name)
+    assert len(old.rows) == len(new.rows) > 0 and old.stats == new.stats
+    with pytest.raises(InputError, match="'engine' parameter"):
+        D.decode_capture(SHARED / name, engine="fast")

@@ -11,14 +11,14 @@ rates how plausible each sender's claims are.
   from the published layout.
 * :mod:`trustloc.remoteid.raw` — the raw-byte fast path: pcap/pcapng reading and framing
   without scapy, with a signature pre-check that drops other traffic first (scapy's
-  framing stays as ``engine="scapy"``, the reference).
+  framing is the test suite's reference).
 * :mod:`trustloc.remoteid.encode` — the inverse for the 25-byte messages (test fixtures and
   synthetic captures).
 * :mod:`trustloc.remoteid.screen` — plausibility screening of the claimed tracks against
   RSSI-implied ranges at receivers of known position, with TAD's reputation (``alg:TDAD``).
 
-The optional dependency scapy (extra ``remoteid``) is imported only by ``engine="scapy"``
-and live capture.
+The optional dependency scapy (extra ``remoteid``) is imported only by live capture
+(``trustloc monitor --iface``).
 """
 
 from __future__ import annotations

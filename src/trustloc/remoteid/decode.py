@@ -2,20 +2,24 @@
 
 Layers, outside in:
 
-1. **Capture file** — pcap or pcapng, read with scapy's ``RawPcapReader`` (time stamps,
-   link types, cut frames).
-2. **Link framing**, by link type:
+1. **Capture file** — pcap or pcapng, read from the bytes by
+   :func:`trustloc.remoteid.raw.iter_capture` (time stamps, link types, cut frames).
+2. **Link framing**, by link type (:mod:`trustloc.remoteid.raw`):
 
    ========================  ==================================================================
    link type                 framing
    ========================  ==================================================================
-   127 radiotap              scapy ``RadioTap`` + ``Dot11``: RSSI from ``dBm_AntSignal``
-   105 IEEE 802.11           scapy ``Dot11`` (no RSSI)
+   127 radiotap              the radiotap header (RSSI from dBm antenna signal, channel
+                             frequency, bad-FCS flag), then the 802.11 frame
+   105 IEEE 802.11           the 802.11 frame (no RSSI)
    272 Nordic BLE sniffer    the sniffer's header (board, protocol 2/3, flags, channel, RSSI)
                              then the BLE link-layer packet
-   256 BLE LL with PHDR      scapy ``BTLE_RF`` (RSSI, CRC flags, PHY) then the LL packet
+   256 BLE LL with PHDR      the pseudo-header (RSSI, CRC flags, PHY) then the LL packet
    251 BLE LL               the LL packet (no RSSI)
    ========================  ==================================================================
+
+   The test suite checks this framing against scapy's dissectors (``RadioTap``, ``Dot11``,
+   ``BTLE_RF``, ``BTLE``) on the shared captures and on cut and random frames.
 
 3. **Transport** (where the Open Drone ID bytes sit):
 
@@ -41,11 +45,11 @@ Policy for irregular frames (each counted in :class:`CaptureStats`, never fatal)
 * ``no_odid`` — frames without Open Drone ID content (other traffic, NAN synchronisation
   beacons, extended-advertising pointers whose data is in an auxiliary packet);
 * ``crc_error`` — BLE packets whose sniffer CRC flag is bad or whose CRC-24 (recomputed with
-  scapy's ``BTLE.compute_crc``) does not match, and 802.11 frames radiotap marks bad-FCS;
+  the BLE CRC-24) does not match, and 802.11 frames radiotap marks bad-FCS;
   their bytes are corrupt, so none of their messages is used;
 * ``truncated`` — a length field points past the end of the captured bytes (cut frames);
 * ``malformed`` — contradictory framing (a pack whose message size is not 25, more than 9
-  messages, a nested pack, a header scapy cannot dissect);
+  messages, a nested pack, a header that cannot be parsed);
 * ``unsupported_linktype`` / ``unsupported_format`` — other link types, Nordic protocol
   versions other than 2 and 3.
 
@@ -464,86 +468,7 @@ def _nan_attributes(attrs: bytes, sender: str) -> list[_Container]:
     return out
 
 
-def _wifi_containers(data: bytes, linktype: int) -> tuple[list[_Container], float, float]:
-    """(containers, rssi_dbm, channel MHz) of an 802.11 frame."""
-    from scapy.layers.dot11 import Dot11, Dot11Elt, RadioTap
-
-    rssi, chan = _NAN, _NAN
-    try:
-        if linktype == LINKTYPE_RADIOTAP:
-            if len(data) < 8:
-                raise _Skip("truncated")
-            (rt_len,) = struct.unpack_from("<H", data, 2)
-            if len(data) < rt_len:
-                raise _Skip("truncated")
-            pkt = RadioTap(data)
-            s = getattr(pkt, "dBm_AntSignal", None)
-            if s is not None:
-                rssi = float(s)
-            f = getattr(pkt, "ChannelFrequency", None)
-            if f is not None:
-                chan = float(f)
-            flags = getattr(pkt, "Flags", None)
-            if flags is not None and "badFCS" in str(flags):
-                raise _Skip("crc_error")
-        else:
-            pkt = Dot11(data)
-        d = pkt.getlayer(Dot11)
-    except _Skip:
-        raise
-    except Exception:                            # scapy could not dissect the header
-        raise _Skip("malformed") from None
-    if d is None:
-        raise _Skip("malformed")
-    if d.type != 0:                               # not a management frame
-        raise _Skip("no_odid")
-    sender = (d.addr2 or "").lower()
-    found: list[_Container] = []
-    if d.subtype in (5, 8):                       # probe response, beacon
-        elt = pkt.getlayer(Dot11Elt)
-        while isinstance(elt, Dot11Elt):
-            if elt.ID == 221:
-                body = bytes(elt)[2:]
-                if elt.len is None or len(body) < elt.len:
-                    raise _Skip("truncated")
-                body = body[:elt.len]
-                if body[:3] == WIFI_BEACON_OUI and body[3:4] == bytes([WIFI_BEACON_OUI_TYPE]):
-                    if len(body) < 6:
-                        raise _Skip("truncated")
-                    found.append(_Container("wifi_beacon", sender, body[4], body[5:]))
-                elif body[:3] == WFA_OUI and body[3:4] == bytes([NAN_OUI_TYPE]):
-                    found.extend(_nan_attributes(body[4:], sender))
-            nxt = elt.payload
-            elt = nxt if isinstance(nxt, Dot11Elt) else None
-    elif d.subtype == 13:                         # action
-        body = bytes(d.payload)
-        # public action (4), vendor specific (9), Wi-Fi Alliance OUI, NAN
-        if len(body) >= 6 and body[0] == 4 and body[1] == 9 and body[2:5] == WFA_OUI \
-                and body[5] == NAN_OUI_TYPE:
-            found.extend(_nan_attributes(body[6:], sender))
-    if not found:
-        raise _Skip("no_odid")
-    return found, rssi, chan
-
-
 _PHY_NAMES = {0: "1M", 1: "2M", 2: "coded"}
-
-
-def _nordic_header(data: bytes) -> tuple[bytes, float, float, str, bool]:
-    """(LL packet, rssi_dbm, channel, phy, crc_ok) from a Nordic BLE sniffer record."""
-    if len(data) < 8:
-        raise _Skip("truncated")
-    proto, pkt_id = data[3], data[6]
-    if proto not in (2, 3):
-        raise _Skip("unsupported_format")
-    if pkt_id not in (0x02, 0x06):               # not a received-packet event
-        raise _Skip("no_odid")
-    hlen = data[7]
-    if hlen < 10 or len(data) < 7 + hlen:
-        raise _Skip("truncated")
-    flags, channel, rssi_neg = data[8], data[9], data[10]
-    phy = _PHY_NAMES.get((flags >> 4) & 0x07, "other")
-    return data[7 + hlen:], -float(rssi_neg), float(channel), phy, bool(flags & 0x01)
 
 
 def _ad_structures(ad: bytes, transport: str, sender: str) -> list[_Container]:
@@ -570,61 +495,6 @@ def _ad_structures(ad: bytes, transport: str, sender: str) -> list[_Container]:
             raise _Skip("truncated")
         out.append(_Container(transport, sender, val[3], val[4:]))
     return out
-
-
-def _ble_containers(data: bytes, linktype: int) -> tuple[list[_Container], float, float, str]:
-    """(containers, rssi_dbm, channel, phy) of a BLE link-layer record."""
-    from scapy.layers.bluetooth4LE import BTLE, BTLE_ADV, BTLE_RF
-
-    rssi, chan, phy, crc_flag = _NAN, _NAN, "", None
-    if linktype == LINKTYPE_NORDIC_BLE:
-        ll, rssi, chan, phy, crc_flag = _nordic_header(data)
-    elif linktype == LINKTYPE_BLUETOOTH_LE_LL_WITH_PHDR:
-        if len(data) < 10:
-            raise _Skip("truncated")
-        rf = BTLE_RF(data[:10])
-        if rf.sig_power_valid:
-            rssi = float(rf.signal)
-        chan = float(rf.rf_channel)
-        phy = {0: "1M", 1: "2M", 2: "coded"}.get(int(rf.phy), "other")
-        if rf.crc_checked:
-            crc_flag = bool(rf.crc_valid)
-        ll = data[10:]
-    else:
-        ll = data
-    if crc_flag is False:
-        raise _Skip("crc_error")
-    if len(ll) < 4 + 2:
-        raise _Skip("truncated")
-    if struct.unpack_from("<I", ll, 0)[0] != BLE_ADV_ACCESS_ADDRESS:
-        raise _Skip("no_odid")                    # a data-channel packet
-    off = 5 if phy == "coded" else 4              # coded PHY: coding indicator after the AA
-    if len(ll) < off + 2:
-        raise _Skip("truncated")
-    length = ll[off + 1]
-    pdu = ll[off: off + 2 + length]
-    crc = ll[off + 2 + length: off + 5 + length]
-    if len(pdu) < 2 + length or len(crc) < 3:
-        raise _Skip("truncated")
-    if BTLE.compute_crc(pdu) != crc:
-        raise _Skip("crc_error")
-    pdu_type = pdu[0] & 0x0F
-    if pdu_type in BLE_LEGACY_PDU_TYPES:
-        if length < 6:
-            raise _Skip("truncated")
-        try:
-            adv = BTLE_ADV(pdu)
-            sender = str(adv.payload.AdvA).lower()
-        except Exception:
-            raise _Skip("malformed") from None
-        found = _ad_structures(pdu[8:], "ble_legacy", sender)
-    elif pdu_type == BLE_EXT_PDU_TYPE:
-        found = _extended_adv(pdu[2:])
-    else:
-        raise _Skip("no_odid")
-    if not found:
-        raise _Skip("no_odid")
-    return found, rssi, chan, phy
 
 
 #: extended header fields (flag bit -> size in bytes), in transmission order
@@ -698,68 +568,6 @@ class CaptureDecode:
     stats: CaptureStats
 
 
-def _iter_records(path: Path, stats: CaptureStats):
-    """Yield ``(frame_number, t_s, linktype, data)`` from a pcap or pcapng file."""
-    from scapy.error import Scapy_Exception
-    from scapy.utils import RawPcapNgReader, RawPcapReader
-
-    try:
-        reader = RawPcapReader(str(path))
-    except FileNotFoundError:
-        raise InputError(f"No such capture file: '{path}'") from None
-    except (Scapy_Exception, OSError, struct.error, EOFError) as exc:
-        raise InputError(f"{path}: not a pcap or pcapng capture ({exc})") from None
-    ng = isinstance(reader, RawPcapNgReader)
-    n = 0
-    try:
-        while True:
-            try:
-                data, meta = reader._read_packet()
-            except EOFError:
-                break
-            except (Scapy_Exception, OSError, struct.error, ValueError, IndexError,
-                    KeyError) as exc:
-                stats.unreadable_tail = f"after frame {n}: {exc}"
-                break
-            if data is None:
-                continue
-            n += 1
-            if ng:
-                lt = meta.linktype
-                res = meta.tsresol or 1_000_000
-                t = ((meta.tshigh << 32) | meta.tslow) / res
-                if meta.wirelen is not None and meta.wirelen > len(data):
-                    stats.cut_frames += 1
-            else:
-                lt = reader.linktype
-                t = meta.sec + meta.usec * (1e-9 if getattr(reader, "nano", False) else 1e-6)
-                if meta.wirelen > meta.caplen:
-                    stats.cut_frames += 1
-            yield n, float(t), int(lt), bytes(data)
-    finally:
-        reader.close()
-
-
-def _frame_containers(data: bytes, linktype: int):
-    """(containers, rssi_dbm, channel, phy) of one frame, or :class:`_Skip`.
-
-    scapy dissects arbitrary bytes leniently, but its element classes may still raise on
-    contradictory content; anything but a deliberate skip is counted ``malformed``.
-    """
-    try:
-        if linktype in (LINKTYPE_RADIOTAP, LINKTYPE_IEEE802_11):
-            found, rssi, chan = _wifi_containers(data, linktype)
-            return found, rssi, chan, ""
-        if linktype in (LINKTYPE_NORDIC_BLE, LINKTYPE_BLUETOOTH_LE_LL,
-                        LINKTYPE_BLUETOOTH_LE_LL_WITH_PHDR):
-            return _ble_containers(data, linktype)
-    except _Skip:
-        raise
-    except Exception:
-        raise _Skip("malformed") from None
-    raise _Skip("unsupported_linktype")
-
-
 _EMPTY_ROW = dict.fromkeys(MESSAGE_COLUMNS)
 
 
@@ -767,18 +575,20 @@ def _empty_row() -> dict:
     return _EMPTY_ROW.copy()
 
 
-ENGINES = ("raw", "scapy")
+ENGINES = ("raw",)
 
 
-def frame_containers(data: bytes, linktype: int, engine: str = "raw"):
+def frame_containers(data: bytes, linktype: int, framing=None):
     """(containers, rssi_dbm, channel, phy) of one frame, or raise the skip (``.reason``).
 
-    ``engine="raw"`` parses the bytes directly after a raw-byte pre-check
-    (:mod:`trustloc.remoteid.raw`); ``"scapy"`` frames with scapy (the reference).
+    The raw-byte framing of :mod:`trustloc.remoteid.raw` (a signature pre-check, then the
+    layers parsed from the bytes). ``framing``, a callable ``(data, linktype)`` with the same
+    result, replaces it (the test suite's scapy framing, ``tests/_scapy_framing.py``, is the
+    reference it is checked against). Anything but a deliberate skip counts ``malformed``.
     """
-    if engine == "scapy":
-        return _frame_containers(data, linktype)
     try:
+        if framing is not None:
+            return framing(data, linktype)
         return raw.frame_containers(data, linktype, make_container=_Container,
                                     nan_attributes=_nan_attributes,
                                     ad_structures=_ad_structures,
@@ -790,7 +600,7 @@ def frame_containers(data: bytes, linktype: int, engine: str = "raw"):
 
 
 def decode_frame(data: bytes, linktype: int, t_s: float, frame: int, stats: CaptureStats,
-                 engine: str = "raw") -> list[dict]:
+                 framing=None) -> list[dict]:
     """The message rows of one capture record; ``stats`` counts the frame's outcome.
 
     Parameters
@@ -805,7 +615,8 @@ def decode_frame(data: bytes, linktype: int, t_s: float, frame: int, stats: Capt
     stats : CaptureStats
         Updated: ``frames_read``, ``linktypes``, ``frames_with_odid``, ``frames_skipped``,
         ``message_skipped``, ``empty_packs``.
-    engine : {"raw", "scapy"}
+    framing : callable, optional
+        Replaces the raw-byte framing (see :func:`frame_containers`).
 
     Returns
     -------
@@ -816,7 +627,7 @@ def decode_frame(data: bytes, linktype: int, t_s: float, frame: int, stats: Capt
     stats.frames_read += 1
     stats.linktypes[linktype] += 1
     try:
-        found, rssi, chan, phy = frame_containers(data, linktype, engine)
+        found, rssi, chan, phy = frame_containers(data, linktype, framing)
     except _Skip as exc:
         stats.frames_skipped[exc.reason] += 1
         return []
@@ -882,10 +693,11 @@ def decode_capture(path, *, capture: str | None = None, engine: str = "raw") -> 
     path : str or Path
     capture : str, optional
         Name recorded in the ``capture`` column (default: the file name).
-    engine : {"raw", "scapy"}
-        ``"raw"`` (default): the raw-byte reader and framing of
-        :mod:`trustloc.remoteid.raw`, which drops frames without an Open Drone ID signature
-        before parsing them; ``"scapy"``: scapy's reader and dissectors (the reference).
+    engine : {"raw"}
+        The raw-byte reader and framing of :mod:`trustloc.remoteid.raw`, which drops frames
+        without an Open Drone ID signature before parsing them. ``"scapy"`` (scapy's reader
+        and dissectors) is deprecated: it gave the same messages and counts, checked on the
+        shared captures; it is served by the raw path, with a warning, for one release.
 
     Returns
     -------
@@ -900,22 +712,22 @@ def decode_capture(path, *, capture: str | None = None, engine: str = "raw") -> 
     ------
     InputError
         The file does not exist or is not a pcap/pcapng capture.
-    ConfigError
-        scapy is not installed (``engine="scapy"`` only).
     """
+    if engine == "scapy":
+        import warnings
+
+        warnings.warn("decode_capture(engine='scapy') is deprecated: the raw-byte framing "
+                      "gives the same messages and serves it", DeprecationWarning,
+                      stacklevel=2)
+        engine = "raw"
     if engine not in ENGINES:
         raise InputError(f"The 'engine' parameter of decode_capture must be one of {ENGINES}. "
                          f"Got {engine!r} instead.")
     p = Path(path)
     stats = CaptureStats(capture=capture or p.name)
     rows: list[dict] = []
-    if engine == "scapy":
-        require_scapy()
-        records = _iter_records(p, stats)
-    else:
-        records = iter_raw_records(p, stats)
-    for n, t, lt, data in records:
-        rows.extend(decode_frame(data, lt, t, n, stats, engine))
+    for n, t, lt, data in iter_raw_records(p, stats):
+        rows.extend(decode_frame(data, lt, t, n, stats))
     carry_sender(rows)
     return CaptureDecode(rows, stats)
 

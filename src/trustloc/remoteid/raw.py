@@ -17,8 +17,9 @@ and reads pcap / pcapng files itself:
   the same skip reasons; the BLE CRC-24 is a table-driven version of scapy's
   ``BTLE.compute_crc``.
 
-``decode_capture(..., engine="scapy")`` keeps the scapy framing as the reference; the test
-suite checks that both give the same messages on the shared real captures.
+The scapy framing that came first is kept as the test suite's reference
+(``tests/_scapy_framing.py``): both give the same messages and counts on the shared real
+captures, on every cut of the fixture frames and on random junk.
 """
 
 from __future__ import annotations
