@@ -175,24 +175,28 @@ def create_app(db_path, state: MonitorState, cache_s: float = CACHE_S) -> FastAP
                 "NOT NULL AND t_s > ? ORDER BY t_s, frame, msg_index LIMIT ?",
                 (src, sender_id, -math.inf if since is None else since, limit))})
 
+    def filters(sender_id, since, **equal) -> tuple[list, list]:
+        """The WHERE terms and arguments of a listing (404 for an unknown sender)."""
+        if sender_id is not None and not sender_exists(sender_id):
+            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
+        where, args = ["source = ?"], [src]
+        for col, v in {"sender_id": sender_id, **equal}.items():
+            if v is not None:
+                where.append(f"{col} = ?")
+                args.append(v)
+        if since is not None:
+            where.append("t_s > ?")
+            args.append(since)
+        return where, args
+
     @app.get("/api/messages", summary="Stored messages (messages.csv columns)")
     async def messages(sender_id: str | None = Query(None, max_length=64),
                  msg_type: MsgType | None = Query(None),  # noqa: B008
                  since: float | None = Query(None, allow_inf_nan=False),
                  limit: int = Query(100, ge=1, le=MAX_LIMIT,
                                     description=f"at most {MAX_LIMIT}")):
-        if sender_id is not None and not sender_exists(sender_id):
-            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
-        where, args = ["source = ?"], [src]
-        if sender_id is not None:
-            where.append("sender_id = ?")
-            args.append(sender_id)
-        if msg_type is not None:
-            where.append("msg_type = ?")
-            args.append(msg_type.value)
-        if since is not None:
-            where.append("t_s > ?")
-            args.append(since)
+        where, args = filters(sender_id, since, msg_type=None if msg_type is None
+                              else msg_type.value)
         cols = ", ".join(f'"{c}"' for c in MSG_COLUMNS)
 
         def make():
@@ -205,15 +209,7 @@ def create_app(db_path, state: MonitorState, cache_s: float = CACHE_S) -> FastAP
     async def flags(sender_id: str | None = Query(None, max_length=64),
               since: float | None = Query(None, allow_inf_nan=False),
               limit: int = Query(100, ge=1, le=MAX_LIMIT)):
-        if sender_id is not None and not sender_exists(sender_id):
-            raise HTTPException(404, f"unknown sender_id {sender_id!r}")
-        where, args = ["source = ?"], [src]
-        if sender_id is not None:
-            where.append("sender_id = ?")
-            args.append(sender_id)
-        if since is not None:
-            where.append("t_s > ?")
-            args.append(since)
+        where, args = filters(sender_id, since)
         rows = q(f'SELECT seq, t_s, frame, sender_id, "check", value, reason FROM flags '
                  f"WHERE {' AND '.join(where)} ORDER BY seq DESC LIMIT ?", (*args, limit))
         return fast({"limit": limit, "count": len(rows), "flags": rows})
