@@ -590,6 +590,8 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=90.0)
     ap.add_argument("--json", default=None, metavar="FILE", help="write the tally here")
     ap.add_argument("-v", "--verbose", action="store_true")
+    ap.add_argument("--shard", default=None, metavar="K/N",
+                    help="run every N-th case from the K-th (0-based): N processes side by side")
     a = ap.parse_args(argv)
     os.environ.setdefault("TRUSTLOC_THREADS", "1")
     import trustloc.cli  # noqa: F401  (imported once; every child forks from here)
@@ -597,6 +599,11 @@ def main(argv=None) -> int:
     import trustloc.real.pipeline  # noqa: F401
 
     cases = [c for c in corpus() if a.only is None or c.category in a.only]
+    if a.shard:
+        k, n = (int(x) for x in a.shard.split("/"))
+        if not 0 <= k < n:
+            ap.error(f"--shard K/N needs 0 <= K < N; got {a.shard!r}")
+        cases = cases[k::n]
     tally: dict = {}
     failures = []
     t0 = time.perf_counter()

@@ -131,11 +131,21 @@ def test_audit_corpus_reader_categories_all_handled(tmp_path):
     import json
 
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    out = tmp_path / "tally.json"
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "audit_corpus.py"),
-                        "--only", "metadata", "quoting", "overflow", "encoding", "sizes",
-                        "stamps", "ids", "usage", "--json", str(out)],
-                       capture_output=True, text=True, env=env, timeout=1200)
-    tally = json.loads(out.read_text())
-    assert tally["total"]["tried"] >= 100
-    assert tally["total"]["failed"] == 0, r.stdout[-3000:]
+    shards = 2                                    # two processes side by side (2 cores)
+    procs = []
+    for k in range(shards):
+        out = tmp_path / f"tally{k}.json"
+        procs.append((out, subprocess.Popen(
+            [sys.executable, str(ROOT / "benchmarks" / "audit_corpus.py"), "--only",
+             "metadata", "quoting", "overflow", "encoding", "sizes", "stamps", "ids", "usage",
+             "--shard", f"{k}/{shards}", "--json", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)))
+    tried = failed = 0
+    report = ""
+    for out, p in procs:
+        report += p.communicate(timeout=1200)[0][-1500:]
+        tally = json.loads(out.read_text())
+        tried += tally["total"]["tried"]
+        failed += tally["total"]["failed"]
+    assert tried >= 100
+    assert failed == 0, report
