@@ -12,6 +12,26 @@ Three panels, as in the paper:
   plus ranging error) with its Gaussian fit N(μ, σ_M²).
 * ``fig:coverteddist``: σ_M against coverage 5 … 100 m, deterministic quadrature
   (:func:`~trustloc.models.combined.sigma_m_vs_coverage`) and Monte Carlo.
+
+Per-run rows. A Monte-Carlo *run* is a replicate of independent links, not one link (the
+pooled PDFs rest on tens of thousands of links, one row each would say nothing a block does
+not):
+
+* pooled PDFs: a run is one PDF cell (``block``, ``pdf_samples`` links of its own draw);
+  its ``kind = "run"`` rows, one per error (``quantity`` = ``"range"`` for ε^d,
+  ``"combined"`` for ε^M, both of the same links: the run index pairs them), carry the
+  block's moment sums and tail counts (the columns of the ``moments_*`` rows) and its own
+  mean, standard deviation and kurtosis;
+* σ_M against coverage: a coverage cell's links are split, in the order drawn, into
+  ``coverage_runs`` groups of consecutive links, each a ``kind = "run"`` row
+  (``quantity`` = ``"coverage"``) with the columns of the coverage row computed on the group
+  alone. The index names the same group
+  at every coverage, but each coverage draws its own links (no common random numbers).
+
+The pooled moments of the summary and each coverage row's mean and standard deviation
+follow exactly from the run rows' counts, sums, means and standard deviations (the
+histograms stay per block, in the ``hist_*`` rows). There are 2 ``pdf_blocks`` run rows for
+the PDFs and ``coverage_runs`` per coverage.
 """
 
 from __future__ import annotations
@@ -57,6 +77,9 @@ class ErrorModelConfig(LinkModelsConfig):
     pdf_blocks: int = param(8, ge=1, doc="cells of the pooled PDFs")
     pdf_samples: int = param(50_000, ge=100, doc="links per PDF cell (no count in the paper)")
     coverage_samples: int = param(40_000, ge=100, doc="Monte-Carlo links per coverage value")
+    coverage_runs: int = param(8, ge=1, doc="replicates a coverage cell's links are split "
+                                            "into (its kind = \"run\" rows)")
+    __relations__ = (("coverage_samples", ">=", "coverage_runs"),)
 
     @property
     def edges_m(self) -> np.ndarray:
@@ -90,17 +113,32 @@ class ErrorModel(Experiment, id="error-model", config_class=ErrorModelConfig):
                                       ranging=config.ranging, position=config.position,
                                       distance_law=config.distance_law)
         if cell["kind"] == "coverage":
-            return [{"kind": "coverage", "coverage_m": float(cell["coverage_m"]),
+            rows = [{"kind": "coverage", "coverage_m": float(cell["coverage_m"]),
                      "n": int(cell["n"]), "mc_mean_m": float(em.mean()),
                      "mc_std_m": float(em.std())}]
+            # replicates: consecutive groups of the links (see the module docstring)
+            groups = np.array_split(em, int(config.coverage_runs))
+            rows += [{"kind": "run", "quantity": "coverage",
+                      "coverage_m": float(cell["coverage_m"]), "run": j, "n": int(g.size),
+                      "mc_mean_m": float(g.mean()), "mc_std_m": float(g.std())}
+                     for j, g in enumerate(groups)]
+            return rows
         rows: list[Row] = []
         for name, x in (("range", ed), ("combined", em)):
             counts, _ = np.histogram(x, EDGES_M)
-            rows.append({"kind": f"moments_{name}", "block": int(cell["block"]), "n": x.size,
-                         "s1": float(np.sum(x)), "s2": float(np.sum(x**2)),
-                         "s3": float(np.sum(x**3)), "s4": float(np.sum(x**4)),
-                         "below": int(np.sum(x < EDGES_M[0])),
-                         "above": int(np.sum(x > EDGES_M[-1]))})
+            moments = {"block": int(cell["block"]), "n": x.size,
+                       "s1": float(np.sum(x)), "s2": float(np.sum(x**2)),
+                       "s3": float(np.sum(x**3)), "s4": float(np.sum(x**4)),
+                       "below": int(np.sum(x < EDGES_M[0])),
+                       "above": int(np.sum(x > EDGES_M[-1]))}
+            rows.append({"kind": f"moments_{name}", **moments})
+            # the block is one run: its moments, and the statistics they give
+            m1, c2, c4 = _central_moments(moments["s1"], moments["s2"], moments["s3"],
+                                          moments["s4"], moments["n"])
+            rows.append({"kind": "run", "quantity": name, "run": int(cell["block"]),
+                         "coverage_m": float(cell["coverage_m"]), **moments,
+                         "mean_m": float(m1), "std_m": float(np.sqrt(c2)),
+                         "kurtosis": float(c4 / c2**2)})
             rows += [{"kind": f"hist_{name}", "block": int(cell["block"]), "bin": i,
                       "lo_m": float(EDGES_M[i]), "hi_m": float(EDGES_M[i + 1]),
                       "count": int(c)} for i, c in enumerate(counts)]

@@ -25,6 +25,22 @@ inverted reputations (honest anchors 0, colluders 1; ``reputation_lie="invert"``
 k = 0, 3, 6, 9. Measured per k: the victim's mean error with TAD alone, TAD + RP with honest
 uploads, and TAD + RP with the k falsified uploads — what RP loses to the lie
 (``rp_loss_vs_honest_m``) and whether it still beats TAD alone (``rp_gain_over_tad_m``).
+
+Per-run rows (``kind = "run"``, index ``run``: the run's place in the batch of its world).
+
+* Search: one row per (mode, p_a, A_t, run) with the columns of the ``curve`` row for that
+  run alone: its E_d and E (the run's paired differences), its confusion counts ``tp``,
+  ``fn``, ``fp``, ``tn`` over every step with their P_d and P_f, and TAD's error without
+  attack. Every A_t of a (mode, p_a), coarse or fine, is evaluated on the same world, so
+  the index pairs them (common random numbers). A run the search drops (no finite estimate
+  somewhere) is kept with ``n_runs = 0`` and NaN errors: the curve's E_d, E and its SE are
+  the mean and SE over the rows with ``n_runs = 1``, its P_d and P_f the pooled counts of
+  every row. The counts over the steps TAD evaluates (``p_d_evaluated``, and the model
+  ``e_d_model_m`` built from them) are pooled only, not kept per run.
+* Attack on RP: one row per (number of liars, stalking run) with the columns of the ``rp``
+  row for that run (``n_runs = 1``, or 0 with NaN errors for a dropped run): every
+  configuration's error and the paired differences' sums, the same world for every
+  configuration of the row.
 """
 
 from __future__ import annotations
@@ -127,18 +143,24 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
         # counts over every step, and over the steps TAD can evaluate (t >= 1)
         cnt = res.counts["tad"]
         return (effectiveness_per_run(e[1:], e[0]), cnt.total(axis=1)[1:], e[0],
-                effectiveness_per_run(e0[1:], e0[0]), cnt[:, 1:].total(axis=1)[1:])
+                effectiveness_per_run(e0[1:], e0[0]), cnt[:, 1:].total(axis=1)[1:],
+                res.run_counts["tad"][1:])
 
-    d_c, c_c, base, en_c, ce_c = evaluate(coarse, rng_coarse)
+    d_c, c_c, base, en_c, ce_c, rc_c = evaluate(coarse, rng_coarse)
     # runs without any finite estimate are dropped (from the coarse and the fine grid)
     valid = np.all(np.isfinite(d_c), axis=0) & np.isfinite(base)
     best = int(np.argmax(d_c[:, valid].mean(-1)))
     fine = refine_grid(coarse, best, cfg.n_fine)
-    d_f, c_f, _, en_f, ce_f = evaluate(fine, rng_fine) if fine else (
+    d_f, c_f, _, en_f, ce_f, rc_f = evaluate(fine, rng_fine) if fine else (
         np.zeros((0, n_runs)), ConfusionCounts.zeros((0,)), None, np.zeros((0, n_runs)),
-        ConfusionCounts.zeros((0,)))
+        ConfusionCounts.zeros((0,)), ConfusionCounts.zeros((0, n_runs)))
     values = np.array(coarse + fine)
     valid &= np.all(np.isfinite(d_f), axis=0)
+    # every run of the world, before the invalid ones are dropped (the kind = "run" rows)
+    diff_all = np.concatenate([d_c, d_f])
+    e_none_all = np.concatenate([en_c, en_f])
+    run_counts = ConfusionCounts.concat([rc_c, rc_f])
+    base_all = base
     diff = np.concatenate([d_c, d_f])[:, valid]
     e_none = np.concatenate([en_c, en_f])[:, valid]
     base = base[valid]
@@ -148,6 +170,7 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
     order = np.argsort(values)
     values, diff, counts = values[order], diff[order], counts[order]
     e_none, counts_ev = e_none[order], counts_ev[order]
+    diff_all, e_none_all, run_counts = diff_all[order], e_none_all[order], run_counts[order]
     mean = diff.mean(-1)
     se = diff.std(-1, ddof=1) / np.sqrt(n_runs) if n_runs > 1 else np.full(len(values), np.nan)
     rows = []
@@ -162,6 +185,8 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
                      "e_d_m": float(m), "e_d_se_m": float(s), "p_d": float(pd),
                      "p_f": float(pf), "p_d_evaluated": float(pe), "e_m": float(en),
                      "e_d_model_m": float(em), "n_runs": n_runs})
+    rows += _search_run_rows(mode, p_a, values, diff_all, e_none_all, run_counts, base_all,
+                             valid)
     k = int(np.argmax(mean))
     km = int(np.nanargmax(e_model)) if np.any(np.isfinite(e_model)) else k
     sd_lin, sd_log = bootstrap_argmax(diff, values, cfg.n_bootstrap, rng_boot)
@@ -193,6 +218,28 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
     return rows
 
 
+def _search_run_rows(mode, p_a, values, diff, e_none, run_counts, base, valid) -> list[Row]:
+    """The ``kind = "run"`` rows of one search: one per (A_t, run of the world).
+
+    ``diff`` and ``e_none`` (n_values, n_runs) per-run E_d and E, ``run_counts`` TAD's
+    counts of (n_values, n_runs), ``base`` (n_runs,) TAD's error without attack, ``valid``
+    (n_runs,) the runs the search keeps.
+    """
+    nan = float("nan")
+    p_d_run, p_f_run = (np.asarray(x, dtype=float) for x in run_counts.rates())
+    rows = []
+    for i, v in enumerate(values):
+        for j, ok in enumerate(valid):
+            rows.append({"kind": "run", "mode": mode, "p_a": p_a, "a_t": float(v), "run": j,
+                         "e_d_m": float(diff[i, j]) if ok else nan,
+                         "p_d": float(p_d_run[i, j]), "p_f": float(p_f_run[i, j]),
+                         **run_counts[i, j].as_row(),
+                         "e_m": float(e_none[i, j]) if ok else nan,
+                         "no_attack_error_tad_m": float(base[j]) if ok else nan,
+                         "n_runs": int(ok)})
+    return rows
+
+
 def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
                    n_steps: int | None = None):
     """Victim errors of the stalking scenario with ``n_lying`` falsifying uploaders."""
@@ -221,7 +268,25 @@ def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
     for name, d in (("loss_vs_honest", f - h), ("gain_over_tad", t - f)):
         row[f"{name}_sum"] = float(np.sum(d))
         row[f"{name}_sq_sum"] = float(np.sum(d ** 2))
-    return [row]
+    # one row per stalking run, the same world for every configuration
+    rows = [row]
+    nan = float("nan")
+    for j, ok in enumerate(valid):
+        r = {"kind": "run", "n_lying_uploaders": int(n_lying), "run": j, "n_runs": int(ok),
+             "n_dropped_runs": int(not ok), "n_steps": st.n_steps,
+             "falsified_share": float(res.falsified_share)}
+        for k in res.error_m:
+            x = float(per[k][j]) if ok else nan
+            r[f"{k}_m"] = x
+            r[f"{k}_sum"] = x if ok else 0.0
+            r[f"{k}_sq_sum"] = x ** 2 if ok else 0.0
+        for name, (a, b) in (("loss_vs_honest", ("tad_rp_falsified_reputation", "tad_rp")),
+                             ("gain_over_tad", ("tad", "tad_rp_falsified_reputation"))):
+            d = float(per[a][j] - per[b][j]) if ok else 0.0
+            r[f"{name}_sum"] = d
+            r[f"{name}_sq_sum"] = d ** 2
+        rows.append(r)
+    return rows
 
 
 @register

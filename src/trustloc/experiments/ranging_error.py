@@ -5,6 +5,18 @@ For each distance on a 1-m grid (1 … 100 m) the RSSI of ``eq:pathloss`` (``tab
 range error ``d° − d`` is summarised (mean, standard deviation, 5 %/95 % quantiles). The
 closed-form log-normal moments (:func:`trustloc.models.ranging.range_error_moments`) are
 overlaid.
+
+Per-run rows. A Monte-Carlo *run* here is a replicate: the ``n_rep`` draws of a distance are
+split, in the order drawn, into ``n_rep // draws_per_run`` groups of consecutive draws (at
+least ``draws_per_run`` each, at most as many groups as that allows, one when ``n_rep`` is
+smaller). The draws are independent, so the groups are independent replicates. Each group
+gives one ``kind = "run"`` row per distance with the same columns as the distance's
+aggregate row, computed on the group's draws alone (``n_rep``: the group's draw count), and
+its index ``run``; the index names the same group of draws at every distance, but distances
+draw their own noise (no common random numbers across distances). The aggregate's mean and
+standard deviations follow exactly from the groups' counts, means and standard deviations;
+its quantiles do not (they are the quantiles of all draws). The row count is bounded by the
+grid size times ``n_rep // draws_per_run``.
 """
 
 from __future__ import annotations
@@ -34,6 +46,20 @@ class RangingErrorConfig(RangingConfig):
                                            unit="m", doc="distances of the grid")
     n_rep: int = param(1000, ge=2, doc="draws per distance (the paper gives no count)")
     n_blocks: int = param(4, ge=1, doc="cells: blocks of the distance grid")
+    draws_per_run: int = param(100, ge=2,
+                               doc="least draws of one replicate (one kind = \"run\" row per "
+                                   "distance and replicate; see the module docstring)")
+
+
+def _stats_row(d: float, p: np.ndarray, err: np.ndarray) -> Row:
+    """The columns of one distance from its RSSI draws ``p`` and range errors ``err``."""
+    q = np.quantile(p, [0.05, 0.95])
+    qe = np.quantile(err, [0.05, 0.95])
+    return {"distance_m": float(d), "n_rep": int(p.size),
+            "rssi_mean_dbm": float(p.mean()), "rssi_std_dbm": float(p.std()),
+            "rssi_p05_dbm": float(q[0]), "rssi_p95_dbm": float(q[1]),
+            "error_mean_m": float(err.mean()), "error_std_m": float(err.std(ddof=1)),
+            "error_p05_m": float(qe[0]), "error_p95_m": float(qe[1])}
 
 
 @register
@@ -61,10 +87,16 @@ class RangingError(Experiment, id="ranging-error", config_class=RangingErrorConf
                          "error_mean_m": float(err[i].mean()),
                          "error_std_m": float(err[i].std(ddof=1)),
                          "error_p05_m": float(qe[0, i]), "error_p95_m": float(qe[1, i])})
+        # replicates: consecutive groups of the draws, the same groups at every distance
+        groups = np.array_split(np.arange(n), max(n // int(config.draws_per_run), 1))
+        for i, di in enumerate(d):
+            rows.extend({"kind": "run", "run": j, **_stats_row(di, p[i, g], err[i, g])}
+                        for j, g in enumerate(groups))
         return rows
 
     def summarize(self, rows: list[Row], config) -> dict:
-        rows = sorted(rows, key=lambda r: r["distance_m"])
+        rows = sorted((r for r in rows if r.get("kind") != "run"),    # the aggregates
+                      key=lambda r: r["distance_m"])
         d = np.array([r["distance_m"] for r in rows])
         mean = np.array([r["error_mean_m"] for r in rows])
         std = np.array([r["error_std_m"] for r in rows])
@@ -93,7 +125,7 @@ class RangingError(Experiment, id="ranging-error", config_class=RangingErrorConf
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
         from .. import style
 
-        rows = sorted(rows, key=lambda r: r["distance_m"])
+        rows = sorted((r for r in rows if r.get("kind") != "run"), key=lambda r: r["distance_m"])
         d = np.array([r["distance_m"] for r in rows])
         out_dir = Path(out_dir)
         paths = []

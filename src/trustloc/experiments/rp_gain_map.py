@@ -15,6 +15,13 @@ difference error(TAD) − error(TAD + RP) on the same worlds (positive: RP helps
 standard error. The map is a description of where RP helps, not a fit: no default is
 chosen from it.
 
+Per-run rows: one ``kind = "run"`` row per cell, upload variant and stalking run, with the
+columns of the variant's aggregate row for that run alone and its index ``run`` (its place
+in the cell's batch: the same world for every upload variant of the cell, common random
+numbers; cells draw worlds of their own). A run without a finite error in some configuration
+is kept with ``runs = 0``, ``n_dropped_runs = 1``, zero sums and NaN errors, so that the
+aggregate's sums, errors and ``mean_links`` follow from the run rows.
+
 Runs are shorter than ``tab:performTP``'s 100 steps (``stalking.n_steps`` = 60 by default)
 to keep the map affordable; the full ``reputation-propagation`` experiment keeps the
 paper's length.
@@ -88,6 +95,8 @@ class RpGainMap(Experiment, id="rp-gain-map", config_class=RpGainMapConfig):
             variants[lie] = f"tad_rp_falsified_reputation:{lie}"
         ok = np.all([np.isfinite(v) for v in per.values()], axis=0)
         tad = per["tad"][ok]
+        links = res.n_links.mean(axis=-1)                   # (runs,) per stalking run
+        nan = float("nan")
         rows = []
         for name, key in variants.items():
             g = tad - per[key][ok]
@@ -98,10 +107,23 @@ class RpGainMap(Experiment, id="rp-gain-map", config_class=RpGainMapConfig):
                          "rp_error_m": float(per[key][ok].mean()),
                          "no_detection_error_m": float(per["no_detection"][ok].mean()),
                          "mean_links": float(res.n_links.mean())})
+            # one row per run of the cell's world, the same index for every upload variant
+            for j in range(ok.size):
+                gj = float(per["tad"][j] - per[key][j]) if ok[j] else 0.0
+                rows.append({**cell, "kind": "run", "uploads": name, "run": j,
+                             "runs": int(ok[j]), "n_dropped_runs": int(not ok[j]),
+                             "gain_sum": gj, "gain_sq_sum": gj ** 2,
+                             "gain_m": gj if ok[j] else nan,
+                             "tad_error_m": float(per["tad"][j]) if ok[j] else nan,
+                             "rp_error_m": float(per[key][j]) if ok[j] else nan,
+                             "no_detection_error_m": (float(per["no_detection"][j]) if ok[j]
+                                                      else nan),
+                             "mean_links": float(links[j])})
         return rows
 
     def summarize(self, rows: list[Row], config) -> dict:
         variants = [HONEST] + list(config.lies)
+        rows = [r for r in rows if r.get("kind") != "run"]    # the per-cell aggregates
         table = []
         for r in rows:
             m, se = mean_se(r["runs"], r["gain_sum"], r["gain_sq_sum"])

@@ -322,9 +322,10 @@ COLUMN_TYPES = ("int", "float", "bool", "str")
 
 
 #: the layout of the rows a cell returns, part of every cell's store key: a stored cell of
-#: an older layout (before the per-run rows, ``kind = "run"``) is computed again, never
+#: an older layout (before the per-run rows, ``kind = "run"``; rows-3: those of
+#: optimal-attack, rp-gain-map, ranging-error and error-model) is computed again, never
 #: reused without them
-ROWS_FORMAT = "rows-2"
+ROWS_FORMAT = "rows-3"
 #: the file beside ``summary.json`` holding every claim's verdict (see claims_json)
 CLAIMS_NAME = "claims.json"
 
