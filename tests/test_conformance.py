@@ -46,6 +46,8 @@ EXPERIMENT_SETS: dict[str, tuple[dict, int]] = {
     "simulate": ({"runs": 1, "blocks": 1, "scenario.duration_s": 1.0,
                   "detectors": ["none", "tad"]}, 1),
     "reputation-propagation": ({"runs": 1, "stalking.n_steps": 5}, 1),
+    "rp-gain-map": ({"runs": 2, "stalking.n_steps": 5, "malicious_shares": [0.3],
+                     "cloud_delays": [1], "exponents": [2.0]}, 1),
     "spatial-distribution": ({"repetitions": 2, "r_z_min_m": 3.0, "r_z_max_m": 5.0}, 2),
     "tad-sensitivity": ({"runs": 1, "p_a": [0.14], "thresholds": [0.9],
                          "scenario.duration_s": 1.0}, 1),
