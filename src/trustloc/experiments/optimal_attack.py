@@ -221,9 +221,26 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
 def _search_run_rows(mode, p_a, values, diff, e_none, run_counts, base, valid) -> list[Row]:
     """The ``kind = "run"`` rows of one search: one per (A_t, run of the world).
 
-    ``diff`` and ``e_none`` (n_values, n_runs) per-run E_d and E, ``run_counts`` TAD's
-    counts of (n_values, n_runs), ``base`` (n_runs,) TAD's error without attack, ``valid``
-    (n_runs,) the runs the search keeps.
+    Parameters
+    ----------
+    mode : str
+        Attack mode of the search.
+    p_a : float
+        Falsified-link rate of the search.
+    values : array of shape (n_values,)
+        The searched A_t, sorted.
+    diff, e_none : arrays of shape (n_values, n_runs)
+        Per-run E_d under TAD and E without detection, for every run of the world.
+    run_counts : ConfusionCounts of (n_values, n_runs) arrays
+        TAD's confusion counts per run over every step.
+    base : array of shape (n_runs,)
+        TAD's per-run error without attack.
+    valid : bool array of shape (n_runs,)
+        The runs the search keeps (``n_runs = 1`` in their rows).
+
+    Returns
+    -------
+    list of dict
     """
     nan = float("nan")
     p_d_run, p_f_run = (np.asarray(x, dtype=float) for x in run_counts.rates())

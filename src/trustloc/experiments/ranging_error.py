@@ -52,7 +52,20 @@ class RangingErrorConfig(RangingConfig):
 
 
 def _stats_row(d: float, p: np.ndarray, err: np.ndarray) -> Row:
-    """The columns of one distance from its RSSI draws ``p`` and range errors ``err``."""
+    """The columns of one distance's row from its draws.
+
+    Parameters
+    ----------
+    d : float
+        Distance (m).
+    p, err : arrays of shape (n,)
+        The RSSI draws (dBm) and their range errors d° − d (m).
+
+    Returns
+    -------
+    dict
+        The columns of an aggregate row of ``ranging-error`` for these draws alone.
+    """
     q = np.quantile(p, [0.05, 0.95])
     qe = np.quantile(err, [0.05, 0.95])
     return {"distance_m": float(d), "n_rep": int(p.size),
