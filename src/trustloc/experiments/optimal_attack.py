@@ -33,9 +33,9 @@ Per-run rows (``kind = "run"``, index ``run``: the run's place in the batch of i
   ``fn``, ``fp``, ``tn`` over every step with their P_d and P_f, and TAD's error without
   attack. Every A_t of a (mode, p_a), coarse or fine, is evaluated on the same world, so
   the index pairs them (common random numbers). A run the search drops (no finite estimate
-  somewhere) is kept with ``n_runs = 0`` and NaN errors: the curve's E_d, E and its SE are
-  the mean and SE over the rows with ``n_runs = 1``, its P_d and P_f the pooled counts of
-  every row. The counts over the steps TAD evaluates (``p_d_evaluated``, and the model
+  somewhere) is kept with ``n_runs = 0`` and NaN errors: the curve's E_d (with its SE)
+  and E follow from the rows with ``n_runs = 1``, its P_d and P_f from the pooled counts
+  of every row. The counts over the steps TAD evaluates (``p_d_evaluated``, and the model
   ``e_d_model_m`` built from them) are pooled only, not kept per run.
 * Attack on RP: one row per (number of liars, stalking run) with the columns of the ``rp``
   row for that run (``n_runs = 1``, or 0 with NaN errors for a dropped run): every
