@@ -322,3 +322,32 @@ def test_cli_errors_one_line(tmp_path, capsys):
     good.write_text(bad.read_text().replace("nan", "2.0"))
     assert main(["localize", str(good), "--method", "gn-h", "--out", str(tmp_path / "o")]) == 1
     assert "height_m" in capsys.readouterr().err
+
+
+@needs_data
+def test_real_uwb_run_rows_load_back_and_give_the_aggregates(tmp_path):
+    """Each draw is a row ``kind="run"`` with an integer ``run`` shared by the detector
+    settings of the draw (one falsified log); the aggregate rows and the summary are the
+    median and the share of draws over twice the clean RMSE of those rows."""
+    from trustloc.runner.sweep import load_results, run_experiment
+
+    res = run_experiment("real-uwb", quick=True, out=tmp_path, workers=1, quiet=True,
+                         plot=False, sets={"seeds": 3})
+    rows, _ = load_results(res.out_dir)
+    runs = [r for r in rows if r["kind"] == "run"]
+    aggs = [r for r in rows if r["kind"] == "attack"]
+    assert runs and aggs
+    for agg in aggs:
+        mine = [r for r in runs if all(r[k] == agg[k] for k in ("case", "method", "mode",
+                                                                  "strategy", "detector"))]
+        assert sorted(r["run"] for r in mine) == [0, 1, 2]
+        assert all(isinstance(r["run"], int) for r in mine)
+        att = np.array([r["rmse_attack_m"] for r in mine])
+        clean = np.array([r["rmse_clean_m"] for r in mine])
+        assert agg["runs"] == 3
+        assert agg["rmse_attack_median_m"] == pytest.approx(np.median(att))
+        assert agg["share_over_2x_clean"] == pytest.approx(np.mean(att > 2 * clean))
+    summary = json.loads((res.out_dir / "summary.json").read_text())
+    for case, tab in summary["attack"].items():
+        for key, v in tab.items():
+            assert v["rmse_attack_m"] == v["rmse_attack_median_m"] and v["runs"] == 3

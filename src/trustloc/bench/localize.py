@@ -72,11 +72,13 @@ def bench_localize(cfg: BenchConfig) -> dict:
     rows = []
     for method, tad, target in CASES:
         c = LocalizeConfig(method=method, height_m=MEAN_HEIGHT_M if method.endswith("-h") else None)
-        _rate(log.subset(np.arange(min(len(log), 500))), c, tad, 1)      # warm-up (JIT)
+        warm = log.subset(np.arange(min(len(log), 500)))
+        _rate(warm, c, tad, 1)                                         # warm-up (JIT)
         rate, wall, res = _rate(log, c, tad, cfg.repeats)
         saved = pipeline.COMPILED
         pipeline.COMPILED = False
         try:
+            _rate(warm, c, tad, 1)                         # the Python loops' kernels too
             base, _, _ = _rate(base_log, c, tad, 1)
         finally:
             pipeline.COMPILED = saved
