@@ -579,15 +579,21 @@ def _case(name: str) -> str:
 
 def block_realattack(rec: Recorded, exp_id: str = "real-uwb") -> list[str]:
     """``real-uwb``'s replayed attacks: per case, method, mode and strategy the RMSE without
-    detection, with TAD and with TAD-x (range over the draws; median error; P_d / P_f)."""
+    detection, with TAD and with TAD-x — the median over the draws, their range, and the
+    share of draws whose RMSE exceeds twice the clean one (a bimodal outcome: never a mean)
+    — and TAD's P_d / P_f (medians over the draws)."""
     s = rec.summary(exp_id)["attack"]
-    out = ["| case | method | mode | strategy | draws | no AD RMSE (min–max) | TAD RMSE "
-           "(min–max) | TAD P_d / P_f | TAD-x RMSE (min–max) | TAD-x P_d / P_f | clean RMSE |",
+    out = ["| case | method | mode | strategy | draws | no AD median RMSE (min–max; > 2× "
+           "clean) | TAD median RMSE (min–max; > 2× clean) | TAD P_d / P_f | TAD-x median "
+           "RMSE (min–max; > 2× clean) | TAD-x P_d / P_f | clean RMSE |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def rng(x):
         r = x.get("rmse_attack_range_m") or [None, None]
-        return f"{_fmt(x.get('rmse_attack_m'))} ({_fmt(r[0])}–{_fmt(r[1])})"
+        med = x.get("rmse_attack_median_m", x.get("rmse_attack_m"))
+        sh = x.get("share_over_2x_clean")
+        share = f"{100 * sh:.0f} %" if _num(sh) else "–"
+        return f"{_fmt(med)} ({_fmt(r[0])}–{_fmt(r[1])}; {share})"
 
     for case, rows in s.items():
         keys = sorted({k.rsplit(":", 1)[0] for k in rows})
