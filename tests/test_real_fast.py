@@ -232,3 +232,15 @@ def test_gn_sequential_is_the_localizer_step_by_step():
     bad[3, 0] = np.nan
     with pytest.raises(InputError):
         gn_sequential(anc, bad)
+
+
+def test_a_non_finite_anchor_position_is_a_clear_error():
+    from dataclasses import replace
+
+    log = _async_log("round-robin", 20.0, 6, 20.0, seed=6)
+    pos = log.anchor_pos_m.copy()
+    pos[7, 1] = np.nan
+    bad = replace(log, anchor_pos_m=pos)
+    for method in ("ls", "gn", "gn-h", "ekf"):
+        with pytest.raises(InputError, match="anchor positions must be finite"):
+            localize_log(bad, _cfg(method))

@@ -350,6 +350,12 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     t = lg.t_s
     if rows.size == 0:
         raise InputError(f"The log has no usable ranges for target {target_id!r}")
+    bad = ~np.isfinite(lg.anchor_pos_m[rows]).all(axis=1)
+    if bad.any():
+        raise InputError(f"The log's anchor positions must be finite where a range is used. "
+                         f"Got {int(bad.sum())} row(s) with a NaN/inf position instead "
+                         f"(first: row {int(rows[np.argmax(bad)])}, anchor "
+                         f"{lg.anchor_id[rows[np.argmax(bad)]]!r}).")
     t0, t1 = float(t[rows[0]]), float(t[rows[-1]])
     table = ConstantErrorTable(cfg.range_bias_m, cfg.range_sigma_m)
     if cfg.method in ("ekf", "ekf-h"):
