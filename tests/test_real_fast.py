@@ -244,3 +244,31 @@ def test_a_non_finite_anchor_position_is_a_clear_error():
     for method in ("ls", "gn", "gn-h", "ekf"):
         with pytest.raises(InputError, match="anchor positions must be finite"):
             localize_log(bad, _cfg(method))
+
+
+@pytest.mark.parametrize("height", [None, 1.2])
+def test_compiled_window_fix_equals_the_trackers(height):
+    """Windows of 3–12 anchors with NLOS outliers (the drop-the-worst loop), a bias vector
+    and degenerate draws: the compiled fix is the tracker's, bit for bit or both None."""
+    from trustloc.real import _fast
+    from trustloc.real.tracker import window_fix
+
+    rng = np.random.default_rng(8)
+    fixes = 0
+    for _ in range(300):
+        n = int(rng.integers(3, 13))
+        anc = rng.uniform(-8, 8, (n, 3))
+        if rng.random() < 0.1:
+            anc[:, 2] = 1.0                                   # coplanar anchors
+        p = np.r_[rng.uniform(-5, 5, 2), 1.2 if height else rng.uniform(0, 3)]
+        r = np.linalg.norm(anc - p, axis=1) + rng.normal(0, 0.1, n)
+        r += np.where(rng.random(n) < 0.2, rng.uniform(0.5, 3.0, n), 0.0)   # NLOS
+        bias = rng.uniform(0.0, 0.3, n)
+        need = 3 if height else 4
+        kw = {"need": need, "sigma_m": 0.1, "height_m": height, "bias_m": bias}
+        a, b = window_fix(anc, r, **kw), _fast.window_fix(anc, r, **kw)
+        assert (a is None) == (b is None)
+        if a is not None:
+            fixes += 1
+            np.testing.assert_array_equal(a, b)
+    assert fixes > 100

@@ -36,7 +36,7 @@ from ..estimators.ls import LSParams
 from .tracker import _innov, _predict, _update
 
 __all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "tad_arrays",
-           "epochs_latest", "gather_epochs"]
+           "epochs_latest", "gather_epochs", "window_fix"]
 
 _SQRT1_2 = 0.7071067811865476
 
@@ -258,6 +258,25 @@ def _window_fix_kernel(A, R, need, sigma, has_h, h, hs, max_resid, ls_rtol, prio
             if use[i] and (worst < 0 or abs(res[i]) > wv):
                 worst, wv = i, abs(res[i])
         use[worst] = False
+
+
+def window_fix(anchors, ranges, *, need: int, sigma_m: float, height_m=None,
+               height_sigma_m: float = 0.05, bias_m=0.0, max_resid_m: float = 1.5):
+    """:func:`trustloc.real.tracker.window_fix` by the compiled kernel the tracker runs
+    (same arguments; None when it fails)."""
+    from ..estimators._kernels import NO_PRIOR
+    from ..estimators.fit import LINE_SEARCH, LM_DAMPING
+
+    A = np.ascontiguousarray(anchors, np.float64).reshape(-1, 3)
+    R = np.ascontiguousarray(np.asarray(ranges, np.float64) - np.asarray(bias_m, np.float64))
+    hs = float(height_sigma_m)
+    prior_h = Prior(np.array([[0.0, 0.0, 0.0 if height_m is None else float(height_m)]]),
+                    np.array([[0.0, 0.0, 1.0 / hs ** 2]]), True)
+    ok, x, y, z = _window_fix_kernel(A, R, int(need), float(sigma_m), height_m is not None,
+                                     0.0 if height_m is None else float(height_m), hs,
+                                     float(max_resid_m), LSParams().geometry_rtol, NO_PRIOR,
+                                     prior_h, LM_DAMPING, LINE_SEARCH)
+    return np.array([x, y, z]) if ok else None
 
 
 # ------------------------------------------------------------------------------------------
