@@ -32,62 +32,21 @@ def _handler(args) -> int:
     from pathlib import Path
 
     from ..data import resolve_input
-
-    args.input = str(resolve_input(args.input, args.data))   # relative: also the data folder
-
-    import numpy as np
-
-    from ..config import to_toml
-    from ..errors import ConfigError, InputError
     from ..io.outputs import output_folder
-    from ..io.readers import read_hanyang_static
-    from ..real.calibrate import fit_path_loss
+    from ..real.calibrate import calibrate
     from ..real.outputs import write_json
 
-    cols = [args.rssi_column] + ([args.range_column] if args.range_column else [])
-    s = read_hanyang_static(args.input, columns=tuple(cols))
-    fit = fit_path_loss(s.distance_m, s.values[args.rssi_column], log_base=args.log_base,
-                        confidence=args.confidence)
-    try:   # the model is checked before anything is written
-        model = fit.ranging_model()
-    except ConfigError as exc:
-        raise InputError(f"{args.input}: the fit gives no valid path-loss model ({exc})") \
-            from None
-    data = fit.to_dict()
-    data["input"] = str(args.input)
-    data["reader"] = dict(s.report)
-    if args.range_column:
-        rng = s.values[args.range_column]
-        ok = np.isfinite(rng)
-        err = rng[ok] - s.distance_m[ok]
-        data["range_error_m"] = {"mean": float(err.mean()) if err.size else None,
-                                 "std": float(err.std(ddof=1)) if err.size > 1 else None,
-                                 "n": int(ok.sum())}
-    head = (f"# RangingModel fitted by 'trustloc calibrate' to {fit.n_samples} RSSI samples of "
-            f"{args.input}\n# (OLS, log base {fit.log_base}; sigma_r fixed at the residual "
-            "std: min = max).\n# Under [scenario.ranging] so that 'trustloc simulate --config "
-            "SCENARIO.toml --config ranging.toml'\n# uses it; 'trustloc localize --ranging "
-            "ranging.toml' reads it too.\n\n[scenario.ranging]\n")
+    path = str(resolve_input(args.input, args.data))    # relative: also the data folder
+    cal = calibrate(path, rssi_column=args.rssi_column, range_column=args.range_column or None,
+                    log_base=args.log_base, confidence=args.confidence)
     final = Path(args.out)
-    # all or nothing: a temporary folder beside --out, moved into place on success
-    with output_folder(final) as o:
-        out = o.dir
-        write_json(o / "fit.json", data)
-        (o / "ranging.toml").write_text(head + to_toml(model))
+    with output_folder(final) as o:     # all or nothing: moved into place on success
+        write_json(o / "fit.json", cal.record)
+        (o / "ranging.toml").write_text(cal.ranging_toml())
         if not args.no_plot:
-            _plot(fit, s, args.rssi_column, out)
+            _plot(cal.fit, cal.static, cal.rssi_column, o.dir)
     if not args.quiet:
-        c = int(round(100 * fit.confidence))
-        print(f"P_r(d0) = {fit.p0_dbm:.2f} dBm [{fit.p0_ci[0]:.2f}, {fit.p0_ci[1]:.2f}], "
-              f"n_p = {fit.n_p:.3f} [{fit.n_p_ci[0]:.3f}, {fit.n_p_ci[1]:.3f}], "
-              f"σ_r = {fit.sigma_db:.2f} dB [{fit.sigma_ci[0]:.2f}, {fit.sigma_ci[1]:.2f}] "
-              f"({c} % intervals, log{fit.log_base}, {fit.n_samples} samples, "
-              f"{fit.n_skipped} skipped) -> {final}")
-        from ..io.log import drops_summary
-
-        if drops_summary(s.report):
-            print(f"  reader: {s.report['rows']} rows in {len(s.report['files'])} files; "
-                  f"{drops_summary(s.report)}")
+        print(cal.summary(final))
     return 0
 
 

@@ -125,7 +125,6 @@ def build_config(args, fmt: str):
 
 def _handler(args) -> int:
     from ..data import resolve_input
-    from ..io.log import reader_summary
     from ..io.models import load_anchor_biases, load_ranging
     from ..real.api import NoFixWarning, localize
     from ._options import check_finite_options
@@ -152,18 +151,26 @@ def _handler(args) -> int:
         from ..report import write_output_page
 
         write_output_page(args.out, title=f"trustloc localize: {Path(args.input).name}")
-    r, meta = run.result, run.meta
     if not args.quiet:
-        print(f"{len(run.log)} messages from {len(r.anchor_ids)} anchors over "
-              f"{run.log.duration_s:.1f} s -> {r.t_s.size} epochs ({run.n_fix} with a fix) by "
-              f"{cfg.method} in {r.report['solve_s']:.2f} s ({meta['ranges_per_s']:.0f} "
-              f"ranges/s; the log's real time: {meta['realtime_ranges_per_s']:.1f} ranges/s)"
-              f" -> {args.out}\n  reader: {reader_summary(run.log.report)}")
-        if run.metrics:
-            print(_metrics_line(run.metrics) + "".join(
-                f"\n  same {m['n_epochs']} epochs: {k} {m['rmse_3d_m']:.3f} m"
-                for k, m in run.same_epochs.items() if m))
+        print(_summary(run, cfg.method, args.out))
     return 0 if run.n_fix else 1
+
+
+def _summary(run, method: str, out) -> str:
+    """The summary line, the reader's counts and the metrics against the truth."""
+    from ..io.log import reader_summary
+
+    r, meta = run.result, run.meta
+    text = (f"{len(run.log)} messages from {len(r.anchor_ids)} anchors over "
+            f"{run.log.duration_s:.1f} s -> {r.t_s.size} epochs ({run.n_fix} with a fix) by "
+            f"{method} in {r.report['solve_s']:.2f} s ({meta['ranges_per_s']:.0f} "
+            f"ranges/s; the log's real time: {meta['realtime_ranges_per_s']:.1f} ranges/s)"
+            f" -> {out}\n  reader: {reader_summary(run.log.report)}")
+    if run.metrics:
+        text += "\n" + _metrics_line(run.metrics) + "".join(
+            f"\n  same {m['n_epochs']} epochs: {k} {m['rmse_3d_m']:.3f} m"
+            for k, m in run.same_epochs.items() if m)
+    return text
 
 
 def _metrics_line(m) -> str:

@@ -120,15 +120,7 @@ def _cmd_simulate(args) -> int:
     note = _motion_note(cfg)
     out_dir = (Path(args.out) if args.out is not None
                else Path("results") / Path(args.config_files[-1]).stem)
-    if args.scheduler is not None and args.backend != "dask":
-        raise ConfigError(f"The '--scheduler' option needs '--backend dask'. Got --backend "
-                          f"{args.backend} instead.")
-    if args.backend == "dask":
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            raise ConfigError("'--backend dask' needs dask.distributed: "
-                              "pip install 'trustloc[dask]'") from None
+    _check_backend(args)
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"The '--out' option must be a folder. Got {str(out_dir)!r} "
                           f"instead, which is a file.")
@@ -143,20 +135,37 @@ def _cmd_simulate(args) -> int:
             ex.start()
         res = run_experiment("simulate", quick=args.quick, seed=args.seed, quiet=args.quiet,
                              plot=not args.no_plot, config=cfg, out_dir=out_dir, executor=ex)
-    page = None
-    try:
-        from ..report import write_output_page
+    from ..report import write_output_page
 
-        page = write_output_page(
-            out_dir, title=f"trustloc simulate: {Path(args.config_files[-1]).stem}",
-            description=f"{res.summary['n_points']} sweep point(s), "
-                        f"{', '.join(res.summary['target_motion'])} target motion; "
-                        f"standard errors: {res.summary['standard_errors']}.")
-    except ImportError:   # pragma: no cover - the report module is part of the package
-        pass
+    page = write_output_page(
+        out_dir, title=f"trustloc simulate: {Path(args.config_files[-1]).stem}",
+        description=f"{res.summary['n_points']} sweep point(s), "
+                    f"{', '.join(res.summary['target_motion'])} target motion; "
+                    f"standard errors: {res.summary['standard_errors']}.")
     print(f"[simulate] {res.n_cells} cells ({res.n_resumed} resumed) in {res.wall_s:.1f} s "
-          f"-> {out_dir}" + (f" (report: {page.name})" if page else ""))
-    for p in res.summary["points"]:
+          f"-> {out_dir} (report: {page.name})")
+    _print_points(res.summary)
+    return 0
+
+
+def _check_backend(args) -> None:
+    """--scheduler only with --backend dask, and dask installed for it (before DIR exists)."""
+    from ..errors import ConfigError
+
+    if args.scheduler is not None and args.backend != "dask":
+        raise ConfigError(f"The '--scheduler' option needs '--backend dask'. Got --backend "
+                          f"{args.backend} instead.")
+    if args.backend == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ConfigError("'--backend dask' needs dask.distributed: "
+                              "pip install 'trustloc[dask]'") from None
+
+
+def _print_points(summary: dict) -> None:
+    """Per sweep point and detector: mean ± SE, median, p95 (and P_d / P_f)."""
+    for p in summary["points"]:
         print(f"  {p['label']}")
         for d, s in p["detectors"].items():
             line = (f"    {d:<28} mean {_fmt(s['error_mean_m'], s['error_mean_m_se'], ' m')}"
@@ -164,4 +173,3 @@ def _cmd_simulate(args) -> int:
             if "P_d" in s:
                 line += f"  P_d {_fmt(s['P_d'])}  P_f {_fmt(s['P_f'])}"
             print(line)
-    return 0

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InputError, bad_param
 from ..models.ranging import LOG_BASES, path_loss_db
 
-__all__ = ["PathLossFit", "fit_path_loss"]
+__all__ = ["PathLossFit", "fit_path_loss", "Calibration", "calibrate"]
 
 
 @dataclass(frozen=True)
@@ -115,3 +115,77 @@ def fit_path_loss(distance_m, rssi_dbm, *, log_base: str = "10", d0_m: float = 1
                        (float(beta[1] - tq * se[1]), float(beta[1] + tq * se[1])),
                        (lo, hi), float(d0_m), log_base, int(y.size), skipped,
                        float(confidence), per, 1.0 - float(res @ res) / ss_tot)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What ``trustloc calibrate`` computes (:func:`calibrate`): the fit, the samples it was
+    fitted to, the ranging model it gives and the ``fit.json`` record."""
+
+    input: str
+    fit: PathLossFit
+    static: object               # trustloc.io.readers.StaticSet
+    model: object                # trustloc.models.ranging.RangingModel
+    record: dict
+    rssi_column: str
+
+    def ranging_toml(self) -> str:
+        """``ranging.toml``: the model under ``[scenario.ranging]`` with a header saying where
+        it came from (``simulate --config`` and ``localize --ranging`` read it)."""
+        from ..config import to_toml
+
+        f = self.fit
+        head = (f"# RangingModel fitted by 'trustloc calibrate' to {f.n_samples} RSSI samples "
+                f"of {self.input}\n# (OLS, log base {f.log_base}; sigma_r fixed at the "
+                "residual std: min = max).\n# Under [scenario.ranging] so that 'trustloc "
+                "simulate --config SCENARIO.toml --config ranging.toml'\n# uses it; 'trustloc "
+                "localize --ranging ranging.toml' reads it too.\n\n[scenario.ranging]\n")
+        return head + to_toml(self.model)
+
+    def summary(self, out) -> str:
+        """The command's summary line (and the reader's drops, where there were any)."""
+        from ..io.log import drops_summary
+
+        f, rep = self.fit, self.static.report
+        c = int(round(100 * f.confidence))
+        line = (f"P_r(d0) = {f.p0_dbm:.2f} dBm [{f.p0_ci[0]:.2f}, {f.p0_ci[1]:.2f}], "
+                f"n_p = {f.n_p:.3f} [{f.n_p_ci[0]:.3f}, {f.n_p_ci[1]:.3f}], "
+                f"σ_r = {f.sigma_db:.2f} dB [{f.sigma_ci[0]:.2f}, {f.sigma_ci[1]:.2f}] "
+                f"({c} % intervals, log{f.log_base}, {f.n_samples} samples, "
+                f"{f.n_skipped} skipped) -> {out}")
+        if drops_summary(rep):
+            line += (f"\n  reader: {rep['rows']} rows in {len(rep['files'])} files; "
+                     f"{drops_summary(rep)}")
+        return line
+
+
+def calibrate(path, *, rssi_column: str = "RSSI(dBm)", range_column: str | None = None,
+              log_base: str = "10", confidence: float = 0.95) -> Calibration:
+    """Read a folder of ``<d>m.csv`` static files and fit the path-loss model to its RSSI
+    (what ``trustloc calibrate`` does before it writes anything).
+
+    The ranging model is built and checked here, so a fit that gives no valid model (for
+    example ``p0_dbm`` of 1.86e305) is an :class:`~trustloc.errors.InputError` before any
+    output exists. ``range_column`` (optional): measured ranges summarised beside the fit
+    (``range_error_m``: mean, std and count of measured − true distance).
+    """
+    from ..errors import ConfigError
+    from ..io.readers import read_hanyang_static
+
+    cols = [rssi_column] + ([range_column] if range_column else [])
+    s = read_hanyang_static(path, columns=tuple(cols))
+    fit = fit_path_loss(s.distance_m, s.values[rssi_column], log_base=log_base,
+                        confidence=confidence)
+    try:
+        model = fit.ranging_model()
+    except ConfigError as exc:
+        raise InputError(f"{path}: the fit gives no valid path-loss model ({exc})") from None
+    record = {**fit.to_dict(), "input": str(path), "reader": dict(s.report)}
+    if range_column:
+        rng = s.values[range_column]
+        ok = np.isfinite(rng)
+        err = rng[ok] - s.distance_m[ok]
+        record["range_error_m"] = {"mean": float(err.mean()) if err.size else None,
+                                   "std": float(err.std(ddof=1)) if err.size > 1 else None,
+                                   "n": int(ok.sum())}
+    return Calibration(str(path), fit, s, model, record, rssi_column)
