@@ -104,20 +104,10 @@ def _fmt(v, se=None, unit="") -> str:
 
 
 def _cmd_simulate(args) -> int:
-    from ..data import apply_data_options
     from ..errors import ConfigError
-    from ..experiments import get
     from ..runner import run_experiment
 
-    if not args.config_files:
-        raise ConfigError("'trustloc simulate' needs '--config FILE.toml' (the scenario; "
-                          "'trustloc config show simulate' prints the schema)")
-    apply_data_options(args)
-    exp = get("simulate")
-    # every check before DIR exists: files, --set, sweep points, detectors, trajectories
-    cfg = exp.config(quick=args.quick, files=args.config_files, sets=args.sets)
-    cfg = _resolve_trajectories(cfg, args.config_files)
-    note = _motion_note(cfg)
+    cfg, note = _scenario(args)
     out_dir = (Path(args.out) if args.out is not None
                else Path("results") / Path(args.config_files[-1]).stem)
     _check_backend(args)
@@ -146,6 +136,22 @@ def _cmd_simulate(args) -> int:
           f"-> {out_dir} (report: {page.name})")
     _print_points(res.summary)
     return 0
+
+
+def _scenario(args):
+    """The checked configuration and the motion note, before DIR exists (files, --set,
+    sweep points, detectors, trajectories)."""
+    from ..data import apply_data_options
+    from ..errors import ConfigError
+    from ..experiments import get
+
+    if not args.config_files:
+        raise ConfigError("'trustloc simulate' needs '--config FILE.toml' (the scenario; "
+                          "'trustloc config show simulate' prints the schema)")
+    apply_data_options(args)
+    cfg = get("simulate").config(quick=args.quick, files=args.config_files, sets=args.sets)
+    cfg = _resolve_trajectories(cfg, args.config_files)
+    return cfg, _motion_note(cfg)
 
 
 def _check_backend(args) -> None:
