@@ -197,3 +197,12 @@ def test_report_shows_the_fallback(clean_env, tmp_path, capsys):
     text = open(html, encoding="utf-8").read()
     assert "<strong>Data:</strong> euroc_flight was not found" in text
     assert "synthetic target motion" in text
+
+
+@pytest.mark.parametrize("exp_id", ["reputation-propagation", "rp-gain-map"])
+def test_stalking_studies_declare_the_flight_they_fall_back_from(exp_id):
+    """The stalking studies follow the EuRoC flight when found: they say so (the summary's
+    ``data`` entry, a note) and --require-data refuses to run without it."""
+    from trustloc.experiments import get
+
+    assert "euroc_flight" in get(exp_id).data_needs
