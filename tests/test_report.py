@@ -265,3 +265,22 @@ def test_real_uwb_summary_is_the_median_never_the_mean(tmp_path):
     e = s["attack"]["c"]["ekf-h:bias:random:tad"]
     assert e["rmse_attack_m"] == e["rmse_attack_median_m"] == 1.2
     assert e["share_over_2x_clean"] == pytest.approx(1 / 3) and e["runs"] == 3
+
+
+def test_report_rebuilds_the_page_of_a_command_output_folder(tmp_path, capsys):
+    """``trustloc report DIR`` on a localize / evaluate / calibrate folder (meta.json,
+    metrics.json, fit.json without a summary.json) rebuilds its page."""
+    import json
+
+    from trustloc.cli import main
+
+    for name in ("meta.json", "metrics.json", "fit.json"):
+        d = tmp_path / name.split(".")[0]
+        d.mkdir()
+        (d / name).write_text(json.dumps({"rmse_3d_m": 0.5}))
+        assert main(["report", str(d)]) == 0
+        assert (d / "report.html").is_file()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["report", str(empty)]) == 1
+    assert "fit.json" in capsys.readouterr().err

@@ -2,11 +2,16 @@
 
 Nothing is rerun. A folder written by ``trustloc reproduce`` / ``trustloc run`` (with
 ``<id>/summary.json`` inside) gets the reproduction report, ``DIR/report.html``; a single
-output folder with a ``summary.json`` and figures (``trustloc simulate``, ``trustloc
-localize``) gets its output page, ``DIR/report.html``.
+output folder of a command (``simulate``, ``localize``, ``evaluate``, ``calibrate``,
+``remoteid``: a ``summary.json``, ``meta.json``, ``metrics.json`` or ``fit.json`` beside its
+figures) gets its output page, ``DIR/report.html``.
 """
 
 from __future__ import annotations
+
+#: what an output folder holds: simulate / remoteid (summary.json), localize (meta.json),
+#: evaluate (metrics.json), calibrate (fit.json)
+OUTPUT_FILES = ("summary.json", "meta.json", "metrics.json", "fit.json")
 
 
 def register(sub) -> None:
@@ -15,7 +20,8 @@ def register(sub) -> None:
                                    "summary.json files and figures stored there, without "
                                    "rerunning anything.")
     p.add_argument("dir", metavar="DIR", help="a folder written by 'trustloc reproduce', "
-                                              "'run', 'simulate' or 'localize'")
+                                              "'run', 'simulate', 'localize', 'evaluate', "
+                                              "'calibrate' or 'remoteid'")
     p.add_argument("--only", nargs="+", metavar="ID", default=None,
                    help="show only these experiments (default: every registered one)")
     p.set_defaults(func=_handler)
@@ -42,10 +48,11 @@ def _handler(args) -> int:
                 raise InputError(f"The '--only' option must name experiments of "
                                  f"{sorted(known)}. Got {bad!r} instead.")
         path = write_report(d, args.only)
-    elif (d / "summary.json").exists():
+    elif any((d / f).exists() for f in OUTPUT_FILES):
         path = write_output_page(d)
     else:
-        raise InputError(f"The 'DIR' argument must be a folder with results (<id>/summary.json "
-                         f"or summary.json). Got {args.dir!r} instead, which has neither.")
+        raise InputError(f"The 'DIR' argument must be a folder with results (<id>/summary.json, "
+                         f"or one of {', '.join(OUTPUT_FILES)} of a command's output). Got "
+                         f"{args.dir!r} instead, which has none.")
     print(f"report: {path}")
     return 0
