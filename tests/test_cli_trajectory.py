@@ -111,13 +111,13 @@ def test_info_json_is_strict_json_when_every_step_is_a_gap(tmp_path, capsys):
      "line 3: duplicate"),
     (lambda d: _w(d, "t\n0\n1\n"), [], "--pos-cols"),
     (lambda d: _w(d, "timestamp,tx,ty,tz\n0,0,0,0\n1,1,0,0\n"), ["--max-gap", "0"],
-     "'max_gap_s'"),
+     "'--max-gap' option"),
     (lambda d: _w(d, "timestamp,tx,ty,tz\n0,0,0,0\n1,1,0,0\n"), ["--pos-cols", "tx,ty"],
-     "'pos_cols'"),
+     "'--pos-cols' option"),
     (lambda d: _w(d, "timestamp,tx,ty,tz\n0,0,0,0\n1,1,0,0\n"), ["--time-col", "9"],
      "column index 9"),
     (lambda d: _w(d, "timestamp,tx,ty,tz\n0,0,0,0\n1,1,0,0\n"), ["--delimiter", "ab"],
-     "'delimiter'"),
+     "'--delimiter' option"),
 ])
 def test_info_more_bad_inputs_one_line_exit_1(tmp_path, capsys, make, extra, fragment):
     assert main(["trajectory", "info", str(make(tmp_path))] + extra) == 1

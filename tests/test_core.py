@@ -191,7 +191,7 @@ def test_cli_reproduce_only_with_an_unknown_id_runs_nothing(tmp_path, capsys):
     assert main(["reproduce", "--only", "selftest-sweep", "no-such-id", "--quick", "--out",
                  str(tmp_path), "--workers", "1", "--quiet", "--no-plot"]) == 1
     line = _one_error_line(capsys)
-    assert "'ID'" in line and "'no-such-id'" in line
+    assert "--only ID" in line and "'no-such-id'" in line
     assert list(tmp_path.iterdir()) == []          # every id is checked before any run
 
 

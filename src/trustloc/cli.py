@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -43,12 +44,25 @@ _OPTION_WORDS = (
     ("'backend' parameter of Executor", "'--backend' option"),
     ("'scheduler' parameter of Executor", "'--scheduler' option"),
     ("backend='dask'", "'--backend dask'"),
+    # an experiment id: 'run ID' or 'reproduce --only ID'
+    ("The 'ID' argument must be one of", "An experiment id (ID, --only ID) must be one of"),
 )
 
+#: the same for one command only: ``trustloc trajectory info FILE --format ...`` sets
+#: load_trajectory's parameters (elsewhere, e.g. localize's --truth-format, they differ)
+_COMMAND_WORDS = {"trajectory": (
+    ("'format' parameter of load_trajectory", "'--format' option"),
+    ("'pos_cols' parameter of load_trajectory", "'--pos-cols' option"),
+    ("'time_col' parameter of load_trajectory", "'--time-col' option"),
+    ("'time_unit' parameter of load_trajectory", "'--time-unit' option"),
+    ("'delimiter' parameter of load_trajectory", "'--delimiter' option"),
+    ("'max_gap_s' parameter of Trajectory.describe", "'--max-gap' option"),
+)}
 
-def _cli_words(message: str) -> str:
+
+def _cli_words(message: str, command: str | None = None) -> str:
     """A library error message with the run options' parameters named as CLI options."""
-    for lib, opt in _OPTION_WORDS:
+    for lib, opt in _OPTION_WORDS + _COMMAND_WORDS.get(command, ()):
         message = message.replace(lib, opt)
     return message
 
@@ -162,7 +176,9 @@ def _cmd_run(args, ids) -> int:
         total = time.perf_counter() - t0
         report = write_report(Path(args.out), timings=timings, run_info={
             "command": " ".join(["trustloc", *sys.argv[1:]]), "backend": args.backend,
-            "workers": args.workers, "total_wall_s": round(total, 3)})
+            "workers": (args.workers if args.workers is not None
+                        else f"all cores ({os.cpu_count()})"),
+            "total_wall_s": round(total, 3)})
         print(f"all {len(ids)} experiments done in {total:.1f} s; index: {index}; "
               f"report: {report}")
     return 0
@@ -283,7 +299,9 @@ def _main(parser, args, debug: bool) -> int:
     except (TrustlocError, OSError) as exc:  # OSError: missing file, folder, permission, ...
         if debug:
             raise
-        print(f"trustloc: error: {_one_line(_cli_words(_os_words(exc)))}", file=sys.stderr)
+        print(f"trustloc: error: "
+              f"{_one_line(_cli_words(_os_words(exc), getattr(args, 'command', None)))}",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("trustloc: interrupted; finished cells are kept, rerun to resume", file=sys.stderr)
