@@ -284,3 +284,22 @@ def test_report_rebuilds_the_page_of_a_command_output_folder(tmp_path, capsys):
     empty.mkdir()
     assert main(["report", str(empty)]) == 1
     assert "fit.json" in capsys.readouterr().err
+
+
+def test_index_md_gives_key_numbers_verdicts_and_links(tmp_path):
+    """index.md: a link to report.html, per experiment its summary lines (the terminal's)
+    and its figures; no raw JSON dump."""
+    import json
+
+    from trustloc.report import write_index
+
+    d = tmp_path / "magd-step-size"
+    d.mkdir()
+    (d / "summary.json").write_text(json.dumps({
+        "_meta": {"paper_label": "tab:simuMAGD", "title": "MAGD", "seed": 0, "quick": True},
+        "magd_error_m": 1.7}))
+    (d / "fig.png").write_bytes(b"\x89PNG")
+    text = write_index(tmp_path, ["magd-step-size", "missing"]).read_text()
+    assert "[report.html](report.html)" in text and "## magd-step-size (tab:simuMAGD)" in text
+    assert "quick run" in text and "![fig.png](magd-step-size/fig.png)" in text
+    assert "```json" not in text and "## missing" not in text

@@ -10,7 +10,8 @@
   verdicts to ``<id>/claims.json``, which the report shows.
 * :mod:`trustloc.report.text` — number formatting and the terminal's summary lines.
 * :mod:`trustloc.style` — the one figure style every experiment's ``plot`` uses.
-* :func:`write_index` — the older Markdown index (``DIR/index.md``).
+* :func:`write_index` — the Markdown index (``DIR/index.md``): key numbers, verdicts,
+  figures.
 """
 
 from __future__ import annotations
@@ -24,19 +25,27 @@ __all__ = ["write_report", "write_output_page", "write_index"]
 
 
 def write_index(out_dir: Path, ids: list[str]) -> Path:
-    """Write ``<out>/index.md`` listing every experiment's key numbers and figures."""
-    lines = ["# trustloc reproduction", ""]
+    """Write ``<out>/index.md``: per experiment its key numbers beside the paper's, its
+    verdict and claims (estimate ± SE, from ``claims.json``) and its figures, with links to
+    ``report.html`` and each ``summary.json`` (the same lines the command printed)."""
+    from .text import summary_lines
+
+    lines = ["# trustloc reproduction", "",
+             "The full page with every table, figure and configuration: "
+             "[report.html](report.html). Every number of an experiment is in its "
+             "`summary.json`, every verdict in its `claims.json`.", ""]
     for eid in ids:
         d = Path(out_dir) / eid
         try:
             summary = json.loads((d / "summary.json").read_text())
         except OSError:
             continue
-        meta = summary.pop("_meta", {})
+        meta = summary.get("_meta", {})
         lines += [f"## {eid} ({meta.get('paper_label', '')})", "",
                   f"{meta.get('title', '')} — seed {meta.get('seed')}, "
-                  f"quick={meta.get('quick')}", "", "```json",
-                  json.dumps(summary, indent=1)[:4000], "```", ""]
+                  f"{'quick run' if meta.get('quick') else 'full run'}; "
+                  f"[summary.json]({eid}/summary.json), [claims.json]({eid}/claims.json)", ""]
+        lines += [f"    {x}" for x in summary_lines(eid, summary, d)] + [""]
         for png in sorted(d.glob("*.png")):
             lines.append(f"![{png.name}]({eid}/{png.name})")
         lines.append("")
