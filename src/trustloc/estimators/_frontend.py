@@ -235,6 +235,34 @@ def setup(func: str, backend, params, cls, anchor_pos_m, range_m, *, sigma_m=Non
                       check_values=False)
 
 
+def setup_sequence(func: str, params, cls, anchor_pos_m, range_m, *, sigma_m=None,
+                   mask=None):
+    """:func:`setup` of a ``*_sequential`` estimator (one sequence of problems, each started
+    from the last usable estimate): ``(params, problem, B)``; the batch must be 1-D."""
+    from ..errors import bad_param
+
+    p, prob = setup(func, None, params, cls, anchor_pos_m, range_m, sigma_m=sigma_m,
+                    mask=mask)
+    if len(prob.batch_shape) != 1:
+        raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
+                        f"an array of batch shape {prob.batch_shape}")
+    return p, prob, prob.range_m.shape[0]
+
+
+#: the docstring sections every ``*_sequential`` estimator shares (after its first lines)
+SEQUENTIAL_DOC = """
+    Returns
+    -------
+    Estimate
+        Of shape (B,), the rows in order.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes or invalid values (as :func:`{name}`).
+"""
+
+
 def deprecated_backend(backend, func: str) -> None:
     """Warn for the deprecated ``backend=`` of a public function (one release).
 

@@ -886,46 +886,61 @@ def gn_kernel(a, d, m, w, has_w, x0, has_x0, rtol, max_iter, tol, damping, prior
     :data:`NO_PRIOR` (the estimator has none; a real one would not be sliced by the
     threaded runner).
     """
-    B = d.shape[0]
-    for i in range(B):
-        # pass 1: validation (weights included), plain centroid and Σ w (damping scale)
-        cnt, wsum, cx, cy, cz = _centroid(a, d, m, w, has_w, False, i)
-        if not _enough(pos, status, iters, cost, i, cnt):
-            continue
-        ws = float(cnt)
-        damp = wsum / 3.0
-        # pass 2: unweighted scatter matrix and LS right-hand side (the LS start)
-        sxx, sxy, sxz, syy, syz, szz, b0, b1, b2, _, _ = _ls_sums(a, d, m, w, False, i,
-                                                                 cx, cy, cz)
-        if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
-            continue
-        okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
-                                                    sxz, syy, syz, szz)
-        if not okc:
-            continue
-        thr = tol * math.sqrt((sxx + syy + szz) / ws)
+    for i in range(d.shape[0]):
         if has_x0:
-            px, py, pz = _row3(x0, i)
+            _gn_trial(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status,
+                      iters, cost, i, True, x0[i, 0], x0[i, 1], x0[i, 2])
         else:
-            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, b0, b1, b2)
-            px = cx + rx
-            py = cy + ry
-            pz = cz + rz
-            if not _finite3(px, py, pz):
-                px, py, pz = cx, cy, cz
-        px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
-                                      damping, prior)
-        if st != OK and not has_x0:
-            qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
-                                             damp, damping, prior)
-            k += k2
-            if f2 < f or not math.isfinite(f):
-                px, py, pz, f, st = qx, qy, qz, f2, st2
-        if not (_finite3(px, py, pz) and math.isfinite(f)):
-            _fail(pos, status, iters, cost, i, NON_FINITE)
-            continue
-        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
-        status[i], iters[i], cost[i] = st, k, f
+            _gn_trial(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status,
+                      iters, cost, i, False, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _gn_trial(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status, iters,
+              cost, i, has_start, sx, sy, sz):
+    """One trial of :func:`gn_kernel` (and of :func:`gn_chain_kernel`): validation, the
+    geometry test, the start (``(sx, sy, sz)`` where ``has_start``, else the LS start with
+    the centroid fallback) and the core; the result written to row ``i``. True when the
+    row has a result (whatever its status)."""
+    # pass 1: validation (weights included), plain centroid and Σ w (damping scale)
+    cnt, wsum, cx, cy, cz = _centroid(a, d, m, w, has_w, False, i)
+    if not _enough(pos, status, iters, cost, i, cnt):
+        return False
+    ws = float(cnt)
+    damp = wsum / 3.0
+    # pass 2: unweighted scatter matrix and LS right-hand side (the LS start)
+    sxx, sxy, sxz, syy, syz, szz, b0, b1, b2, _, _ = _ls_sums(a, d, m, w, False, i,
+                                                             cx, cy, cz)
+    if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
+        return False
+    okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
+                                                sxz, syy, syz, szz)
+    if not okc:
+        return False
+    thr = tol * math.sqrt((sxx + syy + szz) / ws)
+    if has_start:
+        px, py, pz = sx, sy, sz
+    else:
+        rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, b0, b1, b2)
+        px = cx + rx
+        py = cy + ry
+        pz = cz + rz
+        if not _finite3(px, py, pz):
+            px, py, pz = cx, cy, cz
+    px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
+                                  damping, prior)
+    if st != OK and not has_start:
+        qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
+                                         damp, damping, prior)
+        k += k2
+        if f2 < f or not math.isfinite(f):
+            px, py, pz, f, st = qx, qy, qz, f2, st2
+    if not (_finite3(px, py, pz) and math.isfinite(f)):
+        _fail(pos, status, iters, cost, i, NON_FINITE)
+        return False
+    pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+    status[i], iters[i], cost[i] = st, k, f
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -958,48 +973,13 @@ def gn_chain_kernel(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos,
     step, without a Python call per step. The loop body is :func:`gn_kernel`'s with that
     start (the same helpers and core, so each trial's result is that of
     :func:`gn_kernel` on the trial alone with that ``x0``)."""
-    B = d.shape[0]
     have = False
     sx = sy = sz = 0.0
-    for i in range(B):
-        cnt, wsum, cx, cy, cz = _centroid(a, d, m, w, has_w, False, i)
-        if not _enough(pos, status, iters, cost, i, cnt):
-            continue
-        ws = float(cnt)
-        damp = wsum / 3.0
-        sxx, sxy, sxz, syy, syz, szz, b0, b1, b2, _, _ = _ls_sums(a, d, m, w, False, i,
-                                                                 cx, cy, cz)
-        if not _full_rank(pos, status, iters, cost, i, rtol, sxx, sxy, sxz, syy, syz, szz):
-            continue
-        okc, l00, l10, l11, l20, l21, l22 = _factor(pos, status, iters, cost, i, sxx, sxy,
-                                                    sxz, syy, syz, szz)
-        if not okc:
-            continue
-        thr = tol * math.sqrt((sxx + syy + szz) / ws)
-        if have:
-            px, py, pz = sx, sy, sz
-        else:
-            rx, ry, rz = _ls_step(l00, l10, l11, l20, l21, l22, b0, b1, b2)
-            px = cx + rx
-            py = cy + ry
-            pz = cz + rz
-            if not _finite3(px, py, pz):
-                px, py, pz = cx, cy, cz
-        px, py, pz, f, st, k = gn_core(a, d, m, w, has_w, i, px, py, pz, max_iter, thr, damp,
-                                      damping, prior)
-        if st != OK and not have:
-            qx, qy, qz, f2, st2, k2 = gn_core(a, d, m, w, has_w, i, cx, cy, cz, max_iter, thr,
-                                             damp, damping, prior)
-            k += k2
-            if f2 < f or not math.isfinite(f):
-                px, py, pz, f, st = qx, qy, qz, f2, st2
-        if not (_finite3(px, py, pz) and math.isfinite(f)):
-            _fail(pos, status, iters, cost, i, NON_FINITE)
-            continue
-        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
-        status[i], iters[i], cost[i] = st, k, f
-        sx, sy, sz = px, py, pz
-        have = True
+    for i in range(d.shape[0]):
+        if _gn_trial(a, d, m, w, has_w, rtol, max_iter, tol, damping, prior, pos, status,
+                     iters, cost, i, have, sx, sy, sz):
+            sx, sy, sz = pos[i, 0], pos[i, 1], pos[i, 2]
+            have = True
 
 
 @njit(cache=True, nogil=True)

@@ -19,7 +19,15 @@ import numpy as np
 
 from .. import plugins
 from ..config import Config, param
-from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, setup, solve
+from ._frontend import (
+    SEQUENTIAL_DOC,
+    fill_doc,
+    geometry_rtol_param,
+    optional,
+    params_class,
+    setup,
+    solve,
+)
 from .ls import _run_linear
 
 INITS = ("centroid", "ls")
@@ -95,33 +103,18 @@ def gd_sequential(anchor_pos_m, range_m, *, mask=None, params: GDParams | None =
     range_m : array_like, shape (B, N)
     mask : array_like of bool, shape (B, N), optional
     params : GDParams, optional
-
-    Returns
-    -------
-    Estimate
-        Of shape (B,), the rows in order.
-
-    Raises
-    ------
-    InputError
-        Wrong shapes or invalid values (as :func:`gd`).
     """
-    from ..errors import bad_param
-    from ._frontend import finish, outputs
+    from ._frontend import finish, outputs, setup_sequence
     from ._kernels import gd_chain_kernel
 
     func = "gd_sequential"
-    p, prob = setup(func, None, params, GDParams, anchor_pos_m, range_m, mask=mask)
-    if len(prob.batch_shape) != 1:
-        raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
-                        f"an array of batch shape {prob.batch_shape}")
+    p, prob, B = setup_sequence(func, params, GDParams, anchor_pos_m, range_m, mask=mask)
     x = None
     if p.init == "ls":
         start = _run_linear(func, prob, None, p.geometry_rtol, "ls")
         x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
                                           0.0).reshape(-1, 3))
     xa, has_x0 = optional(x, 3)
-    B = prob.range_m.shape[0]
     pos, st, it, cost = outputs(B)
     if B:
         gd_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0,
@@ -129,3 +122,7 @@ def gd_sequential(anchor_pos_m, range_m, *, mask=None, params: GDParams | None =
                         int(p.max_iter), float(p.tol), bool(p.reject_increase), pos, st, it,
                         cost)
     return finish(func, prob, pos, st, it, cost, "gd", p.geometry_rtol)
+
+
+if gd_sequential.__doc__:           # None under python -OO
+    gd_sequential.__doc__ += SEQUENTIAL_DOC.format(name="gd")

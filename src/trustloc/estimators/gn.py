@@ -31,7 +31,16 @@ from __future__ import annotations
 
 from .. import plugins
 from ..config import Config, param
-from ._frontend import fill_doc, geometry_rtol_param, optional, params_class, setup, solve, weights
+from ._frontend import (
+    SEQUENTIAL_DOC,
+    fill_doc,
+    geometry_rtol_param,
+    optional,
+    params_class,
+    setup,
+    solve,
+    weights,
+)
 from ._kernels import NO_PRIOR, Damping
 
 
@@ -109,37 +118,25 @@ def gn_sequential(anchor_pos_m, range_m, *, sigma_m=None, mask=None,
     sigma_m : float or array_like broadcastable to (B, N), optional
     mask : array_like of bool, shape (B, N), optional
     params : GNParams, optional
-
-    Returns
-    -------
-    Estimate
-        Of shape (B,), the rows in order.
-
-    Raises
-    ------
-    InputError
-        Wrong shapes or invalid values (as :func:`gn`).
     """
     import numpy as np
 
-    from ._frontend import finish, outputs
+    from ._frontend import finish, outputs, setup_sequence
     from ._kernels import gn_chain_kernel
 
     func = "gn_sequential"
-    p, prob = setup(func, None, params, GNParams, anchor_pos_m, range_m, sigma_m=sigma_m,
-                    mask=mask)
-    if len(prob.batch_shape) != 1:
-        from ..errors import bad_param
-
-        raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
-                        f"an array of batch shape {prob.batch_shape}")
+    p, prob, B = setup_sequence(func, params, GNParams, anchor_pos_m, range_m,
+                                sigma_m=sigma_m, mask=mask)
     w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
     damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
                       float(p.lambda_down), False)
-    B = prob.range_m.shape[0]
     pos, st, it, cost = outputs(B)
     if B:
         gn_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, np.ascontiguousarray(w),
                         has_w, float(p.geometry_rtol), int(p.max_iter), float(p.tol), damping,
                         NO_PRIOR, pos, st, it, cost)
     return finish(func, prob, pos, st, it, cost, "gn", p.geometry_rtol)
+
+
+if gn_sequential.__doc__:           # None under python -OO
+    gn_sequential.__doc__ += SEQUENTIAL_DOC.format(name="gn")
