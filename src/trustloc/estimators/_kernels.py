@@ -553,48 +553,62 @@ def gd_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reject_inc
     ``reject_increase``, the step is undone. Stops (OK) when an accepted step lowers f by
     less than ``tol`` (m), when α < ``tol`` (m), or at a zero gradient.
     """
-    B = d.shape[0]
-    for i in range(B):
-        ok, fr = _prepare(a, d, m, d, False, rtol, pos, status, iters, cost, i)
-        if not ok:
-            continue
+    for i in range(d.shape[0]):
         if has_x0:
-            px, py, pz = _row3(x0, i)
+            _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos,
+                      status, iters, cost, i, True, x0[i, 0], x0[i, 1], x0[i, 2])
         else:
-            px, py, pz = fr[2], fr[3], fr[4]
-        f, gx, gy, gz = _l1_cost_grad(a, d, m, i, px, py, pz)
-        alpha = alpha0
-        st = MAX_ITER
-        k = 0
-        while k < max_iter:
-            gn = math.sqrt(gx * gx + gy * gy + gz * gz)
-            if gn == 0.0:
+            _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos,
+                      status, iters, cost, i, False, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos, status,
+              iters, cost, i, has_start, sx, sy, sz):
+    """One trial of :func:`gd_kernel` (and of :func:`gd_chain_kernel`), started from
+    ``(sx, sy, sz)`` where ``has_start`` (else the frame's start); the result written to
+    row ``i``. Returns its status, or -1 where nothing usable was written."""
+    ok, fr = _prepare(a, d, m, d, False, rtol, pos, status, iters, cost, i)
+    if not ok:
+        return -1
+    if has_start:
+        px, py, pz = sx, sy, sz
+    else:
+        px, py, pz = fr[2], fr[3], fr[4]
+    f, gx, gy, gz = _l1_cost_grad(a, d, m, i, px, py, pz)
+    alpha = alpha0
+    st = MAX_ITER
+    k = 0
+    while k < max_iter:
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if gn == 0.0:
+            st = OK
+            break
+        k += 1
+        s = alpha / gn
+        cx = px - s * gx
+        cy = py - s * gy
+        cz = pz - s * gz
+        fc, hx, hy, hz = _l1_cost_grad(a, d, m, i, cx, cy, cz)
+        if fc < f:
+            dec = f - fc
+            px, py, pz, f, gx, gy, gz = cx, cy, cz, fc, hx, hy, hz
+            if dec < tol:
                 st = OK
                 break
-            k += 1
-            s = alpha / gn
-            cx = px - s * gx
-            cy = py - s * gy
-            cz = pz - s * gz
-            fc, hx, hy, hz = _l1_cost_grad(a, d, m, i, cx, cy, cz)
-            if fc < f:
-                dec = f - fc
+        else:
+            alpha *= beta
+            if not reject_increase:
                 px, py, pz, f, gx, gy, gz = cx, cy, cz, fc, hx, hy, hz
-                if dec < tol:
-                    st = OK
-                    break
-            else:
-                alpha *= beta
-                if not reject_increase:
-                    px, py, pz, f, gx, gy, gz = cx, cy, cz, fc, hx, hy, hz
-                if alpha < tol:
-                    st = OK
-                    break
-        if not (_finite3(px, py, pz) and math.isfinite(f)):
-            _fail(pos, status, iters, cost, i, NON_FINITE)
-            continue
-        pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
-        status[i], iters[i], cost[i] = st, k, f
+            if alpha < tol:
+                st = OK
+                break
+    if not (_finite3(px, py, pz) and math.isfinite(f)):
+        _fail(pos, status, iters, cost, i, NON_FINITE)
+        return -1
+    pos[i, 0], pos[i, 1], pos[i, 2] = px, py, pz
+    status[i], iters[i], cost[i] = st, k, f
+    return st
 
 
 # ------------------------------------------------------------------------------------------
@@ -988,18 +1002,20 @@ def gd_chain_kernel(a, d, m, x0, has_x0, rtol, alpha0, beta, max_iter, tol, reje
     """:func:`gd_kernel` on the trials in order, each started from the last usable
     (OK / MAX_ITER) estimate before it; a trial before any usable one starts from its row of
     ``x0`` (where ``has_x0``) or the kernel's own start: ``Localizer("gd")`` fed one trial
-    per step. Each trial is :func:`gd_kernel` on that one row (the same arithmetic)."""
-    B = d.shape[0]
-    prev = np.empty((1, 3))
+    per step. Each trial is :func:`gd_kernel`'s on that row (the same arithmetic, without a
+slice of the arrays per trial)."""
     have = False
-    for i in range(B):
+    sx = sy = sz = 0.0
+    for i in range(d.shape[0]):
         if have:
-            xi, hi = prev, True
+            st = _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos,
+                           status, iters, cost, i, True, sx, sy, sz)
+        elif has_x0:
+            st = _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos,
+                           status, iters, cost, i, True, x0[i, 0], x0[i, 1], x0[i, 2])
         else:
-            xi, hi = (x0[i:i + 1], True) if has_x0 else (x0[0:1], False)
-        gd_kernel(a[i:i + 1], d[i:i + 1], m[i:i + 1], xi, hi, rtol, alpha0, beta, max_iter,
-                  tol, reject_increase, pos[i:i + 1], status[i:i + 1], iters[i:i + 1],
-                  cost[i:i + 1])
-        if status[i] == OK or status[i] == MAX_ITER:
-            prev[0, 0], prev[0, 1], prev[0, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
+            st = _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos,
+                           status, iters, cost, i, False, 0.0, 0.0, 0.0)
+        if st == OK or st == MAX_ITER:
+            sx, sy, sz = pos[i, 0], pos[i, 1], pos[i, 2]
             have = True
