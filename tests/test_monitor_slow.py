@@ -62,7 +62,9 @@ def store_state(db):
 @pytest.mark.slow
 def test_sigkill_and_restart_equal_an_uninterrupted_run(tmp_path):
     cap = tmp_path / "swarm.pcap"
-    write_capture(cap, 40_000, other_frames_per_odid=1)
+    # large enough that a replay at --speed 0 outlasts the polling between the kill points
+    # (the ingest runs at ~10^4 messages/s; the store commits in batches)
+    frames = write_capture(cap, 120_000, other_frames_per_odid=1)["frames"]
     ref = Monitor(tmp_path / "ref.sqlite", sources.ReplaySource(cap, speed=0),
                   receiver=tuple(float(v) for v in RX.split(",")))
     ref.ingestor.run()
@@ -76,12 +78,11 @@ def test_sigkill_and_restart_equal_an_uninterrupted_run(tmp_path):
                        "--receiver", RX], fh)
             try:
                 url_of(log, p)
-                if attempt < 3:                        # kill at different points mid-replay
-                    before = store_state(db)[0][0]
+                if attempt < 3:                        # kill at 20, 40 and 60 % of the replay
+                    target = frames * (attempt + 1) // 5
                     t0 = time.monotonic()
-                    while store_state(db)[0][0] <= before + 2000 * (attempt + 1) and \
-                            time.monotonic() - t0 < 60:
-                        time.sleep(0.05)
+                    while store_state(db)[0][0] < target and time.monotonic() - t0 < 60:
+                        time.sleep(0.02)
                     os.kill(p.pid, signal.SIGKILL)
                     p.wait(10)
                     kills += 1
