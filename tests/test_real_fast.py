@@ -27,7 +27,7 @@ needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="Hanyang UWB data not 
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
 #: the methods with a compiled loop (epoch methods without a detector; gn, the height methods
 #: and the tracker also with TAD)
-PLAIN = ("ls", "wls", "l1", "gd", "gn", "ls-h", "gn-h", "ekf", "ekf-h")
+PLAIN = ("ls", "wls", "l1", "gd", "gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
 WITH_TAD = ("gn", "ls-h", "gn-h", "ekf", "ekf-h")
 #: position agreement (m): rounding only
 ATOL_M = 1e-9

@@ -27,7 +27,7 @@ __all__ = ["bench_localize"]
 
 #: (method, with TAD, target ranges/s)
 CASES = (("ls", False, 1e6), ("gd", False, 1e6), ("gn", False, 1e6), ("gn-h", False, 1e6),
-         ("ekf", False, 2e5), ("ekf-h", True, 2e5))
+         ("magd", False, 1e6), ("ekf", False, 2e5), ("ekf-h", True, 2e5))
 
 
 #: the bench flight's mean height (m): the height prior of the ``-h`` methods

@@ -785,6 +785,88 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
                    method="magd")
 
 
+@njit(cache=True, nogil=True)
+def _chain_kernel(anchors, ranges, valid, rep, mu, sig, skip, sc, state, out, e_pos, e_status,
+                  e_iter, e_cost):
+    """:func:`_step_kernel` for one target over the rows (time steps) in order, the state
+    carried from each row to the next; a row with ``skip`` is not a step (no links at all:
+    the state is kept, as the caller that does not call the step does). ``state`` and
+    ``out`` are :class:`StepArrays` of one target, swapped after each step; the estimate
+    columns are written row by row."""
+    for e in range(ranges.shape[0]):
+        if skip[e]:
+            continue
+        # the kernel writes what a committed step changes: ``out`` starts as the state
+        out.position_m[:] = state.position_m
+        out.prev_position_m[:] = state.prev_position_m
+        out.alpha[:] = state.alpha
+        out.loss_sum[:] = state.loss_sum
+        out.loss_count[:] = state.loss_count
+        out.speed_sum[:] = state.speed_sum
+        out.speed_count[:] = state.speed_count
+        out.last_loss[:] = state.last_loss
+        out.window[:] = state.window
+        out.window_count[:] = state.window_count
+        out.t[:] = state.t
+        out.initialised[:] = state.initialised
+        links = StepLinks(anchors[e:e + 1], ranges[e:e + 1], valid[e:e + 1], rep[e:e + 1],
+                          mu[e:e + 1], sig[e:e + 1])
+        est = StepEstimate(e_pos[e:e + 1], e_status[e:e + 1], e_iter[e:e + 1],
+                           e_cost[e:e + 1])
+        _step_kernel(0, 1, state, links, sc, out, est)
+        state, out = out, state
+
+
+def magd_sequential(anchor_pos_m, range_m, *, mask, mu_f_m, sigma_f_m,
+                    params: MAGDParams | None = None) -> Estimate:
+    """:func:`magd_step` on one target's sequence of time steps, in one compiled loop.
+
+    What ``Localizer("magd")`` gives when fed row ``e`` at step ``e`` without a detector (a
+    row without any link is skipped, the state kept), without a Python call per step; each
+    row's estimate is that of :func:`magd_step` from the state the rows before it left.
+
+    Parameters
+    ----------
+    anchor_pos_m : ndarray, shape (E, N, 3)
+    range_m : ndarray, shape (E, N)
+    mask : ndarray of bool, shape (E, N)
+    mu_f_m, sigma_f_m : ndarray, shape (E, N)
+        The error-model table's μ^f and σ^f of each used link (0 and 1 elsewhere).
+    params : MAGDParams, optional
+        ``init = "ls"`` is not compiled here (use the Localizer).
+
+    Returns
+    -------
+    Estimate
+        Of shape (E,), the rows in order (status TOO_FEW_ANCHORS on skipped rows).
+    """
+    params = MAGDParams() if params is None else params
+    func = "magd_sequential"
+    if not isinstance(params, MAGDParams):
+        raise bad_param(func, "params", "a MAGDParams", type(params).__name__)
+    if params.init == "ls":
+        raise bad_param(func, "params", "a MAGDParams with init other than 'ls' (the LS "
+                        "start is the Localizer's)", "init='ls'")
+    m = np.ascontiguousarray(mask, dtype=bool)
+    E = m.shape[0]
+    st0 = magd_init(1, params=params)
+    state = StepArrays(*(np.array(getattr(st0, f), dtype=dt)
+                         for f, dt in zip(StepArrays._fields, _STATE_DTYPES)))
+    out = StepArrays(*(a.copy() for a in state))
+    pos = np.full((E, 3), np.nan)
+    status = np.full(E, _TOO_FEW, dtype=np.int8)
+    iters = np.zeros(E, dtype=np.int64)
+    cost = np.full(E, np.nan)
+    if E:
+        _chain_kernel(np.ascontiguousarray(anchor_pos_m, dtype=np.float64),
+                      np.ascontiguousarray(range_m, dtype=np.float64), m,
+                      np.ones(m.shape), np.ascontiguousarray(mu_f_m, dtype=np.float64),
+                      np.ascontiguousarray(sigma_f_m, dtype=np.float64), ~m.any(axis=1),
+                      _scalars(params, _MODE_MAGD), state, out, pos, status, iters, cost)
+    return Estimate(position_m=pos, status=status, iterations=iters, cost=cost,
+                    method="magd")
+
+
 def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | None = None,
                     *, reputation=None, mu_f_m=None, sigma_f_m=None,
                     backend: str | None = None) -> tuple[Estimate, MAGDState]:

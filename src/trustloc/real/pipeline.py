@@ -396,7 +396,8 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
     from ..localizer import Localizer
     from ..types import Links
 
-    fast = _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress)
+    fast = _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress,
+                        table)
     if fast is not None:
         return fast
     E, N = held.shape
@@ -468,7 +469,8 @@ def _tad_params(detector):
     return detector.params if type(detector) is TADDetector else None
 
 
-def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress=False):
+def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progress=False,
+                 table=None):
     """The epoch loop in one call where it has one (else None, and ``_run_epochs`` loops):
 
     * the static estimators without a warm start (``ls``, ``wls``, ``l1``), no detector: one
@@ -478,6 +480,8 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
       :func:`~trustloc.estimators.gd.gd_sequential` (each epoch warm-started from the last
       usable fix, as ``Localizer`` does);
     * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
+    * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_sequential`
+      (the tracker's state carried from epoch to epoch);
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
 
@@ -511,6 +515,10 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
         with _bar(E, progress):
             pos, status, rows, forced = gn_tad_epochs(A, R, S, has, grid, held, cfg, tad)
         return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
+    if cfg.method == "magd" and detector is None and table is not None:
+        with _bar(E, progress):
+            pos, status = _magd_epochs(lg, r_all, sig_p, held, table)
+        return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
     entry = registry("estimator").entry(cfg.method)
     if detector is not None or entry is None or not entry.builtin:
         return None
@@ -538,6 +546,25 @@ class _bar:
             if exc[0] is None:
                 self.bar.update(self.total)
             self.bar.close()
+
+
+def _magd_epochs(lg, r_all, sig_p, held, table):
+    """MAGD over the epochs in one compiled loop
+    (:func:`~trustloc.estimators.magd.magd_sequential`): the arrays the Localizer is given
+    per epoch (anchors of empty slots at 0, the table's μ^f, σ^f on the used links)."""
+    from ..estimators.magd import magd_sequential
+
+    has = held >= 0
+    safe = np.maximum(held, 0)
+    A = np.where(has[..., None], lg.anchor_pos_m[safe], 0.0)
+    R = np.where(has, r_all[safe], 0.0)
+    S = np.where(has, sig_p[safe], 0.0)
+    mu, sf = np.zeros(R.shape), np.ones(R.shape)
+    if has.any():
+        mu[has], sf[has] = table.lookup(R[has], S[has])
+    est = magd_sequential(A, R, mask=has, mu_f_m=mu, sigma_f_m=sf)
+    pos = np.where(est.usable[:, None], est.position_m, np.nan)
+    return pos, np.asarray(est.status, dtype=np.int8)
 
 
 def _solve_static(lg, r_all, sig_p, held, cfg, opts, sel, pos, status):
