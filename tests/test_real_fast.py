@@ -272,3 +272,37 @@ def test_compiled_window_fix_equals_the_trackers(height):
             fixes += 1
             np.testing.assert_array_equal(a, b)
     assert fixes > 100
+
+
+def test_magd_sequential_is_the_localizer_step_by_step():
+    """magd_sequential carries MAGD's state over the rows exactly as Localizer("magd")
+    does when fed one row per step (rows without links skipped, state kept)."""
+    from trustloc.errors import InputError
+    from trustloc.estimators.magd import MAGDParams, magd_sequential
+    from trustloc.localizer import Localizer
+
+    rng = np.random.default_rng(11)
+    E, N = 120, 7
+    A = rng.uniform(-30, 30, (E, N, 3))
+    truth = np.cumsum(rng.normal(0, 0.3, (E, 3)), axis=0)
+    R = np.linalg.norm(A - truth[:, None], axis=-1) + rng.normal(0, 0.5, (E, N))
+    M = rng.random((E, N)) < 0.8
+    M[5] = False
+    M[9, :4] = False                                   # too few links: TOO_FEW, state kept
+    S = np.full((E, N), 0.5)
+    loc = Localizer("magd", n_ids=N)
+    mu, sig = np.zeros((E, N)), np.ones((E, N))
+    mu[M], sig[M] = loc.error_table.lookup(R[M], S[M])
+    A0, R0 = np.where(M[..., None], A, 0.0), np.where(M, R, 0.0)
+    est = magd_sequential(A0, R0, mask=M, mu_f_m=mu, sigma_f_m=sig)
+    for k in range(E):
+        if not M[k].any():
+            assert not est.usable[k]
+            continue
+        ref = loc.update(A0[k], R0[k], S[k], mask=M[k], anchor_id=np.arange(N))
+        assert int(ref.status) == int(est.status[k])
+        if ref.usable:
+            np.testing.assert_array_equal(est.position_m[k], ref.position_m)
+    with pytest.raises(InputError, match="init"):
+        magd_sequential(A0, R0, mask=M, mu_f_m=mu, sigma_f_m=sig,
+                        params=MAGDParams(init="ls"))
