@@ -155,6 +155,43 @@ def _tad_link(px, py, pz, ax, ay, az, r, mu, sf, fp, ip, rep, seen, flagged, k):
 # the window fix (trustloc.real.tracker.window_fix), compiled
 # ------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
+def _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd, taken,
+                     counts):
+    """Epoch ``e``'s link weights ``wd`` from TAD's reputations (0 for links flagged at their
+    latest evaluation under ``exclude_flagged``, and for this epoch's pending flags under
+    the ``exclude`` policy); then KeepFix: never fewer than ``need`` weighted links of the
+    ``nm`` present (highest weights, then slot), each one restored counted in ``counts[0]``."""
+    N = wd.shape[0]
+    npos = 0
+    for n in range(N):
+        v = 0.0
+        if has[e, n]:
+            v = rep[n]
+            if ip[_TI_EXCLUDE] and flagged[n]:
+                v = 0.0
+            if policy_exclude and pend[n]:
+                v = 0.0
+        wd[n] = v
+        if v > 0:
+            npos += 1
+    if npos < need <= nm:
+        taken[:] = False
+        for _ in range(need):
+            best = -1
+            bv = 0.0
+            for n in range(N):
+                if taken[n]:
+                    continue
+                v = wd[n] if has[e, n] else -1.0
+                if best < 0 or v > bv:
+                    best, bv = n, v
+            taken[best] = True
+            if wd[best] <= 0:
+                counts[0] += 1
+                wd[best] = 1.0
+
+
+@njit(cache=True, inline="always")
 def _pairwise_sum(x, n):
     """``np.sum`` of ``x[:n]`` as numpy adds a short vector (its pairwise sum, n ≤ 128:
     a plain loop below 8, else 8 partial sums)."""
@@ -695,34 +732,8 @@ def _height_kernel(A, R, S, has, grid, held, gn, h, sigma, bias, max_iter, tol, 
                 if has[e, n] and before:
                     pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2],
                                         R[e, n], bias, sf[n], fp, ip, rep, seen, flagged, n)
-            npos = 0
-            for n in range(N):
-                v = 0.0
-                if has[e, n]:
-                    v = rep[n]
-                    if ip[_TI_EXCLUDE] and flagged[n]:
-                        v = 0.0
-                    if policy_exclude and pend[n]:
-                        v = 0.0
-                wd[n] = v
-                if v > 0:
-                    npos += 1
-            # KeepFix: never fewer than ``need`` weighted links (highest weights, then slot)
-            if npos < need <= nm:
-                taken[:] = False
-                for _ in range(need):
-                    best = -1
-                    bv = 0.0
-                    for n in range(N):
-                        if taken[n]:
-                            continue
-                        v = wd[n] if has[e, n] else -1.0
-                        if best < 0 or v > bv:
-                            best, bv = n, v
-                    taken[best] = True
-                    if wd[best] <= 0:
-                        counts[0] += 1
-                        wd[best] = 1.0
+            _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd,
+                             taken, counts)
         nu = 0
         for n in range(N):
             mk[e, n] = wd[n] > 0
@@ -920,33 +931,8 @@ def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, dam
             if has[e, n] and before:
                 pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n],
                                     mu, sf[n], fp, ip, rep, seen, flagged, n)
-        npos = 0
-        for n in range(N):
-            v = 0.0
-            if has[e, n]:
-                v = rep[n]
-                if ip[_TI_EXCLUDE] and flagged[n]:
-                    v = 0.0
-                if policy_exclude and pend[n]:
-                    v = 0.0
-            wd[n] = v
-            if v > 0:
-                npos += 1
-        if npos < need <= nm:
-            taken[:] = False
-            for _ in range(need):
-                best = -1
-                bv = 0.0
-                for n in range(N):
-                    if taken[n]:
-                        continue
-                    v = wd[n] if has[e, n] else -1.0
-                    if best < 0 or v > bv:
-                        best, bv = n, v
-                taken[best] = True
-                if wd[best] <= 0:
-                    counts[0] += 1
-                    wd[best] = 1.0
+        _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd, taken,
+                         counts)
         for n in range(N):
             used[0, n] = has[e, n] and wd[n] > 0
             w[e, n] = 1.0 / (sf[n] * abs(sf[n]))
