@@ -175,14 +175,10 @@ def main(argv=None) -> int:
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "async_study.json").write_text(json.dumps(res, indent=2) + "\n")
     if args.docs:
+        from trustloc.report.docblocks import replace_marked
+
         doc = ROOT / "docs" / "real-data.md"
-        text = doc.read_text()
-        b, e = "<!-- async-study:begin -->", "<!-- async-study:end -->"
-        if b not in text or e not in text:
-            raise SystemExit(f"{doc}: no {b} ... {e} block")
-        pre, rest = text.split(b, 1)
-        _, post = rest.split(e, 1)
-        doc.write_text(pre + b + "\n\n" + table(res) + "\n\n" + e + post)
+        doc.write_text(replace_marked(doc.read_text(), "async-study", table(res), where=str(doc)))
     print(table(res))
     return 0
 

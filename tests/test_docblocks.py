@@ -230,3 +230,13 @@ def test_readings_pages_match_the_recorded_study():
             f"{rel} differs from the recorded readings study: run python "
             f"benchmarks/readings_study.py --docs --json {record.relative_to(ROOT)} "
             f"(never edit the generated tables by hand)")
+
+
+def test_replace_marked_rewrites_only_its_block():
+    from trustloc.errors import InputError
+
+    text = "a\n<!-- s:begin -->\nold\n<!-- s:end -->\nb\n"
+    assert docblocks.replace_marked(text, "s", "new") == \
+        "a\n<!-- s:begin -->\n\nnew\n\n<!-- s:end -->\nb\n"
+    with pytest.raises(InputError, match="no <!-- t:begin -->"):
+        docblocks.replace_marked(text, "t", "new")

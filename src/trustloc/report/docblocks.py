@@ -809,6 +809,24 @@ def pages(root: str | Path) -> list[Path]:
     return out
 
 
+def replace_marked(text: str, name: str, body: str, *, where: str = "the page") -> str:
+    """``text`` with what stands between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->``
+    replaced by ``body`` (with a blank line either side): the blocks a study script writes
+    whole from its own record (``benchmarks/async_study.py --docs`` and the like).
+
+    Raises
+    ------
+    InputError
+        ``text`` has no such pair of markers.
+    """
+    b, e = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    if b not in text or e not in text:
+        raise InputError(f"{where}: no {b} ... {e} block")
+    pre, rest = text.split(b, 1)
+    _, post = rest.split(e, 1)
+    return pre + b + "\n\n" + body + "\n\n" + e + post
+
+
 def stale(root: str | Path) -> dict[str, str]:
     """``{page: its text as the recorded run gives it}`` for every page whose generated
     blocks differ from the recorded run."""
