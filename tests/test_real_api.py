@@ -320,3 +320,18 @@ def test_tracker_update_is_the_kalman_update():
     assert ok and nis == pytest.approx(nu * nu / S)
     np.testing.assert_allclose(e.x, x0 + K * nu, atol=1e-12)
     np.testing.assert_allclose(e.P, P0 - np.outer(K, H @ P0), atol=1e-10)
+
+
+def test_check_same_clock_tells_a_unit_slip_from_another_recording():
+    """Disjoint times with spans a factor 1000 apart point at a unit; with equal spans, at
+    the truth of another recording (not at --truth-time-unit, which would not help)."""
+    from trustloc.errors import InputError
+    from trustloc.io.timeunits import check_same_clock
+
+    t = np.linspace(0.0, 100.0, 50)
+    check_same_clock(t, t + 0.5)                     # overlapping: silent
+    with pytest.raises(InputError, match=r"1000× the track's.*--truth-time-unit"):
+        check_same_clock(t, 1e6 + 1e3 * t)
+    with pytest.raises(InputError, match="another recording") as err:
+        check_same_clock(t, t + 500.0)
+    assert "--truth-time-unit" not in str(err.value)

@@ -40,8 +40,27 @@ def check_same_clock(track_t_s, truth_t_s, *, track_option: str = "--time-unit",
     if a.size == 0 or b.size == 0:
         return
     overlap = min(a.max(), b.max()) - max(a.min(), b.min())
-    if overlap <= 0.01 * max(a.max() - a.min(), 1e-9):
-        raise InputError(
-            f"the track's times ({a.min():.6g} to {a.max():.6g} s) do not overlap the "
-            f"truth's ({b.min():.6g} to {b.max():.6g} s): one of the two time units is wrong; "
-            f"give {truth_option} s|ms|us|ns (or {track_option} for the track)")
+    if overlap > 0.01 * max(a.max() - a.min(), 1e-9):
+        return
+    hint = _unit_hint(a, b)
+    if hint is None:
+        why = ("their spans agree, so the truth is probably of another recording (or the "
+               "two clocks have different origins); give the truth of this recording")
+    else:
+        why = (f"the truth's span is about {hint} the track's, so a time unit is probably "
+               f"wrong; give {truth_option} s|ms|us|ns (or {track_option} for the track)")
+    raise InputError(
+        f"the track's times ({a.min():.6g} to {a.max():.6g} s) do not overlap the "
+        f"truth's ({b.min():.6g} to {b.max():.6g} s): {why}")
+
+
+def _unit_hint(a, b) -> str | None:
+    """How the truth's time span compares with the track's, as a unit ratio ("1000×",
+    "1/1e+06×"), when the spans differ by a factor of 30 or more; None when they agree."""
+    sa = max(float(a.max() - a.min()), 1e-9)
+    sb = max(float(b.max() - b.min()), 1e-9)
+    r = sb / sa
+    if 1 / 30 < r < 30:
+        return None
+    k = 10 ** (3 * round(np.log10(r) / 3))
+    return f"{k:g}×" if k >= 1 else f"1/{1 / k:g} of"
