@@ -335,3 +335,15 @@ def test_check_same_clock_tells_a_unit_slip_from_another_recording():
     with pytest.raises(InputError, match="another recording") as err:
         check_same_clock(t, t + 500.0)
     assert "--truth-time-unit" not in str(err.value)
+
+
+def test_hanyang_protocol_with_another_truth_file_points_at_protocol_plain(tmp_path):
+    """A plain trajectory given where the hanyang protocol expects a case's trajectory.csv
+    is named as such (not asked for its trajectory type)."""
+    from trustloc.errors import MeasurementFormatError
+    from trustloc.real.evaluate import read_truth
+
+    f = tmp_path / "flight.csv"
+    f.write_text("#timestamp,x,y,z\n0,0,0,0\n1,1,0,0\n")
+    with pytest.raises(MeasurementFormatError, match="give --protocol plain"):
+        read_truth(f, protocol="hanyang")

@@ -372,11 +372,18 @@ def read_truth(truth_path, *, protocol: str = "plain", trajectory_type: str | No
         raise bad_param("evaluate", "protocol", f"one of {list(PROTOCOLS)}", protocol,
                         ConfigError)
     if protocol == "hanyang":
+        try:
+            tt, tx = read_hanyang_truth(truth_path)
+        except MeasurementFormatError as exc:
+            if "no column" not in str(exc):
+                raise
+            raise MeasurementFormatError(
+                f"{exc}; the hanyang protocol scores against a case's own trajectory.csv: "
+                f"give --protocol plain to score against another trajectory file") from None
         kind = trajectory_type or trajectory_type_of(Path(truth_path).parent)
         if kind is None:
             raise ConfigError(f"cannot tell the trajectory type (A or B) from "
                               f"'{Path(truth_path).parent.name}'; give --trajectory-type")
-        tt, tx = read_hanyang_truth(truth_path)
         _window(tt, tx, kind)                    # the window exists: checked before a solve
         return Truth("hanyang", str(truth_path), 1.0 if height_offset_m is None
                      else float(height_offset_m), t_ns=tt, xyz=tx, kind=kind)
