@@ -20,6 +20,14 @@ difference exceeds 2 SE in the paper's direction, does not hold when it exceeds 
 other way, partly otherwise; a claim over several rows holds when every row holds, does not
 hold when every row does not, and is partly otherwise (:func:`combine`). A verdict resting on
 fewer than :data:`MIN_RUNS` runs says so (``few_runs``).
+
+The claims modules decide their rules with the helpers here — :func:`decide` (a band between
+two conditions), :func:`ladder` (a looser second tier), :func:`share_status`,
+:func:`interval_above` / :func:`interval_below`, :func:`all_or_none` — and build the verdicts
+the modules share with :func:`paired_rows`, :func:`share_verdict`, :func:`ratio_verdict` and
+:func:`level_verdict`; the words of those standard rules (:func:`paired_rule`,
+:func:`combine_rule`, :func:`ratio_rule`, :func:`steps_rule`, :data:`LEVEL_RULE`) stand beside
+them, so a claim's rule and its check come from the same piece.
 """
 
 from __future__ import annotations
@@ -36,24 +44,39 @@ from ..errors import bad_param
 __all__ = [
     "Comparison",
     "HOLDS",
+    "LEVEL_RULE",
     "NOT_EVALUATED",
     "NOT_HOLD",
     "N_BOOT",
     "PARTLY",
     "Verdict",
+    "all_or_none",
     "bootstrap",
     "claim",
     "combine",
+    "combine_rule",
     "comparison_table",
+    "decide",
     "difference_status",
     "difference_verdict",
     "get",
+    "interval_above",
+    "interval_below",
     "interval_status",
     "is_num",
+    "ladder",
+    "level_verdict",
     "mean_se",
     "paired",
+    "paired_rows",
+    "paired_rule",
+    "ratio_rule",
+    "ratio_verdict",
     "run_matrix",
+    "share_of_steps",
     "share_status",
+    "share_verdict",
+    "steps_rule",
     "stratified_verdict",
 ]
 
@@ -402,6 +425,50 @@ def difference_status(est: float, se: float, z: float = Z) -> str:
     return PARTLY
 
 
+def decide(*, holds: bool, fails: bool) -> str:
+    """The status of a rule with a band between its two conditions: holds when ``holds``,
+    does not hold when ``fails``, partly otherwise."""
+    return HOLDS if holds else (NOT_HOLD if fails else PARTLY)
+
+
+def ladder(*, holds: bool, partly: bool) -> str:
+    """The status of a rule with a looser second tier: holds when ``holds``, partly when
+    ``partly``, does not hold otherwise."""
+    return HOLDS if holds else (PARTLY if partly else NOT_HOLD)
+
+
+def all_or_none(statuses) -> str:
+    """Holds when every status holds, does not hold when every one does not, partly
+    otherwise."""
+    sts = list(statuses)
+    return decide(holds=all(s == HOLDS for s in sts), fails=all(s == NOT_HOLD for s in sts))
+
+
+def interval_above(lo: float, hi: float, threshold: float) -> str:
+    """An interval against a threshold the value should exceed: holds when the interval lies
+    above it, does not hold when it lies below it, partly when it straddles it."""
+    return decide(holds=lo > threshold, fails=hi < threshold)
+
+
+def interval_below(lo: float, hi: float, threshold: float) -> str:
+    """An interval against a threshold the value should stay under: holds when the interval
+    lies below it, does not hold when it lies above it, partly when it straddles it."""
+    return decide(holds=hi < threshold, fails=lo > threshold)
+
+
+def paired_rule(diff: str) -> str:
+    """The words of :func:`difference_verdict` on the paired difference ``diff``."""
+    return (f"holds when {diff} exceeds 2 SE (paired over runs), does not hold when it is "
+            f"below −2 SE, partly otherwise")
+
+
+def combine_rule(rows: str) -> str:
+    """The words of :func:`combine` over ``rows``: ``"both modes"`` or ``"every row"``."""
+    if rows.startswith("both "):
+        return f"holds when {rows} hold, does not hold when neither does, partly otherwise"
+    return f"holds when {rows} holds, does not hold when none does, partly otherwise"
+
+
 def difference_verdict(a: dict, b: dict, what: str, unit: str = "m") -> Verdict:
     """``a − b`` paired over runs, in the paper's direction (positive: the paper's claim),
     decided by :func:`difference_status`."""
@@ -419,8 +486,7 @@ def combine(parts: list[tuple[str, Verdict]], what: str = "rows") -> Verdict:
     if not ev:
         return Verdict(NOT_EVALUATED, "; ".join(f"{k}: {v.reason}" for k, v in parts))
     sts = [v.status for _, v in ev]
-    st = HOLDS if all(s == HOLDS for s in sts) else (
-        NOT_HOLD if all(s == NOT_HOLD for s in sts) else PARTLY)
+    st = all_or_none(sts)
     k_hold = sum(s == HOLDS for s in sts)
 
     def z(v):
@@ -436,11 +502,59 @@ def combine(parts: list[tuple[str, Verdict]], what: str = "rows") -> Verdict:
                        v.n is not None for _, v in ev) else None)
 
 
-def share_status(k: int, n: int) -> str:
-    """All of ``n``: holds; none: does not hold; some: partly (``n = 0``: not evaluated)."""
+def paired_rows(rows, what: str = "rows") -> Verdict:
+    """One paired difference per row, combined (:func:`combine`): ``rows`` yields
+    ``(label, a, b, what of a − b)`` for :func:`difference_verdict`, each decided before the
+    next is read."""
+    return combine([(label, difference_verdict(a, b, diff)) for label, a, b, diff in rows],
+                   what)
+
+
+def share_status(k: int, n: int, partly_from: float | None = None) -> str:
+    """All of ``n``: holds; none: does not hold; some: partly (``n = 0``: not evaluated).
+    With ``partly_from``, fewer than that share of ``n`` does not hold either."""
     if n == 0:
         return NOT_EVALUATED
-    return HOLDS if k == n else (NOT_HOLD if k == 0 else PARTLY)
+    if k == n:
+        return HOLDS
+    if k == 0 or (partly_from is not None and k < partly_from * n):
+        return NOT_HOLD
+    return PARTLY
+
+
+def share_verdict(k: int, n: int, reason: str, *, estimate: float | None = None,
+                  partly_from: float | None = None) -> Verdict:
+    """:func:`share_status` of ``k`` of ``n`` as a verdict on ``n`` rows; its estimate is
+    ``k / n`` unless ``estimate`` is given."""
+    if estimate is None:
+        estimate = k / n if n else None
+    return Verdict(share_status(k, n, partly_from), reason, estimate, None, None, n)
+
+
+def share_of_steps(v, rising: bool) -> tuple[int, int]:
+    """``(k, n)``: at how many of the ``n`` steps of the curve ``v`` it rises (``rising``)
+    or falls."""
+    k = sum((b > a) if rising else (b < a) for a, b in zip(v, v[1:]))
+    return k, len(v) - 1
+
+
+def steps_rule(steps: str, curve: str, rising: bool) -> str:
+    """The words of :func:`share_of_steps` decided by :func:`share_status`."""
+    return (f"the share of {steps} at which {curve} {'rises' if rising else 'falls'}: holds "
+            f"at every step, does not hold at none, partly otherwise")
+
+
+#: the rule of :func:`level_verdict`
+LEVEL_RULE = ("ours / paper − 1 with its standard error: holds when within ±15 % by more than "
+              "2 SE, does not hold when outside ±50 % by more than 2 SE, partly otherwise")
+
+
+def level_verdict(mean: float, se: float, paper: float, n: int) -> Verdict:
+    """Our mean error (``mean ± se`` over ``n`` runs) against the paper's (:data:`LEVEL_RULE`)."""
+    d, s = abs(mean / paper - 1), se / paper
+    return Verdict(decide(holds=d + 2 * s <= 0.15, fails=d - 2 * s > 0.5),
+                   f"ours {mean:.2f} ± {se:.2f} m, paper {paper:.2f} m "
+                   f"({100 * (mean / paper - 1):+.0f} %; holds within 15 %)", mean, se, None, n)
 
 
 def interval_status(lo: float, hi: float, target_lo: float, target_hi: float) -> str:
@@ -479,6 +593,23 @@ def run_matrix(series: dict) -> tuple[list, np.ndarray]:
     if not runs:
         raise ValueError("no run is common to every setting")
     return keys, np.array([[series[k][r] for k in keys] for r in runs], float)
+
+
+def ratio_rule(what: str, threshold: float) -> str:
+    """The words of :func:`ratio_verdict` for the ratio ``what``."""
+    return (f"ratio of the mean errors {what}, with a 95 % bootstrap interval over runs: holds "
+            f"when the interval lies above {threshold:g}, does not hold when it lies below "
+            f"{threshold:g}, partly otherwise")
+
+
+def ratio_verdict(a: dict, b: dict, threshold: float, describe: Callable) -> Verdict:
+    """The ratio of the mean errors ``a`` / ``b`` over the runs both hold, with a bootstrap
+    interval, decided by :func:`interval_above` ``threshold``; ``describe(est, lo, hi)``
+    gives the reason."""
+    _, m = run_matrix({"a": a, "b": b})
+    est, lo, hi = bootstrap(m, lambda x: x[:, 0].mean() / x[:, 1].mean())
+    return Verdict(interval_above(lo, hi, threshold), describe(est, lo, hi), est, None,
+                   (lo, hi), m.shape[0])
 
 
 def stratified_paired(a: dict, b: dict) -> tuple[float, float, int]:

@@ -22,38 +22,43 @@ def _grid(ev, mode):
     return [float(a) for a in get(ev.summary, f"{mode}.a_t")]
 
 
+def _per_mode(ev, verdict) -> Verdict:
+    """``verdict(mode, A_t grid)`` of each mode, combined over the modes."""
+    return combine([(mode, verdict(mode, _grid(ev, mode))) for mode in MODES], "modes")
+
+
 @claim(EXP, "tad-lowers-attack-effectiveness", "fig:attkeffi",
        "TAD lowers the attack effectiveness (E_d < E) at the largest attack parameter",
        statistic="paired_difference", unit="m",
-       rule="per mode, at the largest A_t: holds when E − E_d exceeds 2 SE (paired over runs), "
-            "does not hold when it is below −2 SE, partly otherwise; holds when both modes "
-            "hold, does not hold when neither does, partly otherwise", quote=CONVERGE)
+       rule=f"per mode, at the largest A_t: {paired_rule('E − E_d')}; "
+            f"{combine_rule('both modes')}", quote=CONVERGE)
 def _ae_lower(ev):
-    parts = []
-    for mode in MODES:
-        a = _grid(ev, mode)[-1]
-        parts.append((mode, difference_verdict(_e(ev, mode, "none", a), _e(ev, mode, "tad", a),
-                                               f"E − E_d at A_t = {a:g}")))
-    return combine(parts, "modes")
+    return _per_mode(ev, lambda mode, g: difference_verdict(
+        _e(ev, mode, "none", g[-1]), _e(ev, mode, "tad", g[-1]), f"E − E_d at A_t = {g[-1]:g}"))
 
 
 @claim(EXP, "e-grows-without-detection", "fig:attkeffi",
        "without detection the attack effectiveness E grows with the attack parameter",
        statistic="paired_difference", unit="m",
-       rule="per mode: holds when E(largest A_t) − E(smallest A_t > 0) exceeds 2 SE (paired "
-            "over runs), does not hold when it is below −2 SE, partly otherwise; holds when "
-            "both modes hold, does not hold when neither does, partly otherwise",
+       rule=f"per mode: {paired_rule('E(largest A_t) − E(smallest A_t > 0)')}; "
+            f"{combine_rule('both modes')}",
        quote="It's important to note that no ideal anomaly detector achieves "
              "lim P_d(A_t) = 1. This implies a breakthrough point exists where attack "
              "effectiveness surpasses the threshold.")
 def _ae_grows(ev):
-    parts = []
-    for mode in MODES:
-        g = _grid(ev, mode)
-        parts.append((mode, difference_verdict(_e(ev, mode, "none", g[-1]),
-                                               _e(ev, mode, "none", g[1]),
-                                               f"E(A_t = {g[-1]:g}) − E(A_t = {g[1]:g})")))
-    return combine(parts, "modes")
+    return _per_mode(ev, lambda mode, g: difference_verdict(
+        _e(ev, mode, "none", g[-1]), _e(ev, mode, "none", g[1]),
+        f"E(A_t = {g[-1]:g}) − E(A_t = {g[1]:g})"))
+
+
+def _converges(ev, mode, g):
+    """E_d's growth over the last step of the grid against 10 % of E_d at the step before."""
+    last, prev = _e(ev, mode, "tad", g[-1]), _e(ev, mode, "tad", g[-2])
+    est, se, n = paired(last, prev)
+    tol = 0.1 * abs(sum(prev.values()) / len(prev))
+    return Verdict(decide(holds=est + 2 * se < tol, fails=est - 2 * se > tol),
+                   f"E_d grows by {est:+.3f} ± {se:.3f} m from A_t = {g[-2]:g} to {g[-1]:g} "
+                   f"(converging: < {tol:.3f} m, 10 % of E_d)", est, se, None, n)
 
 
 @claim(EXP, "e-d-converges-under-tad", "fig:biaspara",
@@ -61,21 +66,10 @@ def _ae_grows(ev):
        statistic="slope", unit="m",
        rule="per mode: the growth of E_d over the last step of the A_t grid (paired over "
             "runs) against 10 % of E_d at the step before: holds when growth + 2 SE is below "
-            "it, does not hold when growth − 2 SE is above it, partly otherwise; holds when "
-            "both modes hold, does not hold when neither does, partly otherwise",
-       quote=CONVERGE)
+            f"it, does not hold when growth − 2 SE is above it, partly otherwise; "
+            f"{combine_rule('both modes')}", quote=CONVERGE)
 def _ae_conv(ev):
-    parts = []
-    for mode in MODES:
-        g = _grid(ev, mode)
-        last, prev = _e(ev, mode, "tad", g[-1]), _e(ev, mode, "tad", g[-2])
-        est, se, n = paired(last, prev)
-        tol = 0.1 * abs(sum(prev.values()) / len(prev))
-        st = HOLDS if est + 2 * se < tol else (NOT_HOLD if est - 2 * se > tol else PARTLY)
-        parts.append((mode, Verdict(st, f"E_d grows by {est:+.3f} ± {se:.3f} m from A_t = "
-                                        f"{g[-2]:g} to {g[-1]:g} (converging: < {tol:.3f} m, "
-                                        f"10 % of E_d)", est, se, None, n)))
-    return combine(parts, "modes")
+    return _per_mode(ev, lambda mode, g: _converges(ev, mode, g))
 
 
 @claim(EXP, "model-e-d-equals-e-times-miss-rate", "eq:atkeffectivesness1",
@@ -94,11 +88,8 @@ def _ae_model(ev):
         n += len(ok)
         k += sum(0.5 <= b / a <= 2.0 for a, b in ok)
         parts.append(f"{m}: model/simulated " + ", ".join(f"{b / a:.2f}" for a, b in ok))
-    st = share_status(k, n)
-    if st == NOT_HOLD or (st == PARTLY and k < n / 2):
-        st = NOT_HOLD
-    return Verdict(st, "; ".join(parts) + f" ({k} of {n} within 2×)", k / n if n else None,
-                   None, None, n)
+    return share_verdict(k, n, "; ".join(parts) + f" ({k} of {n} within 2×)",
+                         partly_from=0.5)
 
 
 def _r2(x, y):

@@ -30,9 +30,8 @@ def _ca_unscaled(ev):
 def _ca_scaled(ev):
     lo, hi = ev.get("scaled_over_benchmark_rz3_n30"), ev.get("scaled_over_benchmark_rz29_n30")
     ok = [0.8 <= v <= 1.25 for v in (lo, hi)]
-    return Verdict(share_status(sum(ok), 2),
-                   f"scaled / benchmark = {lo:.2f} at R_z = 3 m, {hi:.2f} at 29 m "
-                   f"(tolerance 0.8–1.25)", lo, None, None, 2)
+    return share_verdict(sum(ok), 2, f"scaled / benchmark = {lo:.2f} at R_z = 3 m, {hi:.2f} at "
+                                     f"29 m (tolerance 0.8–1.25)", estimate=lo)
 
 
 @comparison_table(EXP)

@@ -31,7 +31,7 @@ def _cra_knee(ev):
     r = ev.get("claims|manipulation_slope_ratio_above_below_0.55")
     k = ev.get("claims.manipulation_knee_p_a")
     d = abs(k - 0.55)
-    return Verdict(HOLDS if d <= 0.05 + 1e-9 else (PARTLY if d <= 0.1 + 1e-9 else NOT_HOLD),
+    return Verdict(ladder(holds=d <= 0.05 + 1e-9, partly=d <= 0.1 + 1e-9),
                    f"knee (farthest below the chord) at p_a = {k:.2f}; slope above 0.55 is "
                    f"{r:.1f}× the slope below", k)
 
@@ -44,7 +44,7 @@ def _cra_knee(ev):
 def _cra_coord(ev):
     sh = ev.get("claims.coordinated_more_effective_share")
     mean = sum(sh.values()) / len(sh)
-    status = HOLDS if mean >= 0.75 else (PARTLY if mean >= 0.5 else NOT_HOLD)
+    status = ladder(holds=mean >= 0.75, partly=mean >= 0.5)
     return Verdict(status, "share of rates where coordinated > random: "
                    + ", ".join(f"{k} {v:.2f}" for k, v in sh.items()), mean)
 
@@ -63,8 +63,8 @@ def _cra_align(ev):
         ok = sum(0.8 <= x <= 1.25 for x in v)
         k, n = k + ok, n + len(v)
         parts.append(f"{mode} {min(v):.2f}–{max(v):.2f}")
-    return Verdict(share_status(k, n), f"RMSE / √CRLB-2 within 0.8–1.25 at {k} of {n} rates ("
-                   + ", ".join(parts) + ")", k / n if n else None, None, None, n)
+    return share_verdict(k, n, f"RMSE / √CRLB-2 within 0.8–1.25 at {k} of {n} rates ("
+                         + ", ".join(parts) + ")")
 
 
 @claim(EXP, "jamming-below-crlb2", "fig:jam_eva", "simulated jamming stays below CRLB-2",

@@ -29,22 +29,20 @@ def _cc_bound(ev):
 def _cc_tight(ev):
     r = ev.get("ratio_mean_crlb_to_paper_n40")
     rt = ev.get("ratio_mean_crlb_to_tight_n40")
-    status = HOLDS if abs(r - 1) <= 0.2 else (PARTLY if r <= 2 else NOT_HOLD)
+    status = ladder(holds=abs(r - 1) <= 0.2, partly=r <= 2)
     return Verdict(status, f"mean CRLB / (6σ²/N) = {r:.2f} at N = 40 (tolerance 1 ± 0.2); "
                            f"mean CRLB / (9σ²/N) = {rt:.2f}", r)
 
 
 @claim(EXP, "crlb-falls-with-anchors", "fig:CRLB3d",
        "the CRLB falls as the number of anchors grows", statistic="share",
-       rule="the share of steps of N at which the mean CRLB (coverage 50 m) falls: holds at "
-            "every step, does not hold at none, partly otherwise",
+       rule=steps_rule("steps of N", "the mean CRLB (coverage 50 m)", rising=False),
        quote="a clear log(1/N) curve is observable along the number and CRLB axes")
 def _cc_falls(ev):
     v = ev.get("crlb_mean_at_50m_m2")
-    k = sum(b < a for a, b in zip(v, v[1:]))
-    return Verdict(share_status(k, len(v) - 1),
-                   f"falls at {k} of {len(v) - 1} steps of N (coverage 50 m), "
-                   f"{v[0]:.2f} → {v[-1]:.3f} m²", k / (len(v) - 1), None, None, len(v) - 1)
+    k, n = share_of_steps(v, rising=False)
+    return share_verdict(k, n, f"falls at {k} of {n} steps of N (coverage 50 m), "
+                               f"{v[0]:.2f} → {v[-1]:.3f} m²")
 
 
 @comparison_table(EXP)

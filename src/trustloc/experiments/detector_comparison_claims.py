@@ -26,8 +26,7 @@ def _label(a):
        statistic="paired_difference", unit="m",
        rule="per attack row: the smallest paired difference (other detector − TAD) over "
             "Recursive, WDOC and TWDOC; holds when it exceeds 2 SE, does not hold when it is "
-            "below −2 SE, partly otherwise; holds when every row holds, does not hold when "
-            "none does, partly otherwise", quote=RANK_SENTENCE)
+            f"below −2 SE, partly otherwise; {combine_rule('every row')}", quote=RANK_SENTENCE)
 def _dc_best(ev):
     parts = []
     for a in ATTACK_ROWS:
@@ -59,74 +58,57 @@ def _dc_rank(ev):
 
     est, lo, hi = bootstrap(m, count)
     n = len(pairs)
-    st = HOLDS if lo >= n else (NOT_HOLD if hi <= n / 2 else PARTLY)
+    st = decide(holds=lo >= n, fails=hi <= n / 2)
     return Verdict(st, f"{est:.0f} of {n} ordered pairs in the paper's order, 95 % interval "
                        f"[{lo:.0f}, {hi:.0f}]", est, None, (lo, hi), m.shape[0])
 
 
 @claim(EXP, "tad-lowers-error-every-attack", "tab:performAD",
        "TAD lowers the error under every attack", statistic="paired_difference", unit="m",
-       rule="per attack row: holds when no detection − TAD exceeds 2 SE (paired over runs), "
-            "does not hold when it is below −2 SE, partly otherwise; holds when every row "
-            "holds, does not hold when none does, partly otherwise",
+       rule=f"per attack row: {paired_rule('no detection − TAD')}; {combine_rule('every row')}",
        quote="tab:performAD: TAD below No AD in every attack row")
 def _dc_helps(ev):
-    return combine([(_label(a), difference_verdict(_runs(ev, a, "none"), _runs(ev, a, "tad"),
-                                                   "no detection − TAD"))
-                    for a in ATTACK_ROWS], "attack rows")
+    return paired_rows(((_label(a), _runs(ev, a, "none"), _runs(ev, a, "tad"),
+                         "no detection − TAD") for a in ATTACK_ROWS), "attack rows")
 
 
 @claim(EXP, "doc-increases-error-under-bias", "tab:performAD",
        "the DOC methods (WDOC, TWDOC) increase the error under bias attacks compared to no "
        "detection", statistic="paired_difference", unit="m",
-       rule="per bias row and DOC method: holds when DOC − no detection exceeds 2 SE (paired "
-            "over runs), does not hold when it is below −2 SE, partly otherwise; holds when "
-            "every pair holds, does not hold when none does, partly otherwise",
+       rule=f"per bias row and DOC method: {paired_rule('DOC − no detection')}; "
+            f"{combine_rule('every pair')}",
        quote="they perform poorly against subtle bias attacks, actually increasing errors "
              "compared to no detection")
 def _dc_doc_bias(ev):
-    parts = []
-    for a in ("coordinated_bias", "random_bias"):
-        for d in ("wdoc", "twdoc"):
-            parts.append((f"{_label(a)}, {paper.DETECTOR_LABELS[d]}",
-                          difference_verdict(_runs(ev, a, d), _runs(ev, a, "none"),
-                                             f"{paper.DETECTOR_LABELS[d]} − no detection")))
-    return combine(parts, "bias rows × DOC methods")
+    doc = paper.DETECTOR_LABELS
+    return paired_rows(((f"{_label(a)}, {doc[d]}", _runs(ev, a, d), _runs(ev, a, "none"),
+                         f"{doc[d]} − no detection")
+                        for a in ("coordinated_bias", "random_bias") for d in ("wdoc", "twdoc")),
+                       "bias rows × DOC methods")
 
 
 @claim(EXP, "twdoc-exclusion-counterproductive-under-manipulation", "tab:performAD",
        "TWDOC's exclusion of anomalies is counterproductive under manipulation: TWDOC is worse "
        "than WDOC, which weights them instead", statistic="paired_difference", unit="m",
-       rule="per manipulation row: holds when TWDOC − WDOC exceeds 2 SE (paired over runs), "
-            "does not hold when it is below −2 SE, partly otherwise; holds when both rows "
-            "hold, does not hold when neither does, partly otherwise",
+       rule=f"per manipulation row: {paired_rule('TWDOC − WDOC')}; {combine_rule('both rows')}",
        quote="TWDOC's practice of excluding anomalies proves counterproductive against "
              "manipulation attacks where unbiased errors naturally cancel out")
 def _dc_twdoc(ev):
-    parts = []
-    for a in ("coordinated_manipulation", "random_manipulation"):
-        e = get(ev.summary, "all_error_m")[a]
-        parts.append((_label(a), difference_verdict(
-            _runs(ev, a, "twdoc"), _runs(ev, a, "wdoc"),
-            f"TWDOC ({e['twdoc']:.2f} m) − WDOC ({e['wdoc']:.2f} m); no detection "
-            f"{e['none']:.2f} m")))
-    return combine(parts, "manipulation rows")
+    def rows():
+        for a in ("coordinated_manipulation", "random_manipulation"):
+            e = get(ev.summary, "all_error_m")[a]
+            yield (_label(a), _runs(ev, a, "twdoc"), _runs(ev, a, "wdoc"),
+                   f"TWDOC ({e['twdoc']:.2f} m) − WDOC ({e['wdoc']:.2f} m); no detection "
+                   f"{e['none']:.2f} m")
+    return paired_rows(rows(), "manipulation rows")
 
 
 @claim(EXP, "no-attack-error-level-matches-paper", "tab:performAD",
        "the no-attack error matches the paper's 1.99 m", statistic="ratio", unit="m",
-       rule="ours / paper − 1 with its standard error: holds when within ±15 % by more than "
-            "2 SE, does not hold when outside ±50 % by more than 2 SE, partly otherwise",
-       quote="tab:performAD: no attack, no AD 1.99 m")
+       rule=LEVEL_RULE, quote="tab:performAD: no attack, no AD 1.99 m")
 def _dc_level(ev):
-    from ._claims import mean_se
-
-    p = paper.PERFORMAD_ERROR_M["no_attack"]["none"]
     m, se, n = mean_se(_runs(ev, "no_attack", "none"))
-    d, s = abs(m / p - 1), se / p
-    st = HOLDS if d + 2 * s <= 0.15 else (NOT_HOLD if d - 2 * s > 0.5 else PARTLY)
-    return Verdict(st, f"ours {m:.2f} ± {se:.2f} m, paper {p:.2f} m ({100 * (m / p - 1):+.0f} "
-                       f"%; holds within 15 %)", m, se, None, n)
+    return level_verdict(m, se, paper.PERFORMAD_ERROR_M["no_attack"]["none"], n)
 
 
 @comparison_table(EXP)

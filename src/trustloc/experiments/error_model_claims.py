@@ -10,17 +10,15 @@ EXP = "error-model"
 
 @claim(EXP, "sigma-m-grows-with-coverage", "fig:coverteddist",
        "σ_M grows with the coverage (5–100 m)", statistic="share",
-       rule="the share of coverage steps at which σ_M rises: holds at every step, does not "
-            "hold at none, partly otherwise",
+       rule=steps_rule("coverage steps", "σ_M", rising=True),
        quote="Maintaining constant path loss model parameters and position error, we explore "
              "variations in the maximum d_k,n, representing coverage from 5 m to 100 m. The "
              "relationship between σ_M and coverage is shown in Fig. coverteddist.")
 def _em_grows(ev):
     v = ev.get("sigma_m_vs_coverage")
-    k = sum(b > a for a, b in zip(v, v[1:]))
-    return Verdict(share_status(k, len(v) - 1),
-                   f"σ_M rises at {k} of {len(v) - 1} coverage steps, {v[0]:.2f} → {v[-1]:.2f} m",
-                   k / (len(v) - 1), None, None, len(v) - 1)
+    k, n = share_of_steps(v, rising=True)
+    return share_verdict(k, n, f"σ_M rises at {k} of {n} coverage steps, {v[0]:.2f} → "
+                               f"{v[-1]:.2f} m")
 
 
 @claim(EXP, "combined-error-close-to-gaussian", "fig:FittedG",
@@ -33,7 +31,7 @@ def _em_gauss(ev):
     gap = ev.get("max_bin_prob_gap_combined_vs_gaussian")
     kurt = ev.get("combined_error_kurtosis_at_50m_mc")
     ok_gap, ok_k = gap < 0.02, abs(kurt - 3.0) <= 0.5
-    status = HOLDS if ok_gap and ok_k else (PARTLY if ok_gap or ok_k else NOT_HOLD)
+    status = ladder(holds=ok_gap and ok_k, partly=ok_gap or ok_k)
     return Verdict(status, f"largest bin-probability gap {gap:.3f} (tolerance 0.02), kurtosis "
                            f"{kurt:.2f} (Gaussian 3; tolerance ±0.5)", kurt)
 

@@ -43,36 +43,27 @@ def _mg_best(ev):
 @claim(EXP, "magd-better-at-every-n-anchors", "fig:MAGDaccuracy",
        "MAGD beats the best fixed step at every number of anchors n_a",
        statistic="paired_difference", unit="m",
-       rule="per n_a: holds when best fixed − MAGD exceeds 2 SE (paired over runs), does not "
-            "hold when it is below −2 SE, partly otherwise; the claim holds when every n_a "
-            "holds, does not hold when none does, partly otherwise",
+       rule=f"per n_a: {paired_rule('best fixed − MAGD')}; the claim {combine_rule('every n_a')}",
        quote="MAGD achieved an average error of 1.47 m, outperforming fixed α0 approaches.")
 def _mg_each_n(ev):
     best = ev.get("best_fixed_step")
     fixed, magd = _best_vs_magd(ev, "synthetic", best)
-    parts = [(f"n_a = {n}", difference_verdict(fixed[n], magd[n], "best fixed − MAGD"))
-             for n in sorted(magd) if n in fixed]
-    return combine(parts, "values of n_a")
+    return paired_rows(((f"n_a = {n}", fixed[n], magd[n], "best fixed − MAGD")
+                        for n in sorted(magd) if n in fixed), "values of n_a")
 
 
 @claim(EXP, "small-fixed-step-far-worse", "tab:simuMAGD",
        "a small fixed step (α0 = 0.1) is far worse than the best fixed step",
-       statistic="ratio",
-       rule="ratio of the mean errors α0 = 0.1 / best fixed, with a 95 % bootstrap interval "
-            "over runs: holds when the interval lies above 2, does not hold when it lies "
-            "below 2, partly otherwise",
+       statistic="ratio", rule=ratio_rule("α0 = 0.1 / best fixed", 2),
        quote="tab:simuMAGD: 16.44 m at α0 = 0.1 against 1.63 m at the best α0 = 1.5")
 def _mg_small(ev):
     best = ev.get("best_fixed_step")
     a = ev.runs("error_m", by="alpha", driver="synthetic", method="gd_fixed")
-    keys, m = run_matrix({0.1: a[0.1], "best": a[float(best["alpha"])]})
-    est, lo, hi = bootstrap(m, lambda x: x[:, 0].mean() / x[:, 1].mean())
-    st = HOLDS if lo > 2 else (NOT_HOLD if hi < 2 else PARTLY)
     p = paper.SIMUMAGD_FIXED_STEP_ERROR_M["0.1"] / paper.value(
         "tab:simuMAGD.best_fixed_error_m").value
-    return Verdict(st, f"α0 = 0.1 gives {est:.1f}× the best fixed error, 95 % interval "
-                       f"[{lo:.1f}, {hi:.1f}] (paper {p:.1f}×; far: > 2×)", est, None,
-                   (lo, hi), m.shape[0])
+    return ratio_verdict(a[0.1], a[float(best["alpha"])], 2, lambda est, lo, hi: (
+        f"α0 = 0.1 gives {est:.1f}× the best fixed error, 95 % interval [{lo:.1f}, {hi:.1f}] "
+        f"(paper {p:.1f}×; far: > 2×)"))
 
 
 @claim(EXP, "fixed-steps-flat-1.4-3", "tab:simuMAGD",
@@ -91,7 +82,7 @@ def _mg_flat(ev):
         return (mu.max() - mu.min()) / best
 
     est, lo, hi = bootstrap(m, spread)
-    st = HOLDS if hi < 0.10 else (NOT_HOLD if lo > 0.10 else PARTLY)
+    st = interval_below(lo, hi, 0.10)
     pts = [v for k, v in paper.SIMUMAGD_FIXED_STEP_ERROR_M.items() if 1.4 <= float(k) <= 2.9]
     ps = (max(pts) - min(pts)) / min(pts)
     return Verdict(st, f"spread {100 * est:.1f} % of the best, 95 % interval "
@@ -101,9 +92,7 @@ def _mg_flat(ev):
 
 @claim(EXP, "magd-error-level-matches-paper", "tab:simuMAGD",
        "MAGD's absolute error matches the paper's 1.47 m", statistic="ratio", unit="m",
-       rule="ours / paper − 1 with its standard error: holds when within ±15 % by more "
-            "than 2 SE, does not hold when outside ±50 % by more than 2 SE, partly otherwise",
-       quote="MAGD achieved an average error of 1.47 m")
+       rule=LEVEL_RULE, quote="MAGD achieved an average error of 1.47 m")
 def _mg_level(ev):
     p = paper.value("tab:simuMAGD.magd_error_m").value
     magd = _by_n(ev, "synthetic", "magd", -1.0)
@@ -111,14 +100,7 @@ def _mg_level(ev):
     ses = [np.std(list(v.values()), ddof=1) / np.sqrt(len(v)) for v in magd.values()]
     m = float(np.mean(means))
     se = float(np.sqrt(np.sum(np.square(ses))) / len(ses))
-    return _level_verdict(m, se, p, sum(len(v) for v in magd.values()))
-
-
-def _level_verdict(m, se, p, n):
-    d, s = abs(m / p - 1), se / p
-    st = HOLDS if d + 2 * s <= 0.15 else (NOT_HOLD if d - 2 * s > 0.5 else PARTLY)
-    return Verdict(st, f"ours {m:.2f} ± {se:.2f} m, paper {p:.2f} m ({100 * (m / p - 1):+.0f} "
-                       f"%; holds within 15 %)", m, se, None, n)
+    return level_verdict(m, se, p, sum(len(v) for v in magd.values()))
 
 
 @claim(EXP, "magd-beats-best-fixed-step-real-flight", "tab:simuMAGD (real flight)",

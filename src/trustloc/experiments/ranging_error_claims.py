@@ -29,7 +29,7 @@ def _rng_std_grows(ev):
 def _rng_zero_mean(ev):
     mean, std = ev.get("error_mean_per_m"), ev.get("error_std_per_m")
     r = abs(mean) / std
-    status = HOLDS if r < 0.1 else (PARTLY if r < 0.3 else NOT_HOLD)
+    status = ladder(holds=r < 0.1, partly=r < 0.3)
     return Verdict(status, f"mean {100 * mean:+.2f} % of d against a std of {100 * std:.2f} % "
                            f"of d (|mean|/std = {r:.2f}; tolerance 0.1)", r)
 

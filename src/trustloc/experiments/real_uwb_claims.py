@@ -40,6 +40,14 @@ def real_attack_pairs(s):
             for case, g, base, others in real_attack_stats(s)]
 
 
+def _compared(case, g, dets) -> list:
+    """``[(case, g, no detection's statistics, {detector: statistics})]`` of one attacked
+    row; empty where no detection, or every detector, lacks a number."""
+    base = dets.get("none")
+    others = {d: e for d, e in dets.items() if d != "none" and is_num(e[0])}
+    return [(case, g, base, others)] if base is not None and is_num(base[0]) and others else []
+
+
 def real_attack_stats(s):
     """``[(case, "method:mode:strategy", (median, share, runs) of no detection,
     {detector: (median, share, runs)})]`` from the summary's attack rows."""
@@ -61,10 +69,7 @@ def real_attack_stats(s):
                             and "median" not in k:
                         g[k[len("rmse_attack_"):-2]] = (x, None, runs)
         for g, dets in groups.items():
-            base = dets.get("none")
-            others = {d: e for d, e in dets.items() if d != "none" and is_num(e[0])}
-            if base is not None and is_num(base[0]) and others:
-                out.append((case, g, base, others))
+            out += _compared(case, g, dets)
     return out
 
 
@@ -84,13 +89,16 @@ def _from_runs(ev):
     out = []
     for (case, g), dets in sorted(groups.items()):
         st = {d: attack_stats(rs) for d, rs in dets.items()}
-        tup = {d: (x["rmse_attack_median_m"], x["share_over_2x_clean"], x["runs"])
-               for d, x in st.items()}
-        base = tup.get("none")
-        others = {d: e for d, e in tup.items() if d != "none" and is_num(e[0])}
-        if base is not None and is_num(base[0]) and others:
-            out.append((case, g, base, others))
+        out += _compared(case, g, {d: (x["rmse_attack_median_m"], x["share_over_2x_clean"],
+                                       x["runs"]) for d, x in st.items()})
     return out
+
+
+def _stats(ev):
+    """The attacked rows' statistics: from the per-run rows where the results hold them, else
+    from the summary."""
+    stats = _from_runs(ev)
+    return real_attack_stats(ev.summary) if stats is None else stats
 
 
 @claim(EXP, "tad-lowers-error-real-uwb", "tab:performAD (real data)",
@@ -101,13 +109,10 @@ def _from_runs(ev):
             "detection's; holds in every row, does not hold in none, partly otherwise",
        quote="tab:performAD: TAD below No AD in every attack row (here on replayed real data)")
 def _ru_tad(ev):
-    stats = _from_runs(ev)
-    if stats is None:
-        stats = real_attack_stats(ev.summary)
     n = k = 0
     worst = []
     draws = []
-    for case, g, base, others in stats:
+    for case, g, base, others in _stats(ev):
         for d, e in others.items():
             if not d.startswith("tad"):
                 continue
@@ -123,10 +128,8 @@ def _ru_tad(ev):
     span = "" if not draws else (f"{min(draws)}" if min(draws) == max(draws)
                                  else f"{min(draws)}–{max(draws)}")
     runs = f" ({span} draws per row)" if draws else ""
-    return Verdict(share_status(k, n), f"TAD lowers the error in {k} of {n} replayed attack "
-                                       f"rows{runs}" + (f" (not: {'; '.join(worst[:3])})"
-                                                        if worst else ""),
-                   k / n if n else None, None, None, n)
+    return share_verdict(k, n, f"TAD lowers the error in {k} of {n} replayed attack rows{runs}"
+                         + (f" (not: {'; '.join(worst[:3])})" if worst else ""))
 
 
 @claim(EXP, "tad-fewer-failed-draws-real-uwb", "tab:performAD (real data)",
@@ -138,11 +141,8 @@ def _ru_tad(ev):
             "it is below −2 SE, does not hold above +2 SE, partly otherwise",
        quote="tab:performAD: TAD below No AD in every attack row (here on replayed real data)")
 def _ru_failed(ev):
-    stats = _from_runs(ev)
-    if stats is None:
-        stats = real_attack_stats(ev.summary)
     kt = nt = kn = nn = 0
-    for _, _, base, others in stats:
+    for _, _, base, others in _stats(ev):
         for d, e in others.items():
             if not d.startswith("tad") or e[1] is None or base[1] is None or not e[2] \
                     or not base[2]:
@@ -156,8 +156,7 @@ def _ru_failed(ev):
     pt, pn = kt / nt, kn / nn
     se = float(np.sqrt(pt * (1 - pt) / nt + pn * (1 - pn) / nn))
     est = pt - pn
-    st = difference_status(-est, se) if se > 0 else (
-        HOLDS if est < 0 else (NOT_HOLD if est > 0 else PARTLY))
+    st = difference_status(-est, se) if se > 0 else decide(holds=est < 0, fails=est > 0)
     return Verdict(st, f"draws over twice the clean RMSE: TAD {pt:.0%} of {nt:.0f}, no "
                        f"detection {pn:.0%} of {nn:.0f} (difference {est:+.2f} ± {se:.2f})",
                    est, se, None, int(nt))

@@ -67,18 +67,14 @@ def _rp_false(ev):
 @claim(EXP, "stalking-multiplies-the-error", "tab:performTP",
        "without detection the stalking attack makes the error several times the attack-free "
        "error", statistic="ratio",
-       rule="ratio of the mean errors no detection / no attack, with a 95 % bootstrap interval "
-            "over runs: holds when the interval lies above 2, does not hold when it lies "
-            "below 2, partly otherwise",
+       rule=ratio_rule("no detection / no attack", 2),
        quote="tab:performTP: no attacks 1.60 m, without TAD under attacks 9.42 m")
 def _rp_ratio(ev):
-    keys, m = run_matrix({"none": _runs(ev, "no_detection"), "clean": _runs(ev, "no_attack")})
-    est, lo, hi = bootstrap(m, lambda x: x[:, 0].mean() / x[:, 1].mean())
-    st = HOLDS if lo > 2 else (NOT_HOLD if hi < 2 else PARTLY)
     p = paper.PERFORMTP_ERROR_M["no_detection"] / paper.PERFORMTP_ERROR_M["no_attack"]
-    return Verdict(st, f"no detection / no attack = {est:.1f}, 95 % interval [{lo:.1f}, "
-                       f"{hi:.1f}] (paper {p:.1f}; several: > 2)", est, None, (lo, hi),
-                   m.shape[0])
+    return ratio_verdict(_runs(ev, "no_detection"), _runs(ev, "no_attack"), 2,
+                         lambda est, lo, hi: f"no detection / no attack = {est:.1f}, 95 % "
+                                             f"interval [{lo:.1f}, {hi:.1f}] (paper {p:.1f}; "
+                                             f"several: > 2)")
 
 
 @comparison_table(EXP)

@@ -17,9 +17,8 @@ EXP = "rp-gain-map"
        quote="Moreover, the incorporation of RP improved localization performance")
 def _rg_helps(ev):
     k, h, n = ev.get("n_helps"), ev.get("n_hurts"), ev.get("n_entries")
-    return Verdict(share_status(k, n), f"RP helps (gain > 2 SE) in {k} of {n} settings and "
-                                       f"hurts (< −2 SE) in {h}", k / n if n else None,
-                   None, None, n)
+    return share_verdict(k, n, f"RP helps (gain > 2 SE) in {k} of {n} settings and hurts "
+                               f"(< −2 SE) in {h}")
 
 
 @comparison_table(EXP)

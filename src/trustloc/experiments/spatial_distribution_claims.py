@@ -47,9 +47,7 @@ def _ratios(ev, methods, n_boot: int = N_BOOT, seed: int = 0):
             "neither does, partly otherwise", quote=SUSCEPTIBLE)
 def _sd_ls(ev):
     r, _, n = _ratios(ev, ["ls", "wls"])
-    ok = [r[m][1] > 1.5 for m in ("ls", "wls")]
-    bad = [r[m][2] < 1.5 for m in ("ls", "wls")]
-    st = HOLDS if all(ok) else (NOT_HOLD if all(bad) else PARTLY)
+    st = all_or_none(interval_above(r[m][1], r[m][2], 1.5) for m in ("ls", "wls"))
     weak = min(("ls", "wls"), key=lambda m: r[m][1])
     return Verdict(st, "; ".join(f"{m.upper()} {r[m][0]:.2f} [{r[m][1]:.2f}, {r[m][2]:.2f}]"
                                  for m in ("ls", "wls")) + " (degrades: > 1.5)",
@@ -69,10 +67,9 @@ def _sd_l1(ev):
         diff = d[m] - d["l1"]
         lo, hi = np.quantile(diff, [0.025, 0.975])
         est = r[m][0] - r["l1"][0]
-        sts.append(HOLDS if lo > 0 else (NOT_HOLD if hi < 0 else PARTLY))
+        sts.append(interval_above(lo, hi, 0))
         parts.append((m, est, lo, hi))
-    st = HOLDS if all(s == HOLDS for s in sts) else (
-        NOT_HOLD if all(s == NOT_HOLD for s in sts) else PARTLY)
+    st = all_or_none(sts)
     weak = min(parts, key=lambda p: p[2])
     return Verdict(st, f"ratio LN-1 {r['l1'][0]:.2f} against "
                    + ", ".join(f"{m.upper()} {r[m][0]:.2f} (difference {e:+.2f} [{lo:+.2f}, "
@@ -90,7 +87,7 @@ def _sd_l1(ev):
 def _sd_gd(ev):
     r, _, n = _ratios(ev, ["gd"])
     est, lo, hi = r["gd"]
-    status = HOLDS if hi < 1.25 else (NOT_HOLD if lo > 2.0 else PARTLY)
+    status = decide(holds=hi < 1.25, fails=lo > 2.0)
     return Verdict(status, f"GD ratio {est:.2f} [{lo:.2f}, {hi:.2f}] (hardly: < 1.25)", est,
                    None, (lo, hi), n)
 
@@ -106,9 +103,9 @@ def _sd_crlb(ev):
     c = d["crlb_scaled"]
     meth = [d[m] for m in ("ls", "wls", "l1", "gd", "gn") if m in d]
     same = sum((c > 1) == (v > 1) for v in meth)
-    return Verdict(share_status(same, len(meth)),
-                   f"scaled √CRLB ratio {c:.2f}; methods {min(meth):.2f}–{max(meth):.2f}: the "
-                   f"same direction for {same} of {len(meth)}", c, None, None, len(meth))
+    return share_verdict(same, len(meth), f"scaled √CRLB ratio {c:.2f}; methods "
+                                          f"{min(meth):.2f}–{max(meth):.2f}: the same "
+                                          f"direction for {same} of {len(meth)}", estimate=c)
 
 
 @comparison_table(EXP)

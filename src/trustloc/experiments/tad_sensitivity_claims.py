@@ -43,14 +43,18 @@ def _axes(ev):
     return pas, ats, ths
 
 
+def _above_2se(parts) -> int:
+    """How many of the differences ``(estimate, se, n)`` exceed 2 SE."""
+    return sum(difference_status(e, s) == HOLDS for e, s, _ in parts)
+
+
 def _count_verdict(parts, what, sign_text):
     """Many (paired) differences: holds when every one holds by 2 SE, does not hold when
     none is positive, partly otherwise."""
-    sts = [difference_status(e, s) for e, s, _ in parts]
-    k = sum(st == HOLDS for st in sts)
-    k_neg = sum(st == NOT_HOLD for st in sts)
+    k = _above_2se(parts)
+    k_neg = sum(difference_status(e, s) == NOT_HOLD for e, s, _ in parts)
     n = len(parts)
-    st = HOLDS if k == n else (NOT_HOLD if k == 0 and k_neg > 0 else PARTLY)
+    st = decide(holds=k == n, fails=k == 0 and k_neg > 0)
     z = min((e / s if s else math.inf) for e, s, _ in parts)
     weakest = min(parts, key=lambda p: p[0] / p[1] if p[1] else math.inf)
     return Verdict(st, f"{sign_text} by more than 2 SE at {k} of {n} {what}, the other way "
@@ -59,11 +63,16 @@ def _count_verdict(parts, what, sign_text):
                    min(p[2] for p in parts))
 
 
+def _count_rule(each: str) -> str:
+    """The words of :func:`_count_verdict` over the differences at ``each`` point."""
+    return (f"holds when every {each} exceeds 2 SE, does not hold when none does and some are "
+            f"below −2 SE, partly otherwise")
+
+
 @claim(EXP, "p-d-rises-with-attack-parameter", "fig:sensi_test",
        "P_d rises with the attack parameter A_t", statistic="paired_difference",
        rule="at every (mode, p_a, ε^t): P_d(larger A_t) − P_d(smaller A_t), paired over runs "
-            "(one world); holds when every point exceeds 2 SE, does not hold when none does "
-            "and some are below −2 SE, partly otherwise", quote=PD)
+            f"(one world); {_count_rule('point')}", quote=PD)
 def _ts_at(ev):
     pas, ats, ths = _axes(ev)
     parts = [paired(_series(ev, P_D, m, p, ats[-1], t), _series(ev, P_D, m, p, ats[0], t))
@@ -83,8 +92,7 @@ def _ts_pa(ev):
     parts = [_unpaired(_series(ev, P_D, m, pas[0], a, t), _series(ev, P_D, m, pas[-1], a, t))
              for m in MODES for a in ats for t in ths]
     v = _count_verdict(parts, "points", "P_d lower at the larger p_a")
-    k = sum(difference_status(e, s_) == HOLDS for e, s_, _ in parts)
-    return Verdict(v.status, v.reason, k / len(parts), None, None, v.n)
+    return Verdict(v.status, v.reason, _above_2se(parts) / len(parts), None, None, v.n)
 
 
 def _unpaired(a, b):
@@ -94,10 +102,9 @@ def _unpaired(a, b):
 
 
 @claim(EXP, "p-f-rises-as-threshold-falls", "fig:sensi_test",
-       "P_f rises as the threshold ε^t falls", statistic="paired_difference", rule=(
-           "on every curve (mode, p_a, A_t): P_f(smallest ε^t) − P_f(largest ε^t), paired "
-           "over runs; holds when every curve exceeds 2 SE, does not hold when none does and "
-           "some are below −2 SE, partly otherwise"), quote=SENS)
+       "P_f rises as the threshold ε^t falls", statistic="paired_difference",
+       rule="on every curve (mode, p_a, A_t): P_f(smallest ε^t) − P_f(largest ε^t), paired "
+            f"over runs; {_count_rule('curve')}", quote=SENS)
 def _ts_pf(ev):
     pas, ats, ths = _axes(ev)
     parts = [paired(_series(ev, P_F, m, p, a, ths[0]), _series(ev, P_F, m, p, a, ths[-1]))
@@ -119,7 +126,7 @@ def _ts_pf_pa(ev):
             d, se, n = _unpaired(_series(ev, P_F, "bias", pas[-1], a, t),
                                  _series(ev, P_F, "bias", pas[0], a, t))
             parts.append((abs(d), se, n))
-    k = sum(difference_status(d, s) == HOLDS for d, s, _ in parts)
+    k = _above_2se(parts)
     d, se, n = min(parts, key=lambda p: p[0] / p[1] if p[1] else math.inf)
     return Verdict(share_status(k, len(parts)),
                    f"P_f differs between p_a = {pas[0]:g} and {pas[-1]:g} by more than 2 SE at "
@@ -148,7 +155,7 @@ def _ts_pf_at(ev):
                 k_out += abs(d) - 2 * se > tol
                 parts.append((d, se, n, tol))
     N = len(parts)
-    st = HOLDS if k_in == N else (NOT_HOLD if k_out == N else PARTLY)
+    st = decide(holds=k_in == N, fails=k_out == N)
     d, se, n, tol = max(parts, key=lambda q: abs(q[0]) / q[3] if q[3] else math.inf)
     return Verdict(st, f"equivalent within 10 % at {k_in} of {N} points, different by more "
                        f"than 10 % at {k_out} (largest relative difference {d:+.4f} ± "

@@ -23,9 +23,8 @@ def _curve(ev, mode):
        "the optimal ε^t lies in [0.89, 0.95]", statistic="optimum",
        rule="per attack mode: the ε^t of the smallest mean error, with a 95 % bootstrap "
             "interval over runs; holds when the interval lies inside [0.89, 0.95], does not "
-            "hold when it lies wholly outside, partly when they overlap; holds when both "
-            "modes hold, does not hold when neither does, partly otherwise",
-       quote=OPT_SENTENCE)
+            f"hold when it lies wholly outside, partly when they overlap; "
+            f"{combine_rule('both modes')}", quote=OPT_SENTENCE)
 def _th_opt(ev):
     lo_p, hi_p = paper.value("fig:ERRinopt_ep.optimal_threshold").value
     parts = []
@@ -67,20 +66,18 @@ def _th_u(ev):
 @claim(EXP, "tad-at-optimum-beats-no-tad", "fig:ERRinopt_ep",
        "TAD at its optimal ε^t has a lower error than no TAD", statistic="paired_difference",
        unit="m",
-       rule="per attack mode: holds when no TAD − TAD at the optimum exceeds 2 SE (paired over "
-            "runs), does not hold when it is below −2 SE, partly otherwise; holds when both "
-            "modes hold, does not hold when neither does, partly otherwise",
+       rule=f"per attack mode: {paired_rule('no TAD − TAD at the optimum')}; "
+            f"{combine_rule('both modes')}",
        quote="compare E_d against two baselines: one without any attacks and another without "
              "TAD")
 def _th_gain(ev):
-    parts = []
-    for mode in MODES:
-        c = _curve(ev, mode)
-        opt = min(c, key=lambda t: np.mean(list(c[t].values())))
-        none = ev.series("error_m", attack=mode, detector="none")
-        parts.append((mode, difference_verdict(none, c[opt], f"no TAD − TAD at ε^t = "
-                                                             f"{opt:.2f}")))
-    return combine(parts, "attack modes")
+    def rows():
+        for mode in MODES:
+            c = _curve(ev, mode)
+            opt = min(c, key=lambda t: np.mean(list(c[t].values())))
+            none = ev.series("error_m", attack=mode, detector="none")
+            yield mode, none, c[opt], f"no TAD − TAD at ε^t = {opt:.2f}"
+    return paired_rows(rows(), "attack modes")
 
 
 @comparison_table(EXP)
