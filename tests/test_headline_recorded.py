@@ -48,6 +48,26 @@ def test_paired_verdict_is_the_two_se_rule(exp, cid):
     assert c["verdict"] == claims.difference_status(c["estimate"], c["se"])
 
 
+def test_summary_claims_rejudge_to_their_recorded_entries():
+    """Every claim decided on the summary alone, re-judged by this version on the recorded
+    summary.json, gives its recorded claims.json entry to the letter (verdict, estimate, SE,
+    interval, n, reason, and the declaration's text and rule): a refactoring of the claims'
+    code that changes a verdict fails here. The claims that need the per-run rows are
+    skipped (results.csv is not recorded)."""
+    from trustloc.experiments import evaluate_claims
+
+    rec = _rec()
+    checked = 0
+    for exp in rec.experiments():
+        recorded = {e["id"]: e for e in rec.claims(exp)}
+        for e in evaluate_claims(exp, rec.summary(exp)):
+            if e["reason"].startswith("results.csv has no per-run rows"):
+                continue
+            assert e == recorded[e["id"]], (exp, e["id"])
+            checked += 1
+    assert checked >= 20    # 22 of the recorded run's claims read the summary alone
+
+
 @pytest.mark.parametrize("exp, cid, key", [
     ("magd-step-size", "magd-error-level-matches-paper", "tab:simuMAGD.magd_error_m"),
     ("detector-comparison", "no-attack-error-level-matches-paper", "tab:performAD.no_attack_m"),
