@@ -140,7 +140,48 @@ def gn_height(anchors, ranges, x0, *, sigma_m, height_m: float | None,
     return p, int(it), float(cost)
 
 
-class RangeEKF:
+class _RangeFilter:
+    """What the constant-velocity range filters (:class:`RangeEKF`,
+    :class:`~trustloc.real.tracker.BiasRangeEKF`) share: the state ``x`` (position, velocity,
+    then any extra states) of prior variances ``variances``, its covariance ``P``, the noise
+    settings, the height pseudo-measurement and the innovation gate's bookkeeping."""
+
+    def __init__(self, x0, t0: float, variances: list, *, accel_sigma: float, sigma_m: float,
+                 gate_chi2: float, gate_max_reject: int, height_m, height_sigma_m: float):
+        self.x = np.zeros(len(variances))
+        self.x[:3] = np.asarray(x0, dtype=float)
+        self.P = np.diag(variances)
+        self.t = float(t0)
+        self.q = float(accel_sigma) ** 2
+        self.sigma_m = float(sigma_m)
+        self.gate = float(gate_chi2)
+        self.gate_max = int(gate_max_reject)
+        self.h = height_m
+        self.hs2 = float(height_sigma_m) ** 2
+        self.rejects: dict = {}
+        self.n_gated = 0
+        self.n_forced = 0
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.x[:3].copy()
+
+    def _gated(self, key, over: bool) -> bool:
+        """The gate for a range of anchor ``key`` whose NIS is ``over`` the threshold: True
+        (rejected) unless the anchor was rejected ``gate_max`` times in a row (then it is
+        taken and counted as forced); a taken range resets the anchor's count."""
+        if over:
+            n = self.rejects.get(key, 0) + 1
+            if n <= self.gate_max:
+                self.rejects[key] = n
+                self.n_gated += 1
+                return True
+            self.n_forced += 1
+        self.rejects[key] = 0
+        return False
+
+
+class RangeEKF(_RangeFilter):
     """Constant-velocity extended Kalman filter updated by one range at a time.
 
     State ``[x, y, z, vx, vy, vz]``; white-noise acceleration of std ``accel_sigma``
@@ -163,24 +204,11 @@ class RangeEKF:
                  height_m: float | None = None, height_sigma_m: float = 0.05,
                  init_pos_sigma_m: float = 1.0, init_vel_sigma: float = 1.0,
                  bias_m: float = 0.0):
-        self.x = np.zeros(6)
-        self.x[:3] = np.asarray(x0, dtype=float)
-        self.P = np.diag([init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3)
-        self.t = float(t0)
-        self.q = float(accel_sigma) ** 2
-        self.sigma_m = float(sigma_m)
-        self.gate = float(gate_chi2)
-        self.gate_max = int(gate_max_reject)
-        self.h = height_m
-        self.hs2 = float(height_sigma_m) ** 2
+        super().__init__(x0, t0, [init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3,
+                         accel_sigma=accel_sigma, sigma_m=sigma_m, gate_chi2=gate_chi2,
+                         gate_max_reject=gate_max_reject, height_m=height_m,
+                         height_sigma_m=height_sigma_m)
         self.bias = float(bias_m)
-        self.rejects: dict = {}
-        self.n_gated = 0
-        self.n_forced = 0
-
-    @property
-    def position_m(self) -> np.ndarray:
-        return self.x[:3].copy()
 
     def predict(self, t: float) -> None:
         """Propagate the state to time ``t`` (no-op for t <= current time)."""
@@ -220,14 +248,8 @@ class RangeEKF:
         R = (self.sigma_m ** 2 + float(sigma_p_m) ** 2) / weight
         nu = float(range_m) - self.bias - d
         S = float(H @ self.P @ H + R)
-        if nu * nu / S > self.gate:
-            n = self.rejects.get(key, 0) + 1
-            if n <= self.gate_max:
-                self.rejects[key] = n
-                self.n_gated += 1
-                return False
-            self.n_forced += 1
-        self.rejects[key] = 0
+        if self._gated(key, nu * nu / S > self.gate):
+            return False
         self._update(H, nu, R)
         if self.h is not None:
             Hz = np.zeros(6)

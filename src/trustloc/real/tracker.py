@@ -32,7 +32,7 @@ from collections import deque
 
 import numpy as np
 
-from .solvers import gn_height, ls_height
+from .solvers import _RangeFilter, gn_height, ls_height
 
 __all__ = ["BiasRangeEKF", "auto_settings", "window_fix", "AsyncTracker"]
 
@@ -182,7 +182,7 @@ def window_fix(anchors, ranges, *, need: int, sigma_m: float, height_m=None,
     return None
 
 
-class BiasRangeEKF:
+class BiasRangeEKF(_RangeFilter):
     """Constant-velocity EKF with one range-bias state per anchor, one range per update.
 
     State ``[x, y, z, vx, vy, vz, b_0 … b_{N-1}]``; white-noise acceleration ``accel_sigma``
@@ -201,31 +201,17 @@ class BiasRangeEKF:
                  clip_sigma: float | None = 1.5, long_gate_chi2: float | None = None):
         nb = int(n_anchors) if online else 0
         self.nb = nb
-        n = 6 + nb
-        self.x = np.zeros(n)
-        self.x[:3] = np.asarray(x0, float)
+        super().__init__(x0, t0, [init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3
+                         + [bias_sigma_m ** 2] * nb, accel_sigma=accel_sigma,
+                         sigma_m=sigma_m, gate_chi2=gate_chi2,
+                         gate_max_reject=gate_max_reject, height_m=height_m,
+                         height_sigma_m=height_sigma_m)
         self.bias_fixed = np.asarray(bias0, float).reshape(-1).copy()
         if nb:
             self.x[6:] = self.bias_fixed
-        self.P = np.diag([init_pos_sigma_m ** 2] * 3 + [init_vel_sigma ** 2] * 3
-                         + [bias_sigma_m ** 2] * nb)
-        self.t = float(t0)
-        self.q = float(accel_sigma) ** 2
         self.qb = float(bias_walk) ** 2
-        self.sigma_m = float(sigma_m)
-        self.gate = float(gate_chi2)
-        self.gate_max = int(gate_max_reject)
-        self.h = height_m
-        self.hs2 = float(height_sigma_m) ** 2
         self.clip = clip_sigma
         self.long_gate = self.gate if long_gate_chi2 is None else float(long_gate_chi2)
-        self.rejects: dict = {}
-        self.n_gated = 0
-        self.n_forced = 0
-
-    @property
-    def position_m(self) -> np.ndarray:
-        return self.x[:3].copy()
 
     @property
     def bias_m(self) -> np.ndarray:
@@ -258,14 +244,8 @@ class BiasRangeEKF:
         nis = nu * nu / S
         if weight <= 0:
             return False, nis
-        if nis > (self.long_gate if nu > 0 else self.gate):
-            n = self.rejects.get(k, 0) + 1
-            if n <= self.gate_max:
-                self.rejects[k] = n
-                self.n_gated += 1
-                return False, nis
-            self.n_forced += 1
-        self.rejects[k] = 0
+        if self._gated(k, nis > (self.long_gate if nu > 0 else self.gate)):
+            return False, nis
         Rw = R / weight
         if self.clip is not None:
             # Huber's ψ on the innovation: one long (NLOS) range that passes the gate moves
