@@ -37,13 +37,13 @@ Two kinds of block, both HTML comments (invisible in the rendered page):
 from __future__ import annotations
 
 import json
-import math
 import re
 from pathlib import Path
 
 from .. import paper
 from ..errors import InputError
-from ..experiments._claims import STATUSES, get
+from ..experiments._claims import STATUSES, get, is_num
+from .text import estimate_text
 
 #: where the recorded full run lives, relative to the repository root
 RECORDED = Path("docs") / "repro" / "full-run"
@@ -102,29 +102,16 @@ class Recorded:
 
 # ------------------------------------------------------------------------------------------
 # formatting
-def _num(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
 def _fmt(x, spec: str = ".2f") -> str:
-    if _num(x):
+    if is_num(x):
         return format(x, spec)
     return "–" if x is None else str(x)
 
 
 def pm(c: dict) -> str:
-    """A claim's estimate: ``+0.012 ± 0.045 m``, ``3.1 [2.5, 3.8]``, or ``–``."""
-    est, se, iv, unit = c.get("estimate"), c.get("se"), c.get("interval"), c.get("unit")
-    if not _num(est):
-        return "–"
-    nd = 3 if abs(est) < 10 else 1
-    sign = "+" if c.get("statistic") == "paired_difference" else ""
-    out = f"{est:{sign}.{nd}f}"
-    if _num(se):
-        out += f" ± {se:.{nd}f}"
-    if iv and all(_num(v) for v in iv):
-        out += f" [{iv[0]:.{nd}f}, {iv[1]:.{nd}f}]"
-    return out + (f" {unit}" if unit else "")
+    """A claim's estimate: ``+0.012 ± 0.045 m`` (a paired difference, signed),
+    ``3.1 [2.5, 3.8]``, or ``–``."""
+    return estimate_text(c, signed=c.get("statistic") == "paired_difference")
 
 
 def _cell(text: str) -> str:
@@ -289,7 +276,7 @@ def block_errorsp(rec: Recorded) -> list[str]:
 
 
 def _bench_value(v, unit: str = "") -> str:
-    if not _num(v):
+    if not is_num(v):
         return "–" if v is None else _cell(str(v))
     a = abs(float(v))
     txt = f"{v:.3g}" if a < 1000 else f"{v:,.0f}"
@@ -311,9 +298,9 @@ def block_bench(rec: Recorded, record: str, *names: str) -> list[str]:
             if met is not None and r.get("target"):
                 target += ": met" if met else ": **not met**"
             base = r.get("baseline") or "–"
-            if _num(r.get("baseline_value")):
+            if is_num(r.get("baseline_value")):
                 base = f"{base}: {_bench_value(r['baseline_value'], r.get('unit', ''))}"
-            ratio = f"{r['ratio']:.2f}×" if _num(r.get("ratio")) else "–"
+            ratio = f"{r['ratio']:.2f}×" if is_num(r.get("ratio")) else "–"
             out.append(f"| {_cell(str(r.get('figure')))} | "
                        f"{_bench_value(r.get('value'), r.get('unit', ''))} | {_cell(str(base))}"
                        f" | {ratio} | {target} |")
@@ -345,7 +332,7 @@ def block_soak(rec: Recorded, record: str) -> list[str]:
            f"{head.get('start_utc')}; record `benchmarks/records/{record}`).", "",
            "| figure | first window | last window | all windows |", "|---|---|---|---|"]
     for label, key, unit in figs:
-        vals = [w[key] for w in wins if _num(w.get(key))]
+        vals = [w[key] for w in wins if is_num(w.get(key))]
         if not vals:
             continue
         out.append(f"| {label} | {_bench_value(vals[0], unit)} | {_bench_value(vals[-1], unit)}"
@@ -424,7 +411,7 @@ def block_big_log(rec: Recorded, before: str, after: str) -> list[str]:
         if target:
             op, bound = target
             v = a.get(key)
-            met = _num(v) and (v <= bound if op == "<=" else v >= bound)
+            met = is_num(v) and (v <= bound if op == "<=" else v >= bound)
             tv = f"{op} {bound:g} {unit}: " + ("met" if met else "**not met**")
         out.append(f"| {label} | {_bench_value(b.get(key), unit)} | "
                    f"{_bench_value(a.get(key), unit)} | {tv} |")
@@ -526,7 +513,7 @@ def block_series(rec: Recorded, exp_id: str, x_spec: str, *rows: str) -> list[st
         return label.replace("~", " "), path, fmt or ".2f"
 
     def cell(x, fmt):
-        return _fmt(x, fmt) if _num(x) or x is None else "–"
+        return _fmt(x, fmt) if is_num(x) or x is None else "–"
 
     xl, xp, xf = parse(x_spec)
     xs = get(s, xp)
@@ -537,7 +524,7 @@ def block_series(rec: Recorded, exp_id: str, x_spec: str, *rows: str) -> list[st
         path, _, se_path = path.partition("±")
         ys = get(s, path)
         ses = get(s, se_path) if se_path else None
-        cells = [cell(y, fmt) + (f" ± {cell(ses[i], fmt)}" if ses is not None and _num(y)
+        cells = [cell(y, fmt) + (f" ± {cell(ses[i], fmt)}" if ses is not None and is_num(y)
                                  else "") for i, y in enumerate(ys)]
         out.append(f"| {label} | " + " | ".join(cells) + " |")
     return out
@@ -592,7 +579,7 @@ def block_realattack(rec: Recorded, exp_id: str = "real-uwb") -> list[str]:
         r = x.get("rmse_attack_range_m") or [None, None]
         med = x.get("rmse_attack_median_m", x.get("rmse_attack_m"))
         sh = x.get("share_over_2x_clean")
-        share = f"{100 * sh:.0f} %" if _num(sh) else "–"
+        share = f"{100 * sh:.0f} %" if is_num(sh) else "–"
         return f"{_fmt(med)} ({_fmt(r[0])}–{_fmt(r[1])}; {share})"
 
     for case, rows in s.items():

@@ -39,13 +39,14 @@ def fmt(v) -> str:
     return str(v)
 
 
-def estimate_text(entry: dict) -> str:
-    """A claim's estimate as ``1.23 ± 0.04 m``, ``3.1 [2.5, 3.8]`` or ``–``."""
+def estimate_text(entry: dict, *, signed: bool = False) -> str:
+    """A claim's estimate as ``1.23 ± 0.04 m``, ``3.1 [2.5, 3.8]`` or ``–`` (``signed``: a
+    positive estimate with its ``+``, ``+0.012 ± 0.045 m``)."""
     est, se, iv, unit = (entry.get(k) for k in ("estimate", "se", "interval", "unit"))
     if not is_num(est):
         return "–"
     nd = 3 if abs(est) < 10 else 1
-    out = f"{est:.{nd}f}"
+    out = f"{est:{'+' if signed else ''}.{nd}f}"
     if is_num(se):
         out += f" ± {se:.{nd}f}"
     if iv and all(is_num(x) for x in iv):
