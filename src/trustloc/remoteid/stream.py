@@ -266,6 +266,15 @@ class StreamScreener:
                       "sender_id": row["sender_id"], "check": check, "value": value,
                       "reason": reason})
 
+    def _frame_of(self, row, lat: float, lon: float) -> _Frame:
+        """The receivers' frame, or without receivers the sender's own (about its first fix)."""
+        if self.frame is not None:
+            return self.frame
+        frame = self.local.get(row["sender_id"])
+        if frame is None:
+            frame = self.local[row["sender_id"]] = _Frame(lat, lon, 0.0)
+        return frame
+
     # ----------------------------------------------------------------------- Location
     def _location(self, row, s: _Sender, flags, evals) -> None:
         p = self.params
@@ -287,12 +296,7 @@ class StreamScreener:
                 self._flag(flags, row, s, "takeoff", to - s.takeoff_alt,
                            f"take-off altitude {to:.1f} m (altitude - height) moved "
                            f"{to - s.takeoff_alt:+.1f} m from {s.takeoff_alt:.1f} m")
-        frame = self.frame
-        if frame is None:
-            frame = self.local.get(row["sender_id"])
-            if frame is None:
-                frame = self.local[row["sender_id"]] = _Frame(lat, lon, 0.0)
-        e, n, u = frame.enu(lat, lon, alt if _fin(alt) else 0.0)
+        e, n, u = self._frame_of(row, lat, lon).enu(lat, lon, alt if _fin(alt) else 0.0)
         s.last_loc = (row["t_s"], e, n, u)
         self._kinematics(row, s, flags, e, n)
         if s.operator is not None:
@@ -395,12 +399,7 @@ class StreamScreener:
         lat, lon = row["operator_lat_deg"], row["operator_lon_deg"]
         if not (_fin(lat) and _fin(lon)):
             return
-        frame = self.frame
-        if frame is None:
-            frame = self.local.get(row["sender_id"])
-            if frame is None:
-                frame = self.local[row["sender_id"]] = _Frame(lat, lon, 0.0)
-        e, n, _ = frame.enu(lat, lon, 0.0)
+        e, n, _ = self._frame_of(row, lat, lon).enu(lat, lon, 0.0)
         t = row["t_s"]
         if s.operator is not None:
             t0, e0, n0 = s.operator
