@@ -69,6 +69,9 @@ DOCS = {
             reports ``Status.TOO_FEW_ANCHORS`` / ``DEGENERATE_GEOMETRY`` per trial instead).""",
 }
 
+#: the inputs of an estimator without ``sigma_m``, in signature order
+DOCS["problem"] = DOCS["anchor_pos_m"] + DOCS["range_m"] + DOCS["mask"]
+
 #: decorator filling the ``%(name)s`` lines of an estimator's docstring from :data:`DOCS`
 fill_doc = docfiller(DOCS)
 
@@ -238,7 +241,7 @@ def setup(func: str, backend, params, cls, anchor_pos_m, range_m, *, sigma_m=Non
 def setup_sequence(func: str, params, cls, anchor_pos_m, range_m, *, sigma_m=None,
                    mask=None):
     """:func:`setup` of a ``*_sequential`` estimator (one sequence of problems, each started
-    from the last usable estimate): ``(params, problem, B)``; the batch must be 1-D."""
+    from the last usable estimate): ``(params, problem)``; the batch must be 1-D."""
     from ..errors import bad_param
 
     p, prob = setup(func, None, params, cls, anchor_pos_m, range_m, sigma_m=sigma_m,
@@ -246,7 +249,24 @@ def setup_sequence(func: str, params, cls, anchor_pos_m, range_m, *, sigma_m=Non
     if len(prob.batch_shape) != 1:
         raise bad_param(func, "anchor_pos_m", "an array of shape (B, N, 3) (one sequence)",
                         f"an array of batch shape {prob.batch_shape}")
-    return p, prob, prob.range_m.shape[0]
+    return p, prob
+
+
+def solve_sequence(func: str, method: str, prob: Problem, args: tuple, rtol: float) -> Estimate:
+    """:func:`solve` of a ``*_sequential`` estimator: ``_kernels.<method>_chain_kernel`` runs
+    the whole sequence in one call (each row warm-started from the last usable estimate)."""
+    pos, st, it, cost = outputs(prob.range_m.shape[0])
+    if prob.range_m.shape[0]:
+        getattr(_kernels, method + "_chain_kernel")(prob.anchor_pos_m, prob.range_m, prob.mask,
+                                                    *args, pos, st, it, cost)
+    return finish(func, prob, pos, st, it, cost, method, rtol)
+
+
+def sequential(fn):
+    """Decorator of ``NAME_sequential``: its docstring ends with :data:`SEQUENTIAL_DOC`."""
+    if fn.__doc__:           # None under python -OO
+        fn.__doc__ += SEQUENTIAL_DOC.format(name=fn.__name__.removesuffix("_sequential"))
+    return fn
 
 
 #: the docstring sections every ``*_sequential`` estimator shares (after its first lines)

@@ -20,13 +20,15 @@ import numpy as np
 from .. import plugins
 from ..config import Config, param
 from ._frontend import (
-    SEQUENTIAL_DOC,
     fill_doc,
     geometry_rtol_param,
     optional,
     params_class,
+    sequential,
     setup,
+    setup_sequence,
     solve,
+    solve_sequence,
 )
 from .ls import _run_linear
 
@@ -57,9 +59,7 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
 
     Parameters
     ----------
-    %(anchor_pos_m)s
-    %(range_m)s
-    %(mask)s
+    %(problem)s
     x0 : array_like, shape (3,) or (..., 3), optional
         Starting point, metres (default per ``params.init``).
     params : GDParams, optional
@@ -78,18 +78,22 @@ def gd(anchor_pos_m, range_m, *, mask=None, x0=None, params: GDParams | None = N
     func = "gd"
     p, prob = setup(func, backend, params, GDParams, anchor_pos_m, range_m, mask=mask, x0=x0,
                     max_iter=max_iter, tol=tol)
+    return solve(func, "gd", "gd", prob, _args(func, prob, p, threads), p.geometry_rtol, threads)
+
+
+def _args(func: str, prob, p: GDParams, threads=None) -> tuple:
+    """The kernels' arguments: the start (``prob``'s x0, else per ``p.init``: the LS solution,
+    0 where it is unusable, or none: the centroid) and the parameters."""
     x = prob.x0_m
     if x is None and p.init == "ls":
         start = _run_linear(func, prob, None, p.geometry_rtol, "ls", threads)
         x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
                                           0.0).reshape(-1, 3))
-    xa, has_x0 = optional(x, 3)
-    return solve(func, "gd", "gd", prob,
-                 (xa, has_x0, p.geometry_rtol, float(p.alpha0), float(p.beta),
-                  int(p.max_iter), float(p.tol), bool(p.reject_increase)),
-                 p.geometry_rtol, threads)
+    return (*optional(x, 3), float(p.geometry_rtol), float(p.alpha0), float(p.beta),
+            int(p.max_iter), float(p.tol), bool(p.reject_increase))
 
 
+@sequential
 def gd_sequential(anchor_pos_m, range_m, *, mask=None, params: GDParams | None = None):
     """:func:`gd` on a sequence of problems, each started from the last usable estimate.
 
@@ -104,25 +108,6 @@ def gd_sequential(anchor_pos_m, range_m, *, mask=None, params: GDParams | None =
     mask : array_like of bool, shape (B, N), optional
     params : GDParams, optional
     """
-    from ._frontend import finish, outputs, setup_sequence
-    from ._kernels import gd_chain_kernel
-
     func = "gd_sequential"
-    p, prob, B = setup_sequence(func, params, GDParams, anchor_pos_m, range_m, mask=mask)
-    x = None
-    if p.init == "ls":
-        start = _run_linear(func, prob, None, p.geometry_rtol, "ls")
-        x = np.ascontiguousarray(np.where(start.usable[..., None], start.position_m,
-                                          0.0).reshape(-1, 3))
-    xa, has_x0 = optional(x, 3)
-    pos, st, it, cost = outputs(B)
-    if B:
-        gd_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, xa, has_x0,
-                        float(p.geometry_rtol), float(p.alpha0), float(p.beta),
-                        int(p.max_iter), float(p.tol), bool(p.reject_increase), pos, st, it,
-                        cost)
-    return finish(func, prob, pos, st, it, cost, "gd", p.geometry_rtol)
-
-
-if gd_sequential.__doc__:           # None under python -OO
-    gd_sequential.__doc__ += SEQUENTIAL_DOC.format(name="gd")
+    p, prob = setup_sequence(func, params, GDParams, anchor_pos_m, range_m, mask=mask)
+    return solve_sequence(func, "gd", prob, _args(func, prob, p), p.geometry_rtol)

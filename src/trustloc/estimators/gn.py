@@ -32,13 +32,15 @@ from __future__ import annotations
 from .. import plugins
 from ..config import Config, param
 from ._frontend import (
-    SEQUENTIAL_DOC,
     fill_doc,
     geometry_rtol_param,
     optional,
     params_class,
+    sequential,
     setup,
+    setup_sequence,
     solve,
+    solve_sequence,
     weights,
 )
 from ._kernels import NO_PRIOR, Damping
@@ -92,16 +94,20 @@ def gn(anchor_pos_m, range_m, *, sigma_m=None, mask=None, x0=None,
     func = "gn"
     p, prob = setup(func, backend, params, GNParams, anchor_pos_m, range_m, sigma_m=sigma_m,
                     mask=mask, x0=x0, max_iter=max_iter, tol=tol)
-    w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
-    xa, has_x0 = optional(prob.x0_m, 3)
-    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
-                      float(p.lambda_down), False)
-    return solve(func, "gn", "gn", prob,
-                 (w, has_w, xa, has_x0, p.geometry_rtol, int(p.max_iter), float(p.tol), damping,
-                  NO_PRIOR),
+    return solve(func, "gn", "gn", prob, _args(prob, p, optional(prob.x0_m, 3)),
                  p.geometry_rtol, threads)
 
 
+def _args(prob, p: GNParams, x0: tuple = ()) -> tuple:
+    """The kernels' arguments: the weights 1/σ² (if any), ``x0`` (the batch kernel's start)
+    and the parameters."""
+    w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
+    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
+                      float(p.lambda_down), False)
+    return (*w, *x0, float(p.geometry_rtol), int(p.max_iter), float(p.tol), damping, NO_PRIOR)
+
+
+@sequential
 def gn_sequential(anchor_pos_m, range_m, *, sigma_m=None, mask=None,
                   params: GNParams | None = None):
     """:func:`gn` on a sequence of problems, each started from the last usable estimate.
@@ -119,24 +125,7 @@ def gn_sequential(anchor_pos_m, range_m, *, sigma_m=None, mask=None,
     mask : array_like of bool, shape (B, N), optional
     params : GNParams, optional
     """
-    import numpy as np
-
-    from ._frontend import finish, outputs, setup_sequence
-    from ._kernels import gn_chain_kernel
-
     func = "gn_sequential"
-    p, prob, B = setup_sequence(func, params, GNParams, anchor_pos_m, range_m,
-                                sigma_m=sigma_m, mask=mask)
-    w, has_w = optional(None if prob.sigma_m is None else weights(prob.sigma_m, 2.0), 1)
-    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
-                      float(p.lambda_down), False)
-    pos, st, it, cost = outputs(B)
-    if B:
-        gn_chain_kernel(prob.anchor_pos_m, prob.range_m, prob.mask, np.ascontiguousarray(w),
-                        has_w, float(p.geometry_rtol), int(p.max_iter), float(p.tol), damping,
-                        NO_PRIOR, pos, st, it, cost)
-    return finish(func, prob, pos, st, it, cost, "gn", p.geometry_rtol)
-
-
-if gn_sequential.__doc__:           # None under python -OO
-    gn_sequential.__doc__ += SEQUENTIAL_DOC.format(name="gn")
+    p, prob = setup_sequence(func, params, GNParams, anchor_pos_m, range_m, sigma_m=sigma_m,
+                             mask=mask)
+    return solve_sequence(func, "gn", prob, _args(prob, p), p.geometry_rtol)

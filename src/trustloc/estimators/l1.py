@@ -66,9 +66,7 @@ def l1(anchor_pos_m, range_m, *, mask=None, params: ADMMParams | None = None,
 
     Parameters
     ----------
-    %(anchor_pos_m)s
-    %(range_m)s
-    %(mask)s
+    %(problem)s
     params : ADMMParams, optional
     %(max_iter_tol)s
     %(backend_threads)s

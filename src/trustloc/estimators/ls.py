@@ -43,9 +43,7 @@ def ls(anchor_pos_m, range_m, *, mask=None, params: LSParams | None = None,
 
     Parameters
     ----------
-    %(anchor_pos_m)s
-    %(range_m)s
-    %(mask)s
+    %(problem)s
     params : LSParams, optional
     %(backend_threads)s
 
