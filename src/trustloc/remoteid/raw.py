@@ -116,21 +116,26 @@ def iter_capture(fh, name: str = "capture", start_frame: int = 0):
     read = fh.read
     n = 0
     while True:
-        h = read(16)
+        h = _read(read, 16, n, "record header", at_end=True)
         if not h:
             return
-        if len(h) < 16:
-            raise CaptureReadError(f"after frame {n}: record header cut")
         sec, usec, caplen, wirelen = hdr.unpack(h)
         if caplen > 262144 * 4:
             raise CaptureReadError(f"after frame {n}: record length {caplen}")
-        data = read(caplen)
-        if len(data) < caplen:
-            raise CaptureReadError(f"after frame {n}: record cut")
+        data = _read(read, caplen, n, "record")
         n += 1
         if n <= start_frame:
             continue
         yield n, float(sec + usec * frac), linktype, data, wirelen > caplen
+
+
+def _read(read, size: int, n: int, what: str, *, at_end: bool = False) -> bytes:
+    """``size`` bytes (with ``at_end``, ``b""`` at the end of the file too); fewer is a
+    :class:`CaptureReadError` "after frame ``n``: ``what`` cut"."""
+    b = read(size)
+    if len(b) < size and not (at_end and not b):
+        raise CaptureReadError(f"after frame {n}: {what} cut")
+    return b
 
 
 def _iter_pcapng(fh, first: bytes, name: str, start_frame: int):
@@ -154,18 +159,13 @@ def _iter_pcapng(fh, first: bytes, name: str, start_frame: int):
     n = 0
     t_last = _NAN
     while True:
-        h = read(8)
+        h = _read(read, 8, n, "block header", at_end=True)
         if not h:
             return
-        if len(h) < 8:
-            raise CaptureReadError(f"after frame {n}: block header cut")
         btype, blen = u32.unpack(h)
         if blen < 12 or blen % 4 or blen > 64 * 1024 * 1024:
             raise CaptureReadError(f"after frame {n}: block length {blen}")
-        body = read(blen - 8)
-        if len(body) < blen - 8:
-            raise CaptureReadError(f"after frame {n}: block cut")
-        body = body[:-4]
+        body = _read(read, blen - 8, n, "block")[:-4]
         if btype == 0x0A0D0D0A:                              # a new section
             sbom = body[:4]
             e = "<" if sbom == b"\x4d\x3c\x2b\x1a" else ">"
