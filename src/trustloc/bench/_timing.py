@@ -197,6 +197,9 @@ def yardsticks():
         raise ImportError(f"the fused yardsticks are not installed with the package: "
                           f"{path} not found (run from a checkout, or set {YARDSTICKS_ENV} "
                           f"to the folder holding yardsticks.py)")
+    from .._numba_cache import register_root
+
+    register_root(path)     # it imports nothing of the library: its own content is its key
     spec = importlib.util.spec_from_file_location("trustloc_yardsticks", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules["trustloc_yardsticks"] = mod

@@ -52,7 +52,7 @@ import numpy as np
 from numba import njit
 from scipy import special
 
-from .. import plugins
+from .. import _numba_cache, plugins  # noqa: F401  (_numba_cache: kernels cached by content)
 from .._validate import check_type
 from ..config import Config, param
 from ..errors import InputError, bad_param

@@ -44,6 +44,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .. import _numba_cache  # noqa: F401  (first: kernels cached by content)
 from ..types import Status
 
 # the status codes of trustloc.types.Status as plain ints for the compiled kernels (numba

@@ -55,7 +55,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .. import plugins
+from .. import _numba_cache, plugins  # noqa: F401  (_numba_cache: kernels cached by content)
 from .._threads import run_rows
 from .._validate import as_float_array, check_positive
 from ..config import Config, param

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import _numba_cache  # noqa: F401  (first: kernels cached by content)
 from .._threads import _executor, resolve_threads, run_rows, split
 
 #: the grid is used while it has at most this many cells per point (else the k-d tree)

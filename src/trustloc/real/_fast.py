@@ -31,6 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import _numba_cache  # noqa: F401  (first: kernels cached by content)
 from ..estimators._kernels import Prior, gn_core, gn_kernel, ls_kernel
 from ..estimators.ls import LSParams
 from .tracker import _innov, _predict, _update

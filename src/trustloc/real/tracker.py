@@ -32,6 +32,7 @@ from collections import deque
 
 import numpy as np
 
+from .. import _numba_cache  # noqa: F401  (first: kernels cached by content)
 from .solvers import gn_height, ls_height
 
 __all__ = ["BiasRangeEKF", "auto_settings", "window_fix", "AsyncTracker"]
