@@ -48,15 +48,17 @@ def roots():
     yield register
     for r in added:
         nc._ROOTS.discard(r)
-        nc._FINGERPRINTS.pop(r, None)
+    nc._KEYS.clear()
+    nc._INFO.clear()
 
 
-def _fresh(pkg: Path) -> str:
-    """The key of kpkg/kern.py as a new process would compute it (the memos forgotten: a
+def _fresh(pkg: Path, name: str = "kern.py") -> str:
+    """The key of kpkg/``name`` as a new process would compute it (the memos forgotten: a
     rewrite of the same size can keep the mtime within the file system's resolution)."""
-    nc._FINGERPRINTS.pop(os.path.realpath(pkg), None)
+    nc._KEYS.clear()
+    nc._INFO.clear()
     nc._FILE_HASH.clear()
-    return nc.cache_key(pkg / "kern.py")
+    return nc.cache_key(pkg / name)
 
 
 def test_every_cached_kernel_of_the_package_is_filed_by_content():
@@ -89,9 +91,16 @@ def test_the_key_follows_content_not_path_or_mtime(tmp_path, roots):
     ka = _fresh(a)
     assert ka is not None and len(ka) == 64
     assert _fresh(b) == ka
-    assert nc.cache_key(b / "dep.py") not in (None, ka)      # another file, another key
+    assert [Path(p).name for p in nc.dependencies(b / "kern.py")] == [
+        "kern.py", "consts.py", "dep.py"]
+    assert [Path(p).name for p in nc.dependencies(b / "dep.py")] == ["dep.py"]
+    kdep = _fresh(b, "dep.py")
+    assert kdep not in (None, ka)                            # another file, another key
     (b / "other.py").write_text("NOTE = 'changed'\n", encoding="utf-8")
     assert _fresh(b) == ka                                   # no kernel file reads it
+    (b / "kern.py").write_text(PKG["kern.py"] + "# a comment\n", encoding="utf-8")
+    assert _fresh(b, "dep.py") == kdep                       # dep.py does not import kern.py
+    (b / "kern.py").write_text(PKG["kern.py"], encoding="utf-8")
     for name, text in (("kern.py", PKG["kern.py"] + "# a comment\n"),
                        ("dep.py", PKG["dep.py"].replace("2.0", "3.0")),
                        ("consts.py", "OFFSET = 2.0\n")):
@@ -154,3 +163,17 @@ def test_a_second_checkout_loads_from_the_cache_and_a_changed_one_recompiles(tmp
     again = _run(tmp_path / "a", cache)
     assert (again["r"], again["misses"], again["hits"]) == (4.0, 0, 1)
     assert len({first["path"], third["path"], fourth["path"]}) == 3
+
+
+def test_a_kernel_reached_through_a_plain_module_is_a_dependency(tmp_path, roots):
+    pkg = _write_pkg(tmp_path / "c")
+    (pkg / "api.py").write_text("from .dep import scale  # noqa: F401\n"
+                                "from .other import NOTE  # noqa: F401\n", encoding="utf-8")
+    (pkg / "kern2.py").write_text(
+        "from numba import njit\n\nfrom .api import scale\n\n\n@njit(cache=True)\n"
+        "def g(x):\n    return scale(x)\n", encoding="utf-8")
+    roots(pkg)
+    deps = [Path(p).name for p in nc.dependencies(pkg / "kern2.py")]
+    # api.py (imported by the kernel's file), dep.py (numba-bearing, reached through it);
+    # other.py only through a plain module: not followed
+    assert deps == ["kern2.py", "api.py", "dep.py"]

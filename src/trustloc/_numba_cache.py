@@ -4,26 +4,28 @@ numba's own cache locators file each kernel under a folder named after the *abso
 of its source folder, so a fresh clone, a second worktree or a CI checkout compiles every
 kernel again although the source is byte for byte the same. :class:`ContentCacheLocator`
 files the kernels of trustloc (and of any other root given to :func:`register_root`) under
-``$NUMBA_CACHE_DIR/<folder>_<key>``, where ``key`` is the SHA-256 of
+``$NUMBA_CACHE_DIR/<folder>_<key>``, where ``key`` is the SHA-256 over the paths *inside the
+root* (``estimators/_kernels.py``) and the contents of the kernel's file and of the files it
+depends on (:func:`dependencies`):
 
-* the source file's path *inside its root* (``estimators/_kernels.py``) and its content, and
-* the **fingerprint** of the root: the content of every numba-bearing file of the root (one
-  that imports numba and names a jit decorator) and of every module of the root that one of
-  them imports from (the constants a kernel freezes at compile time, such as
-  ``estimators.fit.DIST_EPS_M``, live there).
+* every module of the root that the kernel's file imports from (anywhere in the file), which
+  is where the constants a kernel freezes at compile time live (``estimators.fit.DIST_EPS_M``);
+* and so on from every numba-bearing file reached (one that imports numba and names a jit
+  decorator: the kernels a kernel calls, and what *they* import), and from any file to a
+  numba-bearing file it imports (a kernel re-exported by a package ``__init__``).
 
 The same key is the index's source stamp. numba adds the rest to each entry: the Python
 version (file name), numba's version (index header), the signature, the CPU target and the
 hash of the function's bytecode and closure (index key). So identical source anywhere on the
 machine shares one entry, and different source never does.
 
-The fingerprint is stricter than numba's default on purpose: numba compiles a kernel
-together with the jitted functions it calls and the globals it reads, but its stamp covers
-only the kernel's own file, so editing a called kernel in another file leaves the caller's
-stale entry in use. Here any change to a numba-bearing file, or to a module they import from,
-gives every kernel of the root a new key (they compile again once). Not covered, as with
-numba's default: code of other packages a kernel calls, and modules of the root reached only
-through two or more imports.
+This is stricter than numba's default on purpose: numba compiles a kernel together with the
+jitted functions it calls and the globals it reads, but its stamp covers only the kernel's
+own file, so editing a called kernel in another file leaves the caller's stale entry in use
+(``tests/test_numba_cache.py`` shows it). Here such an edit gives every kernel that can reach
+the file a new key (they compile again once); kernels that cannot reach it keep theirs. Not
+covered, as with numba's default: code of other packages, functions looked up dynamically,
+and a constant that reaches a kernel's module through two plain (not numba-bearing) modules.
 
 Anything unusual falls back to numba's own locators (the function's file is not a regular
 file under a registered root, a file cannot be read, no ``NUMBA_CACHE_DIR``, a frozen
@@ -43,13 +45,14 @@ import re
 import sys
 import threading
 
-__all__ = ["register_root", "cache_key", "fingerprint", "ContentCacheLocator", "installed"]
+__all__ = ["register_root", "cache_key", "dependencies", "ContentCacheLocator", "installed"]
 
 SCHEME = b"trustloc-numba-cache-1"      # bump to orphan every entry of this scheme
 
 _ROOTS: set[str] = set()
 _LOCK = threading.Lock()
-_FINGERPRINTS: dict[str, str] = {}       # root -> fingerprint, once per process
+_KEYS: dict[str, str] = {}               # file -> key, once per process
+_INFO: dict[str, tuple] = {}             # file -> (numba-bearing, files it imports)
 _FILE_HASH: dict[tuple, bytes] = {}      # (path, mtime_ns, size) -> sha256 digest
 
 _NUMBA_IMPORT = re.compile(rb"^[ \t]*(?:from[ \t]+numba[ \t.]|import[ \t]+numba\b)", re.M)
@@ -62,13 +65,14 @@ _PLAIN_IMPORT = re.compile(rb"^[ \t]*import[ \t]+([^\n#]*)", re.M)
 def register_root(path) -> None:
     """Cache the kernels of the files under ``path`` (a package folder or one file) by content.
 
-    Call it before the module defining the kernels is imported. The root's fingerprint
-    covers its numba-bearing files and the modules of the root they import from.
+    Call it before the module defining the kernels is imported. A kernel's key covers the
+    files of the root it depends on (:func:`dependencies`).
     """
     root = os.path.realpath(os.fspath(path))
     with _LOCK:
         _ROOTS.add(root)
-        _FINGERPRINTS.pop(root, None)
+        _KEYS.clear()
+        _INFO.clear()
 
 
 def _root_of(real: str) -> str | None:
@@ -141,52 +145,57 @@ def _imported_files(root: str, path: str, text: bytes) -> set[str]:
     return out
 
 
-def fingerprint(root: str) -> str:
-    """SHA-256 (hex) over the numba-bearing files of ``root`` and the root's modules they
-    import from: their paths inside the root and their contents. Computed once per process."""
-    fp = _FINGERPRINTS.get(root)
-    if fp is not None:
-        return fp
-    if os.path.isfile(root):
-        files = {root}
-    else:
-        jit_files = []
-        for d, dirs, names in os.walk(root):
-            dirs[:] = sorted(x for x in dirs if not x.startswith((".", "__pycache__")))
-            for n in names:
-                if n.endswith(".py"):
-                    p = os.path.join(d, n)
-                    text = _read(p)
-                    if (b"numba" in text and _NUMBA_IMPORT.search(text)
-                            and _JIT_WORD.search(text)):
-                        jit_files.append((p, text))
-        files = {p for p, _ in jit_files}
-        for p, text in jit_files:
-            files |= _imported_files(root, p, text)
-    base = root if os.path.isdir(root) else os.path.dirname(root)
-    h = hashlib.sha256(SCHEME)
-    for p in sorted(files):
-        h.update(b"\0" + os.path.relpath(p, base).replace(os.sep, "/").encode() + b"\0")
-        h.update(_file_hash(p))
-    fp = _FINGERPRINTS[root] = h.hexdigest()
-    return fp
+def _info(root: str, path: str) -> tuple[bool, set[str]]:
+    """Whether ``path`` is numba-bearing, and the files of the root it imports from."""
+    got = _INFO.get(path)
+    if got is None:
+        text = _read(path)
+        numba = bool(b"numba" in text and _NUMBA_IMPORT.search(text) and _JIT_WORD.search(text))
+        deps = _imported_files(root, path, text) if os.path.isdir(root) else set()
+        got = _INFO[path] = (numba, deps - {path})
+    return got
 
 
-def cache_key(py_file) -> str | None:
-    """The content key of the kernels defined in ``py_file``; None where this scheme does not
-    apply (not a regular file under a registered root) and numba's own locators serve."""
+def dependencies(py_file) -> list[str] | None:
+    """The files whose content is in the key of the kernels of ``py_file`` (itself first,
+    then sorted), or None where this scheme does not apply (see :func:`cache_key`)."""
     real = os.path.realpath(os.fspath(py_file))
     if not os.path.isfile(real):
         return None
     root = _root_of(real)
     if root is None:
         return None
+    seen, todo = {real}, [real]
+    while todo:
+        x = todo.pop()
+        numba, deps = _info(root, x)
+        for y in deps:
+            # out of the kernel's own file and numba-bearing files: everything they import;
+            # out of a plain module: only the numba-bearing files it imports
+            if y not in seen and (x == real or numba or _info(root, y)[0]):
+                seen.add(y)
+                todo.append(y)
+    return [real] + sorted(seen - {real})
+
+
+def cache_key(py_file) -> str | None:
+    """The content key of the kernels defined in ``py_file``; None where this scheme does not
+    apply (not a regular file under a registered root) and numba's own locators serve."""
+    real = os.path.realpath(os.fspath(py_file))
+    key = _KEYS.get(real)
+    if key is not None:
+        return key
+    files = dependencies(real)
+    if files is None:
+        return None
+    root = _root_of(real)
     base = root if os.path.isdir(root) else os.path.dirname(root)
     h = hashlib.sha256(SCHEME)
-    h.update(b"\0" + os.path.relpath(real, base).replace(os.sep, "/").encode() + b"\0")
-    h.update(_file_hash(real))
-    h.update(b"\0" + fingerprint(root).encode())
-    return h.hexdigest()
+    for p in files:
+        h.update(b"\0" + os.path.relpath(p, base).replace(os.sep, "/").encode() + b"\0")
+        h.update(_file_hash(p))
+    key = _KEYS[real] = h.hexdigest()
+    return key
 
 
 register_root(os.path.dirname(os.path.realpath(__file__)))   # the trustloc package
