@@ -320,3 +320,25 @@ def test_tracker_update_is_the_kalman_update():
     assert ok and nis == pytest.approx(nu * nu / S)
     np.testing.assert_allclose(e.x, x0 + K * nu, atol=1e-12)
     np.testing.assert_allclose(e.P, P0 - np.outer(K, H @ P0), atol=1e-10)
+
+
+@pytest.mark.slow
+def test_the_default_localize_imports_no_detector_and_no_scipy_special(tmp_path):
+    """`trustloc localize` with the per-range tracker and no detector needs neither the
+    detector package (whose modules import scipy.special, 0.3 s) nor the Localizer."""
+    import os
+    import subprocess
+    import sys
+
+    log, truth = _log(tmp_path)
+    code = ("import sys\nfrom trustloc.cli import main\n"
+            f"rc = main(['localize', {str(log)!r}, '--truth', {str(truth)!r}, "
+            f"'--truth-time-unit', 's', '--out', {str(tmp_path / 'o')!r}, '--no-plot', "
+            "'--quiet'])\n"
+            "print(sorted(m for m in ('scipy.special', 'trustloc.detectors', "
+            "'trustloc.localizer') if m in sys.modules))\nsys.exit(rc)\n")
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=dict(os.environ, PYTHONPATH=src), timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]"

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from scipy import special
 
 from .. import plugins
 from ..config import Config, param
@@ -119,6 +118,8 @@ def degree_of_consistency(anchor_pos_m, rho_m, sigma_m, active, x0_m, *,
     if kernel == "gaussian":
         doc = np.exp(-0.5 * e * e)
     else:
+        from scipy import special  # here: 0.3 s to import
+
         doc = special.erfc(np.abs(e) / np.sqrt(2.0))
     return np.where(ok, doc, 1.0), e
 

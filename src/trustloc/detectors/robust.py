@@ -50,7 +50,6 @@ from typing import ClassVar
 
 import numpy as np
 from numba import njit
-from scipy import special
 
 from .. import _numba_cache, plugins  # noqa: F401  (_numba_cache: kernels cached by content)
 from .._validate import check_type
@@ -249,6 +248,8 @@ class RAIMDetector(_MemorylessDetector, Config):
 
     def threshold(self, dof):
         """Chi-square threshold ``χ²_{1−p_fa}(dof)``; +inf where ``dof < 1``."""
+        from scipy import special  # here: 0.3 s to import
+
         dof = np.asarray(dof)
         thr = special.chdtri(np.maximum(dof, 1), self.p_fa)   # χ² isf (scipy.stats: 1 s import)
         return np.where(dof >= 1, thr, np.inf)
@@ -628,4 +629,6 @@ class RANSACDetector(_MemorylessDetector, Config):
 
 def _two_sided_z(confidence: float) -> float:
     """Normal quantile ``z`` with ``P(|Z| ≤ z) = confidence``."""
+    from scipy import special  # here: 0.3 s to import
+
     return float(np.sqrt(2.0) * special.erfinv(confidence))

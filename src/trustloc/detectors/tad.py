@@ -46,7 +46,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr
 
 from .. import plugins
 from ..config import Config, param
@@ -115,6 +114,8 @@ def residual_cdf(position_m, links: Links, mu_f_m, sigma_f_m, params: TADParams)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(sig > 0, err / np.where(sig > 0, sig, 1.0),
                      np.where(err > 0, np.inf, err * 0.0))     # NaN stays NaN
+    from scipy.special import ndtr  # here: scipy.special costs 0.3 s to import
+
     xi = 2.0 * ndtr(z) - 1.0 if params.cdf_reading == "two_sided" else ndtr(z)
     return np.where(links.mask, xi, np.nan)
 

@@ -334,9 +334,11 @@ def localize_log(log, config: LocalizeConfig | None = None, *, detector=None, ra
     r_all = ranges_of(lg, cfg, ranging)
     anchor_ids, aidx = lg.anchor_codes()   # no Python object per row (issue 22)
     sig_p = np.where(np.isfinite(lg.anchor_sigma_m), lg.anchor_sigma_m, cfg.anchor_sigma_m)
-    # one-time imports (and their JIT-compiled kernels) are not part of the timed solve
-    from .. import estimators, localizer  # noqa: F401
-    from ..detectors import base  # noqa: F401
+    # one-time imports (and their JIT-compiled kernels) are not part of the timed solve;
+    # only those the method and the detector use (the per-range tracker alone needs none)
+    if cfg.method not in ("ekf", "ekf-h") or detector is not None:
+        from .. import estimators, localizer  # noqa: F401
+        from ..detectors import base  # noqa: F401
 
     t_start = time.perf_counter()
     # the per-range tracker's gate grows with the time gap; the epoch methods keep the
@@ -464,6 +466,8 @@ def _run_epochs(lg, r_all, held, grid, sig_p, cfg, detector, table, anchor_ids,
 def _tad_params(detector):
     """The TADParams of a plain :class:`~trustloc.detectors.tad.TADDetector` (whose loop
     is compiled here), else None."""
+    if detector is None:
+        return None
     from ..detectors.tad import TADDetector
 
     return detector.params if type(detector) is TADDetector else None
