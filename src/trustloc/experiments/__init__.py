@@ -1,8 +1,9 @@
 """Experiments reproducing the paper's figures and tables, one module each.
 
-Each experiment's claims of the paper are declared beside it (``<module>_claims.py``) with
-:func:`claim` (machinery: :mod:`trustloc.experiments._claims`); :func:`evaluate_claims`
-decides them on a run's summary and per-run rows (``claims.json``).
+Each experiment's claims of the paper are declared in ``claims.toml`` (one table per claim)
+and their checks registered beside it (``<module>_claims.py``) with :func:`claim`, which a
+plug-in calls with the metadata as keywords (machinery: :mod:`trustloc.experiments._claims`);
+:func:`evaluate_claims` decides them on a run's summary and per-run rows (``claims.json``).
 """
 
 from ._claims import (

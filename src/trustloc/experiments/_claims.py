@@ -1,11 +1,14 @@
 """The paper's claims as statistical statements, and the statistics that decide them.
 
-Each experiment module declares its claims beside its own code with :func:`claim` (and the
-values the paper prints beside ours with :func:`comparison_table`); this module holds the
-shared machinery: the verdicts, the statistics over the per-run rows (``kind = "run"`` of
-``results.csv``: one row per Monte-Carlo run, the index ``run`` shared by every method
-evaluated on the same world), the rules, and :func:`evaluate_claims`, which gives the list
-written to ``<out>/<id>/claims.json``.
+The built-in claims are declared as data, one table per claim in ``claims.toml`` beside this
+module (label, text, statistic, rule, quote, unit: :func:`declarations`); the claims module
+of each experiment (``<module>_claims.py``) registers each claim's check with
+``@claim(EXP, "claim-id")`` (and the values the paper prints beside ours with
+:func:`comparison_table`). A plug-in gives the same metadata as keywords of :func:`claim`.
+This module holds the shared machinery: the verdicts, the statistics over the per-run
+rows (``kind = "run"`` of ``results.csv``: one row per Monte-Carlo run, the index ``run``
+shared by every method evaluated on the same world), the rules, and :func:`evaluate_claims`,
+which gives the list written to ``<out>/<id>/claims.json``.
 
 A claim declares
 
@@ -14,6 +17,9 @@ A claim declares
 * the ``rule`` that decides holds / partly / does not hold, in words;
 * a check ``fn(evidence) -> Verdict`` that computes the estimate, its standard error or
   bootstrap interval and the number of runs ``n`` from the numbers, and applies the rule.
+
+The first two, with its label, text, quote and unit, are its declaration (data:
+``claims.toml``); the check is code (its claims module).
 
 The default rule of a paired difference (:func:`difference_verdict`): holds when the paired
 difference exceeds 2 SE in the paper's direction, does not hold when it exceeds 2 SE the
@@ -27,18 +33,23 @@ two conditions), :func:`ladder` (a looser second tier), :func:`share_status`,
 the modules share with :func:`paired_rows`, :func:`share_verdict`, :func:`ratio_verdict` and
 :func:`level_verdict`; the words of those standard rules (:func:`paired_rule`,
 :func:`combine_rule`, :func:`ratio_rule`, :func:`steps_rule`, :data:`LEVEL_RULE`) stand beside
-them, so a claim's rule and its check come from the same piece.
+them, so a claim's rule and its check come from the same piece: ``claims.toml`` names them
+(``{paired_rule: E − E_d}``, :data:`RULE_WORDS`) rather than repeating their words.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import string
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib import resources
 
 import numpy as np
 
-from ..errors import bad_param
+from ..errors import ConfigError, bad_param
 
 #: the vocabulary of the claims modules beside each experiment (``from ._claims import *``)
 __all__ = [
@@ -94,6 +105,12 @@ MIN_RUNS = 20
 Z = 2.0
 #: bootstrap resamples of the runs (intervals of optima and ranks)
 N_BOOT = 400
+#: the metadata of a claim: the keys of its table in ``claims.toml`` and the keywords of
+#: :func:`claim` (``unit`` and ``quote`` may be left out: none)
+CLAIM_KEYS = ("label", "text", "statistic", "unit", "rule", "quote")
+REQUIRED_KEYS = ("label", "text", "statistic", "rule")
+#: the keys whose text in ``claims.toml`` may name shared words (``{name: ARG | ARG}``)
+WORDED_KEYS = ("text", "rule", "quote")
 #: the fields of one entry of ``claims.json``
 FIELDS = ("id", "label", "text", "statistic", "verdict", "estimate", "se", "interval", "n",
           "unit", "rule", "reason", "few_runs")
@@ -237,16 +254,40 @@ CLAIMS: dict[str, list[Claim]] = {}
 _COMPARISONS: dict[str, Callable[[dict], list[Comparison]]] = {}
 
 
-def claim(exp_id: str, id: str, label: str, text: str, *, statistic: str, rule: str,
-          unit: str = "", quote: str = ""):
-    """Decorator registering ``check(evidence) -> Verdict`` as a claim about ``exp_id``.
+def claim(exp_id: str, id: str, label: str | None = None, text: str | None = None, *,
+          statistic: str | None = None, rule: str | None = None, unit: str | None = None,
+          quote: str | None = None):
+    """Decorator registering ``check(evidence) -> Verdict`` as the claim ``id`` about ``exp_id``.
 
-    ``id`` is a stable slug (``magd-beats-best-fixed-step``), ``quote`` the sentence of the
-    paper the claim comes from, ``rule`` the rule of the verdict in words.
+    ``id`` is a stable slug (``magd-beats-best-fixed-step``). A built-in claim gives only
+    ``exp_id`` and ``id``: its metadata is its table in ``claims.toml`` (:func:`declarations`).
+    A plug-in gives the metadata as arguments: ``label`` (the paper's figure/table), ``text``,
+    ``statistic`` (one of :data:`STATISTICS`), ``rule`` (the rule of the verdict in words),
+    and optionally ``unit`` and ``quote`` (the sentence of the paper the claim comes from).
     """
+    given = {k: v for k, v in (("label", label), ("text", text), ("statistic", statistic),
+                               ("unit", unit), ("rule", rule), ("quote", quote))
+             if v is not None}
+    if given:
+        where = f"claim({exp_id!r}, {id!r})"
+        if id in declarations().get(exp_id, {}):
+            raise ConfigError(f"{where}: the claim is declared in claims.toml "
+                              f"[{exp_id}.{id}]; register its check with claim({exp_id!r}, "
+                              f"{id!r}) alone.")
+        meta = _checked(where, given)
+    else:
+        meta = declarations().get(exp_id, {}).get(id)
+        if meta is None:
+            raise ConfigError(f"claim({exp_id!r}, {id!r}): claims.toml has no table "
+                              f"[{exp_id}.{id}]; declare the claim there (a built-in) or give "
+                              f"its metadata as keywords of claim() (a plug-in).")
 
     def deco(fn):
-        c = Claim(exp_id, id, label, text, statistic, rule, fn, unit, quote)
+        if given and fn.__module__.startswith(f"{__package__}."):
+            raise ConfigError(f"claim({exp_id!r}, {id!r}) in {fn.__module__}: a built-in "
+                              f"claim declares its metadata in claims.toml, not as keywords.")
+        c = Claim(exp_id, id, meta["label"], meta["text"], meta["statistic"], meta["rule"], fn,
+                  meta["unit"], meta["quote"])
         lst = CLAIMS.setdefault(exp_id, [])
         lst[:] = [x for x in lst if x.id != id] + [c]   # a re-import replaces, never doubles
         return fn
@@ -265,9 +306,147 @@ def comparison_table(exp_id: str):
 
 
 def _load() -> None:
+    """Import every experiment module (the built-in claims modules register their checks)
+    and check that every claim of ``claims.toml`` has its check."""
     from .catalog import all_experiments
 
     all_experiments(include_hidden=True)
+    check_declarations()
+
+
+# --------------------------------------------------------------------------------------
+# the declarations of the built-in claims (claims.toml)
+def _checked(where: str, meta: dict) -> dict:
+    """``meta`` with every key of :data:`CLAIM_KEYS` (``unit``, ``quote``: ``""`` when left
+    out), after checking its keys, their values and the statistic; errors name ``where``."""
+    unknown = [k for k in meta if k not in CLAIM_KEYS]
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; the keys of a claim are "
+                          f"{list(CLAIM_KEYS)}.")
+    missing = [k for k in REQUIRED_KEYS if k not in meta]
+    if missing:
+        raise ConfigError(f"{where}: missing key {missing[0]!r}; a claim needs "
+                          f"{list(REQUIRED_KEYS)}.")
+    for k, v in meta.items():
+        if not isinstance(v, str):
+            raise ConfigError(f"{where}: the key {k!r} must be a string. Got {v!r} instead.")
+    if meta["statistic"] not in STATISTICS:
+        raise ConfigError(f"{where}: the key 'statistic' must be one of {list(STATISTICS)}. "
+                          f"Got {meta['statistic']!r} instead.")
+    return {k: meta.get(k, "") for k in CLAIM_KEYS}
+
+
+def _fields(text: str) -> list:
+    """The ``(literal, name, arguments, conversion)`` pieces of ``text``: ``{name: ARG | ARG}``
+    read as a format field (its format spec the arguments)."""
+    return list(string.Formatter().parse(text))
+
+
+def _expand(where: str, key: str, text: str, words: dict, used: set) -> str:
+    """``text`` with every ``{name}`` / ``{name: ARG | ARG}`` replaced by its words: the
+    experiment's own ``words`` (templates on ``{0}``, ``{1}``, …) or :data:`RULE_WORDS`."""
+    try:
+        pieces = _fields(text)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: the key {key!r} has a stray brace ({exc}).") from None
+    out = []
+    for literal, name, spec, conv in pieces:
+        out.append(literal)
+        if name is None:
+            continue
+        ref = "{" + name + (f":{spec}" if spec else "") + "}"
+        args = [a.strip() for a in spec.split("|")] if spec.strip() else []
+        if conv:
+            raise ConfigError(f"{where}: the key {key!r} names words as {ref!r} with a "
+                              f"conversion (!{conv}); write {{name: ARG | ARG}}.")
+        if name in words:
+            n = len({f for _, f, _, _ in _fields(words[name]) if f is not None})
+            if len(args) != n:
+                raise ConfigError(f"{where}: the key {key!r} gives {ref} {len(args)} "
+                                  f"argument(s); the words {name!r} take {n}.")
+            out.append(words[name].format(*args))
+            used.add(name)
+        elif name in RULE_WORDS:
+            try:
+                out.append(RULE_WORDS[name](*args))
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"{where}: the key {key!r} names {ref}: {exc}.") from None
+        else:
+            raise ConfigError(f"{where}: the key {key!r} names unknown words {{{name}}}; "
+                              f"known are the experiment's words {sorted(words)} and the "
+                              f"standard rules {sorted(RULE_WORDS)}.")
+    return "".join(out)
+
+
+def _words(exp_id: str, table, source: str) -> dict[str, str]:
+    where = f"{source} [{exp_id}.words]"
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: must be a table of words. Got {table!r} instead.")
+    for name, v in table.items():
+        if not isinstance(v, str):
+            raise ConfigError(f"{where}: the words {name!r} must be a string. Got {v!r} "
+                              f"instead.")
+        if name in RULE_WORDS:
+            raise ConfigError(f"{where}: the words {name!r} would hide the standard rule "
+                              f"of that name; choose another name.")
+        bad = [f for _, f, _, _ in _fields(v) if f is not None and not f.isdigit()]
+        if bad:
+            raise ConfigError(f"{where}: the words {name!r} may hold only {{0}}, {{1}}, … "
+                              f"(its arguments). Got {{{bad[0]}}}.")
+    return table
+
+
+def read_declarations(text: str, source: str = "claims.toml") -> dict[str, dict[str, dict]]:
+    """The claims declared in the TOML ``text``: ``{exp_id: {claim id: metadata}}``, in the
+    file's order, each metadata with every key of :data:`CLAIM_KEYS` and its words expanded
+    (the format: the header of ``claims.toml``). Raises :class:`~trustloc.errors.ConfigError`
+    naming the claim and the key of an unknown or missing key, an unknown statistic, an
+    unknown word, or words of ``[EXPERIMENT-ID.words]`` that no claim uses."""
+    out: dict[str, dict[str, dict]] = {}
+    for exp_id, table in tomllib.loads(text).items():
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: {exp_id!r} must be a table of claims "
+                              f"([{exp_id}.CLAIM-ID]). Got {table!r} instead.")
+        words = _words(exp_id, table.get("words", {}), source)
+        used: set = set()
+        entries = out.setdefault(exp_id, {})
+        for cid, entry in table.items():
+            if cid == "words":
+                continue
+            where = f"{source} [{exp_id}.{cid}]"
+            if not isinstance(entry, dict):
+                raise ConfigError(f"{where}: must be a table (label, text, statistic, rule, "
+                                  f"quote). Got {entry!r} instead.")
+            meta = _checked(where, entry)
+            for k in WORDED_KEYS:
+                meta[k] = _expand(where, k, meta[k], words, used)
+            entries[cid] = meta
+        unused = [w for w in words if w not in used]
+        if unused:
+            raise ConfigError(f"{source} [{exp_id}.words]: the words {unused[0]!r} are used "
+                              f"by no claim of {exp_id}; remove them.")
+    return out
+
+
+@functools.cache
+def declarations() -> dict[str, dict[str, dict]]:
+    """The built-in claims' metadata, ``{exp_id: {claim id: {key: text}}}``: read once from
+    ``claims.toml`` (package data of :mod:`trustloc.experiments`; :func:`read_declarations`)."""
+    text = resources.files(__package__).joinpath("claims.toml").read_text(encoding="utf-8")
+    return read_declarations(text)
+
+
+def check_declarations() -> None:
+    """Every claim of ``claims.toml`` has its check registered (run whenever the claims are
+    read, :func:`claims_of`, once the built-in modules are imported)."""
+    for exp_id, entries in declarations().items():
+        have = {c.id for c in CLAIMS.get(exp_id, ())}
+        for cid in entries:
+            if cid not in have:
+                module = exp_id.replace("-", "_") + "_claims.py"
+                raise ConfigError(f"claims.toml [{exp_id}.{cid}]: no check is registered for "
+                                  f"the claim; put @claim({exp_id!r}, {cid!r}) above its "
+                                  f"check (in {module}) or remove the table.")
 
 
 def claims_of(exp_id: str) -> list[Claim]:
@@ -600,6 +779,24 @@ def ratio_rule(what: str, threshold: float) -> str:
     return (f"ratio of the mean errors {what}, with a 95 % bootstrap interval over runs: holds "
             f"when the interval lies above {threshold:g}, does not hold when it lies below "
             f"{threshold:g}, partly otherwise")
+
+
+def _rising(direction: str) -> bool:
+    if direction not in ("rises", "falls"):
+        raise ValueError(f"the direction must be 'rises' or 'falls', not {direction!r}")
+    return direction == "rises"
+
+
+#: the words of the standard rules by the names ``claims.toml`` gives them
+#: (``{paired_rule: E − E_d}``, ``{ratio_rule: A / B | 2}``, ``{LEVEL_RULE}``), each called
+#: with the arguments' words
+RULE_WORDS: dict[str, Callable[..., str]] = {
+    "paired_rule": paired_rule,
+    "combine_rule": combine_rule,
+    "ratio_rule": lambda what, threshold: ratio_rule(what, float(threshold)),
+    "steps_rule": lambda steps, curve, direction: steps_rule(steps, curve, _rising(direction)),
+    "LEVEL_RULE": lambda: LEVEL_RULE,
+}
 
 
 def ratio_verdict(a: dict, b: dict, threshold: float, describe: Callable) -> Verdict:

@@ -7,10 +7,6 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "attack-effectiveness"
 MODES = ("bias", "manipulation")
-CONVERGE = ("The simulation results presented in Figs. biaspara--mani_para corroborate our "
-            "analytical previous findings, demonstrating that attack performance consistently "
-            "converges to a threshold under anomaly detection as the attack parameters "
-            "increase.")
 
 
 def _e(ev, mode, detector, a_t):
@@ -27,24 +23,13 @@ def _per_mode(ev, verdict) -> Verdict:
     return combine([(mode, verdict(mode, _grid(ev, mode))) for mode in MODES], "modes")
 
 
-@claim(EXP, "tad-lowers-attack-effectiveness", "fig:attkeffi",
-       "TAD lowers the attack effectiveness (E_d < E) at the largest attack parameter",
-       statistic="paired_difference", unit="m",
-       rule=f"per mode, at the largest A_t: {paired_rule('E − E_d')}; "
-            f"{combine_rule('both modes')}", quote=CONVERGE)
+@claim(EXP, "tad-lowers-attack-effectiveness")
 def _ae_lower(ev):
     return _per_mode(ev, lambda mode, g: difference_verdict(
         _e(ev, mode, "none", g[-1]), _e(ev, mode, "tad", g[-1]), f"E − E_d at A_t = {g[-1]:g}"))
 
 
-@claim(EXP, "e-grows-without-detection", "fig:attkeffi",
-       "without detection the attack effectiveness E grows with the attack parameter",
-       statistic="paired_difference", unit="m",
-       rule=f"per mode: {paired_rule('E(largest A_t) − E(smallest A_t > 0)')}; "
-            f"{combine_rule('both modes')}",
-       quote="It's important to note that no ideal anomaly detector achieves "
-             "lim P_d(A_t) = 1. This implies a breakthrough point exists where attack "
-             "effectiveness surpasses the threshold.")
+@claim(EXP, "e-grows-without-detection")
 def _ae_grows(ev):
     return _per_mode(ev, lambda mode, g: difference_verdict(
         _e(ev, mode, "none", g[-1]), _e(ev, mode, "none", g[1]),
@@ -61,23 +46,12 @@ def _converges(ev, mode, g):
                    f"(converging: < {tol:.3f} m, 10 % of E_d)", est, se, None, n)
 
 
-@claim(EXP, "e-d-converges-under-tad", "fig:biaspara",
-       "under TAD the attack effectiveness E_d converges as the attack parameter grows",
-       statistic="slope", unit="m",
-       rule="per mode: the growth of E_d over the last step of the A_t grid (paired over "
-            "runs) against 10 % of E_d at the step before: holds when growth + 2 SE is below "
-            f"it, does not hold when growth − 2 SE is above it, partly otherwise; "
-            f"{combine_rule('both modes')}", quote=CONVERGE)
+@claim(EXP, "e-d-converges-under-tad")
 def _ae_conv(ev):
     return _per_mode(ev, lambda mode, g: _converges(ev, mode, g))
 
 
-@claim(EXP, "model-e-d-equals-e-times-miss-rate", "eq:atkeffectivesness1",
-       "E_d = E (1 − P_d) describes the simulated E_d", statistic="share",
-       rule="the model from the measured E (no detection) and TAD's P_d (evaluated steps) "
-            "against the simulated E_d, at every A_t > 0 of both modes: holds when within a "
-            "factor 2 at every A_t, partly at half of them or more, does not hold otherwise",
-       quote="eq:atkeffectivesness1: E_d = E (1 − P_d)")
+@claim(EXP, "model-e-d-equals-e-times-miss-rate")
 def _ae_model(ev):
     k = n = 0
     parts = []
@@ -102,16 +76,7 @@ def _r2(x, y):
     return float(1 - (res @ res) / (tot @ tot)) if tot @ tot > 0 else float("nan")
 
 
-@claim(EXP, "bias-response-more-linear-than-manipulation", "fig:attkeffi",
-       "E_d responds more linearly to the attack parameter under bias than under "
-       "manipulation, which converges gradually", statistic="qualitative",
-       rule="R² of a straight line through E_d against log A_t (A_t > 0; each mode's grid "
-            "is geometric, and the figure's axis is logarithmic): holds when bias's R² "
-            "exceeds manipulation's, does not hold otherwise (the R² on a linear axis is "
-            "given in the reason)",
-       quote="The bias mode exhibits a more linear-like (compared to mani- mode) response to "
-             "changes in attack parameters. In contrast, the manipulation mode demonstrates a "
-             "gradual convergence trend as attack parameters increase.")
+@claim(EXP, "bias-response-more-linear-than-manipulation")
 def _ae_linear(ev):
     import math
 

@@ -8,12 +8,7 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 EXP = "crlb-altitude"
 
 
-@claim(EXP, "unscaled-crlb-grows-as-r-z-shrinks", "fig:crlbnoscale",
-       "without scaling the CRLB grows as R_z shrinks", statistic="ratio",
-       rule="unscaled CRLB / benchmark at R_z = 3 m against R_z = 29 m (N = 30): holds when "
-            "the first exceeds 1.5 × the second, does not hold otherwise",
-       quote="The CRLB increases as R_z decreases, which contradicts the findings shown in "
-             "Fig. errorsp.")
+@claim(EXP, "unscaled-crlb-grows-as-r-z-shrinks")
 def _ca_unscaled(ev):
     lo, hi = ev.get("unscaled_over_benchmark_rz3_n30"), ev.get("unscaled_over_benchmark_rz29_n30")
     return Verdict(HOLDS if lo > 1.5 * hi else NOT_HOLD,
@@ -21,12 +16,7 @@ def _ca_unscaled(ev):
                    lo / hi)
 
 
-@claim(EXP, "scaled-crlb-matches-benchmark", "fig:crlbscale",
-       "the scale matrix brings the CRLB to the benchmark", statistic="share",
-       rule="scaled / benchmark within [0.8, 1.25] at R_z = 3 m and 29 m (N = 30): holds at "
-            "both, partly at one, does not hold at none",
-       quote="To handle one feature with different dynamic ranges and given typically known "
-             "UAV distributions, a scale factor s can be applied to the FIM")
+@claim(EXP, "scaled-crlb-matches-benchmark")
 def _ca_scaled(ev):
     lo, hi = ev.get("scaled_over_benchmark_rz3_n30"), ev.get("scaled_over_benchmark_rz29_n30")
     ok = [0.8 <= v <= 1.25 for v in (lo, hi)]

@@ -8,12 +8,7 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 EXP = "crlb-attacks"
 
 
-@claim(EXP, "bias-crlb2-linear-in-p-a", "fig:crlb_eva", "the bias CRLB-2 is linear in p_a",
-       statistic="qualitative",
-       rule="not evaluated: Sec. VI-C defines the bias CRLB-2 as CRLB-1 plus a linearly varied "
-            "bias, so a straight line is true by construction and no evidence",
-       quote="The bias mode attack performance shows a linear relationship with the malicious "
-             "information rate")
+@claim(EXP, "bias-crlb2-linear-in-p-a")
 def _cra_lin(ev):
     r2 = ev.get("claims.bias_crlb2_linear_r2")
     return Verdict(NOT_EVALUATED, f"true by construction of Sec. VI-C's linear reading "
@@ -21,12 +16,7 @@ def _cra_lin(ev):
                                   f"not counted as reproduced", r2)
 
 
-@claim(EXP, "manipulation-crlb2-steep-beyond-55-percent", "fig:crlb_eva",
-       "the manipulation CRLB-2 rises steeply beyond 55 %", statistic="optimum",
-       rule="the knee of the curve (the p_a farthest below the chord between its ends, on the "
-            "CRLB in m²): holds within 0.05 of 0.55, partly within 0.1, does not hold beyond",
-       quote="Contrastingly, manipulation attacks exhibit an exponential relation, with a "
-             "steep increase when the rate exceeds 55%.")
+@claim(EXP, "manipulation-crlb2-steep-beyond-55-percent")
 def _cra_knee(ev):
     r = ev.get("claims|manipulation_slope_ratio_above_below_0.55")
     k = ev.get("claims.manipulation_knee_p_a")
@@ -36,11 +26,7 @@ def _cra_knee(ev):
                    f"{r:.1f}× the slope below", k)
 
 
-@claim(EXP, "coordinated-more-effective-than-random", "fig:bias_eva",
-       "a coordinated strategy is more effective than random", statistic="share",
-       rule="the mean over modes of the share of rates at which coordinated > random: holds "
-            "from 0.75, partly from 0.5, does not hold below",
-       quote="In general, a coordinated strategy is more efficient than a random strategy.")
+@claim(EXP, "coordinated-more-effective-than-random")
 def _cra_coord(ev):
     sh = ev.get("claims.coordinated_more_effective_share")
     mean = sum(sh.values()) / len(sh)
@@ -49,12 +35,7 @@ def _cra_coord(ev):
                    + ", ".join(f"{k} {v:.2f}" for k, v in sh.items()), mean)
 
 
-@claim(EXP, "simulated-attacks-align-with-crlb2", "fig:mani_eva",
-       "simulated bias and manipulation align with CRLB-2", statistic="share",
-       rule="the share of rates at which simulated RMSE / √CRLB-2 lies within [0.8, 1.25]: "
-            "holds at all, does not hold at none, partly otherwise",
-       quote="Meanwhile, the simulated attack performances of bias and manipulation attacks "
-             "align with CRLB-2.")
+@claim(EXP, "simulated-attacks-align-with-crlb2")
 def _cra_align(ev):
     k = n = 0
     parts = []
@@ -67,13 +48,7 @@ def _cra_align(ev):
                          + ", ".join(parts) + ")")
 
 
-@claim(EXP, "jamming-below-crlb2", "fig:jam_eva", "simulated jamming stays below CRLB-2",
-       statistic="qualitative",
-       rule="holds when the simulated jamming RMSE is below √CRLB-2 at every rate, does not "
-            "hold otherwise",
-       quote="The simulated attack performance of the jamming mode does not align with CRLB-2, "
-             "due to the weighted approach we used, which significantly mitigated jamming "
-             "attacks and stabilized localization.")
+@claim(EXP, "jamming-below-crlb2")
 def _cra_jam(ev):
     below = ev.get("claims.jamming_sim_below_crlb2")
     v = ev.get("claims.jamming_sim_over_crlb2")

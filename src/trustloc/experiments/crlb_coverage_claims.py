@@ -6,15 +6,9 @@ from .. import paper
 from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "crlb-coverage"
-SENTENCE = ("Our numerical assessment verified the relation between CRLB and the number of "
-            "anchor UAVs, specifically as described in Eq. CRLBclosed41, namely "
-            "σ_p² ⩾ 6σ_M²/N")
 
 
-@claim(EXP, "crlb-bounded-below-by-6-sigma2-over-n", "theorem:crlb",
-       "the CRLB is bounded below by 6σ²/N", statistic="ratio",
-       rule="the smallest CRLB / (6σ²/N) over every geometry of the run: holds when ≥ 1, does "
-            "not hold otherwise (a bound: one geometry below it refutes it)", quote=SENTENCE)
+@claim(EXP, "crlb-bounded-below-by-6-sigma2-over-n")
 def _cc_bound(ev):
     factor = paper.value("theorem:crlb.factor").value
     m = ev.get("min_ratio_crlb_to_tight") * 9.0 / factor
@@ -22,10 +16,7 @@ def _cc_bound(ev):
                    f"smallest CRLB / (6σ²/N) over every geometry = {m:.3f} (must be ≥ 1)", m)
 
 
-@claim(EXP, "6-sigma2-over-n-approximates-mean-crlb", "eq:CRLBclosed41",
-       "6σ²/N approximates the mean CRLB", statistic="ratio",
-       rule="mean CRLB / (6σ²/N) at N = 40: holds within 1 ± 0.2, partly up to 2, does not "
-            "hold beyond", quote=SENTENCE)
+@claim(EXP, "6-sigma2-over-n-approximates-mean-crlb")
 def _cc_tight(ev):
     r = ev.get("ratio_mean_crlb_to_paper_n40")
     rt = ev.get("ratio_mean_crlb_to_tight_n40")
@@ -34,10 +25,7 @@ def _cc_tight(ev):
                            f"mean CRLB / (9σ²/N) = {rt:.2f}", r)
 
 
-@claim(EXP, "crlb-falls-with-anchors", "fig:CRLB3d",
-       "the CRLB falls as the number of anchors grows", statistic="share",
-       rule=steps_rule("steps of N", "the mean CRLB (coverage 50 m)", rising=False),
-       quote="a clear log(1/N) curve is observable along the number and CRLB axes")
+@claim(EXP, "crlb-falls-with-anchors")
 def _cc_falls(ev):
     v = ev.get("crlb_mean_at_50m_m2")
     k, n = share_of_steps(v, rising=False)

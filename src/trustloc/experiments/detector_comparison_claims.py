@@ -9,8 +9,6 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 EXP = "detector-comparison"
 ATTACK_ROWS = ("coordinated_manipulation", "random_manipulation", "coordinated_bias",
                "random_bias")
-RANK_SENTENCE = ("As shown in Fig. taddemo and Tab. performAD, the performance ranking is "
-                 "TAD > Recursive > WDOC > TWDOC.")
 
 
 def _runs(ev, attack, detector):
@@ -21,12 +19,7 @@ def _label(a):
     return paper.ATTACK_ROW_LABELS.get(a, a.replace("_", " "))
 
 
-@claim(EXP, "tad-best-detector", "tab:performAD",
-       "TAD is the best of the paper's detectors under every attack",
-       statistic="paired_difference", unit="m",
-       rule="per attack row: the smallest paired difference (other detector − TAD) over "
-            "Recursive, WDOC and TWDOC; holds when it exceeds 2 SE, does not hold when it is "
-            f"below −2 SE, partly otherwise; {combine_rule('every row')}", quote=RANK_SENTENCE)
+@claim(EXP, "tad-best-detector")
 def _dc_best(ev):
     parts = []
     for a in ATTACK_ROWS:
@@ -38,12 +31,7 @@ def _dc_best(ev):
     return combine(parts, "attack rows")
 
 
-@claim(EXP, "ranking-tad-recursive-wdoc-twdoc", "tab:performAD",
-       "the ranking TAD > Recursive > WDOC > TWDOC holds", statistic="rank",
-       rule="the number of the 24 ordered pairs (4 attack rows × 6 pairs of detectors) in the "
-            "paper's order, with a 95 % bootstrap interval over runs: holds when the interval's "
-            "lower end is 24, does not hold when its upper end is 12 or less (no better than "
-            "chance), partly otherwise", quote=RANK_SENTENCE)
+@claim(EXP, "ranking-tad-recursive-wdoc-twdoc")
 def _dc_rank(ev):
     rank = paper.PERFORMAD_CLAIMED_RANKING
     series = {(a, d): _runs(ev, a, d) for a in ATTACK_ROWS for d in rank}
@@ -63,22 +51,13 @@ def _dc_rank(ev):
                        f"[{lo:.0f}, {hi:.0f}]", est, None, (lo, hi), m.shape[0])
 
 
-@claim(EXP, "tad-lowers-error-every-attack", "tab:performAD",
-       "TAD lowers the error under every attack", statistic="paired_difference", unit="m",
-       rule=f"per attack row: {paired_rule('no detection − TAD')}; {combine_rule('every row')}",
-       quote="tab:performAD: TAD below No AD in every attack row")
+@claim(EXP, "tad-lowers-error-every-attack")
 def _dc_helps(ev):
     return paired_rows(((_label(a), _runs(ev, a, "none"), _runs(ev, a, "tad"),
                          "no detection − TAD") for a in ATTACK_ROWS), "attack rows")
 
 
-@claim(EXP, "doc-increases-error-under-bias", "tab:performAD",
-       "the DOC methods (WDOC, TWDOC) increase the error under bias attacks compared to no "
-       "detection", statistic="paired_difference", unit="m",
-       rule=f"per bias row and DOC method: {paired_rule('DOC − no detection')}; "
-            f"{combine_rule('every pair')}",
-       quote="they perform poorly against subtle bias attacks, actually increasing errors "
-             "compared to no detection")
+@claim(EXP, "doc-increases-error-under-bias")
 def _dc_doc_bias(ev):
     doc = paper.DETECTOR_LABELS
     return paired_rows(((f"{_label(a)}, {doc[d]}", _runs(ev, a, d), _runs(ev, a, "none"),
@@ -87,12 +66,7 @@ def _dc_doc_bias(ev):
                        "bias rows × DOC methods")
 
 
-@claim(EXP, "twdoc-exclusion-counterproductive-under-manipulation", "tab:performAD",
-       "TWDOC's exclusion of anomalies is counterproductive under manipulation: TWDOC is worse "
-       "than WDOC, which weights them instead", statistic="paired_difference", unit="m",
-       rule=f"per manipulation row: {paired_rule('TWDOC − WDOC')}; {combine_rule('both rows')}",
-       quote="TWDOC's practice of excluding anomalies proves counterproductive against "
-             "manipulation attacks where unbiased errors naturally cancel out")
+@claim(EXP, "twdoc-exclusion-counterproductive-under-manipulation")
 def _dc_twdoc(ev):
     def rows():
         for a in ("coordinated_manipulation", "random_manipulation"):
@@ -103,9 +77,7 @@ def _dc_twdoc(ev):
     return paired_rows(rows(), "manipulation rows")
 
 
-@claim(EXP, "no-attack-error-level-matches-paper", "tab:performAD",
-       "the no-attack error matches the paper's 1.99 m", statistic="ratio", unit="m",
-       rule=LEVEL_RULE, quote="tab:performAD: no attack, no AD 1.99 m")
+@claim(EXP, "no-attack-error-level-matches-paper")
 def _dc_level(ev):
     m, se, n = mean_se(_runs(ev, "no_attack", "none"))
     return level_verdict(m, se, paper.PERFORMAD_ERROR_M["no_attack"]["none"], n)

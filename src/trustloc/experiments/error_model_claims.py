@@ -8,12 +8,7 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 EXP = "error-model"
 
 
-@claim(EXP, "sigma-m-grows-with-coverage", "fig:coverteddist",
-       "σ_M grows with the coverage (5–100 m)", statistic="share",
-       rule=steps_rule("coverage steps", "σ_M", rising=True),
-       quote="Maintaining constant path loss model parameters and position error, we explore "
-             "variations in the maximum d_k,n, representing coverage from 5 m to 100 m. The "
-             "relationship between σ_M and coverage is shown in Fig. coverteddist.")
+@claim(EXP, "sigma-m-grows-with-coverage")
 def _em_grows(ev):
     v = ev.get("sigma_m_vs_coverage")
     k, n = share_of_steps(v, rising=True)
@@ -21,12 +16,7 @@ def _em_grows(ev):
                                f"{v[-1]:.2f} m")
 
 
-@claim(EXP, "combined-error-close-to-gaussian", "fig:FittedG",
-       "the combined error ε^M is close to a Gaussian", statistic="qualitative",
-       rule="holds when the largest bin-probability gap to the Gaussian fit is below 0.02 and "
-            "the kurtosis within 3 ± 0.5; partly when only one of the two is met; does not "
-            "hold otherwise",
-       quote="The PDF of ε_k^M can be approximated with a zero mean Gaussian distribution")
+@claim(EXP, "combined-error-close-to-gaussian")
 def _em_gauss(ev):
     gap = ev.get("max_bin_prob_gap_combined_vs_gaussian")
     kurt = ev.get("combined_error_kurtosis_at_50m_mc")

@@ -9,13 +9,6 @@ from .. import paper
 from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "magd-step-size"
-SENTENCE = ("For the best fixed step sizes, α = (1.5, 2.5, 2.8) yielded average localization "
-            "errors of (1.63 m, 1.67 m, 1.66 m) across all instances of n_a. In comparison, "
-            "MAGD achieved an average error of 1.47 m, outperforming fixed α0 approaches.")
-PAIRED_RULE = ("holds when the paired difference (best fixed − MAGD, averaged over n_a) "
-               "exceeds 2 SE in the paper's direction; does not hold when it exceeds 2 SE "
-               "the other way; partly otherwise. The best fixed α0 is picked on the same "
-               "runs, which favours the fixed step.")
 
 
 def _by_n(ev, driver, method, alpha):
@@ -28,9 +21,7 @@ def _best_vs_magd(ev, driver, best):
     return fixed, magd
 
 
-@claim(EXP, "magd-beats-best-fixed-step", "tab:simuMAGD",
-       "MAGD is more accurate than the best fixed step", statistic="paired_difference",
-       unit="m", rule=PAIRED_RULE, quote=SENTENCE)
+@claim(EXP, "magd-beats-best-fixed-step")
 def _mg_best(ev):
     best = ev.get("best_fixed_step")
     fixed, magd = _best_vs_magd(ev, "synthetic", best)
@@ -40,11 +31,7 @@ def _mg_best(ev):
     return v
 
 
-@claim(EXP, "magd-better-at-every-n-anchors", "fig:MAGDaccuracy",
-       "MAGD beats the best fixed step at every number of anchors n_a",
-       statistic="paired_difference", unit="m",
-       rule=f"per n_a: {paired_rule('best fixed − MAGD')}; the claim {combine_rule('every n_a')}",
-       quote="MAGD achieved an average error of 1.47 m, outperforming fixed α0 approaches.")
+@claim(EXP, "magd-better-at-every-n-anchors")
 def _mg_each_n(ev):
     best = ev.get("best_fixed_step")
     fixed, magd = _best_vs_magd(ev, "synthetic", best)
@@ -52,10 +39,7 @@ def _mg_each_n(ev):
                         for n in sorted(magd) if n in fixed), "values of n_a")
 
 
-@claim(EXP, "small-fixed-step-far-worse", "tab:simuMAGD",
-       "a small fixed step (α0 = 0.1) is far worse than the best fixed step",
-       statistic="ratio", rule=ratio_rule("α0 = 0.1 / best fixed", 2),
-       quote="tab:simuMAGD: 16.44 m at α0 = 0.1 against 1.63 m at the best α0 = 1.5")
+@claim(EXP, "small-fixed-step-far-worse")
 def _mg_small(ev):
     best = ev.get("best_fixed_step")
     a = ev.runs("error_m", by="alpha", driver="synthetic", method="gd_fixed")
@@ -66,12 +50,7 @@ def _mg_small(ev):
         f"(paper {p:.1f}×; far: > 2×)"))
 
 
-@claim(EXP, "fixed-steps-flat-1.4-3", "tab:simuMAGD",
-       "fixed step sizes are reliable (flat) over α0 ∈ [1.4, 3]", statistic="ratio",
-       rule="spread (max − min) of the mean errors over α0 ∈ [1.4, 2.9] over the best, with "
-            "a 95 % bootstrap interval over runs: holds when the interval lies below 10 %, "
-            "does not hold when it lies above 10 %, partly otherwise",
-       quote="Step sizes within the range of 1.4 to 3.0 demonstrated reliable performance.")
+@claim(EXP, "fixed-steps-flat-1.4-3")
 def _mg_flat(ev):
     a = ev.runs("error_m", by="alpha", driver="synthetic", method="gd_fixed")
     keys, m = run_matrix({k: v for k, v in a.items() if 1.4 - 1e-9 <= k <= 3.0})
@@ -90,9 +69,7 @@ def _mg_flat(ev):
                        f"< 10 %)", est, None, (lo, hi), m.shape[0])
 
 
-@claim(EXP, "magd-error-level-matches-paper", "tab:simuMAGD",
-       "MAGD's absolute error matches the paper's 1.47 m", statistic="ratio", unit="m",
-       rule=LEVEL_RULE, quote="MAGD achieved an average error of 1.47 m")
+@claim(EXP, "magd-error-level-matches-paper")
 def _mg_level(ev):
     p = paper.value("tab:simuMAGD.magd_error_m").value
     magd = _by_n(ev, "synthetic", "magd", -1.0)
@@ -103,11 +80,7 @@ def _mg_level(ev):
     return level_verdict(m, se, p, sum(len(v) for v in magd.values()))
 
 
-@claim(EXP, "magd-beats-best-fixed-step-real-flight", "tab:simuMAGD (real flight)",
-       "MAGD beats the best fixed step on a recorded flight too (beyond the paper)",
-       statistic="paired_difference", unit="m", rule=PAIRED_RULE,
-       quote="beyond the paper: its claim (" + SENTENCE.split(". ")[-1].rstrip(".")
-             + ") tested on the recorded UZH-FPV flight")
+@claim(EXP, "magd-beats-best-fixed-step-real-flight")
 def _mg_real(ev):
     r = ev.get("real_trajectory")
     best = r["best_fixed_step"]

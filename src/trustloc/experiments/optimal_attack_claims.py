@@ -8,9 +8,6 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "optimal-attack"
 MODES = ("bias", "manipulation")
-SENTENCE = "Sec. VI-D: the attacker's optimal A_t is where P_d(A_t) = 1/2 (eq:atkeffectivesness2)"
-RULE = ("per (mode, p_a): P_d at {where} within 0.5 ± 0.15; holds for every case, does not "
-        "hold for none, partly otherwise")
 
 
 def _at_half(ev, p_d_of, describe) -> Verdict:
@@ -27,18 +24,13 @@ def _at_half(ev, p_d_of, describe) -> Verdict:
     return share_verdict(k, n, "; ".join(parts))
 
 
-@claim(EXP, "attacker-optimum-at-half-detection", "Sec. VI-D",
-       "the attacker's optimum lies where P_d = 1/2", statistic="optimum",
-       rule=RULE.format(where="the searched optimum"), quote=SENTENCE)
+@claim(EXP, "attacker-optimum-at-half-detection")
 def _oa_half(ev):
     return _at_half(ev, lambda d: d["p_d_at_optimum"], lambda d, pd: (
         f"P_d = {pd:.2f}" + (" (edge of the search)" if d.get("at_domain_edge") else "")))
 
 
-@claim(EXP, "paper-model-peaks-at-half-detection", "eq:atkeffectivesness1",
-       "the paper's own model E (1 − P_d) peaks where P_d = 1/2", statistic="optimum",
-       rule=RULE.format(where="the argmax of the model E (1 − P_d) (measured E and P_d)"),
-       quote=SENTENCE)
+@claim(EXP, "paper-model-peaks-at-half-detection")
 def _oa_model(ev):
     return _at_half(ev, lambda d: get(d, "model_p_d_at_optimum"), lambda d, pd: (
         f"model argmax A_t = {get(d, 'model_optimal_attack_parameter'):.3g}, P_d = {pd:.2f}"))

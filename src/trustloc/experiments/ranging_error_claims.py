@@ -5,16 +5,9 @@ from __future__ import annotations
 from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "ranging-error"
-SENTENCE = ("The inaccurate RSSI estimation leads to a distance estimation error ε(d), as shown "
-            "in Fig. RSSI100, which is zero-mean Gaussian distributed with ε(d) ~ N(0, σ_d²(d)), "
-            "while σ_d(d) fluctuates but increases over the distance.")
 
 
-@claim(EXP, "range-error-spread-grows-with-distance", "fig:RSSI100",
-       "the range error's spread grows with distance", statistic="slope", unit="m",
-       rule="holds when the standard deviation at 10 m < 50 m < 100 m, does not hold otherwise "
-            "(each from the run's samples; the growth is far beyond their sampling error)",
-       quote=SENTENCE)
+@claim(EXP, "range-error-spread-grows-with-distance")
 def _rng_std_grows(ev):
     a, b, c = (ev.get(k) for k in ("error_std_at_10m", "error_std_at_50m", "error_std_at_100m"))
     ok = a < b < c
@@ -22,10 +15,7 @@ def _rng_std_grows(ev):
                    f"std {a:.2f} / {b:.2f} / {c:.2f} m at 10 / 50 / 100 m", c - a)
 
 
-@claim(EXP, "range-error-zero-mean", "fig:RSSI100", "the range error is (nearly) zero-mean",
-       statistic="ratio",
-       rule="|mean| / std of the error per metre of distance: holds below 0.1, partly below "
-            "0.3, does not hold otherwise", quote=SENTENCE)
+@claim(EXP, "range-error-zero-mean")
 def _rng_zero_mean(ev):
     mean, std = ev.get("error_mean_per_m"), ev.get("error_std_per_m")
     r = abs(mean) / std

@@ -101,13 +101,7 @@ def _stats(ev):
     return real_attack_stats(ev.summary) if stats is None else stats
 
 
-@claim(EXP, "tad-lowers-error-real-uwb", "tab:performAD (real data)",
-       "TAD lowers the error under attacks replayed on real UWB data", statistic="share",
-       rule="per attacked row (case × method × mode × strategy) and TAD variant, over its "
-            "draws: TAD lowers the error when its median RMSE is below no detection's and "
-            "its share of draws with an RMSE over twice the clean one is not above no "
-            "detection's; holds in every row, does not hold in none, partly otherwise",
-       quote="tab:performAD: TAD below No AD in every attack row (here on replayed real data)")
+@claim(EXP, "tad-lowers-error-real-uwb")
 def _ru_tad(ev):
     n = k = 0
     worst = []
@@ -132,14 +126,7 @@ def _ru_tad(ev):
                          + (f" (not: {'; '.join(worst[:3])})" if worst else ""))
 
 
-@claim(EXP, "tad-fewer-failed-draws-real-uwb", "tab:performAD (real data)",
-       "Under attacks replayed on real UWB data, TAD makes a draw whose error is more than "
-       "twice the clean one rarer", statistic="share",
-       rule="over every attacked row and TAD variant: the share of draws with an RMSE over "
-            "twice the clean one, TAD against no detection, pooled over the rows (estimate: "
-            "TAD's pooled share minus no detection's; se: binomial, unpooled); holds when "
-            "it is below −2 SE, does not hold above +2 SE, partly otherwise",
-       quote="tab:performAD: TAD below No AD in every attack row (here on replayed real data)")
+@claim(EXP, "tad-fewer-failed-draws-real-uwb")
 def _ru_failed(ev):
     kt = nt = kn = nn = 0
     for _, _, base, others in _stats(ev):

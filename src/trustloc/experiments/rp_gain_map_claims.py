@@ -8,13 +8,7 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 EXP = "rp-gain-map"
 
 
-@claim(EXP, "rp-improves-on-tad-over-open-settings", "tab:performTP",
-       "TAD + RP improves on TAD alone over the settings the paper leaves open",
-       statistic="share",
-       rule="per setting: RP helps when its gain over TAD exceeds 2 SE and hurts when it is "
-            "below −2 SE; holds when it helps in every setting, does not hold in none, "
-            "partly otherwise",
-       quote="Moreover, the incorporation of RP improved localization performance")
+@claim(EXP, "rp-improves-on-tad-over-open-settings")
 def _rg_helps(ev):
     k, h, n = ev.get("n_helps"), ev.get("n_hurts"), ev.get("n_entries")
     return share_verdict(k, n, f"RP helps (gain > 2 SE) in {k} of {n} settings and hurts "

@@ -7,9 +7,6 @@ import numpy as np
 from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "spatial-distribution"
-SUSCEPTIBLE = ("The simulation results revealed that both the WLS, LS and LN-1 techniques are "
-               "susceptible to the non-uniform distribution of UAVs. In contrast, LN-1-based "
-               "localization exhibited lower sensitivity to this non-uniformity.")
 
 
 def _ratios(ev, methods, n_boot: int = N_BOOT, seed: int = 0):
@@ -39,12 +36,7 @@ def _ratios(ev, methods, n_boot: int = N_BOOT, seed: int = 0):
             {m: draws[:, i] for i, m in enumerate(methods)}, n)
 
 
-@claim(EXP, "ls-wls-degrade-as-r-z-shrinks", "fig:errorsp", "LS and WLS degrade as R_z shrinks",
-       statistic="ratio",
-       rule="error at the smallest R_z over that at the largest, with a 95 % bootstrap "
-            "interval over runs: a method degrades when the interval lies above 1.5, does "
-            "not when it lies below; holds when both LS and WLS degrade, does not hold when "
-            "neither does, partly otherwise", quote=SUSCEPTIBLE)
+@claim(EXP, "ls-wls-degrade-as-r-z-shrinks")
 def _sd_ls(ev):
     r, _, n = _ratios(ev, ["ls", "wls"])
     st = all_or_none(interval_above(r[m][1], r[m][2], 1.5) for m in ("ls", "wls"))
@@ -54,12 +46,7 @@ def _sd_ls(ev):
                    r[weak][0], None, (r[weak][1], r[weak][2]), n)
 
 
-@claim(EXP, "ln1-degrades-less-than-ls-wls", "fig:errorsp", "LN-1 degrades less than LS and WLS",
-       statistic="ratio",
-       rule="the difference of the error ratios (LS or WLS − LN-1; smallest over largest "
-            "R_z), with a 95 % bootstrap interval over runs: holds when both intervals lie "
-            "above 0, does not hold when both lie below, partly otherwise",
-       quote=SUSCEPTIBLE)
+@claim(EXP, "ln1-degrades-less-than-ls-wls")
 def _sd_l1(ev):
     r, d, n = _ratios(ev, ["l1", "ls", "wls"])
     parts, sts = [], []
@@ -77,13 +64,7 @@ def _sd_l1(ev):
                    weak[1], None, (weak[2], weak[3]), n)
 
 
-@claim(EXP, "gd-independent-of-spatial-distribution", "fig:errorsp", "GD hardly degrades",
-       statistic="ratio",
-       rule="GD's error ratio smallest / largest R_z with a 95 % bootstrap interval over runs: "
-            "holds when the interval lies below 1.25, does not hold when it lies above 2, "
-            "partly otherwise",
-       quote="The performance of GD-based localization appeared to be independent of the "
-             "spatial distribution")
+@claim(EXP, "gd-independent-of-spatial-distribution")
 def _sd_gd(ev):
     r, _, n = _ratios(ev, ["gd"])
     est, lo, hi = r["gd"]
@@ -92,12 +73,7 @@ def _sd_gd(ev):
                    None, (lo, hi), n)
 
 
-@claim(EXP, "scaled-crlb-follows-error-trend", "eq:scalemat",
-       "the scaled CRLB follows the errors' trend", statistic="share",
-       rule="the share of methods whose error ratio R_z = 3 m / 29 m lies on the same side of "
-            "1 as the scaled √CRLB's: holds for all, does not hold for none, partly otherwise",
-       quote="This suggests that conventional CRLB estimation approaches may not be suitable "
-             "for multi-UAV cooperative localization problems.")
+@claim(EXP, "scaled-crlb-follows-error-trend")
 def _sd_crlb(ev):
     d = ev.get("degradation_ratio")
     c = d["crlb_scaled"]

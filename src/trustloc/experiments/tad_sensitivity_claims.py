@@ -9,12 +9,6 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "tad-sensitivity"
 MODES = ("bias", "manipulation")
-SENS = ("It is generally observed that as ε^e decreases, TAD becomes more sensitive to "
-        "attacks, though this comes at the cost of a drastically increased false alarm rate.")
-PD = ("The detection rate patterns across different attack scenarios support our previously "
-      "described characteristics of P_d, specifically that ∂P_d/∂p_a < 0 and ∂P_d/∂A_t > 0.")
-PF = ("Moreover, the false alarm rate P_f exhibits strong dependency on p_a while under bias "
-      "attacks but remaining independent of A_t.")
 
 
 def _rate(pos, neg):
@@ -50,7 +44,8 @@ def _above_2se(parts) -> int:
 
 def _count_verdict(parts, what, sign_text):
     """Many (paired) differences: holds when every one holds by 2 SE, does not hold when
-    none is positive, partly otherwise."""
+    none is positive, partly otherwise (in words: ``count_rule`` of claims.toml's
+    ``[tad-sensitivity.words]``)."""
     k = _above_2se(parts)
     k_neg = sum(difference_status(e, s) == NOT_HOLD for e, s, _ in parts)
     n = len(parts)
@@ -63,16 +58,7 @@ def _count_verdict(parts, what, sign_text):
                    min(p[2] for p in parts))
 
 
-def _count_rule(each: str) -> str:
-    """The words of :func:`_count_verdict` over the differences at ``each`` point."""
-    return (f"holds when every {each} exceeds 2 SE, does not hold when none does and some are "
-            f"below −2 SE, partly otherwise")
-
-
-@claim(EXP, "p-d-rises-with-attack-parameter", "fig:sensi_test",
-       "P_d rises with the attack parameter A_t", statistic="paired_difference",
-       rule="at every (mode, p_a, ε^t): P_d(larger A_t) − P_d(smaller A_t), paired over runs "
-            f"(one world); {_count_rule('point')}", quote=PD)
+@claim(EXP, "p-d-rises-with-attack-parameter")
 def _ts_at(ev):
     pas, ats, ths = _axes(ev)
     parts = [paired(_series(ev, P_D, m, p, ats[-1], t), _series(ev, P_D, m, p, ats[0], t))
@@ -80,13 +66,7 @@ def _ts_at(ev):
     return _count_verdict(parts, "points", "P_d higher at the larger A_t")
 
 
-@claim(EXP, "p-d-falls-with-p-a", "fig:sensi_test",
-       "P_d falls as the malicious rate p_a grows", statistic="share",
-       rule="at every (mode, A_t, ε^t): P_d(smaller p_a) − P_d(larger p_a), two independent "
-            "samples of runs (SE of the difference of the means; the p_a are separate "
-            "worlds); the estimate is the share of points above 2 SE: holds when every point "
-            "is, does not hold when none is and some are below −2 SE, partly otherwise",
-       quote=PD)
+@claim(EXP, "p-d-falls-with-p-a")
 def _ts_pa(ev):
     pas, ats, ths = _axes(ev)
     parts = [_unpaired(_series(ev, P_D, m, pas[0], a, t), _series(ev, P_D, m, pas[-1], a, t))
@@ -101,10 +81,7 @@ def _unpaired(a, b):
     return ma - mb, math.hypot(sa, sb), min(na, nb)
 
 
-@claim(EXP, "p-f-rises-as-threshold-falls", "fig:sensi_test",
-       "P_f rises as the threshold ε^t falls", statistic="paired_difference",
-       rule="on every curve (mode, p_a, A_t): P_f(smallest ε^t) − P_f(largest ε^t), paired "
-            f"over runs; {_count_rule('curve')}", quote=SENS)
+@claim(EXP, "p-f-rises-as-threshold-falls")
 def _ts_pf(ev):
     pas, ats, ths = _axes(ev)
     parts = [paired(_series(ev, P_F, m, p, a, ths[0]), _series(ev, P_F, m, p, a, ths[-1]))
@@ -112,12 +89,7 @@ def _ts_pf(ev):
     return _count_verdict(parts, "curves", "P_f higher at the smallest ε^t")
 
 
-@claim(EXP, "p-f-depends-on-p-a-under-bias", "fig:sensi_test",
-       "under bias attacks P_f depends strongly on p_a", statistic="share",
-       rule="under bias, at every (A_t, ε^t): |P_f(larger p_a) − P_f(smaller p_a)| (two "
-            "independent samples of runs) against 2 SE; the estimate is the share of points "
-            "that differ by more than 2 SE: holds when every point does, does not hold when "
-            "none does, partly otherwise", quote=PF)
+@claim(EXP, "p-f-depends-on-p-a-under-bias")
 def _ts_pf_pa(ev):
     pas, ats, ths = _axes(ev)
     parts = []
@@ -134,13 +106,7 @@ def _ts_pf_pa(ev):
                    k / len(parts), None, None, n)
 
 
-@claim(EXP, "p-f-independent-of-attack-parameter", "fig:sensi_test",
-       "P_f does not depend on the attack parameter A_t", statistic="paired_difference",
-       rule="at every (mode, p_a, ε^t): P_f(larger A_t) − P_f(smaller A_t), paired over runs; "
-            "equivalence within 10 % of P_f: a point holds when the difference ± 2 SE lies "
-            "inside ±10 %, fails when the difference lies outside ±10 % by more than 2 SE; "
-            "holds when every point holds, does not hold when every point fails, partly "
-            "otherwise", quote=PF)
+@claim(EXP, "p-f-independent-of-attack-parameter")
 def _ts_pf_at(ev):
     pas, ats, ths = _axes(ev)
     k_in = k_out = 0

@@ -10,8 +10,6 @@ from ._claims import *  # the claims vocabulary (_claims.__all__)
 
 EXP = "threshold-sweep"
 MODES = ("bias", "manipulation")
-OPT_SENTENCE = ("An optimal perturbation threshold ε^t is found to exist within the range "
-                "[0.89, 0.95].")
 
 
 def _curve(ev, mode):
@@ -19,12 +17,7 @@ def _curve(ev, mode):
     return ev.runs("error_m", by="threshold", attack=mode, detector="tad")
 
 
-@claim(EXP, "optimal-threshold-in-range", "fig:ERRinopt_ep",
-       "the optimal ε^t lies in [0.89, 0.95]", statistic="optimum",
-       rule="per attack mode: the ε^t of the smallest mean error, with a 95 % bootstrap "
-            "interval over runs; holds when the interval lies inside [0.89, 0.95], does not "
-            f"hold when it lies wholly outside, partly when they overlap; "
-            f"{combine_rule('both modes')}", quote=OPT_SENTENCE)
+@claim(EXP, "optimal-threshold-in-range")
 def _th_opt(ev):
     lo_p, hi_p = paper.value("fig:ERRinopt_ep.optimal_threshold").value
     parts = []
@@ -40,16 +33,7 @@ def _th_opt(ev):
     return combine(parts, "attack modes")
 
 
-@claim(EXP, "error-first-falls-then-rises", "fig:ERRinopt_ep",
-       "E_d first falls then rises with ε^t (an interior optimum)",
-       statistic="paired_difference", unit="m",
-       rule="per attack mode and end of the grid: the paired difference error(end) − "
-            "error(optimum); holds when both ends exceed 2 SE, does not hold when neither "
-            "does, partly otherwise (per mode the weaker end counts); the optimum is picked "
-            "on the same runs",
-       quote="The results show that E_d initially decreases due to the reduction in false "
-             "positive rate P_f, then subsequently increases due to the decreased detection "
-             "rate P_d.")
+@claim(EXP, "error-first-falls-then-rises")
 def _th_u(ev):
     parts = []
     for mode in MODES:
@@ -63,13 +47,7 @@ def _th_u(ev):
     return combine(parts, "attack modes")
 
 
-@claim(EXP, "tad-at-optimum-beats-no-tad", "fig:ERRinopt_ep",
-       "TAD at its optimal ε^t has a lower error than no TAD", statistic="paired_difference",
-       unit="m",
-       rule=f"per attack mode: {paired_rule('no TAD − TAD at the optimum')}; "
-            f"{combine_rule('both modes')}",
-       quote="compare E_d against two baselines: one without any attacks and another without "
-             "TAD")
+@claim(EXP, "tad-at-optimum-beats-no-tad")
 def _th_gain(ev):
     def rows():
         for mode in MODES:
