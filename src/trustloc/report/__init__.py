@@ -5,9 +5,9 @@
 * :func:`write_output_page` — the same kind of page for any output folder with a
   ``summary.json`` and figures (``trustloc simulate``, ``trustloc localize``).
 * :mod:`trustloc.paper` — the values the paper prints, with their LaTeX labels.
-* the paper's claims are declared beside each experiment (``trustloc/experiments/
-  *_claims.py``, machinery in :mod:`trustloc.experiments._claims`); every run writes their
-  verdicts to ``<id>/claims.json``, which the report shows.
+* the paper's claims are declared in ``trustloc/experiments/claims.toml`` and checked beside
+  each experiment (``*_claims.py``, machinery in :mod:`trustloc.experiments._claims`); every
+  run writes their verdicts to ``<id>/claims.json``, which the report shows.
 * :mod:`trustloc.report.text` — number formatting and the terminal's summary lines.
 * :mod:`trustloc.style` — the one figure style every experiment's ``plot`` uses.
 * :func:`write_index` — the Markdown index (``DIR/index.md``): key numbers, verdicts,
