@@ -85,6 +85,7 @@ __all__ = [
     "ratio_verdict",
     "run_matrix",
     "share_of_steps",
+    "steps_verdict",
     "share_status",
     "share_verdict",
     "steps_rule",
@@ -715,6 +716,13 @@ def share_of_steps(v, rising: bool) -> tuple[int, int]:
     or falls."""
     k = sum((b > a) if rising else (b < a) for a, b in zip(v, v[1:]))
     return k, len(v) - 1
+
+
+def steps_verdict(v, rising: bool, reason: str) -> Verdict:
+    """:func:`share_verdict` of :func:`share_of_steps` of the curve ``v``; ``reason`` is a
+    format string of ``k``, ``n``, ``first`` and ``last`` (the curve's ends)."""
+    k, n = share_of_steps(v, rising)
+    return share_verdict(k, n, reason.format(k=k, n=n, first=v[0], last=v[-1]))
 
 
 def steps_rule(steps: str, curve: str, rising: bool) -> str:

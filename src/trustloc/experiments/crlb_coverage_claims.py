@@ -27,10 +27,9 @@ def _cc_tight(ev):
 
 @claim(EXP, "crlb-falls-with-anchors")
 def _cc_falls(ev):
-    v = ev.get("crlb_mean_at_50m_m2")
-    k, n = share_of_steps(v, rising=False)
-    return share_verdict(k, n, f"falls at {k} of {n} steps of N (coverage 50 m), "
-                               f"{v[0]:.2f} → {v[-1]:.3f} m²")
+    return steps_verdict(ev.get("crlb_mean_at_50m_m2"), False,
+                         "falls at {k} of {n} steps of N (coverage 50 m), "
+                         "{first:.2f} → {last:.3f} m²")
 
 
 @comparison_table(EXP)

@@ -10,10 +10,8 @@ EXP = "error-model"
 
 @claim(EXP, "sigma-m-grows-with-coverage")
 def _em_grows(ev):
-    v = ev.get("sigma_m_vs_coverage")
-    k, n = share_of_steps(v, rising=True)
-    return share_verdict(k, n, f"σ_M rises at {k} of {n} coverage steps, {v[0]:.2f} → "
-                               f"{v[-1]:.2f} m")
+    return steps_verdict(ev.get("sigma_m_vs_coverage"), True,
+                         "σ_M rises at {k} of {n} coverage steps, {first:.2f} → {last:.2f} m")
 
 
 @claim(EXP, "combined-error-close-to-gaussian")

@@ -14,19 +14,22 @@ def _runs(ev, config, value="error_m"):
     return ev.series(value, config=config, malicious_share=share, noise="paper")
 
 
+def _config_difference(ev, a: str, b: str, name_a: str, name_b: str):
+    """The paired difference of the mean errors of configurations ``a`` − ``b``, the
+    reason naming both means."""
+    e = ev.get("error_m")
+    return difference_verdict(_runs(ev, a), _runs(ev, b),
+                              f"{name_a} ({e[a]:.2f} m) − {name_b} ({e[b]:.2f} m)")
+
+
 @claim(EXP, "tad-cuts-stalking-error")
 def _rp_tad(ev):
-    e = ev.get("error_m")
-    return difference_verdict(_runs(ev, "no_detection"), _runs(ev, "tad"),
-                              f"no detection ({e['no_detection']:.2f} m) − TAD "
-                              f"({e['tad']:.2f} m)")
+    return _config_difference(ev, "no_detection", "tad", "no detection", "TAD")
 
 
 @claim(EXP, "rp-improves-on-tad")
 def _rp_rp(ev):
-    e = ev.get("error_m")
-    return difference_verdict(_runs(ev, "tad"), _runs(ev, "tad_rp"),
-                              f"TAD ({e['tad']:.2f} m) − TAD + RP ({e['tad_rp']:.2f} m)")
+    return _config_difference(ev, "tad", "tad_rp", "TAD", "TAD + RP")
 
 
 @claim(EXP, "rp-faster-convergence-after-40-steps")
@@ -38,10 +41,7 @@ def _rp_late(ev):
 
 @claim(EXP, "rp-resists-falsified-reputations")
 def _rp_false(ev):
-    e = ev.get("error_m")
-    return difference_verdict(_runs(ev, "tad"), _runs(ev, "tad_rp_falsified_reputation"),
-                              f"TAD ({e['tad']:.2f} m) − falsified "
-                              f"({e['tad_rp_falsified_reputation']:.2f} m)")
+    return _config_difference(ev, "tad", "tad_rp_falsified_reputation", "TAD", "falsified")
 
 
 @claim(EXP, "stalking-multiplies-the-error")
