@@ -9,7 +9,7 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
-from ..estimators import estimate
+from ..estimators import ADMMParams, estimate
 from ._timing import BenchConfig, _mse, _problems, _row, _time_pair, yardsticks
 
 
@@ -273,7 +273,6 @@ def bench_estimators(cfg: BenchConfig) -> dict:
     if l1p.get("stopping", "slack_change") != "slack_change":
         # the fused ADMM kernel implements the slack-change stopping rule: time the library
         # under that rule too, so that both do the same iterations
-        from ..estimators import ADMMParams
 
         l1_kw["params"] = ADMMParams(stopping="slack_change")
         notes.append(f"l1: library default stopping={l1p['stopping']!r}; timed with "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..config.tree import flatten as _flatten
+from ..config.tree import in_files
 from ..errors import ConfigError
 
 
@@ -26,7 +27,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
     error.
     """
     from ..config import load_toml, merge_dicts, parse_set
-    from ..config.tree import in_files
     from ..experiments import get
 
     exps = {eid: get(eid) for eid in ids}

@@ -242,7 +242,6 @@ def setup_sequence(func: str, params, cls, anchor_pos_m, range_m, *, sigma_m=Non
                    mask=None):
     """:func:`setup` of a ``*_sequential`` estimator (one sequence of problems, each started
     from the last usable estimate): ``(params, problem)``; the batch must be 1-D."""
-    from ..errors import bad_param
 
     p, prob = setup(func, None, params, cls, anchor_pos_m, range_m, sigma_m=sigma_m,
                     mask=mask)

@@ -32,7 +32,7 @@ import numpy as np
 from ..config import param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
 from ..errors import ConfigError
-from ..sim.security import SecurityScenario
+from ..sim.security import SecurityScenario, simulate_security
 from ._configs import AttackStudyConfig
 from ._plot import save_figure
 from .base import Row, SecurityStudy, run_blocks
@@ -58,7 +58,6 @@ def attack_config(mode: str, a_t: float, *, strategy: str = "random", rate: floa
     ``a_t`` is σ̃²_J (jamming), B̃ per axis (bias) or σ̃²_M (manipulation); the other
     parameters come from ``base`` (default :data:`trustloc.attacks.TAB_SETUP2`).
     """
-    from dataclasses import replace
 
     from ..attacks import TAB_SETUP2
 
@@ -91,7 +90,6 @@ def run_security_rows(scn, attacks: dict, detectors: list[str], n_runs: int, rng
         t >= 1 only (those a detector holding a previous estimate can evaluate); returned
         only with ``evaluated=True``
     """
-    from ..sim.security import simulate_security
 
     factories = factories or {}
     res = simulate_security(scn, attacks,

@@ -38,9 +38,14 @@ import numpy as np
 
 from ..attacks import SEC_VI_C, AttackConfig
 from ..config import Config, param
-from ..sim.security import SecurityScenario
+from ..sim.security import SecurityScenario, make_world, simulate_security
 from ._plot import finish_axes, save_figure
-from .attack_effectiveness import DEFAULT_DURATION_S, attack_config, malicious_count
+from .attack_effectiveness import (
+    DEFAULT_DURATION_S,
+    attack_config,
+    detector_factory,
+    malicious_count,
+)
 from .base import Row, SecurityStudy, run_blocks
 from .catalog import register
 
@@ -181,8 +186,6 @@ class CrlbAttacks(SecurityStudy, id="crlb-attacks", config_class=CrlbAttackConfi
 
     def _sim_block(self, n_runs: int, block: int, rng, c) -> list[Row]:
         """All p_a of the simulated grid on one world (nested malicious sets)."""
-        from ..sim.security import make_world, simulate_security
-        from .attack_effectiveness import detector_factory
 
         scn = replace(c.scenario, n_malicious=0)
         world_rng, perm_rng, sim_rng = rng.spawn(3)

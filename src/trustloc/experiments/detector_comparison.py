@@ -19,14 +19,25 @@ table depends on the noise level (docs/repro/security.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
-from ..sim.security import NOISE_SCENARIOS, PERFORM_AD_ROWS, SecurityScenario
+from ..sim.security import (
+    NOISE_SCENARIOS,
+    PERFORM_AD_ROWS,
+    SecurityScenario,
+    log10_pathloss_ranging,
+    paper_attacks,
+    reduce_curves,
+    reduce_means,
+    scenario_ranging,
+    security_rows,
+    simulate_security,
+)
 from ._configs import DetectorsConfig
 from ._plot import save_figure
 from .base import Row, SecurityStudy
@@ -109,14 +120,7 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
         return cells
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from dataclasses import replace
 
-        from ..sim.security import (
-            paper_attacks,
-            scenario_ranging,
-            security_rows,
-            simulate_security,
-        )
 
         noise = cell.get("noise", "paper")
         scn = config.scenario
@@ -128,7 +132,6 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
                              motion=res.motion, noise=noise)
 
     def summarize(self, rows: list[Row], config) -> dict:
-        from ..sim.security import log10_pathloss_ranging, reduce_means
 
         PERFORM_AD_ROWS = config.attack_rows
         LOW_NOISE_DETECTORS = config.low_noise_detectors
@@ -196,7 +199,6 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
 
     def plot(self, rows: list[Row], summary: dict, out_dir: Path) -> list[Path]:
         from .. import paper, style
-        from ..sim.security import PERFORM_AD_ROWS, reduce_curves
 
         cur = reduce_curves(rows)
         known = ("none", "tad", "recursive", "wdoc", "twdoc", "raim", "huber", "ransac")

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..config import Config, param
 from ..estimators.magd import GDTrackerParams, MAGDParams
-from ..sim.tracking import TrackingScenario
+from ..sim.tracking import TrackingScenario, find_flight, load_flight, make_frames, run_tracking
 from .base import Experiment, Row
 from .catalog import register
 
@@ -117,7 +117,6 @@ class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeCon
     """
 
     def cells(self, config) -> list[dict]:
-        from ..sim.tracking import find_flight
 
         # the real-flight study needs the UZH-FPV file (see trustloc.sim.tracking.find_flight)
         flight = find_flight()
@@ -127,7 +126,6 @@ class MAGDStepSize(Experiment, id="magd-step-size", config_class=MAGDStepSizeCon
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
         from ..localizer import Localizer
-        from ..sim.tracking import load_flight, make_frames, run_tracking
 
         runs = int(config.runs)
         N_ANCHORS = tuple(config.n_anchors)

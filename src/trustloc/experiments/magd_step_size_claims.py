@@ -7,6 +7,7 @@ import numpy as np
 
 from .. import paper
 from ._claims import *  # the claims vocabulary (_claims.__all__)
+from ._claims import get
 
 EXP = "magd-step-size"
 
@@ -92,7 +93,6 @@ def _mg_real(ev):
 
 @comparison_table(EXP)
 def _mg_table(s):
-    from ._claims import get
 
     b = get(s, "best_fixed_step")
     rows = [

@@ -52,7 +52,13 @@ import numpy as np
 
 from ..config import param
 from ..detectors.metrics import ConfusionCounts, effectiveness_per_run
-from ..sim.security import SecurityScenario, StalkingScenario
+from ..sim.security import (
+    SecurityScenario,
+    StalkingScenario,
+    make_world,
+    simulate_security,
+    simulate_stalking,
+)
 from ._configs import AttackStudyConfig
 from ._plot import finish_axes, save_figure
 from .attack_effectiveness import (
@@ -122,7 +128,6 @@ def search_optimum(mode: str, p_a: float, cfg: OptimalAttackConfig, n_runs: int,
     Returns a list of rows: one per A_t (kind "curve") with the per-run mean and SE of E_d,
     P_d, P_f, plus one row (kind "optimum").
     """
-    from ..sim.security import make_world, simulate_security
 
     scn = scenario_for(p_a, cfg.rate, cfg.duration_s, base=cfg.scenario)
     world_rng, rng_coarse, rng_fine, rng_boot = rng.spawn(4)
@@ -260,7 +265,6 @@ def _search_run_rows(mode, p_a, values, diff, e_none, run_counts, base, valid) -
 def rp_attack_rows(n_lying: int, cfg: OptimalAttackConfig, n_runs: int, rng, *,
                    n_steps: int | None = None):
     """Victim errors of the stalking scenario with ``n_lying`` falsifying uploaders."""
-    from ..sim.security import simulate_stalking
 
     st = replace(cfg.stalking, n_lying_uploaders=int(n_lying),
                  n_steps=int(n_steps or cfg.rp_steps))

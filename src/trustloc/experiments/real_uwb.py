@@ -41,7 +41,7 @@ from ..config import Config, param
 from ..detectors.tad import TADDetector, TADParams
 from ..errors import ConfigError
 from ..models.ranging import LOG_BASES
-from ..real.pipeline import METHODS, LocalizeConfig
+from ..real.pipeline import METHODS, LocalizeConfig, localize_log, ranges_of
 from .base import Experiment, Row
 from .catalog import register
 
@@ -202,7 +202,6 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
         from ..real.evaluate import read_track
-        from ..real.pipeline import localize_log
 
         folder, log, truth = _case(config, cell["case"])
         case = cell["case"]
@@ -305,7 +304,6 @@ class RealUWB(Experiment, id="real-uwb", config_class=RealUWBConfig):
     def _rssi(self, cell, config, folder, log, truth) -> list[Row]:
         from ..io.readers import read_hanyang_static
         from ..real.calibrate import fit_path_loss
-        from ..real.pipeline import localize_log, ranges_of
 
         env = cell["case"].split("_")[0]          # LOS / NLOS
         static = _root(config) / "static" / f"{env}_height_100.0cm"

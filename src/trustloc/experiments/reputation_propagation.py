@@ -28,7 +28,7 @@ import numpy as np
 from ..attacks import REPUTATION_LIES
 from ..config import param
 from ..detectors.rp import RPParams
-from ..sim.security import NOISE_SCENARIOS, StalkingScenario
+from ..sim.security import NOISE_SCENARIOS, StalkingScenario, scenario_ranging, simulate_stalking
 from ._configs import StalkingAttackConfig
 from ._plot import save_figure
 from .base import Experiment, Row
@@ -79,7 +79,6 @@ class ReputationPropagation(Experiment, id="reputation-propagation",
         return cells
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..sim.security import scenario_ranging, simulate_stalking
 
         noise = cell.get("noise", "paper")
         st = replace(config.stalking, malicious_share=float(cell["malicious_share"]))

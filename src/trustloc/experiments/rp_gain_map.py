@@ -37,7 +37,7 @@ import numpy as np
 from ..attacks import REPUTATION_LIES
 from ..config import param
 from ..detectors.rp import RPParams
-from ..sim.security import StalkingScenario
+from ..sim.security import StalkingScenario, simulate_stalking
 from ._configs import StalkingAttackConfig
 from .attack_effectiveness import mean_se
 from .base import Experiment, Row
@@ -78,7 +78,6 @@ class RpGainMap(Experiment, id="rp-gain-map", config_class=RpGainMapConfig):
                 for e in config.exponents]
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..sim.security import simulate_stalking
 
         lies = tuple(config.lies)
         st = replace(config.stalking, malicious_share=cell["malicious_share"],

@@ -40,14 +40,23 @@ from typing import Any
 import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
-from ..config import Config, param
-from ..config.tree import flatten
+from ..config import (
+    Config,
+    fingerprint,
+    from_dict,
+    get_path,
+    load_toml,
+    param,
+    parse_set,
+    with_overrides,
+)
+from ..config.tree import TomlTable, flatten, in_files
 from ..detectors.metrics import COUNT_FIELDS, ConfusionCounts
 from ..errors import ConfigError
 from ..estimators import GNParams
 from ..estimators.magd import GDTrackerParams
 from ..localizer import localizer_methods
-from ..sim.security import SecurityScenario, StalkingScenario
+from ..sim.security import SecurityScenario, StalkingScenario, simulate_security, simulate_stalking
 from ._configs import DetectorsConfig, EstimatorsConfig
 from .base import Experiment, Row
 from .catalog import register
@@ -291,7 +300,6 @@ class SimulationConfig(Config):
         self._build_points()
 
     def _build_points(self) -> list[tuple[dict, SimulationConfig]]:
-        from ..config import from_dict
 
         paths = _tree_paths(type(self))
         keys = list(self.sweep)
@@ -321,7 +329,6 @@ class SimulationConfig(Config):
     def _check_world_keys(self, flat_keys) -> None:
         """Refuse keys of the world table this kind does not read (and RP's TAD table, which
         the stalking simulation replaces by ``detector_params.tad``)."""
-        from ..config import get_path
 
         other = _WORLD["stalking" if self.kind == "swarm" else "swarm"]
         default = SimulationConfig()
@@ -467,8 +474,6 @@ class Simulate(Experiment, id="simulate",
         and ``blocks`` at 2 after the files (a user's file sets them). Keys of the world
         table the kind does not read are refused.
         """
-        from ..config import load_toml, parse_set
-        from ..config.tree import TomlTable, in_files
 
         loaded = []
         for f in files or ():
@@ -494,7 +499,6 @@ class Simulate(Experiment, id="simulate",
                     for v in cfg.sweep["runs"])))
             cfg = replace(cfg, **cap)
         if sets:
-            from ..config import with_overrides
 
             cfg = with_overrides(cfg, sets=sets)
         given = set()
@@ -511,7 +515,6 @@ class Simulate(Experiment, id="simulate",
         return [{"block": b, "points": n} for b in range(config.blocks)]
 
     def run_cell(self, cell: dict, rng, config) -> list[Row]:
-        from ..config import fingerprint
 
         block = int(cell["block"])
         seed = int(rng.integers(0, 2**63 - 1))
@@ -664,7 +667,6 @@ class Simulate(Experiment, id="simulate",
 
 def _simulate(p: SimulationConfig, names: list[str], rng):
     """Run one point with the detectors ``names``; returns a dict of arrays per series."""
-    from ..sim.security import simulate_security, simulate_stalking
 
     if p.kind == "swarm":
         facs = {n: p.detector_params.factory(n) for n in names}

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..config import param, to_dict
 from ..geometry import R_Z_READINGS
-from ..models.position import PositionErrorModel
+from ..models.position import PositionErrorModel, perturb_position
 from ..types import Status
 from ._configs import EstimatorsConfig, LinkModelsConfig
 from ._plot import save_figure
@@ -85,7 +85,6 @@ def simulate(r_z_m: float, repetitions: int, rng: np.random.Generator,
     from .. import bounds, geometry
     from ..estimators import estimate
     from ..models.combined import default_table
-    from ..models.position import perturb_position
     from ..models.ranging import measure_range
 
     n = config.n_anchors

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
-from ..detectors.tad import TADParams
-from ..sim.security import SecurityScenario
+from ..detectors.tad import TADDetector, TADParams
+from ..sim.security import SecurityScenario, reduce_means, security_rows, simulate_security
 from ._plot import finish_axes, save_figure
 from .attack_effectiveness import attack_config, malicious_count
 from .base import Row, SecurityStudy, block_cells
@@ -54,7 +54,6 @@ def _tad_name(threshold: float) -> str:
 def tad_columns(thresholds=THRESHOLDS, tad: TADParams | None = None, **tad_kw) -> dict:
     """Detector factories: ``"none"`` and TAD at every ε^t (``tad``'s other parameters)."""
     from ..detectors.base import NoDetector
-    from ..detectors.tad import TADDetector
 
     base = replace(tad if tad is not None else TADParams(), **tad_kw)
     out = {"none": NoDetector}
@@ -95,7 +94,6 @@ def tad_sweep_rows(config: TadSweepConfig, p_a: float, attacks: dict, block: int
     """Mean rows of ``attacks`` x TAD at every ε^t of ``config`` (and, with
     ``no_detection``, no detector) on the scenario of ``p_a``, all on one world; ``tags``
     are columns of every row (and :func:`~trustloc.sim.security.security_rows`' options)."""
-    from ..sim.security import security_rows, simulate_security
 
     scn = config.scenario_at(p_a)
     cols = tad_columns(config.thresholds, config.tad)
@@ -130,7 +128,6 @@ class ThresholdSweep(SecurityStudy, id="threshold-sweep", config_class=Threshold
         return tad_sweep_rows(config, config.p_a, attacks, cell["block"], rng)
 
     def summarize(self, rows: list[Row], config) -> dict:
-        from ..sim.security import reduce_means
 
         red = reduce_means(rows, keys=("attack", "detector", "threshold"))
         ths = sorted({r["threshold"] for r in rows

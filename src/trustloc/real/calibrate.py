@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, bad_param
-from ..models.ranging import LOG_BASES, path_loss_db
+from ..errors import ConfigError, InputError, bad_param
+from ..models.ranging import LOG_BASES, RangingModel, path_loss_db
 
 __all__ = ["PathLossFit", "fit_path_loss", "Calibration", "calibrate"]
 
@@ -52,7 +52,6 @@ class PathLossFit:
 
     def ranging_model(self):
         """The fit as a :class:`~trustloc.models.ranging.RangingModel` (σ_r fixed: min = max)."""
-        from ..models.ranging import RangingModel
 
         return RangingModel(n_p=self.n_p, d0_m=self.d0_m, p0_dbm=self.p0_dbm,
                             sigma_r_min_db=self.sigma_db, sigma_r_max_db=self.sigma_db,
@@ -169,7 +168,6 @@ def calibrate(path, *, rssi_column: str = "RSSI(dBm)", range_column: str | None 
     output exists. ``range_column`` (optional): measured ranges summarised beside the fit
     (``range_error_m``: mean, std and count of measured − true distance).
     """
-    from ..errors import ConfigError
     from ..io.readers import read_hanyang_static
 
     cols = [rssi_column] + ([range_column] if range_column else [])

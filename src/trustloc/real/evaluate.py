@@ -33,7 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, InputError, MeasurementFormatError, bad_param
+from ..errors import (
+    ConfigError,
+    InputError,
+    MeasurementFormatError,
+    TrajectoryFormatError,
+    bad_param,
+)
 from ..io.log import _col, _parse_float, _parse_number, count_drop, read_table
 from ..io.timeunits import TIME_UNITS, guess_time_unit
 
@@ -387,7 +393,6 @@ def read_truth(truth_path, *, protocol: str = "plain", trajectory_type: str | No
         _window(tt, tx, kind)                    # the window exists: checked before a solve
         return Truth("hanyang", str(truth_path), 1.0 if height_offset_m is None
                      else float(height_offset_m), t_ns=tt, xyz=tx, kind=kind)
-    from ..errors import TrajectoryFormatError
     from ..mobility.trajectories import load_trajectory
 
     opts = dict(truth_options or {})

@@ -51,7 +51,7 @@ import numpy as np
 from .._validate import check_type
 from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
-from ..models.ranging import RangingModel
+from ..models.ranging import RangingModel, range_from_rssi, rssi_dbm
 
 __all__ = ["ScreenParams", "Screening", "screen_log", "time_outliers", "demo_ranging",
            "synthetic_demo",
@@ -236,7 +236,6 @@ def screen_log(log, receivers: dict, ranging: RangingModel | None = None, *,
     from ..detectors.base import DetectionContext
     from ..detectors.tad import TADDetector, TADParams, residual_cdf
     from ..models.combined import default_table
-    from ..models.ranging import range_from_rssi
     from ..types import Links
 
     func = "screen_log"
@@ -371,7 +370,6 @@ def location_log(rows, *, target_of=None, origin=None, ranging: RangingModel | N
         ``altitude_from_baro``, ``h_accuracy_unknown``.
     """
     from ..io.log import MeasurementLog, enu_from_geodetic
-    from ..models.ranging import range_from_rssi
     from .decode import sigma_p_from_accuracy
 
     counts = {"location_messages": 0, "rows": 0, "skipped_no_fix": 0,
@@ -516,7 +514,6 @@ def synthetic_demo(rows, *, ranging: RangingModel | None = None, tad=None,
         :class:`Screening` per scenario, for the figure) and ``"statistics"`` /
         ``"calibration_sweep"`` (means over ``n_runs`` runs, per receiver and per sender).
     """
-    from ..models.ranging import rssi_dbm
 
     ranging = demo_ranging() if ranging is None else ranging
     params = DemoParams() if params is None else params

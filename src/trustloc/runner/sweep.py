@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, StoreError, WorkerLostError
-from ..experiments import evaluate_claims
+from ..experiments import catalog as registry
+from ..experiments import evaluate_claims, get
 from ..io.outputs import csv_cell, csv_uncell
 from .seeds import cell_rng
 from .store import CellStore, atomic_write_texts, cell_key, dumps
@@ -54,12 +55,10 @@ def _worker_experiment(exp_id: str, module: str | None):
     if module:
         import importlib
 
-        from ..experiments import catalog as registry
 
         importlib.import_module(module)
         cls = registry.registered(exp_id)
     if cls is None:
-        from ..experiments import get
 
         return get(exp_id)
     return cls()
@@ -501,7 +500,6 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     ``tests/test_resume.py``).
     """
     from .._version import __version__
-    from ..experiments import get
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"The 'seed' parameter of run_experiment must be a non-negative "

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_choice, check_positive
+from .._validate import check_choice, check_positive, require_memory
 from ..attacks import (
     REPUTATION_LIES,
     TAB_SETUP2,
@@ -143,7 +143,6 @@ class SecurityScenario(Config):
         # make_world holds about 11 float64 values per anchor and step of a run (true and
         # broadcast positions, their errors, the noise draws): refused up front when one
         # run alone exceeds the machine's memory (--set n_anchors=100000000000)
-        from .._validate import require_memory
 
         require_memory(88.0 * self.n_steps * self.n_anchors,
                        f"one run's world ({self.n_anchors} anchors x {self.n_steps} steps of "
