@@ -14,7 +14,9 @@ import sys
 import time
 from pathlib import Path
 
+from ._version import __version__
 from .commands._options import add_config_options, add_run_options  # noqa: F401
+from .errors import ConfigError, TrustlocError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -72,7 +74,6 @@ def build_parser() -> argparse.ArgumentParser:
         prog="trustloc",
         description="Trustworthy cooperative localization of UAV swarms: reproduce the paper, "
                     "run experiments, benchmark, inspect trajectories.")
-    from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"trustloc {__version__}")
     parser.add_argument("--debug", action="store_true",
@@ -204,7 +205,6 @@ def _cmd_bench(args) -> int:
 
 def _cmd_trajectory(args) -> int:
     if args.tcommand != "info":
-        from .errors import ConfigError
 
         raise ConfigError("usage: trustloc trajectory info FILE [options]")
     from .mobility.trajectories import load_trajectory
@@ -289,7 +289,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(parser, args, debug: bool) -> int:
-    from .errors import TrustlocError
 
     try:
         return _dispatch(parser, args)

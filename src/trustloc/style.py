@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .errors import bad_param
+
 #: Okabe–Ito colour-blind-safe palette, reordered so neighbours differ in lightness
 COLORS: tuple[str, ...] = ("#000000", "#D55E00", "#0072B2", "#E69F00", "#009E73",
                            "#CC79A7", "#56B4E9", "#7F7F7F")
@@ -136,7 +138,6 @@ def mark_paper(ax, value: float, *, label: str | None = None, axis: str = "y",
         Draw the line only over this range of the other axis (default: the whole axis).
     """
     if axis not in ("x", "y"):
-        from .errors import bad_param
 
         raise bad_param("mark_paper", "axis", "'x' or 'y'", axis)
     if span is None:

@@ -42,6 +42,9 @@ import math
 
 import numpy as np
 
+from .config import Config, fingerprint, get_path
+from .types import Estimate, Links, Status
+
 __all__ = ["check_detector", "check_estimator", "check_experiment"]
 
 
@@ -79,7 +82,6 @@ def _frozen_copy(x):
 
 # ---------------------------------------------------------------------------- detectors
 def _world(seed: int, batch: int, n_slots: int, n_steps: int, n_ids: int, junk: float):
-    from .types import Links
 
     rng = np.random.default_rng(seed)
     anchors = rng.uniform([-40.0, -40.0, 0.0], [40.0, 40.0, 12.0], size=(batch, n_ids, 3))
@@ -117,7 +119,6 @@ def _run_detector(det, steps, n_ids: int, who: str, *, check: bool = True):
     """Run ``det`` over ``steps`` as the Localizer does (LS on the links weighted > 0)."""
     from .detectors.base import DetectionContext
     from .estimators import estimate
-    from .types import Estimate
 
     B, N = steps[0][0].mask.shape
     st = det.init_state(B, n_ids)
@@ -283,7 +284,6 @@ def check_detector(detector, *, seed: int = 0, batch: int = 3, n_slots: int = 12
 
 
 def _row_links(links, b: int):
-    from .types import Links
 
     s = slice(b, b + 1)
     return Links(links.anchor_pos_m[s].copy(), links.range_m[s].copy(),
@@ -325,7 +325,6 @@ def check_estimator(method, *, seed: int = 0, exact_tol_m: float = 1e-4) -> None
     AssertionError
         Naming the estimator and the first property that fails.
     """
-    from .types import Estimate, Status
 
     fn, who = _estimator_call(method)
     rng = np.random.default_rng(seed)
@@ -481,7 +480,6 @@ def check_experiment(exp, *, sets=None, quick: bool = True, seed: int = 0,
     """
     import dataclasses
 
-    from .config import Config, fingerprint, get_path
     from .runner.store import dumps
 
     e = _resolve_experiment(exp)

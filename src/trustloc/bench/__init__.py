@@ -53,6 +53,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from .._threads import available_cores
+from .._version import __version__
 from ..errors import ConfigError
 from ._timing import BenchConfig, _unavailable
 from ._timing import _problems as _problems  # noqa: F401  (benchmarks/profile_gn.py)
@@ -108,7 +109,6 @@ def machine_info() -> dict:
         load = list(os.getloadavg())
     except OSError:
         load = None
-    from .._version import __version__
 
     return {"trustloc": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,

@@ -10,6 +10,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from ..estimators import ADMMParams, estimate
+from ..plugins import registry
 from ._timing import BenchConfig, _mse, _problems, _row, _time_pair, yardsticks
 
 
@@ -305,7 +306,6 @@ def bench_estimators(cfg: BenchConfig) -> dict:
 
 def _params(method: str) -> dict:
     """The library's default parameters of a static method, as a dict."""
-    from ..plugins import registry
 
     return asdict(registry("estimator").entry(method).options["params"]())
 

@@ -8,6 +8,8 @@ the same everywhere.
 
 from __future__ import annotations
 
+from ..errors import ConfigError
+
 
 def add_out_data_options(p, out: str | None, *, help: str = "output folder") -> None:
     """``--out DIR`` (default ``out``; required where ``out`` is ``None``), then ``--data DIR``
@@ -72,7 +74,6 @@ def check_finite_options(args, *names: str) -> None:
     one :class:`~trustloc.errors.ConfigError` line naming the option."""
     import math
 
-    from ..errors import ConfigError
 
     for name in names:
         v = getattr(args, name.lstrip("-").replace("-", "_"), None)

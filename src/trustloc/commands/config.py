@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+from ..config import get_path, iter_leaves, load_toml, merge_dicts, parse_set, to_toml
 from ..config.tree import flatten as _flatten
 from ..config.tree import in_files
 from ..errors import ConfigError
 
 
 def _has_path(cfg, path: str) -> bool:
-    from ..config import get_path
 
     try:
         get_path(cfg, path)
@@ -26,7 +26,6 @@ def effective_configs(ids, *, quick: bool, files=(), sets=(), strict: bool = Tru
     key applies to each experiment whose tree has it; a key that no experiment has is an
     error.
     """
-    from ..config import load_toml, merge_dicts, parse_set
     from ..experiments import get
 
     exps = {eid: get(eid) for eid in ids}
@@ -95,7 +94,6 @@ def _only(table: dict, flat_keep: dict, prefix: str = "") -> dict:
 
 
 def _cmd_show(args) -> int:
-    from ..config import iter_leaves, to_toml
 
     cfg = effective_configs([args.id], quick=args.quick, files=args.config_files,
                             sets=args.sets)[args.id]

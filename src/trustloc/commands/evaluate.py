@@ -7,6 +7,8 @@ columns such as the Hanyang authors' ``LS.csv``) against ground truth by the pro
 
 from __future__ import annotations
 
+from ..errors import ConfigError
+
 
 def register(sub) -> None:
     from ._options import add_output_options
@@ -42,7 +44,6 @@ def _handler(args) -> int:
     from pathlib import Path
 
     from ..data import resolve_input
-    from ..errors import ConfigError
     from ..real.api import evaluate
     from ._options import check_finite_options
 

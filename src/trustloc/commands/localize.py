@@ -13,6 +13,9 @@ import sys
 import warnings
 from pathlib import Path
 
+from ..config import load_toml, parse_set
+from ..errors import ConfigError
+
 FORMATS = ("log", "hanyang-uwb", "csv", "rosbag")
 
 
@@ -83,7 +86,6 @@ def register(sub) -> None:
 
 def reader_options(args: argparse.Namespace) -> dict:
     """The reader options of ``args.format`` (readers of :mod:`trustloc.io`)."""
-    from ..errors import ConfigError
 
     if args.format == "csv":
         cols = {}
@@ -107,7 +109,6 @@ def reader_options(args: argparse.Namespace) -> dict:
 def build_config(args, fmt: str):
     """LocalizeConfig from the format's defaults, --config, --set and the direct options
     (:func:`trustloc.real.api.make_config`: contradictions refused)."""
-    from ..config import load_toml, parse_set
     from ..real.api import make_config
 
     data = {}

@@ -9,6 +9,8 @@ figures) gets its output page, ``DIR/report.html``.
 
 from __future__ import annotations
 
+from ..errors import InputError
+
 #: what an output folder holds: simulate / remoteid (summary.json), localize (meta.json),
 #: evaluate (metrics.json), calibrate (fit.json)
 OUTPUT_FILES = ("summary.json", "meta.json", "metrics.json", "fit.json")
@@ -30,7 +32,6 @@ def register(sub) -> None:
 def _handler(args) -> int:
     from pathlib import Path
 
-    from ..errors import InputError
 
     d = Path(args.dir)
     if not d.is_dir():

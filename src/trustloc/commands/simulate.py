@@ -14,6 +14,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..config import with_overrides
+from ..errors import ConfigError
+
 
 def register(sub) -> None:
     from ._options import add_run_options
@@ -40,9 +43,7 @@ def register(sub) -> None:
 def _resolve_trajectories(cfg, files):
     """The configuration with a relative ``trajectory_path`` found (next to a config file,
     then by the data search) made absolute; every point's file checked. Returns it."""
-    from ..config import with_overrides
     from ..data import find
-    from ..errors import ConfigError
 
     def locate(path: str):
         p = Path(path).expanduser()
@@ -80,7 +81,6 @@ def _resolve_trajectories(cfg, files):
 def _motion_note(cfg) -> str | None:
     """A stderr note when a point asks for a recorded flight and none is found."""
     from ..data import require_data
-    from ..errors import ConfigError
     from ..sim.security import default_trajectory_path
 
     wants = any(p.world.target_motion == "trajectory" and p.world.trajectory_path is None
@@ -104,7 +104,6 @@ def _fmt(v, se=None, unit="") -> str:
 
 
 def _cmd_simulate(args) -> int:
-    from ..errors import ConfigError
     from ..runner import run_experiment
 
     cfg, note = _scenario(args)
@@ -142,7 +141,6 @@ def _scenario(args):
     """The checked configuration and the motion note, before DIR exists (files, --set,
     sweep points, detectors, trajectories)."""
     from ..data import apply_data_options
-    from ..errors import ConfigError
     from ..experiments import get
 
     if not args.config_files:
@@ -156,7 +154,6 @@ def _scenario(args):
 
 def _check_backend(args) -> None:
     """--scheduler only with --backend dask, and dask installed for it (before DIR exists)."""
-    from ..errors import ConfigError
 
     if args.scheduler is not None and args.backend != "dask":
         raise ConfigError(f"The '--scheduler' option needs '--backend dask'. Got --backend "

@@ -26,6 +26,8 @@ import numpy as np
 
 from ..attacks import TAB_SETUP2, AttackConfig
 from ..config import Config, param
+from ..errors import ConfigError
+from ..plugins import failed_note
 from ..sim.security import (
     NOISE_SCENARIOS,
     PERFORM_AD_ROWS,
@@ -100,8 +102,6 @@ class DetectorComparison(SecurityStudy, id="detector-comparison",
 
     def cells(self, config) -> list[dict]:
         from ..detectors.factory import available_detectors, detector_names
-        from ..errors import ConfigError
-        from ..plugins import failed_note
 
         avail = set(available_detectors())
         unknown = [d for d in config.detectors if d not in detector_names()]

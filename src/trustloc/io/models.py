@@ -9,6 +9,7 @@ range biases for ``localize --anchor-bias``.
 
 from __future__ import annotations
 
+from ..config import from_dict, load_toml
 from ..errors import ConfigError
 
 __all__ = ["load_ranging", "load_anchor_biases"]
@@ -18,7 +19,6 @@ def load_ranging(path):
     """A :class:`~trustloc.models.ranging.RangingModel` from a TOML file: a
     ``[scenario.ranging]`` table (what ``calibrate`` writes), a ``[ranging]`` table or
     top-level keys. Errors name the file."""
-    from ..config import from_dict, load_toml
     from ..models.ranging import RangingModel
 
     data = load_toml(path)
@@ -38,7 +38,6 @@ def load_anchor_biases(path) -> dict:
     top-level keys, e.g. ``"3" = 0.19``. Values must be finite numbers."""
     import math
 
-    from ..config import load_toml
 
     data = load_toml(path)
     if isinstance(data.get("anchor_bias_m"), dict):

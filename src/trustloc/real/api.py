@@ -26,7 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import require_memory
+from ..config import from_dict
 from ..errors import ConfigError, InputError
+from ..types import Status
 from .evaluate import Track, ape_rpe, read_track, read_truth, score_track, write_track
 from .pipeline import HANYANG_DEFAULTS, HEIGHT_METHODS, LocalizeConfig, localize_log
 
@@ -47,7 +50,6 @@ def _pandas():
 def make_config(format: str = "log", config: dict | None = None, **options) -> LocalizeConfig:
     """The :class:`LocalizeConfig` of a run: the format's defaults, then ``config`` (a
     mapping, e.g. a TOML's ``[localize]``), then ``options``; contradictions refused."""
-    from ..config import from_dict
 
     data = dict(HANYANG_DEFAULTS) if format == "hanyang-uwb" else {}
     given = {**(config or {}), **options}
@@ -105,7 +107,6 @@ class LocalizeRun:
 
     def to_dataframe(self):
         """The track as a pandas DataFrame (``t_s, x_m, y_m, z_m, status, fix``)."""
-        from ..types import Status
 
         pd = _pandas()
         r = self.result
@@ -143,7 +144,6 @@ class LocalizeRun:
 def _check_size(log, cfg) -> None:
     """Refuse up front a log and configuration whose epochs would not fit in memory (one
     line with the estimate), instead of a ``MemoryError`` in the solve."""
-    from .._validate import require_memory
 
     n_epochs = log.duration_s / cfg.epoch_s + 1
     # per epoch: time, position, status, usable flag, covariance and detector rows (~ 200 B)

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from .._validate import check_choice
 from ..errors import InputError
 from ..estimators.fit import gauss_newton_fit
 from ..types import Status
@@ -144,7 +145,6 @@ def windowed_lm(log, config: LocalizeConfig | None = None, *, target_id=None,
 
 def run_baseline(name: str, log, config: LocalizeConfig | None = None, **kw) -> LocalizeResult:
     """One of :data:`BASELINES` by name."""
-    from .._validate import check_choice
 
     check_choice(name, BASELINES, "run_baseline", "name")
     return authors_ls(log, config, **kw) if name == "authors-ls" else \

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import to_toml
 from ..errors import ConfigError, InputError, bad_param
 from ..models.ranging import LOG_BASES, RangingModel, path_loss_db
 
@@ -131,7 +132,6 @@ class Calibration:
     def ranging_toml(self) -> str:
         """``ranging.toml``: the model under ``[scenario.ranging]`` with a header saying where
         it came from (``simulate --config`` and ``localize --ranging`` read it)."""
-        from ..config import to_toml
 
         f = self.fit
         head = (f"# RangingModel fitted by 'trustloc calibrate' to {f.n_samples} RSSI samples "

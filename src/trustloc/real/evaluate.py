@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validate import check_choice
 from ..errors import (
     ConfigError,
     InputError,
@@ -42,6 +43,7 @@ from ..errors import (
 )
 from ..io.log import _col, _parse_float, _parse_number, count_drop, read_table
 from ..io.timeunits import TIME_UNITS, guess_time_unit
+from ..types import Status
 
 __all__ = ["Truth", "read_truth", "score_track", "ape_rpe", "umeyama", "ALIGNMENTS",
            "Track", "read_track", "read_hanyang_truth", "trajectory_type_of",
@@ -196,7 +198,6 @@ def _read_tum(p: Path, time_unit):
 def write_track(path_csv, path_tum, t_s, position_m, status) -> None:
     """Write ``track.csv`` (``t_s, x_m, y_m, z_m, status``; blank position without a fix)
     and ``track.tum`` (8 columns, identity quaternion, fixes only)."""
-    from ..types import Status
 
     names = {int(s): s.name for s in Status}
     with open(path_csv, "w") as fh:
@@ -480,7 +481,6 @@ def ape_rpe(t_s, est, ref, *, align: str = "none", delta_s: float = 1.0,
     ref_i)‖ (after the rotation); RPE per distance: j the first row whose truth has travelled
     ``delta_m`` along its path from row i.
     """
-    from .._validate import check_choice
 
     check_choice(align, ALIGNMENTS, "ape_rpe", "align")
     t = np.asarray(t_s, float)

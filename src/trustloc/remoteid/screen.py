@@ -52,6 +52,7 @@ from .._validate import check_type
 from ..config import Config, param
 from ..errors import ConfigError, InputError, bad_param
 from ..models.ranging import RangingModel, range_from_rssi, rssi_dbm
+from ..types import Links
 
 __all__ = ["ScreenParams", "Screening", "screen_log", "time_outliers", "demo_ranging",
            "synthetic_demo",
@@ -236,7 +237,6 @@ def screen_log(log, receivers: dict, ranging: RangingModel | None = None, *,
     from ..detectors.base import DetectionContext
     from ..detectors.tad import TADDetector, TADParams, residual_cdf
     from ..models.combined import default_table
-    from ..types import Links
 
     func = "screen_log"
     ranging = demo_ranging() if ranging is None else ranging

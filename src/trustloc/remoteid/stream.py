@@ -42,6 +42,7 @@ import numpy as np
 from ..config import Config, param
 from ..errors import bad_param
 from ..models.ranging import RangingModel, range_from_rssi
+from ..types import Links
 from .decode import basic_id_rank, sigma_p_from_accuracy
 
 __all__ = ["StreamParams", "StreamScreener", "screen_messages", "CHECKS", "EVALUATION_COLUMNS",
@@ -435,7 +436,6 @@ class StreamScreener:
             return []
         from ..detectors.base import DetectionContext
         from ..detectors.tad import residual_cdf
-        from ..types import Links
 
         keys = sorted(self.pending)
         claims = [self.pending[k] for k in keys]

@@ -24,6 +24,9 @@ import os
 import platform
 from pathlib import Path
 
+from .._version import __version__
+from ..config import iter_leaves
+from ..errors import InputError
 from ..experiments._claims import NOT_EVALUATED, STATUSES, overall
 from ..io.outputs import atomic_write_text
 from .text import estimate_text, fmt, key_numbers, run_claims
@@ -162,7 +165,6 @@ def readings_in_force(exp_id: str, summary: dict) -> list[dict]:
         cls = None
     config_class = getattr(cls, "config_class", None) if cls is not None else None
     if config_class is not None:
-        from ..config import iter_leaves
 
         for leaf in iter_leaves(config_class):
             if not leaf.reading:
@@ -218,7 +220,6 @@ def run_environment() -> dict:
         env["cores_available"] = default_workers()
     except Exception:  # noqa: BLE001 - best effort only
         pass
-    from .._version import __version__
 
     env["trustloc"] = __version__
     import importlib.metadata as md
@@ -524,7 +525,6 @@ def write_report(out_dir, ids=None, *, timings: dict | None = None,
     InputError
         ``out_dir`` is not a folder or holds no ``<id>/summary.json``.
     """
-    from ..errors import InputError
 
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
@@ -616,7 +616,6 @@ def write_output_page(out_dir, *, title: str | None = None, description: str | N
     InputError
         ``out_dir/summary.json`` is missing or not a JSON object.
     """
-    from ..errors import InputError
 
     out_dir = Path(out_dir)
     sp = out_dir / "summary.json"

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._version import __version__
+from ..config import fingerprint, to_dict, to_toml
 from ..errors import ConfigError, StoreError, WorkerLostError
 from ..experiments import catalog as registry
 from ..experiments import evaluate_claims, get
@@ -430,8 +432,6 @@ def plan_cells(exp, config, *, seed: int, quick: bool,
     of the recorded data the experiment found) joins the fingerprint, so that cells computed
     on the synthetic fall back are not reused once the data are there, and vice versa.
     """
-    from .._version import __version__
-    from ..config import fingerprint
 
     cells = exp.cells(config)
     fp = fingerprint(config)
@@ -499,7 +499,6 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
     order or the number of interruptions (``tests/test_dask_backend.py``,
     ``tests/test_resume.py``).
     """
-    from .._version import __version__
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"The 'seed' parameter of run_experiment must be a non-negative "
@@ -609,7 +608,6 @@ def run_experiment(exp_id: str, *, quick: bool = False, out: str | os.PathLike =
             full["data"] = data_report
         full["_meta"] = meta
         if config is not None:
-            from ..config import fingerprint, to_dict, to_toml
 
             meta["config_fingerprint"] = fingerprint(config)
             full["effective_config"] = to_dict(config)
