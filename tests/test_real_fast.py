@@ -306,3 +306,29 @@ def test_magd_sequential_is_the_localizer_step_by_step():
     with pytest.raises(InputError, match="init"):
         magd_sequential(A0, R0, mask=M, mu_f_m=mu, sigma_f_m=sig,
                         params=MAGDParams(init="ls"))
+
+
+def test_magd_indexed_is_magd_sequential_of_the_gathered_rows():
+    """magd_indexed (the rows' links by index into per-message arrays, as the pipeline holds
+    them) gives magd_sequential of the (E, N) arrays gathered from them, bit for bit, with
+    the estimate's iterations and cost."""
+    from trustloc.estimators.magd import magd_indexed, magd_sequential
+
+    rng = np.random.default_rng(12)
+    M_, E, N = 300, 150, 6
+    pos = rng.uniform(-20, 20, (M_, 3))
+    r = rng.uniform(2, 40, M_)
+    mu, sig = rng.normal(0, 0.1, M_), rng.uniform(0.3, 2.0, M_)
+    index = np.where(rng.random((E, N)) < 0.75, rng.integers(0, M_, (E, N)), -1)
+    index[7] = -1                                          # no link: not a step
+    has = index >= 0
+    safe = np.maximum(index, 0)
+    dense = magd_sequential(np.where(has[..., None], pos[safe], 0.0),
+                            np.where(has, r[safe], 0.0), mask=has,
+                            mu_f_m=np.where(has, mu[safe], 0.0),
+                            sigma_f_m=np.where(has, sig[safe], 1.0))
+    est = magd_indexed(index, pos, r, mu_f_m=mu, sigma_f_m=sig)
+    assert est.usable.sum() > 100
+    for a, b in ((est.position_m, dense.position_m), (est.status, dense.status),
+                 (est.iterations, dense.iterations), (est.cost, dense.cost)):
+        assert a.tobytes() == b.tobytes()

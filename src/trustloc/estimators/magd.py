@@ -312,6 +312,11 @@ class StepEstimate(NamedTuple):
     cost: np.ndarray
 
 
+#: the rows of a target's link buffer ``wk`` (6, N) (:func:`_gather`): its usable links in
+#: link order, the first ``n`` columns
+_WX, _WY, _WZ, _WR, _WMU, _WC = 0, 1, 2, 3, 4, 5
+
+
 @njit(cache=True, nogil=True)
 def _step_kernel(lo, hi, state, links, sc, out, est):
     """One tracker time step for targets ``lo..hi-1`` (MAGD if ``sc.mode`` == 0, the
@@ -330,57 +335,69 @@ def _step_kernel(lo, hi, state, links, sc, out, est):
     o_pos, o_prev, o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win, o_wcnt, o_tt, \
         o_init = out
     e_pos, e_status, e_iter, e_cost = est
-    c = np.empty(ranges.shape[1])
+    wk = np.empty((6, ranges.shape[1]))          # the link buffer, once per call
     for b in range(lo, hi):
-        n, smax = _usable(valid, sig, b)
-        if n < sc.min_anchors:
-            _no_fix(e_pos, e_status, b, _TOO_FEW)
-            continue
-        _link_weights(valid, sig, rep, b, smax, c)
-        nf = float(n)
-        px, py, pz = _start_point(pos, init, anchors, valid, ranges, sc.init_code, b, nf)
-        a_t = _start_rate(alpha, init, sc, b, nf)
-        px, py, pz, dk, it, conv, ah = _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz,
-                                                a_t)
-        e_iter[b] = it
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
-                and math.isfinite(dk)):
-            _no_fix(e_pos, e_status, b, _NON_FINITE)
-            continue
-        e_pos[b, 0] = px
-        e_pos[b, 1] = py
-        e_pos[b, 2] = pz
-        e_cost[b] = dk
-        e_status[b] = _OK if conv else _MAX_ITER
-        # commit (Steps 3 and 4 for MAGD after its first step)
-        a_next = ah if sc.carry else a_t
-        if sc.mode == 0 and init[b]:
-            vdx = px - pos[b, 0]
-            vdy = py - pos[b, 1]
-            vdz = pz - pos[b, 2]
-            v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
-            ls = lsum[b] + dk
-            lc = lcnt[b] + 1
-            vs = vsum[b] + v_t
-            vc = vcnt[b] + 1
-            a_next, r_d = _step3(sc, nf, dk, ls / lc, a_next)
-            term = math.sqrt(r_d * ((vs / vc) / max(v_t, sc.v_floor)))
-            a_next = _step4(o_win, b, wcnt[b], term, sc, nf, a_next)
-            o_lsum[b] = ls
-            o_lcnt[b] = lc
-            o_vsum[b] = vs
-            o_vcnt[b] = vc
-            o_wcnt[b] = wcnt[b] + 1
-        o_alpha[b] = a_next
-        o_lastl[b] = dk
-        if init[b]:
-            for a in range(3):
-                o_prev[b, a] = pos[b, a]
-        o_pos[b, 0] = px
-        o_pos[b, 1] = py
-        o_pos[b, 2] = pz
-        o_tt[b] = tt[b] + 1
-        o_init[b] = True
+        n = _gather(valid, sig, rep, anchors, ranges, mu, b, wk)
+        _track(b, b, n, wk, sc, pos, alpha, lsum, lcnt, vsum, vcnt, wcnt, tt, init, o_pos,
+               o_prev, o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win, o_wcnt, o_tt,
+               o_init, e_pos, e_status, e_iter, e_cost)
+
+
+@njit(cache=True, inline="always")
+def _track(b, s, n, wk, sc, pos, alpha, lsum, lcnt, vsum, vcnt, wcnt, tt, init, o_pos, o_prev,
+           o_alpha, o_lsum, o_lcnt, o_vsum, o_vcnt, o_lastl, o_win, o_wcnt, o_tt, o_init,
+           e_pos, e_status, e_iter, e_cost):
+    """The time step of one target from its link buffer (``n`` usable links in ``wk``):
+    estimate row ``b``, state row ``s`` (read from the state arrays, written to the ``o_``
+    ones). The ``o_`` arrays may be the state arrays themselves (:func:`_chain_kernel`):
+    every state field is read before it is written."""
+    if n < sc.min_anchors:
+        _no_fix(e_pos, e_status, b, _TOO_FEW)
+        return
+    nf = float(n)
+    px, py, pz = _start_point(pos, init, s, wk, n, sc.init_code, nf)
+    a_t = _start_rate(alpha, init, sc, s, nf)
+    px, py, pz, dk, it, conv, ah = _descend(wk, n, sc, nf, px, py, pz, a_t)
+    e_iter[b] = it
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
+            and math.isfinite(dk)):
+        _no_fix(e_pos, e_status, b, _NON_FINITE)
+        return
+    e_pos[b, 0] = px
+    e_pos[b, 1] = py
+    e_pos[b, 2] = pz
+    e_cost[b] = dk
+    e_status[b] = _OK if conv else _MAX_ITER
+    # commit (Steps 3 and 4 for MAGD after its first step)
+    a_next = ah if sc.carry else a_t
+    if sc.mode == 0 and init[s]:
+        vdx = px - pos[s, 0]
+        vdy = py - pos[s, 1]
+        vdz = pz - pos[s, 2]
+        v_t = math.sqrt(vdx * vdx + vdy * vdy + vdz * vdz)
+        ls = lsum[s] + dk
+        lc = lcnt[s] + 1
+        vs = vsum[s] + v_t
+        vc = vcnt[s] + 1
+        a_next, r_d = _step3(sc, nf, dk, ls / lc, a_next)
+        term = math.sqrt(r_d * ((vs / vc) / max(v_t, sc.v_floor)))
+        wc0 = wcnt[s]
+        a_next = _step4(o_win, s, wc0, term, sc, nf, a_next)
+        o_lsum[s] = ls
+        o_lcnt[s] = lc
+        o_vsum[s] = vs
+        o_vcnt[s] = vc
+        o_wcnt[s] = wc0 + 1
+    o_alpha[s] = a_next
+    o_lastl[s] = dk
+    if init[s]:
+        for a in range(3):
+            o_prev[s, a] = pos[s, a]
+    o_pos[s, 0] = px
+    o_pos[s, 1] = py
+    o_pos[s, 2] = pz
+    o_tt[s] = tt[s] + 1
+    o_init[s] = True
 
 
 @njit(cache=True, inline="always")
@@ -392,8 +409,10 @@ def _no_fix(e_pos, e_status, b, code):
 
 
 @njit(cache=True, inline="always")
-def _usable(valid, sig, b):
-    """Number n of usable links of target ``b`` and their largest σ^f."""
+def _gather(valid, sig, rep, anchors, ranges, mu, b, wk):
+    """The usable links of target ``b`` into the buffer ``wk``, in link order: positions,
+    ranges, μ^f and c_n = w^f_n r_n with w^f = max(σ^f)/σ^f (alg:MAGD line 3,
+    eq:MAGDref). Returns their number n."""
     n = 0
     smax = 0.0
     for j in range(valid.shape[1]):
@@ -401,69 +420,82 @@ def _usable(valid, sig, b):
             n += 1
             if sig[b, j] > smax:
                 smax = sig[b, j]
-    return n, smax
-
-
-@njit(cache=True, inline="always")
-def _link_weights(valid, sig, rep, b, smax, c):
-    """c_n = w^f_n r_n with w^f = max(σ^f)/σ^f (alg:MAGD line 3, eq:MAGDref); 0 if unused."""
+    k = 0
     for j in range(valid.shape[1]):
         if valid[b, j]:
-            c[j] = smax / sig[b, j] * rep[b, j]
-        else:
-            c[j] = 0.0
+            _put(wk, k, anchors[b, j, 0], anchors[b, j, 1], anchors[b, j, 2], ranges[b, j],
+                 mu[b, j], smax / sig[b, j] * rep[b, j])
+            k += 1
+    return n
 
 
 @njit(cache=True, inline="always")
-def _start_point(pos, init, anchors, valid, ranges, init_code, b, nf):
-    """p̂ at the start of the step: the last estimate (or x0), else the ``init`` point."""
-    if init[b]:
-        return pos[b, 0], pos[b, 1], pos[b, 2]
-    if math.isfinite(pos[b, 0]) and math.isfinite(pos[b, 1]) and math.isfinite(pos[b, 2]):
-        return pos[b, 0], pos[b, 1], pos[b, 2]
+def _put(wk, k, x, y, z, r, m, c):
+    """Column ``k`` of the link buffer."""
+    wk[_WX, k] = x
+    wk[_WY, k] = y
+    wk[_WZ, k] = z
+    wk[_WR, k] = r
+    wk[_WMU, k] = m
+    wk[_WC, k] = c
+
+
+@njit(cache=True, inline="always")
+def _start_point(pos, init, s, wk, n, init_code, nf):
+    """p̂ at the start of the step: the last estimate (or x0), else the ``init`` point of
+    the ``n`` usable links in ``wk``."""
+    if init[s]:
+        return pos[s, 0], pos[s, 1], pos[s, 2]
+    if math.isfinite(pos[s, 0]) and math.isfinite(pos[s, 1]) and math.isfinite(pos[s, 2]):
+        return pos[s, 0], pos[s, 1], pos[s, 2]
     if init_code == 0:
         px = 0.0
         py = 0.0
         pz = 0.0
-        for j in range(valid.shape[1]):
-            if valid[b, j]:
-                px += anchors[b, j, 0]
-                py += anchors[b, j, 1]
-                pz += anchors[b, j, 2]
+        for j in range(n):
+            px += wk[_WX, j]
+            py += wk[_WY, j]
+            pz += wk[_WZ, j]
         return px / nf, py / nf, pz / nf
-    jb = -1
-    for j in range(valid.shape[1]):
-        if valid[b, j]:
-            if jb < 0 or (init_code == 2 and ranges[b, j] < ranges[b, jb]):
+    jb = 0
+    if init_code == 2:
+        for j in range(1, n):
+            if wk[_WR, j] < wk[_WR, jb]:
                 jb = j
-    return anchors[b, jb, 0], anchors[b, jb, 1], anchors[b, jb, 2]
+    return wk[_WX, jb], wk[_WY, jb], wk[_WZ, jb]
 
 
 @njit(cache=True, inline="always")
-def _start_rate(alpha, init, sc, b, nf):
+def _start_rate(alpha, init, sc, s, nf):
     """α at the start of the step: α0 (fixed tracker), α_t, or Step 1 at the first step."""
     if sc.mode == 1:
         return sc.alpha_fixed
-    if init[b]:
-        return alpha[b]
+    if init[s]:
+        return alpha[s]
     return max(sc.eps_max / nf, sc.eps_min)  # Step 1
 
 
 @njit(cache=True, inline="always")
-def _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz):
-    """Σ c_n L(e_n) and the descent direction G of Step 2 at p̂, one pass over the links."""
+def _loss_grad(wk, n, sc, px, py, pz):
+    """Σ c_n L(e_n) and the descent direction G of Step 2 at p̂, one pass over the ``n``
+    links of the buffer.
+
+    The l1 direction's sign(e_n) is ``copysign`` (e_n = 0 or NaN: 0), not a branch: the
+    residuals' signs change from iteration to iteration and a branch on them was
+    mispredicted about half the time (measured: the step 1.5x slower); the values are the
+    same bit for bit."""
     dk = 0.0
     gx = 0.0
     gy = 0.0
     gz = 0.0
-    for j in range(c.shape[0]):
-        cj = c[j]
+    for j in range(n):
+        cj = wk[_WC, j]
         if cj > 0.0:
-            dx = px - anchors[b, j, 0]
-            dy = py - anchors[b, j, 1]
-            dz = pz - anchors[b, j, 2]
+            dx = px - wk[_WX, j]
+            dy = py - wk[_WY, j]
+            dz = pz - wk[_WZ, j]
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-            e = dist - ranges[b, j] + mu[b, j]
+            e = dist - wk[_WR, j] + wk[_WMU, j]
             if sc.loss_code == 0:
                 dk += cj * abs(e)
             elif sc.loss_code == 1:
@@ -473,12 +505,10 @@ def _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz):
             if dist > 0.0:
                 if sc.grad_code == 0:
                     f = cj * e / dist
-                elif e > 0.0:
-                    f = cj / dist
-                elif e < 0.0:
-                    f = -cj / dist
                 else:
-                    f = 0.0
+                    f = math.copysign(cj / dist, e)
+                    if not e != 0.0:
+                        f = 0.0
                 gx += f * dx
                 gy += f * dy
                 gz += f * dz
@@ -486,13 +516,12 @@ def _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz):
 
 
 @njit(cache=True, inline="always")
-def _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz, a_t):
+def _descend(wk, n, sc, nf, px, py, pz, a_t):
     """Step 2 / alg:MAGD: K normalised descent iterations, α̂ ← β α̂ on a rising loss.
 
     Returns p̂, D̄ at p̂, the iterations taken, whether the loss change fell below θ (or the
     gradient vanished) and the final α̂.
     """
-    div = nf if sc.step_per_anchor else 1.0
     ah = a_t
     vx = 0.0
     vy = 0.0
@@ -502,7 +531,7 @@ def _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz, a_t):
     it = 0
     dk = 0.0
     for k in range(sc.max_iter + 1):
-        dk, gx, gy, gz = _loss_grad(anchors, ranges, mu, sc, b, c, px, py, pz)
+        dk, gx, gy, gz = _loss_grad(wk, n, sc, px, py, pz)
         dk = dk / nf
         if dk > d_prev:
             ah = ah * sc.beta_in
@@ -515,7 +544,8 @@ def _descend(anchors, ranges, mu, sc, b, c, nf, px, py, pz, a_t):
         if not gn > 0.0:
             conv = gn == 0.0
             break
-        s = ah / div / gn
+        # α̂/n/‖G‖ as printed, else α̂/‖G‖ (α̂/1 is α̂: no division by one)
+        s = (ah / nf if sc.step_per_anchor else ah) / gn
         vx = -s * gx + sc.momentum * vx
         vy = -s * gy + sc.momentum * vy
         vz = -s * gz + sc.momentum * vz
@@ -786,35 +816,41 @@ def magd_step(state: MAGDState, links: Links, params: MAGDParams | None = None, 
 
 
 @njit(cache=True, nogil=True)
-def _chain_kernel(anchors, ranges, valid, rep, mu, sig, skip, sc, state, out, e_pos, e_status,
-                  e_iter, e_cost):
+def _chain_kernel(index, anchors, ranges, mu, sig, sc, state, est):
     """:func:`_step_kernel` for one target over the rows (time steps) in order, the state
-    carried from each row to the next; a row with ``skip`` is not a step (no links at all:
-    the state is kept, as the caller that does not call the step does). ``state`` and
-    ``out`` are :class:`StepArrays` of one target, swapped after each step; the estimate
-    columns are written row by row."""
-    for e in range(ranges.shape[0]):
-        if skip[e]:
+    carried from each row to the next.
+
+    Row ``e``'s links are the columns ``j`` with ``index[e, j] >= 0``, in column order, at
+    ``anchors[index[e, j]]`` with ``ranges``, ``mu``, ``sig`` of that index; reputation 1
+    (c_n = max(σ^f)/σ^f, the product with r_n = 1 being the same number). A row without
+    any link is not a step (the state is kept, as the caller that does not call the step
+    does). ``state`` is the :class:`StepArrays` of one target, updated in place (the
+    kernel writes what a committed step changes, every field after reading it); the
+    estimate columns ``est`` are written row by row."""
+    pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init = state
+    e_pos, e_status, e_iter, e_cost = est
+    wk = np.empty((6, index.shape[1]))          # the link buffer, once per call
+    for e in range(index.shape[0]):
+        n = 0
+        smax = 0.0
+        for j in range(index.shape[1]):
+            m = index[e, j]
+            if m >= 0:
+                n += 1
+                if sig[m] > smax:
+                    smax = sig[m]
+        if n == 0:
             continue
-        # the kernel writes what a committed step changes: ``out`` starts as the state
-        out.position_m[:] = state.position_m
-        out.prev_position_m[:] = state.prev_position_m
-        out.alpha[:] = state.alpha
-        out.loss_sum[:] = state.loss_sum
-        out.loss_count[:] = state.loss_count
-        out.speed_sum[:] = state.speed_sum
-        out.speed_count[:] = state.speed_count
-        out.last_loss[:] = state.last_loss
-        out.window[:] = state.window
-        out.window_count[:] = state.window_count
-        out.t[:] = state.t
-        out.initialised[:] = state.initialised
-        links = StepLinks(anchors[e:e + 1], ranges[e:e + 1], valid[e:e + 1], rep[e:e + 1],
-                          mu[e:e + 1], sig[e:e + 1])
-        est = StepEstimate(e_pos[e:e + 1], e_status[e:e + 1], e_iter[e:e + 1],
-                           e_cost[e:e + 1])
-        _step_kernel(0, 1, state, links, sc, out, est)
-        state, out = out, state
+        k = 0
+        for j in range(index.shape[1]):
+            m = index[e, j]
+            if m >= 0:
+                _put(wk, k, anchors[m, 0], anchors[m, 1], anchors[m, 2], ranges[m], mu[m],
+                     smax / sig[m])
+                k += 1
+        _track(e, 0, n, wk, sc, pos, alpha, lsum, lcnt, vsum, vcnt, wcnt, tt, init, pos, prev,
+               alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init, e_pos, e_status,
+               e_iter, e_cost)
 
 
 def magd_sequential(anchor_pos_m, range_m, *, mask, mu_f_m, sigma_f_m,
@@ -840,31 +876,60 @@ def magd_sequential(anchor_pos_m, range_m, *, mask, mu_f_m, sigma_f_m,
     Estimate
         Of shape (E,), the rows in order (status TOO_FEW_ANCHORS on skipped rows).
     """
+    m = np.ascontiguousarray(mask, dtype=bool)
+    E, N = m.shape
+    index = np.where(m, np.arange(E * N).reshape(E, N), -1)
+    return _sequential(index, np.reshape(anchor_pos_m, (E * N, 3)), np.reshape(range_m, -1),
+                       np.reshape(mu_f_m, -1), np.reshape(sigma_f_m, -1), params,
+                       "magd_sequential")
+
+
+def magd_indexed(index, anchor_pos_m, range_m, *, mu_f_m, sigma_f_m,
+                 params: MAGDParams | None = None) -> Estimate:
+    """:func:`magd_sequential` with the links of each row given by index into per-link
+    arrays (a log's messages), not copied into (E, N) arrays.
+
+    Parameters
+    ----------
+    index : ndarray of int, shape (E, N)
+        Row ``e``'s links: the entries ``index[e, j] >= 0`` (column order), -1 none.
+    anchor_pos_m : ndarray, shape (M, 3)
+    range_m, mu_f_m, sigma_f_m : ndarray, shape (M,)
+        Anchor position, range, and the error-model table's μ^f and σ^f of each link
+        (read only where indexed).
+    params : MAGDParams, optional
+
+    Returns
+    -------
+    Estimate
+        Of shape (E,), as :func:`magd_sequential` of the rows gathered.
+    """
+    return _sequential(index, anchor_pos_m, range_m, mu_f_m, sigma_f_m, params,
+                       "magd_indexed")
+
+
+def _sequential(index, anchors, ranges, mu, sig, params, func) -> Estimate:
     params = MAGDParams() if params is None else params
-    func = "magd_sequential"
     if not isinstance(params, MAGDParams):
         raise bad_param(func, "params", "a MAGDParams", type(params).__name__)
     if params.init == "ls":
         raise bad_param(func, "params", "a MAGDParams with init other than 'ls' (the LS "
                         "start is the Localizer's)", "init='ls'")
-    m = np.ascontiguousarray(mask, dtype=bool)
-    E = m.shape[0]
+    index = np.ascontiguousarray(index, dtype=np.int64)
+    E = index.shape[0]
     st0 = magd_init(1, params=params)
     state = StepArrays(*(np.array(getattr(st0, f), dtype=dt)
                          for f, dt in zip(StepArrays._fields, _STATE_DTYPES)))
-    out = StepArrays(*(a.copy() for a in state))
-    pos = np.full((E, 3), np.nan)
-    status = np.full(E, _TOO_FEW, dtype=np.int8)
-    iters = np.zeros(E, dtype=np.int64)
-    cost = np.full(E, np.nan)
+    est = StepEstimate(np.full((E, 3), np.nan), np.full(E, _TOO_FEW, dtype=np.int8),
+                       np.zeros(E, dtype=np.int64), np.full(E, np.nan))
     if E:
-        _chain_kernel(np.ascontiguousarray(anchor_pos_m, dtype=np.float64),
-                      np.ascontiguousarray(range_m, dtype=np.float64), m,
-                      np.ones(m.shape), np.ascontiguousarray(mu_f_m, dtype=np.float64),
-                      np.ascontiguousarray(sigma_f_m, dtype=np.float64), ~m.any(axis=1),
-                      _scalars(params, _MODE_MAGD), state, out, pos, status, iters, cost)
-    return Estimate(position_m=pos, status=status, iterations=iters, cost=cost,
-                    method="magd")
+        _chain_kernel(index, np.ascontiguousarray(anchors, dtype=np.float64),
+                      np.ascontiguousarray(ranges, dtype=np.float64),
+                      np.ascontiguousarray(mu, dtype=np.float64),
+                      np.ascontiguousarray(sig, dtype=np.float64),
+                      _scalars(params, _MODE_MAGD), state, est)
+    return Estimate(position_m=est.position_m, status=est.status, iterations=est.iterations,
+                    cost=est.cost, method="magd")
 
 
 def gd_tracker_step(state: MAGDState, links: Links, params: GDTrackerParams | None = None,
