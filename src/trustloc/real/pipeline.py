@@ -480,7 +480,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
       :func:`~trustloc.estimators.gd.gd_sequential` (each epoch warm-started from the last
       usable fix, as ``Localizer`` does);
     * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
-    * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_sequential`
+    * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_indexed`
       (the tracker's state carried from epoch to epoch);
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
@@ -550,19 +550,14 @@ class _bar:
 
 def _magd_epochs(lg, r_all, sig_p, held, table):
     """MAGD over the epochs in one compiled loop
-    (:func:`~trustloc.estimators.magd.magd_sequential`): the arrays the Localizer is given
-    per epoch (anchors of empty slots at 0, the table's μ^f, σ^f on the used links)."""
-    from ..estimators.magd import magd_sequential
+    (:func:`~trustloc.estimators.magd.magd_indexed`, which is
+    :func:`~trustloc.estimators.magd.magd_sequential` of the arrays the Localizer is given
+    per epoch): the epochs' links by message index, the table's μ^f, σ^f per message (the
+    table's lookup is elementwise: the values the Localizer looks up per link)."""
+    from ..estimators.magd import magd_indexed
 
-    has = held >= 0
-    safe = np.maximum(held, 0)
-    A = np.where(has[..., None], lg.anchor_pos_m[safe], 0.0)
-    R = np.where(has, r_all[safe], 0.0)
-    S = np.where(has, sig_p[safe], 0.0)
-    mu, sf = np.zeros(R.shape), np.ones(R.shape)
-    if has.any():
-        mu[has], sf[has] = table.lookup(R[has], S[has])
-    est = magd_sequential(A, R, mask=has, mu_f_m=mu, sigma_f_m=sf)
+    mu, sf = table.lookup(r_all, sig_p)
+    est = magd_indexed(held, lg.anchor_pos_m, r_all, mu_f_m=mu, sigma_f_m=sf)
     pos = np.where(est.usable[:, None], est.position_m, np.nan)
     return pos, np.asarray(est.status, dtype=np.int8)
 
