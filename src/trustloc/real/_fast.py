@@ -192,6 +192,47 @@ def _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, w
 
 
 @njit(cache=True, inline="always")
+def _n_held(has, e):
+    """The number of links held at epoch ``e``."""
+    nm = 0
+    for n in range(has.shape[1]):
+        if has[e, n]:
+            nm += 1
+    return nm
+
+
+@njit(cache=True, inline="always")
+def _tad_pending(px, py, pz, e, has, A, R, mu, sf, before, fp, ip, rep, seen, flagged, pend):
+    """TAD's "before" order at epoch ``e``: every held link evaluated from the last usable
+    estimate (px, py, pz), its reputation updated and its flag pending until the update;
+    with "after" no flag is pending."""
+    for n in range(has.shape[1]):
+        pend[n] = False
+        if has[e, n] and before:
+            pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n], mu,
+                                sf[n], fp, ip, rep, seen, flagged, n)
+
+
+@njit(cache=True, inline="always")
+def _tad_rows(qx, qy, qz, e, has, A, R, mu, sf, before, pend, wd, grid, held, fp, ip, rep,
+              seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m, counts):
+    """TAD's update after epoch ``e``: the pending flags ("before") or every held link
+    evaluated from the estimate (qx, qy, qz) ("after"); one detector row per held link
+    (time, slot, weight, flag, message), ``counts[1]`` rows so far."""
+    for n in range(has.shape[1]):
+        if not has[e, n]:
+            continue
+        if before:
+            fl = pend[n]
+        else:
+            fl = _tad_link(qx, qy, qz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n], mu,
+                           sf[n], fp, ip, rep, seen, flagged, n)
+        c = counts[1]
+        rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = grid[e], n, wd[n], fl, held[e, n]
+        counts[1] = c + 1
+
+
+@njit(cache=True, inline="always")
 def _pairwise_sum(x, n):
     """``np.sum`` of ``x[:n]`` as numpy adds a short vector (its pairwise sum, n ≤ 128:
     a plain loop below 8, else 8 partial sums)."""
@@ -717,21 +758,15 @@ def _height_kernel(A, R, S, has, grid, held, gn, h, sigma, bias, max_iter, tol, 
     pend = np.zeros(N, np.bool_)
     taken = np.zeros(N, np.bool_)
     for e in range(E):
-        nm = 0
-        for n in range(N):
-            if has[e, n]:
-                nm += 1
+        nm = _n_held(has, e)
         if nm == 0:
             continue
         for n in range(N):
             sf[n] = math.sqrt(sigma * sigma + S[e, n] * S[e, n])
             wd[n] = 1.0 if has[e, n] else 0.0
         if has_det:
-            for n in range(N):
-                pend[n] = False
-                if has[e, n] and before:
-                    pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2],
-                                        R[e, n], bias, sf[n], fp, ip, rep, seen, flagged, n)
+            _tad_pending(px, py, pz, e, has, A, R, bias, sf, before, fp, ip, rep, seen,
+                         flagged, pend)
             _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd,
                              taken, counts)
         nu = 0
@@ -765,18 +800,8 @@ def _height_kernel(A, R, S, has, grid, held, gn, h, sigma, bias, max_iter, tol, 
             status[e] = 0
             px, py, pz = qx, qy, qz
         if has_det:
-            for n in range(N):
-                if not has[e, n]:
-                    continue
-                if before:
-                    fl = pend[n]
-                else:
-                    fl = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n],
-                                   bias, sf[n], fp, ip, rep, seen, flagged, n)
-                c = counts[1]
-                rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = grid[e], n, wd[n], fl, \
-                    held[e, n]
-                counts[1] = c + 1
+            _tad_rows(px, py, pz, e, has, A, R, bias, sf, before, pend, wd, grid, held, fp, ip,
+                      rep, seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m, counts)
 
 
 def height_epochs(A, R, S, has, grid, held, cfg, tad=None):
@@ -919,18 +944,13 @@ def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, dam
     used = np.zeros((1, N), np.bool_)
     x0 = np.empty((1, 3))
     for e in range(E):
-        nm = 0
-        for n in range(N):
-            if has[e, n]:
-                nm += 1
+        nm = _n_held(has, e)
         if nm == 0:
             continue
         for n in range(N):
             sf[n] = math.sqrt(sigma * sigma + S[e, n] * S[e, n]) if has[e, n] else 1.0
-            pend[n] = False
-            if has[e, n] and before:
-                pend[n] = _tad_link(px, py, pz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n],
-                                    mu, sf[n], fp, ip, rep, seen, flagged, n)
+        _tad_pending(px, py, pz, e, has, A, R, mu, sf, before, fp, ip, rep, seen, flagged,
+                     pend)
         _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd, taken,
                          counts)
         for n in range(N):
@@ -945,17 +965,8 @@ def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, dam
         qx, qy, qz = out_pos[0, 0], out_pos[0, 1], out_pos[0, 2]
         if st == 0 or st == 1:
             pos[e, 0], pos[e, 1], pos[e, 2] = qx, qy, qz
-        for n in range(N):
-            if not has[e, n]:
-                continue
-            if before:
-                fl = pend[n]
-            else:
-                fl = _tad_link(qx, qy, qz, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n], mu,
-                               sf[n], fp, ip, rep, seen, flagged, n)
-            c = counts[1]
-            rr_t[c], rr_a[c], rr_w[c], rr_f[c], rr_m[c] = grid[e], n, wd[n], fl, held[e, n]
-            counts[1] = c + 1
+        _tad_rows(qx, qy, qz, e, has, A, R, mu, sf, before, pend, wd, grid, held, fp, ip, rep,
+                  seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m, counts)
         if st == 0 or st == 1:
             px, py, pz = qx, qy, qz
 
