@@ -25,10 +25,10 @@ from trustloc.real.pipeline import LocalizeConfig, localize_log
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "measurements" / "uwb-hanyang"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="Hanyang UWB data not present")
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
-#: the methods with a compiled loop (epoch methods without a detector; gn, the height methods
-#: and the tracker also with TAD)
+#: the methods with a compiled loop (epoch methods without a detector; gn, magd, the height
+#: methods and the tracker also with TAD)
 PLAIN = ("ls", "wls", "l1", "gd", "gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
-WITH_TAD = ("gn", "ls-h", "gn-h", "ekf", "ekf-h")
+WITH_TAD = ("gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
 #: position agreement (m): rounding only
 ATOL_M = 1e-9
 
@@ -111,7 +111,7 @@ def test_compiled_tad_equals_python_tad_under_attack(method, policy):
                                     TADParams(cdf_reading="one_sided",
                                               update_reading="printed",
                                               branch_reading="printed")])
-@pytest.mark.parametrize("method", ["gn", "gn-h", "ekf"])
+@pytest.mark.parametrize("method", ["gn", "magd", "gn-h", "ekf"])
 def test_compiled_tad_follows_every_reading(params, method):
     log = _async_log("random", 10.0, 6, 60.0, seed=11)
     fast, slow = _both(log, _cfg(method, max_age_s=1.0), lambda: TADDetector(params))

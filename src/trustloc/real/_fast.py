@@ -17,7 +17,10 @@ results are the same (to rounding where a library routine differs, e.g. ``erf``)
   optionally, TAD per epoch with the keep-a-fix policy of
   :class:`~trustloc.real.pipeline.KeepFix`; Gauss–Newton is the library's one core
   (:func:`trustloc.estimators._kernels.gn_core`, as in
-  :func:`~trustloc.real.solvers.gn_height`).
+  :func:`~trustloc.real.solvers.gn_height`);
+* :func:`gn_tad_epochs`, :func:`magd_tad_epochs` — ``gn`` and ``magd`` with TAD per epoch
+  and the keep-a-fix policy (MAGD's step is the tracker's own,
+  :func:`trustloc.estimators.magd._track`, its state carried from epoch to epoch).
 
 The per-range and per-epoch Python loops remain in :mod:`trustloc.real.pipeline` for
 detectors other than TAD (a detector is a Python object); the tests compare both paths
@@ -33,10 +36,11 @@ from numba import njit
 
 from ..estimators._kernels import Prior, gn_core, gn_kernel, ls_kernel
 from ..estimators.ls import LSParams
+from ..estimators.magd import _put, _track
 from .tracker import _innov, _predict, _update
 
-__all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "tad_arrays",
-           "epochs_latest", "gather_epochs", "window_fix"]
+__all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "magd_tad_epochs",
+           "tad_arrays", "epochs_latest", "gather_epochs", "window_fix"]
 
 _SQRT1_2 = 0.7071067811865476
 
@@ -1008,3 +1012,108 @@ def gn_tad_epochs(A, R, S, has, grid, held, cfg, tad):
     rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
             "flagged": rr[3][:c], "message": rr[4][:c]}
     return pos, status, rows, int(counts[0])
+
+
+# ------------------------------------------------------------------------------------------
+# MAGD epochs with TAD (``Localizer("magd", detector=KeepFix(TAD))``)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _magd_tad_kernel(A, R, has, grid, held, sf_msg, mu, sc, state, est, fp, ip,
+                     policy_exclude, need, rep, seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m,
+                     counts):
+    """Per epoch: TAD's weights from the last usable estimate, the keep-a-fix rule, then
+    one MAGD step (:func:`trustloc.estimators.magd._track`, the tracker's state ``state``
+    carried in place) with the weights as reputations, then TAD's update from the step's
+    estimate. σ^f of each held link is ``sf_msg`` of its message (the error table's),
+    μ^f the table's constant ``mu``."""
+    E, N = R.shape
+    before = ip[_TI_BEFORE] != 0
+    pos, prev, alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init = state
+    e_pos, e_status, e_iter, e_cost = est
+    px, py, pz = np.nan, np.nan, np.nan       # the Localizer's last usable estimate
+    sf = np.empty(N)
+    wd = np.empty(N)
+    pend = np.zeros(N, np.bool_)
+    taken = np.zeros(N, np.bool_)
+    wk = np.empty((6, N))                     # MAGD's link buffer
+    for e in range(E):
+        nm = _n_held(has, e)
+        if nm == 0:
+            continue
+        for n in range(N):
+            sf[n] = sf_msg[held[e, n]] if has[e, n] else 1.0
+        _tad_pending(px, py, pz, e, has, A, R, mu, sf, before, fp, ip, rep, seen, flagged,
+                     pend)
+        _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd, taken,
+                         counts)
+        # magd_step's links: held with weight (reputation) > 0, c_n = max(σ^f)/σ^f r_n
+        k = 0
+        smax = 0.0
+        for n in range(N):
+            if has[e, n] and wd[n] > 0.0:
+                k += 1
+                if sf[n] > smax:
+                    smax = sf[n]
+        j = 0
+        for n in range(N):
+            if has[e, n] and wd[n] > 0.0:
+                _put(wk, j, A[e, n, 0], A[e, n, 1], A[e, n, 2], R[e, n], mu,
+                     smax / sf[n] * wd[n])
+                j += 1
+        _track(e, 0, k, wk, sc, pos, alpha, lsum, lcnt, vsum, vcnt, wcnt, tt, init, pos, prev,
+               alpha, lsum, lcnt, vsum, vcnt, lastl, win, wcnt, tt, init, e_pos, e_status,
+               e_iter, e_cost)
+        qx, qy, qz = e_pos[e, 0], e_pos[e, 1], e_pos[e, 2]
+        _tad_rows(qx, qy, qz, e, has, A, R, mu, sf, before, pend, wd, grid, held, fp, ip, rep,
+                  seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m, counts)
+        st = e_status[e]
+        if st == 0 or st == 1:
+            px, py, pz = qx, qy, qz
+
+
+def magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg, tad):
+    """The epochs of ``magd`` with a plain TAD (the pipeline's keep-a-fix policy, 4 links),
+    compiled: what ``Localizer("magd", detector=KeepFix(TADDetector(tad)))`` gives epoch by
+    epoch (default :class:`~trustloc.estimators.magd.MAGDParams`). ``A``, ``R``, ``has``:
+    :func:`gather_epochs`; ``sf_msg``: the error table's σ^f of every message (``held``
+    indexes it), μ^f the table's constant ``cfg.range_bias_m``.
+
+    Returns
+    -------
+    pos (E, 3), status (E,) int8, rep_rows dict, forced links int
+    """
+    from ..estimators.magd import (
+        _MODE_MAGD,
+        _STATE_DTYPES,
+        MAGDParams,
+        StepArrays,
+        StepEstimate,
+        _scalars,
+        magd_init,
+    )
+
+    E, N = R.shape
+    p = MAGDParams()
+    st0 = magd_init(1, params=p)
+    state = StepArrays(*(np.array(getattr(st0, f), dtype=dt)
+                         for f, dt in zip(StepArrays._fields, _STATE_DTYPES)))
+    est = StepEstimate(np.full((E, 3), np.nan), np.full(E, 2, dtype=np.int8),  # TOO_FEW
+                       np.zeros(E, dtype=np.int64), np.full(E, np.nan))
+    M = int(has.sum())
+    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
+          np.empty(M, np.int64))
+    fp, ip = tad_arrays(tad)
+    counts = np.zeros(2, np.int64)
+    _magd_tad_kernel(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(R, np.float64),
+                     np.ascontiguousarray(has, np.bool_), np.ascontiguousarray(grid, np.float64),
+                     np.ascontiguousarray(held, np.int64),
+                     np.ascontiguousarray(sf_msg, np.float64), float(cfg.range_bias_m),
+                     _scalars(p, _MODE_MAGD), state, est, fp, ip,
+                     cfg.detector_policy == "exclude", 4, np.full(N, tad.initial_reputation),
+                     np.zeros(N, np.int64), np.zeros(N, np.bool_), *rr, counts)
+    c = int(counts[1])
+    rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
+            "flagged": rr[3][:c], "message": rr[4][:c]}
+    usable = (est.status == 0) | (est.status == 1)
+    pos = np.where(usable[:, None], est.position_m, np.nan)
+    return pos, est.status, rows, int(counts[0])

@@ -481,7 +481,8 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
       usable fix, as ``Localizer`` does);
     * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
     * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_indexed`
-      (the tracker's state carried from epoch to epoch);
+      (the tracker's state carried from epoch to epoch); with a plain TAD:
+      :func:`trustloc.real._fast.magd_tad_epochs`;
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
 
@@ -489,7 +490,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     progress bar (``progress``) advances once, when the call returns.
     """
     from ..plugins import registry
-    from ._fast import gather_epochs, gn_tad_epochs, height_epochs
+    from ._fast import gather_epochs, gn_tad_epochs, height_epochs, magd_tad_epochs
 
     if not COMPILED:
         return None
@@ -519,6 +520,17 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
         with _bar(E, progress):
             pos, status = _magd_epochs(lg, r_all, sig_p, held, table)
         return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
+    if cfg.method == "magd" and table is not None:
+        tad = _tad_params(detector)
+        if tad is None:
+            return None
+        A, R, _, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+                                        cfg.range_sigma_m)
+        _, sf_msg = table.lookup(r_all, sig_p)       # elementwise: the Localizer's σ^f
+        with _bar(E, progress):
+            pos, status, rows, forced = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg,
+                                                        tad)
+        return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
     if detector is not None or entry is None or not entry.builtin:
         return None
