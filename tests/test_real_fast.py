@@ -25,10 +25,10 @@ from trustloc.real.pipeline import LocalizeConfig, localize_log
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "measurements" / "uwb-hanyang"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="Hanyang UWB data not present")
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
-#: the methods with a compiled loop (epoch methods without a detector; gn, the height methods
-#: and the tracker also with TAD)
+#: the methods with a compiled loop (epoch methods without a detector; gn, magd, the height
+#: methods and the tracker also with TAD)
 PLAIN = ("ls", "wls", "l1", "gd", "gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
-WITH_TAD = ("gn", "ls-h", "gn-h", "ekf", "ekf-h")
+WITH_TAD = ("gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
 #: position agreement (m): rounding only
 ATOL_M = 1e-9
 
@@ -111,7 +111,7 @@ def test_compiled_tad_equals_python_tad_under_attack(method, policy):
                                     TADParams(cdf_reading="one_sided",
                                               update_reading="printed",
                                               branch_reading="printed")])
-@pytest.mark.parametrize("method", ["gn", "gn-h", "ekf"])
+@pytest.mark.parametrize("method", ["gn", "magd", "gn-h", "ekf"])
 def test_compiled_tad_follows_every_reading(params, method):
     log = _async_log("random", 10.0, 6, 60.0, seed=11)
     fast, slow = _both(log, _cfg(method, max_age_s=1.0), lambda: TADDetector(params))
@@ -306,3 +306,29 @@ def test_magd_sequential_is_the_localizer_step_by_step():
     with pytest.raises(InputError, match="init"):
         magd_sequential(A0, R0, mask=M, mu_f_m=mu, sigma_f_m=sig,
                         params=MAGDParams(init="ls"))
+
+
+def test_magd_indexed_is_magd_sequential_of_the_gathered_rows():
+    """magd_indexed (the rows' links by index into per-message arrays, as the pipeline holds
+    them) gives magd_sequential of the (E, N) arrays gathered from them, bit for bit, with
+    the estimate's iterations and cost."""
+    from trustloc.estimators.magd import magd_indexed, magd_sequential
+
+    rng = np.random.default_rng(12)
+    M_, E, N = 300, 150, 6
+    pos = rng.uniform(-20, 20, (M_, 3))
+    r = rng.uniform(2, 40, M_)
+    mu, sig = rng.normal(0, 0.1, M_), rng.uniform(0.3, 2.0, M_)
+    index = np.where(rng.random((E, N)) < 0.75, rng.integers(0, M_, (E, N)), -1)
+    index[7] = -1                                          # no link: not a step
+    has = index >= 0
+    safe = np.maximum(index, 0)
+    dense = magd_sequential(np.where(has[..., None], pos[safe], 0.0),
+                            np.where(has, r[safe], 0.0), mask=has,
+                            mu_f_m=np.where(has, mu[safe], 0.0),
+                            sigma_f_m=np.where(has, sig[safe], 1.0))
+    est = magd_indexed(index, pos, r, mu_f_m=mu, sigma_f_m=sig)
+    assert est.usable.sum() > 100
+    for a, b in ((est.position_m, dense.position_m), (est.status, dense.status),
+                 (est.iterations, dense.iterations), (est.cost, dense.cost)):
+        assert a.tobytes() == b.tobytes()

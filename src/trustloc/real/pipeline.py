@@ -484,8 +484,9 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
       :func:`~trustloc.estimators.gd.gd_sequential` (each epoch warm-started from the last
       usable fix, as ``Localizer`` does);
     * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
-    * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_sequential`
-      (the tracker's state carried from epoch to epoch);
+    * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_indexed`
+      (the tracker's state carried from epoch to epoch); with a plain TAD:
+      :func:`trustloc.real._fast.magd_tad_epochs`;
     * ``ls-h``/``gn-h`` without a detector or with a plain TAD:
       :func:`trustloc.real._fast.height_epochs`.
 
@@ -493,7 +494,7 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     progress bar (``progress``) advances once, when the call returns.
     """
     from ..plugins import registry
-    from ._fast import gather_epochs, gn_tad_epochs, height_epochs
+    from ._fast import gather_epochs, gn_tad_epochs, height_epochs, magd_tad_epochs
 
     if not COMPILED:
         return None
@@ -523,6 +524,17 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
         with _bar(E, progress):
             pos, status = _magd_epochs(lg, r_all, sig_p, held, table)
         return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
+    if cfg.method == "magd" and table is not None:
+        tad = _tad_params(detector)
+        if tad is None:
+            return None
+        A, R, _, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+                                        cfg.range_sigma_m)
+        _, sf_msg = table.lookup(r_all, sig_p)       # elementwise: the Localizer's σ^f
+        with _bar(E, progress):
+            pos, status, rows, forced = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg,
+                                                        tad)
+        return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
     if detector is not None or entry is None or not entry.builtin:
         return None
@@ -554,19 +566,14 @@ class _bar:
 
 def _magd_epochs(lg, r_all, sig_p, held, table):
     """MAGD over the epochs in one compiled loop
-    (:func:`~trustloc.estimators.magd.magd_sequential`): the arrays the Localizer is given
-    per epoch (anchors of empty slots at 0, the table's μ^f, σ^f on the used links)."""
-    from ..estimators.magd import magd_sequential
+    (:func:`~trustloc.estimators.magd.magd_indexed`, which is
+    :func:`~trustloc.estimators.magd.magd_sequential` of the arrays the Localizer is given
+    per epoch): the epochs' links by message index, the table's μ^f, σ^f per message (the
+    table's lookup is elementwise: the values the Localizer looks up per link)."""
+    from ..estimators.magd import magd_indexed
 
-    has = held >= 0
-    safe = np.maximum(held, 0)
-    A = np.where(has[..., None], lg.anchor_pos_m[safe], 0.0)
-    R = np.where(has, r_all[safe], 0.0)
-    S = np.where(has, sig_p[safe], 0.0)
-    mu, sf = np.zeros(R.shape), np.ones(R.shape)
-    if has.any():
-        mu[has], sf[has] = table.lookup(R[has], S[has])
-    est = magd_sequential(A, R, mask=has, mu_f_m=mu, sigma_f_m=sf)
+    mu, sf = table.lookup(r_all, sig_p)
+    est = magd_indexed(held, lg.anchor_pos_m, r_all, mu_f_m=mu, sigma_f_m=sf)
     pos = np.where(est.usable[:, None], est.position_m, np.nan)
     return pos, np.asarray(est.status, dtype=np.int8)
 
