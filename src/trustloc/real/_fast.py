@@ -114,6 +114,28 @@ def tad_arrays(params):
     return fp, ip
 
 
+def tad_buffers(tad, M: int, N: int):
+    """What the compiled TAD of an epoch loop reads and fills, for ``M`` links and ``N``
+    anchors: ``(fp, ip)`` (:func:`tad_arrays`; zeros without a detector), the per-anchor
+    state (reputation at its initial value, evaluations, flag), the detector-row buffers
+    ``rr`` (t, anchor, reputation, flagged, message; empty without a detector) and
+    ``counts`` = [forced links, rows written]."""
+    fp, ip = tad_arrays(tad) if tad is not None else (np.zeros(5), np.zeros(5, np.int64))
+    M = M if tad is not None else 0
+    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
+          np.empty(M, np.int64))
+    anchors = (np.full(N, tad.initial_reputation if tad is not None else 1.0),
+               np.zeros(N, np.int64), np.zeros(N, np.bool_))
+    return fp, ip, anchors, rr, np.zeros(2, np.int64)
+
+
+def written_rows(rr, counts) -> dict:
+    """The detector rows a loop wrote into :func:`tad_buffers`' ``rr``."""
+    c = int(counts[1])
+    return {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
+            "flagged": rr[3][:c], "message": rr[4][:c]}
+
+
 @njit(cache=True, inline="always")
 def _ndtr(a):
     """Φ(a), the normal CDF, as scipy.special.ndtr computes it (erf near 0, erfc else)."""
@@ -650,20 +672,10 @@ class TrackRun:
         self.prior_h = Prior(np.array([[0.0, 0.0, 0.0 if height_m is None
                                         else float(height_m)]]),
                              np.array([[0.0, 0.0, 1.0 / hs ** 2]]), True)
-        if tad is not None:
-            self.tfp, self.tip = tad_arrays(tad)
-            init = float(tad.initial_reputation)
-        else:
-            self.tfp, self.tip = np.zeros(5), np.zeros(5, np.int64)
-            init = 1.0
-        self.rep = np.full(N, init)
-        self.seen = np.zeros(N, np.int64)
-        self.flagged = np.zeros(N, np.bool_)
+        self.tfp, self.tip, (self.rep, self.seen, self.flagged), self.rr, _ = \
+            tad_buffers(tad, self.r.size, N)
         self.last_w = np.zeros(N)
         self.has_last_w = np.zeros(N, np.bool_)
-        M = self.r.size if tad is not None else 0
-        self.rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
-                   np.empty(M, np.int64))
         G = self.grid.size
         self.pos = np.full((G, 3), np.nan)
         self.status = np.full(G, 2, dtype=np.int8)        # Status.TOO_FEW_ANCHORS
@@ -836,24 +848,14 @@ def height_epochs(A, R, S, has, grid, held, cfg, tad=None):
                                                        (E, 3))), True)
     pos = np.full((E, 3), np.nan)
     status = np.full(E, 2, dtype=np.int8)          # Status.TOO_FEW_ANCHORS
-    M = int(has.sum()) if tad is not None else 0
-    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
-          np.empty(M, np.int64))
-    fp, ip = tad_arrays(tad) if tad is not None else (np.zeros(5), np.zeros(5, np.int64))
-    rep = np.full(N, tad.initial_reputation if tad is not None else 1.0)
-    counts = np.zeros(2, np.int64)
+    fp, ip, anchors, rr, counts = tad_buffers(tad, int(has.sum()), N)
     _height_kernel(A, R, np.ascontiguousarray(S, f64), np.ascontiguousarray(has, np.bool_),
                    np.ascontiguousarray(grid, f64), np.ascontiguousarray(held, np.int64),
                    cfg.method == "gn-h", float(cfg.height_m), float(cfg.range_sigma_m),
                    float(cfg.range_bias_m), 200, 1e-6, LM_DAMPING, prior, rho,
                    np.zeros((E, N), np.bool_), np.zeros((E, N)), pos, status, tad is not None,
-                   fp, ip, cfg.detector_policy == "exclude", 3, rep, np.zeros(N, np.int64),
-                   np.zeros(N, np.bool_), *rr, counts)
-    rows = None
-    if tad is not None:
-        c = int(counts[1])
-        rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
-                "flagged": rr[3][:c], "message": rr[4][:c]}
+                   fp, ip, cfg.detector_policy == "exclude", 3, *anchors, *rr, counts)
+    rows = written_rows(rr, counts) if tad is not None else None
     return pos, status, rows, int(counts[0])
 
 
@@ -994,25 +996,17 @@ def gn_tad_epochs(A, R, S, has, grid, held, cfg, tad):
     E, N = R.shape
     pos = np.full((E, 3), np.nan)
     status = np.full(E, 2, dtype=np.int8)          # Status.TOO_FEW_ANCHORS
-    M = int(has.sum())
-    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
-          np.empty(M, np.int64))
-    fp, ip = tad_arrays(tad)
-    counts = np.zeros(2, np.int64)
+    fp, ip, anchors, rr, counts = tad_buffers(tad, int(has.sum()), N)
     _gn_tad_kernel(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(R, np.float64),
                    np.ascontiguousarray(S, np.float64), np.ascontiguousarray(has, np.bool_),
                    np.ascontiguousarray(grid, np.float64),
                    np.ascontiguousarray(held, np.int64), float(cfg.range_sigma_m),
                    float(cfg.range_bias_m), float(p.geometry_rtol), int(p.max_iter),
                    float(p.tol), damping, NO_PRIOR, np.zeros((E, N)), pos, status, fp, ip,
-                   cfg.detector_policy == "exclude", 4, np.full(N, tad.initial_reputation),
-                   np.zeros(N, np.int64), np.zeros(N, np.bool_), *rr, counts,
+                   cfg.detector_policy == "exclude", 4, *anchors, *rr, counts,
                    np.empty((1, 3)), np.empty(1, np.int8), np.empty(1, np.int64),
                    np.empty(1))
-    c = int(counts[1])
-    rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
-            "flagged": rr[3][:c], "message": rr[4][:c]}
-    return pos, status, rows, int(counts[0])
+    return pos, status, written_rows(rr, counts), int(counts[0])
 
 
 # ------------------------------------------------------------------------------------------
@@ -1100,21 +1094,14 @@ def magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg, tad):
                          for f, dt in zip(StepArrays._fields, _STATE_DTYPES)))
     est = StepEstimate(np.full((E, 3), np.nan), np.full(E, 2, dtype=np.int8),  # TOO_FEW
                        np.zeros(E, dtype=np.int64), np.full(E, np.nan))
-    M = int(has.sum())
-    rr = (np.empty(M), np.empty(M, np.int64), np.empty(M), np.empty(M, np.bool_),
-          np.empty(M, np.int64))
-    fp, ip = tad_arrays(tad)
-    counts = np.zeros(2, np.int64)
+    fp, ip, anchors, rr, counts = tad_buffers(tad, int(has.sum()), N)
     _magd_tad_kernel(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(R, np.float64),
                      np.ascontiguousarray(has, np.bool_), np.ascontiguousarray(grid, np.float64),
                      np.ascontiguousarray(held, np.int64),
                      np.ascontiguousarray(sf_msg, np.float64), float(cfg.range_bias_m),
                      _scalars(p, _MODE_MAGD), state, est, fp, ip,
-                     cfg.detector_policy == "exclude", 4, np.full(N, tad.initial_reputation),
-                     np.zeros(N, np.int64), np.zeros(N, np.bool_), *rr, counts)
-    c = int(counts[1])
-    rows = {"t_s": rr[0][:c], "anchor": rr[1][:c], "reputation": rr[2][:c],
-            "flagged": rr[3][:c], "message": rr[4][:c]}
+                     cfg.detector_policy == "exclude", 4, *anchors, *rr, counts)
+    rows = written_rows(rr, counts)
     usable = (est.status == 0) | (est.status == 1)
     pos = np.where(usable[:, None], est.position_m, np.nan)
     return pos, est.status, rows, int(counts[0])

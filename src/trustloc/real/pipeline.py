@@ -501,40 +501,28 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     E, N = held.shape
     pos = np.full((E, 3), np.nan)
     status = np.full(E, int(Status.TOO_FEW_ANCHORS), dtype=np.int8)
-    if cfg.method in ("ls-h", "gn-h"):
-        tad = _tad_params(detector)
-        if detector is not None and tad is None:
-            return None
-        A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
-                                        cfg.range_sigma_m)
-        with _bar(E, progress):
-            pos, status, rows, forced = height_epochs(A, R, S, has, grid, held, cfg, tad)
-        return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None
-                              else {}, {} if tad is None else {"forced_links": forced})
-    if cfg.method == "gn" and detector is not None:
-        tad = _tad_params(detector)
-        if tad is None:
-            return None
-        A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
-                                        cfg.range_sigma_m)
-        with _bar(E, progress):
-            pos, status, rows, forced = gn_tad_epochs(A, R, S, has, grid, held, cfg, tad)
-        return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
-    if cfg.method == "magd" and detector is None and table is not None:
+    tad = _tad_params(detector)
+    if detector is not None and tad is None:
+        return None                              # of the detectors, a plain TAD is compiled
+    if cfg.method == "magd" and table is not None and tad is None:
         with _bar(E, progress):
             pos, status = _magd_epochs(lg, r_all, sig_p, held, table)
         return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
-    if cfg.method == "magd" and table is not None:
-        tad = _tad_params(detector)
-        if tad is None:
-            return None
-        A, R, _, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
+    if cfg.method in ("ls-h", "gn-h") or (tad is not None and (
+            cfg.method == "gn" or (cfg.method == "magd" and table is not None))):
+        A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
                                         cfg.range_sigma_m)
-        _, sf_msg = table.lookup(r_all, sig_p)       # elementwise: the Localizer's σ^f
         with _bar(E, progress):
-            pos, status, rows, forced = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg,
-                                                        tad)
-        return LocalizeResult(grid, pos, status, anchor_ids, rows, {"forced_links": forced})
+            if cfg.method == "magd":
+                _, sf_msg = table.lookup(r_all, sig_p)   # elementwise: the Localizer's σ^f
+                out = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg, tad)
+            elif cfg.method == "gn":
+                out = gn_tad_epochs(A, R, S, has, grid, held, cfg, tad)
+            else:
+                out = height_epochs(A, R, S, has, grid, held, cfg, tad)
+        pos, status, rows, forced = out
+        return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None else {},
+                              {} if tad is None else {"forced_links": forced})
     entry = registry("estimator").entry(cfg.method)
     if detector is not None or entry is None or not entry.builtin:
         return None
