@@ -468,7 +468,6 @@ def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st
                   flagged, last_w, has_last_w, tfp, tip, rr_t, rr_a, rr_w, rr_f, rr_m,
                   bias0, prior3, prior_h, lm, ls_damp):
     """Rows ``j0 … j1-1`` of the tracker (a (re)start by :func:`_try_start`)."""
-    G = grid.size
     nb = ipm[_I_NB]
     need = ipm[_I_NEED]
     has_det = ipm[_I_HAS_DET] != 0
@@ -482,14 +481,7 @@ def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st
         started = st[_S_STARTED] != 0
         g = st[_S_G]
         if started:
-            while g < G and grid[g] < ti:
-                dt = grid[g] - fs[_F_T]
-                if dt > 0:
-                    _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
-                    fs[_F_T] = grid[g]
-                pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
-                status[g] = 0
-                g += 1
+            g = _predict_epochs(g, ti, grid, pos, status, x, P, fs, prm, nb)
         else:
             g = np.searchsorted(grid, ti)
         st[_S_G] = g
@@ -584,13 +576,11 @@ def _track_kernel(j0, j1, t, anc, r, k, sp, msg, grid, pos, status, x, P, fs, st
         j += 1
 
 
-@njit(cache=True)
-def _track_tail(grid, pos, status, x, P, fs, st, prm, nb):
-    """The epochs after the last range (the tracker's prediction)."""
-    g = st[_S_G]
-    if st[_S_STARTED] == 0:
-        return
-    while g < grid.size:
+@njit(cache=True, inline="always")
+def _predict_epochs(g, t_stop, grid, pos, status, x, P, fs, prm, nb):
+    """The tracker's predicted fix at each epoch from ``g`` before ``t_stop``; the next
+    epoch."""
+    while g < grid.size and grid[g] < t_stop:
         dt = grid[g] - fs[_F_T]
         if dt > 0:
             _predict(x, P, dt, prm[_P_Q], prm[_P_QB], nb)
@@ -598,7 +588,14 @@ def _track_tail(grid, pos, status, x, P, fs, st, prm, nb):
         pos[g, 0], pos[g, 1], pos[g, 2] = x[0], x[1], x[2]
         status[g] = 0
         g += 1
-    st[_S_G] = g
+    return g
+
+
+@njit(cache=True)
+def _track_tail(grid, pos, status, x, P, fs, st, prm, nb):
+    """The epochs after the last range (the tracker's prediction)."""
+    if st[_S_STARTED] != 0:
+        st[_S_G] = _predict_epochs(st[_S_G], np.inf, grid, pos, status, x, P, fs, prm, nb)
 
 
 class TrackRun:
