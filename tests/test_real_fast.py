@@ -25,10 +25,10 @@ from trustloc.real.pipeline import LocalizeConfig, localize_log
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "measurements" / "uwb-hanyang"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="Hanyang UWB data not present")
 CASES = ("LOS_Trajectory_A_Case_1", "NLOS_Trajectory_A_Case_1")
-#: the methods with a compiled loop (epoch methods without a detector; gn, magd, the height
+#: the methods with a compiled loop (epoch methods without a detector; all but gd, the height
 #: methods and the tracker also with TAD)
 PLAIN = ("ls", "wls", "l1", "gd", "gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
-WITH_TAD = ("gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
+WITH_TAD = ("ls", "wls", "l1", "gn", "magd", "ls-h", "gn-h", "ekf", "ekf-h")
 #: position agreement (m): rounding only
 ATOL_M = 1e-9
 
@@ -106,12 +106,35 @@ def test_compiled_tad_equals_python_tad_under_attack(method, policy):
     _assert_same(fast, slow)
 
 
+@pytest.mark.parametrize("method", ["ls", "wls", "l1", "gn"])
+def test_compiled_static_tad_is_the_python_loop_bit_for_bit(method):
+    """ls, wls, l1 and gn with TAD (one compiled loop over the estimators' kernels): on six
+    anchors under attack, where the estimators differ, the tracks, statuses and detector
+    rows are the Python loop's bit for bit, and so is the count of forced links."""
+    from trustloc.attacks import AttackConfig
+    from trustloc.real.replay import replay_attack
+
+    log = _async_log("round-robin", 20.0, 6, 60.0, seed=7)
+    att, _ = replay_attack(log, AttackConfig(mode="bias", strategy="random", rate=0.5,
+                                             bias_m=4.0, sigma_m2=400.0),
+                           log.anchors()[1], np.random.default_rng(2), frame_s=1.0)
+    for policy in ("reputation", "exclude"):
+        fast, slow = _both(att, _cfg(method, max_age_s=1.0, detector_policy=policy),
+                           TADDetector)
+        assert fast.usable.sum() > 300 and fast.rep_rows["flagged"].any()
+        assert fast.status.tobytes() == slow.status.tobytes()
+        assert fast.position_m.tobytes() == slow.position_m.tobytes()
+        for k in slow.rep_rows:
+            assert fast.rep_rows[k].tobytes() == np.asarray(slow.rep_rows[k]).tobytes(), k
+        assert fast.report["forced_links"] == slow.report["forced_links"]
+
+
 @pytest.mark.parametrize("params", [TADParams(order="after"),
                                     TADParams(exclude_flagged=True),
                                     TADParams(cdf_reading="one_sided",
                                               update_reading="printed",
                                               branch_reading="printed")])
-@pytest.mark.parametrize("method", ["gn", "magd", "gn-h", "ekf"])
+@pytest.mark.parametrize("method", ["ls", "wls", "l1", "gn", "magd", "gn-h", "ekf"])
 def test_compiled_tad_follows_every_reading(params, method):
     log = _async_log("random", 10.0, 6, 60.0, seed=11)
     fast, slow = _both(log, _cfg(method, max_age_s=1.0), lambda: TADDetector(params))
@@ -127,8 +150,10 @@ def test_tracker_options_and_calibrated_biases_follow_the_python_loop():
         _assert_same(fast, slow)
 
 
-def test_other_detectors_keep_the_python_loop(monkeypatch):
-    """A detector that is not a plain TAD runs per range in Python (its calls are seen)."""
+@pytest.mark.parametrize("method", ["ekf", "ls", "l1"])
+def test_other_detectors_keep_the_python_loop(method):
+    """A detector that is not a plain TAD runs per range (per epoch) in Python (its calls
+    are seen)."""
     calls = []
 
     class Counting(TADDetector):
@@ -137,10 +162,10 @@ def test_other_detectors_keep_the_python_loop(monkeypatch):
             return super().weights(state, links, ctx)
 
     log = _async_log("round-robin", 20.0, 6, 30.0, seed=4)
-    fast = localize_log(log, _cfg("ekf"), detector=Counting())
+    fast = localize_log(log, _cfg(method, max_age_s=1.0), detector=Counting())
     assert len(calls) > 100
     with python_loops():
-        slow = localize_log(log, _cfg("ekf"), detector=Counting())
+        slow = localize_log(log, _cfg(method, max_age_s=1.0), detector=Counting())
     _assert_same(fast, slow)
 
 

@@ -18,9 +18,12 @@ results are the same (to rounding where a library routine differs, e.g. ``erf``)
   :class:`~trustloc.real.pipeline.KeepFix`; Gauss–Newton is the library's one core
   (:func:`trustloc.estimators._kernels.gn_core`, as in
   :func:`~trustloc.real.solvers.gn_height`);
-* :func:`gn_tad_epochs`, :func:`magd_tad_epochs` — ``gn`` and ``magd`` with TAD per epoch
-  and the keep-a-fix policy (MAGD's step is the tracker's own,
-  :func:`trustloc.estimators.magd._track`, its state carried from epoch to epoch).
+* :func:`epoch_tad_epochs` — ``ls``, ``wls``, ``l1`` and ``gn`` with TAD per epoch and the
+  keep-a-fix policy, one loop over the estimators' own kernels (``ls_kernel``,
+  ``admm_kernel``, ``gn_kernel`` of :mod:`trustloc.estimators._kernels`);
+* :func:`magd_tad_epochs` — ``magd`` with TAD per epoch and the keep-a-fix policy (MAGD's
+  step is the tracker's own, :func:`trustloc.estimators.magd._track`, its state carried
+  from epoch to epoch).
 
 The per-range and per-epoch Python loops remain in :mod:`trustloc.real.pipeline` for
 detectors other than TAD (a detector is a Python object); the tests compare both paths
@@ -35,12 +38,12 @@ import numpy as np
 from numba import njit
 
 from .. import _numba_cache  # noqa: F401  (first: kernels cached by content)
-from ..estimators._kernels import Prior, gn_core, gn_kernel, ls_kernel
+from ..estimators._kernels import Prior, _finite3, admm_kernel, gn_core, gn_kernel, ls_kernel
 from ..estimators.ls import LSParams
 from ..estimators.magd import _put, _track
 from .tracker import _innov, _predict, _update
 
-__all__ = ["jump_gate", "TrackRun", "height_epochs", "gn_tad_epochs", "magd_tad_epochs",
+__all__ = ["jump_gate", "TrackRun", "height_epochs", "epoch_tad_epochs", "magd_tad_epochs",
            "tad_arrays", "epochs_latest", "gather_epochs", "window_fix"]
 
 _SQRT1_2 = 0.7071067811865476
@@ -928,16 +931,28 @@ def gather_epochs(held, anchor_pos_m, r_all, sig_p, sigma_m, sel=None):
 
 
 # ------------------------------------------------------------------------------------------
-# 3-D Gauss–Newton epochs with TAD (``Localizer("gn", detector=KeepFix(TAD))``)
+# the static estimators and GN per epoch with TAD (``Localizer(m, detector=KeepFix(TAD))``)
 # ------------------------------------------------------------------------------------------
+#: the estimators of :func:`_epoch_tad_kernel` (its ``kind``)
+EPOCH_TAD_METHODS = ("ls", "wls", "l1", "gn")
+_K_LS, _K_WLS, _K_L1, _K_GN = range(4)
+
+
 @njit(cache=True)
-def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, damping,
-                   no_prior, w, pos, status, fp, ip, policy_exclude, need, rep, seen, flagged,
-                   rr_t, rr_a, rr_w, rr_f, rr_m, counts, out_pos, out_st, out_it, out_cost):
-    """Per epoch: TAD's weights from the last usable estimate, the keep-a-fix rule, then
-    :func:`~trustloc.estimators._kernels.gn_kernel` on the epoch's links of weight > 0,
-    warm-started from the last usable estimate (as ``Localizer`` does), then TAD's update.
-    ``A`` holds 0 on empty slots; ``w`` (E, N): scratch for the GN weights 1/σ^f²."""
+def _epoch_tad_kernel(kind, A, R, has, grid, held, sf_msg, w_msg, mu, rtol, max_iter, tol,
+                      tol_abs, rho, stop_code, damping, prior, pos, status, fp, ip,
+                      policy_exclude, need, rep, seen, flagged, rr_t, rr_a, rr_w, rr_f, rr_m,
+                      counts, out_pos, out_st, out_it, out_cost):
+    """Per epoch: TAD's weights from the last usable estimate, the keep-a-fix rule, then the
+    estimator's kernel on the epoch's links of weight > 0 (``kind``, the index in
+    :data:`EPOCH_TAD_METHODS`): :func:`~trustloc.estimators._kernels.ls_kernel` unweighted
+    (``ls``) or with the weights ``w_msg`` (``wls``),
+    :func:`~trustloc.estimators._kernels.admm_kernel` (``l1``), or
+    :func:`~trustloc.estimators._kernels.gn_kernel` with the weights ``w_msg``, warm-started
+    from the last usable estimate as ``Localizer`` does (``gn``); then TAD's update from the
+    epoch's estimate. σ^f (``sf_msg``) and the estimator's weights (``w_msg``) are per
+    message (``held`` indexes them), μ^f the table's constant ``mu``; ``A`` holds 0 on
+    empty slots."""
     E, N = R.shape
     before = ip[_TI_BEFORE] != 0
     px, py, pz = np.nan, np.nan, np.nan       # the Localizer's last usable estimate
@@ -946,24 +961,31 @@ def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, dam
     pend = np.zeros(N, np.bool_)
     taken = np.zeros(N, np.bool_)
     used = np.zeros((1, N), np.bool_)
+    w = np.empty((1, N))
     x0 = np.empty((1, 3))
     for e in range(E):
         nm = _n_held(has, e)
         if nm == 0:
             continue
         for n in range(N):
-            sf[n] = math.sqrt(sigma * sigma + S[e, n] * S[e, n]) if has[e, n] else 1.0
+            j = held[e, n]
+            sf[n], w[0, n] = (sf_msg[j], w_msg[j]) if has[e, n] else (1.0, 1.0)
         _tad_pending(px, py, pz, e, has, A, R, mu, sf, before, fp, ip, rep, seen, flagged,
                      pend)
         _keepfix_weights(has, e, rep, flagged, pend, ip, policy_exclude, need, nm, wd, taken,
                          counts)
         for n in range(N):
             used[0, n] = has[e, n] and wd[n] > 0
-            w[e, n] = 1.0 / (sf[n] * abs(sf[n]))
-        have = math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
-        x0[0, 0], x0[0, 1], x0[0, 2] = px, py, pz
-        gn_kernel(A[e:e + 1], R[e:e + 1], used, w[e:e + 1], True, x0, have, rtol, max_iter,
-                  tol, damping, no_prior, out_pos, out_st, out_it, out_cost)
+        if kind == _K_GN:
+            x0[0, 0], x0[0, 1], x0[0, 2] = px, py, pz
+            gn_kernel(A[e:e + 1], R[e:e + 1], used, w, True, x0, _finite3(px, py, pz), rtol,
+                      max_iter, tol, damping, prior, out_pos, out_st, out_it, out_cost)
+        elif kind == _K_L1:
+            admm_kernel(A[e:e + 1], R[e:e + 1], used, rtol, rho, max_iter, tol, tol_abs,
+                        stop_code, out_pos, out_st, out_it, out_cost)
+        else:
+            ls_kernel(A[e:e + 1], R[e:e + 1], used, w, kind == _K_WLS, rtol, out_pos, out_st,
+                      out_it, out_cost)
         st = out_st[0]
         status[e] = st
         qx, qy, qz = out_pos[0, 0], out_pos[0, 1], out_pos[0, 2]
@@ -975,34 +997,50 @@ def _gn_tad_kernel(A, R, S, has, grid, held, sigma, mu, rtol, max_iter, tol, dam
             px, py, pz = qx, qy, qz
 
 
-def gn_tad_epochs(A, R, S, has, grid, held, cfg, tad):
-    """The epochs of ``gn`` with a plain TAD (the pipeline's keep-a-fix policy, 4 links),
-    compiled: what ``Localizer("gn", detector=KeepFix(TADDetector(tad)))`` gives epoch by
-    epoch. ``A`` must hold 0 on empty slots (:func:`gather_epochs`).
+def epoch_tad_epochs(method, A, R, has, grid, held, sf_msg, cfg, tad):
+    """The epochs of ``ls``, ``wls``, ``l1`` or ``gn`` (:data:`EPOCH_TAD_METHODS`, default
+    parameters) with a plain TAD (the pipeline's keep-a-fix policy, 4 links), compiled: what
+    ``Localizer(method, detector=KeepFix(TADDetector(tad)))`` gives epoch by epoch. ``A``,
+    ``R``, ``has``: :func:`gather_epochs` (0 on empty slots); ``sf_msg``: the error table's
+    σ^f of every message (``held`` indexes it; the weights of ``wls``/``gn`` are the
+    estimators' own of it), μ^f the table's constant ``cfg.range_bias_m``.
 
     Returns
     -------
-    pos (E, 3), status (E,) int8, rep_rows dict, forced links int
+    pos (E, 3), status (E,) int8, rep_rows dict, forced links int; None where an epoch
+    held invalid values (the Python loop then raises the estimator's error)
     """
-    from ..estimators import GNParams
-    from ..estimators._kernels import NO_PRIOR, Damping
+    from ..estimators import ADMMParams, GNParams, WLSParams
+    from ..estimators._frontend import weights
+    from ..estimators._kernels import INVALID_BASE, NO_PRIOR, Damping
+    from ..estimators.l1 import STOPPING_RULES
 
-    p = GNParams()
-    damping = Damping(bool(p.second_order), float(p.lambda0), float(p.lambda_up),
-                      float(p.lambda_down), False)
+    kind = EPOCH_TAD_METHODS.index(method)
+    p = {"ls": LSParams, "wls": WLSParams, "l1": ADMMParams, "gn": GNParams}[method]()
+    sf_msg = np.ascontiguousarray(sf_msg, np.float64)
+    power = {"wls": getattr(p, "weight_power", 1.0), "gn": 2.0}.get(method)
+    w_msg = weights(sf_msg, power) if power is not None else np.ones(sf_msg.size)
+    it = getattr(p, "max_iter", 0)
+    tol = getattr(p, "tol", 0.0)
+    g = GNParams()                                 # the damping of gn (read by gn only)
+    damping = Damping(bool(g.second_order), float(g.lambda0), float(g.lambda_up),
+                      float(g.lambda_down), False)
+    stop = STOPPING_RULES.index(p.stopping) if method == "l1" else 0
     E, N = R.shape
     pos = np.full((E, 3), np.nan)
     status = np.full(E, 2, dtype=np.int8)          # Status.TOO_FEW_ANCHORS
     fp, ip, anchors, rr, counts = tad_buffers(tad, int(has.sum()), N)
-    _gn_tad_kernel(np.ascontiguousarray(A, np.float64), np.ascontiguousarray(R, np.float64),
-                   np.ascontiguousarray(S, np.float64), np.ascontiguousarray(has, np.bool_),
-                   np.ascontiguousarray(grid, np.float64),
-                   np.ascontiguousarray(held, np.int64), float(cfg.range_sigma_m),
-                   float(cfg.range_bias_m), float(p.geometry_rtol), int(p.max_iter),
-                   float(p.tol), damping, NO_PRIOR, np.zeros((E, N)), pos, status, fp, ip,
-                   cfg.detector_policy == "exclude", 4, *anchors, *rr, counts,
-                   np.empty((1, 3)), np.empty(1, np.int8), np.empty(1, np.int64),
-                   np.empty(1))
+    _epoch_tad_kernel(kind, np.ascontiguousarray(A, np.float64),
+                      np.ascontiguousarray(R, np.float64), np.ascontiguousarray(has, np.bool_),
+                      np.ascontiguousarray(grid, np.float64),
+                      np.ascontiguousarray(held, np.int64), sf_msg, w_msg,
+                      float(cfg.range_bias_m), float(p.geometry_rtol), int(it), float(tol),
+                      float(getattr(p, "tol_abs", 0.0)), float(getattr(p, "rho", 1.0)), stop,
+                      damping, NO_PRIOR, pos, status, fp, ip, cfg.detector_policy == "exclude",
+                      4, *anchors, *rr, counts, np.empty((1, 3)), np.empty(1, np.int8),
+                      np.empty(1, np.int64), np.empty(1))
+    if status.size and status.max() >= INVALID_BASE:
+        return None
     return pos, status, written_rows(rr, counts), int(counts[0])
 
 

@@ -483,7 +483,8 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     * ``gn`` and ``gd`` without a detector: :func:`~trustloc.estimators.gn.gn_sequential`,
       :func:`~trustloc.estimators.gd.gd_sequential` (each epoch warm-started from the last
       usable fix, as ``Localizer`` does);
-    * ``gn`` with a plain TAD: :func:`trustloc.real._fast.gn_tad_epochs`;
+    * ``ls``, ``wls``, ``l1`` and ``gn`` with a plain TAD:
+      :func:`trustloc.real._fast.epoch_tad_epochs` (one loop over the estimators' kernels);
     * ``magd`` without a detector: :func:`~trustloc.estimators.magd.magd_indexed`
       (the tracker's state carried from epoch to epoch); with a plain TAD:
       :func:`trustloc.real._fast.magd_tad_epochs`;
@@ -494,7 +495,13 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
     progress bar (``progress``) advances once, when the call returns.
     """
     from ..plugins import registry
-    from ._fast import gather_epochs, gn_tad_epochs, height_epochs, magd_tad_epochs
+    from ._fast import (
+        EPOCH_TAD_METHODS,
+        epoch_tad_epochs,
+        gather_epochs,
+        height_epochs,
+        magd_tad_epochs,
+    )
 
     if not COMPILED:
         return None
@@ -508,18 +515,21 @@ def _epochs_fast(lg, r_all, sig_p, grid, held, cfg, detector, anchor_ids, progre
         with _bar(E, progress):
             pos, status = _magd_epochs(lg, r_all, sig_p, held, table)
         return LocalizeResult(grid, pos, status, anchor_ids, {}, {})
-    if cfg.method in ("ls-h", "gn-h") or (tad is not None and (
-            cfg.method == "gn" or (cfg.method == "magd" and table is not None))):
+    if cfg.method in ("ls-h", "gn-h") or (tad is not None and table is not None and (
+            cfg.method in EPOCH_TAD_METHODS or cfg.method == "magd")):
         A, R, S, has, _ = gather_epochs(held, lg.anchor_pos_m, r_all, sig_p,
                                         cfg.range_sigma_m)
         with _bar(E, progress):
-            if cfg.method == "magd":
-                _, sf_msg = table.lookup(r_all, sig_p)   # elementwise: the Localizer's σ^f
-                out = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg, tad)
-            elif cfg.method == "gn":
-                out = gn_tad_epochs(A, R, S, has, grid, held, cfg, tad)
-            else:
+            if cfg.method in ("ls-h", "gn-h"):
                 out = height_epochs(A, R, S, has, grid, held, cfg, tad)
+            else:
+                _, sf_msg = table.lookup(r_all, sig_p)   # elementwise: the Localizer's σ^f
+                if cfg.method == "magd":
+                    out = magd_tad_epochs(A, R, has, grid, held, sf_msg, cfg, tad)
+                else:
+                    out = epoch_tad_epochs(cfg.method, A, R, has, grid, held, sf_msg, cfg, tad)
+        if out is None:
+            return None                          # invalid values: the Python loop raises
         pos, status, rows, forced = out
         return LocalizeResult(grid, pos, status, anchor_ids, rows if rows is not None else {},
                               {} if tad is None else {"forced_links": forced})
