@@ -3,10 +3,12 @@
 A simulated asynchronous TWR log (:func:`trustloc.real.asynclog.simulate_async_log`: 8
 anchors round robin at 20 ranges/s, 10 % drops, 10 % NLOS, biases 0.1–0.3 m) along a
 circling flight long enough for ``localize_ranges`` ranges is localized by the epoch methods
-(``ls``, ``gd``, ``gn``, and ``gn-h`` with a height prior) and by the per-range tracker (``ekf``),
-without a detector, and by ``ekf-h`` with TAD; the figure is ranges per second of solve
-time (the median of ``repeats`` runs), with the log's size in the row. Targets: 1,000,000
-ranges/s for the epoch methods, 200,000 ranges/s for the per-range filter.
+(``ls``, ``gd``, ``gn``, ``gn-h`` with a height prior, ``magd``) and by the per-range tracker
+(``ekf``), without a detector, and by ``ls``, ``magd`` and ``ekf-h`` with TAD; the figure is
+ranges per second of solve time (the median of ``repeats`` runs), with the log's size in the
+row. Targets: 1,000,000
+ranges/s for the epoch methods (with or without TAD), 200,000 ranges/s for the per-range
+filter.
 
 Baseline, measured in the same run: the pipeline's Python loops
 (``trustloc.real.pipeline.COMPILED = False``: a ``Localizer`` call per epoch, an
@@ -26,8 +28,9 @@ from ._timing import BenchConfig, _row
 __all__ = ["bench_localize"]
 
 #: (method, with TAD, target ranges/s)
-CASES = (("ls", False, 1e6), ("gd", False, 1e6), ("gn", False, 1e6), ("gn-h", False, 1e6),
-         ("magd", False, 1e6), ("ekf", False, 2e5), ("ekf-h", True, 2e5))
+CASES = (("ls", False, 1e6), ("ls", True, 1e6), ("gd", False, 1e6), ("gn", False, 1e6),
+         ("gn-h", False, 1e6), ("magd", False, 1e6), ("magd", True, 1e6), ("ekf", False, 2e5),
+         ("ekf-h", True, 2e5))
 
 
 #: the bench flight's mean height (m): the height prior of the ``-h`` methods
