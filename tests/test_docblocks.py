@@ -240,3 +240,27 @@ def test_replace_marked_rewrites_only_its_block():
         "a\n<!-- s:begin -->\n\nnew\n\n<!-- s:end -->\nb\n"
     with pytest.raises(InputError, match="no <!-- t:begin -->"):
         docblocks.replace_marked(text, "t", "new")
+
+
+def test_bench_spread_counts_each_record_and_its_target(tmp_path):
+    """The spread block over records: lowest / median / highest of each figure, and the
+    records meeting its target counted (a figure missing from a record is not counted)."""
+    import json
+
+    run = tmp_path / "docs" / "repro" / "full-run"
+    run.mkdir(parents=True)
+    recs = tmp_path / "benchmarks" / "records"
+    recs.mkdir(parents=True)
+    for name, v, extra in (("a.json", 3.0, True), ("b.json", 1.0, False), ("c.json", 2.0, True)):
+        rows = [{"figure": "f", "value": v, "unit": "x/s", "target": ">= 2 x/s",
+                 "meets_target": v >= 2}]
+        if extra:
+            rows.append({"figure": "g", "value": 5.0, "unit": "x/s"})
+        (recs / name).write_text(json.dumps({"meta": {"load_average_at_start": [0.5],
+                                                      "date_utc": "d"},
+                                             "benchmarks": {"b": {"rows": rows}}}))
+    out = docblocks.block_bench_spread(docblocks.Recorded(run), "b", "a.json", "b.json",
+                                       "c.json")
+    assert out[2] == "| f | 3 | 1 x/s | 2 x/s | 3 x/s | >= 2 x/s | 2 of 3 |"
+    assert out[3].startswith("| g | 2 | 5 x/s | 5 x/s | 5 x/s | – | 0 of 0 |")
+    assert len([ln for ln in out if ln.startswith("- `benchmarks/records/")]) == 3

@@ -312,6 +312,37 @@ def block_bench(rec: Recorded, record: str, *names: str) -> list[str]:
     return out
 
 
+def block_bench_spread(rec: Recorded, name: str, *records: str) -> list[str]:
+    """One benchmark's rows over several ``trustloc bench`` records of one machine: per
+    figure its lowest, median and highest value and in how many records it meets its
+    target (a figure absent from a record is not counted there), then each record's load
+    and date. The spread is the machine's, run to run; one record is one draw of it."""
+    import statistics
+
+    recs = [(r, rec.bench(r)) for r in records]
+    figures: dict[str, list] = {}
+    for _, d in recs:
+        for r in d["benchmarks"].get(name, {}).get("rows", []):
+            figures.setdefault(str(r.get("figure")), []).append(r)
+    out = ["| figure | records | lowest | median | highest | target | met in |",
+           "|---|---|---|---|---|---|---|"]
+    for fig, rows in figures.items():
+        v = sorted(float(r["value"]) for r in rows if is_num(r.get("value")))
+        unit = rows[0].get("unit", "")
+        met = [r.get("meets_target") for r in rows if r.get("meets_target") is not None]
+        out.append(f"| {_cell(fig)} | {len(rows)} | {_bench_value(v[0], unit)} | "
+                   f"{_bench_value(statistics.median(v), unit)} | "
+                   f"{_bench_value(v[-1], unit)} | {_cell(str(rows[0].get('target') or '–'))}"
+                   f" | {sum(met)} of {len(met)} |")
+    out.append("")
+    for r, d in recs:
+        m = d.get("meta", {})
+        load = m.get("load_average_at_start") or [None]
+        out.append(f"- `benchmarks/records/{r}`: load average {_fmt(load[0])} at the start, "
+                   f"{m.get('date_utc', '?')}")
+    return out
+
+
 def block_soak(rec: Recorded, record: str) -> list[str]:
     """A soak run (``benchmarks/soak_long.py``'s JSON lines): its setup, then the first and
     last window and the range over all windows of each figure."""
@@ -707,6 +738,7 @@ BLOCKS = {"claims-table": lambda rec, *a: block_claims(rec),
           "monitor-bench": lambda rec, record, *a: block_monitor_bench(rec, record),
           "soak": lambda rec, record, *a: block_soak(rec, record),
           "bench": lambda rec, record, *names: block_bench(rec, record, *names),
+          "bench-spread": lambda rec, name, *records: block_bench_spread(rec, name, *records),
           "errorsp": lambda rec, *a: block_errorsp(rec),
           "simumagd": lambda rec, *a: block_simumagd(rec),
           "claims": lambda rec, *a: block_claims(rec, a, reasons=True),
