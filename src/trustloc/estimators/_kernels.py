@@ -580,8 +580,10 @@ def _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos, 
     alpha = alpha0
     st = MAX_ITER
     k = 0
+    gn = -1.0
     while k < max_iter:
-        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if gn < 0.0:       # after a rejected step p and g are unchanged, and so is ‖g‖
+            gn = math.sqrt(gx * gx + gy * gy + gz * gz)
         if gn == 0.0:
             st = OK
             break
@@ -594,6 +596,7 @@ def _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos, 
         if fc < f:
             dec = f - fc
             px, py, pz, f, gx, gy, gz = cx, cy, cz, fc, hx, hy, hz
+            gn = -1.0
             if dec < tol:
                 st = OK
                 break
@@ -601,6 +604,7 @@ def _gd_trial(a, d, m, rtol, alpha0, beta, max_iter, tol, reject_increase, pos, 
             alpha *= beta
             if not reject_increase:
                 px, py, pz, f, gx, gy, gz = cx, cy, cz, fc, hx, hy, hz
+                gn = -1.0
             if alpha < tol:
                 st = OK
                 break
