@@ -480,10 +480,10 @@ def _loss_grad(wk, n, sc, px, py, pz):
     """Σ c_n L(e_n) and the descent direction G of Step 2 at p̂, one pass over the ``n``
     links of the buffer.
 
-    The l1 direction's sign(e_n) is ``copysign`` (e_n = 0 or NaN: 0), not a branch: the
-    residuals' signs change from iteration to iteration and a branch on them was
-    mispredicted about half the time (measured: the step 1.5x slower); the values are the
-    same bit for bit."""
+    The l1 direction's sign(e_n) is ``copysign``, not a branch (e_n = 0 or NaN: 0, tested
+    after it): the residuals' signs change from iteration to iteration and a branch on them
+    was mispredicted about half the time (measured: the step 1.5x slower); the values are
+    the same bit for bit."""
     dk = 0.0
     gx = 0.0
     gy = 0.0
@@ -507,7 +507,7 @@ def _loss_grad(wk, n, sc, px, py, pz):
                     f = cj * e / dist
                 else:
                     f = math.copysign(cj / dist, e)
-                    if not e != 0.0:
+                    if e == 0.0 or e != e:   # e = 0 or NaN: 0, as sign(e) gave
                         f = 0.0
                 gx += f * dx
                 gy += f * dy

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import integrate, optimize, special
+from scipy import special
 
 from .._validate import as_float_array, check_choice, check_positive
 from ..errors import InputError, bad_param
@@ -327,6 +327,7 @@ def uniform_sigma_gaussian_pdf(x, a_m: float, b_m: float, *, mu_m: float = 0.0,
     def integrand(sig):
         return np.exp(-0.5 * z2 / (sig * sig)) / (sig * np.sqrt(2.0 * np.pi))
 
+    from scipy import integrate  # lazy: keep `import trustloc.models` light
 
     val, _ = integrate.quad_vec(integrand, a_m, b_m, epsabs=1e-13, epsrel=1e-10)
     return (val / (b_m - a_m)).reshape(xx.shape)
@@ -380,6 +381,7 @@ def fit_uniform_sigma_moments(m2: float, m4: float) -> tuple[float, float]:
     elif k <= 3.0:
         r = 1.0
     else:
+        from scipy import optimize  # lazy: keep `import trustloc.models` light
 
         r = optimize.brentq(lambda t: _kurtosis_uniform_sigma(t) - k, 0.0, 1.0 - 1e-12,
                             xtol=1e-14)
@@ -440,6 +442,7 @@ def fit_uniform_sigma_binned(edges_m, counts, *, below: int = 0, above: int = 0,
         return -float(np.sum(allc * np.log(np.maximum(p, 1e-300))))
 
     x0 = np.log([max(a0, 0.05 * b0), max(b0 - a0, 0.05 * b0)])
+    from scipy import optimize  # lazy: keep `import trustloc.models` light
 
     res = optimize.minimize(nll, x0, method="Nelder-Mead",
                             options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 2000})
