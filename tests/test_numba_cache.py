@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -27,18 +28,27 @@ PKG = {
 }
 
 
+def _write(path: Path, text: str, mtime: float | None = None) -> None:
+    """Write ``text``, dated ``mtime`` or a minute ago: a file changed after a process
+    began importing trustloc is not filed by content there (the process may run an older
+    copy), so the subprocess tests date their files before the process starts."""
+    path.write_text(text, encoding="utf-8")
+    t = time.time() - 60.0 if mtime is None else mtime
+    os.utime(path, (t, t))
+
+
 def _write_pkg(folder: Path, mtime: float | None = None) -> Path:
     pkg = folder / "kpkg"
     pkg.mkdir(parents=True)
     for name, text in PKG.items():
-        (pkg / name).write_text(text, encoding="utf-8")
-        if mtime is not None:
-            os.utime(pkg / name, (mtime, mtime))
+        _write(pkg / name, text, mtime)
     return pkg
 
 
 @pytest.fixture
-def roots():
+def roots(monkeypatch):
+    # these tests edit files inside this process: count every edit as made before it
+    monkeypatch.setattr(nc, "_SINCE_NS", time.time_ns() + 10 ** 15)
     added = []
 
     def register(path):
@@ -152,11 +162,11 @@ def test_a_second_checkout_loads_from_the_cache_and_a_changed_one_recompiles(tmp
     assert (second["r"], second["misses"], second["hits"]) == (4.0, 0, 1)
     assert second["path"] == first["path"]
     # the kernel's own file is unchanged; a kernel it calls (another file) changes
-    (b / "dep.py").write_text(PKG["dep.py"].replace("2.0", "3.0"), encoding="utf-8")
+    _write(b / "dep.py", PKG["dep.py"].replace("2.0", "3.0"))
     third = _run(tmp_path / "b", cache)
     assert (third["r"], third["misses"], third["hits"]) == (5.5, 1, 0)   # stale: 4.0
     # a constant the kernel freezes at compile time, in a plain module it imports
-    (b / "consts.py").write_text("OFFSET = 2.0\n", encoding="utf-8")
+    _write(b / "consts.py", "OFFSET = 2.0\n")
     fourth = _run(tmp_path / "b", cache)
     assert (fourth["r"], fourth["misses"], fourth["hits"]) == (6.5, 1, 0)
     # the first checkout's entry is still there, untouched by the others
@@ -177,3 +187,68 @@ def test_a_kernel_reached_through_a_plain_module_is_a_dependency(tmp_path, roots
     # api.py (imported by the kernel's file), dep.py (numba-bearing, reached through it);
     # other.py only through a plain module: not followed
     assert deps == ["kern2.py", "api.py", "dep.py"]
+
+
+def test_a_file_changed_after_the_process_began_falls_back_to_numbas_locators(tmp_path,
+                                                                             roots):
+    """The process may run an older copy of a file edited since it began importing
+    trustloc: such a kernel is never filed under the new content's key."""
+    pkg = _write_pkg(tmp_path / "d")
+    roots(pkg)
+    assert _fresh(pkg) is not None
+    nc._SINCE_NS = time.time_ns() - 10 ** 12          # the files now look newer than it
+    assert _fresh(pkg) is None
+    _write(pkg / "dep.py", PKG["dep.py"], mtime=time.time() - 3600)
+    assert _fresh(pkg) is None                         # kern.py and consts.py still are
+
+
+_LIT = "from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x * 2.0 + 1.0\n"
+
+_RELOAD = """
+import importlib, json, sys
+sys.path.insert(0, sys.argv[1])
+from trustloc._numba_cache import register_root
+register_root(sys.argv[1] + "/kpkg")
+import kpkg.lit as k
+before = k.f(1.5)
+path = k.__file__
+orig = open(path).read()
+open(path, "w").write(orig.replace("+ 1.0", "+ 3.0"))   # a literal: the bytecode is the same
+importlib.reload(k)
+edited = k.f(1)                                  # a new signature, compiled after the edit
+open(path, "w").write(orig)                      # back to the original source
+print(json.dumps({"before": before, "edited": edited}))
+"""
+
+_CALL = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from trustloc._numba_cache import register_root
+register_root(sys.argv[1] + "/kpkg")
+import kpkg.lit as k
+print(json.dumps({"r": k.f(1)}))
+"""
+
+
+@pytest.mark.slow
+def test_an_edit_and_reload_inside_a_process_leaves_no_stale_entry(tmp_path):
+    """A kernel edited and reloaded in a running process compiles the edit, and what it
+    compiles is not filed under the original source's key: a later process running the
+    original source gets the original result (numba's index keys on the bytecode, which an
+    edited literal leaves unchanged)."""
+    cache = tmp_path / "cache"
+    pkg = _write_pkg(tmp_path / "e")
+    _write(pkg / "lit.py", _LIT)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT / "src"))
+    env.pop("NUMBA_CACHE_LOCATOR_CLASSES", None)
+
+    def run(script):
+        r = subprocess.run([sys.executable, "-c", script, str(tmp_path / "e")],
+                           capture_output=True, text=True, env=env, timeout=300)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    got = run(_RELOAD)
+    assert (got["before"], got["edited"]) == (4.0, 5.0)
+    _write(pkg / "lit.py", _LIT)                      # the original source, dated before
+    assert run(_CALL)["r"] == 3.0                     # 1·2 + 1 (a stale entry: 5.0)

@@ -9,6 +9,7 @@ reproduced.
 from __future__ import annotations
 
 import os as _os
+import time as _time
 
 # compiled kernels are cached once per machine, not once per checkout: numba reads
 # NUMBA_CACHE_DIR when it is first imported, which trustloc does only after this line
@@ -27,6 +28,11 @@ from .errors import (
     TrustlocError,
 )
 from .types import Estimate, Links, Status
+
+#: when this package was first imported: the modules of trustloc in memory were read from
+#: disk after it (give or take the imports above), so a file unchanged since is what the
+#: process runs (trustloc._numba_cache)
+_IMPORTED_NS = _time.time_ns()
 
 __all__ = ["__version__", "TrustlocError", "InputError", "GeometryError", "ConfigError",
            "TrajectoryFormatError", "StoreError", "Estimate", "Links", "Status", "estimate",

@@ -27,6 +27,13 @@ the file a new key (they compile again once); kernels that cannot reach it keep 
 covered, as with numba's default: code of other packages, functions looked up dynamically,
 and a constant that reaches a kernel's module through two plain (not numba-bearing) modules.
 
+A kernel whose key covers a file modified after this process began importing trustloc
+(:data:`_SINCE_NS`, less :data:`_SLACK_NS` for coarse file-system clocks) also falls back:
+the process may be running an older copy of that file than the one on disk (a module edited
+and reloaded, a ``git pull`` under a long-running process), and filing its compiled code
+under the new content's key would hand it to every later process. numba's own locator
+stamps such an entry with the file's time and size instead.
+
 Anything unusual falls back to numba's own locators (the function's file is not a regular
 file under a registered root, a file cannot be read, no ``NUMBA_CACHE_DIR``, a frozen
 executable, a numba whose caching internals differ). ``NUMBA_CACHE_LOCATOR_CLASSES`` set by
@@ -44,6 +51,7 @@ import os
 import re
 import sys
 import threading
+import time
 
 __all__ = ["register_root", "cache_key", "dependencies", "ContentCacheLocator", "installed"]
 
@@ -51,7 +59,13 @@ SCHEME = b"trustloc-numba-cache-1"      # bump to orphan every entry of this sch
 
 _ROOTS: set[str] = set()
 _LOCK = threading.Lock()
-_KEYS: dict[str, str] = {}               # file -> key, once per process
+_KEYS: dict[str, tuple] = {}             # file -> (its files' stamps, key)
+#: files of a key modified after this (ns since the epoch) send the kernel to numba's own
+#: locators: the first import of trustloc (its modules in memory were read after it)
+_SINCE_NS = getattr(sys.modules.get("trustloc"), "_IMPORTED_NS", None) or time.time_ns()
+#: file-system time stamps can lag the clock by a tick: a file this close before
+#: :data:`_SINCE_NS` counts as modified after it
+_SLACK_NS = 2_000_000_000
 _INFO: dict[str, tuple] = {}             # file -> (numba-bearing, files it imports)
 _FILE_HASH: dict[tuple, bytes] = {}      # (path, mtime_ns, size) -> sha256 digest
 
@@ -182,19 +196,26 @@ def cache_key(py_file) -> str | None:
     """The content key of the kernels defined in ``py_file``; None where this scheme does not
     apply (not a regular file under a registered root) and numba's own locators serve."""
     real = os.path.realpath(os.fspath(py_file))
-    key = _KEYS.get(real)
-    if key is not None:
-        return key
     files = dependencies(real)
     if files is None:
         return None
+    stamps = []
+    for p in files:
+        st = os.stat(p)
+        if st.st_mtime_ns > _SINCE_NS - _SLACK_NS:
+            return None                  # maybe not what this process imported: numba's own
+        stamps.append((p, st.st_mtime_ns, st.st_size))
+    memo = _KEYS.get(real)
+    if memo is not None and memo[0] == stamps:
+        return memo[1]
     root = _root_of(real)
     base = root if os.path.isdir(root) else os.path.dirname(root)
     h = hashlib.sha256(SCHEME)
     for p in files:
         h.update(b"\0" + os.path.relpath(p, base).replace(os.sep, "/").encode() + b"\0")
         h.update(_file_hash(p))
-    key = _KEYS[real] = h.hexdigest()
+    key = h.hexdigest()
+    _KEYS[real] = (stamps, key)
     return key
 
 
