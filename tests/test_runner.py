@@ -264,3 +264,46 @@ def test_worker_imports_only_the_experiment_module():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, selftest.SelfTestSweep.sleep_env: "0"})
     assert out.stdout.split() == ["False", "1", "2"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("when", ["while the workers start", "after a stored cell"])
+def test_ctrl_c_of_a_multi_worker_run_stops_at_once_and_keeps_its_cells(tmp_path, when):
+    """SIGINT to the whole process group (a terminal's Ctrl-C) during a 2-worker
+    reproduction: the parent alone handles it (the workers ignore it, so none prints a
+    KeyboardInterrupt traceback, even while still importing), stops the workers at once,
+    keeps the finished cells, prints its one line and exits 130."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    p = subprocess.Popen([sys.executable, "-m", "trustloc", "reproduce", "--workers", "2",
+                          "--out", str(out)], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    cells = out / "attack-effectiveness" / "cells"
+    if when == "after a stored cell":
+        deadline = time.time() + 240
+        while time.time() < deadline and not (cells.is_dir() and any(cells.iterdir())):
+            time.sleep(0.2)
+        assert cells.is_dir() and any(cells.iterdir()), "no cell was stored in time"
+    else:
+        time.sleep(2.0)
+    os.killpg(p.pid, signal.SIGINT)
+    t0 = time.time()
+    try:
+        _, err = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        raise AssertionError("the run did not stop within 60 s of Ctrl-C") from None
+    assert p.returncode == 130, err
+    assert time.time() - t0 < 30
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == ("trustloc: interrupted; finished cells are "
+                                            "kept, rerun to resume")
+    if when == "after a stored cell":
+        assert any(cells.iterdir())

@@ -8,11 +8,14 @@ assembled in cell order at the end. Finished cells are persisted one by one in t
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
 import platform
+import signal
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -80,9 +83,8 @@ def _watch_parent(parent_pid: int, period_s: float = 0.5, env: dict | None = Non
     A ``ProcessPoolExecutor`` worker whose parent was SIGKILLed would otherwise wait on its
     task queue forever (it holds a copy of the queue's write end, so it never sees EOF).
     """
-    import threading
-
     os.environ.update(env or {})
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # a Ctrl-C is the parent's to handle
 
     def watch():
         while True:
@@ -91,6 +93,22 @@ def _watch_parent(parent_pid: int, period_s: float = 0.5, env: dict | None = Non
                 os._exit(1)
 
     threading.Thread(target=watch, name="trustloc-parent-watch", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while worker processes are started (in the main thread only): a
+    process started meanwhile keeps it ignored (Python leaves an ignored SIGINT alone), so a
+    Ctrl-C reaches the parent alone, which stops the workers, instead of every worker
+    printing its own KeyboardInterrupt traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _first_line(exc: BaseException) -> str:
@@ -177,6 +195,24 @@ class Executor:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
+        self._close_dask()
+
+    def _kill_pool(self):
+        """Stop the local workers now (an interrupt): what they run is lost, what they
+        returned is stored; waiting for their cells could take minutes, and a worker blocked
+        on a full result pipe would never end."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            if proc.is_alive():
+                proc.terminate()
+        # not cancel_futures: the pool's manager thread fails every pending future with
+        # BrokenProcessPool once it sees the workers gone, and a future cancelled first
+        # makes it raise InvalidStateError (Python 3.11); it ends as soon as it has
+        pool.shutdown(wait=True, cancel_futures=False)
+
+    def _close_dask(self):
         if self._client is not None:
             self._client.close()
             self._client = None
@@ -244,7 +280,8 @@ class Executor:
         if self.backend == "local":
             from concurrent.futures.process import BrokenProcessPool
 
-            pending = {self._pool.submit(_run_cell_task, *t) for t in tasks}
+            with _sigint_ignored():      # the workers inherit it: Ctrl-C is the parent's
+                pending = {self._pool.submit(_run_cell_task, *t) for t in tasks}
             try:
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -268,6 +305,9 @@ class Executor:
                                               "without returning) while running a cell") \
                             from None
                     raise exc
+            except KeyboardInterrupt:
+                self._kill_pool()
+                raise
             finally:
                 for f in pending:
                     f.cancel()
