@@ -265,6 +265,10 @@ def _quiet_broken_pipe() -> None:
         pass
 
 
+#: the commands whose runs store finished cells and resume from them
+_RESUMABLE = ("run", "reproduce", "simulate")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit status.
 
@@ -303,7 +307,11 @@ def _main(parser, args, debug: bool) -> int:
               file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("trustloc: interrupted; finished cells are kept, rerun to resume", file=sys.stderr)
+        cmd = getattr(args, "command", None)
+        what = ("finished cells are kept, rerun to resume" if cmd in _RESUMABLE else
+                "the store keeps what was ingested" if cmd == "monitor" else
+                "no output was written (outputs are all or nothing)")
+        print(f"trustloc: interrupted; {what}", file=sys.stderr)
         return 130
     except MemoryError:
         if debug:
