@@ -445,3 +445,16 @@ def test_log_readers_checked_against_their_counts(tmp_path):
     two = [r.replace(r.split(",")[0], str(float(r.split(",")[0]) + 1e6), 1) for r in _ROWS]
     log = read_log(_write(tmp_path, "two.csv", HEADER + "\n" + "\n".join(_ROWS + two) + "\n"))
     assert "out_of_span" not in log.report and len(log) == 24
+
+
+def test_a_last_line_without_a_line_end_is_kept_and_said(tmp_path):
+    """A log cut mid-row (its last line has no line end) parses, and the summary says so:
+    the value may be cut (21.250 -> "2"), which no parser can tell from a real 2.0."""
+    from trustloc.io.log import read_log, read_table, reader_summary
+
+    cut = GOOD.rstrip("\n")[:-4]                   # the last row cut inside its last fields
+    for name, text, said in (("whole.csv", GOOD, False), ("cut.csv", cut, True)):
+        p = _write(tmp_path, name, text)
+        for report in (read_log(p).report, read_table(p).report):
+            assert bool(report.get("unterminated_last_line")) is said, name
+            assert ("without a line end" in reader_summary(report)) is said, name

@@ -369,3 +369,24 @@ def test_the_default_localize_imports_no_detector_and_no_scipy_special(tmp_path)
                        env=dict(os.environ, PYTHONPATH=src), timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_an_empty_anchor_file_in_a_hanyang_case_is_named(tmp_path):
+    """An emptied A5.csv (a lost export) is not passed over in silence: the reader names it
+    in its report and its summary line."""
+    import shutil
+
+    from trustloc.io.log import reader_summary
+    from trustloc.io.readers import read_hanyang_uwb
+
+    src = Path(__file__).resolve().parents[2] / "shared" / "data" / "measurements" / \
+        "uwb-hanyang" / "dynamic" / "LOS_Trajectory_A_Case_1"
+    if not src.is_dir():
+        pytest.skip("the shared Hanyang case is not here")
+    case = tmp_path / "LOS_Trajectory_A_Case_1"
+    shutil.copytree(src, case)
+    (case / "A5.csv").write_text("")
+    log = read_hanyang_uwb(case)
+    assert log.report["skipped_files"] == {"A5.csv": "empty"}
+    assert "skipped A5.csv (empty)" in reader_summary(log.report)
+    assert "skipped_files" not in read_hanyang_uwb(src).report

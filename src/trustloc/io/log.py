@@ -298,6 +298,8 @@ def read_table(path, delimiter: str | None = ",") -> Table:
         rows.append(fields)
         nums.append(k)
     report["rows_read"] = len(rows) + report["skipped_short"]
+    if rows and not text.endswith(("\n", "\r")):
+        report["unterminated_last_line"] = 1     # kept, and said: a recording cut mid-row?
     return Table(str(p), header, rows, nums, meta, report)
 
 
@@ -391,6 +393,13 @@ def reader_summary(report: dict) -> str:
         parts.append(f"merged {int(report['merged_duplicates'])} duplicates")
     if report.get("sorted_rows"):
         parts.append(f"sorted {int(report['sorted_rows'])} rows")
+    if report.get("skipped_files"):
+        parts.append("skipped " + ", ".join(f"{n} ({why})" for n, why in
+                                            sorted(report["skipped_files"].items())))
+    if report.get("unterminated_last_line"):
+        n = int(report["unterminated_last_line"])
+        parts.append(f"kept {n} last line{'s' if n > 1 else ''} without a line end (a "
+                     f"recording cut mid-row? check its last values)")
     d = drops_summary(report)
     if d:
         parts.append(d)
@@ -692,10 +701,22 @@ def read_log(path, *, origin=None) -> MeasurementLog:
         return _read_parquet(p, origin)
     fast = _read_csv_arrow(p, origin)
     if fast is not None:
+        if len(fast) and _unterminated(p):
+            fast.report["unterminated_last_line"] = 1
         return fast
     log = log_from_table(read_table(p, ","), origin=origin)
     log.report["reader"] = "csv"
     return log
+
+
+def _unterminated(p: Path) -> bool:
+    """Whether the file's last byte is not a line end (its last row may be cut off)."""
+    with open(p, "rb") as fh:
+        fh.seek(0, 2)
+        if fh.tell() == 0:
+            return False
+        fh.seek(-1, 2)
+        return fh.read(1) not in (b"\n", b"\r")
 
 
 #: logs smaller than this are read by the standard reader (as fast for them)

@@ -68,6 +68,23 @@ def read_measurements(path, format: str = "log", **options) -> MeasurementLog:
 
 
 # --------------------------------------------------------------------------- Hanyang UWB
+def _hanyang_csvs(d: Path):
+    """Each .csv of a case folder with None (a per-anchor export), "empty", "unreadable"
+    or "other" (a CSV of another kind: truth, the authors' results)."""
+    for f in sorted(d.glob("*.csv")):
+        try:
+            with open(f, encoding="utf-8-sig") as fh:
+                head = fh.readline()
+        except (OSError, UnicodeDecodeError):
+            yield f, "unreadable"
+            continue
+        if "field.distanceFromTag" in head:
+            yield f, None
+        else:
+            yield f, "empty" if not head.strip() and f.stat().st_size < 4096 and not \
+                f.read_bytes().strip() else "other"
+
+
 def hanyang_anchor_files(folder) -> list[Path]:
     """The per-anchor rostopic exports of a Hanyang case folder (header has
     ``field.distanceFromTag``), sorted by name."""
@@ -77,15 +94,7 @@ def hanyang_anchor_files(folder) -> list[Path]:
             raise MeasurementFormatError(f"{d}: --format hanyang-uwb expects a case folder "
                                          "(per-anchor CSV files and trajectory.csv), not a file")
         raise FileNotFoundError(f"No such case folder: '{d}'")
-    out = []
-    for f in sorted(d.glob("*.csv")):
-        try:
-            with open(f, encoding="utf-8-sig") as fh:
-                head = fh.readline()
-        except (OSError, UnicodeDecodeError):
-            continue
-        if "field.distanceFromTag" in head:
-            out.append(f)
+    out = [f for f, why in _hanyang_csvs(d) if why is None]
     if not out:
         raise MeasurementFormatError(f"{d}: no per-anchor rostopic CSV export (a .csv whose "
                                      "header has field.distanceFromTag)")
@@ -124,6 +133,11 @@ def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> 
         per_file[f.name]["dropped"] = dict(lg.report.get("dropped", {}))
     log = concat_logs(parts, source=str(folder))
     log.report["anchor_files"] = per_file
+    # an empty or unreadable CSV may be an anchor's lost export: named, never passed over
+    skipped = {f.name: why for f, why in _hanyang_csvs(Path(folder)) if why in ("empty",
+                                                                             "unreadable")}
+    if skipped:
+        log.report["skipped_files"] = skipped
     log.report["extra_columns"] = sorted({c for p in parts for c in p.report["extra_columns"]})
     return log
 
@@ -138,6 +152,8 @@ def concat_logs(logs: list[MeasurementLog], source: str = "") -> MeasurementLog:
         for k in ("rows_read", "skipped_blank", "skipped_short", "blank_lines",
                   "skipped_dropped"):
             rep[k] += int(lg.report.get(k, 0))
+        if lg.report.get("unterminated_last_line"):
+            rep["unterminated_last_line"] = rep.get("unterminated_last_line", 0) + 1
         for k, v in lg.report.get("dropped", {}).items():
             rep["dropped"][k] = rep["dropped"].get(k, 0) + int(v)
         if lg.report.get("out_of_span"):
