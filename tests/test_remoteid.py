@@ -622,3 +622,17 @@ def test_synthetic_demo_statistics(tmp_path):
     assert demo["calibration_sweep"]["+0.0"]["honest"]["sender_reputation_mean"] > 0.8
     plot_demo(demo, tmp_path / "demo.png", dpi=40)
     assert (tmp_path / "demo.png").stat().st_size > 5_000
+
+
+def test_a_cut_capture_is_said_on_the_terminal(tmp_path, capsys):
+    """A capture cut mid-record is read up to the cut, and the summary lines say so (not
+    only summary.json)."""
+    from trustloc.cli import main
+
+    src = SHARED / "odid_bt5_lr_sample.pcapng"
+    if not src.is_file():
+        pytest.skip("the shared capture is not here")
+    cut = tmp_path / "cut.pcapng"
+    cut.write_bytes(src.read_bytes()[:3000])
+    assert main(["remoteid", str(cut), "--out", str(tmp_path / "out")]) == 0
+    assert "WARNING: read up to an unreadable tail" in capsys.readouterr().out

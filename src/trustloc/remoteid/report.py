@@ -247,6 +247,9 @@ def text_summary(summary: dict) -> str:
         rr = f"RSSI {rs['min']:.0f}..{rs['max']:.0f} dBm" if rs.get("n_frames") else "no RSSI"
         lines.append(f"{name}: {c['frames_read']} frames, {c['frames_with_odid']} with Open "
                      f"Drone ID (skipped: {skipped}); {per or 'no messages'}; {rr}")
+        if c.get("unreadable_tail"):
+            lines.append(f"{name}: WARNING: read up to an unreadable tail "
+                         f"({c['unreadable_tail']}); the frames after it are not counted")
     m = summary.get("measurements", {})
     lines.append(f"measurements.csv: {m.get('rows', 0)} Location claims of "
                  f"{m.get('location_messages', 0)} (no fix {m.get('skipped_no_fix', 0)})")
