@@ -68,37 +68,40 @@ def read_measurements(path, format: str = "log", **options) -> MeasurementLog:
 
 
 # --------------------------------------------------------------------------- Hanyang UWB
-def _hanyang_csvs(d: Path):
-    """Each .csv of a case folder with None (a per-anchor export), "empty", "unreadable"
-    or "other" (a CSV of another kind: truth, the authors' results)."""
-    for f in sorted(d.glob("*.csv")):
-        try:
-            with open(f, encoding="utf-8-sig") as fh:
-                head = fh.readline()
-        except (OSError, UnicodeDecodeError):
-            yield f, "unreadable"
-            continue
-        if "field.distanceFromTag" in head:
-            yield f, None
-        else:
-            yield f, "empty" if not head.strip() and f.stat().st_size < 4096 and not \
-                f.read_bytes().strip() else "other"
-
-
-def hanyang_anchor_files(folder) -> list[Path]:
-    """The per-anchor rostopic exports of a Hanyang case folder (header has
-    ``field.distanceFromTag``), sorted by name."""
+def _scan_hanyang(folder) -> tuple[list[Path], dict[str, str]]:
+    """The per-anchor rostopic exports of a case folder (a .csv whose header has
+    ``field.distanceFromTag``), sorted by name, and the .csv files that are empty or
+    unreadable (an anchor's lost export?) with that reason; other CSVs (the truth, the
+    authors' results) are neither."""
     d = Path(folder)
     if not d.is_dir():
         if d.exists():
             raise MeasurementFormatError(f"{d}: --format hanyang-uwb expects a case folder "
                                          "(per-anchor CSV files and trajectory.csv), not a file")
         raise FileNotFoundError(f"No such case folder: '{d}'")
-    out = [f for f, why in _hanyang_csvs(d) if why is None]
-    if not out:
+    anchors, skipped = [], {}
+    for f in sorted(d.glob("*.csv")):
+        try:
+            with open(f, encoding="utf-8-sig") as fh:
+                head = fh.readline()
+                blank = not head.strip() and not fh.read().strip()
+        except (OSError, UnicodeDecodeError):
+            skipped[f.name] = "unreadable"
+            continue
+        if "field.distanceFromTag" in head:
+            anchors.append(f)
+        elif blank:
+            skipped[f.name] = "empty"
+    if not anchors:
         raise MeasurementFormatError(f"{d}: no per-anchor rostopic CSV export (a .csv whose "
                                      "header has field.distanceFromTag)")
-    return out
+    return anchors, skipped
+
+
+def hanyang_anchor_files(folder) -> list[Path]:
+    """The per-anchor rostopic exports of a Hanyang case folder (header has
+    ``field.distanceFromTag``), sorted by name."""
+    return _scan_hanyang(folder)[0]
 
 
 def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> MeasurementLog:
@@ -122,7 +125,8 @@ def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> 
     check_choice(time, tuple(_HANYANG_TIME), "read_hanyang_uwb", "time")
     parts = []
     per_file = {}
-    for f in hanyang_anchor_files(folder):
+    files, skipped = _scan_hanyang(folder)
+    for f in files:
         tab = read_table(f, ",")
         cols = dict(_HANYANG_COLS, t_s=_HANYANG_TIME[time])
         lg = log_from_table(tab, cols, time_scale=1e-9, constants={"target_id": target_id})
@@ -133,10 +137,7 @@ def read_hanyang_uwb(folder, *, time: str = "stamp", target_id: str = "tag") -> 
         per_file[f.name]["dropped"] = dict(lg.report.get("dropped", {}))
     log = concat_logs(parts, source=str(folder))
     log.report["anchor_files"] = per_file
-    # an empty or unreadable CSV may be an anchor's lost export: named, never passed over
-    skipped = {f.name: why for f, why in _hanyang_csvs(Path(folder)) if why in ("empty",
-                                                                             "unreadable")}
-    if skipped:
+    if skipped:           # an anchor's lost export?: named, never passed over
         log.report["skipped_files"] = skipped
     log.report["extra_columns"] = sorted({c for p in parts for c in p.report["extra_columns"]})
     return log

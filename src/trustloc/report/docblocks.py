@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import json
 import re
+import statistics
 from pathlib import Path
 
 from .. import paper
@@ -317,8 +318,6 @@ def block_bench_spread(rec: Recorded, name: str, *records: str) -> list[str]:
     figure its lowest, median and highest value and in how many records it meets its
     target (a figure absent from a record is not counted there), then each record's load
     and date. The spread is the machine's, run to run; one record is one draw of it."""
-    import statistics
-
     recs = [(r, rec.bench(r)) for r in records]
     figures: dict[str, list] = {}
     for _, d in recs:
